@@ -1,0 +1,133 @@
+"""The shared pythonfmu base class: declared variables, guarded calls, full FMU state.
+
+Why this exists: pythonfmu turns every Python exception into fmi2Fatal and forwards log
+messages only when the importer enabled logging. The base therefore never raises from
+``set_real`` or ``do_step``: a non-finite input is logged (status error) and refused, and the
+next ``do_step`` returns False, which pythonfmu reports as fmi2Discard, with the state kept.
+An invalid parameter set raises at ``exit_initialization_mode`` (fmi2Fatal is the only non-OK
+status pythonfmu can return there) with a message naming the parameter.
+"""
+from __future__ import annotations
+
+import math
+import traceback
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Status
+
+from .variables import UnitReal, complete_model_description
+
+__all__ = ["WAcrobotSlaveBase"]
+
+
+class WAcrobotSlaveBase(Fmi2Slave):
+    """Base of the WAcrobot slaves; subclasses implement :meth:`initialize` and :meth:`step`.
+
+    Subclass attributes
+    -------------------
+    output_dependencies : dict
+        Output name -> input names with direct feedthrough (see ModelStructure).
+    hidden_state : tuple of str
+        Attribute names beyond the registered variables that getFMUstate must save.
+    """
+
+    output_dependencies: dict = {}
+    hidden_state: tuple = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._initialized = False
+        self._input_faults: dict = {}
+
+    # -- declaring variables -------------------------------------------------------------------
+    def declare(self, name, causality, unit, description, start=0.0, variability=None):
+        """Create attribute ``name`` = ``start`` and register it as a Real with unit."""
+        causality = getattr(Fmi2Causality, causality)
+        if variability is None:
+            variability = "fixed" if causality == Fmi2Causality.parameter else "continuous"
+        setattr(self, name, float(start))
+        self.register_variable(UnitReal(name, unit, description, causality=causality,
+                                        variability=getattr(Fmi2Variability, variability)))
+
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        return complete_model_description(root, list(self.vars.values()),
+                                          self.output_dependencies)
+
+    # -- logging -------------------------------------------------------------------------------
+    def log_error(self, msg: str):
+        self.log(msg, Fmi2Status.error)
+
+    # -- guarded FMI calls ---------------------------------------------------------------------
+    def set_real(self, vrs, values):
+        accepted_vrs, accepted = [], []
+        for vr, value in zip(vrs, values):
+            var = self.vars[vr]
+            if not math.isfinite(value):
+                msg = f"{var.name} = {value} is not finite; value refused, kept {var.getter()}"
+                self._input_faults[var.name] = msg
+                self.log_error(msg)
+                continue
+            if self._initialized and var.causality == Fmi2Causality.parameter \
+                    and var.variability == Fmi2Variability.fixed:
+                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
+                self._input_faults[var.name] = msg
+                self.log_error(msg)
+                continue
+            self._input_faults.pop(var.name, None)
+            accepted_vrs.append(vr)
+            accepted.append(value)
+        super().set_real(accepted_vrs, accepted)
+
+    def exit_initialization_mode(self):
+        if self._input_faults:
+            raise ValueError("; ".join(self._input_faults.values()))
+        try:
+            self.initialize()
+        except Exception as exc:
+            # pythonfmu reports this as fmi2Fatal with the exception text in the log.
+            raise ValueError(f"{self.instance_name}: invalid parameters: {exc}") from None
+        self._initialized = True
+
+    def do_step(self, current_time, step_size):
+        if not self._initialized:
+            self.log_error("doStep called before exitInitializationMode")
+            return False
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            self.log_error(f"communication step {step_size} s refused: it must be positive")
+            return False
+        if self._input_faults:
+            self.log_error("step refused: " + "; ".join(self._input_faults.values()))
+            return False
+        try:
+            return self.step(current_time, step_size)
+        except Exception:
+            # Never let an exception reach pythonfmu: it would become fmi2Fatal.
+            self.log_error("step failed:\n" + traceback.format_exc())
+            return False
+
+    # -- FMU state: registered variables plus hidden state ------------------------------------
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        for name in self.hidden_state + ("_initialized",):
+            value = getattr(self, name)
+            state[name] = list(value) if isinstance(value, tuple) else value
+        state["_input_faults"] = dict(self._input_faults)
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        hidden = {name: state.pop(name) for name in self.hidden_state + ("_initialized",)
+                  if name in state}
+        faults = state.pop("_input_faults", {})
+        super()._set_fmu_state(state)
+        for name, value in hidden.items():
+            setattr(self, name, tuple(value) if isinstance(value, list) else value)
+        self._input_faults = dict(faults)
+
+    # -- to implement --------------------------------------------------------------------------
+    def initialize(self):
+        """Validate parameters and set up; raise ValueError naming the bad parameter."""
+
+    def step(self, current_time: float, step_size: float) -> bool:
+        raise NotImplementedError

@@ -1,0 +1,82 @@
+"""pythonfmu slave of the WAcrobot plant: a thin adapter around plant/ (no physics here)."""
+from __future__ import annotations
+
+import math
+
+from pythonfmu import DefaultExperiment
+
+from fmu_src.base import WAcrobotSlaveBase
+from plant import (DEFAULT_MAX_SUBSTEP, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
+                   WAcrobotModel, WAcrobotParameters, advance)
+from plant import __version__ as PLANT_VERSION
+
+STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
+_STATE_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
+_STATE_DESCRIPTIONS = (
+    "Wheel rotation angle (continuous, not wrapped)",
+    "First-arm angle from the vertical (continuous, not wrapped)",
+    "Second-arm angle relative to the first arm (continuous, not wrapped)",
+    "Wheel angular velocity",
+    "First-arm angular velocity",
+    "Second-arm angular velocity relative to the first arm",
+)
+
+
+class WAcrobotPlant(WAcrobotSlaveBase):
+    """WAcrobot plant: torques in, joint angles, rates and energy out."""
+
+    author = "wacrobot project"
+    description = ("WAcrobot (wheeled Acrobot) plant: Euler-Lagrange dynamics, RK4 with "
+                   "substeps <= max_substep, torques held over each communication step")
+    version = PLANT_VERSION
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=5.0, step_size=1e-3)
+    # Outputs are states: no direct feedthrough from tau1, tau2.
+    output_dependencies = {}
+    hidden_state = ("_x",)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.declare("tau1", "input", "N.m", "Wheel motor torque (held over the step)")
+        self.declare("tau2", "input", "N.m", "Elbow motor torque on the second arm (held over the step)")
+        for name, unit, desc in zip(STATE_NAMES, _STATE_UNITS, _STATE_DESCRIPTIONS):
+            self.declare(name, "output", unit, desc)
+        self.declare("theta3_abs", "output", "rad", "Second-arm angle from the vertical, theta2 + theta3")
+        self.declare("x", "output", "m", "Wheel-centre position, l1*theta1")
+        self.declare("energy", "output", "J", "Total mechanical energy T + V (paper eq. 3 datum)")
+        defaults = WAcrobotParameters()
+        for name in PARAMETER_NAMES:
+            self.declare(name, "parameter", PARAMETER_UNITS[name], PARAMETER_DESCRIPTIONS[name],
+                         start=getattr(defaults, name))
+        for name, unit, desc in zip(STATE_NAMES, _STATE_UNITS, _STATE_DESCRIPTIONS):
+            self.declare(f"{name}_start", "parameter", unit, f"Initial value: {desc[0].lower()}{desc[1:]}")
+        self.declare("max_substep", "parameter", "s", "Longest internal RK4 substep",
+                     start=DEFAULT_MAX_SUBSTEP)
+        self._model = WAcrobotModel(defaults)
+        self._x = (0.0,) * 6
+        self._publish()
+
+    def initialize(self):
+        params = WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES})
+        if not self.max_substep > 0.0:
+            raise ValueError(f"max_substep = {self.max_substep} s must be positive")
+        self._model = WAcrobotModel(params)
+        self._x = tuple(getattr(self, f"{n}_start") for n in STATE_NAMES)
+        self._publish()
+
+    def step(self, current_time, step_size):
+        x = advance(self._model.derivatives, self._x, self.tau1, self.tau2, step_size,
+                    self.max_substep)
+        if not all(map(math.isfinite, x)):
+            self.log_error(f"state became non-finite at t = {current_time + step_size} s; "
+                           "step refused, last good state kept")
+            return False
+        self._x = x
+        self._publish()
+        return True
+
+    def _publish(self):
+        x = self._x
+        self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3 = x
+        self.theta3_abs = x[1] + x[2]
+        self.x = self._model.params.l1 * x[0]
+        self.energy = self._model.energy(*x)

@@ -1,0 +1,51 @@
+"""The ``wacrobot`` command.
+
+Each subcommand lives in the module that does its job; a module joins the CLI by defining
+``register(subparsers)`` that adds its parser and sets ``func`` (called with the parsed args,
+returning the exit code). Modules are imported lazily so that ``wacrobot build`` does not pay
+for matplotlib.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: Modules that contribute subcommands, in the order ``--help`` lists them.
+COMMAND_MODULES = (
+    "fmu_src.build",
+    "scenarios.verify_plant",
+    "scenarios.runner",
+    "scenarios.manifold",
+    "scenarios.ssp",
+    "scenarios.cosim_check",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="wacrobot",
+        description="WAcrobot FMI co-simulation: build the FMUs, verify the plant, run scenarios.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:      # a command not written yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
