@@ -1,0 +1,29 @@
+"""Shared pytest fixtures.
+
+``fmu_dir`` builds every FMU registered in :data:`fmu_src.build.FMU_SCRIPTS` once per test session
+into a temporary folder, so tests never depend on a stale ``build/fmu`` of the work tree.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """Folder holding freshly built ``<model identifier>.fmu`` files (WAcrobotPlant.fmu, ...)."""
+    from fmu_src.build import build_fmus
+
+    out = tmp_path_factory.mktemp("fmu")
+    built = build_fmus(out)
+    missing = [name for name, path in built.items() if not Path(path).is_file()]
+    if missing:
+        raise RuntimeError(f"FMU build produced no file for {missing} in {out}")
+    return out
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(fmu_dir) -> Path:
+    """Path of the freshly built WAcrobotPlant.fmu."""
+    return fmu_dir / "WAcrobotPlant.fmu"
