@@ -1,0 +1,17 @@
+"""WAcrobot tracking controller: LSPB trajectories, manifold references, LQR gain schedule.
+
+Builds on ``plant`` (equilibrium manifold, exact linearisation); see docs/controller.md.
+"""
+from .trajectory import LSPB
+from .reference import TRACKED_ARMS, ManifoldReference, Reference, check_tracked_arm
+from .schedule import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, MAX_POINTS,
+                       STABILISABILITY_TOL, GainSchedule, design_lqr, stabilisability_margin,
+                       survey_manifold, weight_matrix)
+from .law import ControlOutput, TrackingController
+
+__all__ = [
+    "LSPB", "ManifoldReference", "Reference", "TRACKED_ARMS", "check_tracked_arm",
+    "GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS", "MAX_POINTS",
+    "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
+    "survey_manifold", "ControlOutput", "TrackingController",
+]

@@ -1,0 +1,127 @@
+"""The gain-scheduled tracking law u = u_eq(sigma) - K(sigma) (x - x_ref), optional saturation.
+
+``TrackingController.output`` is the per-step hot path of the controller FMU: everything that
+does not depend on the inputs (the LQR family, the interpolation slopes, the manifold
+constants) is prepared in the constructor, and a call is ~30 multiply-adds on plain floats.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from plant import WAcrobotParameters
+
+from .reference import ManifoldReference
+from .schedule import DEFAULT_Q, DEFAULT_R, GainSchedule
+
+__all__ = ["ControlOutput", "TrackingController"]
+
+
+class ControlOutput(NamedTuple):
+    """Controller outputs (the controller FMU's output variables).
+
+    Attributes
+    ----------
+    tau1 : wheel torque [N.m]
+    tau2 : elbow torque [N.m]
+    theta2_ref : first-arm reference angle [rad] (tracked or calculated)
+    theta3_abs_ref : absolute second-arm reference angle [rad] (calculated or tracked)
+    tau2_eq : feed-forward elbow torque of the manifold point [N.m]
+    """
+
+    tau1: float
+    tau2: float
+    theta2_ref: float
+    theta3_abs_ref: float
+    tau2_eq: float
+
+
+def _limit(name, value):
+    value = float(value)
+    if not value > 0.0:   # also refuses nan
+        raise ValueError(f"{name} = {value} N.m must be positive (use inf for no limit)")
+    return value
+
+
+class TrackingController:
+    """Gain-scheduled LQR tracking controller of the WAcrobot (paper 3.3).
+
+    Parameters
+    ----------
+    params : WAcrobotParameters, optional
+        Design model (Table 2 by default); it may differ from the simulated plant.
+    tracked_arm : int
+        1: track theta2, calculate theta3_abs (eq. 14); 2: track theta3_abs, calculate theta2
+        (eq. 18). The tracked reference angle is the scheduling variable sigma.
+    Q, R : weights
+        LQR weights on [theta1, theta2, theta3 rel, omega1, omega2, omega3] and [tau1, tau2]
+        (6 / 2 diagonal entries or full matrices); the paper's values by default.
+    schedule_min, schedule_max, schedule_points
+        Gain grid, see :class:`controller.GainSchedule` (defaults per tracked arm).
+    tau1_max, tau2_max : float
+        Torque limits [N.m]: the commanded torque is clipped to [-max, max]. ``inf`` (default)
+        disables the limit.
+
+    Raises
+    ------
+    ValueError
+        For any invalid argument (the message names it and its valid range).
+    """
+
+    def __init__(self, params: WAcrobotParameters | None = None, tracked_arm: int = 1,
+                 Q=DEFAULT_Q, R=DEFAULT_R, schedule_min=None, schedule_max=None,
+                 schedule_points=None, tau1_max: float = math.inf, tau2_max: float = math.inf):
+        self.params = WAcrobotParameters() if params is None else params
+        self.tau1_max = _limit("tau1_max", tau1_max)
+        self.tau2_max = _limit("tau2_max", tau2_max)
+        self.reference = ManifoldReference(self.params, tracked_arm)
+        self.schedule = GainSchedule(self.params, tracked_arm, Q, R, schedule_min, schedule_max,
+                                     schedule_points)
+        self.tracked_arm = self.reference.tracked_arm
+        self._saturate = math.isfinite(self.tau1_max) or math.isfinite(self.tau2_max)
+
+    def output(self, state, x_ref, v_ref, arm_ref, arm_rate_ref) -> ControlOutput:
+        """Control torques and calculated references for one state and reference.
+
+        Parameters
+        ----------
+        state : sequence of 6 float
+            (theta1, theta2, theta3 rel [rad], omega1, omega2, omega3 rel [rad/s]).
+        x_ref, v_ref : float
+            Wheel-centre position [m] and velocity [m/s] references.
+        arm_ref, arm_rate_ref : float
+            Tracked arm angle [rad] and rate [rad/s] references.
+
+        Raises
+        ------
+        plant.InfeasibleEquilibrium
+            If ``arm_ref`` has no equilibrium (the message gives the feasible range).
+        """
+        return ControlOutput(*self.compute(state, x_ref, v_ref, arm_ref, arm_rate_ref))
+
+    __call__ = output
+
+    def compute(self, state, x_ref, v_ref, arm_ref, arm_rate_ref) -> tuple:
+        """:meth:`output` as a plain 5-tuple (tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq)."""
+        r, theta2_ref, theta3_abs_ref, tau2_eq = self.reference.scalar(
+            x_ref, v_ref, arm_ref, arm_rate_ref)
+        t1, t2, t3, w1, w2, w3 = state
+        e0, e1, e2 = t1 - r[0], t2 - r[1], t3 - r[2]
+        e3, e4, e5 = w1 - r[3], w2 - r[4], w3 - r[5]
+        sched = self.schedule
+        i, f = sched.locate(arm_ref)
+        a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5 = sched._base[i]
+        c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = sched._delta[i]
+        # K(sigma) e = K_i e + f (K_{i+1} - K_i) e
+        tau1 = -(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5
+                 + f * (c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3 + c4 * e4 + c5 * e5))
+        tau2 = tau2_eq - (b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * e4 + b5 * e5
+                          + f * (d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3 + d4 * e4 + d5 * e5))
+        if self._saturate:
+            tau1 = max(-self.tau1_max, min(self.tau1_max, tau1))
+            tau2 = max(-self.tau2_max, min(self.tau2_max, tau2))
+        return tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq
+
+    def reference_state(self, x_ref, v_ref, arm_ref, arm_rate_ref):
+        """The full reference (see :meth:`controller.ManifoldReference.ref`)."""
+        return self.reference.ref(x_ref, v_ref, arm_ref, arm_rate_ref)
