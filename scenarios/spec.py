@@ -1,0 +1,414 @@
+"""Scenario files: read, validate and evaluate a tracking task written as TOML.
+
+A scenario file is small and declarative (see ``docs/scenarios.md`` for the full key table)::
+
+    description = "Wheels 0 -> 1.5 m, arms upright (paper 3.4.1)"
+    tracked_arm = 1          # 1: first-arm angle theta2, 2: absolute second-arm angle
+    step = 0.001             # communication step [s]
+    stop_time = 12.0         # [s]
+
+    [wheel]                  # LSPB of the wheel position x [m]
+    start = 0.0
+    end = 1.5
+    duration = 10.0          # defaults: t0 = 0, duration = 10 s, blend = 2 s
+    blend = 2.0
+
+    [arm]                    # LSPB of the tracked arm angle [rad]
+    start = 0.0
+    end = 0.0
+
+    [initial]                # optional: replaces values of the starting equilibrium
+    # omega2 = 0.1
+
+    [plant]                  # optional overrides, keyed by plant FMU variable names
+    [controller]             # optional overrides, keyed by controller FMU variable names
+
+The run starts on the equilibrium of the manifold at the references' initial values (wheel at
+``wheel.start``, tracked arm at ``arm.start``, the other arm where the plant's equilibrium
+manifold puts it); any state named in ``[initial]`` replaces that value (theta3 is RELATIVE to
+the first arm, as everywhere in the plant).
+
+Every error is a :class:`ScenarioError` naming the file, the key and the reason.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from plant import (InfeasibleEquilibrium, PARAMETER_NAMES, ParameterError, WAcrobotParameters,
+                   equilibrium_first_arm, equilibrium_second_arm)
+
+__all__ = ["Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
+           "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
+
+#: The scenarios shipped with the package, in the paper's order.
+PAPER_SCENARIOS = ("wheels", "wheels-arm-1rad", "arm", "wheels-and-arm", "second-arm")
+STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
+COUPLINGS = ("gauss-seidel", "jacobi")
+
+#: Defaults documented in docs/scenarios.md (the paper gives no timing).
+DEFAULT_STEP = 1e-3
+DEFAULT_STOP_TIME = 12.0
+DEFAULT_T0 = 0.0
+DEFAULT_DURATION = 10.0
+DEFAULT_BLEND = 2.0
+DEFAULT_COUPLING = "gauss-seidel"
+
+_TOP_KEYS = {"name", "description", "tracked_arm", "step", "stop_time", "start_time", "coupling",
+             "wheel", "arm", "initial", "plant", "controller"}
+_TRAJECTORY_KEYS = {"start", "end", "t0", "duration", "blend", "velocity"}
+_PLANT_KEYS = set(PARAMETER_NAMES) | {"max_substep"}
+_CONTROLLER_KEYS = set(PARAMETER_NAMES) | {f"Q{i}" for i in range(1, 7)} | {
+    "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
+_INTEGER_CONTROLLER_KEYS = {"schedule_points"}
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario: the message names the file, the key and the reason."""
+
+    def __init__(self, source, key, reason):
+        self.source, self.key, self.reason = str(source), key, reason
+        where = f"key '{key}'" if key else "file"
+        super().__init__(f"scenario {self.source}: {where}: {reason}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The LSPB request of one tracked quantity, as written in the file."""
+
+    start: float
+    end: float
+    t0: float = DEFAULT_T0
+    duration: float = DEFAULT_DURATION
+    blend: float | None = DEFAULT_BLEND
+    velocity: float | None = None
+
+    def lspb(self):
+        """The :class:`controller.trajectory.LSPB` profile (raises ValueError if inconsistent)."""
+        from controller.trajectory import LSPB
+
+        if self.velocity is not None:
+            return LSPB.from_velocity(self.start, self.end, self.t0, self.duration, self.velocity)
+        return LSPB(self.start, self.end, t0=self.t0, duration=self.duration, blend=self.blend)
+
+    @property
+    def end_time(self) -> float:
+        return self.t0 + self.duration
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated tracking task.
+
+    Attributes
+    ----------
+    name, description : str
+    source : str
+        File the scenario came from.
+    tracked_arm : int
+        1 = first-arm angle theta2 is tracked, 2 = absolute second-arm angle theta3_abs.
+    wheel, arm : Trajectory
+        Wheel position x [m] and tracked-arm angle [rad] requests.
+    initial_state : tuple of 6 float
+        (theta1, theta2, theta3 relative, omega1, omega2, omega3) at ``start_time``.
+    step, start_time, stop_time : float
+        Communication step and run interval [s].
+    coupling : str
+        Default coupling scheme, ``"gauss-seidel"`` or ``"jacobi"``.
+    plant_parameters, controller_parameters : dict
+        Overrides keyed by FMU variable names (``tracked_arm`` is added to the controller's).
+    """
+
+    name: str
+    description: str
+    source: str
+    tracked_arm: int
+    wheel: Trajectory
+    arm: Trajectory
+    initial_state: tuple
+    step: float = DEFAULT_STEP
+    start_time: float = 0.0
+    stop_time: float = DEFAULT_STOP_TIME
+    coupling: str = DEFAULT_COUPLING
+    plant_parameters: dict = field(default_factory=dict)
+    controller_parameters: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        # Built once; LSPB objects are immutable in use.
+        object.__setattr__(self, "_wheel_lspb", self.wheel.lspb())
+        object.__setattr__(self, "_arm_lspb", self.arm.lspb())
+
+    # -- derived quantities ------------------------------------------------------------------
+    @property
+    def n_steps(self) -> int:
+        """Number of communication steps (validated to be an integer number of ``step``)."""
+        return int(round((self.stop_time - self.start_time) / self.step))
+
+    @property
+    def trajectory_end(self) -> float:
+        """Time [s] after which every reference is constant."""
+        return max(self.wheel.end_time, self.arm.end_time)
+
+    @property
+    def arm_name(self) -> str:
+        """Name of the tracked arm quantity: ``theta2`` or ``theta3_abs``."""
+        return "theta2" if self.tracked_arm == 1 else "theta3_abs"
+
+    def times(self) -> np.ndarray:
+        """Communication points t_k = t0 + k h, k = 0..n_steps (no accumulated drift)."""
+        return self.start_time + self.step * np.arange(self.n_steps + 1)
+
+    def references(self, t):
+        """Reference inputs of the controller at time(s) ``t``.
+
+        Returns
+        -------
+        dict
+            ``x_ref`` [m], ``v_ref`` [m/s], ``arm_ref`` [rad], ``arm_rate_ref`` [rad/s]; floats for
+            a float ``t``, arrays for an array.
+        """
+        x, v, _ = self._wheel_lspb.evaluate(t)
+        a, w, _ = self._arm_lspb.evaluate(t)
+        return {"x_ref": x, "v_ref": v, "arm_ref": a, "arm_rate_ref": w}
+
+    def plant_start_values(self) -> dict:
+        """Plant FMU start values: parameter overrides and ``<state>_start`` from the initial state."""
+        values = dict(self.plant_parameters)
+        values.update({f"{n}_start": float(v) for n, v in zip(STATE_NAMES, self.initial_state)})
+        return values
+
+    def controller_start_values(self) -> dict:
+        values = dict(self.controller_parameters)
+        values["tracked_arm"] = int(self.tracked_arm)
+        return values
+
+    def plant_params(self) -> WAcrobotParameters:
+        """Physical parameters of the simulated plant (Table 2 with the overrides)."""
+        return WAcrobotParameters().replace(
+            **{k: v for k, v in self.plant_parameters.items() if k in PARAMETER_NAMES})
+
+    def design_params(self) -> WAcrobotParameters:
+        """Parameters of the controller's design model (Table 2 with its overrides)."""
+        return WAcrobotParameters().replace(
+            **{k: v for k, v in self.controller_parameters.items() if k in PARAMETER_NAMES})
+
+    def uses_default_models(self) -> bool:
+        """True when neither plant nor controller parameters are overridden."""
+        return not self.plant_parameters and not self.controller_parameters
+
+    def with_overrides(self, step=None, coupling=None, stop_time=None) -> "Scenario":
+        """A copy with a different step, coupling or stop time (validated again)."""
+        changes = {}
+        if step is not None:
+            changes["step"] = _positive(self.source, "step", step)
+        if stop_time is not None:
+            changes["stop_time"] = _number(self.source, "stop_time", stop_time)
+        if coupling is not None:
+            changes["coupling"] = _coupling(self.source, "coupling", coupling)
+        new = dataclasses.replace(self, **changes)
+        _check_timing(new)
+        return new
+
+
+# -- loading ------------------------------------------------------------------------------------
+def scenario_names() -> tuple:
+    """Names of the scenario files shipped in the package (the paper's first)."""
+    shipped = sorted(p.name[:-5] for p in resources.files(__package__).iterdir()
+                     if p.name.endswith(".toml"))
+    return tuple(n for n in PAPER_SCENARIOS if n in shipped) + tuple(
+        n for n in shipped if n not in PAPER_SCENARIOS)
+
+
+def scenario_path(name_or_path) -> Path:
+    """Path of a shipped scenario by name, or of a file given by path."""
+    text = str(name_or_path)
+    candidate = Path(text)
+    if candidate.suffix == ".toml" or candidate.exists():
+        if not candidate.is_file():
+            raise ScenarioError(text, None, "no such file")
+        return candidate
+    shipped = Path(str(resources.files(__package__).joinpath(f"{text}.toml")))
+    if not shipped.is_file():
+        raise ScenarioError(text, None, "unknown scenario; shipped scenarios are "
+                            + ", ".join(scenario_names()) + " (or give a path to a .toml file)")
+    return shipped
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """Read and validate a scenario by shipped name (``"wheels"``) or by path to a TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key and the reason: unknown key, missing value, wrong type, non-finite or
+        out-of-range number, inconsistent LSPB timing, or a trajectory that leaves the
+        equilibrium manifold.
+    """
+    path = scenario_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(path, None, f"not valid TOML: {exc}") from None
+    return scenario_from_dict(data, source=path, default_name=path.stem)
+
+
+def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> Scenario:
+    """Validate a parsed scenario table (see :func:`load_scenario`)."""
+    _unknown(source, "", data, _TOP_KEYS)
+    name = _string(source, "name", data.get("name", default_name))
+    description = _string(source, "description", data.get("description", ""))
+    if "tracked_arm" not in data:
+        raise ScenarioError(source, "tracked_arm", "missing value: 1 (first arm theta2) or 2 "
+                            "(absolute second-arm angle theta3_abs)")
+    tracked_arm = data["tracked_arm"]
+    if isinstance(tracked_arm, bool) or tracked_arm not in (1, 2):
+        raise ScenarioError(source, "tracked_arm", f"{tracked_arm!r} is not 1 (first arm theta2) "
+                            "or 2 (absolute second-arm angle theta3_abs)")
+    step = _positive(source, "step", data.get("step", DEFAULT_STEP))
+    start_time = _number(source, "start_time", data.get("start_time", 0.0))
+    stop_time = _number(source, "stop_time", data.get("stop_time", DEFAULT_STOP_TIME))
+    coupling = _coupling(source, "coupling", data.get("coupling", DEFAULT_COUPLING))
+
+    plant_parameters = _overrides(source, "plant", data.get("plant", {}), _PLANT_KEYS, set())
+    controller_parameters = _overrides(source, "controller", data.get("controller", {}),
+                                       _CONTROLLER_KEYS, _INTEGER_CONTROLLER_KEYS)
+    try:
+        plant_p = WAcrobotParameters().replace(
+            **{k: v for k, v in plant_parameters.items() if k in PARAMETER_NAMES})
+        design_p = WAcrobotParameters().replace(
+            **{k: v for k, v in controller_parameters.items() if k in PARAMETER_NAMES})
+    except ParameterError as exc:
+        raise ScenarioError(source, "plant/controller", str(exc)) from None
+
+    wheel = _trajectory(source, "wheel", data.get("wheel", {"start": 0.0, "end": 0.0}),
+                        start_time)
+    arm = _trajectory(source, "arm", data.get("arm", {"start": 0.0, "end": 0.0}), start_time)
+
+    # The tracked arm must stay on the manifold of both the design model (the controller
+    # computes its references there) and the plant (the starting equilibrium). An LSPB is
+    # monotonic between its end values, so checking both ends covers the whole path.
+    branch = equilibrium_first_arm if tracked_arm == 1 else equilibrium_second_arm
+    for which, params in (("controller design model", design_p), ("plant", plant_p)):
+        for end in ("start", "end"):
+            try:
+                branch(getattr(arm, end), params)
+            except InfeasibleEquilibrium as exc:
+                raise ScenarioError(source, f"arm.{end}",
+                                    f"infeasible trajectory for the {which}: {exc}") from None
+
+    eq = branch(arm.start, plant_p)
+    state = dict(zip(STATE_NAMES, eq.state(wheel.start / plant_p.l1)))
+    initial = data.get("initial", {})
+    if not isinstance(initial, dict):
+        raise ScenarioError(source, "initial", "must be a table of state values")
+    _unknown(source, "initial", initial, set(STATE_NAMES))
+    for key, value in initial.items():
+        state[key] = _number(source, f"initial.{key}", value)
+    state = {k: float(v) + 0.0 for k, v in state.items()}   # no -0.0 in files
+
+    scenario = Scenario(name=name, description=description, source=str(source),
+                        tracked_arm=int(tracked_arm), wheel=wheel, arm=arm,
+                        initial_state=tuple(state[n] for n in STATE_NAMES), step=step,
+                        start_time=start_time, stop_time=stop_time, coupling=coupling,
+                        plant_parameters=plant_parameters,
+                        controller_parameters=controller_parameters)
+    _check_timing(scenario)
+    return scenario
+
+
+# -- validation helpers -------------------------------------------------------------------------
+def _unknown(source, prefix, table, allowed):
+    for key in table:
+        if key not in allowed:
+            dotted = f"{prefix}.{key}" if prefix else key
+            raise ScenarioError(source, dotted,
+                                "unknown key; allowed here: " + ", ".join(sorted(allowed)))
+
+
+def _string(source, key, value):
+    if not isinstance(value, str):
+        raise ScenarioError(source, key, f"must be a string, got {value!r}")
+    return value
+
+
+def _number(source, key, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(source, key, f"must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(source, key, f"must be finite, got {value}")
+    return value
+
+
+def _positive(source, key, value):
+    value = _number(source, key, value)
+    if value <= 0.0:
+        raise ScenarioError(source, key, f"must be positive, got {value}")
+    return value
+
+
+def _coupling(source, key, value):
+    if value not in COUPLINGS:
+        raise ScenarioError(source, key, f"{value!r} is not one of {', '.join(COUPLINGS)}")
+    return value
+
+
+def _overrides(source, section, table, allowed, integers):
+    if not isinstance(table, dict):
+        raise ScenarioError(source, section, "must be a table of FMU variable = value")
+    _unknown(source, section, table, allowed)
+    out = {}
+    for key, value in table.items():
+        if key in integers:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+                raise ScenarioError(source, f"{section}.{key}",
+                                    f"must be an integer >= 2, got {value!r}")
+            out[key] = int(value)
+        else:
+            out[key] = _number(source, f"{section}.{key}", value)
+    return out
+
+
+def _trajectory(source, section, table, start_time):
+    if not isinstance(table, dict):
+        raise ScenarioError(source, section, "must be a table with start, end and timing")
+    _unknown(source, section, table, _TRAJECTORY_KEYS)
+    for key in ("start", "end"):
+        if key not in table:
+            raise ScenarioError(source, f"{section}.{key}", "missing value")
+    values = {key: _number(source, f"{section}.{key}", table[key]) for key in table}
+    values.setdefault("t0", start_time)
+    values.setdefault("duration", DEFAULT_DURATION)
+    if values["duration"] <= 0.0:
+        raise ScenarioError(source, f"{section}.duration",
+                            f"must be positive, got {values['duration']}")
+    if "velocity" in values:
+        if "blend" in values:
+            raise ScenarioError(source, f"{section}.velocity",
+                                "give either blend or velocity, not both")
+        values["blend"] = None
+    else:
+        values.setdefault("blend", DEFAULT_BLEND)
+    trajectory = Trajectory(**values)
+    try:
+        trajectory.lspb()
+    except ValueError as exc:
+        key = "velocity" if trajectory.velocity is not None else "blend"
+        raise ScenarioError(source, f"{section}.{key}", f"inconsistent LSPB timing: {exc}") from None
+    return trajectory
+
+
+def _check_timing(s: Scenario):
+    if s.stop_time <= s.start_time:
+        raise ScenarioError(s.source, "stop_time",
+                            f"must be after start_time = {s.start_time} s, got {s.stop_time}")
+    n = (s.stop_time - s.start_time) / s.step
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ScenarioError(s.source, "step", f"{s.step} s does not divide the run "
+                            f"{s.start_time}..{s.stop_time} s into whole steps")
