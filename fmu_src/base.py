@@ -6,16 +6,25 @@ messages only when the importer enabled logging. The base therefore never raises
 next ``do_step`` returns False, which pythonfmu reports as fmi2Discard, with the state kept.
 An invalid parameter set raises at ``exit_initialization_mode`` (fmi2Fatal is the only non-OK
 status pythonfmu can return there) with a message naming the parameter.
+
+Foreign hosts: at instantiation the base refuses to run (a clear message, written to the FMU log
+and to stderr) when a dependency of the slave script is missing from the host's interpreter or
+when the packages already imported in the shared interpreter differ from the ones bundled in
+this FMU (see :mod:`fmu_src.provenance`). During initialisation mode the outputs follow the
+parameters (hook :meth:`initial_outputs`), because engines such as libcosim read outputs and
+propagate them to connected inputs before anyone leaves initialisation mode.
 """
 from __future__ import annotations
 
 import math
+import sys
 import traceback
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 
-from .variables import UnitReal, complete_model_description
+from .provenance import bundled_code_problems, import_problem
+from .variables import DescribedInteger, UnitReal, complete_model_description
 
 __all__ = ["WAcrobotSlaveBase"]
 
@@ -27,17 +36,40 @@ class WAcrobotSlaveBase(Fmi2Slave):
     -------------------
     output_dependencies : dict
         Output name -> input names with direct feedthrough (see ModelStructure).
+    initial_dependencies : dict or None
+        Output name -> input names its initial value depends on (None: output_dependencies).
     hidden_state : tuple of str
         Attribute names beyond the registered variables that getFMUstate must save.
     """
 
     output_dependencies: dict = {}
+    initial_dependencies: dict | None = None
     hidden_state: tuple = ()
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._initialized = False
+        self._in_initialization = False
+        self._initial_outputs_stale = True
         self._input_faults: dict = {}
+        self._refuse_foreign_host()
+
+    def _refuse_foreign_host(self):
+        """Raise (-> instantiation fails) if the host cannot run this FMU's own code."""
+        module = type(self).__module__
+        problems = []
+        missing = import_problem(module, self.resources)
+        if missing:
+            problems.append(missing)
+        else:
+            problems.extend(bundled_code_problems(self.resources, module))
+        if problems:
+            msg = (f"{type(self).__name__} instance '{self.instance_name}' cannot start: "
+                   + "; ".join(problems))
+            # pythonfmu drops queued log messages when the constructor fails and forwards the
+            # exception text only with logging on; stderr reaches the console of any host.
+            print(msg, file=sys.stderr, flush=True)
+            raise RuntimeError(msg)
 
     # -- declaring variables -------------------------------------------------------------------
     def declare(self, name, causality, unit, description, start=0.0, variability=None):
@@ -49,10 +81,20 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self.register_variable(UnitReal(name, unit, description, causality=causality,
                                         variability=getattr(Fmi2Variability, variability)))
 
+    def declare_integer(self, name, causality, description, start=0, variability=None):
+        """Create attribute ``name`` = ``start`` and register it as an Integer (FMI Integers have
+        no unit). Validate its range in :meth:`initialize`."""
+        causality = getattr(Fmi2Causality, causality)
+        if variability is None:
+            variability = "fixed" if causality == Fmi2Causality.parameter else "discrete"
+        setattr(self, name, int(start))
+        self.register_variable(DescribedInteger(name, description, causality=causality,
+                                                variability=getattr(Fmi2Variability, variability)))
+
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
         return complete_model_description(root, list(self.vars.values()),
-                                          self.output_dependencies)
+                                          self.output_dependencies, self.initial_dependencies)
 
     # -- logging -------------------------------------------------------------------------------
     def log_error(self, msg: str):
@@ -78,8 +120,44 @@ class WAcrobotSlaveBase(Fmi2Slave):
             accepted_vrs.append(vr)
             accepted.append(value)
         super().set_real(accepted_vrs, accepted)
+        self._initial_outputs_stale = True
+
+    def set_integer(self, vrs, values):
+        accepted_vrs, accepted = [], []
+        for vr, value in zip(vrs, values):
+            var = self.vars[vr]
+            if self._initialized and var.causality == Fmi2Causality.parameter \
+                    and var.variability == Fmi2Variability.fixed:
+                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
+                self._input_faults[var.name] = msg
+                self.log_error(msg)
+                continue
+            self._input_faults.pop(var.name, None)
+            accepted_vrs.append(vr)
+            accepted.append(value)
+        super().set_integer(accepted_vrs, accepted)
+        self._initial_outputs_stale = True
+
+    def get_real(self, vrs):
+        if self._in_initialization and self._initial_outputs_stale:
+            self._refresh_initial_outputs()
+        return super().get_real(vrs)
+
+    def enter_initialization_mode(self):
+        self._in_initialization = True
+        self._initial_outputs_stale = True
+
+    def _refresh_initial_outputs(self):
+        self._initial_outputs_stale = False
+        try:
+            self.initial_outputs()
+        except Exception as exc:
+            # Parameters may be half-set at this point; the real verdict comes at
+            # exitInitializationMode, so only note it.
+            self.log(f"initial outputs not available yet: {exc}", Fmi2Status.warning)
 
     def exit_initialization_mode(self):
+        self._in_initialization = False
         if self._input_faults:
             raise ValueError("; ".join(self._input_faults.values()))
         try:
@@ -128,6 +206,16 @@ class WAcrobotSlaveBase(Fmi2Slave):
     # -- to implement --------------------------------------------------------------------------
     def initialize(self):
         """Validate parameters and set up; raise ValueError naming the bad parameter."""
+
+    def initial_outputs(self):
+        """Set the outputs from the current parameters and inputs during initialisation mode.
+
+        Called lazily when an importer reads a Real in initialisation mode after something was
+        set (FMI 2.0 allows ``fmi2GetReal`` there, and libcosim uses it to propagate initial
+        values along connections). The default does nothing (outputs keep their previous
+        values); a subclass whose initial outputs are cheap to compute overrides it. Exceptions
+        are logged as warnings, not raised.
+        """
 
     def step(self, current_time: float, step_size: float) -> bool:
         raise NotImplementedError

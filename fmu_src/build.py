@@ -1,13 +1,30 @@
-"""``wacrobot build``: package the slave classes into FMI 2.0 co-simulation FMUs."""
+"""``wacrobot build``: package the slave classes into FMI 2.0 co-simulation FMUs.
+
+Beyond ``pythonfmu build`` this
+
+- bundles a clean copy of each package the slave needs (no caches, no other slave scripts, no
+  build tooling), so the FMU's ``resources/`` holds exactly the code it runs;
+- writes ``resources/wacrobot_fingerprint.json`` (SHA-256 of every bundled source file and the
+  project version), which the slave checks at instantiation (:mod:`fmu_src.provenance`);
+- writes ``resources/requirements.txt`` with the Python packages the bundled code imports, the
+  file ``pythonfmu deploy`` installs from.
+"""
 from __future__ import annotations
 
+import json
+import re
+import shutil
+import tempfile
+from importlib import metadata
 from pathlib import Path
 
 from pythonfmu import FmuBuilder
 
 import plant
 
-__all__ = ["FMU_SCRIPTS", "DEFAULT_OUT", "build_fmus"]
+from .provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE, build_fingerprint
+
+__all__ = ["FMU_SCRIPTS", "DEFAULT_OUT", "PACKAGE_REQUIREMENTS", "build_fmus", "requirements_for"]
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_OUT = Path("build") / "fmu"
@@ -15,7 +32,18 @@ DEFAULT_OUT = Path("build") / "fmu"
 #: model identifier -> (slave script, packages bundled beside it).
 FMU_SCRIPTS = {
     "WAcrobotPlant": (HERE / "wacrobot_plant_fmu.py", ("plant", "fmu_src")),
+    "WAcrobotReference": (HERE / "wacrobot_reference_fmu.py", ("controller", "plant", "fmu_src")),
 }
+
+#: bundled package -> distributions it imports (their version specifiers come from pyproject).
+PACKAGE_REQUIREMENTS = {
+    "plant": ("numpy",),
+    "controller": ("numpy", "scipy", "control"),
+    "fmu_src": (),
+}
+
+#: fmu_src files that are build tooling, not runtime code of any FMU.
+_BUILD_ONLY = ("build.py",)
 
 _OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True)
 
@@ -24,17 +52,89 @@ def _package_dir(name: str) -> Path:
     return Path(__import__(name).__file__).resolve().parent
 
 
+def _project_version() -> str:
+    try:
+        return metadata.version("wacrobot")
+    except metadata.PackageNotFoundError:
+        return plant.__version__
+
+
+def requirements_for(packages) -> list:
+    """pip requirement lines for the bundled ``packages`` (specifiers as in pyproject.toml)."""
+    wanted = []
+    for package in packages:
+        for dist in PACKAGE_REQUIREMENTS.get(package, ()):
+            if dist not in wanted:
+                wanted.append(dist)
+    try:
+        declared = metadata.requires("wacrobot") or []
+    except metadata.PackageNotFoundError:
+        declared = []
+    specs = {}
+    for line in declared:
+        if "extra ==" in line:
+            continue
+        name = re.match(r"[A-Za-z0-9_.\-]+", line).group(0).lower()
+        specs[name] = line.split(";")[0].strip()
+    return [specs.get(dist, dist) for dist in wanted]
+
+
+def _ignore_for(package: str):
+    scripts = {script.name for script, _ in FMU_SCRIPTS.values()}
+
+    def ignore(folder, names):
+        skipped = {n for n in names if n == "__pycache__" or n.endswith((".pyc", ".pyo"))}
+        if package == "fmu_src" and Path(folder).resolve() == HERE:
+            skipped |= {n for n in names if n in scripts or n in _BUILD_ONLY
+                        or re.fullmatch(r"wacrobot_\w+_fmu\.py", n)}
+        return skipped
+
+    return ignore
+
+
+def _stage(name: str, script: Path, packages, staging: Path) -> list:
+    """Copy what the FMU bundles into ``staging``; return the project files for pythonfmu."""
+    staged = {}
+    for package in packages:
+        target = staging / package
+        shutil.copytree(_package_dir(package), target, ignore=_ignore_for(package))
+        staged[package] = target
+    fingerprint = build_fingerprint(name, _project_version(), script, staged)
+    (staging / FINGERPRINT_FILE).write_text(json.dumps(fingerprint, indent=1, sort_keys=True),
+                                            encoding="utf-8")
+    lines = ["# Python >= 3.11 packages this FMU imports (installed by `pythonfmu deploy`)"]
+    lines += requirements_for(packages)
+    (staging / REQUIREMENTS_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return list(staged.values()) + [staging / FINGERPRINT_FILE, staging / REQUIREMENTS_FILE]
+
+
 def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
-    """Build the FMUs into ``out_dir``; return model identifier -> path of the .fmu."""
+    """Build the FMUs into ``out_dir``; return model identifier -> path of the .fmu.
+
+    Parameters
+    ----------
+    out_dir : path
+        Destination folder (created if needed).
+    names : iterable of str, optional
+        Model identifiers to build (default: every entry of :data:`FMU_SCRIPTS` whose script
+        exists).
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if names is not None:
+        unknown = set(names) - set(FMU_SCRIPTS)
+        if unknown:
+            raise ValueError(f"unknown FMU(s) {sorted(unknown)}; known: {sorted(FMU_SCRIPTS)}")
     built = {}
     for name, (script, packages) in FMU_SCRIPTS.items():
         if names is not None and name not in names:
             continue
-        project_files = [_package_dir(p) for p in packages]
-        path = FmuBuilder.build_FMU(script, dest=out_dir / f"{name}.fmu",
-                                    project_files=project_files, **_OPTIONS)
+        if names is None and not Path(script).is_file():
+            continue  # a slave script not written yet
+        with tempfile.TemporaryDirectory(prefix=f"wacrobot_{name}_") as tmp:
+            project_files = _stage(name, Path(script), packages, Path(tmp))
+            path = FmuBuilder.build_FMU(script, dest=out_dir / f"{name}.fmu",
+                                        project_files=project_files, **_OPTIONS)
         built[name] = Path(path)
     return built
 

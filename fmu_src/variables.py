@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Real
+from pythonfmu import Integer, Real
 
-__all__ = ["UNIT_DEFINITIONS", "UnitReal", "complete_model_description"]
+__all__ = ["UNIT_DEFINITIONS", "UnitReal", "DescribedInteger", "complete_model_description"]
 
 #: SI base-unit exponents of every unit the FMUs use (FMI 2.0 <BaseUnit> attributes).
 UNIT_DEFINITIONS = {
@@ -45,6 +45,15 @@ class UnitReal(Real):
         return node
 
 
+class DescribedInteger(Integer):
+    """A pythonfmu ``Integer`` that requires a description (FMI 2.0 Integers carry no unit)."""
+
+    def __init__(self, name: str, description: str, **kwargs):
+        if not description:
+            raise ValueError(f"variable {name} needs a description")
+        super().__init__(name, description=description, **kwargs)
+
+
 def _unit_definitions(used_units) -> Element:
     node = Element("UnitDefinitions")
     for unit in sorted(used_units):
@@ -53,7 +62,8 @@ def _unit_definitions(used_units) -> Element:
     return node
 
 
-def complete_model_description(root: Element, variables, output_dependencies) -> Element:
+def complete_model_description(root: Element, variables, output_dependencies,
+                               initial_dependencies=None) -> Element:
     """Add UnitDefinitions and a complete ModelStructure to pythonfmu's model description.
 
     Parameters
@@ -64,6 +74,18 @@ def complete_model_description(root: Element, variables, output_dependencies) ->
         The registered variables in value-reference order (index = value reference + 1).
     output_dependencies : dict
         Output name -> names of the inputs it depends on directly (empty: no feedthrough).
+        A co-simulation output that is computed inside ``doStep`` and held has no direct
+        dependency: setting the input does not change it until the next step.
+    initial_dependencies : dict, optional
+        Output name -> names of the inputs its initial value (at exitInitializationMode)
+        depends on; defaults to ``output_dependencies``. Parameters are always added.
+
+    Notes
+    -----
+    InitialUnknowns list their dependencies explicitly: every parameter plus the output's
+    feedthrough inputs. Omitting the attribute would mean "depends on all knowns", inputs
+    included, and an importer that analyses the initialisation (OMSimulator does) would then see
+    an algebraic loop plant -> controller -> plant that does not exist.
     """
     used = {v.unit for v in variables if isinstance(v, UnitReal)}
     children = list(root)
@@ -71,6 +93,14 @@ def complete_model_description(root: Element, variables, output_dependencies) ->
     root.insert(position, _unit_definitions(used))
 
     index = {v.name: i + 1 for i, v in enumerate(variables)}
+    if initial_dependencies is None:
+        initial_dependencies = output_dependencies
+    unknown = {n for table in (output_dependencies, initial_dependencies)
+               for deps in table.values() for n in deps} - set(index)
+    if unknown:
+        raise ValueError(f"output_dependencies name unknown variables {sorted(unknown)}")
+    parameters = [index[v.name] for v in variables
+                  if v.causality is not None and v.causality.name == "parameter"]
     structure = root.find("ModelStructure")
     for child in list(structure):
         structure.remove(child)
@@ -84,7 +114,12 @@ def complete_model_description(root: Element, variables, output_dependencies) ->
             if deps:
                 attrib["dependenciesKind"] = " ".join("dependent" for _ in deps.split())
             SubElement(out_node, "Unknown", attrib)
-            # No dependencies attribute: the initial value may depend on every known.
-            SubElement(init_node, "Unknown", {"index": str(index[v.name])})
+            initial = sorted(set(parameters)
+                             | {index[n] for n in initial_dependencies.get(v.name, ())})
+            init_attrib = {"index": str(index[v.name]),
+                           "dependencies": " ".join(map(str, initial))}
+            if initial:
+                init_attrib["dependenciesKind"] = " ".join("dependent" for _ in initial)
+            SubElement(init_node, "Unknown", init_attrib)
         structure.append(init_node)
     return root
