@@ -6,9 +6,15 @@ import math
 from pythonfmu import DefaultExperiment
 
 from fmu_src.base import WAcrobotSlaveBase
-from plant import (DEFAULT_MAX_SUBSTEP, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
-                   WAcrobotModel, WAcrobotParameters, advance)
-from plant import __version__ as PLANT_VERSION
+from fmu_src.provenance import record_import_error
+
+try:  # a host without numpy gets a clear message at instantiation (see fmu_src.provenance)
+    from plant import (DEFAULT_MAX_SUBSTEP, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES,
+                       PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters, advance)
+    from plant import __version__ as PLANT_VERSION
+except ImportError as exc:
+    record_import_error(__name__, exc)
+    PLANT_VERSION = "unknown"
 
 STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
 _STATE_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
@@ -62,6 +68,11 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         self._model = WAcrobotModel(params)
         self._x = tuple(getattr(self, f"{n}_start") for n in STATE_NAMES)
         self._publish()
+
+    def initial_outputs(self):
+        # In initialisation mode the outputs already show the initial state, so an engine that
+        # propagates initial values (libcosim) hands the controller the right measurement.
+        self.initialize()
 
     def step(self, current_time, step_size):
         x = advance(self._model.derivatives, self._x, self.tau1, self.tau2, step_size,
