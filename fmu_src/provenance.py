@@ -74,6 +74,23 @@ def build_fingerprint(model_identifier: str, version: str, script, packages: dic
     return record
 
 
+#: Digest of every loaded source file, read the first time it is checked (right after the first
+#: instance imported it). Why: an importer may delete the folder it extracted an FMU to while
+#: the modules stay loaded (fmpy's simulate_fmu does, so two runs in one process would fail).
+_LOADED_DIGESTS: dict = {}
+
+
+def _loaded_digest(path) -> str | None:
+    """Digest of the loaded source file ``path`` (cached), None if never readable."""
+    key = str(path)
+    if key not in _LOADED_DIGESTS:
+        try:
+            _LOADED_DIGESTS[key] = file_digest(path)
+        except OSError:
+            return None
+    return _LOADED_DIGESTS[key]
+
+
 def _module_dir(module) -> Path | None:
     file = getattr(module, "__file__", None)
     return Path(file).resolve().parent if file else None
@@ -101,7 +118,7 @@ def bundled_code_problems(resources, slave_module: str) -> list:
     script = record.get("script", {})
     module = sys.modules.get(slave_module)
     file = getattr(module, "__file__", None)
-    if file and script.get("sha256") and file_digest(file) != script["sha256"]:
+    if file and script.get("sha256") and _loaded_digest(file) != script["sha256"]:
         problems.append(f"slave module '{slave_module}' was loaded from {file}, which differs "
                         f"from the script bundled in {resources_dir}")
 
@@ -116,7 +133,7 @@ def bundled_code_problems(resources, slave_module: str) -> list:
         differing = []
         for rel, digest in manifest.items():
             candidate = loaded_dir / rel
-            if not candidate.is_file() or file_digest(candidate) != digest:
+            if _loaded_digest(candidate) != digest:
                 differing.append(rel)
         if differing:
             origin = ("this FMU's own copy" if loaded_dir == resources_dir / package
