@@ -32,6 +32,7 @@ DEFAULT_OUT = Path("build") / "fmu"
 #: model identifier -> (slave script, packages bundled beside it).
 FMU_SCRIPTS = {
     "WAcrobotPlant": (HERE / "wacrobot_plant_fmu.py", ("plant", "fmu_src")),
+    "WAcrobotController": (HERE / "wacrobot_controller_fmu.py", ("plant", "controller", "fmu_src")),
     "WAcrobotReference": (HERE / "wacrobot_reference_fmu.py", ("controller", "plant", "fmu_src")),
 }
 

@@ -8,13 +8,20 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Variability, Integer
+from pythonfmu import DefaultExperiment
 
-from controller import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, TrackingController
 from fmu_src.base import WAcrobotSlaveBase
-from plant import PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS, WAcrobotParameters
-from plant import InfeasibleEquilibrium
-from plant import __version__ as PLANT_VERSION
+from fmu_src.provenance import record_import_error
+
+try:  # a host without numpy/scipy/control gets a clear message at instantiation
+    from controller import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE,
+                            TrackingController)
+    from plant import (PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
+                       InfeasibleEquilibrium, WAcrobotParameters)
+    from plant import __version__ as PLANT_VERSION
+except ImportError as exc:
+    record_import_error(__name__, exc)
+    PLANT_VERSION = "unknown"
 
 STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
 _STATE_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
@@ -69,9 +76,10 @@ class WAcrobotController(WAcrobotSlaveBase):
             self.declare(name, "input", unit, desc)
         for name, unit, desc in OUTPUTS:
             self.declare(name, "output", unit, desc)
-        self._declare_integer(
-            "tracked_arm", 1, "Tracked arm: 1 = first-arm angle theta2 (eq. 14 gives the second "
-            "arm), 2 = absolute second-arm angle theta3_abs (eq. 18 gives the first arm)")
+        self.declare_integer(
+            "tracked_arm", "parameter", "Tracked arm: 1 = first-arm angle theta2 (eq. 14 gives "
+            "the second arm), 2 = absolute second-arm angle theta3_abs (eq. 18 gives the first "
+            "arm)", start=1)
         defaults = WAcrobotParameters()
         for name in PARAMETER_NAMES:
             self.declare(name, "parameter", PARAMETER_UNITS[name],
@@ -93,9 +101,10 @@ class WAcrobotController(WAcrobotSlaveBase):
                      "Lower end of the gain grid on the tracked angle" + auto, start=0.0)
         self.declare("schedule_max", "parameter", "rad",
                      "Upper end of the gain grid on the tracked angle" + auto, start=0.0)
-        self._declare_integer("schedule_points", DEFAULT_POINTS,
-                              "Number of LQR design points on the uniform gain grid (1 = one "
-                              "fixed gain, needs schedule_min = schedule_max)")
+        self.declare_integer("schedule_points", "parameter",
+                             "Number of LQR design points on the uniform gain grid (1 = one "
+                             "fixed gain, needs schedule_min = schedule_max)",
+                             start=DEFAULT_POINTS)
         self.declare("tau1_max", "parameter", "N.m",
                      f"Wheel torque limit (saturation); {NO_LIMIT:g} or more = no limit",
                      start=NO_LIMIT)
@@ -105,27 +114,7 @@ class WAcrobotController(WAcrobotSlaveBase):
         self._controller = None
         self._controller_key = None
 
-    def _declare_integer(self, name, start, description):
-        setattr(self, name, int(start))
-        self.register_variable(Integer(name, description=description,
-                                       causality=Fmi2Causality.parameter,
-                                       variability=Fmi2Variability.fixed))
-
     # -- parameters ----------------------------------------------------------------------------
-    def set_integer(self, vrs, values):
-        accepted_vrs, accepted = [], []
-        for vr, value in zip(vrs, values):
-            var = self.vars[vr]
-            if self._initialized and var.causality == Fmi2Causality.parameter:
-                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
-                self._input_faults[var.name] = msg
-                self.log_error(msg)
-                continue
-            self._input_faults.pop(var.name, None)
-            accepted_vrs.append(vr)
-            accepted.append(value)
-        super().set_integer(accepted_vrs, accepted)
-
     def _parameter_key(self):
         names = PARAMETER_NAMES + tuple(f"Q{i}" for i in range(1, 7)) + (
             "R1", "R2", "schedule_min", "schedule_max", "tau1_max", "tau2_max")
@@ -145,7 +134,15 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     # -- FMI -----------------------------------------------------------------------------------
     def initialize(self):
-        self._build_controller()
+        if self._controller_key != self._parameter_key():
+            self._build_controller()
+
+    def initial_outputs(self):
+        # In initialisation mode an engine (libcosim) may read the torques to hand them to the
+        # plant before anyone exits initialisation: compute them from the current parameters and
+        # inputs. The gain table is rebuilt only when a parameter changed since the last build.
+        self.initialize()
+        self._update_outputs()
 
     def exit_initialization_mode(self):
         super().exit_initialization_mode()   # validates parameters, builds the gain table
