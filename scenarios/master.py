@@ -491,6 +491,9 @@ class Master:
             k = n
             row = rows[n]
             row[0] = t0 + n * h
+            for inst in instances:   # the references at t_N are known; nothing is stepped
+                if inst.ext_idx.size:
+                    values[inst.ext_idx] = ext[n, inst.ext_cols]
             row[pre_cols] = values[pre_idx]
             row[post_cols] = values[post_idx]
             if progress is not None and n % chunk:

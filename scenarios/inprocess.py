@@ -1,0 +1,140 @@
+"""The scenario's closed loop with ``plant/`` and ``controller/`` called directly (no FMUs).
+
+Same step, same coupling and same row convention as :class:`scenarios.master.Master` with the
+two FMUs (see :mod:`scenarios.master`):
+
+* Gauss-Seidel: u_k = controller(y_k, r(t_k)); y_{k+1} = plant(y_k, u_k);
+* Jacobi: the plant receives the controller output of the previous communication point,
+  u_init = controller(y_0, r(t0)) at k = 0 and k = 1, then u_{k-1} (one-step delay).
+
+Row k: time t_k, the plant outputs at t_k, the references r(t_k), the torques applied over
+[t_k, t_{k+1}), and the controller's calculated references computed from r(t_k). Because both
+paths call the same :func:`plant.advance` and :meth:`controller.TrackingController.compute`,
+the traces agree with the FMU run to rounding: the cross-check test requires 1e-9.
+
+It is also the fast path for parameter sweeps (e.g. the stability bisection): no FMU loading.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from plant import DEFAULT_MAX_SUBSTEP, PARAMETER_NAMES, WAcrobotModel, advance
+
+from .spec import STATE_NAMES, Scenario
+
+__all__ = ["run_inprocess", "controller_for", "InProcessResult", "NO_LIMIT"]
+
+#: The controller FMU treats a torque limit at or above this value as "no limit".
+NO_LIMIT = 1e9
+
+#: Row columns, in the order the FMU runner records them too.
+COLUMNS = ("time", "x", "theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
+           "theta3_abs", "energy", "x_ref", "v_ref", "arm_ref", "arm_rate_ref", "theta2_ref",
+           "theta3_abs_ref", "tau1", "tau2", "tau2_eq")
+
+
+class InProcessResult:
+    """Rows of an in-process run (same columns as the FMU run) and whether it diverged."""
+
+    def __init__(self, columns, data, error, wall_time, steps, step_size, coupling):
+        self.columns, self.data, self.error = list(columns), data, error
+        self.wall_time, self.steps = wall_time, steps
+        self.step_size, self.coupling = step_size, coupling
+
+    @property
+    def ok(self):
+        return self.error is None
+
+    def column(self, name):
+        return self.data[:, self.columns.index(name)]
+
+
+def controller_for(scenario: Scenario):
+    """The :class:`controller.TrackingController` the controller FMU builds for ``scenario``.
+
+    Mirrors the FMU's parameter semantics: Q/R entries not overridden keep their defaults,
+    ``schedule_min = schedule_max = 0`` (the default) selects the tracked arm's default range,
+    a torque limit >= 1e9 N.m means no limit.
+    """
+    from controller import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, TrackingController
+
+    p = scenario.controller_parameters
+    q = [p.get(f"Q{i}", DEFAULT_Q[i - 1]) for i in range(1, 7)]
+    r = [p.get(f"R{i}", DEFAULT_R[i - 1]) for i in range(1, 3)]
+    lo, hi = p.get("schedule_min", 0.0), p.get("schedule_max", 0.0)
+    n = p.get("schedule_points", DEFAULT_POINTS)
+    if lo == 0.0 and hi == 0.0 and n > 1:
+        lo = hi = None
+    limits = [math.inf if p.get(k, NO_LIMIT) >= NO_LIMIT else p[k] for k in ("tau1_max", "tau2_max")]
+    return TrackingController(scenario.design_params(), scenario.tracked_arm, Q=q, R=r,
+                              schedule_min=lo, schedule_max=hi, schedule_points=n,
+                              tau1_max=limits[0], tau2_max=limits[1])
+
+
+def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
+                  divergence_limit=None) -> InProcessResult:
+    """Simulate the closed loop of ``scenario`` without FMUs.
+
+    Parameters
+    ----------
+    step, coupling, stop_time : optional
+        Override the scenario's values.
+    divergence_limit : float, optional
+        Stop early (``error`` set) when any angle leaves [-limit, limit] rad; used by the
+        stability search, where a diverging run need not be finished.
+
+    Returns
+    -------
+    InProcessResult
+        ``error`` is a message when the state became non-finite or diverged; ``data`` keeps
+        the rows up to that point.
+    """
+    s = scenario.with_overrides(step=step, coupling=coupling, stop_time=stop_time)
+    h, t0, n = s.step, s.start_time, s.n_steps
+    model = WAcrobotModel(s.plant_params())
+    derivatives = model.derivatives
+    energy = model.energy
+    l1 = model.params.l1
+    max_substep = s.plant_parameters.get("max_substep", DEFAULT_MAX_SUBSTEP)
+    ctrl = controller_for(s)
+    compute = ctrl.compute
+    refs = s.references(s.times())
+    xr, vr, ar, wr = (np.asarray(refs[k], float).tolist()
+                      for k in ("x_ref", "v_ref", "arm_ref", "arm_rate_ref"))
+    jacobi = s.coupling == "jacobi"
+
+    rows = np.full((n + 1, len(COLUMNS)), np.nan)
+    y = tuple(float(v) for v in s.initial_state)
+    error = None
+    t_wall = _time.perf_counter()
+    held = compute(y, xr[0], vr[0], ar[0], wr[0])     # u_init (exit initialisation)
+    k = 0
+    for k in range(n + 1):
+        t = t0 + k * h
+        if k < n:
+            out = compute(y, xr[k], vr[k], ar[k], wr[k])
+            applied = held if jacobi else out
+        else:   # last row: the held values of the last step
+            out, applied = last_out, last_applied
+        rows[k] = (t, l1 * y[0], *y, y[1] + y[2], energy(*y), xr[k], vr[k], ar[k], wr[k],
+                   out[2], out[3], applied[0], applied[1], out[4])
+        if k == n:
+            break
+        y_next = advance(derivatives, y, applied[0], applied[1], h, max_substep)
+        if not all(map(math.isfinite, y_next)):
+            error = f"state became non-finite at t = {t + h:.6g} s"
+            k += 1
+            break
+        if divergence_limit is not None and max(map(abs, y_next[1:3])) > divergence_limit:
+            error = f"diverged: an arm angle exceeded {divergence_limit} rad at t = {t + h:.6g} s"
+            k += 1
+            break
+        y = y_next
+        held = out
+        last_out, last_applied = out, applied
+    wall = _time.perf_counter() - t_wall
+    data = rows[:k + 1] if error is None else rows[:k]
+    return InProcessResult(COLUMNS, data, error, wall, len(data) - 1, h, s.coupling)
