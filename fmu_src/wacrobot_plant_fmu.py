@@ -75,15 +75,29 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         self.initialize()
 
     def step(self, current_time, step_size):
-        x = advance(self._model.derivatives, self._x, self.tau1, self.tau2, step_size,
-                    self.max_substep)
+        try:
+            x = advance(self._model.derivatives, self._x, self.tau1, self.tau2, step_size,
+                        self.max_substep)
+        except (ArithmeticError, ValueError):
+            # math.cos(inf) raises ValueError, a singular solve ZeroDivisionError: both mean
+            # the state ran away inside the step.
+            x = (math.nan,)
         if not all(map(math.isfinite, x)):
-            self.log_error(f"state became non-finite at t = {current_time + step_size} s; "
-                           "step refused, last good state kept")
+            self.log_error(f"state became non-finite during the step from t = {current_time} s "
+                           f"(tau1 = {self.tau1} N.m, tau2 = {self.tau2} N.m); step refused, "
+                           "last good state kept")
             return False
         self._x = x
         self._publish()
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The parameters are part of the saved state; the model must follow them.
+        if self._initialized:
+            self._model = WAcrobotModel(
+                WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES}))
+        self._publish()
 
     def _publish(self):
         x = self._x

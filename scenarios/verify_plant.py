@@ -302,19 +302,25 @@ class FmuPlant:
         return self.fmu.getReal(self._out_vrs)
 
     def step(self, t, h, tau1, tau2):
+        from fmpy.fmi1 import FMICallException
+
         self.fmu.setReal(self._in_vrs, [tau1, tau2])
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        try:
+            self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        except FMICallException as exc:
+            self._fatal = exc.status >= 4     # fmi2Fatal
+            raise
 
     def close(self):
         if self._instantiated:
-            try:
-                if not self._fatal:
+            # After fmi2Fatal FMI forbids calling into the instance (and unloading the library
+            # under it is no safer): it is leaked on purpose.
+            if not self._fatal:
+                try:
                     self.fmu.terminate()
                     self.fmu.freeInstance()
-                else:
-                    self.fmu.freeLibrary()
-            except Exception:
-                pass
+                except Exception:
+                    pass
             self._instantiated = False
         if self._owns_dir:
             shutil.rmtree(self._dir, ignore_errors=True)
