@@ -1,5 +1,9 @@
 """Full state references from the tracked quantities, via the equilibrium manifold (3.1, 3.3).
 
+The tracked angle must lie in the branch's feasible range |sigma| <= limit
+(``plant.first_arm_limit``: pi/2 when C <= 1, beyond which the first arm is below the horizontal;
+``plant.second_arm_limit``: arcsin(C) = 0.921 rad for Table 2).
+
 The user prescribes the wheel position x(t) with its velocity and ONE arm angle with its rate:
 
 * ``tracked_arm = 1``: the first-arm angle theta2 (eqs. 13-14 give theta3_abs and tau2_eq);
@@ -90,6 +94,12 @@ class ManifoldReference:
         """(min, max) of the tracked angle [rad] for which the manifold has a point."""
         return (-self.limit, self.limit)
 
+    def _infeasible(self, value) -> InfeasibleEquilibrium:
+        name, limit = self.tracked_name, self.limit
+        return InfeasibleEquilibrium(
+            f"no equilibrium for {name} = {value:.6g} rad: with C = {self._c:.6g} the feasible "
+            f"range is |{name}| <= {limit:.6g} rad ({math.degrees(limit):.4g} deg)")
+
     def ref(self, x_ref, v_ref, arm_ref, arm_rate_ref) -> Reference:
         """Reference for wheel position/velocity [m, m/s] and tracked angle/rate [rad, rad/s].
 
@@ -109,6 +119,9 @@ class ManifoldReference:
     def _array(self, x_ref, v_ref, arm_ref, arm_rate_ref):
         x_ref, v_ref, arm_ref, arm_rate_ref = np.broadcast_arrays(
             *(np.asarray(v, dtype=float) for v in (x_ref, v_ref, arm_ref, arm_rate_ref)))
+        outside = ~(np.abs(arm_ref) <= self.limit)
+        if np.any(outside):
+            raise self._infeasible(float(arm_ref[outside].flat[0]))
         if self.tracked_arm == 1:
             eq = equilibrium_first_arm(arm_ref, self.params)
             omega2 = arm_rate_ref
@@ -143,12 +156,12 @@ class ManifoldReference:
         their slopes, evaluated with ``math``.
         """
         c = self._c
+        if not -self.limit <= arm_ref <= self.limit:   # also refuses nan
+            raise self._infeasible(arm_ref)
         if self.tracked_arm == 1:
             theta2, omega2 = arm_ref, arm_rate_ref
             s2 = math.sin(theta2)
             ratio = -c * s2
-            if abs(ratio) > 1.0 + 1e-15:
-                equilibrium_first_arm(theta2, self.params)   # raises with the feasible range
             ratio = max(-1.0, min(1.0, ratio))
             theta3_abs = math.asin(ratio)
             # d theta3_abs / d theta2 = -C cos theta2 / sqrt(1 - C^2 sin^2 theta2)
@@ -159,8 +172,6 @@ class ManifoldReference:
             theta3_abs, omega3_abs = arm_ref, arm_rate_ref
             s3 = math.sin(theta3_abs)
             ratio = -s3 / c
-            if abs(ratio) > 1.0 + 1e-15:
-                equilibrium_second_arm(theta3_abs, self.params)   # raises with the range
             ratio = max(-1.0, min(1.0, ratio))
             theta2 = math.asin(ratio)
             root = 1.0 - ratio * ratio

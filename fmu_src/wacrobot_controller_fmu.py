@@ -113,6 +113,9 @@ class WAcrobotController(WAcrobotSlaveBase):
                      start=NO_LIMIT)
         self._controller = None
         self._controller_key = None
+        # value reference -> attribute, for the per-step fast path of set_real
+        self._input_attributes = {vr: v.name for vr, v in self.vars.items()
+                                  if v.name in INPUT_NAMES}
 
     # -- parameters ----------------------------------------------------------------------------
     def _parameter_key(self):
@@ -133,6 +136,24 @@ class WAcrobotController(WAcrobotSlaveBase):
         self._controller_key = self._parameter_key()
 
     # -- FMI -----------------------------------------------------------------------------------
+    def set_real(self, vrs, values):
+        # Per-step fast path (inputs only, all finite, after initialisation): the same effect as
+        # the guarded base method at a third of its cost. Anything else takes the guarded path.
+        if self._initialized:
+            attributes = self._input_attributes
+            try:
+                names = [attributes[vr] for vr in vrs]
+            except KeyError:
+                names = None
+            if names is not None and all(map(math.isfinite, values)):
+                for name, value in zip(names, values):
+                    setattr(self, name, value)
+                if self._input_faults:
+                    for name in names:
+                        self._input_faults.pop(name, None)
+                return
+        super().set_real(vrs, values)
+
     def initialize(self):
         if self._controller_key != self._parameter_key():
             self._build_controller()

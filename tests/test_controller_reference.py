@@ -93,3 +93,12 @@ def test_invalid_tracked_arm():
     for bad in (0, 3, True, "1"):
         with pytest.raises(ValueError, match="tracked_arm"):
             ManifoldReference(P, bad)
+
+
+@pytest.mark.parametrize("bad", [1.6, -2.0, math.nan])
+def test_first_arm_beyond_horizontal_is_refused(bad):
+    ref = ManifoldReference(P, 1)
+    with pytest.raises(InfeasibleEquilibrium, match=r"theta2.*1\.5708"):
+        ref.ref(0.0, 0.0, bad, 0.0)
+    with pytest.raises(InfeasibleEquilibrium, match="feasible range"):
+        ref.ref(0.0, 0.0, np.array([0.0, bad]), 0.0)
