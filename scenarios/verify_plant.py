@@ -458,8 +458,12 @@ def format_table(rows) -> str:
     return "\n".join(lines)
 
 
-def verify(fmu_path=DEFAULT_FMU, reference_dir=None, out=sys.stdout) -> bool:
-    """Run every reference case on the FMU, print the table to ``out``; True if all pass."""
+def verify(fmu_path=DEFAULT_FMU, reference_dir=None, out=None) -> bool:
+    """Run every reference case on the FMU, print the table to ``out``; True if all pass.
+
+    FMU log messages of status warning and above are printed to ``out`` as they arrive.
+    """
+    out = sys.stdout if out is None else out
     reference_dir = find_reference_dir(reference_dir)
     cases = load_cases(reference_dir)
     from fmpy import extract

@@ -1,0 +1,153 @@
+"""The reference traces and ``wacrobot verify-plant``: a correct plant passes, a wrong one fails."""
+from __future__ import annotations
+
+import csv
+import io
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plant import WAcrobotModel
+from scenarios.cli import main as wacrobot
+from scenarios.verify_plant import (INPUTS, SIGNALS, ModelPlant, compare, find_reference_dir,
+                                    load_cases, read_trace, simulate, verify)
+
+REFERENCE_DIR = Path(__file__).parent / "reference"
+CASES = load_cases(REFERENCE_DIR)
+ISSUE_CASES = {"free_fall_small_tilt", "sine_near_upright", "swing_from_hanging",
+               "constant_torques"}
+
+
+def test_the_issue_cases_are_present():
+    assert ISSUE_CASES <= {c.name for c in CASES}
+    for case in CASES:
+        assert (REFERENCE_DIR / case.csv_name).is_file()
+        assert 0 < case.window_end <= case.stop_time
+        assert set(case.tolerances) == set(SIGNALS)
+        assert case.window_note
+
+
+def test_csv_is_in_the_cross_check_format_with_model_description_names(plant_fmu):
+    with zipfile.ZipFile(plant_fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    names = {v.get("name") for v in root.iter("ScalarVariable")}
+    for case in CASES:
+        header = (REFERENCE_DIR / case.csv_name).read_text().splitlines()[0]
+        assert header.split(",")[0] == '"time"'
+        columns = next(csv.reader(io.StringIO(header)))
+        assert header == ",".join(f'"{c}"' for c in columns)       # every name quoted
+        assert columns == ["time", *SIGNALS, *INPUTS]
+        assert set(columns[1:]) <= names
+        trace = read_trace(REFERENCE_DIR / case.csv_name)
+        t = trace["time"]
+        assert t[0] == 0.0 and t[-1] == pytest.approx(case.stop_time)
+        np.testing.assert_allclose(np.diff(t), case.step, rtol=1e-9)
+        # The torques recorded are the law sampled at the communication points.
+        np.testing.assert_array_equal(trace["tau1"], [case.tau1(float(x)) for x in t])
+        np.testing.assert_array_equal(trace["tau2"], [case.tau2(float(x)) for x in t])
+
+
+def test_a_reference_is_reproduced_by_the_generator():
+    """The committed CSV is what tests/reference/generate.py computes (one short case)."""
+    sys.path.insert(0, str(REFERENCE_DIR))
+    import generate
+
+    case = next(c for c in CASES if c.name == "sine_near_upright")
+    model = generate.LagrangianModel(generate.TABLE2)
+    spec = next(s for s in generate.CASES if s["name"] == case.name)
+    fresh = generate.reference_trace(model, generate.build_case(spec))
+    stored = read_trace(REFERENCE_DIR / case.csv_name)
+    for name in ("time",) + SIGNALS + INPUTS:
+        np.testing.assert_allclose(stored[name], fresh[name], rtol=0, atol=1e-12, err_msg=name)
+
+
+def test_verify_plant_passes_on_the_built_fmu(plant_fmu, capsys):
+    assert wacrobot(["verify-plant", str(plant_fmu)]) == 0
+    out = capsys.readouterr().out
+    for case in CASES:
+        assert case.name in out
+    assert "FAIL" not in out
+    assert "checks passed" in out
+
+
+def test_verify_plant_reports_missing_inputs(tmp_path, capsys):
+    assert wacrobot(["verify-plant", str(tmp_path / "none.fmu")]) == 2
+    assert "wacrobot build" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match="reference cases not found"):
+        find_reference_dir(tmp_path)
+
+
+def _in_process_rows(model):
+    rows = []
+    for case in CASES:
+        reference = read_trace(REFERENCE_DIR / case.csv_name)
+        with ModelPlant(model, case.initial_state()) as p:
+            rows += compare(case, reference, simulate(p, case, until=case.window_end))
+    return rows
+
+
+def test_correct_model_in_process_passes_with_margin():
+    rows = _in_process_rows(WAcrobotModel())
+    assert all(r.passed for r in rows)
+    assert max(r.max_error / r.tolerance for r in rows) < 0.1
+
+
+class PrintedM23(WAcrobotModel):
+    """Paper eq. 8 as printed: M23 without I3."""
+
+    def _mass_terms(self, t2, t3):
+        m11, m12, m13, m22, m23, m33 = super()._mass_terms(t2, t3)
+        return m11, m12, m13, m22, m23 - self.params.I3, m33
+
+
+class FlippedCentrifugalH3(WAcrobotModel):
+    """Sign error in H3 = m3 l2 lc3 sin(theta3) theta2'^2."""
+
+    def _bias_terms(self, t2, t3, w2, w3):
+        (h1, h2, h3), gravity = super()._bias_terms(t2, t3, w2, w3)
+        return (h1, h2, -h3), gravity
+
+
+class FlippedElbowTorque(WAcrobotModel):
+    """tau2 applied with the wrong sign."""
+
+    def _generalized_forces(self, tau1, tau2):
+        q1, q2, q3 = super()._generalized_forces(tau1, tau2)
+        return q1, q2, -q3
+
+
+class MissingWheelInertia(WAcrobotModel):
+    """M11 without I1 (wheel spin forgotten)."""
+
+    def _mass_terms(self, t2, t3):
+        m11, *rest = super()._mass_terms(t2, t3)
+        return (m11 - self.params.I1, *rest)
+
+
+class WheelReactionOn(WAcrobotModel):
+    """The physically complete actuation where the references use the paper's."""
+
+    def _generalized_forces(self, tau1, tau2):
+        return tau1, -tau1, tau2
+
+
+@pytest.mark.parametrize("altered", [PrintedM23, FlippedCentrifugalH3, FlippedElbowTorque,
+                                     MissingWheelInertia, WheelReactionOn])
+def test_a_model_with_one_wrong_term_fails_the_same_comparison(altered):
+    rows = _in_process_rows(altered())
+    failed = [r for r in rows if not r.passed]
+    assert failed, f"{altered.__name__} passed the reference comparison"
+    # Not marginal: the worst error is far beyond its tolerance.
+    assert max(r.max_error / r.tolerance for r in failed) > 10
+
+
+def test_verify_function_prints_a_table(plant_fmu):
+    out = io.StringIO()
+    assert verify(plant_fmu, REFERENCE_DIR, out=out)
+    table = out.getvalue()
+    assert "max error" in table and "tolerance" in table and "window" in table
+    assert sum(line.endswith(" pass") for line in table.splitlines()) == len(CASES) * len(SIGNALS)
