@@ -129,3 +129,20 @@ def test_single_fixed_gain():
 def test_weight_matrix_accepts_full_matrices():
     np.testing.assert_array_equal(weight_matrix("R", [[0.1, 0.0], [0.0, 0.2]], 2, True),
                                   np.diag([0.1, 0.2]))
+
+
+def test_upright_gain_equals_hamiltonian_solution(schedules):
+    """A second, algorithmically independent Riccati solution: the stable invariant subspace
+    of the Hamiltonian matrix (control.lqr and solve_continuous_are share scipy's solver)."""
+    A, B = linearize_equilibrium(MODEL, equilibrium_first_arm(0.0, P))
+    G = B @ np.linalg.solve(R, B.T)
+    H = np.block([[A, -G], [-Q, -A.T]])
+    w, V = np.linalg.eig(H)
+    stable = V[:, w.real < 0]
+    assert stable.shape[1] == 6
+    X = np.real(stable[6:] @ np.linalg.inv(stable[:6]))
+    residual = A.T @ X + X @ A - X @ G @ X + Q
+    assert np.max(np.abs(residual)) <= 1e-8 * np.max(np.abs(X))
+    K_ref = np.linalg.solve(R, B.T @ X)
+    K = schedules[1].gain(0.0)
+    assert np.max(np.abs(K - K_ref)) <= 1e-8 * np.max(np.abs(K_ref))
