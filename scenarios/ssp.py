@@ -1,0 +1,270 @@
+"""``wacrobot export-ssp``: a scenario's closed loop as an SSP 1.0 archive.
+
+The archive holds ``SystemStructure.ssd`` and, under ``resources/``, the three FMUs of the loop:
+
+* ``plant`` (WAcrobotPlant): torques in, joint angles and rates out;
+* ``controller`` (WAcrobotController): measurements and references in, torques out;
+* ``reference`` (WAcrobotReference): the scenario's two LSPB trajectories (wheel position and
+  tracked arm angle) as outputs; it replaces the references the fmpy master evaluates itself.
+
+Connections: plant ``theta1..omega3`` -> controller inputs of the same names; reference
+``x_ref v_ref arm_ref arm_rate_ref`` -> controller; controller ``tau1 tau2`` -> plant.
+Parameter bindings (inline ``ssv:ParameterSet`` per component) carry the scenario's start values:
+the plant's parameter overrides and initial state (``<state>_start``), the controller's
+overrides and ``tracked_arm``, the reference's LSPB parameters.
+``ssd:DefaultExperiment`` carries start and stop time and the communication step in OSP's
+annotation (``osp:FixedStepAlgorithm baseStepSize``), which libcosim uses as its step.
+
+libcosim reads the SSD with fixed namespace prefixes (``ssd:``, ``ssc:``, ``ssv:``, ``osp:``), so
+the writer uses exactly those. It ignores (with a log warning) parameter values it cannot apply;
+``wacrobot cosim-check`` therefore verifies the applied values from the results.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.dom import minidom
+from xml.etree.ElementTree import Element, SubElement, register_namespace, tostring
+
+__all__ = ["NAMESPACES", "INSTANCES", "DEFAULT_OUT", "system_structure", "ssd_text",
+           "export_ssp", "reference_start_values", "component_start_values", "connections"]
+
+NAMESPACES = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+for _prefix, _uri in NAMESPACES.items():
+    register_namespace(_prefix, _uri)
+
+#: SSP component name -> FMU model identifier.
+INSTANCES = {"plant": "WAcrobotPlant", "controller": "WAcrobotController",
+             "reference": "WAcrobotReference"}
+STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
+REFERENCE_NAMES = ("x_ref", "v_ref", "arm_ref", "arm_rate_ref")
+DEFAULT_OUT = Path("build") / "ssp"
+
+
+def _q(prefix, tag):
+    return f"{{{NAMESPACES[prefix]}}}{tag}"
+
+
+def connections():
+    """``(start element, start connector, end element, end connector)`` of the closed loop."""
+    conns = [("plant", n, "controller", n) for n in STATE_NAMES]
+    conns += [("reference", n, "controller", n) for n in REFERENCE_NAMES]
+    conns += [("controller", n, "plant", n) for n in ("tau1", "tau2")]
+    return conns
+
+
+def reference_start_values(scenario) -> dict:
+    """Parameters of the reference FMU reproducing ``scenario``'s trajectories exactly.
+
+    A trajectory given by its cruise velocity is converted to the blend the LSPB derives from
+    it, so the FMU evaluates the same profile as the fmpy master.
+    """
+    values = {}
+    for prefix, trajectory in (("wheel", scenario.wheel), ("arm", scenario.arm)):
+        profile = trajectory.lspb()
+        values.update({f"{prefix}_start": profile.start, f"{prefix}_end": profile.end,
+                       f"{prefix}_t0": profile.t0, f"{prefix}_duration": profile.duration,
+                       f"{prefix}_blend": profile.blend})
+    return values
+
+
+def component_start_values(scenario) -> dict:
+    """SSP component name -> {FMU variable: value} bound by the archive."""
+    return {"plant": scenario.plant_start_values(),
+            "controller": scenario.controller_start_values(),
+            "reference": reference_start_values(scenario)}
+
+
+def _read_descriptions(fmu_paths: dict) -> dict:
+    from fmpy import read_model_description
+
+    return {name: read_model_description(str(path)) for name, path in fmu_paths.items()}
+
+
+def _number(value) -> str:
+    # repr round-trips a float exactly; libcosim parses it with strtod.
+    return repr(float(value))
+
+
+def _units_used(descriptions) -> dict:
+    units = {}
+    for md in descriptions.values():
+        for unit in md.unitDefinitions:
+            units.setdefault(unit.name, unit)
+    return units
+
+
+def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> Element:
+    """The ``ssd:SystemStructureDescription`` element of ``scenario``'s closed loop.
+
+    Parameters
+    ----------
+    scenario : scenarios.spec.Scenario
+    fmu_paths : dict
+        SSP component name (see :data:`INSTANCES`) -> FMU file (read for variable types, units).
+    sources : dict, optional
+        Component name -> ``source`` URI in the SSD (default ``resources/<file name>``).
+    """
+    descriptions = _read_descriptions(fmu_paths)
+    if sources is None:
+        sources = {name: f"resources/{Path(path).name}" for name, path in fmu_paths.items()}
+    starts = component_start_values(scenario)
+    used_connectors = {}
+    for a, ac, b, bc in connections():
+        used_connectors.setdefault(a, set()).add(ac)
+        used_connectors.setdefault(b, set()).add(bc)
+
+    root = Element(_q("ssd", "SystemStructureDescription"),
+                   {"version": "1.0", "name": f"wacrobot-{scenario.name}"})
+    system = SubElement(root, _q("ssd", "System"),
+                        {"name": scenario.name.replace(" ", "_"),
+                         "description": scenario.description or scenario.name})
+    elements = SubElement(system, _q("ssd", "Elements"))
+    for name in INSTANCES:
+        md = descriptions[name]
+        variables = {v.name: v for v in md.modelVariables}
+        component = SubElement(elements, _q("ssd", "Component"), {
+            "name": name, "type": "application/x-fmu-sharedlibrary", "source": sources[name]})
+        connectors = SubElement(component, _q("ssd", "Connectors"))
+        for v in md.modelVariables:
+            if v.causality not in ("input", "output"):
+                continue
+            if v.name not in used_connectors.get(name, ()):
+                continue
+            connector = SubElement(connectors, _q("ssd", "Connector"),
+                                   {"name": v.name, "kind": v.causality})
+            attrib = {"unit": v.unit} if v.type == "Real" and v.unit else {}
+            SubElement(connector, _q("ssc", v.type), attrib)
+        values = starts[name]
+        if values:
+            unknown = sorted(set(values) - set(variables))
+            if unknown:
+                raise ValueError(f"scenario {scenario.name}: {INSTANCES[name]} has no "
+                                 f"variable(s) {unknown}")
+            bindings = SubElement(component, _q("ssd", "ParameterBindings"))
+            binding = SubElement(bindings, _q("ssd", "ParameterBinding"))
+            holder = SubElement(binding, _q("ssd", "ParameterValues"))
+            pset = SubElement(holder, _q("ssv", "ParameterSet"),
+                              {"version": "1.0", "name": f"{scenario.name}-{name}"})
+            params = SubElement(pset, _q("ssv", "Parameters"))
+            for var_name, value in values.items():
+                v = variables[var_name]
+                p = SubElement(params, _q("ssv", "Parameter"), {"name": var_name})
+                if v.type == "Real":
+                    if not math.isfinite(float(value)):
+                        raise ValueError(f"{name}.{var_name} = {value} is not finite")
+                    attrib = {"value": _number(value)}
+                    if v.unit:
+                        attrib["unit"] = v.unit
+                    SubElement(p, _q("ssv", "Real"), attrib)
+                elif v.type == "Integer":
+                    if int(value) != value:
+                        raise ValueError(f"{name}.{var_name} = {value} must be an integer")
+                    SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
+                elif v.type == "Boolean":
+                    SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
+                else:
+                    SubElement(p, _q("ssv", "String"), {"value": str(value)})
+    conns = SubElement(system, _q("ssd", "Connections"))
+    for a, ac, b, bc in connections():
+        SubElement(conns, _q("ssd", "Connection"), {
+            "startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
+
+    units = SubElement(root, _q("ssd", "Units"))
+    for unit in sorted(_units_used(descriptions).values(), key=lambda u: u.name):
+        u = SubElement(units, _q("ssc", "Unit"), {"name": unit.name})
+        base = unit.baseUnit
+        attrib = {}
+        if base is not None:
+            for key in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+                exp = getattr(base, key, 0)
+                if exp:
+                    attrib[key] = str(exp)
+            if getattr(base, "factor", 1.0) not in (None, 1.0):
+                attrib["factor"] = _number(base.factor)
+            if getattr(base, "offset", 0.0) not in (None, 0.0):
+                attrib["offset"] = _number(base.offset)
+        SubElement(u, _q("ssc", "BaseUnit"), attrib)
+
+    experiment = SubElement(root, _q("ssd", "DefaultExperiment"), {
+        "startTime": _number(scenario.start_time), "stopTime": _number(scenario.stop_time)})
+    annotations = SubElement(experiment, _q("ssd", "Annotations"))
+    annotation = SubElement(annotations, _q("ssc", "Annotation"),
+                            {"type": "com.opensimulationplatform"})
+    algorithm = SubElement(annotation, _q("osp", "Algorithm"))
+    SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": _number(scenario.step)})
+    return root
+
+
+def ssd_text(root: Element) -> bytes:
+    """Pretty-printed UTF-8 XML of an SSD element."""
+    return minidom.parseString(tostring(root, "utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
+    """Write ``scenario``'s closed loop as an SSP archive; return its path.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        A loaded scenario, a shipped scenario name or a path to a scenario file.
+    out : path, optional
+        The ``.ssp`` file (default ``build/ssp/<scenario>.ssp``).
+    fmu_dir : path, optional
+        Folder with ``WAcrobotPlant.fmu``, ``WAcrobotController.fmu`` and
+        ``WAcrobotReference.fmu``; by default they are built fresh (``wacrobot build``).
+    """
+    from scenarios.spec import load_scenario
+
+    if not hasattr(scenario, "references"):
+        scenario = load_scenario(scenario)
+    out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.ssp"
+    with tempfile.TemporaryDirectory(prefix="wacrobot_ssp_") as tmp:
+        if fmu_dir is None:
+            from fmu_src.build import build_fmus
+
+            fmu_dir = Path(tmp)
+            build_fmus(fmu_dir, names=list(INSTANCES.values()))
+        fmu_dir = Path(fmu_dir)
+        paths = {name: fmu_dir / f"{model}.fmu" for name, model in INSTANCES.items()}
+        missing = [str(p) for p in paths.values() if not p.is_file()]
+        if missing:
+            raise FileNotFoundError(f"FMU(s) not found: {', '.join(missing)} (run wacrobot build)")
+        root = system_structure(scenario, paths)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr("SystemStructure.ssd", ssd_text(root))
+            for path in paths.values():
+                # FMUs are zip files already; storing them uncompressed costs nothing.
+                archive.write(path, f"resources/{path.name}", compress_type=zipfile.ZIP_STORED)
+    return out
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "export-ssp", help="write a scenario's closed loop as an SSP 1.0 archive",
+        description="Write SystemStructure.ssd plus the plant, controller and reference FMUs of "
+                    "a scenario into an SSP 1.0 archive that libcosim (and other SSP tools) run.")
+    p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
+    p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
+    p.add_argument("--fmu-dir", help="use the FMUs in this folder instead of building them")
+    p.set_defaults(func=_cli_export)
+
+
+def _cli_export(args) -> int:
+    from scenarios.spec import ScenarioError
+
+    try:
+        path = export_ssp(args.scenario, args.out, args.fmu_dir)
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        print(f"export-ssp: {exc}")
+        return 2
+    print(f"wrote {path}")
+    return 0
