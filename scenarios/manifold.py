@@ -1,0 +1,90 @@
+"""``wacrobot manifold``: the equilibrium sets for several values of C (paper Fig. 2).
+
+Left: the first-arm branch (eq. 14), the absolute second-arm angle that balances a first-arm
+angle theta2. Right: the second-arm branch (eq. 18), the first-arm angle that balances an
+absolute second-arm angle. C = (m3 l2 + m2 lc2) / (m3 lc3) (eq. 15) is varied through lc3
+(the second arm's centre of mass; l3 grows with it when needed), all other parameters from
+Table 2, and every curve comes from ``plant``'s manifold functions over their feasible range.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from plant import (WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm,
+                   first_arm_limit, parameter_C, second_arm_limit)
+
+__all__ = ["params_with_C", "manifold_figure", "DEFAULT_C_VALUES"]
+
+DEFAULT_C_VALUES = (0.25, 0.5, 0.75, 1.0, 1.25, 2.0)
+DEFAULT_OUT = Path("results") / "manifold.png"
+
+
+def params_with_C(c: float, base: WAcrobotParameters | None = None) -> WAcrobotParameters:
+    """Table 2 (or ``base``) with lc3 chosen so that the parameter C equals ``c``."""
+    p = WAcrobotParameters() if base is None else base
+    if not c > 0.0:
+        raise ValueError(f"C = {c} must be positive")
+    lc3 = (p.m3 * p.l2 + p.m2 * p.lc2) / (p.m3 * c)
+    return p.replace(lc3=lc3, l3=max(p.l3, lc3))
+
+
+def manifold_figure(c_values=DEFAULT_C_VALUES, points=801):
+    from matplotlib.figure import Figure
+
+    table2 = parameter_C(WAcrobotParameters())
+    fig = Figure(figsize=(11, 4.8), dpi=110, layout="constrained")
+    left, right = fig.subplots(1, 2)
+    values = sorted(set(map(float, c_values)) | {round(table2, 4)})
+    for c in values:
+        p = params_with_C(c)
+        is_table = abs(c - table2) < 1e-3
+        style = dict(linewidth=2.4, color="k") if is_table else dict(linewidth=1.3)
+        label = f"C = {c:g}" + (" (Table 2)" if is_table else "")
+        lim1 = first_arm_limit(p)
+        theta2 = np.linspace(-lim1, lim1, points)
+        eq = equilibrium_first_arm(theta2, p)
+        left.plot(theta2, eq.theta3_abs, label=label, **style)
+        lim2 = second_arm_limit(p)
+        theta3_abs = np.linspace(-lim2, lim2, points)
+        eq2 = equilibrium_second_arm(theta3_abs, p)
+        right.plot(theta3_abs, eq2.theta2, label=label, **style)
+    left.set_xlabel("first-arm angle theta2 [rad]")
+    left.set_ylabel("absolute second-arm angle theta3_abs [rad]")
+    left.set_title("first-arm branch (eq. 14): theta3_abs = arcsin(-C sin theta2)", fontsize=10)
+    right.set_xlabel("absolute second-arm angle theta3_abs [rad]")
+    right.set_ylabel("first-arm angle theta2 [rad]")
+    right.set_title("second-arm branch (eq. 18): theta2 = arcsin(-sin(theta3_abs) / C)",
+                    fontsize=10)
+    for ax in (left, right):
+        ax.grid(True, alpha=0.3)
+        ax.axhline(0, color="0.5", linewidth=0.6)
+        ax.axvline(0, color="0.5", linewidth=0.6)
+        ax.legend(fontsize=8, loc="upper right")
+    fig.suptitle("Equilibrium sets of the WAcrobot for several C = (m3 l2 + m2 lc2) / (m3 lc3) "
+                 "(paper Fig. 2; C > 1 limits the first-arm range, C < 1 the second-arm range)",
+                 fontsize=10)
+    return fig
+
+
+def register(subparsers):
+    p = subparsers.add_parser("manifold", help="plot the equilibrium sets for several C (Fig. 2)",
+                              description="Plot the equilibrium manifold for several values of "
+                                          "the parameter C (paper Fig. 2).")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="PNG file (default: %(default)s)")
+    p.add_argument("--C", dest="c_values", type=float, nargs="+", default=list(DEFAULT_C_VALUES),
+                   metavar="C", help="values of C (default: %(default)s; Table 2 is always added)")
+    p.set_defaults(func=_cli_manifold)
+
+
+def _cli_manifold(args) -> int:
+    bad = [c for c in args.c_values if not c > 0.0]
+    if bad:
+        print(f"error: --C values must be positive, got {bad}")
+        return 2
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    manifold_figure(args.c_values).savefig(out)
+    print(f"wrote {out}")
+    return 0
