@@ -48,6 +48,11 @@ class WAcrobotModel:
         self._g = p.g
         self._l1 = p.l1
         self._reaction = p.wheel_reaction
+        # Products the hot path uses.
+        self._l1a = p.l1 * self._a
+        self._l1b = p.l1 * self._b
+        self._ag = self._a * p.g
+        self._bg = self._b * p.g
 
     # -- the equations, written once ---------------------------------------------------------
     def _mass_terms(self, t2, t3):
@@ -80,27 +85,62 @@ class WAcrobotModel:
     def derivatives(self, t1, t2, t3, w1, w2, w3, tau1, tau2):
         """State derivative for the state (t1, t2, t3, w1, w2, w3) and inputs (tau1, tau2).
 
+        The hot path of every simulation: the terms of ``_mass_terms``, ``_bias_terms`` and
+        ``_generalized_forces`` inlined in one function (about twice as fast as calling them).
+        :meth:`derivatives_from_terms` is the same computation through those methods; the tests
+        check that both agree and that both match the symbolic derivation.
+
         Returns
         -------
         tuple of 6 float
             (w1, w2, w3, dw1, dw2, dw3) in rad/s and rad/s2.
         """
-        a, b, c, d, e, f = self._mass_terms(t2, t3)
-        (h1, h2, h3), (_, g2, g3) = self._bias_terms(t2, t3, w2, w3)
-        q1, q2, q3 = self._generalized_forces(tau1, tau2)
-        r1, r2, r3 = q1 - h1, q2 - h2 - g2, q3 - h3 - g3
+        c3 = cos(t3)
+        s3 = sin(t3)
+        t23 = t2 + t3
+        s2 = sin(t2)
+        s23 = sin(t23)
+        l1a_c2 = self._l1a * cos(t2)
+        m13 = self._l1b * cos(t23)
+        m12 = l1a_c2 + m13
+        cc3 = self._c * c3
+        m33 = self._j33
+        m23 = m33 + cc3
+        m22 = self._j22 + cc3 + cc3
+        m11 = self._m11
+        w23 = w2 + w3
+        cs3 = self._c * s3
+        bg23 = self._bg * s23
+        # r = S tau - H - G
+        r1 = tau1 + self._l1a * s2 * w2 * w2 + self._l1b * s23 * w23 * w23
+        r2 = cs3 * (w2 + w23) * w3 + self._ag * s2 + bg23
+        if self._reaction:
+            r2 -= tau1
+        r3 = tau2 - cs3 * w2 * w2 + bg23
         # Symmetric 3x3 solve by cofactors: no allocation, ~3x faster than numpy here.
-        A11 = d * f - e * e
-        A12 = c * e - b * f
-        A13 = b * e - c * d
-        A22 = a * f - c * c
-        A23 = b * c - a * e
-        A33 = a * d - b * b
-        inv_det = 1.0 / (a * A11 + b * A12 + c * A13)
+        A11 = m22 * m33 - m23 * m23
+        A12 = m13 * m23 - m12 * m33
+        A13 = m12 * m23 - m13 * m22
+        inv_det = 1.0 / (m11 * A11 + m12 * A12 + m13 * A13)
+        A22 = m11 * m33 - m13 * m13
+        A23 = m12 * m13 - m11 * m23
+        A33 = m11 * m22 - m12 * m12
         return (w1, w2, w3,
                 (A11 * r1 + A12 * r2 + A13 * r3) * inv_det,
                 (A12 * r1 + A22 * r2 + A23 * r3) * inv_det,
                 (A13 * r1 + A23 * r2 + A33 * r3) * inv_det)
+
+    def derivatives_from_terms(self, t1, t2, t3, w1, w2, w3, tau1, tau2):
+        """:meth:`derivatives` computed through the term methods (slower; the reference path).
+
+        A subclass that alters a term method (as the tests do to prove that the reference
+        comparison catches a wrong term) can route ``derivatives`` here.
+        """
+        m = np.array(self.mass_matrix((t1, t2, t3)))
+        (h1, h2, h3), (g1, g2, g3) = self._bias_terms(t2, t3, w2, w3)
+        q1, q2, q3 = self._generalized_forces(tau1, tau2)
+        acc = np.linalg.solve(m, [q1 - h1 - g1, q2 - h2 - g2, q3 - h3 - g3])
+        return (w1, w2, w3, float(acc[0]), float(acc[1]), float(acc[2]))
 
     def energy(self, t1, t2, t3, w1, w2, w3):
         """Total energy T + V [J], with V as in the paper's eq. 3 (wheel-centre height l1 kept)."""

@@ -27,19 +27,27 @@ def substep_count(step: float, max_substep: float) -> int:
 
 
 def rk4_step(derivatives, state, tau1, tau2, h):
-    """One classical Runge-Kutta step of size ``h`` for a 6-tuple state (plain floats)."""
+    """One classical Runge-Kutta step of size ``h`` for a 6-tuple state (plain floats).
+
+    Written out per component (no loops, no temporaries beyond floats): this is the FMU's
+    inner loop.
+    """
     t1, t2, t3, w1, w2, w3 = state
-    k1 = derivatives(t1, t2, t3, w1, w2, w3, tau1, tau2)
     h2 = 0.5 * h
-    k2 = derivatives(t1 + h2 * k1[0], t2 + h2 * k1[1], t3 + h2 * k1[2],
-                     w1 + h2 * k1[3], w2 + h2 * k1[4], w3 + h2 * k1[5], tau1, tau2)
-    k3 = derivatives(t1 + h2 * k2[0], t2 + h2 * k2[1], t3 + h2 * k2[2],
-                     w1 + h2 * k2[3], w2 + h2 * k2[4], w3 + h2 * k2[5], tau1, tau2)
-    k4 = derivatives(t1 + h * k3[0], t2 + h * k3[1], t3 + h * k3[2],
-                     w1 + h * k3[3], w2 + h * k3[4], w3 + h * k3[5], tau1, tau2)
+    a1, a2, a3, a4, a5, a6 = derivatives(t1, t2, t3, w1, w2, w3, tau1, tau2)
+    b1, b2, b3, b4, b5, b6 = derivatives(t1 + h2 * a1, t2 + h2 * a2, t3 + h2 * a3,
+                                         w1 + h2 * a4, w2 + h2 * a5, w3 + h2 * a6, tau1, tau2)
+    c1, c2, c3, c4, c5, c6 = derivatives(t1 + h2 * b1, t2 + h2 * b2, t3 + h2 * b3,
+                                         w1 + h2 * b4, w2 + h2 * b5, w3 + h2 * b6, tau1, tau2)
+    d1, d2, d3, d4, d5, d6 = derivatives(t1 + h * c1, t2 + h * c2, t3 + h * c3,
+                                         w1 + h * c4, w2 + h * c5, w3 + h * c6, tau1, tau2)
     h6 = h / 6.0
-    return tuple(s + h6 * (a + 2.0 * b + 2.0 * c + d)
-                 for s, a, b, c, d in zip(state, k1, k2, k3, k4))
+    return (t1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            t2 + h6 * (a2 + 2.0 * (b2 + c2) + d2),
+            t3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+            w1 + h6 * (a4 + 2.0 * (b4 + c4) + d4),
+            w2 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+            w3 + h6 * (a6 + 2.0 * (b6 + c6) + d6))
 
 
 def advance(derivatives, state, tau1, tau2, step, max_substep=DEFAULT_MAX_SUBSTEP):
@@ -64,6 +72,8 @@ def advance(derivatives, state, tau1, tau2, step, max_substep=DEFAULT_MAX_SUBSTE
     tuple of 6 float
     """
     n = substep_count(step, max_substep)
+    if n == 1:
+        return rk4_step(derivatives, state, tau1, tau2, step)
     h = step / n
     for _ in range(n):
         state = rk4_step(derivatives, state, tau1, tau2, h)

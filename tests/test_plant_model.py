@@ -61,6 +61,19 @@ def test_matrices_match_the_lagrangian_derivation(symbolic, wheel_reaction):
             assert model.energy(*x) == pytest.approx(ref.energy(x), rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.parametrize("wheel_reaction", [False, True])
+def test_fast_derivatives_equal_the_term_path(wheel_reaction):
+    """The inlined hot path computes what the term methods (checked above) define."""
+    rng = np.random.default_rng(RNG_SEED)
+    for trial in range(5):
+        model = WAcrobotModel(random_parameters(rng).replace(wheel_reaction=wheel_reaction))
+        for _ in range(200):
+            args = rng.uniform(-6, 6, 8)
+            np.testing.assert_allclose(model.derivatives(*args),
+                                       model.derivatives_from_terms(*args),
+                                       rtol=1e-11, atol=1e-11)
+
+
 def test_derivation_contains_the_second_arm_inertia_in_M23(symbolic):
     """The printed eq. 8 M23 = m3 lc3 (lc3 + l2 cos theta3) omits I3; the energy puts it there."""
     import sympy as sp
@@ -87,6 +100,8 @@ def test_derivation_contains_the_second_arm_inertia_in_M23(symbolic):
 
 class PrintedPaperModel(WAcrobotModel):
     """The model as printed (eq. 8 M23 without I3): kept only to document the slip."""
+
+    derivatives = WAcrobotModel.derivatives_from_terms
 
     def _mass_terms(self, t2, t3):
         m11, m12, m13, m22, m23, m33 = super()._mass_terms(t2, t3)

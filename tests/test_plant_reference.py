@@ -96,7 +96,17 @@ def test_correct_model_in_process_passes_with_margin():
     assert max(r.max_error / r.tolerance for r in rows) < 0.1
 
 
-class PrintedM23(WAcrobotModel):
+class TermModel(WAcrobotModel):
+    """The plant with ``derivatives`` routed through the term methods the subclasses alter."""
+
+    derivatives = WAcrobotModel.derivatives_from_terms
+
+
+def test_term_model_passes_too():
+    assert all(r.passed for r in _in_process_rows(TermModel()))
+
+
+class PrintedM23(TermModel):
     """Paper eq. 8 as printed: M23 without I3."""
 
     def _mass_terms(self, t2, t3):
@@ -104,7 +114,7 @@ class PrintedM23(WAcrobotModel):
         return m11, m12, m13, m22, m23 - self.params.I3, m33
 
 
-class FlippedCentrifugalH3(WAcrobotModel):
+class FlippedCentrifugalH3(TermModel):
     """Sign error in H3 = m3 l2 lc3 sin(theta3) theta2'^2."""
 
     def _bias_terms(self, t2, t3, w2, w3):
@@ -112,7 +122,7 @@ class FlippedCentrifugalH3(WAcrobotModel):
         return (h1, h2, -h3), gravity
 
 
-class FlippedElbowTorque(WAcrobotModel):
+class FlippedElbowTorque(TermModel):
     """tau2 applied with the wrong sign."""
 
     def _generalized_forces(self, tau1, tau2):
@@ -120,7 +130,7 @@ class FlippedElbowTorque(WAcrobotModel):
         return q1, q2, -q3
 
 
-class MissingWheelInertia(WAcrobotModel):
+class MissingWheelInertia(TermModel):
     """M11 without I1 (wheel spin forgotten)."""
 
     def _mass_terms(self, t2, t3):
@@ -128,7 +138,7 @@ class MissingWheelInertia(WAcrobotModel):
         return (m11 - self.params.I1, *rest)
 
 
-class WheelReactionOn(WAcrobotModel):
+class WheelReactionOn(TermModel):
     """The physically complete actuation where the references use the paper's."""
 
     def _generalized_forces(self, tau1, tau2):
