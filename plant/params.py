@@ -58,7 +58,8 @@ class WAcrobotParameters:
         Moments of inertia about the centres of mass [kg.m2] (``I1``: both wheels about the axle).
     g : float
         Gravitational acceleration [m/s2]. Table 2 gives none; 9.81 reproduces the paper's
-        theta3 = -0.7343 rad at theta2 = 1 rad.
+        |tau2| = 1.065 N.m at theta2 = 1 rad (the angle theta3_abs = -0.7343 rad does not
+        depend on g).
     wheel_reaction : bool
         False (the paper): ``tau1`` acts on the wheels only. True: the wheel motor's stator is
         fixed to the first arm, so the arm receives the reaction ``-tau1`` (the physically

@@ -149,7 +149,7 @@ def choose_window(case, reference, rk4):
     else:
         first_bad = int(np.argmax(bad))
         last_good = float(times[first_bad - 1]) if first_bad > 0 else 0.0
-        end = math.floor(last_good / WINDOW_ROUNDING + 1e-9) * WINDOW_ROUNDING
+        end = round(math.floor(last_good / WINDOW_ROUNDING + 1e-9) * WINDOW_ROUNDING, 9)
         note = (f"RK4 (substeps <= {RK4_MAX_SUBSTEP * 1e3:g} ms) on the same equations leaves "
                 f"tol/{WINDOW_MARGIN:g} at t = {float(times[first_bad]):.4g} s "
                 f"(chaos near the upright); window rounded down to {WINDOW_ROUNDING:g} s")
