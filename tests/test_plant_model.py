@@ -258,3 +258,17 @@ def test_linearisation_matches_finite_differences(wheel_reaction, branch, value)
     a_num, b_num = _numerical_jacobians(model, x0, u0)
     np.testing.assert_allclose(a, a_num, rtol=1e-7, atol=1e-6)
     np.testing.assert_allclose(b, b_num, rtol=1e-7, atol=1e-6)
+
+
+def test_lqr_designed_on_the_printed_model_destabilises_the_correct_plant():
+    """The paper's Q, R on the printed model's linearisation; closed loop on the correct one."""
+    from scipy.linalg import solve_continuous_are
+
+    q, r = np.diag([10.0, 100, 100, 0, 0, 0]), np.diag([0.1, 0.1])
+    for theta2, expected in ((0.0, 0.183), (1.0, 9.890)):
+        eq = equilibrium_first_arm(theta2)
+        a, b = linearize_equilibrium(WAcrobotModel(), eq)
+        ap, bp = linearize_equilibrium(PrintedPaperModel(), eq)
+        k = np.linalg.solve(r, bp.T @ solve_continuous_are(ap, bp, q, r))
+        assert np.linalg.eigvals(ap - bp @ k).real.max() < 0                   # fine on paper
+        assert np.linalg.eigvals(a - b @ k).real.max() == pytest.approx(expected, abs=1e-3)
