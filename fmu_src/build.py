@@ -44,7 +44,7 @@ PACKAGE_REQUIREMENTS = {
 }
 
 #: fmu_src files that are build tooling, not runtime code of any FMU.
-_BUILD_ONLY = ("build.py",)
+_BUILD_ONLY = ("build.py", "doc_tables.py")
 
 _OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True)
 

@@ -153,5 +153,15 @@ def test_fingerprint_describes_the_bundled_sources(fmu):
             == script["sha256"]
         # No other slave script and no build tooling ride along.
         assert not any(n.startswith("resources/fmu_src/wacrobot_") or
-                       n == "resources/fmu_src/build.py" for n in names)
+                       n in ("resources/fmu_src/build.py", "resources/fmu_src/doc_tables.py")
+                       for n in names)
     assert record["model_identifier"] == fmu.stem
+
+
+def test_importing_doc_variable_tables_are_up_to_date(fmu_dir):
+    """docs/importing.md's tables are generated; regenerate with `python -m fmu_src.doc_tables`."""
+    from fmu_src.doc_tables import DOC, update_doc
+
+    assert DOC.is_file()
+    assert update_doc(fmu_dir, DOC, check=True) == [], \
+        "stale variable tables in docs/importing.md: run `python -m fmu_src.doc_tables`"

@@ -1,0 +1,110 @@
+"""Variable tables of ``docs/importing.md``, generated from the FMUs' model descriptions.
+
+``python -m fmu_src.doc_tables`` builds the FMUs into a temporary folder (or reads ``--fmu-dir``)
+and rewrites every block between ``<!-- BEGIN variables MODEL -->`` and
+``<!-- END variables MODEL -->`` of the document; ``--check`` only reports whether the document
+is up to date (a test runs that check, so the tables cannot drift from the FMUs).
+Build tooling only: not bundled into the FMUs.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["DOC", "variable_table", "generated_blocks", "update_doc"]
+
+DOC = Path(__file__).resolve().parent.parent / "docs" / "importing.md"
+_BLOCK = re.compile(r"(<!-- BEGIN variables (\w+) -->\n)(.*?)(<!-- END variables \2 -->)", re.S)
+_ORDER = {"input": 0, "output": 1, "parameter": 2}
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _start(v) -> str:
+    if v.start is None:
+        return ""
+    if v.type == "Real":
+        return f"{float(v.start):.10g}"
+    return str(v.start)
+
+
+def variable_table(fmu_path) -> str:
+    """Markdown table (name, causality, type, unit, default, description) of one FMU."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path))
+    variables = sorted(md.modelVariables,
+                       key=lambda v: (_ORDER.get(v.causality, 3), v.valueReference))
+    lines = ["| name | causality | type | unit | default | description |",
+             "|---|---|---|---|---|---|"]
+    for v in variables:
+        unit = v.unit or ("" if v.type != "Real" else "1")
+        lines.append(f"| `{v.name}` | {v.causality} | {v.type} | {_cell(unit)} | "
+                     f"{_cell(_start(v))} | {_cell(v.description or '')} |")
+    return "\n".join(lines) + "\n"
+
+
+def generated_blocks(fmu_dir) -> dict:
+    """Model identifier -> table, for every FMU found in ``fmu_dir``."""
+    return {p.stem: variable_table(p) for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+
+
+def update_doc(fmu_dir, doc=DOC, check=False) -> list:
+    """Rewrite (or with ``check`` only compare) the generated blocks of ``doc``.
+
+    Returns the model identifiers whose block was (or would be) changed. A block naming a model
+    without an FMU in ``fmu_dir`` is an error.
+    """
+    doc = Path(doc)
+    text = doc.read_text(encoding="utf-8")
+    tables = generated_blocks(fmu_dir)
+    changed = []
+
+    def replace(match):
+        model = match.group(2)
+        if model not in tables:
+            raise ValueError(f"{doc}: block for {model} but no {model}.fmu in {fmu_dir}")
+        if match.group(3) != tables[model]:
+            changed.append(model)
+        return match.group(1) + tables[model] + match.group(4)
+
+    new = _BLOCK.sub(replace, text)
+    if not check and new != text:
+        doc.write_text(new, encoding="utf-8")
+    return changed
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fmu_src.doc_tables",
+                                     description="Regenerate the variable tables of "
+                                                 "docs/importing.md from the FMUs.")
+    parser.add_argument("--fmu-dir", help="read these FMUs (default: build fresh ones)")
+    parser.add_argument("--doc", default=str(DOC), help="document to update (default: %(default)s)")
+    parser.add_argument("--check", action="store_true", help="only report stale tables")
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="wacrobot_doc_") as tmp:
+        fmu_dir = args.fmu_dir
+        if fmu_dir is None:
+            from fmu_src.build import build_fmus
+
+            build_fmus(tmp)
+            fmu_dir = tmp
+        changed = update_doc(fmu_dir, args.doc, check=args.check)
+    if args.check:
+        if changed:
+            print(f"{args.doc}: stale variable tables for {', '.join(changed)}; run "
+                  "`python -m fmu_src.doc_tables`")
+            return 1
+        print(f"{args.doc}: variable tables up to date")
+        return 0
+    print(f"{args.doc}: updated {', '.join(changed) or 'nothing (already up to date)'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
