@@ -160,8 +160,9 @@ def test_fingerprint_describes_the_bundled_sources(fmu):
 
 def test_importing_doc_variable_tables_are_up_to_date(fmu_dir):
     """docs/importing.md's tables are generated; regenerate with `python -m fmu_src.doc_tables`."""
-    from fmu_src.doc_tables import DOC, update_doc
+    from fmu_src.doc_tables import update_doc
 
-    assert DOC.is_file()
-    assert update_doc(fmu_dir, DOC, check=True) == [], \
+    doc = Path(__file__).resolve().parent.parent / "docs" / "importing.md"
+    assert doc.is_file()
+    assert update_doc(fmu_dir, doc, check=True) == [], \
         "stale variable tables in docs/importing.md: run `python -m fmu_src.doc_tables`"
