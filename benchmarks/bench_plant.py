@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -27,7 +28,8 @@ STEP = 1e-3
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fmu", help="plant FMU to time (default: build one into a temp dir)")
-    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--repeat", type=int, default=5, help="batches per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating plant/floor rounds")
     args = parser.parse_args(argv)
 
     model = WAcrobotModel()
@@ -37,6 +39,8 @@ def main(argv=None) -> int:
     t_rk4 = time_call(lambda: advance(derivatives, x, 0.01, 0.2, STEP), number=5000,
                       repeat=args.repeat)
 
+    from benchmarks.common import trivial_fmu
+    trivial_fmu()      # build the floor FMU first (see benchmarks/common.py)
     if args.fmu:
         fmu = Path(args.fmu)
     else:
@@ -44,9 +48,16 @@ def main(argv=None) -> int:
         fmu = build_fmus(tempfile.mkdtemp(prefix="wacrobot_bench_plant_"),
                          names=["WAcrobotPlant"])["WAcrobotPlant"]
     start = dict(theta2_start=0.2, theta3_start=-0.3)
-    t_fmu = time_fmu_steps(fmu, INPUTS, OUTPUTS, step=STEP, input_values=[0.0, 0.0],
-                           start_values=start, repeat=args.repeat)
-    t_floor = plumbing_floor(len(INPUTS), len(OUTPUTS), step=STEP, repeat=args.repeat)
+    # Alternate plant and floor rounds so that a change of machine load hits both alike.
+    plant_times, floor_times = [], []
+    for _ in range(args.rounds):
+        plant_times.append(time_fmu_steps(fmu, INPUTS, OUTPUTS, step=STEP,
+                                          input_values=[0.0, 0.0], start_values=start,
+                                          repeat=args.repeat))
+        floor_times.append(plumbing_floor(len(INPUTS), len(OUTPUTS), step=STEP,
+                                          repeat=args.repeat))
+    t_fmu, t_floor = statistics.median(plant_times), statistics.median(floor_times)
+    ratios = sorted(p / f for p, f in zip(plant_times, floor_times))
 
     print(f"python {platform.python_version()} on {platform.machine()} "
           f"({platform.processor() or 'cpu'}); step {STEP * 1e3:g} ms")
@@ -59,7 +70,8 @@ def main(argv=None) -> int:
     for label, t in rows:
         print(f"  {label:<55} {format_seconds(t):>10}")
     ratio = t_fmu / t_floor
-    print(f"  plant FMU step / floor = {ratio:.2f} (target <= 2); "
+    print(f"  plant FMU step / floor = {ratio:.2f} (target <= 2; per round "
+          f"{', '.join(f'{r:.2f}' for r in ratios)}); "
           f"plant work inside the step = {format_seconds(t_fmu - t_floor)} "
           f"(RK4 alone {format_seconds(t_rk4)})")
     return 0

@@ -19,6 +19,11 @@ import tempfile
 import time
 from pathlib import Path
 
+# Imported before any FMU is instantiated: each pythonfmu instance prepends its resources folder
+# (which holds a copy of pythonfmu without the binaries) to sys.path, and a later first import
+# of pythonfmu.builder from there builds FMUs without binaries.
+from pythonfmu import FmuBuilder
+
 HERE = Path(__file__).resolve().parent
 TRIVIAL_SCRIPT = HERE / "trivial_fmu.py"
 
@@ -40,8 +45,6 @@ def time_call(fn, number=10000, repeat=7) -> float:
 
 def build_trivial_fmu(out_dir) -> Path:
     """Build ``TrivialFmu.fmu`` from :mod:`benchmarks.trivial_fmu` into ``out_dir``."""
-    from pythonfmu import FmuBuilder
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     return Path(FmuBuilder.build_FMU(TRIVIAL_SCRIPT, dest=out_dir / "TrivialFmu.fmu"))

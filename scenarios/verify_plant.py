@@ -26,6 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+# Imported here, before any FMU runs: a pythonfmu instance prepends its (temporary) resources
+# folder to sys.path, and a first import after that would pick the FMU's bundled copy.
+import plant
+
 __all__ = ["SIGNALS", "INPUTS", "STATE_NAMES", "Case", "TorqueLaw", "load_cases", "load_case",
            "time_grid", "FmuLog", "FmuPlant", "ModelPlant", "simulate", "compare",
            "read_trace", "write_trace", "verify", "find_reference_dir", "ComparisonRow",
@@ -340,11 +344,9 @@ class ModelPlant:
     """
 
     def __init__(self, model, initial_state, max_substep=None):
-        from plant import DEFAULT_MAX_SUBSTEP, advance
-
         self.model = model
-        self._advance = advance
-        self.max_substep = DEFAULT_MAX_SUBSTEP if max_substep is None else max_substep
+        self._advance = plant.advance
+        self.max_substep = plant.DEFAULT_MAX_SUBSTEP if max_substep is None else max_substep
         self.x = tuple(float(v) for v in initial_state)
 
     def outputs(self) -> list:
@@ -364,8 +366,8 @@ class ModelPlant:
         self.close()
 
 
-def simulate(plant, case: Case, until=None) -> dict:
-    """Drive ``plant`` (FmuPlant or ModelPlant) through ``case``; name -> array incl. time.
+def simulate(driven, case: Case, until=None) -> dict:
+    """Drive ``driven`` (FmuPlant or ModelPlant) through ``case``; name -> array incl. time.
 
     The torques are evaluated at each communication point and held over the step, as in the
     reference. Simulation stops after ``until`` [s] (default: the case's stop time).
@@ -375,10 +377,10 @@ def simulate(plant, case: Case, until=None) -> dict:
         times = times[times <= until + 0.5 * case.step]
     rows, taus = [], []
     for k, t in enumerate(times):
-        rows.append(plant.outputs())
+        rows.append(driven.outputs())
         taus.append(case.torques(float(t)))
         if k + 1 < len(times):
-            plant.step(float(t), float(times[k + 1] - t), *taus[-1])
+            driven.step(float(t), float(times[k + 1] - t), *taus[-1])
     out = {"time": times}
     data = np.array(rows, float)
     for i, n in enumerate(SIGNALS):
@@ -439,8 +441,8 @@ def run_case_fmu(fmu_path, case: Case, reference_dir, echo=None, unzip_dir=None)
     log = FmuLog(echo=echo)
     try:
         with FmuPlant(fmu_path, case.parameters, case.initial, log=log,
-                      unzip_dir=unzip_dir) as plant:
-            trace = simulate(plant, case, until=case.window_end)
+                      unzip_dir=unzip_dir) as fmu:
+            trace = simulate(fmu, case, until=case.window_end)
     except FMICallException as exc:
         detail = "; ".join(log.errors()) or str(exc)
         return [ComparisonRow(case.name, "(fmu)", math.inf, 0.0, case.window_end, False,
