@@ -116,6 +116,9 @@ class WAcrobotController(WAcrobotSlaveBase):
         # value reference -> attribute, for the per-step fast path of set_real
         self._input_attributes = {vr: v.name for vr, v in self.vars.items()
                                   if v.name in INPUT_NAMES}
+        # value reference -> attribute of every Real, for the fast path of get_real
+        self._real_attributes = {vr: v.name for vr, v in self.vars.items()
+                                 if v.name not in ("tracked_arm", "schedule_points")}
 
     # -- parameters ----------------------------------------------------------------------------
     def _parameter_key(self):
@@ -136,6 +139,18 @@ class WAcrobotController(WAcrobotSlaveBase):
         self._controller_key = self._parameter_key()
 
     # -- FMI -----------------------------------------------------------------------------------
+    def get_real(self, vrs):
+        # pythonfmu's get_real does an isinstance check and a lambda call per variable; after
+        # initialisation read the attributes directly (an Integer or unknown reference falls
+        # back to pythonfmu's own error).
+        if self._in_initialization:
+            return super().get_real(vrs)
+        names = self._real_attributes
+        try:
+            return [getattr(self, names[vr]) for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+
     def set_real(self, vrs, values):
         # Per-step fast path (inputs only, all finite, after initialisation): the same effect as
         # the guarded base method at a third of its cost. Anything else takes the guarded path.
