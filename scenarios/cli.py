@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "scenarios.manifold",
     "scenarios.ssp",
     "scenarios.cosim_check",
+    "scenarios.stability",
 )
 
 

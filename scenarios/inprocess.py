@@ -83,8 +83,9 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
     step, coupling, stop_time : optional
         Override the scenario's values.
     divergence_limit : float, optional
-        Stop early (``error`` set) when any angle leaves [-limit, limit] rad; used by the
-        stability search, where a diverging run need not be finished.
+        Stop early (``error`` set) when an arm angle from the vertical (theta2 or
+        theta3_abs) leaves [-limit, limit] rad; used by the stability search, where a
+        diverging run need not be finished.
 
     Returns
     -------
@@ -128,8 +129,10 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
             error = f"state became non-finite at t = {t + h:.6g} s"
             k += 1
             break
-        if divergence_limit is not None and max(map(abs, y_next[1:3])) > divergence_limit:
-            error = f"diverged: an arm angle exceeded {divergence_limit} rad at t = {t + h:.6g} s"
+        if divergence_limit is not None and max(abs(y_next[1]), abs(y_next[1] + y_next[2])) \
+                > divergence_limit:
+            error = (f"diverged: an arm (theta2 or theta3_abs) left +-{divergence_limit} rad "
+                     f"at t = {t + h:.6g} s")
             k += 1
             break
         y = y_next
