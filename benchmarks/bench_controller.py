@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import statistics
 import sys
 import tempfile
 import time
@@ -33,7 +34,9 @@ STEP = 1e-3
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fmu", help="controller FMU to time (default: build one into a temp dir)")
-    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--repeat", type=int, default=5, help="batches per measurement")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="alternating controller/floor rounds")
     args = parser.parse_args(argv)
 
     t0 = time.perf_counter()
@@ -47,15 +50,23 @@ def main(argv=None) -> int:
     t_compute = time_call(lambda: compute(state, *refs), number=20000, repeat=args.repeat)
     t_output = time_call(lambda: output(state, *refs), number=20000, repeat=args.repeat)
 
+    from benchmarks.common import trivial_fmu
+    trivial_fmu()      # build the floor FMU before any FMU runs (see benchmarks/common.py)
     if args.fmu:
         fmu = Path(args.fmu)
     else:
         from fmu_src.build import build_fmus
         fmu = build_fmus(tempfile.mkdtemp(prefix="wacrobot_bench_ctrl_"),
                          names=["WAcrobotController"])["WAcrobotController"]
-    t_fmu = time_fmu_steps(fmu, INPUTS, OUTPUTS, step=STEP, input_values=VALUES,
-                           repeat=args.repeat)
-    t_floor = plumbing_floor(len(INPUTS), len(OUTPUTS), step=STEP, repeat=args.repeat)
+    # Alternate controller and floor rounds so that a change of machine load hits both alike.
+    fmu_times, floor_times = [], []
+    for _ in range(args.rounds):
+        fmu_times.append(time_fmu_steps(fmu, INPUTS, OUTPUTS, step=STEP, input_values=VALUES,
+                                        repeat=args.repeat))
+        floor_times.append(plumbing_floor(len(INPUTS), len(OUTPUTS), step=STEP,
+                                          repeat=args.repeat))
+    t_fmu, t_floor = statistics.median(fmu_times), statistics.median(floor_times)
+    ratios = sorted(c / f for c, f in zip(fmu_times, floor_times))
 
     print(f"python {platform.python_version()} on {platform.machine()} "
           f"({platform.processor() or 'cpu'}); step {STEP * 1e3:g} ms")
@@ -69,7 +80,8 @@ def main(argv=None) -> int:
     ]
     for label, t in rows:
         print(f"  {label:<60} {format_seconds(t):>10}")
-    print(f"  controller FMU step / floor = {t_fmu / t_floor:.2f} (target <= 1.5); "
+    print(f"  controller FMU step / floor = {t_fmu / t_floor:.2f} (target <= 1.5; per round "
+          f"{', '.join(f'{r:.2f}' for r in ratios)}); "
           f"controller work inside the step = {format_seconds(t_fmu - t_floor)}")
     return 0
 
