@@ -1,0 +1,102 @@
+"""The generic fmpy master with the plant FMU alone: stepping, rows, failures, warnings."""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from plant import WAcrobotModel, advance
+from scenarios.master import (FMIStatusError, FMUSpec, Master, NonFiniteOutputError,
+                              StepLimitWarning)
+
+
+def _plant_master(plant_fmu, start, stop=0.2, step=1e-3, **kw):
+    return Master([FMUSpec("plant", str(plant_fmu), start)], [],
+                  ["plant.tau1", "plant.tau2"],
+                  [("theta2", "plant.theta2"), ("theta3", "plant.theta3"), ("tau2", "plant.tau2")],
+                  step_size=step, stop_time=stop, **kw)
+
+
+def test_plant_alone_matches_the_integrator_and_integer_time(plant_fmu):
+    steps = 200
+    torques = np.column_stack([0.01 * np.sin(np.arange(steps + 1)), np.full(steps + 1, 0.02)])
+    result = _plant_master(plant_fmu, {"theta2_start": 0.01}).run(torques)
+    assert result.ok, result.error
+    assert result.data.shape == (steps + 1, 4)
+    # t_k = k h exactly (no accumulated drift)
+    assert np.array_equal(result.column("time"), 1e-3 * np.arange(steps + 1))
+    # independent loop on plant/ with the same held torques
+    model = WAcrobotModel()
+    y = (0.0, 0.01, 0.0, 0.0, 0.0, 0.0)
+    for k in range(steps):
+        y = advance(model.derivatives, y, torques[k, 0], torques[k, 1], 1e-3)
+    assert result.column("theta2")[-1] == pytest.approx(y[1], abs=1e-12)
+    assert result.column("theta3")[-1] == pytest.approx(y[2], abs=1e-12)
+    # the recorded input is the value applied over the step from t_k
+    assert np.array_equal(result.column("tau2")[:-1], torques[:-1, 1])
+    assert result.start_values == {"plant": {"theta2_start": 0.01}}
+
+
+def test_non_finite_input_stops_with_fmu_call_time_and_message(plant_fmu):
+    torques = np.zeros((201, 2))
+    torques[5, 0] = math.nan
+    rows = []
+
+    class Sink:
+        def write(self, block):
+            rows.append(np.array(block))
+
+    result = _plant_master(plant_fmu, {}).run(torques, sink=Sink(), chunk=2)
+    assert not result.ok
+    err = result.error
+    assert isinstance(err, FMIStatusError)
+    assert err.instance == "plant" and err.call == "fmi2DoStep"
+    assert err.time == pytest.approx(5e-3)
+    assert "not finite" in str(err)             # the FMU's own log message is in the error
+    # the rows before the failure are kept and were all handed to the sink
+    assert len(result.data) == 5
+    assert np.array_equal(np.vstack(rows), result.data)
+
+
+def test_invalid_parameter_is_fatal_at_initialisation_and_named(plant_fmu):
+    result = _plant_master(plant_fmu, {"m1": -1.0}).run(np.zeros((201, 2)))
+    assert isinstance(result.error, FMIStatusError)
+    assert result.error.call == "fmi2ExitInitializationMode"
+    assert result.error.fatal
+    assert "m1" in str(result.error)
+    assert len(result.data) == 0
+
+
+def test_unknown_variable_is_refused(plant_fmu):
+    m = Master([FMUSpec("plant", str(plant_fmu), {})], [], ["plant.tau1", "plant.tau9"],
+               [("x", "plant.x")], step_size=1e-3, stop_time=0.01)
+    with pytest.raises(KeyError, match="tau9"):
+        m.run(np.zeros((11, 2)))
+
+
+def test_non_finite_output_stops_the_run(plant_fmu):
+    # A huge torque on a light wheel overflows the state within a few steps.
+    torques = np.full((201, 2), 1e300)
+    result = _plant_master(plant_fmu, {}).run(torques)
+    assert not result.ok
+    assert isinstance(result.error, (NonFiniteOutputError, FMIStatusError))
+    assert result.error.instance == "plant"
+
+
+def test_step_above_the_known_limit_warns(plant_fmu):
+    m = _plant_master(plant_fmu, {}, stop=0.02, step=2e-3, stable_step_limit=1e-3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = m.run(np.zeros((11, 2)))
+    assert result.ok
+    assert any(issubclass(w.category, StepLimitWarning) for w in caught)
+    assert any("exceeds the known stable limit" in r.message for r in result.log)
+
+
+def test_invalid_master_arguments():
+    with pytest.raises(ValueError, match="coupling"):
+        Master([], [], [], [], step_size=1e-3, stop_time=1.0, coupling="random")
+    with pytest.raises(ValueError, match="whole steps"):
+        Master([], [], [], [], step_size=0.3, stop_time=1.0)
