@@ -166,6 +166,8 @@ class RunResult:
     steps: int
     step_size: float
     coupling: str
+    #: Seconds spent in the stepping loop alone (no instantiation or initialisation).
+    step_wall_time: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -322,6 +324,7 @@ class Master:
         done = 0
         written = 0
         t_wall = _time.perf_counter()
+        self._t_loop = self._t_loop_end = None
         try:
             callbacks = self._make_callbacks()
             for spec in self.fmus:
@@ -340,9 +343,11 @@ class Master:
             if n_rows > written:
                 sink.write(data[written:])
         start_values = {inst.name: dict(inst.spec.start_values) for inst in instances}
+        step_wall = (self._t_loop_end - self._t_loop
+                     if self._t_loop is not None and self._t_loop_end is not None else 0.0)
         return RunResult(columns, data, error, list(self.log), start_values, wall,
                          done if error is None else max(n_rows - 1, 0), self.step_size,
-                         self.coupling)
+                         self.coupling, step_wall)
 
     def _simulate(self, instances, ext, rows, progress, sink, chunk):
         by_name = {inst.name: inst for inst in instances}
@@ -363,11 +368,16 @@ class Master:
                 raise ValueError(f"connection source {src}.{svar} is not an output")
             if d_v.causality != "input":
                 raise ValueError(f"connection destination {dst}.{dvar} is not an input")
+        # Only the inputs the master drives and the outputs someone uses travel each step.
+        driven = {d for _, d in self.connections} | set(self.external_inputs)
+        used = {s for s, _ in self.connections} | {key for _, key in self.record}
         for inst in instances:
             inst.inputs = [v.name for v in inst.md.modelVariables
-                           if v.causality == "input" and v.type == "Real"]
+                           if v.causality == "input" and v.type == "Real"
+                           and ((inst.name, v.name) in driven or (inst.name, v.name) in used)]
             inst.outputs = [v.name for v in inst.md.modelVariables
-                            if v.causality == "output" and v.type == "Real"]
+                            if v.causality == "output" and v.type == "Real"
+                            and (inst.name, v.name) in used]
         offset = 0
         index = {}
         for inst in instances:
@@ -461,6 +471,7 @@ class Master:
         # -- stepping ---------------------------------------------------------------------------
         jacobi = self.coupling == "jacobi"
         k = 0
+        self._t_loop = _time.perf_counter()
         try:
             for k in range(n):
                 t = t0 + k * h
@@ -496,9 +507,11 @@ class Master:
                     values[inst.ext_idx] = ext[n, inst.ext_cols]
             row[pre_cols] = values[pre_idx]
             row[post_cols] = values[post_idx]
+            self._t_loop_end = _time.perf_counter()
             if progress is not None and n % chunk:
                 progress(n)
         except MasterError as exc:
+            self._t_loop_end = _time.perf_counter()
             # Rows 0..k-1 are complete; row k was not finished.
             exc.rows_done = k
             raise
