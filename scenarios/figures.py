@@ -87,8 +87,8 @@ def errors_figure(scenario, columns, data):
     t = data[:, list(columns).index("time")]
     fig, ax = _figure(3, 2, 8)
     specs = [("x - x_ref [m]", "v - v_ref [m/s]", "wheel"),
-             ("theta2 - theta2_ref [rad]", "omega2 - omega2_ref [rad/s]", "arm1"),
-             ("theta3_abs - theta3_abs_ref [rad]", "omega3_abs - omega3_abs_ref [rad/s]", "arm2")]
+             ("theta2 error [rad]", "omega2 error [rad/s]", "arm1"),
+             ("theta3_abs error [rad]", "omega3_abs error [rad/s]", "arm2")]
     for i, (pos_label, vel_label, key) in enumerate(specs):
         ax[i, 0].plot(t, e[:, 2 * i], color=_COLORS[key])
         ax[i, 0].set_ylabel(pos_label)
