@@ -16,6 +16,8 @@ propagate them to connected inputs before anyone leaves initialisation mode.
 """
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
 import sys
 import traceback
@@ -27,6 +29,50 @@ from .provenance import bundled_code_problems, import_problem
 from .variables import DescribedInteger, UnitReal, complete_model_description
 
 __all__ = ["WAcrobotSlaveBase"]
+
+#: The slave methods pythonfmu's binary calls after construction.
+_ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
+                 "do_step", "terminate", "get_real", "get_integer", "get_boolean", "get_string",
+                 "set_real", "set_integer", "set_boolean", "set_string", "_get_fmu_state",
+                 "_set_fmu_state")
+
+_py_incref = ctypes.pythonapi.Py_IncRef
+_py_incref.argtypes = [ctypes.py_object]
+_py_incref.restype = None
+
+
+def _survives_pythonfmu_cleanup(method):
+    """Wrap an entry point so that an exception leaving it cannot corrupt the host's heap.
+
+    When a callback raises, pythonfmu 0.7 (``handle_py_exception``) releases its references to
+    the slave instance, its class and its log queue, and ``fmi2FreeInstance`` releases the same
+    references a second time. Every host frees instances after errors, so without this the
+    class is freed while its module still uses it: we measured segfaults in the garbage
+    collector after a fatal exitInitializationMode followed by fmi2FreeInstance. One extra
+    reference each, taken as the exception passes, makes the second release harmless.
+    """
+    @functools.wraps(method)
+    def entry(self, *args):
+        try:
+            return method(self, *args)
+        except BaseException as exc:
+            if not getattr(exc, "_wacrobot_refs_held", False):
+                for obj in (self, type(self), self.log_queue):
+                    _py_incref(obj)
+                try:
+                    exc._wacrobot_refs_held = True
+                except AttributeError:   # pragma: no cover - exception without a __dict__
+                    pass
+            raise
+    entry._survives_pythonfmu_cleanup = True
+    return entry
+
+
+def _guard_entry_points(cls):
+    for name in _ENTRY_POINTS:
+        method = cls.__dict__.get(name)
+        if method is not None and not getattr(method, "_survives_pythonfmu_cleanup", False):
+            setattr(cls, name, _survives_pythonfmu_cleanup(method))
 
 
 class WAcrobotSlaveBase(Fmi2Slave):
@@ -45,6 +91,10 @@ class WAcrobotSlaveBase(Fmi2Slave):
     output_dependencies: dict = {}
     initial_dependencies: dict | None = None
     hidden_state: tuple = ()
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        _guard_entry_points(cls)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -97,6 +147,11 @@ class WAcrobotSlaveBase(Fmi2Slave):
                                           self.output_dependencies, self.initial_dependencies)
 
     # -- logging -------------------------------------------------------------------------------
+    def log(self, msg: str, status=Fmi2Status.ok, category=None, debug=None):
+        # pythonfmu hands the message to the host's logger as its printf format string, so a
+        # literal '%' must be doubled or a formatting host reads garbage arguments.
+        super().log(str(msg).replace("%", "%%"), status, category)
+
     def log_error(self, msg: str):
         self.log(msg, Fmi2Status.error)
 
@@ -219,3 +274,10 @@ class WAcrobotSlaveBase(Fmi2Slave):
 
     def step(self, current_time: float, step_size: float) -> bool:
         raise NotImplementedError
+
+
+# The entry points the base inherits from Fmi2Slave unchanged get the same protection.
+for _name in _ENTRY_POINTS:
+    if _name not in WAcrobotSlaveBase.__dict__:
+        setattr(WAcrobotSlaveBase, _name, getattr(Fmi2Slave, _name))
+_guard_entry_points(WAcrobotSlaveBase)
