@@ -48,11 +48,13 @@ from pathlib import Path
 
 import numpy as np
 
+from .fmu_log import STATUS_LABELS as _STATUS
+from .fmu_log import FmuLog, LogRecord
+
 __all__ = ["FMUSpec", "Master", "MasterError", "FMIStatusError", "NonFiniteOutputError",
            "RunResult", "LogRecord", "StepLimitWarning", "load_fmu", "COUPLINGS"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
-_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 _loaded: dict = {}
 
@@ -87,19 +89,6 @@ class FMUSpec:
     name: str
     path: str
     start_values: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class LogRecord:
-    """A message an FMU sent to the logger callback (or the master wrote about it)."""
-
-    instance: str
-    status: str
-    category: str
-    message: str
-
-    def __str__(self):
-        return f"[{self.instance}] {self.status} ({self.category}): {self.message}"
 
 
 class StepLimitWarning(UserWarning):
@@ -260,26 +249,11 @@ class Master:
 
     # -- logging ---------------------------------------------------------------------------------
     def _make_callbacks(self):
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy import calloc, free
-
-        def logger(env, instance_name, status, category, message):
-            self.log.append(LogRecord(_text(instance_name), _STATUS[status] if 0 <= status < 6
-                                      else str(status), _text(category), _text(message)))
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            # fmpy's native proxy formats the variadic message arguments ctypes cannot see.
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(callbacks))
-        except Exception:   # pragma: no cover - proxy missing on an exotic platform
-            pass
-        self._callbacks = callbacks   # keep the C callbacks alive for the whole run
-        return callbacks
+        # One FmuLog per run; its records are this master's log (see scenarios.fmu_log for why
+        # fmpy's native logger proxy is not used).
+        fmu_log = FmuLog()
+        fmu_log.records = self.log
+        return fmu_log.callbacks
 
     def _messages(self, instance, since):
         return [r for r in self.log[since:] if r.instance == instance]
@@ -624,9 +598,3 @@ def _split(ref):
     if not sep or not inst or not var:
         raise ValueError(f"'{ref}' is not 'instance.variable'")
     return inst, var
-
-
-def _text(value):
-    if value is None:
-        return ""
-    return value.decode("utf-8", "replace") if isinstance(value, bytes) else str(value)

@@ -30,8 +30,10 @@ import numpy as np
 # folder to sys.path, and a first import after that would pick the FMU's bundled copy.
 import plant
 
+from .fmu_log import FmuLog
+
 __all__ = ["SIGNALS", "INPUTS", "STATE_NAMES", "Case", "TorqueLaw", "load_cases", "load_case",
-           "time_grid", "FmuLog", "FmuPlant", "ModelPlant", "simulate", "compare",
+           "time_grid", "FmuPlant", "ModelPlant", "simulate", "compare",
            "read_trace", "write_trace", "verify", "find_reference_dir", "ComparisonRow",
            "DEFAULT_FMU"]
 
@@ -207,53 +209,6 @@ def read_trace(path) -> dict:
 
 
 # -- plants to drive ----------------------------------------------------------------------------
-class FmuLog:
-    """Collects an FMU's log messages (fmpy logger callback); optionally echoes errors.
-
-    Parameters
-    ----------
-    echo : file or None
-        Where to print messages with status >= warning as they arrive (None: only collect).
-    """
-
-    LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
-
-    def __init__(self, echo=None):
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy import calloc, free
-
-        self.messages = []          # (status label, message)
-        self.echo = echo
-        callbacks = fmi2CallbackFunctions()
-        # Keep the ctypes wrapper referenced for the lifetime of the FMU.
-        self._logger = fmi2CallbackLoggerTYPE(self._log)
-        callbacks.logger = self._logger
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from ctypes import byref
-
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(byref(callbacks))    # formats printf-style arguments natively
-        except Exception:                        # pragma: no cover - platform without proxy
-            pass
-        self.callbacks = callbacks
-
-    def _log(self, component, instance_name, status, category, message):
-        label = self.LABELS[status] if 0 <= status < len(self.LABELS) else str(status)
-        text = message.decode("utf-8", "replace") if message else ""
-        self.messages.append((label, text))
-        if self.echo is not None and status >= 1:
-            print(f"[{label}] {text}", file=self.echo)
-
-    def errors(self) -> list:
-        return [m for s, m in self.messages if s in ("DISCARD", "ERROR", "FATAL", "WARNING")]
-
-    def text(self) -> str:
-        return "\n".join(f"[{s}] {m}" for s, m in self.messages)
-
-
 class FmuPlant:
     """The plant FMU driven through fmpy (logging on, messages captured by :class:`FmuLog`).
 

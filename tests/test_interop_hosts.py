@@ -14,37 +14,17 @@ import pytest
 
 from fmu_src.provenance import FINGERPRINT_FILE
 from plant import WAcrobotModel, advance
-
-
-class Log:
-    """fmpy logger callback that keeps every message (category may be NULL in pythonfmu)."""
-
-    def __init__(self):
-        self.messages = []
-
-    def __call__(self, env, name, status, category, message):
-        self.messages.append((status, (message or b"").decode(errors="replace")))
-
-    def text(self):
-        return "\n".join(m for _, m in self.messages)
+from scenarios.fmu_log import FmuLog
 
 
 def _open(path, name, log=None):
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-    from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-    from fmpy import calloc, free
+    from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    callbacks = None
-    if log is not None:
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        fmu._test_callbacks = callbacks   # keep the ctypes callbacks alive
+    callbacks = None if log is None else log.callbacks
     fmu.instantiate(loggingOn=True, callbacks=callbacks)
     return fmu, {v.name: v.valueReference for v in md.modelVariables}
 
@@ -105,7 +85,7 @@ def test_an_fmu_of_another_version_refuses_to_mix(fmu_dir, tmp_path):
     """The test process runs the work tree's plant/; an FMU bundling a different plant/ must
     not silently run this one: its instantiation fails and the log names the module."""
     variant = _variant(fmu_dir / "WAcrobotPlant.fmu", tmp_path / "WAcrobotPlant.fmu")
-    log = Log()
+    log = FmuLog()
     with pytest.raises(Exception, match="instantiate"):
         _open(variant, "variant", log)
     text = log.text()
@@ -185,7 +165,7 @@ def test_plant_alone_in_fmpy_simulate_fmu_with_given_inputs(plant_fmu):
         assert result[name][-1] == pytest.approx(value, abs=1e-10)
 
 
-def test_simulate_fmu_returns_a_truncated_result_on_discard(plant_fmu):
+def test_simulate_fmu_returns_a_truncated_result_on_discard(plant_fmu, capfd):
     """The trap: a discarded step ends fmpy's simulate_fmu early WITHOUT an exception.
 
     Our tools never rely on simulate_fmu (the master checks every status); this records the
@@ -194,9 +174,58 @@ def test_simulate_fmu_returns_a_truncated_result_on_discard(plant_fmu):
 
     tau = np.array([(0.0, 0.0), (0.1, 0.0), (0.1, np.nan), (0.3, np.nan)],
                    dtype=[("time", float), ("tau1", float)])
-    messages = []
+    # No logger= here: fmpy would register it with its process-wide native proxy and leave a
+    # dangling pointer behind when this call returns (see scenarios/fmu_log.py). fmpy's default
+    # logger prints the FMU's messages instead.
     result = simulate_fmu(str(plant_fmu), stop_time=0.3, step_size=1e-3, input=tau,
-                          debug_logging=True,
-                          logger=lambda *args: messages.append(args[-1].decode()))
+                          debug_logging=True)
+    printed = capfd.readouterr().out
     assert result["time"][-1] < 0.2          # stopped near 0.1 s, no exception raised
-    assert any("tau1" in m and "not finite" in m for m in messages)
+    assert "tau1" in printed and "not finite" in printed
+
+
+_FATAL_THEN_FREE_HOST = textwrap.dedent("""
+    import gc, sys
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from scenarios.fmu_log import FmuLog
+    path = sys.argv[1]
+    md = read_model_description(path)
+    unzipped = extract(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    log = FmuLog()
+    for i in range(40):
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=f"bad{i}")
+        fmu.instantiate(callbacks=log.callbacks, loggingOn=True)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr["m2"]], [-1.0])
+        try:
+            fmu.exitInitializationMode()
+        except Exception:
+            pass
+        fmu.freeInstance()          # what every host does after an error
+        gc.collect()
+    good = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="good")
+    good.instantiate(callbacks=log.callbacks, loggingOn=True)
+    good.setupExperiment(startTime=0.0)
+    good.enterInitializationMode()
+    good.setReal([vr["theta2_start"]], [0.1])
+    good.exitInitializationMode()
+    good.doStep(0.0, 1e-3)
+    print("THETA2", good.getReal([vr["theta2"]])[0])
+    print("FATALS", sum(r.status == "fatal" for r in log.records))
+""")
+
+
+def test_freeing_instances_after_fatal_errors_does_not_corrupt_the_host(plant_fmu):
+    """pythonfmu 0.7 releases the slave's references twice (at the exception and again in
+    fmi2FreeInstance); without fmu_src.base's compensation this loop segfaults the host."""
+    run = subprocess.run([sys.executable, "-c", _FATAL_THEN_FREE_HOST, str(plant_fmu)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, f"host died with {run.returncode}: {run.stderr[-2000:]}"
+    assert "FATALS 40" in run.stdout
+    theta2 = float(run.stdout.split("THETA2", 1)[1].split()[0])
+    assert 0.1 < theta2 < 0.1001          # the fresh instance falls away from 0.1 rad

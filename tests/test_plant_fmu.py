@@ -10,7 +10,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from plant import WAcrobotModel, WAcrobotParameters, advance
-from scenarios.verify_plant import SIGNALS, FmuLog, FmuPlant, ModelPlant
+from scenarios.fmu_log import FmuLog
+from scenarios.verify_plant import SIGNALS, FmuPlant, ModelPlant
 
 FMI_OK, FMI_DISCARD, FMI_FATAL = 0, 2, 4
 
