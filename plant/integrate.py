@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP"]
+__all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT"]
 
 #: Longest RK4 substep [s]. At 1 ms the local error on the fastest open-loop mode
 #: (~17 1/s) is ~(0.017)^5/120 ~ 1e-11 relative: far below every tolerance used here.
 DEFAULT_MAX_SUBSTEP = 1e-3
+
+#: Longest substep [s] the plant FMU and scenario files accept. At 10 ms the RK4 local error on
+#: the ~17 1/s mode is ~(0.17)^5/120 ~ 1.3e-6 relative per substep (~1e-4 per second of motion):
+#: acceptable next to the ~1e-3 rad tracking errors, and the error grows with the fifth power of
+#: the substep (32x per doubling), so longer substeps are refused rather than silently inaccurate.
+MAX_SUBSTEP_LIMIT = 1e-2
 
 
 def substep_count(step: float, max_substep: float) -> int:
