@@ -26,7 +26,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 
 from .provenance import bundled_code_problems, import_problem
-from .variables import DescribedInteger, UnitReal, complete_model_description
+from .variables import DescribedBoolean, DescribedInteger, UnitReal, complete_model_description
 
 __all__ = ["WAcrobotSlaveBase"]
 
@@ -141,6 +141,15 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self.register_variable(DescribedInteger(name, description, causality=causality,
                                                 variability=getattr(Fmi2Variability, variability)))
 
+    def declare_boolean(self, name, causality, description, start=False, variability=None):
+        """Create attribute ``name`` = ``start`` and register it as a Boolean (no unit)."""
+        causality = getattr(Fmi2Causality, causality)
+        if variability is None:
+            variability = "fixed" if causality == Fmi2Causality.parameter else "discrete"
+        setattr(self, name, bool(start))
+        self.register_variable(DescribedBoolean(name, description, causality=causality,
+                                                variability=getattr(Fmi2Variability, variability)))
+
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)
         return complete_model_description(root, list(self.vars.values()),
@@ -191,6 +200,24 @@ class WAcrobotSlaveBase(Fmi2Slave):
             accepted_vrs.append(vr)
             accepted.append(value)
         super().set_integer(accepted_vrs, accepted)
+        self._initial_outputs_stale = True
+
+    def set_boolean(self, vrs, values):
+        accepted_vrs, accepted = [], []
+        for vr, value in zip(vrs, values):
+            var = self.vars[vr]
+            if self._initialized and var.causality == Fmi2Causality.parameter \
+                    and var.variability == Fmi2Variability.fixed:
+                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
+                self._input_faults[var.name] = msg
+                self.log_error(msg)
+                continue
+            self._input_faults.pop(var.name, None)
+            accepted_vrs.append(vr)
+            # fmi2Boolean is an int in C; store a real bool so getters and the FMU state
+            # (JSON) see True/False, not whatever integer the host passed.
+            accepted.append(bool(value))
+        super().set_boolean(accepted_vrs, accepted)
         self._initial_outputs_stale = True
 
     def get_real(self, vrs):

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Integer, Real
+from pythonfmu import Boolean, Integer, Real
 
-__all__ = ["UNIT_DEFINITIONS", "UnitReal", "DescribedInteger", "complete_model_description"]
+__all__ = ["UNIT_DEFINITIONS", "UnitReal", "DescribedInteger", "DescribedBoolean",
+           "complete_model_description"]
 
 #: SI base-unit exponents of every unit the FMUs use (FMI 2.0 <BaseUnit> attributes).
 UNIT_DEFINITIONS = {
@@ -47,6 +48,15 @@ class UnitReal(Real):
 
 class DescribedInteger(Integer):
     """A pythonfmu ``Integer`` that requires a description (FMI 2.0 Integers carry no unit)."""
+
+    def __init__(self, name: str, description: str, **kwargs):
+        if not description:
+            raise ValueError(f"variable {name} needs a description")
+        super().__init__(name, description=description, **kwargs)
+
+
+class DescribedBoolean(Boolean):
+    """A pythonfmu ``Boolean`` that requires a description (FMI 2.0 Booleans carry no unit)."""
 
     def __init__(self, name: str, description: str, **kwargs):
         if not description:
