@@ -4,14 +4,15 @@ from __future__ import annotations
 import math
 from math import isfinite
 
-from pythonfmu import DefaultExperiment
+from pythonfmu import DefaultExperiment, Real
 
 from fmu_src.base import WAcrobotSlaveBase
 from fmu_src.provenance import record_import_error
 
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.provenance)
-    from plant import (DEFAULT_MAX_SUBSTEP, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES,
-                       PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters, advance)
+    from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETER_DESCRIPTIONS,
+                       PARAMETER_NAMES, PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters,
+                       advance)
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -56,20 +57,33 @@ class WAcrobotPlant(WAcrobotSlaveBase):
                          start=getattr(defaults, name))
         for name, unit, desc in zip(STATE_NAMES, _STATE_UNITS, _STATE_DESCRIPTIONS):
             self.declare(f"{name}_start", "parameter", unit, f"Initial value: {desc[0].lower()}{desc[1:]}")
-        self.declare("max_substep", "parameter", "s", "Longest internal RK4 substep",
+        self.declare("max_substep", "parameter", "s",
+                     f"Longest internal RK4 substep, 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s",
                      start=DEFAULT_MAX_SUBSTEP)
+        self.declare_boolean(
+            "wheel_reaction", "parameter", "Wheel-motor reaction: true = the motor's stator is "
+            "fixed to the first arm, which receives -tau1 (physically complete actuation); "
+            "false = tau1 acts on the wheels only (the paper's actuation)", start=False)
         self._model = WAcrobotModel(defaults)
         self._x = (0.0,) * 6
         self._publish()
-        # Value reference -> attribute, for the fast getReal/setReal paths below.
-        self._real_names = {vr: v.local_name for vr, v in self.vars.items()}
+        # Value reference -> attribute of every Real, for the fast getReal/setReal paths below
+        # (a Boolean or unknown reference falls back to pythonfmu's type check).
+        self._real_names = {vr: v.local_name for vr, v in self.vars.items()
+                            if isinstance(v, Real)}
         self._input_names = {vr: v.local_name for vr, v in self.vars.items()
                              if v.causality.name == "input"}
 
+    def _parameters(self):
+        return WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES},
+                                  wheel_reaction=bool(self.wheel_reaction))
+
     def initialize(self):
-        params = WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES})
-        if not self.max_substep > 0.0:
-            raise ValueError(f"max_substep = {self.max_substep} s must be positive")
+        params = self._parameters()
+        if not 0.0 < self.max_substep <= MAX_SUBSTEP_LIMIT:
+            raise ValueError(f"max_substep = {self.max_substep} s is out of range: it must "
+                             f"satisfy 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s (RK4 accuracy "
+                             "on the ~17 1/s open-loop mode)")
         self._model = WAcrobotModel(params)
         self._x = tuple(getattr(self, f"{n}_start") for n in STATE_NAMES)
         self._publish()
@@ -129,8 +143,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         super()._set_fmu_state(state)
         # The parameters are part of the saved state; the model must follow them.
         if self._initialized:
-            self._model = WAcrobotModel(
-                WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES}))
+            self._model = WAcrobotModel(self._parameters())
         self._publish()
 
     def _publish(self):
