@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import DefaultExperiment
+from pythonfmu import DefaultExperiment, Real
 
 from fmu_src.base import WAcrobotSlaveBase
 from fmu_src.provenance import record_import_error
@@ -111,6 +111,12 @@ class WAcrobotController(WAcrobotSlaveBase):
         self.declare("tau2_max", "parameter", "N.m",
                      f"Elbow torque limit (saturation); {NO_LIMIT:g} or more = no limit",
                      start=NO_LIMIT)
+        # Declared last so that the value references of the older variables stay as they were.
+        self.declare_boolean(
+            "wheel_reaction", "parameter", "Design model: wheel-motor reaction (true = the first "
+            "arm receives -tau1, the physically complete actuation; false = tau1 acts on the "
+            "wheels only, the paper's actuation); sets the input matrix B of every LQR design",
+            start=False)
         self._controller = None
         self._controller_key = None
         # value reference -> attribute, for the per-step fast path of set_real
@@ -118,16 +124,18 @@ class WAcrobotController(WAcrobotSlaveBase):
                                   if v.name in INPUT_NAMES}
         # value reference -> attribute of every Real, for the fast path of get_real
         self._real_attributes = {vr: v.name for vr, v in self.vars.items()
-                                 if v.name not in ("tracked_arm", "schedule_points")}
+                                 if isinstance(v, Real)}
 
     # -- parameters ----------------------------------------------------------------------------
     def _parameter_key(self):
         names = PARAMETER_NAMES + tuple(f"Q{i}" for i in range(1, 7)) + (
             "R1", "R2", "schedule_min", "schedule_max", "tau1_max", "tau2_max")
-        return (self.tracked_arm, self.schedule_points) + tuple(getattr(self, n) for n in names)
+        return (self.tracked_arm, self.schedule_points, bool(self.wheel_reaction)) + tuple(
+            getattr(self, n) for n in names)
 
     def _build_controller(self):
-        params = WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES})
+        params = WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES},
+                                    wheel_reaction=bool(self.wheel_reaction))
         lo, hi, n = self.schedule_min, self.schedule_max, self.schedule_points
         if lo == 0.0 and hi == 0.0 and n > 1:
             lo = hi = None   # the tracked arm's default range
