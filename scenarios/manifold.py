@@ -72,7 +72,8 @@ def register(subparsers):
     p = subparsers.add_parser("manifold", help="plot the equilibrium sets for several C (Fig. 2)",
                               description="Plot the equilibrium manifold for several values of "
                                           "the parameter C (paper Fig. 2).")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="PNG file (default: %(default)s)")
+    p.add_argument("--out", default=str(DEFAULT_OUT),
+                   help="PNG file, or a folder to write manifold.png into (default: %(default)s)")
     p.add_argument("--C", dest="c_values", type=float, nargs="+", default=list(DEFAULT_C_VALUES),
                    metavar="C", help="values of C (default: %(default)s; Table 2 is always added)")
     p.set_defaults(func=_cli_manifold)
@@ -84,6 +85,12 @@ def _cli_manifold(args) -> int:
         print(f"error: --C values must be positive, got {bad}")
         return 2
     out = Path(args.out)
+    if out.is_dir() or not out.suffix:
+        # `--out results` means the folder, as for `wacrobot run --out`.
+        out = out / DEFAULT_OUT.name
+    if out.suffix.lower() != ".png":
+        print(f"error: --out {args.out}: the figure is a PNG file (or give a folder)")
+        return 2
     out.parent.mkdir(parents=True, exist_ok=True)
     manifold_figure(args.c_values).savefig(out)
     print(f"wrote {out}")

@@ -82,3 +82,13 @@ def test_snapshot_figure_draws_a_pose_per_second(short_run):
     ax = fig.axes[0]
     assert len(ax.patches) == 5            # wheels at t = 0, 0.5, 1, 1.5, 2 s
     assert ax.get_xlabel() == "x [m]"
+
+
+def test_manifold_command_accepts_a_folder_or_a_png_path(tmp_path):
+    from scenarios.cli import main
+
+    assert main(["manifold", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "manifold.png").stat().st_size > 10_000
+    assert main(["manifold", "--out", str(tmp_path / "new" / "fig2.png")]) == 0
+    assert (tmp_path / "new" / "fig2.png").is_file()
+    assert main(["manifold", "--out", str(tmp_path / "fig.pdf")]) == 2
