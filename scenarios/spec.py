@@ -21,6 +21,7 @@ A scenario file is small and declarative (see ``docs/scenarios.md`` for the full
     # omega2 = 0.1
 
     [plant]                  # optional overrides, keyed by plant FMU variable names
+    # wheel_reaction = true  # Booleans are TOML true/false (the first arm receives -tau1)
     [controller]             # optional overrides, keyed by controller FMU variable names
 
 The run starts on the equilibrium of the manifold at the references' initial values (wheel at
@@ -41,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from plant import (InfeasibleEquilibrium, PARAMETER_NAMES, ParameterError, WAcrobotParameters,
-                   equilibrium_first_arm, equilibrium_second_arm)
+from plant import (MAX_SUBSTEP_LIMIT, InfeasibleEquilibrium, PARAMETER_NAMES, ParameterError,
+                   WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
 __all__ = ["Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
@@ -63,8 +64,12 @@ DEFAULT_COUPLING = "gauss-seidel"
 _TOP_KEYS = {"name", "description", "tracked_arm", "step", "stop_time", "start_time", "coupling",
              "wheel", "arm", "initial", "plant", "controller"}
 _TRAJECTORY_KEYS = {"start", "end", "t0", "duration", "blend", "velocity"}
-_PLANT_KEYS = set(PARAMETER_NAMES) | {"max_substep"}
-_CONTROLLER_KEYS = set(PARAMETER_NAMES) | {f"Q{i}" for i in range(1, 7)} | {
+#: Boolean FMU parameters of both FMUs (the actuation of the plant / of the design model).
+_BOOLEAN_KEYS = {"wheel_reaction"}
+#: Keys of both sections that select the model itself (physical parameters and actuation).
+MODEL_KEYS = frozenset(PARAMETER_NAMES) | _BOOLEAN_KEYS
+_PLANT_KEYS = set(MODEL_KEYS) | {"max_substep"}
+_CONTROLLER_KEYS = set(MODEL_KEYS) | {f"Q{i}" for i in range(1, 7)} | {
     "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
 _INTEGER_CONTROLLER_KEYS = {"schedule_points"}
 
@@ -189,14 +194,14 @@ class Scenario:
         return values
 
     def plant_params(self) -> WAcrobotParameters:
-        """Physical parameters of the simulated plant (Table 2 with the overrides)."""
-        return WAcrobotParameters().replace(
-            **{k: v for k, v in self.plant_parameters.items() if k in PARAMETER_NAMES})
+        """Physical parameters and actuation of the simulated plant (Table 2, the paper's
+        actuation, with the overrides)."""
+        return _model_parameters(self.plant_parameters)
 
     def design_params(self) -> WAcrobotParameters:
-        """Parameters of the controller's design model (Table 2 with its overrides)."""
-        return WAcrobotParameters().replace(
-            **{k: v for k, v in self.controller_parameters.items() if k in PARAMETER_NAMES})
+        """Parameters and actuation of the controller's design model (Table 2, the paper's
+        actuation, with its overrides)."""
+        return _model_parameters(self.controller_parameters)
 
     def uses_default_models(self) -> bool:
         """True when neither plant nor controller parameters are overridden."""
@@ -278,11 +283,14 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
     plant_parameters = _overrides(source, "plant", data.get("plant", {}), _PLANT_KEYS, set())
     controller_parameters = _overrides(source, "controller", data.get("controller", {}),
                                        _CONTROLLER_KEYS, _INTEGER_CONTROLLER_KEYS)
+    if "max_substep" in plant_parameters and not (
+            0.0 < plant_parameters["max_substep"] <= MAX_SUBSTEP_LIMIT):
+        raise ScenarioError(source, "plant.max_substep",
+                            f"must satisfy 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s, got "
+                            f"{plant_parameters['max_substep']}")
     try:
-        plant_p = WAcrobotParameters().replace(
-            **{k: v for k, v in plant_parameters.items() if k in PARAMETER_NAMES})
-        design_p = WAcrobotParameters().replace(
-            **{k: v for k, v in controller_parameters.items() if k in PARAMETER_NAMES})
+        plant_p = _model_parameters(plant_parameters)
+        design_p = _model_parameters(controller_parameters)
     except ParameterError as exc:
         raise ScenarioError(source, "plant/controller", str(exc)) from None
 
@@ -320,6 +328,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                         controller_parameters=controller_parameters)
     _check_timing(scenario)
     return scenario
+
+
+def _model_parameters(overrides) -> WAcrobotParameters:
+    return WAcrobotParameters().replace(
+        **{k: v for k, v in overrides.items() if k in MODEL_KEYS})
 
 
 # -- validation helpers -------------------------------------------------------------------------
@@ -365,7 +378,12 @@ def _overrides(source, section, table, allowed, integers):
     _unknown(source, section, table, allowed)
     out = {}
     for key, value in table.items():
-        if key in integers:
+        if key in _BOOLEAN_KEYS:
+            if not isinstance(value, bool):
+                raise ScenarioError(source, f"{section}.{key}",
+                                    f"must be true or false, got {value!r}")
+            out[key] = value
+        elif key in integers:
             if isinstance(value, bool) or not isinstance(value, int) or value < 2:
                 raise ScenarioError(source, f"{section}.{key}",
                                     f"must be an integer >= 2, got {value!r}")

@@ -249,8 +249,13 @@ class FmuPlant:
         try:
             self.fmu.setupExperiment(startTime=0.0)
             self.fmu.enterInitializationMode()
-            if values:
-                self.fmu.setReal([self.vr[k] for k in values], [float(v) for v in values.values()])
+            # Python bools (the wheel_reaction option) are FMI Booleans; everything else Real.
+            flags = {k: v for k, v in values.items() if isinstance(v, bool)}
+            reals = {k: v for k, v in values.items() if k not in flags}
+            if flags:
+                self.fmu.setBoolean([self.vr[k] for k in flags], list(flags.values()))
+            if reals:
+                self.fmu.setReal([self.vr[k] for k in reals], [float(v) for v in reals.values()])
             self.fmu.exitInitializationMode()
         except Exception:
             self._fatal = True
