@@ -1,6 +1,6 @@
 """Benchmark of a full scenario: FMU co-simulation vs the plumbing floor and vs python-control.
 
-Run: ``python -m benchmarks.bench_scenario [SCENARIO]`` (default ``wheels-and-arm``).
+Run from the repository root: ``python benchmarks/bench_scenario.py [SCENARIO]`` (default ``wheels-and-arm``).
 
 1. Per-step cost of the scenario through the plant and controller FMUs with our master
    (``Master.run``, stepping loop only: no instantiation), against the same master driving two
@@ -29,7 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import trivial_fmu  # noqa: F401  (imports pythonfmu.builder first)
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))   # runnable as a script or with -m from the repository root
+
+from benchmarks.common import trivial_fmu  # noqa: E402,F401  (imports pythonfmu.builder first)
 
 
 def _fmu_paths():
