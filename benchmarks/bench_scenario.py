@@ -110,8 +110,12 @@ def main(argv=None):
     from scenarios.inprocess import run_inprocess
     from scenarios.spec import load_scenario
 
-    argv = sys.argv[1:] if argv is None else argv
-    scenario = load_scenario(argv[0] if argv else "wheels-and-arm")
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default="wheels-and-arm",
+                        help="shipped scenario name or .toml path (default: %(default)s)")
+    scenario = load_scenario(parser.parse_args(argv).scenario)
     paths = _fmu_paths()
     repeat = 3
     rows = []
