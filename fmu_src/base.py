@@ -165,60 +165,42 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self.log(msg, Fmi2Status.error)
 
     # -- guarded FMI calls ---------------------------------------------------------------------
-    def set_real(self, vrs, values):
+    def _accepted(self, vrs, values, finite_only=False):
+        """The (references, values) a set call may apply; refused ones are logged as faults.
+
+        Refused: non-finite Reals (the last value is kept) and fixed parameters after
+        initialisation. A refusal is remembered until a valid value replaces it, so the next
+        doStep returns fmi2Discard and names it.
+        """
         accepted_vrs, accepted = [], []
         for vr, value in zip(vrs, values):
             var = self.vars[vr]
-            if not math.isfinite(value):
+            if finite_only and not math.isfinite(value):
                 msg = f"{var.name} = {value} is not finite; value refused, kept {var.getter()}"
-                self._input_faults[var.name] = msg
-                self.log_error(msg)
-                continue
-            if self._initialized and var.causality == Fmi2Causality.parameter \
+            elif self._initialized and var.causality == Fmi2Causality.parameter \
                     and var.variability == Fmi2Variability.fixed:
                 msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
-                self._input_faults[var.name] = msg
-                self.log_error(msg)
+            else:
+                self._input_faults.pop(var.name, None)
+                accepted_vrs.append(vr)
+                accepted.append(value)
                 continue
-            self._input_faults.pop(var.name, None)
-            accepted_vrs.append(vr)
-            accepted.append(value)
-        super().set_real(accepted_vrs, accepted)
+            self._input_faults[var.name] = msg
+            self.log_error(msg)
         self._initial_outputs_stale = True
+        return accepted_vrs, accepted
+
+    def set_real(self, vrs, values):
+        super().set_real(*self._accepted(vrs, values, finite_only=True))
 
     def set_integer(self, vrs, values):
-        accepted_vrs, accepted = [], []
-        for vr, value in zip(vrs, values):
-            var = self.vars[vr]
-            if self._initialized and var.causality == Fmi2Causality.parameter \
-                    and var.variability == Fmi2Variability.fixed:
-                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
-                self._input_faults[var.name] = msg
-                self.log_error(msg)
-                continue
-            self._input_faults.pop(var.name, None)
-            accepted_vrs.append(vr)
-            accepted.append(value)
-        super().set_integer(accepted_vrs, accepted)
-        self._initial_outputs_stale = True
+        super().set_integer(*self._accepted(vrs, values))
 
     def set_boolean(self, vrs, values):
-        accepted_vrs, accepted = [], []
-        for vr, value in zip(vrs, values):
-            var = self.vars[vr]
-            if self._initialized and var.causality == Fmi2Causality.parameter \
-                    and var.variability == Fmi2Variability.fixed:
-                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
-                self._input_faults[var.name] = msg
-                self.log_error(msg)
-                continue
-            self._input_faults.pop(var.name, None)
-            accepted_vrs.append(vr)
-            # fmi2Boolean is an int in C; store a real bool so getters and the FMU state
-            # (JSON) see True/False, not whatever integer the host passed.
-            accepted.append(bool(value))
-        super().set_boolean(accepted_vrs, accepted)
-        self._initial_outputs_stale = True
+        accepted_vrs, accepted = self._accepted(vrs, values)
+        # fmi2Boolean is an int in C; store a real bool so getters and the FMU state (JSON) see
+        # True/False, not whatever integer the host passed.
+        super().set_boolean(accepted_vrs, [bool(v) for v in accepted])
 
     def get_real(self, vrs):
         if self._in_initialization and self._initial_outputs_stale:
