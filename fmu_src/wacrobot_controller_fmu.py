@@ -16,15 +16,15 @@ from fmu_src.provenance import record_import_error
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE,
                             TrackingController)
+    from plant import STATE_NAMES, STATE_UNITS
     from plant import (PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
                        InfeasibleEquilibrium, WAcrobotParameters)
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
     PLANT_VERSION = "unknown"
+    STATE_NAMES = STATE_UNITS = ()   # never used: the instance refuses to start
 
-STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
-_STATE_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
 _STATE_DESCRIPTIONS = (
     "Measured wheel rotation angle (plant output theta1)",
     "Measured first-arm angle from the vertical (plant output theta2)",
@@ -70,7 +70,7 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for name, unit, desc in zip(STATE_NAMES, _STATE_UNITS, _STATE_DESCRIPTIONS):
+        for name, unit, desc in zip(STATE_NAMES, STATE_UNITS, _STATE_DESCRIPTIONS):
             self.declare(name, "input", unit, desc)
         for name, unit, desc in REFERENCE_INPUTS:
             self.declare(name, "input", unit, desc)

@@ -10,6 +10,7 @@ from fmu_src.base import WAcrobotSlaveBase
 from fmu_src.provenance import record_import_error
 
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.provenance)
+    from plant import STATE_NAMES, STATE_UNITS
     from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETER_DESCRIPTIONS,
                        PARAMETER_NAMES, PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters,
                        advance)
@@ -17,9 +18,8 @@ try:  # a host without numpy gets a clear message at instantiation (see fmu_src.
 except ImportError as exc:
     record_import_error(__name__, exc)
     PLANT_VERSION = "unknown"
+    STATE_NAMES = STATE_UNITS = ()   # never used: the instance refuses to start
 
-STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
-_STATE_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
 _STATE_DESCRIPTIONS = (
     "Wheel rotation angle (continuous, not wrapped)",
     "First-arm angle from the vertical (continuous, not wrapped)",
@@ -46,7 +46,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         super().__init__(**kwargs)
         self.declare("tau1", "input", "N.m", "Wheel motor torque (held over the step)")
         self.declare("tau2", "input", "N.m", "Elbow motor torque on the second arm (held over the step)")
-        for name, unit, desc in zip(STATE_NAMES, _STATE_UNITS, _STATE_DESCRIPTIONS):
+        for name, unit, desc in zip(STATE_NAMES, STATE_UNITS, _STATE_DESCRIPTIONS):
             self.declare(name, "output", unit, desc)
         self.declare("theta3_abs", "output", "rad", "Second-arm angle from the vertical, theta2 + theta3")
         self.declare("x", "output", "m", "Wheel-centre position, l1*theta1")
@@ -55,7 +55,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         for name in PARAMETER_NAMES:
             self.declare(name, "parameter", PARAMETER_UNITS[name], PARAMETER_DESCRIPTIONS[name],
                          start=getattr(defaults, name))
-        for name, unit, desc in zip(STATE_NAMES, _STATE_UNITS, _STATE_DESCRIPTIONS):
+        for name, unit, desc in zip(STATE_NAMES, STATE_UNITS, _STATE_DESCRIPTIONS):
             self.declare(f"{name}_start", "parameter", unit, f"Initial value: {desc[0].lower()}{desc[1:]}")
         self.declare("max_substep", "parameter", "s",
                      f"Longest internal RK4 substep, 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s",

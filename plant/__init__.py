@@ -4,7 +4,7 @@ Physics lives here and only here; the FMU adapters, the controller and the tests
 """
 from .params import (PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS, ParameterError,
                      WAcrobotParameters)
-from .dynamics import WAcrobotModel
+from .dynamics import STATE_NAMES, STATE_UNITS, WAcrobotModel
 from .equilibrium import (Equilibrium, InfeasibleEquilibrium, equilibrium_first_arm,
                           equilibrium_second_arm, first_arm_limit, first_arm_slope, parameter_C,
                           second_arm_limit, second_arm_slope)
@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "WAcrobotParameters", "ParameterError", "PARAMETER_NAMES", "PARAMETER_UNITS",
-    "PARAMETER_DESCRIPTIONS", "WAcrobotModel", "Equilibrium", "InfeasibleEquilibrium",
+    "PARAMETER_DESCRIPTIONS", "WAcrobotModel", "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium",
     "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",
     "equilibrium_second_arm", "first_arm_slope", "second_arm_slope", "advance", "rk4_step",
     "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT", "linearize_equilibrium",

@@ -19,7 +19,11 @@ import numpy as np
 
 from .params import WAcrobotParameters
 
-__all__ = ["WAcrobotModel"]
+__all__ = ["WAcrobotModel", "STATE_NAMES", "STATE_UNITS"]
+
+#: The state, in the order every part of the project uses (theta3 relative to the first arm).
+STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
+STATE_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
 
 
 class WAcrobotModel:

@@ -42,15 +42,14 @@ from pathlib import Path
 
 import numpy as np
 
-from plant import (MAX_SUBSTEP_LIMIT, InfeasibleEquilibrium, PARAMETER_NAMES, ParameterError,
-                   WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
+from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
+                   ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
 __all__ = ["Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
 
 #: The scenarios shipped with the package, in the paper's order.
 PAPER_SCENARIOS = ("wheels", "wheels-arm-1rad", "arm", "wheels-and-arm", "second-arm")
-STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
 COUPLINGS = ("gauss-seidel", "jacobi")
 
 #: Defaults documented in docs/scenarios.md (the paper gives no timing).

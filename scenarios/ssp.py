@@ -28,6 +28,8 @@ from pathlib import Path
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, register_namespace, tostring
 
+from plant import STATE_NAMES
+
 __all__ = ["NAMESPACES", "INSTANCES", "DEFAULT_OUT", "system_structure", "ssd_text",
            "export_ssp", "reference_start_values", "component_start_values", "connections"]
 
@@ -43,7 +45,6 @@ for _prefix, _uri in NAMESPACES.items():
 #: SSP component name -> FMU model identifier.
 INSTANCES = {"plant": "WAcrobotPlant", "controller": "WAcrobotController",
              "reference": "WAcrobotReference"}
-STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
 REFERENCE_NAMES = ("x_ref", "v_ref", "arm_ref", "arm_rate_ref")
 DEFAULT_OUT = Path("build") / "ssp"
 

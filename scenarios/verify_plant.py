@@ -37,7 +37,7 @@ __all__ = ["SIGNALS", "INPUTS", "STATE_NAMES", "Case", "TorqueLaw", "load_cases"
            "read_trace", "write_trace", "verify", "find_reference_dir", "ComparisonRow",
            "DEFAULT_FMU"]
 
-STATE_NAMES = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
+STATE_NAMES = plant.STATE_NAMES
 #: Plant outputs compared against the reference, in CSV column order.
 SIGNALS = STATE_NAMES + ("theta3_abs", "x", "energy")
 #: Applied torques, recorded in the CSV (the value held over [t_k, t_k + h)).
