@@ -19,10 +19,11 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import operator
 import sys
 import traceback
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
 from .provenance import bundled_code_problems, import_problem
@@ -102,6 +103,9 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._in_initialization = False
         self._initial_outputs_stale = True
         self._input_faults: dict = {}
+        # Per-step fast paths of get_real/set_real: value-reference tuple -> cached accessor.
+        self._real_getters: dict = {}
+        self._input_setters: dict = {}
         self._refuse_foreign_host()
 
     def _refuse_foreign_host(self):
@@ -191,7 +195,27 @@ class WAcrobotSlaveBase(Fmi2Slave):
         return accepted_vrs, accepted
 
     def set_real(self, vrs, values):
+        # Per-step fast path: finite values for inputs only, after initialisation, no pending
+        # fault. Same effect as the guarded path below at a fraction of its cost.
+        if self._initialized and not self._input_faults:
+            names = self._input_setters.get(tuple(vrs))
+            if names is None:
+                names = self._input_setters[tuple(vrs)] = self._input_names_of(vrs)
+            if names and all(map(math.isfinite, values)):
+                for name, value in zip(names, values):
+                    setattr(self, name, value)
+                return
         super().set_real(*self._accepted(vrs, values, finite_only=True))
+
+    def _input_names_of(self, vrs):
+        """Attribute names if every reference is a Real input, else False (-> guarded path)."""
+        names = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if not (isinstance(var, Real) and var.causality == Fmi2Causality.input):
+                return False
+            names.append(var.local_name)
+        return names
 
     def set_integer(self, vrs, values):
         super().set_integer(*self._accepted(vrs, values))
@@ -203,9 +227,31 @@ class WAcrobotSlaveBase(Fmi2Slave):
         super().set_boolean(accepted_vrs, [bool(v) for v in accepted])
 
     def get_real(self, vrs):
-        if self._in_initialization and self._initial_outputs_stale:
-            self._refresh_initial_outputs()
-        return super().get_real(vrs)
+        if self._in_initialization:
+            if self._initial_outputs_stale:
+                self._refresh_initial_outputs()
+            return super().get_real(vrs)
+        # pythonfmu's get_real does an ABC isinstance check and a lambda call per variable;
+        # every Real here is a plain float attribute, so read them with one cached attrgetter.
+        getter = self._real_getters.get(tuple(vrs))
+        if getter is None:
+            getter = self._real_getters[tuple(vrs)] = self._real_getter_of(vrs)
+        return getter(self) if getter else super().get_real(vrs)
+
+    def _real_getter_of(self, vrs):
+        """A callable returning the values as a list (pythonfmu's C side needs a list), or False
+        if a reference is not a Real (pythonfmu's own get_real then reports the error)."""
+        names = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if not isinstance(var, Real):
+                return False
+            names.append(var.local_name)
+        if len(names) == 1:
+            name = names[0]
+            return lambda obj: [getattr(obj, name)]
+        many = operator.attrgetter(*names)
+        return lambda obj: list(many(obj))
 
     def enter_initialization_mode(self):
         self._in_initialization = True

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from pythonfmu import DefaultExperiment, Real
+from pythonfmu import DefaultExperiment
 
 from fmu_src.base import WAcrobotSlaveBase
 from fmu_src.provenance import record_import_error
@@ -119,12 +119,6 @@ class WAcrobotController(WAcrobotSlaveBase):
             start=False)
         self._controller = None
         self._controller_key = None
-        # value reference -> attribute, for the per-step fast path of set_real
-        self._input_attributes = {vr: v.name for vr, v in self.vars.items()
-                                  if v.name in INPUT_NAMES}
-        # value reference -> attribute of every Real, for the fast path of get_real
-        self._real_attributes = {vr: v.name for vr, v in self.vars.items()
-                                 if isinstance(v, Real)}
 
     # -- parameters ----------------------------------------------------------------------------
     def _parameter_key(self):
@@ -147,36 +141,6 @@ class WAcrobotController(WAcrobotSlaveBase):
         self._controller_key = self._parameter_key()
 
     # -- FMI -----------------------------------------------------------------------------------
-    def get_real(self, vrs):
-        # pythonfmu's get_real does an isinstance check and a lambda call per variable; after
-        # initialisation read the attributes directly (an Integer or unknown reference falls
-        # back to pythonfmu's own error).
-        if self._in_initialization:
-            return super().get_real(vrs)
-        names = self._real_attributes
-        try:
-            return [getattr(self, names[vr]) for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)
-
-    def set_real(self, vrs, values):
-        # Per-step fast path (inputs only, all finite, after initialisation): the same effect as
-        # the guarded base method at a third of its cost. Anything else takes the guarded path.
-        if self._initialized:
-            attributes = self._input_attributes
-            try:
-                names = [attributes[vr] for vr in vrs]
-            except KeyError:
-                names = None
-            if names is not None and all(map(math.isfinite, values)):
-                for name, value in zip(names, values):
-                    setattr(self, name, value)
-                if self._input_faults:
-                    for name in names:
-                        self._input_faults.pop(name, None)
-                return
-        super().set_real(vrs, values)
-
     def initialize(self):
         if self._controller_key != self._parameter_key():
             self._build_controller()

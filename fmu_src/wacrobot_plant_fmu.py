@@ -2,9 +2,8 @@
 from __future__ import annotations
 
 import math
-from math import isfinite
 
-from pythonfmu import DefaultExperiment, Real
+from pythonfmu import DefaultExperiment
 
 from fmu_src.base import WAcrobotSlaveBase
 from fmu_src.provenance import record_import_error
@@ -67,12 +66,6 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         self._model = WAcrobotModel(defaults)
         self._x = (0.0,) * 6
         self._publish()
-        # Value reference -> attribute of every Real, for the fast getReal/setReal paths below
-        # (a Boolean or unknown reference falls back to pythonfmu's type check).
-        self._real_names = {vr: v.local_name for vr, v in self.vars.items()
-                            if isinstance(v, Real)}
-        self._input_names = {vr: v.local_name for vr, v in self.vars.items()
-                             if v.causality.name == "input"}
 
     def _parameters(self):
         return WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES},
@@ -110,35 +103,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         self._publish()
         return True
 
-    # -- fast FMI accessors (the per-step calls; see docs/performance.md) ------------------------
-    def get_real(self, vrs):
-        # pythonfmu's get_real does an ABC isinstance check and a lambda call per variable; every
-        # variable of this slave is a Real attribute, so read the attributes directly.
-        if self._in_initialization:
-            return super().get_real(vrs)
-        names = self._real_names
-        try:
-            return [getattr(self, names[vr]) for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)        # unknown reference: pythonfmu's error
-
-    def set_real(self, vrs, values):
-        # Fast path for the common case (finite torques after initialisation); everything else
-        # (non-finite values, parameters, pending faults) goes through the guarded base.
-        if self._initialized and not self._input_faults:
-            inputs = self._input_names
-            pairs = []
-            for vr, value in zip(vrs, values):
-                name = inputs.get(vr)
-                if name is None or not isfinite(value):
-                    break
-                pairs.append((name, value))
-            else:
-                for name, value in pairs:
-                    setattr(self, name, value)
-                return
-        super().set_real(vrs, values)
-
+    # -- FMU state ---------------------------------------------------------------------------
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)
         # The parameters are part of the saved state; the model must follow them.
