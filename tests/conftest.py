@@ -27,3 +27,30 @@ def fmu_dir(tmp_path_factory) -> Path:
 def plant_fmu(fmu_dir) -> Path:
     """Path of the freshly built WAcrobotPlant.fmu."""
     return fmu_dir / "WAcrobotPlant.fmu"
+
+
+@pytest.fixture(scope="session")
+def plant_unzip_dir(plant_fmu, tmp_path_factory) -> Path:
+    """WAcrobotPlant.fmu extracted once: many instances, one folder."""
+    from fmpy import extract
+    return Path(extract(str(plant_fmu), unzipdir=str(tmp_path_factory.mktemp("plant_unzipped"))))
+
+
+@pytest.fixture
+def open_plant(plant_fmu, plant_unzip_dir):
+    """Factory ``open_plant(initial, parameters=None, log=None)``: an initialised
+    :class:`scenarios.verify_plant.FmuPlant` with logging on; all are closed after the test."""
+    from scenarios.fmu_log import FmuLog
+    from scenarios.verify_plant import FmuPlant
+
+    opened = []
+
+    def factory(initial, parameters=None, log=None):
+        fmu = FmuPlant(plant_fmu, parameters, initial, log=log or FmuLog(),
+                       unzip_dir=plant_unzip_dir)
+        opened.append(fmu)
+        return fmu
+
+    yield factory
+    for fmu in opened:
+        fmu.close()

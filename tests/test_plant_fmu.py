@@ -11,7 +11,7 @@ from fmpy.fmi1 import FMICallException
 
 from plant import WAcrobotModel, WAcrobotParameters, advance
 from scenarios.fmu_log import FmuLog
-from scenarios.verify_plant import SIGNALS, FmuPlant, ModelPlant
+from scenarios.verify_plant import SIGNALS, ModelPlant
 
 FMI_OK, FMI_DISCARD, FMI_FATAL = 0, 2, 4
 
@@ -19,27 +19,6 @@ PARAMETERS = ("m1", "m2", "m3", "l1", "l2", "l3", "lc2", "lc3", "I1", "I2", "I3"
 STATE = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
 START = dict(theta1_start=0.3, theta2_start=0.4, theta3_start=-0.9, omega1_start=0.5,
              omega2_start=-1.0, omega3_start=2.0)
-
-
-@pytest.fixture(scope="module")
-def unzip_dir(plant_fmu, tmp_path_factory):
-    from fmpy import extract
-    return extract(str(plant_fmu), unzipdir=str(tmp_path_factory.mktemp("plant_unzipped")))
-
-
-@pytest.fixture
-def open_plant(plant_fmu, unzip_dir):
-    """Factory: an initialised FmuPlant with logging on; closed after the test."""
-    opened = []
-
-    def factory(parameters=None, initial=START, log=None):
-        p = FmuPlant(plant_fmu, parameters, initial, log=log or FmuLog(), unzip_dir=unzip_dir)
-        opened.append(p)
-        return p
-
-    yield factory
-    for p in opened:
-        p.close()
 
 
 def _model_description(plant_fmu):
@@ -81,7 +60,7 @@ def test_fmpy_validate_reports_no_problems(plant_fmu):
 
 def test_outputs_match_in_process_advance(open_plant):
     """Same code, same arithmetic: the FMU trace equals the in-process plant.advance trace."""
-    fmu = open_plant()
+    fmu = open_plant(START)
     model = WAcrobotModel()
     ref = ModelPlant(model, [START[f"{n}_start"] for n in STATE])
     assert fmu.outputs() == pytest.approx(ref.outputs(), abs=1e-15)
@@ -100,7 +79,7 @@ def test_outputs_match_in_process_advance(open_plant):
 
 def test_parameters_reach_the_model(open_plant):
     params = dict(m3=0.9, lc3=0.2, g=9.7)
-    fmu = open_plant(parameters=params)
+    fmu = open_plant(START, parameters=params)
     ref = ModelPlant(WAcrobotModel(WAcrobotParameters().replace(**params)),
                      [START[f"{n}_start"] for n in STATE])
     for k in range(20):
@@ -123,7 +102,7 @@ def test_angles_are_not_wrapped(open_plant):
 
 
 def test_fmu_state_replay_gives_identical_outputs(open_plant):
-    fmu = open_plant()
+    fmu = open_plant(START)
     for k in range(10):
         fmu.step(k * 0.01, 0.01, 0.02, 0.1)
     saved = fmu.fmu.getFMUstate()
@@ -155,7 +134,7 @@ def _discarded(fmu, t, h, tau1, tau2):
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_torque_discards_step_and_keeps_state(open_plant, name, index, bad):
     log = FmuLog()
-    fmu = open_plant(log=log)
+    fmu = open_plant(START, log=log)
     fmu.step(0.0, 0.01, 0.01, 0.05)
     before = fmu.outputs()
     torques = [0.01, 0.05]
@@ -172,7 +151,7 @@ def test_non_finite_torque_discards_step_and_keeps_state(open_plant, name, index
 @pytest.mark.parametrize("h", [0.0, -1e-3, math.nan])
 def test_non_positive_step_is_refused(open_plant, h):
     log = FmuLog()
-    fmu = open_plant(log=log)
+    fmu = open_plant(START, log=log)
     before = fmu.outputs()
     assert _discarded(fmu, 0.0, h, 0.0, 0.0) == FMI_DISCARD
     assert fmu.outputs() == before
@@ -182,7 +161,7 @@ def test_non_positive_step_is_refused(open_plant, h):
 
 def test_runaway_state_discards_and_keeps_last_good_state(open_plant):
     log = FmuLog()
-    fmu = open_plant(log=log)
+    fmu = open_plant(START, log=log)
     fmu.step(0.0, 0.01, 0.0, 0.1)
     before = fmu.outputs()
     # Finite but absurd: the accelerations overflow to inf/nan within the step.
@@ -204,20 +183,20 @@ def test_runaway_state_discards_and_keeps_last_good_state(open_plant):
 def test_invalid_parameters_fail_initialisation_with_named_message(open_plant, parameters, names):
     log = FmuLog()
     with pytest.raises(FMICallException) as info:
-        open_plant(parameters=parameters, log=log)
+        open_plant(START, parameters=parameters, log=log)
     assert info.value.status >= FMI_DISCARD       # pythonfmu: fmi2Fatal
     text = log.text()
     for name in names:
         assert name in text, (name, text)
     # A fresh instance of the same FMU in the same process works.
-    fmu = open_plant()
+    fmu = open_plant(START)
     fmu.step(0.0, 0.01, 0.0, 0.0)
     assert all(math.isfinite(v) for v in fmu.outputs())
 
 
 def test_fixed_parameter_change_after_initialisation_is_refused(open_plant):
     log = FmuLog()
-    fmu = open_plant(log=log)
+    fmu = open_plant(START, log=log)
     fmu.fmu.setReal([fmu.vr["m2"]], [5.0])
     assert any("m2" in m and "fixed parameter" in m for m in log.errors())
     assert _discarded(fmu, 0.0, 0.01, 0.0, 0.0) == FMI_DISCARD

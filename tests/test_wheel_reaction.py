@@ -16,14 +16,14 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from controller import TrackingController
-from plant import (MAX_SUBSTEP_LIMIT, WAcrobotModel, WAcrobotParameters, advance,
+from plant import (MAX_SUBSTEP_LIMIT, WAcrobotModel, WAcrobotParameters,
                    equilibrium_first_arm, linearize_equilibrium)
 from scenarios.fmu_log import FmuLog
 from scenarios.inprocess import run_inprocess
 from scenarios.results import compute_metrics
 from scenarios.spec import ScenarioError, load_scenario, scenario_from_dict
 from scenarios.stability import is_stable
-from scenarios.verify_plant import SIGNALS, FmuPlant, ModelPlant
+from scenarios.verify_plant import SIGNALS, ModelPlant
 
 FMI_DISCARD, FMI_FATAL = 2, 4
 STATE = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
@@ -47,26 +47,6 @@ def _wheels(plant_reaction, controller_reaction, stop_time=None, source="wheels+
     return scenario_from_dict(data, source=source)
 
 
-@pytest.fixture(scope="module")
-def plant_dir(plant_fmu, tmp_path_factory):
-    from fmpy import extract
-    return extract(str(plant_fmu), unzipdir=str(tmp_path_factory.mktemp("reaction_plant")))
-
-
-@pytest.fixture
-def open_plant(plant_fmu, plant_dir):
-    opened = []
-
-    def factory(parameters=None, initial=START, log=None):
-        p = FmuPlant(plant_fmu, parameters, initial, log=log or FmuLog(), unzip_dir=plant_dir)
-        opened.append(p)
-        return p
-
-    yield factory
-    for p in opened:
-        p.close()
-
-
 # -- plant FMU ----------------------------------------------------------------------------------
 def test_plant_fmu_parameter_is_a_fixed_boolean_defaulting_to_the_paper(plant_fmu):
     with zipfile.ZipFile(plant_fmu) as z:
@@ -78,7 +58,7 @@ def test_plant_fmu_parameter_is_a_fixed_boolean_defaulting_to_the_paper(plant_fm
 
 
 def test_plant_fmu_with_reaction_matches_in_process_advance(open_plant):
-    fmu = open_plant(parameters={"wheel_reaction": True})
+    fmu = open_plant(START, parameters={"wheel_reaction": True})
     assert fmu.fmu.getBoolean([fmu.vr["wheel_reaction"]]) == [True]
     reacting = ModelPlant(WAcrobotModel(REACTION), [START[f"{n}_start"] for n in STATE])
     paper = ModelPlant(WAcrobotModel(WAcrobotParameters()), [START[f"{n}_start"] for n in STATE])
@@ -97,7 +77,7 @@ def test_plant_fmu_with_reaction_matches_in_process_advance(open_plant):
 
 def test_plant_fmu_without_torque_on_the_wheel_motor_ignores_the_option(open_plant):
     """tau1 = 0: both actuations give the same motion (independent check of the wiring)."""
-    fmu = open_plant(parameters={"wheel_reaction": True})
+    fmu = open_plant(START, parameters={"wheel_reaction": True})
     paper = ModelPlant(WAcrobotModel(WAcrobotParameters()), [START[f"{n}_start"] for n in STATE])
     for k in range(20):
         fmu.step(k * 0.01, 0.01, 0.0, 0.2)
@@ -106,7 +86,7 @@ def test_plant_fmu_without_torque_on_the_wheel_motor_ignores_the_option(open_pla
 
 
 def test_plant_fmu_reaction_survives_fmu_state_round_trip(open_plant):
-    fmu = open_plant(parameters={"wheel_reaction": True})
+    fmu = open_plant(START, parameters={"wheel_reaction": True})
     fmu.step(0.0, 0.01, 0.2, 0.1)
     saved = fmu.fmu.getFMUstate()
     fmu.step(0.01, 0.01, 0.2, 0.1)
@@ -120,7 +100,7 @@ def test_plant_fmu_reaction_survives_fmu_state_round_trip(open_plant):
 
 def test_boolean_changed_after_initialisation_is_refused(open_plant):
     log = FmuLog()
-    fmu = open_plant(parameters={"wheel_reaction": True}, log=log)
+    fmu = open_plant(START, parameters={"wheel_reaction": True}, log=log)
     fmu.fmu.setBoolean([fmu.vr["wheel_reaction"]], [False])
     assert any("wheel_reaction" in m and "fixed parameter" in m for m in log.errors())
     assert fmu.fmu.getBoolean([fmu.vr["wheel_reaction"]]) == [True]
@@ -129,7 +109,7 @@ def test_boolean_changed_after_initialisation_is_refused(open_plant):
     assert info.value.status == FMI_DISCARD
 
 
-def test_any_nonzero_fmi2boolean_is_true(plant_fmu, plant_dir):
+def test_any_nonzero_fmi2boolean_is_true(plant_fmu, plant_unzip_dir):
     """A C host may pass 2 for true (fmi2Boolean is an int): stored as True, no fault."""
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -137,7 +117,7 @@ def test_any_nonzero_fmi2boolean_is_true(plant_fmu, plant_dir):
     md = read_model_description(str(plant_fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     log = FmuLog()
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=plant_dir, modelIdentifier="WAcrobotPlant",
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=plant_unzip_dir, modelIdentifier="WAcrobotPlant",
                     instanceName="two")
     fmu.instantiate(callbacks=log.callbacks, loggingOn=True)
     fmu.setupExperiment(startTime=0.0)
@@ -151,14 +131,14 @@ def test_any_nonzero_fmi2boolean_is_true(plant_fmu, plant_dir):
     fmu.freeInstance()
 
 
-def test_boolean_call_on_a_real_is_fatal_with_a_message_and_freeable(plant_fmu, plant_dir):
+def test_boolean_call_on_a_real_is_fatal_with_a_message_and_freeable(plant_fmu, plant_unzip_dir):
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(plant_fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     log = FmuLog()
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=plant_dir, modelIdentifier="WAcrobotPlant",
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=plant_unzip_dir, modelIdentifier="WAcrobotPlant",
                     instanceName="wrong-type")
     fmu.instantiate(callbacks=log.callbacks, loggingOn=True)
     fmu.setupExperiment(startTime=0.0)
@@ -176,7 +156,7 @@ def test_boolean_call_on_a_real_is_fatal_with_a_message_and_freeable(plant_fmu, 
 def test_max_substep_out_of_range_is_refused_with_its_name(open_plant, value):
     log = FmuLog()
     with pytest.raises(FMICallException) as info:
-        open_plant(parameters={"max_substep": value}, log=log)
+        open_plant(START, parameters={"max_substep": value}, log=log)
     assert info.value.status >= FMI_DISCARD
     text = log.text()
     assert "max_substep" in text
@@ -185,7 +165,7 @@ def test_max_substep_out_of_range_is_refused_with_its_name(open_plant, value):
 
 
 def test_max_substep_at_the_limit_is_accepted(open_plant):
-    fmu = open_plant(parameters={"max_substep": MAX_SUBSTEP_LIMIT})
+    fmu = open_plant(START, parameters={"max_substep": MAX_SUBSTEP_LIMIT})
     ref = ModelPlant(WAcrobotModel(), [START[f"{n}_start"] for n in STATE],
                      max_substep=MAX_SUBSTEP_LIMIT)
     fmu.step(0.0, 0.05, 0.1, 0.2)      # five 10 ms substeps
