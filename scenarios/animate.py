@@ -12,7 +12,6 @@ poses fainter, like the paper's Figs. 5, 9 and 14.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np

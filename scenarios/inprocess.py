@@ -21,9 +21,9 @@ import time as _time
 
 import numpy as np
 
-from plant import DEFAULT_MAX_SUBSTEP, PARAMETER_NAMES, WAcrobotModel, advance
+from plant import DEFAULT_MAX_SUBSTEP, WAcrobotModel, advance
 
-from .spec import STATE_NAMES, Scenario
+from .spec import Scenario
 
 __all__ = ["run_inprocess", "controller_for", "InProcessResult", "NO_LIMIT"]
 
@@ -112,6 +112,7 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
     error = None
     t_wall = _time.perf_counter()
     held = compute(y, xr[0], vr[0], ar[0], wr[0])     # u_init (exit initialisation)
+    last_out = last_applied = held
     k = 0
     for k in range(n + 1):
         t = t0 + k * h

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .master import FMUSpec, Master, MasterError, StepLimitWarning
+from .master import FMUSpec, Master, StepLimitWarning
 from .results import RESULT_COLUMNS, ResultWriter, compute_metrics, write_metrics
 from .spec import COUPLINGS, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 

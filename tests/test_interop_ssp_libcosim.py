@@ -1,7 +1,6 @@
 """SSP export of every paper scenario and the same traces in libcosim as in the fmpy master."""
 from __future__ import annotations
 
-import shutil
 import zipfile
 from xml.etree import ElementTree
 
