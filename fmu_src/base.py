@@ -89,6 +89,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
         Attribute names beyond the registered variables that getFMUstate must save.
     """
 
+    author = "wacrobot project"
     output_dependencies: dict = {}
     initial_dependencies: dict | None = None
     hidden_state: tuple = ()
@@ -138,21 +139,22 @@ class WAcrobotSlaveBase(Fmi2Slave):
     def declare_integer(self, name, causality, description, start=0, variability=None):
         """Create attribute ``name`` = ``start`` and register it as an Integer (FMI Integers have
         no unit). Validate its range in :meth:`initialize`."""
-        causality = getattr(Fmi2Causality, causality)
-        if variability is None:
-            variability = "fixed" if causality == Fmi2Causality.parameter else "discrete"
-        setattr(self, name, int(start))
-        self.register_variable(DescribedInteger(name, description, causality=causality,
-                                                variability=getattr(Fmi2Variability, variability)))
+        self._declare_unitless(DescribedInteger, int, name, causality, description, start,
+                               variability)
 
     def declare_boolean(self, name, causality, description, start=False, variability=None):
         """Create attribute ``name`` = ``start`` and register it as a Boolean (no unit)."""
+        self._declare_unitless(DescribedBoolean, bool, name, causality, description, start,
+                               variability)
+
+    def _declare_unitless(self, var_type, convert, name, causality, description, start,
+                          variability):
         causality = getattr(Fmi2Causality, causality)
         if variability is None:
             variability = "fixed" if causality == Fmi2Causality.parameter else "discrete"
-        setattr(self, name, bool(start))
-        self.register_variable(DescribedBoolean(name, description, causality=causality,
-                                                variability=getattr(Fmi2Variability, variability)))
+        setattr(self, name, convert(start))
+        self.register_variable(var_type(name, description, causality=causality,
+                                        variability=getattr(Fmi2Variability, variability)))
 
     def to_xml(self, model_options=dict()):
         root = super().to_xml(model_options)

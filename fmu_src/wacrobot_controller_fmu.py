@@ -57,7 +57,6 @@ NO_LIMIT = 1e9
 class WAcrobotController(WAcrobotSlaveBase):
     """Gain-scheduled LQR tracking controller of the WAcrobot (paper 3.3)."""
 
-    author = "wacrobot project"
     description = ("WAcrobot gain-scheduled LQR tracking controller: manifold references, "
                    "u = u_eq(sigma) - K(sigma)(x - x_ref); outputs computed at the start of "
                    "each doStep from the current inputs and held")

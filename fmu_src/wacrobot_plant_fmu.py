@@ -32,7 +32,6 @@ _STATE_DESCRIPTIONS = (
 class WAcrobotPlant(WAcrobotSlaveBase):
     """WAcrobot plant: torques in, joint angles, rates and energy out."""
 
-    author = "wacrobot project"
     description = ("WAcrobot (wheeled Acrobot) plant: Euler-Lagrange dynamics, RK4 with "
                    "substeps <= max_substep, torques held over each communication step")
     version = PLANT_VERSION

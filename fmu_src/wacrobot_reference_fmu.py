@@ -36,7 +36,6 @@ OUTPUTS = {"wheel": ("x_ref", "v_ref"), "arm": ("arm_ref", "arm_rate_ref")}
 class WAcrobotReference(WAcrobotSlaveBase):
     """Reference source: LSPB trajectories of the wheel position and of the tracked arm."""
 
-    author = "wacrobot project"
     description = ("WAcrobot reference source: linear segments with parabolic blends (LSPB) "
                    "for the wheel position and the tracked arm angle; outputs r(t_start) at "
                    "initialisation and r(t + h) after doStep(t, h)")
