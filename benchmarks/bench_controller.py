@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     if args.fmu:
         fmu = Path(args.fmu)
     else:
-        from fmu_src.build import build_fmus
+        from scenarios.packaging.build import build_fmus
         fmu = build_fmus(tempfile.mkdtemp(prefix="wacrobot_bench_ctrl_"),
                          names=["WAcrobotController"])["WAcrobotController"]
     # Alternate controller and floor rounds so that a change of machine load hits both alike.

@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     if args.fmu:
         fmu = Path(args.fmu)
     else:
-        from fmu_src.build import build_fmus
+        from scenarios.packaging.build import build_fmus
         fmu = build_fmus(tempfile.mkdtemp(prefix="wacrobot_bench_plant_"),
                          names=["WAcrobotPlant"])["WAcrobotPlant"]
     start = dict(theta2_start=0.2, theta3_start=-0.3)

@@ -51,7 +51,7 @@ def scenario_step_cost(scenario, paths, coupling):
 
 def floor_step_cost(scenario, coupling):
     """The same master, two trivial FMUs with the scenario's wiring."""
-    from scenarios.master import FMUSpec, Master
+    from scenarios.engine.master import FMUSpec, Master
 
     path = str(trivial_fmu())
     connections = ([(f"plant.y{i}", f"controller.u{i}") for i in range(6)]

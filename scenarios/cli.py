@@ -13,12 +13,12 @@ import sys
 
 #: Modules that contribute subcommands, in the order ``--help`` lists them.
 COMMAND_MODULES = (
-    "fmu_src.build",
-    "scenarios.verify_plant",
+    "scenarios.packaging.build",
+    "scenarios.verification.verify_plant",
     "scenarios.runner",
     "scenarios.manifold",
-    "scenarios.ssp",
-    "scenarios.cosim_check",
+    "scenarios.interop.ssp",
+    "scenarios.interop.cosim_check",
     "scenarios.stability",
 )
 

@@ -1,7 +1,7 @@
 """The scenario's closed loop with ``plant/`` and ``controller/`` called directly (no FMUs).
 
-Same step, same coupling and same row convention as :class:`scenarios.master.Master` with the
-two FMUs (see :mod:`scenarios.master`):
+Same step, same coupling and same row convention as :class:`scenarios.engine.master.Master` with the
+two FMUs (see :mod:`scenarios.engine.master`):
 
 * Gauss-Seidel: u_k = controller(y_k, r(t_k)); y_{k+1} = plant(y_k, u_k);
 * Jacobi: the plant receives the controller output of the previous communication point,

@@ -5,7 +5,7 @@ For each scenario, in its own folder under ``--out``: ``result.csv``, ``metrics.
 animated GIF and a superimposed-snapshot PNG. The FMUs are built into ``build/fmu`` first if
 they are missing or older than the sources.
 
-This module wires the scenario to the generic :class:`scenarios.master.Master`: which FMU
+This module wires the scenario to the generic :class:`scenarios.engine.master.Master`: which FMU
 variable connects to which, which inputs carry the references, what is recorded. The WAcrobot
 knowledge stays here and in ``plant/``/``controller/``, not in the master.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .master import FMUSpec, Master, StepLimitWarning
+from .engine.master import FMUSpec, Master, StepLimitWarning
 from .results import RESULT_COLUMNS, ResultWriter, compute_metrics, write_metrics
 from .spec import COUPLINGS, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
@@ -58,7 +58,7 @@ def _newest_source_mtime() -> float:
 
 def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False) -> dict:
     """Paths of the FMUs in ``fmu_dir``, (re)built first if missing or older than the sources."""
-    from fmu_src.build import build_fmus
+    from scenarios.packaging.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
     newest = _newest_source_mtime()
@@ -105,7 +105,7 @@ def reference_table(scenario, step=None) -> np.ndarray:
 
 def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, progress=None,
                      chunk=1000):
-    """Run ``scenario`` through the FMUs; returns the :class:`scenarios.master.RunResult`."""
+    """Run ``scenario`` through the FMUs; returns the :class:`scenarios.engine.master.RunResult`."""
     s = scenario.with_overrides(step=step, coupling=coupling)
     master = scenario_master(s, fmu_paths)
     return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk)

@@ -2,7 +2,7 @@
 
 The co-simulation is a sampled-data loop: the plant integrates with the torque held over each
 communication step (zero-order hold) and the controller samples the state at the communication
-points. Two couplings (see :mod:`scenarios.master`):
+points. Two couplings (see :mod:`scenarios.engine.master`):
 
 * Gauss-Seidel: u_k = -K x_k, so x_{k+1} = (Ad - Bd K) x_k;
 * Jacobi: the plant receives the previous point's output, u_k = -K x_{k-1}, so with

@@ -1,6 +1,6 @@
 """Shared pytest fixtures.
 
-``fmu_dir`` builds every FMU registered in :data:`fmu_src.build.FMU_SCRIPTS` once per test session
+``fmu_dir`` builds every FMU registered in :data:`scenarios.packaging.build.FMU_SCRIPTS` once per test session
 into a temporary folder, so tests never depend on a stale ``build/fmu`` of the work tree.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """Folder holding freshly built ``<model identifier>.fmu`` files (WAcrobotPlant.fmu, ...)."""
-    from fmu_src.build import build_fmus
+    from scenarios.packaging.build import build_fmus
 
     out = tmp_path_factory.mktemp("fmu")
     built = build_fmus(out)
@@ -39,9 +39,9 @@ def plant_unzip_dir(plant_fmu, tmp_path_factory) -> Path:
 @pytest.fixture
 def open_plant(plant_fmu, plant_unzip_dir):
     """Factory ``open_plant(initial, parameters=None, log=None)``: an initialised
-    :class:`scenarios.verify_plant.FmuPlant` with logging on; all are closed after the test."""
-    from scenarios.fmu_log import FmuLog
-    from scenarios.verify_plant import FmuPlant
+    :class:`scenarios.verification.verify_plant.FmuPlant` with logging on; all are closed after the test."""
+    from scenarios.engine.fmu_log import FmuLog
+    from scenarios.verification.verify_plant import FmuPlant
 
     opened = []
 

@@ -14,7 +14,7 @@ from fmpy.fmi1 import FMICallException
 
 from controller import TrackingController
 from plant import WAcrobotParameters
-from scenarios.fmu_log import FmuLog
+from scenarios.engine.fmu_log import FmuLog
 
 FMI_DISCARD = 2
 INPUTS = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3",

@@ -12,9 +12,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from fmu_src.provenance import FINGERPRINT_FILE
+from fmu_src.runtime.provenance import FINGERPRINT_FILE
 from plant import WAcrobotModel, advance
-from scenarios.fmu_log import FmuLog
+from scenarios.engine.fmu_log import FmuLog
 
 
 def _open(path, name, log=None):
@@ -188,7 +188,7 @@ _FATAL_THEN_FREE_HOST = textwrap.dedent("""
     import gc, sys
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
-    from scenarios.fmu_log import FmuLog
+    from scenarios.engine.fmu_log import FmuLog
     path = sys.argv[1]
     md = read_model_description(path)
     unzipped = extract(path)
@@ -222,7 +222,7 @@ _FATAL_THEN_FREE_HOST = textwrap.dedent("""
 
 def test_freeing_instances_after_fatal_errors_does_not_corrupt_the_host(plant_fmu):
     """pythonfmu 0.7 releases the slave's references twice (at the exception and again in
-    fmi2FreeInstance); without fmu_src.base's compensation this loop segfaults the host."""
+    fmi2FreeInstance); without fmu_src.runtime.base's compensation this loop segfaults the host."""
     run = subprocess.run([sys.executable, "-c", _FATAL_THEN_FREE_HOST, str(plant_fmu)],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, f"host died with {run.returncode}: {run.stderr[-2000:]}"

@@ -10,8 +10,8 @@ from xml.etree import ElementTree
 
 import pytest
 
-from fmu_src.build import FMU_SCRIPTS
-from fmu_src.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE
+from scenarios.packaging.build import FMU_SCRIPTS
+from fmu_src.runtime.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE
 
 MODELS = tuple(FMU_SCRIPTS)
 
@@ -159,10 +159,10 @@ def test_fingerprint_describes_the_bundled_sources(fmu):
 
 
 def test_importing_doc_variable_tables_are_up_to_date(fmu_dir):
-    """docs/importing.md's tables are generated; regenerate with `python -m fmu_src.doc_tables`."""
-    from fmu_src.doc_tables import update_doc
+    """docs/importing.md's tables are generated; regenerate with `python -m scenarios.packaging.doc_tables`."""
+    from scenarios.packaging.doc_tables import update_doc
 
     doc = Path(__file__).resolve().parent.parent / "docs" / "importing.md"
     assert doc.is_file()
     assert update_doc(fmu_dir, doc, check=True) == [], \
-        "stale variable tables in docs/importing.md: run `python -m fmu_src.doc_tables`"
+        "stale variable tables in docs/importing.md: run `python -m scenarios.packaging.doc_tables`"

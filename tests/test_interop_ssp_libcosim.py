@@ -6,9 +6,9 @@ from xml.etree import ElementTree
 
 import pytest
 
-from scenarios.cosim_check import DEFAULT_TOLERANCE, cosim_check, run_libcosim
+from scenarios.interop.cosim_check import DEFAULT_TOLERANCE, cosim_check, run_libcosim
 from scenarios.spec import PAPER_SCENARIOS, load_scenario
-from scenarios.ssp import NAMESPACES, export_ssp, reference_start_values
+from scenarios.interop.ssp import NAMESPACES, export_ssp, reference_start_values
 
 #: Long enough to pass the first 2 s blend into the cruise of every LSPB (the CLI runs 12 s).
 TEST_STOP_TIME = 3.0

@@ -10,8 +10,8 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from plant import WAcrobotModel, WAcrobotParameters, advance
-from scenarios.fmu_log import FmuLog
-from scenarios.verify_plant import SIGNALS, ModelPlant
+from scenarios.engine.fmu_log import FmuLog
+from scenarios.verification.verify_plant import SIGNALS, ModelPlant
 
 FMI_OK, FMI_DISCARD, FMI_FATAL = 0, 2, 4
 

@@ -13,7 +13,7 @@ import pytest
 
 from plant import WAcrobotModel
 from scenarios.cli import main as wacrobot
-from scenarios.verify_plant import (INPUTS, SIGNALS, ModelPlant, compare, find_reference_dir,
+from scenarios.verification.verify_plant import (INPUTS, SIGNALS, ModelPlant, compare, find_reference_dir,
                                     load_cases, read_trace, simulate, verify)
 
 REFERENCE_DIR = Path(__file__).parent / "reference"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from plant import WAcrobotModel, advance
-from scenarios.master import (FMIStatusError, FMUSpec, Master, NonFiniteOutputError,
+from scenarios.engine.master import (FMIStatusError, FMUSpec, Master, NonFiniteOutputError,
                               StepLimitWarning)
 
 

@@ -18,12 +18,12 @@ from fmpy.fmi1 import FMICallException
 from controller import TrackingController
 from plant import (MAX_SUBSTEP_LIMIT, WAcrobotModel, WAcrobotParameters,
                    equilibrium_first_arm, linearize_equilibrium)
-from scenarios.fmu_log import FmuLog
+from scenarios.engine.fmu_log import FmuLog
 from scenarios.inprocess import run_inprocess
 from scenarios.results import compute_metrics
 from scenarios.spec import ScenarioError, load_scenario, scenario_from_dict
 from scenarios.stability import is_stable
-from scenarios.verify_plant import SIGNALS, ModelPlant
+from scenarios.verification.verify_plant import SIGNALS, ModelPlant
 
 FMI_DISCARD, FMI_FATAL = 2, 4
 STATE = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
@@ -322,8 +322,8 @@ def test_fmu_master_with_the_option_equals_the_in_process_loop(fmu_dir, tmp_path
 
 
 def test_ssp_binds_the_option_as_boolean_and_libcosim_applies_it(fmu_dir, tmp_path):
-    from scenarios.cosim_check import DEFAULT_TOLERANCE, cosim_check
-    from scenarios.ssp import NAMESPACES, export_ssp
+    from scenarios.interop.cosim_check import DEFAULT_TOLERANCE, cosim_check
+    from scenarios.interop.ssp import NAMESPACES, export_ssp
 
     s = _wheels(True, False, stop_time=0.5, source="reaction-ssp")
     archive = export_ssp(s, tmp_path / "reaction.ssp", fmu_dir)

@@ -32,7 +32,7 @@ sys.path.insert(0, str(HERE.parents[1]))
 
 from wacrobot_lagrangian import LagrangianModel  # noqa: E402
 
-from scenarios.verify_plant import (INPUTS, SIGNALS, STATE_NAMES, Case, TorqueLaw,  # noqa: E402
+from scenarios.verification.verify_plant import (INPUTS, SIGNALS, STATE_NAMES, Case, TorqueLaw,  # noqa: E402
                                     time_grid, write_trace)
 
 #: Table 2 of the paper (g = 9.81), written out here so the references do not depend on plant/.

@@ -10,7 +10,7 @@ status pythonfmu can return there) with a message naming the parameter.
 Foreign hosts: at instantiation the base refuses to run (a clear message, written to the FMU log
 and to stderr) when a dependency of the slave script is missing from the host's interpreter or
 when the packages already imported in the shared interpreter differ from the ones bundled in
-this FMU (see :mod:`fmu_src.provenance`). During initialisation mode the outputs follow the
+this FMU (see :mod:`fmu_src.runtime.provenance`). During initialisation mode the outputs follow the
 parameters (hook :meth:`initial_outputs`), because engines such as libcosim read outputs and
 propagate them to connected inputs before anyone leaves initialisation mode.
 """

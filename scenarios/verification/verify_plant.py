@@ -30,7 +30,7 @@ import numpy as np
 # folder to sys.path, and a first import after that would pick the FMU's bundled copy.
 import plant
 
-from .fmu_log import FmuLog
+from ..engine.fmu_log import FmuLog
 
 __all__ = ["SIGNALS", "INPUTS", "STATE_NAMES", "Case", "TorqueLaw", "load_cases", "load_case",
            "time_grid", "FmuPlant", "ModelPlant", "simulate", "compare",
@@ -43,7 +43,7 @@ SIGNALS = STATE_NAMES + ("theta3_abs", "x", "energy")
 #: Applied torques, recorded in the CSV (the value held over [t_k, t_k + h)).
 INPUTS = ("tau1", "tau2")
 DEFAULT_FMU = Path("build") / "fmu" / "WAcrobotPlant.fmu"
-_SOURCE_TREE = Path(__file__).resolve().parents[1]
+_SOURCE_TREE = Path(__file__).resolve().parents[2]
 
 
 # -- case definitions ---------------------------------------------------------------------------

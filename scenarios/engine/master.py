@@ -249,7 +249,7 @@ class Master:
 
     # -- logging ---------------------------------------------------------------------------------
     def _make_callbacks(self):
-        # One FmuLog per run; its records are this master's log (see scenarios.fmu_log for why
+        # One FmuLog per run; its records are this master's log (see scenarios.engine.fmu_log for why
         # fmpy's native logger proxy is not used).
         fmu_log = FmuLog()
         fmu_log.records = self.log

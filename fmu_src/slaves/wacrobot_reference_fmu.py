@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from pythonfmu import DefaultExperiment
 
-from fmu_src.base import WAcrobotSlaveBase
-from fmu_src.provenance import record_import_error
+from fmu_src.runtime.base import WAcrobotSlaveBase
+from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller.trajectory import LSPB

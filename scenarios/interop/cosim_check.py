@@ -1,6 +1,6 @@
 """``wacrobot cosim-check``: the same scenario in libcosim (from the SSP file) and in our master.
 
-The scenario is exported with :func:`scenarios.ssp.export_ssp`, run in libcosim (Open Simulation
+The scenario is exported with :func:`scenarios.interop.ssp.export_ssp`, run in libcosim (Open Simulation
 Platform, ``libcosimpy``; times are integer nanoseconds, the step comes from the SSD's
 ``osp:FixedStepAlgorithm`` annotation) and, with the very FMUs inside the archive, in our fmpy
 master in Jacobi mode at the same step. Every signal must agree to the tolerance (1e-9 by
@@ -214,7 +214,7 @@ def compare_with_master(samples: dict, columns, data) -> dict:
 
 
 def _extract_fmus(ssp_path, folder: Path) -> dict:
-    from scenarios.ssp import INSTANCES
+    from scenarios.interop.ssp import INSTANCES
 
     paths = {}
     with zipfile.ZipFile(ssp_path) as archive:
@@ -243,7 +243,7 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
     """
     from scenarios.runner import run_scenario_fmu
     from scenarios.spec import load_scenario
-    from scenarios.ssp import export_ssp
+    from scenarios.interop.ssp import export_ssp
 
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)

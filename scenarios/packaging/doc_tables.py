@@ -1,6 +1,6 @@
 """Variable tables of ``docs/importing.md``, generated from the FMUs' model descriptions.
 
-``python -m fmu_src.doc_tables`` builds the FMUs into a temporary folder (or reads ``--fmu-dir``)
+``python -m scenarios.packaging.doc_tables`` builds the FMUs into a temporary folder (or reads ``--fmu-dir``)
 and rewrites every block between ``<!-- BEGIN variables MODEL -->`` and
 ``<!-- END variables MODEL -->`` of the document; ``--check`` only reports whether the document
 is up to date (a test runs that check, so the tables cannot drift from the FMUs).
@@ -16,7 +16,7 @@ from pathlib import Path
 
 __all__ = ["DOC", "variable_table", "generated_blocks", "update_doc"]
 
-DOC = Path(__file__).resolve().parent.parent / "docs" / "importing.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "importing.md"
 _BLOCK = re.compile(r"(<!-- BEGIN variables (\w+) -->\n)(.*?)(<!-- END variables \2 -->)", re.S)
 _ORDER = {"input": 0, "output": 1, "parameter": 2}
 
@@ -80,7 +80,7 @@ def update_doc(fmu_dir, doc=DOC, check=False) -> list:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmu_src.doc_tables",
+    parser = argparse.ArgumentParser(prog="python -m scenarios.packaging.doc_tables",
                                      description="Regenerate the variable tables of "
                                                  "docs/importing.md from the FMUs.")
     parser.add_argument("--fmu-dir", help="read these FMUs (default: build fresh ones)")
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="wacrobot_doc_") as tmp:
         fmu_dir = args.fmu_dir
         if fmu_dir is None:
-            from fmu_src.build import build_fmus
+            from scenarios.packaging.build import build_fmus
 
             build_fmus(tmp)
             fmu_dir = tmp
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     if args.check:
         if changed:
             print(f"{args.doc}: stale variable tables for {', '.join(changed)}; run "
-                  "`python -m fmu_src.doc_tables`")
+                  "`python -m scenarios.packaging.doc_tables`")
             return 1
         print(f"{args.doc}: variable tables up to date")
         return 0

@@ -5,10 +5,10 @@ import math
 
 from pythonfmu import DefaultExperiment
 
-from fmu_src.base import WAcrobotSlaveBase
-from fmu_src.provenance import record_import_error
+from fmu_src.runtime.base import WAcrobotSlaveBase
+from fmu_src.runtime.provenance import record_import_error
 
-try:  # a host without numpy gets a clear message at instantiation (see fmu_src.provenance)
+try:  # a host without numpy gets a clear message at instantiation (see fmu_src.runtime.provenance)
     from plant import STATE_NAMES, STATE_UNITS
     from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETER_DESCRIPTIONS,
                        PARAMETER_NAMES, PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters,

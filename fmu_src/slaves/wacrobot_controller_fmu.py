@@ -10,8 +10,8 @@ import math
 
 from pythonfmu import DefaultExperiment
 
-from fmu_src.base import WAcrobotSlaveBase
-from fmu_src.provenance import record_import_error
+from fmu_src.runtime.base import WAcrobotSlaveBase
+from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE,

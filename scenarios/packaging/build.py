@@ -5,7 +5,7 @@ Beyond ``pythonfmu build`` this
 - bundles a clean copy of each package the slave needs (no caches, no other slave scripts, no
   build tooling), so the FMU's ``resources/`` holds exactly the code it runs;
 - writes ``resources/wacrobot_fingerprint.json`` (SHA-256 of every bundled source file and the
-  project version), which the slave checks at instantiation (:mod:`fmu_src.provenance`);
+  project version), which the slave checks at instantiation (:mod:`fmu_src.runtime.provenance`);
 - writes ``resources/requirements.txt`` with the Python packages the bundled code imports, the
   file ``pythonfmu deploy`` installs from.
 """
@@ -22,18 +22,18 @@ from pythonfmu import FmuBuilder
 
 import plant
 
-from .provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE, build_fingerprint
+from fmu_src.runtime.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE, build_fingerprint
 
 __all__ = ["FMU_SCRIPTS", "DEFAULT_OUT", "PACKAGE_REQUIREMENTS", "build_fmus", "requirements_for"]
 
-HERE = Path(__file__).resolve().parent
+SLAVES = Path(__file__).resolve().parents[2] / "fmu_src" / "slaves"
 DEFAULT_OUT = Path("build") / "fmu"
 
 #: model identifier -> (slave script, packages bundled beside it).
 FMU_SCRIPTS = {
-    "WAcrobotPlant": (HERE / "wacrobot_plant_fmu.py", ("plant", "fmu_src")),
-    "WAcrobotController": (HERE / "wacrobot_controller_fmu.py", ("plant", "controller", "fmu_src")),
-    "WAcrobotReference": (HERE / "wacrobot_reference_fmu.py", ("controller", "plant", "fmu_src")),
+    "WAcrobotPlant": (SLAVES / "wacrobot_plant_fmu.py", ("plant", "fmu_src")),
+    "WAcrobotController": (SLAVES / "wacrobot_controller_fmu.py", ("plant", "controller", "fmu_src")),
+    "WAcrobotReference": (SLAVES / "wacrobot_reference_fmu.py", ("controller", "plant", "fmu_src")),
 }
 
 #: bundled package -> distributions it imports (their version specifiers come from pyproject).
@@ -43,8 +43,10 @@ PACKAGE_REQUIREMENTS = {
     "fmu_src": (),
 }
 
-#: fmu_src files that are build tooling, not runtime code of any FMU.
-_BUILD_ONLY = ("build.py", "doc_tables.py")
+#: The parts of ``fmu_src`` a pythonfmu FMU runs: the package marker and the runtime shim. The
+#: slave scripts are the FMUs' entry points (pythonfmu places each one itself) and ``native/``
+#: is C for the native build, so neither is bundled.
+_FMU_SRC_RUNTIME = ("__init__.py", "runtime")
 
 _OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True)
 
@@ -80,17 +82,21 @@ def requirements_for(packages) -> list:
     return [specs.get(dist, dist) for dist in wanted]
 
 
-def _ignore_for(package: str):
-    scripts = {script.name for script, _ in FMU_SCRIPTS.values()}
+def _ignore_caches(folder, names):
+    return {n for n in names if n == "__pycache__" or n.endswith((".pyc", ".pyo"))}
 
-    def ignore(folder, names):
-        skipped = {n for n in names if n == "__pycache__" or n.endswith((".pyc", ".pyo"))}
-        if package == "fmu_src" and Path(folder).resolve() == HERE:
-            skipped |= {n for n in names if n in scripts or n in _BUILD_ONLY
-                        or re.fullmatch(r"wacrobot_\w+_fmu\.py", n)}
-        return skipped
 
-    return ignore
+def _copy_package(name: str, target: Path) -> None:
+    source = _package_dir(name)
+    if name != "fmu_src":
+        shutil.copytree(source, target, ignore=_ignore_caches)
+        return
+    target.mkdir()
+    for part in _FMU_SRC_RUNTIME:
+        if (source / part).is_dir():
+            shutil.copytree(source / part, target / part, ignore=_ignore_caches)
+        else:
+            shutil.copy2(source / part, target / part)
 
 
 def _stage(name: str, script: Path, packages, staging: Path) -> list:
@@ -98,7 +104,7 @@ def _stage(name: str, script: Path, packages, staging: Path) -> list:
     staged = {}
     for package in packages:
         target = staging / package
-        shutil.copytree(_package_dir(package), target, ignore=_ignore_for(package))
+        _copy_package(package, target)
         staged[package] = target
     fingerprint = build_fingerprint(name, _project_version(), script, staged)
     (staging / FINGERPRINT_FILE).write_text(json.dumps(fingerprint, indent=1, sort_keys=True),

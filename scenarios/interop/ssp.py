@@ -229,7 +229,7 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.ssp"
     with tempfile.TemporaryDirectory(prefix="wacrobot_ssp_") as tmp:
         if fmu_dir is None:
-            from fmu_src.build import build_fmus
+            from scenarios.packaging.build import build_fmus
 
             fmu_dir = Path(tmp)
             build_fmus(fmu_dir, names=list(INSTANCES.values()))

@@ -1,0 +1,1 @@
+"""Plant-FMU verification against reference traces (``wacrobot verify-plant``)."""
