@@ -6,8 +6,8 @@ from the wheel centre to the elbow at (x + l2 sin theta2, l1 + l2 cos theta2); t
 from the elbow over l3 at the absolute angle theta3_abs = theta2 + theta3. A spoke turns with
 the wheel angle theta1 (rolling to +x turns it clockwise).
 
-``animation.gif`` is written with matplotlib's PillowWriter (always available: Pillow is a
-dependency); ``snapshots.png`` superimposes the robot every ``snapshot_every`` seconds, older
+``animation.gif`` is rendered by blitting the moving parts over a static background and
+written by Pillow (a dependency); ``snapshots.png`` superimposes the robot every ``snapshot_every`` seconds, older
 poses fainter, like the paper's Figs. 5, 9 and 14.
 """
 from __future__ import annotations
@@ -106,38 +106,96 @@ def snapshot_figure(scenario, columns, data, snapshot_every=1.0):
     return fig
 
 
-def write_animation(scenario, columns, data, path, fps=10, speed=1.0):
+def _frame_indices(t, fps, speed):
+    """Row index of each frame: one every ``speed / fps`` simulated seconds."""
+    frame_times = np.arange(t[0], t[-1] + 1e-9, speed / fps)
+    return np.unique(np.searchsorted(t, frame_times - 1e-9).clip(0, len(t) - 1))
+
+
+def _status_text(scenario, c, i):
+    return (f"{scenario.name}    t = {c['time'][i]:5.2f} s\n"
+            f"x = {c['x'][i]:6.3f} m    theta2 = {c['theta2'][i]:6.3f} rad    "
+            f"theta3_abs = {c['theta3_abs'][i]:6.3f} rad")
+
+
+def _pil_font(properties, size_px):
+    """The FreeType font matplotlib uses for ``properties``, for Pillow at ``size_px``."""
+    from matplotlib.font_manager import findfont
+    from PIL import ImageFont
+
+    return ImageFont.truetype(findfont(properties), size=max(1, round(size_px)))
+
+
+def write_animation(scenario, columns, data, path, fps=10, speed=1.0, progress=None):
     """Write an animated GIF of the run (``speed`` simulated seconds per wall second).
 
-    The artists are created once and only their data change per frame, and the layout is
-    fixed before the first frame: a frame then costs a few milliseconds to draw.
+    The static parts (axes, ground, reference path, legend) are rendered once into a
+    background buffer; per frame only the robot and the status text are drawn over a copy of
+    it (blitting), the Agg buffer is quantised to one palette shared by all frames and Pillow
+    writes the GIF. A frame costs a few milliseconds instead of a full figure draw.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    columns : sequence of str
+        Column names of ``data``.
+    data : ndarray
+        Result rows (at least ``time``, ``x``, ``theta1``, ``theta2``, ``theta3_abs``,
+        ``x_ref``).
+    path : path-like
+        The GIF to write.
+    fps : float
+        Frames per second of the GIF.
+    speed : float
+        Simulated seconds per second of the GIF.
+    progress : callable, optional
+        ``progress(done, total)`` after each frame.
+
+    Returns
+    -------
+    pathlib.Path
     """
-    from matplotlib.animation import PillowWriter
     from matplotlib.patches import Circle
+    from PIL import Image, ImageDraw
 
     c, params, g = _geometry_of(scenario, columns, data)
     xlim, ylim = _axes_limits(params, g)
-    fig, ax = _new_figure(xlim, ylim, height=3.0, dpi=72)
+    # 10-11 pt at 100 dpi: 14-15 px glyphs, readable at the GIF's own size.
+    fig, ax = _new_figure(xlim, ylim, height=3.6, dpi=100)
     t = c["time"]
-    frame_times = np.arange(t[0], t[-1] + 1e-9, speed / fps)
-    frames = np.unique(np.searchsorted(t, frame_times - 1e-9).clip(0, len(t) - 1))
+    frames = _frame_indices(t, fps, speed)
     ax.plot(c["x_ref"], np.zeros_like(t), color="0.5", linewidth=4, alpha=0.3,
             label="x_ref path")
-    marker, = ax.plot([], [], "v", color="k", markersize=7, label="x_ref")
+    marker, = ax.plot([], [], "v", color="k", markersize=8, label="x_ref", animated=True)
     wheel = ax.add_patch(Circle((0.0, params.l1), params.l1, fill=False, color="tab:blue",
-                                linewidth=1.5))
-    spoke, = ax.plot([], [], color="tab:blue", linewidth=1)
+                                linewidth=1.5, animated=True))
+    spoke, = ax.plot([], [], color="tab:blue", linewidth=1, animated=True)
     arm1, = ax.plot([], [], color="tab:orange", linewidth=3, solid_capstyle="round",
-                    label="first arm")
+                    label="first arm", animated=True)
     arm2, = ax.plot([], [], color="tab:green", linewidth=3, solid_capstyle="round",
-                    label="second arm")
-    elbow, = ax.plot([], [], "o", color="k", markersize=3)
-    title = ax.set_title(" ", fontsize=9)
-    ax.legend(loc="upper right", fontsize=7)
-    fig.canvas.draw()
-    fig.set_layout_engine("none")   # freeze the constrained layout computed above
+                    label="second arm", animated=True)
+    elbow, = ax.plot([], [], "o", color="k", markersize=4, animated=True)
+    ax.legend(loc="upper right", fontsize=9)
+    # The layout is computed once, with the longest status text in the title's place, then
+    # frozen; the status text itself is drawn per frame by Pillow in the same font (FreeType
+    # both), because matplotlib's text layout would cost more than the rest of a frame.
+    font_pt = 10
+    title = ax.set_title(_status_text(scenario, c, int(frames[-1])), fontsize=font_pt,
+                         family="monospace", loc="left")
+    canvas = fig.canvas
+    canvas.draw()
+    fig.set_layout_engine("none")
+    box = title.get_window_extent()
+    text_origin = (box.x0, fig.bbox.height - box.y1)
+    font = _pil_font(title.get_fontproperties(), font_pt * fig.dpi / 72.0)
+    line_gap = round(0.2 * font_pt * fig.dpi / 72.0)      # matplotlib's linespacing 1.2
+    title.set_visible(False)
+    canvas.draw()                       # the background without the animated artists
+    background = canvas.copy_from_bbox(fig.bbox)
+    moving = (marker, wheel, spoke, arm1, arm2, elbow)
+    size = (int(fig.bbox.width), int(fig.bbox.height))
 
-    def update(i):
+    def render(i):
         cx, cy = g["centre"][0][i], g["centre"][1][i]
         ex, ey = g["elbow"][0][i], g["elbow"][1][i]
         wheel.set_center((cx, cy))
@@ -146,25 +204,41 @@ def write_animation(scenario, columns, data, path, fps=10, speed=1.0):
         arm2.set_data([ex, g["tip"][0][i]], [ey, g["tip"][1][i]])
         elbow.set_data([ex], [ey])
         marker.set_data([c["x_ref"][i]], [0.02])
-        title.set_text(f"{scenario.name}   t = {t[i]:5.2f} s   x = {c['x'][i]:.3f} m   "
-                       f"theta2 = {c['theta2'][i]:.3f} rad   theta3_abs = "
-                       f"{c['theta3_abs'][i]:.3f} rad")
-        return wheel, spoke, arm1, arm2, elbow, marker, title
+        canvas.restore_region(background)
+        for artist in moving:
+            fig.draw_artist(artist)
+        image = Image.frombuffer("RGBA", size, canvas.buffer_rgba(), "raw", "RGBA", 0,
+                                 1).convert("RGB")
+        ImageDraw.Draw(image).multiline_text(text_origin, _status_text(scenario, c, i),
+                                             fill=(0, 0, 0), font=font, spacing=line_gap)
+        return image
 
-    # Driving the writer directly (rather than FuncAnimation.save) draws each frame once.
-    writer = PillowWriter(fps=fps)
-    with writer.saving(fig, str(path), dpi=fig.dpi):
-        for i in frames:
-            update(i)
-            writer.grab_frame()
-    return Path(path)
+    first = render(int(frames[0]))
+    # One adaptive palette from the background plus a pose serves every frame: the colours
+    # never change, only positions. No dithering: flat colours stay flat.
+    palette = first.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+    images = [palette]
+    if progress is not None:
+        progress(1, len(frames))
+    for n, i in enumerate(frames[1:], start=2):
+        images.append(render(int(i)).quantize(palette=palette, dither=Image.Dither.NONE))
+        if progress is not None:
+            progress(n, len(frames))
+    path = Path(path)
+    images[0].save(path, save_all=True, append_images=images[1:],
+                   duration=round(1000 / fps), loop=0, optimize=False)
+    return path
 
 
-def animate_scenario(scenario, columns, data, out_dir, fps=10) -> list:
-    """Write ``animation.gif`` and ``snapshots.png`` into ``out_dir``; return their paths."""
+def animate_scenario(scenario, columns, data, out_dir, fps=10, progress=None) -> list:
+    """Write ``animation.gif`` and ``snapshots.png`` into ``out_dir``; return their paths.
+
+    ``progress(done, total)`` counts the GIF's frames.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     snap = out_dir / "snapshots.png"
     snapshot_figure(scenario, columns, data).savefig(snap)
-    gif = write_animation(scenario, columns, data, out_dir / "animation.gif", fps=fps)
+    gif = write_animation(scenario, columns, data, out_dir / "animation.gif", fps=fps,
+                          progress=progress)
     return [gif, snap]

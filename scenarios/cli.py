@@ -10,6 +10,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import time
+
+#: When the command started: ``wacrobot run`` reports the time the user waited from here.
+STARTED = time.perf_counter()
 
 #: Modules that contribute subcommands, in the order ``--help`` lists them.
 COMMAND_MODULES = (
@@ -42,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.started = STARTED if argv is None else time.perf_counter()
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

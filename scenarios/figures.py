@@ -15,8 +15,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import ScalarFormatter
 
-__all__ = ["scenario_figures", "responses_figure", "errors_figure", "trajectories_figure"]
+__all__ = ["FIGURE_NAMES", "scenario_figures", "responses_figure", "errors_figure", "trajectories_figure"]
 
 _REF_STYLE = dict(color="0.15", linestyle="--", linewidth=1.2)
 _COLORS = {"wheel": "tab:blue", "arm1": "tab:orange", "arm2": "tab:green", "tau1": "tab:purple",
@@ -136,23 +137,48 @@ def trajectories_figure(scenario, columns, data):
 
 
 def _formatter():
-    from matplotlib.ticker import ScalarFormatter
-
-    f = ScalarFormatter(useMathText=True)
+    f = PlainTickFormatter(useMathText=True)
     f.set_powerlimits((-3, 4))
     return f
 
 
-def scenario_figures(scenario, columns, data, out_dir) -> list:
-    """Write the three PNGs into ``out_dir``; return their paths."""
+_MATH_PREFIX, _MATH_SUFFIX = "$\\mathdefault{", "}$"
+
+
+class PlainTickFormatter(ScalarFormatter):
+    """:class:`~matplotlib.ticker.ScalarFormatter` with a mathtext offset label (x10^-3) but
+    plain-text tick labels.
+
+    With ``useMathText`` every tick label is a ``$\\mathdefault{...}$`` string: it renders in
+    the same font as plain text but goes through the mathtext parser first, which was about
+    half the time of saving a figure. The labels look the same without it.
+    """
+
+    def __call__(self, x, pos=None):
+        label = super().__call__(x, pos)
+        if label.startswith(_MATH_PREFIX) and label.endswith(_MATH_SUFFIX):
+            return label[len(_MATH_PREFIX):-len(_MATH_SUFFIX)]
+        return label
+
+
+#: The files :func:`scenario_figures` writes, in order.
+FIGURE_NAMES = ("responses.png", "tracking_errors.png", "trajectories.png")
+
+
+def scenario_figures(scenario, columns, data, out_dir, progress=None) -> list:
+    """Write the three PNGs (:data:`FIGURE_NAMES`) into ``out_dir``; return their paths.
+
+    ``progress(done, total)`` is called after each figure.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, make in (("responses.png", responses_figure),
-                       ("tracking_errors.png", errors_figure),
-                       ("trajectories.png", trajectories_figure)):
+    makers = (responses_figure, errors_figure, trajectories_figure)
+    for name, make in zip(FIGURE_NAMES, makers):
         fig = make(scenario, columns, data)
         path = out_dir / name
         fig.savefig(path)
         paths.append(path)
+        if progress is not None:
+            progress(len(paths), len(FIGURE_NAMES))
     return paths

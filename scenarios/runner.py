@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time as _time
 import warnings
 from pathlib import Path
 
@@ -113,50 +112,65 @@ def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, p
 
 # -- one scenario to its folder -----------------------------------------------------------------
 def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures=True,
-                 animation=True, show_progress=True) -> dict:
-    """Run one scenario through the FMUs and write its folder; return the metrics dict."""
+                 animation=True, show_progress=True, progress=None) -> dict:
+    """Run one scenario through the FMUs and write its folder; return the metrics dict.
+
+    ``progress`` (a :class:`scenarios.progress.RunProgress`) reports the stages as they happen;
+    without it, one is made that is silent unless ``show_progress``. The seconds of each stage
+    are in ``metrics["stage_seconds"]``.
+    """
+    from .progress import RunProgress
+
+    if progress is None:
+        progress = RunProgress(quiet=not show_progress)
     s = scenario.with_overrides(step=step, coupling=coupling)
     out = Path(out_dir) / s.name
     out.mkdir(parents=True, exist_ok=True)
-    bar = None
-    if show_progress:
-        from tqdm import tqdm
-        bar = tqdm(total=s.n_steps, desc=f"{s.name:16s}", unit="step", leave=False,
-                   file=sys.stderr, mininterval=0.5)
-    last = [0]
-
-    def progress(done):
-        if bar is not None:
-            bar.update(done - last[0])
-            last[0] = done
-
-    with ResultWriter(out / "result.csv", s) as writer, warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always", StepLimitWarning)
-        result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=progress)
-    if bar is not None:
-        bar.close()
-    for warning in w:
-        print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
-    _write_log(out / "run.log", s, result)
-    status = "ok" if result.ok else "failed"
-    message = None if result.ok else (
-        f"run stopped at t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
-        f"keeps the {len(result.data)} rows produced: {result.error}")
-    metrics = compute_metrics(s, result.columns, result.data, result.wall_time, status=status,
-                              message=message, coupling=result.coupling, step=result.step_size)
-    metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
-    metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
-    write_metrics(out / "metrics.json", metrics)
+    stage_seconds = {}
+    with progress.stage("simulate", s.name, total=s.n_steps, unit="step",
+                        times=stage_seconds) as stage:
+        with ResultWriter(out / "result.csv", s) as writer, \
+                warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always", StepLimitWarning)
+            result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=stage.update)
+        for warning in w:
+            print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
+        _write_log(out / "run.log", s, result)
+        status = "ok" if result.ok else "failed"
+        message = None if result.ok else (
+            f"run stopped at t = {result.error.time:.6g} s after {result.steps} steps; "
+            f"result.csv keeps the {len(result.data)} rows produced: {result.error}")
+        metrics = compute_metrics(s, result.columns, result.data, result.wall_time,
+                                  status=status, message=message, coupling=result.coupling,
+                                  step=result.step_size)
+        metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
+        metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
+        write_metrics(out / "metrics.json", metrics)
+        stage.note(f"{result.steps} steps in {result.wall_time:.2f} s of simulation "
+                   f"({metrics['real_time_factor']:.1f}x real time)")
+        if result.ok:
+            e = metrics["tracking_error"]
+            stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
+                       f"{e[s.arm_name]['max']:.4g} rad")
     if len(result.data) > 1:
         if figures:
-            from .figures import scenario_figures
-            metrics["figures"] = [str(p) for p in scenario_figures(s, result.columns,
-                                                                  result.data, out)]
+            from .figures import FIGURE_NAMES, scenario_figures
+            with progress.stage("figures", s.name, total=len(FIGURE_NAMES), unit="figure",
+                                times=stage_seconds) as stage:
+                paths = scenario_figures(s, result.columns, result.data, out,
+                                         progress=stage.update)
+                metrics["figures"] = [str(p) for p in paths]
+                stage.note(", ".join(p.name for p in paths))
         if animation:
             from .animate import animate_scenario
-            metrics["animation"] = [str(p) for p in animate_scenario(s, result.columns,
-                                                                    result.data, out)]
-        write_metrics(out / "metrics.json", metrics)
+            with progress.stage("animation", s.name, unit="frame",
+                                times=stage_seconds) as stage:
+                paths = animate_scenario(s, result.columns, result.data, out,
+                                         progress=stage.update)
+                metrics["animation"] = [str(p) for p in paths]
+                stage.note(", ".join(p.name for p in paths))
+    metrics["stage_seconds"] = stage_seconds
+    write_metrics(out / "metrics.json", metrics)
     return metrics
 
 
@@ -201,32 +215,32 @@ def main_run(args) -> int:
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from .progress import RunProgress
+
+    progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
     try:
-        fmu_paths = ensure_fmus(args.fmu_dir)
+        fmu_paths = ensure_fmus(args.fmu_dir, quiet=args.quiet)
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out)
     rows, failed = [], 0
-    t_start = _time.perf_counter()
-    for s in scenarios:
+    for number, s in enumerate(scenarios, start=1):
+        progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
         metrics = run_and_save(s, out, fmu_paths, figures=not args.no_figures,
-                               animation=not args.no_animation,
-                               show_progress=not args.quiet)
+                               animation=not args.no_animation, progress=progress)
         rows.append(metrics)
         if metrics["status"] != "ok":
             failed += 1
             print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-        elif not args.quiet:
-            e = metrics["tracking_error"]
-            print(f"{s.name:16s} ok: max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
-                  f"{e[s.arm_name]['max']:.4g} rad, wall {metrics['wall_time']:.2f} s "
-                  f"-> {out / s.name}", flush=True)
+        else:
+            progress.heading(f"  -> {out / s.name}")
     table = format_table(rows)
     (out / "summary.md").write_text(table + "\n", encoding="utf-8")
-    write_metrics(out / "summary.json", {"scenarios": rows,
-                                         "total_wall_time": _time.perf_counter() - t_start})
     print(table)
+    totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
+    write_metrics(out / "summary.json", {"scenarios": rows, "total_wall_time": totals["waited"],
+                                         "stage_seconds": totals["stages"]})
     return 1 if failed else 0
 
 
