@@ -1,0 +1,113 @@
+/* What a model implements to become a native FMI 2.0 FMU (ME and/or CS) with fmi_layer.c.
+ *
+ * The shared layer (fmi_layer.c) owns everything FMI: the state machine (one table of which call
+ * is allowed in which state), instance memory, logging, get/set with validation, FMU state
+ * get/set/serialize, the CS/ME entry points. A model supplies one `const WacModel wac_model`
+ * and keeps its variables in the instance's value arrays, indexed by value reference:
+ *
+ *   wac_real(inst)[vr]   every Real (parameters, inputs, outputs, locals)
+ *   wac_int(inst)[vr]    every Integer and Boolean (Booleans as 0/1)
+ *
+ * The value references, names, kinds and start values come from the generated
+ * `<ModelIdentifier>_variables.h` (scenarios/packaging/codegen.py writes it from the pythonfmu
+ * slave's declarations, so both flavours have the same interface), e.g. VR_tau1.
+ *
+ * What the layer guarantees before calling the model:
+ *  - setReal/setInteger/setBoolean: finite Reals only; never on outputs (or locals); never on
+ *    fixed parameters after initialisation; Booleans stored as 0/1. Refusals are fmi2Error with
+ *    a log message naming the variable; the stored value is kept.
+ *  - initialize() is called once at fmi2ExitInitializationMode, with every parameter finite.
+ *  - do_step() only after a successful initialize(), with 0 < h and t finite.
+ *
+ * FMU state (fmi2GetFMUstate / SerializeFMUstate): the layer saves the value arrays, its own
+ * state-machine state and the model's `data` block (data_size bytes, copied byte for byte:
+ * plain values only, NO POINTERS). Caches a model can rebuild from parameters (e.g. a gain
+ * table) belong in `*wac_cache(inst)` (never saved; freed through free_cache); after a state
+ * is restored the layer calls restored(), where the model rebuilds them if needed.
+ *
+ * Every callback returns WAC_OK, or WAC_DISCARD / WAC_ERROR after logging why with
+ * wac_log(inst, WAC_ERROR, ...) (the message always reaches the host's logger).
+ */
+#ifndef WACROBOT_MODEL_API_H
+#define WACROBOT_MODEL_API_H
+
+#include <stddef.h>
+
+typedef enum { WAC_REAL, WAC_INTEGER, WAC_BOOLEAN } WacType;
+typedef enum { WAC_PARAMETER, WAC_INPUT, WAC_OUTPUT, WAC_LOCAL } WacCausality;
+typedef enum { WAC_FIXED, WAC_TUNABLE, WAC_DISCRETE, WAC_CONTINUOUS } WacVariability;
+
+/* Status of a model callback, in increasing severity (mapped to fmi2OK/Warning/Discard/Error). */
+typedef enum { WAC_OK = 0, WAC_WARNING = 1, WAC_DISCARD = 2, WAC_ERROR = 3 } WacStatus;
+
+typedef struct {
+    const char *name;
+    WacType type;
+    WacCausality causality;
+    WacVariability variability;
+    double start;            /* Integers and Booleans: exact small integers */
+} WacVariable;
+
+typedef struct WacInstance WacInstance;   /* owned by the layer */
+
+/* -- what the layer offers the model --------------------------------------------------------- */
+double *wac_real(WacInstance *inst);
+int *wac_int(WacInstance *inst);
+void *wac_data(WacInstance *inst);          /* the model's data block (data_size bytes, zeroed) */
+void **wac_cache(WacInstance *inst);        /* the model's unsaved cache pointer (NULL at first) */
+const char *wac_instance_name(const WacInstance *inst);
+double wac_start_time(const WacInstance *inst);   /* from fmi2SetupExperiment (0 by default) */
+int wac_is_initialized(const WacInstance *inst);   /* after a successful initialize() */
+/* printf-style; reaches the host's logger for every status (no debug flag needed). */
+void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+/* -- what the model provides ------------------------------------------------------------------ */
+typedef struct {
+    const char *model_identifier;
+    const char *guid;                  /* must equal the modelDescription.xml guid */
+    const WacVariable *variables;      /* index = value reference */
+    unsigned n_variables;
+    size_t data_size;                  /* bytes of the model's saved data block (may be 0) */
+
+    /* Co-simulation and/or Model Exchange support. */
+    int has_cs, has_me;
+    unsigned n_states;                 /* ME continuous states (0 without ME) */
+    unsigned n_event_indicators;       /* always 0 here */
+
+    /* fmi2ExitInitializationMode: validate every parameter (log the one that is wrong and
+     * return WAC_ERROR), set up, set the initial state and outputs. */
+    WacStatus (*initialize)(WacInstance *inst);
+    /* Initialisation mode: the host reads outputs before exitInitializationMode (libcosim
+     * does); compute them from the current parameters/inputs if possible. Failures are
+     * reported as warnings, the verdict comes at exitInitializationMode. May be NULL. */
+    WacStatus (*initial_outputs)(WacInstance *inst);
+    /* CS: advance from t by h (> 0); on WAC_DISCARD the model keeps its last good state. */
+    WacStatus (*do_step)(WacInstance *inst, double t, double h);
+
+    /* ME (may be NULL when has_me = 0). The layer keeps time; states live in the model. */
+    void (*get_states)(WacInstance *inst, double x[]);
+    void (*set_states)(WacInstance *inst, const double x[]);
+    /* Outputs and derivatives from the current states and inputs at time t. */
+    WacStatus (*derivatives)(WacInstance *inst, double t, double dx[]);
+    /* Outputs (dependent Reals) from the current states and inputs (ME fmi2GetReal). */
+    void (*update_outputs)(WacInstance *inst);
+    /* Optional: directional derivative dv_unknown = d(unknown)/d(known) * dv_known. */
+    WacStatus (*directional_derivative)(WacInstance *inst, const unsigned vr_unknown[],
+                                        size_t n_unknown, const unsigned vr_known[],
+                                        size_t n_known, const double dv_known[],
+                                        double dv_unknown[]);
+
+    /* After fmi2SetFMUstate/DeSerializeFMUstate (values and data block restored). May be NULL. */
+    WacStatus (*restored)(WacInstance *inst);
+    /* Free *wac_cache(inst) (called at fmi2FreeInstance and fmi2Reset). May be NULL. */
+    void (*free_cache)(WacInstance *inst);
+} WacModel;
+
+/* The one model of a binary: defined by the model source, used by fmi_layer.c. */
+extern const WacModel wac_model;
+
+#endif

@@ -1,0 +1,419 @@
+"""Generate the native FMUs' C equations from ``plant/`` (physics written once).
+
+The plant's own Python functions are evaluated on sympy symbols: :class:`plant.WAcrobotModel`
+is built from a namespace of symbolic parameters (its ``__init__`` is plain arithmetic), and the
+module-level ``cos``/``sin`` of :mod:`plant.dynamics` (``np`` of :mod:`plant.equilibrium`) are
+swapped for sympy's while the expressions are traced. So the C code is a transcription of
+exactly the functions the Python FMUs run, not a second derivation; the Jacobians are sympy
+derivatives of those expressions. sympy's C99 printer writes them, after common-subexpression
+elimination, into ``fmu_src/native/generated/wacrobot_equations.{c,h}`` (committed; a test
+regenerates them and fails on any difference, another compares them with ``plant`` at random
+states).
+
+Run ``python -m scenarios.packaging.codegen`` after changing ``plant/`` (``--check`` only
+compares).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from types import SimpleNamespace
+from unittest import mock
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import PRECEDENCE
+
+import plant.dynamics
+import plant.equilibrium
+from plant import PARAMETER_NAMES, STATE_NAMES, WAcrobotModel
+
+__all__ = ["OUT_DIR", "generate", "write", "main"]
+
+OUT_DIR = Path(__file__).resolve().parents[2] / "fmu_src" / "native" / "generated"
+HEADER_NAME = "wacrobot_equations.h"
+SOURCE_NAME = "wacrobot_equations.c"
+
+_P = tuple(sp.Symbol(f"p_{name}", real=True) for name in PARAMETER_NAMES)
+_X = tuple(sp.Symbol(name, real=True) for name in STATE_NAMES)
+_U = (sp.Symbol("tau1", real=True), sp.Symbol("tau2", real=True))
+_ARG = sp.Symbol("arg", real=True)
+#: Printed as a call of the static helper of the same name (clip to [-1, 1], as np.clip does).
+_CLIP = sp.Function("wac_clip")
+
+_NUMPY_SHIM = SimpleNamespace(sin=sp.sin, cos=sp.cos, arcsin=sp.asin, sqrt=sp.sqrt,
+                              maximum=sp.Max, clip=lambda v, lo, hi: _CLIP(v))
+
+
+@contextmanager
+def _symbolic_plant():
+    """Patch the plant modules' math so that their functions accept sympy expressions."""
+    with mock.patch.object(plant.dynamics, "cos", sp.cos), \
+            mock.patch.object(plant.dynamics, "sin", sp.sin), \
+            mock.patch.object(plant.equilibrium, "np", _NUMPY_SHIM), \
+            mock.patch.object(plant.equilibrium, "_check", lambda *a: None), \
+            mock.patch.object(plant.equilibrium, "first_arm_limit", lambda p: None), \
+            mock.patch.object(plant.equilibrium, "second_arm_limit", lambda p: None), \
+            mock.patch.object(plant.equilibrium, "_equilibrium",
+                              lambda t2, t3a, tau2: (t2, t3a - t2, t3a, sp.Integer(0), tau2)):
+        yield
+
+
+def _model(wheel_reaction: bool) -> WAcrobotModel:
+    params = SimpleNamespace(**dict(zip(PARAMETER_NAMES, _P)), wheel_reaction=wheel_reaction)
+    return WAcrobotModel(params)
+
+
+def _expressions():
+    """name -> list of sympy expressions of every generated function."""
+    out = {}
+    with _symbolic_plant():
+        for reaction in (False, True):
+            model = _model(reaction)
+            xdot = list(model.derivatives(*_X, *_U))
+            z = sp.Matrix(xdot)
+            out[f"derivatives_{int(reaction)}"] = xdot
+            out[f"jac_A_{int(reaction)}"] = list(z.jacobian(sp.Matrix(_X)))
+            out[f"jac_B_{int(reaction)}"] = list(z.jacobian(sp.Matrix(_U)))
+        model = _model(False)
+        _, gravity = model._bias_terms(_X[1], _X[2], 0, 0)
+        gravity = [sp.sympify(g) for g in gravity]
+        out["gravity"] = gravity
+        out["gravity_jacobian"] = list(sp.Matrix(gravity).jacobian(sp.Matrix(_X[:3])))
+        out["energy"] = [model.energy(*_X)]
+        pns = model.params
+        out["parameter_C"] = [plant.equilibrium.parameter_C(pns)]
+        out["first_arm"] = list(plant.equilibrium.equilibrium_first_arm(_ARG, pns))
+        out["second_arm"] = list(plant.equilibrium.equilibrium_second_arm(_ARG, pns))
+        out["first_arm_slope"] = [plant.equilibrium.first_arm_slope(_ARG, pns)]
+        out["second_arm_slope"] = [plant.equilibrium.second_arm_slope(_ARG, pns)]
+        # The feasibility ratio the plant's _check tests (|ratio| <= 1 + 1e-15).
+        c = plant.equilibrium.parameter_C(pns)
+        out["first_arm_ratio"] = [-c * sp.sin(_ARG)]
+        out["second_arm_ratio"] = [-sp.sin(_ARG) / c]
+    return out
+
+
+class _Printer(C99CodePrinter):
+    """C99 printer; small integer powers as products (like plant's w*w, no pow() call)."""
+
+    def _print_Pow(self, expr):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 2 <= int(exp) <= 4:
+            b = self.parenthesize(base, PRECEDENCE["Mul"])
+            # Parenthesised: the Mul printer writes a single denominator factor bare (a/x).
+            return "(" + "*".join([b] * int(exp)) + ")"
+        if exp.is_Integer and -4 <= int(exp) <= -1:
+            b = self.parenthesize(base, PRECEDENCE["Mul"])
+            return "1.0/(" + "*".join([b] * -int(exp)) + ")"
+        return super()._print_Pow(expr)
+
+
+_PRINTER = _Printer({"user_functions": {"wac_clip": "wac_clip"}})
+
+
+def _body(groups, indent="    "):
+    """C statements computing ``groups`` = [(target name, [expressions])] with shared cse."""
+    flat = [e for _, exprs in groups for e in exprs]
+    temps, reduced = sp.cse(flat, symbols=sp.numbered_symbols("t_"), order="canonical")
+    lines = [f"{indent}const double {_PRINTER.doprint(s)} = {_PRINTER.doprint(v)};"
+             for s, v in temps]
+    k = 0
+    for target, exprs in groups:
+        for i in range(len(exprs)):
+            value = _PRINTER.doprint(reduced[k])
+            k += 1
+            lines.append(f"{indent}{target}[{i}] = {value};" if target[0] != "*"
+                         else f"{indent}{target} = {value};")
+    return lines
+
+
+def _unpack(names, array, indent="    "):
+    return [f"{indent}const double {sym} = {array}[{i}];" for i, sym in enumerate(names)]
+
+
+def _used(lines, symbols):
+    text = "\n".join(lines)
+    import re
+    return [s for s in symbols if re.search(rf"\b{s}\b", text)]
+
+
+def _function(signature, groups, unpacks, doc, indent="    "):
+    body = _body(groups, indent)
+    pre = []
+    for names, array in unpacks:
+        used = set(_used(body, [str(n) for n in names]))
+        pre += [f"{indent}const double {n} = {array}[{i}];"
+                for i, n in enumerate(map(str, names)) if n in used]
+    return [f"/* {doc} */", signature, "{"] + pre + body + ["}", ""]
+
+
+def _reaction_function(signature, name, targets, unpacks, doc, exprs):
+    lines = [f"/* {doc} */", signature, "{", "    if (wheel_reaction) {"]
+    for reaction, opener in ((1, None), (0, "    } else {")):
+        if opener:
+            lines.append(opener)
+        groups = [(t, exprs[f"{n}_{reaction}"]) for t, n in zip(targets, name)]
+        body = _body(groups, indent="        ")
+        for names, array in unpacks:
+            used = set(_used(body, [str(n) for n in names]))
+            lines += [f"        const double {n} = {array}[{i}];"
+                      for i, n in enumerate(map(str, names)) if n in used]
+        lines += body
+    return lines + ["    }", "}", ""]
+
+
+_BANNER = ("/* GENERATED by scenarios/packaging/codegen.py from plant/ (sympy {version}); "
+           "do not edit.\n * Regenerate: python -m scenarios.packaging.codegen */\n")
+
+_HEADER = """{banner}#ifndef WACROBOT_EQUATIONS_H
+#define WACROBOT_EQUATIONS_H
+
+/* p: the 12 physical parameters in plant.PARAMETER_NAMES order:
+ *    {pnames}
+ * x: the state {xnames} (theta3 relative)
+ * u: the torques tau1, tau2 [N.m]
+ * wheel_reaction: 0 = tau1 acts on the wheels only (the paper), 1 = the first arm gets -tau1. */
+
+#define WAC_N_PARAMETERS 12
+#define WAC_N_STATES 6
+#define WAC_N_INPUTS 2
+{pindex}
+/* xdot = f(x, u) (plant.WAcrobotModel.derivatives). */
+void wac_derivatives(const double p[12], int wheel_reaction, const double x[6],
+                     const double u[2], double xdot[6]);
+/* A = df/dx (6x6), B = df/du (6x2), row-major, at any state (not only equilibria). */
+void wac_jacobians(const double p[12], int wheel_reaction, const double x[6],
+                   const double u[2], double A[36], double B[12]);
+/* G(q) = dV/dq [N.m] and dG/dq (3x3 row-major) [N.m/rad]. */
+void wac_gravity(const double p[12], const double q[3], double G[3]);
+void wac_gravity_jacobian(const double p[12], const double q[3], double dG[9]);
+/* Total energy T + V [J] (plant.WAcrobotModel.energy). */
+double wac_energy(const double p[12], const double x[6]);
+/* Output map of the plant FMU: theta3_abs = theta2 + theta3 [rad], x = l1 theta1 [m]. */
+double wac_theta3_abs(const double x[6]);
+double wac_position(const double p[12], const double x[6]);
+
+/* Equilibrium manifold (plant/equilibrium.py). C = (m3 l2 + m2 lc2) / (m3 lc3), eq. 15. */
+double wac_parameter_C(const double p[12]);
+/* Largest |theta2| (first-arm branch) and |theta3_abs| (second-arm branch) with an equilibrium. */
+double wac_first_arm_limit(const double p[12]);
+double wac_second_arm_limit(const double p[12]);
+/* eq = {{theta2, theta3, theta3_abs, tau1, tau2}} of the equilibrium holding the first arm at
+ * theta2 (first_arm) or the second arm at the absolute angle theta3_abs (second_arm).
+ * Return 0, or -1 (eq untouched) if no equilibrium exists (same 1e-15 slack as plant). */
+int wac_equilibrium_first_arm(const double p[12], double theta2, double eq[5]);
+int wac_equilibrium_second_arm(const double p[12], double theta3_abs, double eq[5]);
+/* d theta3_abs / d theta2 along the first-arm branch; d theta2 / d theta3_abs along the second. */
+double wac_first_arm_slope(const double p[12], double theta2);
+double wac_second_arm_slope(const double p[12], double theta3_abs);
+
+#endif
+"""
+
+_SOURCE_HEAD = """{banner}#include <math.h>
+#include "wacrobot_equations.h"
+
+/* np.clip(v, -1, 1) of plant/equilibrium.py */
+static double wac_clip(double v)
+{{
+    return v < -1.0 ? -1.0 : (v > 1.0 ? 1.0 : v);
+}}
+
+double wac_theta3_abs(const double x[6])
+{{
+    return x[1] + x[2];
+}}
+
+double wac_position(const double p[12], const double x[6])
+{{
+    return p[WAC_P_l1] * x[0];
+}}
+
+/* plant.first_arm_limit / second_arm_limit */
+double wac_first_arm_limit(const double p[12])
+{{
+    const double c = wac_parameter_C(p);
+    return c <= 1.0 ? 2.0 * atan(1.0) : asin(1.0 / c);
+}}
+
+double wac_second_arm_limit(const double p[12])
+{{
+    const double c = wac_parameter_C(p);
+    return c < 1.0 ? asin(c) : 2.0 * atan(1.0);
+}}
+
+"""
+
+
+#: model identifier -> (slave module, class name) whose declarations the C tables copy.
+SLAVES = {
+    "WAcrobotPlant": ("fmu_src.slaves.wacrobot_plant_fmu", "WAcrobotPlant"),
+    "WAcrobotController": ("fmu_src.slaves.wacrobot_controller_fmu", "WAcrobotController"),
+    "WAcrobotReference": ("fmu_src.slaves.wacrobot_reference_fmu", "WAcrobotReference"),
+}
+
+
+def slave_instance(model_identifier: str):
+    """An instance of the pythonfmu slave (its declarations: names, kinds, units, starts).
+
+    The foreign-host check is skipped: the instance is only read, never run.
+    """
+    import importlib
+
+    from fmu_src.runtime.base import WAcrobotSlaveBase
+    module, cls = SLAVES[model_identifier]
+    with mock.patch.object(WAcrobotSlaveBase, "_refuse_foreign_host"):
+        return getattr(importlib.import_module(module), cls)(instance_name=model_identifier,
+                                                             resources=None)
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def variables_header(model_identifier: str) -> str:
+    """``<ModelIdentifier>_variables.h``: value references and the variable table."""
+    slave = slave_instance(model_identifier)
+    guard = f"WACROBOT_{model_identifier.upper()}_VARIABLES_H"
+    lines = [_BANNER.format(version=sp.__version__).rstrip("\n"),
+             f"/* Variables of {model_identifier}, in value-reference order, as declared by",
+             f" * {SLAVES[model_identifier][0]} (the pythonfmu flavour). */",
+             f"#ifndef {guard}", f"#define {guard}", "", '#include "model_api.h"', ""]
+    rows = []
+    for vr, var in sorted(slave.vars.items()):
+        lines.append(f"#define VR_{var.name} {vr}")
+        kind = type(var).__mro__[1].__name__ if type(var).__name__.startswith(("Unit", "Described")) \
+            else type(var).__name__
+        ctype = {"Real": "WAC_REAL", "Integer": "WAC_INTEGER", "Boolean": "WAC_BOOLEAN"}[kind]
+        start = var.getter()
+        start = float(start) if kind == "Real" else int(start)
+        rows.append(f"    {{{_c_string(var.name)}, {ctype}, WAC_{var.causality.name.upper()}, "
+                    f"WAC_{var.variability.name.upper()}, {float(start)!r}}},")
+    lines += ["", f"#define WAC_N_VARIABLES {len(rows)}", "",
+              "#ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */",
+              "static const WacVariable wac_variables[WAC_N_VARIABLES] = {"] + rows + [
+              "};", "#endif", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def generate() -> dict:
+    """Return {file name: text} of every generated file."""
+    files = _equations()
+    for name in SLAVES:
+        files[f"{name}_variables.h"] = variables_header(name)
+    return files
+
+
+def _equations() -> dict:
+    """The generated header and source of the equations."""
+    exprs = _expressions()
+    banner = _BANNER.format(version=sp.__version__)
+    pindex = "".join(f"#define WAC_P_{n} {i}\n" for i, n in enumerate(PARAMETER_NAMES))
+    header = _HEADER.format(banner=banner, pnames=" ".join(PARAMETER_NAMES),
+                            xnames=" ".join(STATE_NAMES), pindex=pindex)
+    src = [_SOURCE_HEAD.format(banner=banner)]
+    lines = []
+    px = [(_P, "p"), (_X, "x"), (_U, "u")]
+    lines += _reaction_function(
+        "void wac_derivatives(const double p[12], int wheel_reaction, const double x[6],\n"
+        "                     const double u[2], double xdot[6])",
+        ["derivatives"], ["xdot"], px, "plant.WAcrobotModel.derivatives", exprs)
+    lines += _reaction_function(
+        "void wac_jacobians(const double p[12], int wheel_reaction, const double x[6],\n"
+        "                   const double u[2], double A[36], double B[12])",
+        ["jac_A", "jac_B"], ["A", "B"], px, "sympy jacobian of plant.WAcrobotModel.derivatives",
+        exprs)
+    pq = [(_P, "p"), (_X[:3], "q")]
+    lines += _function("void wac_gravity(const double p[12], const double q[3], double G[3])",
+                       [("G", exprs["gravity"])], pq, "G of plant.WAcrobotModel._bias_terms")
+    lines += _function("void wac_gravity_jacobian(const double p[12], const double q[3], "
+                       "double dG[9])", [("dG", exprs["gravity_jacobian"])], pq,
+                       "sympy jacobian of G")
+    lines += _function("double wac_energy(const double p[12], const double x[6])",
+                       [("*result", exprs["energy"])], [(_P, "p"), (_X, "x")],
+                       "plant.WAcrobotModel.energy")
+    lines = _fix_return(lines)
+    for name, doc in (("parameter_C", "plant.parameter_C"),):
+        lines += _scalar("double wac_parameter_C(const double p[12])", exprs[name], [(_P, "p")],
+                         doc)
+    for name, argname in (("first_arm_slope", "theta2"), ("second_arm_slope", "theta3_abs")):
+        lines += _scalar(f"double wac_{name}(const double p[12], double {argname})",
+                         [exprs[name][0].subs(_ARG, sp.Symbol(argname, real=True))],
+                         [(_P, "p")], f"plant.{name}")
+    for branch, argname in (("first_arm", "theta2"), ("second_arm", "theta3_abs")):
+        arg = sp.Symbol(argname, real=True)
+        ratio = exprs[f"{branch}_ratio"][0].subs(_ARG, arg)
+        eq = [e.subs(_ARG, arg) for e in exprs[branch]]
+        body = _body([("*const double ratio", [ratio]), ("eq_out", eq)])
+        body = [b.replace("*const double ratio =", "const double ratio =") for b in body]
+        used = set(_used(body, [str(n) for n in _P]))
+        pre = [f"    const double {n} = p[{i}];" for i, n in enumerate(map(str, _P)) if n in used]
+        # The equilibrium is written only when feasible: compute into a local first.
+        lines += [f"/* plant.equilibrium_{branch} */",
+                  f"int wac_equilibrium_{branch}(const double p[12], double {argname}, "
+                  "double eq[5])", "{", "    double eq_out[5];"] + pre + body + [
+                  "    if (!(fabs(ratio) <= 1.0 + 1e-15))",
+                  "        return -1;",
+                  "    for (int i = 0; i < 5; i++)",
+                  "        eq[i] = eq_out[i];",
+                  "    return 0;", "}", ""]
+    src.append("\n".join(lines))
+    return {HEADER_NAME: header, SOURCE_NAME: "".join(src).rstrip("\n") + "\n"}
+
+
+def _fix_return(lines):
+    return [ln.replace("    *result = ", "    return ") for ln in lines]
+
+
+def _scalar(signature, exprs, unpacks, doc):
+    return _fix_return(_function(signature, [("*result", exprs)], unpacks, doc))
+
+
+def write(out_dir=OUT_DIR) -> list:
+    """Write the generated files into ``out_dir``; return their paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in generate().items():
+        path = out_dir / name
+        path.write_text(text, encoding="utf-8")
+        paths.append(path)
+    return paths
+
+
+def stale_files(out_dir=OUT_DIR) -> list:
+    """Names of the generated files in ``out_dir`` that differ from a fresh generation."""
+    out_dir = Path(out_dir)
+    stale = []
+    for name, text in generate().items():
+        path = out_dir / name
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+            stale.append(name)
+    return stale
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m scenarios.packaging.codegen",
+                                     description="Generate the native FMUs' C equations from plant/.")
+    parser.add_argument("--out", default=str(OUT_DIR), help="output folder (default: %(default)s)")
+    parser.add_argument("--check", action="store_true",
+                        help="only compare with the files in --out; exit 1 if they differ")
+    args = parser.parse_args(argv)
+    if args.check:
+        stale = stale_files(args.out)
+        if stale:
+            print(f"generated C is stale: {', '.join(stale)} differ from plant/; "
+                  "run python -m scenarios.packaging.codegen", file=sys.stderr)
+            return 1
+        print("generated C is up to date")
+        return 0
+    for path in write(args.out):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
