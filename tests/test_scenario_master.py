@@ -2,14 +2,15 @@
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
 import pytest
 
 from plant import WAcrobotModel, advance
-from scenarios.engine.master import (FMIStatusError, FMUSpec, Master, NonFiniteOutputError,
-                              StepLimitWarning)
+from scenarios.engine.master import (FMIStatusError, FMUSpec, Master, MasterError,
+                                     NonFiniteOutputError, StepLimitWarning, WiringError)
 
 
 def _plant_master(plant_fmu, start, stop=0.2, step=1e-3, **kw):
@@ -69,11 +70,34 @@ def test_invalid_parameter_is_fatal_at_initialisation_and_named(plant_fmu):
     assert len(result.data) == 0
 
 
-def test_unknown_variable_is_refused(plant_fmu):
-    m = Master([FMUSpec("plant", str(plant_fmu), {})], [], ["plant.tau1", "plant.tau9"],
-               [("x", "plant.x")], step_size=1e-3, stop_time=0.01)
-    with pytest.raises(KeyError, match="tau9"):
-        m.run(np.zeros((11, 2)))
+@pytest.mark.parametrize("external, record, start, expected", [
+    (["plant.tau1", "plant.tau9"], [("x", "plant.x")], {}, "plant has no variable 'tau9'|"
+     "external input plant.tau9"),
+    (["plant.tau1"], [("x", "robot.x")], {}, "unknown instance"),
+    (["plant.x"], [], {}, "external input plant.x is a Real output, not a Real input"),
+    (["plant.tau1", "plant.tau1"], [], {}, "driven twice"),
+    (["plant.tau1"], [("m", "plant.m1")], {}, "not a Real input or output"),
+    (["plant.tau1"], [], {"m7": 1.0}, "start value plant.m7"),
+    (["plant.tau1"], [], {"x": 1.0}, "cannot be set"),
+])
+def test_bad_wiring_is_refused_when_the_master_is_built(plant_fmu, external, record, start,
+                                                        expected):
+    with pytest.raises(WiringError) as caught:
+        Master([FMUSpec("plant", str(plant_fmu), start)], [], external, record,
+               step_size=1e-3, stop_time=0.01)
+    assert re.search(expected.replace(".", r"\."), str(caught.value)), str(caught.value)
+    assert isinstance(caught.value, MasterError) and isinstance(caught.value, ValueError)
+    assert "\n" not in str(caught.value)          # one clear line
+
+
+def test_repeated_runs_are_identical_and_keep_their_own_log(plant_fmu):
+    master = _plant_master(plant_fmu, {"theta2_start": 0.01}, stop=0.01)
+    torques = np.column_stack([np.linspace(0.0, 0.01, 11), np.full(11, 0.02)])
+    first, second = master.run(torques), master.run(torques)
+    assert first.ok and second.ok
+    assert np.array_equal(first.data, second.data)
+    assert len(first.log) == len(second.log) > 0   # the log does not grow across runs
+    assert sum("start values" in r.message for r in second.log) == 1
 
 
 def test_non_finite_output_stops_the_run(plant_fmu):

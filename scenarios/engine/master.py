@@ -22,8 +22,13 @@ The master knows FMUs, variable names and connections, nothing about the WAcrobo
 * checks every FMI status: the first discard/error/fatal stops the run with a
   :class:`FMIStatusError` naming the FMU, the call, the time and the FMU's own log messages; a
   non-finite output stops it with :class:`NonFiniteOutputError`;
-* always terminates and frees the instances (terminate is skipped for an instance that returned
-  fatal: the FMI standard forbids further calls into it).
+* always terminates and frees the instances, except one that returned fatal: the FMI standard
+  forbids any further call into it, so it is leaked (:func:`release_instance`, the one rule).
+
+Structure. Building a :class:`Master` reads the FMUs and checks the wiring (:class:`_Wiring`:
+a bad name is a :class:`WiringError` there, never a surprise in :meth:`Master.run`) and lays out
+the value buffer (:class:`_Layout`). Each :meth:`Master.run` is a :class:`_Run` with its own
+instances, buffer, rows and log, in phases: instantiate, initialise, step, shut down.
 
 Rows. Row k holds, at t_k: the outputs of FMUs without direct feedthrough as read at t_k (before
 their step), the outputs of FMUs with direct feedthrough as read after their step from t_k (a
@@ -51,8 +56,9 @@ import numpy as np
 from .fmu_log import STATUS_LABELS as _STATUS
 from .fmu_log import FmuLog, LogRecord
 
-__all__ = ["FMUSpec", "Master", "MasterError", "FMIStatusError", "NonFiniteOutputError",
-           "RunResult", "LogRecord", "StepLimitWarning", "load_fmu", "COUPLINGS"]
+__all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
+           "NonFiniteOutputError", "RunResult", "LogRecord", "StepLimitWarning", "load_fmu",
+           "release_instance", "COUPLINGS"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 
@@ -101,11 +107,19 @@ class MasterError(RuntimeError):
     def __init__(self, instance, call, time, reason, messages=()):
         self.instance, self.call, self.time, self.reason = instance, call, time, reason
         self.messages = list(messages)
-        text = f"{instance}: {call} at t = {time:.6g} s: {reason}"
+        when = "" if time is None else f" at t = {time:.6g} s"
+        text = f"{instance}: {call}{when}: {reason}"
         if self.messages:
             text += "\n  FMU log:\n" + "\n".join("    " + m.message.replace("\n", "\n    ")
                                                   for m in self.messages)
         super().__init__(text)
+
+
+class WiringError(MasterError, ValueError):
+    """The system does not fit the FMUs (raised when the :class:`Master` is built)."""
+
+    def __init__(self, instance, reason):
+        super().__init__(instance, "wiring", None, reason)
 
 
 class FMIStatusError(MasterError):
@@ -170,38 +184,195 @@ class RunResult:
             raise self.error
 
 
-class _Instance:
-    """One instantiated FMU with its value references and buffers."""
+class _Model:
+    """One FMU of the system as read from its model description (no instance yet)."""
 
-    def __init__(self, spec: FMUSpec, logger_callbacks):
-        from fmpy.fmi2 import FMU2Slave
-
+    def __init__(self, spec: FMUSpec):
         self.spec = spec
         self.name = spec.name
-        self.md, unzip_dir = load_fmu(spec.path)
+        self.md, self.unzip_dir = load_fmu(spec.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip_dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=spec.name)
-        self.callbacks = logger_callbacks
-        self.instantiated = False
-        self.fatal = False
         # Direct feedthrough: some output depends on inputs (missing dependencies = all).
         self.feedthrough = any(u.dependencies is None or len(u.dependencies) > 0
                                for u in self.md.outputs)
-        self.inputs: list = []    # Real input names, in buffer order
-        self.outputs: list = []   # Real output names, in buffer order
+        self.inputs: list = []    # Real input names, in buffer order (set by _Layout)
+        self.outputs: list = []   # Real output names, in buffer order (set by _Layout)
 
-    def variable(self, name):
-        try:
-            return self.variables[name]
-        except KeyError:
-            raise KeyError(f"{self.name} ({Path(self.spec.path).name}) has no variable "
-                           f"'{name}'") from None
+
+class _Wiring:
+    """The system's names resolved against the model descriptions, checked once.
+
+    Every connection, external input, recorded variable and start value must name an existing
+    variable of a known instance with the right causality and type; an input may be driven by
+    one source only. A violation is a :class:`WiringError` naming the reference.
+    """
+
+    def __init__(self, models: dict, connections, external_inputs, record):
+        self.models = models
+        self.connections = [tuple(_split(x) for x in c) for c in connections]
+        self.external_inputs = [_split(x) for x in external_inputs]
+        self.record = [(col, _split(ref)) for col, ref in record]
+        drivers: dict = {}
+        for src, dst in self.connections:
+            self._expect(src, "connection source", ("output",))
+            self._expect(dst, "connection destination", ("input",))
+            self._drive(drivers, dst, f"{src[0]}.{src[1]}")
+        for dst in self.external_inputs:
+            self._expect(dst, "external input", ("input",))
+            self._drive(drivers, dst, "the caller (external input)")
+        for col, key in self.record:
+            self._expect(key, f"recorded column '{col}'", ("input", "output"))
+        for model in models.values():
+            for name in model.spec.start_values:
+                v = self._variable(model.name, name, "start value")
+                if v.causality not in ("parameter", "input") and v.initial not in ("exact",
+                                                                                     "approx"):
+                    raise WiringError(model.name, f"start value '{name}' ({v.causality}, "
+                                                  "calculated) cannot be set")
+                if v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+                    raise WiringError(model.name, f"start value '{name}' has unsupported type "
+                                                  f"{v.type}")
+
+    def _variable(self, instance, name, role):
+        model = self.models.get(instance)
+        if model is None:
+            raise WiringError(instance, f"{role} {instance}.{name}: unknown instance "
+                                        f"(have {', '.join(self.models)})")
+        v = model.variables.get(name)
+        if v is None:
+            raise WiringError(instance, f"{role} {instance}.{name}: "
+                                        f"{Path(model.spec.path).name} has no variable '{name}'")
+        return v
+
+    def _expect(self, key, role, causalities):
+        v = self._variable(*key, role)
+        if v.causality not in causalities or v.type != "Real":
+            raise WiringError(key[0], f"{role} {key[0]}.{key[1]} is a {v.type} {v.causality}, "
+                                      f"not a Real {' or '.join(causalities)}")
+
+    @staticmethod
+    def _drive(drivers, dst, source):
+        if dst in drivers:
+            raise WiringError(dst[0], f"input {dst[0]}.{dst[1]} is driven twice: by "
+                                      f"{drivers[dst]} and by {source}")
+        drivers[dst] = source
+
+
+class _Layout:
+    """Where every travelling value lives in the one flat buffer, and what moves where.
+
+    Each FMU's Real inputs then outputs occupy one contiguous slice (handed to fmi2SetReal /
+    fmi2GetReal as a pointer). Only the inputs the master drives or records and the outputs
+    someone uses travel. Per instance: the connection copies (source index -> destination
+    index), the external-input columns and their indices. Per row: the columns read before the
+    step (outputs of FMUs without feedthrough) and after it (everything else).
+    """
+
+    def __init__(self, wiring: _Wiring):
+        models = wiring.models
+        driven = {d for _, d in wiring.connections} | set(wiring.external_inputs)
+        used = {s for s, _ in wiring.connections} | {key for _, key in wiring.record}
+        for m in models.values():
+            m.inputs = [v.name for v in m.md.modelVariables
+                        if v.causality == "input" and v.type == "Real"
+                        and ((m.name, v.name) in driven or (m.name, v.name) in used)]
+            m.outputs = [v.name for v in m.md.modelVariables
+                         if v.causality == "output" and v.type == "Real"
+                         and (m.name, v.name) in used]
+        self.index = {}
+        for m in models.values():
+            for name in m.inputs + m.outputs:
+                self.index[(m.name, name)] = len(self.index)
+        self.size = len(self.index)
+        # Inputs start from their declared (or given) start values.
+        self.initial_values = np.zeros(self.size)
+        for m in models.values():
+            for name in m.inputs:
+                start = m.spec.start_values.get(name, m.variables[name].start)
+                self.initial_values[self.index[(m.name, name)]] = (
+                    float(start) if start is not None else 0.0)
+        self.ports = {name: self._ports(m, wiring) for name, m in models.items()}
+        pre_cols, pre_idx, post_cols, post_idx = [], [], [], []
+        for j, (_, key) in enumerate(wiring.record, start=1):
+            m = models[key[0]]
+            if key[1] in m.outputs and not m.feedthrough:
+                pre_cols.append(j), pre_idx.append(self.index[key])
+            else:
+                post_cols.append(j), post_idx.append(self.index[key])
+        self.pre_cols, self.pre_idx = np.array(pre_cols, int), np.array(pre_idx, int)
+        self.post_cols, self.post_idx = np.array(post_cols, int), np.array(post_idx, int)
+
+    def _ports(self, m, wiring) -> dict:
+        src_idx, dst_idx, src_owner, ext_cols, ext_idx = [], [], [], [], []
+        for (src, svar), (dst, dvar) in wiring.connections:
+            if dst == m.name:
+                src_idx.append(self.index[(src, svar)])
+                dst_idx.append(self.index[(dst, dvar)])
+                src_owner.append(src)
+        for j, key in enumerate(wiring.external_inputs):
+            if key[0] == m.name:
+                ext_cols.append(j)
+                ext_idx.append(self.index[key])
+        return dict(src_idx=np.array(src_idx, int), dst_idx=np.array(dst_idx, int),
+                    src_owner=src_owner, ext_cols=np.array(ext_cols, int),
+                    ext_idx=np.array(ext_idx, int))
+
+
+class _Instance:
+    """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
+
+    def __init__(self, model: _Model, ports: dict, values, index, logger_callbacks):
+        from fmpy.fmi2 import FMU2Slave
+
+        self.model = model
+        self.spec = model.spec
+        self.name = model.name
+        self.variables = model.variables
+        self.feedthrough = model.feedthrough
+        self.inputs, self.outputs = model.inputs, model.outputs
+        self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=model.unzip_dir,
+                             modelIdentifier=model.md.coSimulation.modelIdentifier,
+                             instanceName=model.name)
+        self.callbacks = logger_callbacks
+        self.instantiated = False
+        self.fatal = False
+        for key, value in ports.items():
+            setattr(self, key, value)
+        c_double_p = ctypes.POINTER(ctypes.c_double)
+        self.n_in, self.n_out = len(self.inputs), len(self.outputs)
+        self.in_view = self.out_view = self.in_ptr = self.out_ptr = None
+        if self.n_in:
+            i0 = index[(self.name, self.inputs[0])]
+            self.in_view = values[i0:i0 + self.n_in]
+            self.in_ptr = self.in_view.ctypes.data_as(c_double_p)
+        if self.n_out:
+            o0 = index[(self.name, self.outputs[0])]
+            self.out_view = values[o0:o0 + self.n_out]
+            self.out_ptr = self.out_view.ctypes.data_as(c_double_p)
+        self.in_vr = (ctypes.c_uint * self.n_in)(
+            *[self.variables[v].valueReference for v in self.inputs])
+        self.out_vr = (ctypes.c_uint * self.n_out)(
+            *[self.variables[v].valueReference for v in self.outputs])
+
+    def bind(self):
+        """Look the FMI functions up once (after instantiation) for the hot loop."""
+        dll = self.fmu.dll
+        self.c = self.fmu.component
+        self.f_setup = dll.fmi2SetupExperiment
+        self.f_enter = dll.fmi2EnterInitializationMode
+        self.f_exit = dll.fmi2ExitInitializationMode
+        self.f_set = dll.fmi2SetReal
+        self.f_get = dll.fmi2GetReal
+        self.f_step = dll.fmi2DoStep
+        self.f_term = dll.fmi2Terminate
+        self.f_free = dll.fmi2FreeInstance
 
 
 class Master:
     """Fixed-step co-simulation of FMUs connected output -> input.
+
+    The FMUs are read and the wiring is checked when the master is built; :meth:`run` can be
+    called any number of times, each run with its own instances, buffer and log.
 
     Parameters
     ----------
@@ -220,6 +391,16 @@ class Master:
     stable_step_limit : float, optional
         Largest stable step the caller knows for this system and coupling; a larger
         ``step_size`` warns (:class:`StepLimitWarning`) and is noted in the log.
+
+    Raises
+    ------
+    ValueError
+        Bad coupling, step or time span.
+    WiringError
+        (a :class:`MasterError` and a ``ValueError``) an unknown instance or variable, a wrong
+        causality or type, an input driven twice, a start value that cannot be set.
+    FileNotFoundError
+        An FMU file is missing.
     """
 
     def __init__(self, fmus, connections, external_inputs, record, step_size, stop_time,
@@ -235,33 +416,20 @@ class Master:
         self.fmus = list(fmus)
         names = [f.name for f in self.fmus]
         if len(set(names)) != len(names):
-            raise ValueError(f"instance names must be unique, got {names}")
-        self.connections = [tuple(_split(x) for x in c) for c in connections]
-        self.external_inputs = [_split(x) for x in external_inputs]
-        self.record = [(col, _split(ref)) for col, ref in record]
+            raise WiringError("master", f"instance names must be unique, got {names}")
         self.step_size = float(step_size)
         self.start_time = float(start_time)
         self.stop_time = float(stop_time)
         self.n_steps = int(round(n))
         self.coupling = coupling
         self.stable_step_limit = stable_step_limit
-        self.log: list = []
+        self._models = {spec.name: _Model(spec) for spec in self.fmus}
+        self._wiring = _Wiring(self._models, connections, external_inputs, record)
+        self._layout = _Layout(self._wiring)
+        self.connections = self._wiring.connections
+        self.external_inputs = self._wiring.external_inputs
+        self.record = self._wiring.record
 
-    # -- logging ---------------------------------------------------------------------------------
-    def _make_callbacks(self):
-        # One FmuLog per run; its records are this master's log (see scenarios.engine.fmu_log for why
-        # fmpy's native logger proxy is not used).
-        fmu_log = FmuLog()
-        fmu_log.records = self.log
-        return fmu_log.callbacks
-
-    def _messages(self, instance, since):
-        return [r for r in self.log[since:] if r.instance == instance]
-
-    def _note(self, instance, message, status="ok"):
-        self.log.append(LogRecord(instance, status, "master", message))
-
-    # -- the run ---------------------------------------------------------------------------------
     def run(self, external_values, progress=None, sink=None, chunk=1000) -> RunResult:
         """Initialise, step to ``stop_time`` and shut down; never raises for a failed run.
 
@@ -279,173 +447,125 @@ class Master:
         -------
         RunResult
             ``error`` is set when the run stopped early; ``data`` keeps the rows produced.
+
+        Raises
+        ------
+        ValueError
+            ``external_values`` has the wrong shape (nothing was run).
         """
         external_values = np.asarray(external_values, dtype=float)
         expected = (self.n_steps + 1, len(self.external_inputs))
         if external_values.shape != expected:
             raise ValueError(f"external_values has shape {external_values.shape}, "
                              f"expected {expected}")
-        if self.stable_step_limit is not None and self.step_size > self.stable_step_limit:
-            msg = (f"communication step {self.step_size:g} s exceeds the known stable limit "
-                   f"{self.stable_step_limit:g} s of {self.coupling} coupling: expect divergence")
-            warnings.warn(msg, StepLimitWarning, stacklevel=2)
-            self._note("master", msg, "warning")
+        return _Run(self, external_values, progress, sink, chunk).execute()
 
-        columns = ["time"] + [col for col, _ in self.record]
-        rows = np.full((self.n_steps + 1, len(columns)), np.nan)
-        instances: list = []
+
+class _Run:
+    """The state of one :meth:`Master.run`: instances, value buffer, rows, log and timings."""
+
+    def __init__(self, master: Master, ext, progress, sink, chunk):
+        self.master = master
+        self.layout = master._layout
+        self.ext = ext
+        self.progress, self.sink, self.chunk = progress, sink, chunk
+        self.log = FmuLog()    # see scenarios.engine.fmu_log for why not fmpy's logger proxy
+        self.values = self.layout.initial_values.copy()
+        columns = ["time"] + [col for col, _ in master.record]
+        self.columns = columns
+        self.rows = np.full((master.n_steps + 1, len(columns)), np.nan)
+        self.instances: list = []
+        self.rows_written = 0
+        self.t_loop = self.t_loop_end = None
+
+    # -- the phases --------------------------------------------------------------------------
+    def execute(self) -> RunResult:
+        master = self.master
+        if master.stable_step_limit is not None and master.step_size > master.stable_step_limit:
+            msg = (f"communication step {master.step_size:g} s exceeds the known stable limit "
+                   f"{master.stable_step_limit:g} s of {master.coupling} coupling: "
+                   "expect divergence")
+            warnings.warn(msg, StepLimitWarning, stacklevel=3)
+            self.note("master", msg, "warning")
         error = None
         done = 0
-        written = 0
         t_wall = _time.perf_counter()
-        self._t_loop = self._t_loop_end = None
         try:
-            callbacks = self._make_callbacks()
-            for spec in self.fmus:
-                instances.append(_Instance(spec, callbacks))
-            done = self._simulate(instances, external_values, rows, progress, sink, chunk)
+            for name, model in master._models.items():
+                self.instances.append(_Instance(model, self.layout.ports[name], self.values,
+                                                self.layout.index, self.log.callbacks))
+            self.instantiate()
+            self.initialise()
+            done = self.step_all()
         except MasterError as exc:
             error = exc
-            done = getattr(exc, "rows_done", done)
+            done = getattr(exc, "rows_done", 0)
         finally:
-            self._shutdown(instances)
+            self.shutdown()
         wall = _time.perf_counter() - t_wall
-        n_rows = done + 1 if error is None else getattr(error, "rows_done", 0)
-        data = rows[:n_rows]
-        if sink is not None:
-            written = getattr(self, "_rows_written", 0)
-            if n_rows > written:
-                sink.write(data[written:])
-        start_values = {inst.name: dict(inst.spec.start_values) for inst in instances}
-        step_wall = (self._t_loop_end - self._t_loop
-                     if self._t_loop is not None and self._t_loop_end is not None else 0.0)
-        return RunResult(columns, data, error, list(self.log), start_values, wall,
-                         done if error is None else max(n_rows - 1, 0), self.step_size,
-                         self.coupling, step_wall)
+        n_rows = done + 1 if error is None else done
+        data = self.rows[:n_rows]
+        if self.sink is not None and n_rows > self.rows_written:
+            self.sink.write(data[self.rows_written:])
+        start_values = {inst.name: dict(inst.spec.start_values) for inst in self.instances}
+        step_wall = (self.t_loop_end - self.t_loop
+                     if self.t_loop is not None and self.t_loop_end is not None else 0.0)
+        return RunResult(self.columns, data, error, list(self.log.records), start_values, wall,
+                         done if error is None else max(n_rows - 1, 0), master.step_size,
+                         master.coupling, step_wall)
 
-    def _simulate(self, instances, ext, rows, progress, sink, chunk):
-        by_name = {inst.name: inst for inst in instances}
-        h, t0, n = self.step_size, self.start_time, self.n_steps
-        self._rows_written = 0
-
-        def resolve(inst_name, var_name):
-            if inst_name not in by_name:
-                raise ValueError(f"unknown instance '{inst_name}' (have {', '.join(by_name)})")
-            inst = by_name[inst_name]
-            return inst, inst.variable(var_name)
-
-        # -- buffers: every FMU's Real inputs then outputs, in one flat array --------------------
-        for (src, svar), (dst, dvar) in self.connections:
-            s_inst, s_v = resolve(src, svar)
-            d_inst, d_v = resolve(dst, dvar)
-            if s_v.causality != "output":
-                raise ValueError(f"connection source {src}.{svar} is not an output")
-            if d_v.causality != "input":
-                raise ValueError(f"connection destination {dst}.{dvar} is not an input")
-        # Only the inputs the master drives and the outputs someone uses travel each step.
-        driven = {d for _, d in self.connections} | set(self.external_inputs)
-        used = {s for s, _ in self.connections} | {key for _, key in self.record}
-        for inst in instances:
-            inst.inputs = [v.name for v in inst.md.modelVariables
-                           if v.causality == "input" and v.type == "Real"
-                           and ((inst.name, v.name) in driven or (inst.name, v.name) in used)]
-            inst.outputs = [v.name for v in inst.md.modelVariables
-                            if v.causality == "output" and v.type == "Real"
-                            and (inst.name, v.name) in used]
-        offset = 0
-        index = {}
-        for inst in instances:
-            for name in inst.inputs + inst.outputs:
-                index[(inst.name, name)] = offset
-                offset += 1
-        values = np.zeros(offset)
-        for inst in instances:   # inputs start from their declared (or given) start values
-            for name in inst.inputs:
-                v = inst.variables[name]
-                start = inst.spec.start_values.get(name, v.start)
-                values[index[(inst.name, name)]] = float(start) if start is not None else 0.0
-        c_double_p = ctypes.POINTER(ctypes.c_double)
-        for inst in instances:
-            i0 = index[(inst.name, inst.inputs[0])] if inst.inputs else None
-            o0 = index[(inst.name, inst.outputs[0])] if inst.outputs else None
-            inst.in_view = values[i0:i0 + len(inst.inputs)] if inst.inputs else None
-            inst.out_view = values[o0:o0 + len(inst.outputs)] if inst.outputs else None
-            inst.in_ptr = inst.in_view.ctypes.data_as(c_double_p) if inst.inputs else None
-            inst.out_ptr = inst.out_view.ctypes.data_as(c_double_p) if inst.outputs else None
-            inst.in_vr = (ctypes.c_uint * len(inst.inputs))(
-                *[inst.variables[v].valueReference for v in inst.inputs])
-            inst.out_vr = (ctypes.c_uint * len(inst.outputs))(
-                *[inst.variables[v].valueReference for v in inst.outputs])
-            inst.n_in, inst.n_out = len(inst.inputs), len(inst.outputs)
-            src_idx, dst_idx, ext_cols, ext_idx = [], [], [], []
-            inst.src_owner = []
-            for (src, svar), (dst, dvar) in self.connections:
-                if dst == inst.name:
-                    src_idx.append(index[(src, svar)])
-                    dst_idx.append(index[(dst, dvar)])
-                    inst.src_owner.append(src)
-            for j, (dst, dvar) in enumerate(self.external_inputs):
-                if dst == inst.name:
-                    resolve(dst, dvar)
-                    if (dst, dvar) not in index:
-                        raise ValueError(f"external input {dst}.{dvar} is not a Real input")
-                    ext_cols.append(j)
-                    ext_idx.append(index[(dst, dvar)])
-            inst.src_idx, inst.dst_idx = np.array(src_idx, int), np.array(dst_idx, int)
-            inst.ext_cols, inst.ext_idx = np.array(ext_cols, int), np.array(ext_idx, int)
-        for _, (iname, vname) in self.record:
-            resolve(iname, vname)
-            if (iname, vname) not in index:
-                raise ValueError(f"recorded {iname}.{vname} is not a Real input or output")
-        # Pre-step columns: outputs of FMUs without feedthrough; post-step: everything else.
-        pre_cols, pre_idx, post_cols, post_idx = [], [], [], []
-        for j, (_, key) in enumerate(self.record, start=1):
-            inst = by_name[key[0]]
-            if key[1] in inst.outputs and not inst.feedthrough:
-                pre_cols.append(j), pre_idx.append(index[key])
-            else:
-                post_cols.append(j), post_idx.append(index[key])
-        pre_cols, pre_idx = np.array(pre_cols, int), np.array(pre_idx, int)
-        post_cols, post_idx = np.array(post_cols, int), np.array(post_idx, int)
-
-        # -- instantiate, start values, initialisation ------------------------------------------
-        t = t0
-        for inst in instances:
-            since = len(self.log)
+    def instantiate(self):
+        """Instantiate every FMU, set up the experiment, apply start values, enter init."""
+        t0, stop = self.master.start_time, self.master.stop_time
+        for inst in self.instances:
+            since = len(self.log.records)
             try:
                 inst.fmu.instantiate(callbacks=inst.callbacks, loggingOn=True)
             except Exception as exc:
-                raise MasterError(inst.name, "fmi2Instantiate", t, str(exc),
-                                  self._messages(inst.name, since)) from None
+                raise MasterError(inst.name, "fmi2Instantiate", t0, str(exc),
+                                  self.messages(inst.name, since)) from None
             inst.instantiated = True
-            self._bind(inst)
-            self._check(inst, "fmi2SetupExperiment",
-                        inst.f_setup(inst.c, 0, 0.0, t0, 1, self.stop_time), t, since)
+            inst.bind()
+            self.check(inst, "fmi2SetupExperiment",
+                       inst.f_setup(inst.c, 0, 0.0, t0, 1, stop), t0, since)
             for name, value in inst.spec.start_values.items():
-                self._set_start(inst, name, value, t)
+                self.set_start(inst, name, value, t0)
             if inst.spec.start_values:
-                self._note(inst.name, "start values: " + ", ".join(
+                self.note(inst.name, "start values: " + ", ".join(
                     f"{k}={v!r}" for k, v in inst.spec.start_values.items()))
-            self._check(inst, "fmi2EnterInitializationMode", inst.f_enter(inst.c), t, since)
+            self.check(inst, "fmi2EnterInitializationMode", inst.f_enter(inst.c), t0, since)
 
+    def initialise(self):
+        """Exit initialisation with the initial outputs propagated to the connected inputs."""
+        t0, values, ext = self.master.start_time, self.values, self.ext
         ready = set()
-        order = [i for i in instances if not i.feedthrough] + [i for i in instances if i.feedthrough]
+        order = ([i for i in self.instances if not i.feedthrough]
+                 + [i for i in self.instances if i.feedthrough])
         for inst in order:
-            since = len(self.log)
-            self._gather_inputs(inst, values, ext, 0, available=ready)
-            self._set_inputs(inst, t, since)
-            self._check(inst, "fmi2ExitInitializationMode", inst.f_exit(inst.c), t, since)
-            self._get_outputs(inst, t, since)
+            since = len(self.log.records)
+            self.gather_inputs(inst, values, ext, 0, available=ready)
+            self.set_inputs(inst, t0, since)
+            self.check(inst, "fmi2ExitInitializationMode", inst.f_exit(inst.c), t0, since)
+            self.get_outputs(inst, t0, since)
             ready.add(inst.name)
-        for inst in instances:   # propagate initial outputs to every connected input
-            since = len(self.log)
-            self._gather_inputs(inst, values, ext, 0)
-            self._set_inputs(inst, t, since)
+        for inst in self.instances:   # propagate initial outputs to every connected input
+            since = len(self.log.records)
+            self.gather_inputs(inst, values, ext, 0)
+            self.set_inputs(inst, t0, since)
 
-        # -- stepping ---------------------------------------------------------------------------
-        jacobi = self.coupling == "jacobi"
+    def step_all(self) -> int:
+        """Step from t0 to t_N filling the rows; return the number of steps (see module doc)."""
+        master, layout = self.master, self.layout
+        h, t0, n = master.step_size, master.start_time, master.n_steps
+        values, ext, rows, instances = self.values, self.ext, self.rows, self.instances
+        pre_cols, pre_idx = layout.pre_cols, layout.pre_idx
+        post_cols, post_idx = layout.post_cols, layout.post_idx
+        progress, sink, chunk = self.progress, self.sink, self.chunk
+        gather, set_inputs = self.gather_inputs, self.set_inputs
+        do_step, get_outputs = self.do_step, self.get_outputs
+        jacobi = master.coupling == "jacobi"
         k = 0
-        self._t_loop = _time.perf_counter()
+        self.t_loop = _time.perf_counter()
         try:
             for k in range(n):
                 t = t0 + k * h
@@ -454,26 +574,25 @@ class Master:
                 row[pre_cols] = values[pre_idx]
                 if jacobi:
                     for inst in instances:
-                        self._gather_inputs(inst, values, ext, k)
-                        self._set_inputs(inst, t)
+                        gather(inst, values, ext, k)
+                        set_inputs(inst, t)
                     for inst in instances:
-                        self._do_step(inst, t, h)
+                        do_step(inst, t, h)
                     for inst in instances:
-                        self._get_outputs(inst, t + h)
+                        get_outputs(inst, t + h)
                 else:
                     for inst in instances:
-                        self._gather_inputs(inst, values, ext, k)
-                        self._set_inputs(inst, t)
-                        self._do_step(inst, t, h)
-                        self._get_outputs(inst, t + h)
+                        gather(inst, values, ext, k)
+                        set_inputs(inst, t)
+                        do_step(inst, t, h)
+                        get_outputs(inst, t + h)
                 row[post_cols] = values[post_idx]
                 if (k + 1) % chunk == 0:
                     if progress is not None:
                         progress(k + 1)
                     if sink is not None:
-                        sink.write(rows[self._rows_written:k + 1])
-                        self._rows_written = k + 1
-            k = n
+                        sink.write(rows[self.rows_written:k + 1])
+                        self.rows_written = k + 1
             row = rows[n]
             row[0] = t0 + n * h
             for inst in instances:   # the references at t_N are known; nothing is stepped
@@ -481,60 +600,57 @@ class Master:
                     values[inst.ext_idx] = ext[n, inst.ext_cols]
             row[pre_cols] = values[pre_idx]
             row[post_cols] = values[post_idx]
-            self._t_loop_end = _time.perf_counter()
+            self.t_loop_end = _time.perf_counter()
             if progress is not None and n % chunk:
                 progress(n)
         except MasterError as exc:
-            self._t_loop_end = _time.perf_counter()
+            self.t_loop_end = _time.perf_counter()
             # Rows 0..k-1 are complete; row k was not finished.
             exc.rows_done = k
             raise
         return n
 
-    # -- FMI calls with status checks -----------------------------------------------------------
-    def _bind(self, inst):
-        fmu = inst.fmu
-        inst.c = fmu.component
-        inst.f_setup = fmu.dll.fmi2SetupExperiment
-        inst.f_enter = fmu.dll.fmi2EnterInitializationMode
-        inst.f_exit = fmu.dll.fmi2ExitInitializationMode
-        inst.f_set = fmu.dll.fmi2SetReal
-        inst.f_get = fmu.dll.fmi2GetReal
-        inst.f_step = fmu.dll.fmi2DoStep
-        inst.f_term = fmu.dll.fmi2Terminate
-        inst.f_free = fmu.dll.fmi2FreeInstance
+    def shutdown(self):
+        """Terminate and free every instance (see :func:`release_instance` for the rule)."""
+        for inst in self.instances:
+            if inst.instantiated:
+                release_instance(inst, lambda call, status, name=inst.name: self.note(
+                    name, f"{call} returned {_STATUS[min(status, 5)]}", "error"))
 
-    def _check(self, inst, call, status, t, since=None):
+    # -- FMI calls with status checks --------------------------------------------------------
+    def messages(self, instance, since):
+        return self.log.for_instance(instance, since)
+
+    def note(self, instance, message, status="ok"):
+        self.log.records.append(LogRecord(instance, status, "master", message))
+
+    def check(self, inst, call, status, t, since=None):
         if status > 1 or status < 0:
             if status >= 4:
                 inst.fatal = True
             raise FMIStatusError(inst.name, call, t, status,
-                                 self._messages(inst.name, since if since is not None else 0))
+                                 self.messages(inst.name, since if since is not None else 0))
         if status == 1:
-            self._note(inst.name, f"{call} at t = {t:.6g} s returned fmi2Warning", "warning")
+            self.note(inst.name, f"{call} at t = {t:.6g} s returned fmi2Warning", "warning")
 
-    def _set_start(self, inst, name, value, t):
-        v = inst.variable(name)
-        if v.causality not in ("parameter", "input") and v.initial not in ("exact", "approx"):
-            raise MasterError(inst.name, "set start value", t,
-                              f"'{name}' ({v.causality}) cannot be given a start value")
+    def set_start(self, inst, name, value, t):
+        v = inst.variables[name]      # existence, causality and type checked by _Wiring
         vr = (ctypes.c_uint * 1)(v.valueReference)
-        since = len(self.log)
+        since = len(self.log.records)
+        dll = inst.fmu.dll
         if v.type == "Real":
-            status = inst.fmu.dll.fmi2SetReal(inst.c, vr, 1, (ctypes.c_double * 1)(float(value)))
+            status = dll.fmi2SetReal(inst.c, vr, 1, (ctypes.c_double * 1)(float(value)))
             call = "fmi2SetReal"
         elif v.type in ("Integer", "Enumeration"):
-            status = inst.fmu.dll.fmi2SetInteger(inst.c, vr, 1, (ctypes.c_int * 1)(int(value)))
+            status = dll.fmi2SetInteger(inst.c, vr, 1, (ctypes.c_int * 1)(int(value)))
             call = "fmi2SetInteger"
-        elif v.type == "Boolean":
-            status = inst.fmu.dll.fmi2SetBoolean(inst.c, vr, 1, (ctypes.c_int * 1)(int(bool(value))))
-            call = "fmi2SetBoolean"
         else:
-            raise MasterError(inst.name, "set start value", t, f"'{name}' has unsupported type {v.type}")
-        self._check(inst, f"{call}({name}={value!r})", status, t, since)
+            status = dll.fmi2SetBoolean(inst.c, vr, 1, (ctypes.c_int * 1)(int(bool(value))))
+            call = "fmi2SetBoolean"
+        self.check(inst, f"{call}({name}={value!r})", status, t, since)
 
     @staticmethod
-    def _gather_inputs(inst, values, ext, k, available=None):
+    def gather_inputs(inst, values, ext, k, available=None):
         if available is None:
             if inst.src_idx.size:
                 values[inst.dst_idx] = values[inst.src_idx]
@@ -546,17 +662,17 @@ class Master:
         if inst.ext_idx.size:
             values[inst.ext_idx] = ext[k, inst.ext_cols]
 
-    def _set_inputs(self, inst, t, since=None):
+    def set_inputs(self, inst, t, since=None):
         if inst.n_in:
             status = inst.f_set(inst.c, inst.in_vr, inst.n_in, inst.in_ptr)
             if status:
-                self._check(inst, "fmi2SetReal", status, t, since)
+                self.check(inst, "fmi2SetReal", status, t, since)
 
-    def _get_outputs(self, inst, t, since=None):
+    def get_outputs(self, inst, t, since=None):
         if inst.n_out:
             status = inst.f_get(inst.c, inst.out_vr, inst.n_out, inst.out_ptr)
             if status:
-                self._check(inst, "fmi2GetReal", status, t, since)
+                self.check(inst, "fmi2GetReal", status, t, since)
             total = float(inst.out_view.sum())
             if total - total != 0.0:   # NaN or inf somewhere (cheaper than isfinite().all())
                 bad = [f"{name} = {val}" for name, val in zip(inst.outputs, inst.out_view)
@@ -564,31 +680,46 @@ class Master:
                 if bad:
                     raise NonFiniteOutputError(inst.name, "fmi2GetReal", t,
                                                "non-finite output: " + ", ".join(bad),
-                                               self._messages(inst.name, 0))
+                                               self.messages(inst.name, 0))
 
-    def _do_step(self, inst, t, h):
-        since = len(self.log)
+    def do_step(self, inst, t, h):
+        since = len(self.log.records)
         status = inst.f_step(inst.c, t, h, 1)
         if status:
-            self._check(inst, "fmi2DoStep", status, t, since)
+            self.check(inst, "fmi2DoStep", status, t, since)
 
-    def _shutdown(self, instances):
-        for inst in instances:
-            if not inst.instantiated:
-                continue
-            try:
-                if not inst.fatal:
-                    status = inst.f_term(inst.c)
-                    if status > 1:
-                        self._note(inst.name, f"fmi2Terminate returned {_STATUS[min(status, 5)]}",
-                                   "error")
-            finally:
-                inst.f_free(inst.c)
-                inst.instantiated = False
-                try:
-                    inst.fmu.freeLibrary()
-                except Exception:   # pragma: no cover
-                    pass
+
+def release_instance(inst, on_error=None):
+    """Terminate and free an instance of :class:`_Instance`, unless it returned fmi2Fatal.
+
+    The one rule for every host in this project: after fmi2Fatal the FMI standard forbids any
+    further call into the instance, fmi2FreeInstance included, and unloading its library under
+    it is no safer, so such an instance is leaked on purpose (its logger callbacks are kept
+    alive by :mod:`scenarios.engine.fmu_log`). Otherwise fmi2Terminate, fmi2FreeInstance and
+    the library unload always happen, even when terminate fails.
+
+    Parameters
+    ----------
+    inst : object
+        With ``instantiated``, ``fatal``, ``c`` (component), ``f_term``, ``f_free`` and ``fmu``
+        (an fmpy ``FMU2Slave``).
+    on_error : callable, optional
+        ``on_error(call, status)`` for a terminate that returned discard or worse.
+    """
+    if inst.fatal:
+        inst.instantiated = False
+        return
+    try:
+        status = inst.f_term(inst.c)
+        if status > 1 and on_error is not None:
+            on_error("fmi2Terminate", status)
+    finally:
+        inst.f_free(inst.c)
+        inst.instantiated = False
+        try:
+            inst.fmu.freeLibrary()
+        except Exception:   # pragma: no cover
+            pass
 
 
 def _split(ref):
