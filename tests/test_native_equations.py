@@ -91,6 +91,12 @@ def test_derivatives_energy_gravity_match_plant(eqlib):
         eqlib.wac_gravity_jacobian(p, _arr(x[:3]), dg)
         np.testing.assert_allclose(np.reshape(list(dg), (3, 3)), model.gravity_jacobian(x[:3]),
                                    rtol=REL, atol=1e-14)
+        de = (ctypes.c_double * 6)()
+        eqlib.wac_energy_gradient(p, _arr(x), de)
+        h = 1e-6
+        numeric = [(model.energy(*(x + h * e)) - model.energy(*(x - h * e))) / (2 * h)
+                   for e in np.eye(6)]
+        np.testing.assert_allclose(list(de), numeric, rtol=1e-6, atol=1e-6)
         assert eqlib.wac_theta3_abs(_arr(x)) == x[1] + x[2]
         assert eqlib.wac_position(p, _arr(x)) == params.l1 * x[0]
     assert worst <= 1.0
@@ -136,6 +142,12 @@ def test_equilibrium_manifold_matches_plant(eqlib):
         params = WAcrobotParameters() if k < 50 else _random_parameters(rng)
         p = _arr([getattr(params, n) for n in PARAMETER_NAMES])
         assert eqlib.wac_parameter_C(p) == pytest.approx(parameter_C(params), rel=REL)
+        first, second = ctypes.c_double(), ctypes.c_double()
+        eqlib.wac_manifold_moments(p, ctypes.byref(first), ctypes.byref(second))
+        # Bit for bit: the controller divides them near the infinite-slope branch edge.
+        assert first.value / second.value == parameter_C(params)
+        assert first.value == params.m3 * params.l2 + params.m2 * params.lc2
+        assert second.value == params.m3 * params.lc3
         assert eqlib.wac_first_arm_limit(p) == pytest.approx(first_arm_limit(params), rel=REL)
         assert eqlib.wac_second_arm_limit(p) == pytest.approx(second_arm_limit(params), rel=REL)
         for branch, plant_eq, slope, c_eq, c_slope in (

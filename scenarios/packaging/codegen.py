@@ -83,6 +83,7 @@ def _expressions():
         out["gravity"] = gravity
         out["gravity_jacobian"] = list(sp.Matrix(gravity).jacobian(sp.Matrix(_X[:3])))
         out["energy"] = [model.energy(*_X)]
+        out["energy_gradient"] = [sp.diff(out["energy"][0], v) for v in _X]
         pns = model.params
         out["parameter_C"] = [plant.equilibrium.parameter_C(pns)]
         out["first_arm"] = list(plant.equilibrium.equilibrium_first_arm(_ARG, pns))
@@ -192,12 +193,17 @@ void wac_gravity(const double p[12], const double q[3], double G[3]);
 void wac_gravity_jacobian(const double p[12], const double q[3], double dG[9]);
 /* Total energy T + V [J] (plant.WAcrobotModel.energy). */
 double wac_energy(const double p[12], const double x[6]);
+/* dE/dx (6): the energy output's row of the directional derivatives. */
+void wac_energy_gradient(const double p[12], const double x[6], double dE[6]);
 /* Output map of the plant FMU: theta3_abs = theta2 + theta3 [rad], x = l1 theta1 [m]. */
 double wac_theta3_abs(const double x[6]);
 double wac_position(const double p[12], const double x[6]);
 
 /* Equilibrium manifold (plant/equilibrium.py). C = (m3 l2 + m2 lc2) / (m3 lc3), eq. 15. */
 double wac_parameter_C(const double p[12]);
+/* Gravity moments per unit g: first = m3 l2 + m2 lc2 (eq. 13), second = m3 lc3 (eq. 17);
+ * C = first / second, bit for bit. */
+void wac_manifold_moments(const double p[12], double *first, double *second);
 /* Largest |theta2| (first-arm branch) and |theta3_abs| (second-arm branch) with an equilibrium. */
 double wac_first_arm_limit(const double p[12]);
 double wac_second_arm_limit(const double p[12]);
@@ -256,6 +262,17 @@ SLAVES = {
 }
 
 
+#: Variables only the native FMUs have, appended after the pythonfmu ones (value references
+#: continue): the Model Exchange state derivatives of the plant. (name, unit, description,
+#: state it is the derivative of).
+NATIVE_EXTRA_VARIABLES = {
+    "WAcrobotPlant": tuple(
+        (f"der({state})", unit + "/s" if unit == "rad" else "rad/s2",
+         f"Time derivative of {state} (Model Exchange)", state)
+        for state, unit in zip(STATE_NAMES, ("rad",) * 3 + ("rad/s",) * 3)),
+}
+
+
 def slave_instance(model_identifier: str):
     """An instance of the pythonfmu slave (its declarations: names, kinds, units, starts).
 
@@ -292,6 +309,11 @@ def variables_header(model_identifier: str) -> str:
         start = float(start) if kind == "Real" else int(start)
         rows.append(f"    {{{_c_string(var.name)}, {ctype}, WAC_{var.causality.name.upper()}, "
                     f"WAC_{var.variability.name.upper()}, {float(start)!r}}},")
+    for k, (name, _, _, state) in enumerate(NATIVE_EXTRA_VARIABLES.get(model_identifier, ())):
+        vr = len(slave.vars) + k
+        macro = "VR_der_" + state
+        lines.append(f"#define {macro} {vr}   /* {name}: native only */")
+        rows.append(f"    {{{_c_string(name)}, WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0}},")
     lines += ["", f"#define WAC_N_VARIABLES {len(rows)}", "",
               "#ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */",
               "static const WacVariable wac_variables[WAC_N_VARIABLES] = {"] + rows + [
@@ -336,9 +358,19 @@ def _equations() -> dict:
                        [("*result", exprs["energy"])], [(_P, "p"), (_X, "x")],
                        "plant.WAcrobotModel.energy")
     lines = _fix_return(lines)
+    lines += _function("void wac_energy_gradient(const double p[12], const double x[6], "
+                       "double dE[6])", [("dE", exprs["energy_gradient"])],
+                       [(_P, "p"), (_X, "x")], "sympy gradient of plant.WAcrobotModel.energy")
     for name, doc in (("parameter_C", "plant.parameter_C"),):
         lines += _scalar("double wac_parameter_C(const double p[12])", exprs[name], [(_P, "p")],
                          doc)
+    first, second = sp.fraction(exprs["parameter_C"][0])
+    body = _body([("*first", [first]), ("*second", [second])])
+    used = set(_used(body, [str(n) for n in _P]))
+    lines += ["/* numerator and denominator of plant.parameter_C */",
+              "void wac_manifold_moments(const double p[12], double *first, double *second)",
+              "{"] + [f"    const double {n} = p[{i}];" for i, n in enumerate(map(str, _P))
+                      if n in used] + body + ["}", ""]
     for name, argname in (("first_arm_slope", "theta2"), ("second_arm_slope", "theta3_abs")):
         lines += _scalar(f"double wac_{name}(const double p[12], double {argname})",
                          [exprs[name][0].subs(_ARG, sp.Symbol(argname, real=True))],

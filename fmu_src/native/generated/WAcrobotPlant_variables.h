@@ -38,8 +38,14 @@
 #define VR_omega3_start 28
 #define VR_max_substep 29
 #define VR_wheel_reaction 30
+#define VR_der_theta1 31   /* der(theta1): native only */
+#define VR_der_theta2 32   /* der(theta2): native only */
+#define VR_der_theta3 33   /* der(theta3): native only */
+#define VR_der_omega1 34   /* der(omega1): native only */
+#define VR_der_omega2 35   /* der(omega2): native only */
+#define VR_der_omega3 36   /* der(omega3): native only */
 
-#define WAC_N_VARIABLES 31
+#define WAC_N_VARIABLES 37
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */
 static const WacVariable wac_variables[WAC_N_VARIABLES] = {
@@ -74,6 +80,12 @@ static const WacVariable wac_variables[WAC_N_VARIABLES] = {
     {"omega3_start", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 0.0},
     {"max_substep", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 0.001},
     {"wheel_reaction", WAC_BOOLEAN, WAC_PARAMETER, WAC_FIXED, 0.0},
+    {"der(theta1)", WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0},
+    {"der(theta2)", WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0},
+    {"der(theta3)", WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0},
+    {"der(omega1)", WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0},
+    {"der(omega2)", WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0},
+    {"der(omega3)", WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0},
 };
 #endif
 

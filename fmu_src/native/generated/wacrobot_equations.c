@@ -525,6 +525,50 @@ double wac_energy(const double p[12], const double x[6])
     return 0.5*(omega1*omega1)*(p_I1 + (p_l1*p_l1)*t_0) + omega1*omega2*(p_l1*t_7 + t_2) + omega1*omega3*t_2 + 0.5*(omega2*omega2)*(p_I2 + p_I3 + (p_lc2*p_lc2)*p_m2 + p_m3*((p_l2*p_l2) + t_3) + 2.0*t_6) + omega2*omega3*(t_4 + t_6) + 0.5*(omega3*omega3)*t_4 + p_g*p_l1*t_0 + p_g*(t_1 + t_7);
 }
 
+/* sympy gradient of plant.WAcrobotModel.energy */
+void wac_energy_gradient(const double p[12], const double x[6], double dE[6])
+{
+    const double p_m1 = p[0];
+    const double p_m2 = p[1];
+    const double p_m3 = p[2];
+    const double p_l1 = p[3];
+    const double p_l2 = p[4];
+    const double p_lc2 = p[6];
+    const double p_lc3 = p[7];
+    const double p_I1 = p[8];
+    const double p_I2 = p[9];
+    const double p_I3 = p[10];
+    const double p_g = p[11];
+    const double theta2 = x[1];
+    const double theta3 = x[2];
+    const double omega1 = x[3];
+    const double omega2 = x[4];
+    const double omega3 = x[5];
+    const double t_0 = theta2 + theta3;
+    const double t_1 = p_lc3*p_m3;
+    const double t_2 = t_1*sin(t_0);
+    const double t_3 = p_l1*t_2;
+    const double t_4 = omega1*omega3*t_3;
+    const double t_5 = p_l2*p_m3;
+    const double t_6 = p_lc2*p_m2 + t_5;
+    const double t_7 = t_6*sin(theta2);
+    const double t_8 = omega1*omega2;
+    const double t_9 = p_lc3*t_5;
+    const double t_10 = t_9*sin(theta3);
+    const double t_11 = p_l1*t_1*cos(t_0);
+    const double t_12 = p_l1*t_6*cos(theta2) + t_11;
+    const double t_13 = t_9*cos(theta3);
+    const double t_14 = (p_lc3*p_lc3);
+    const double t_15 = p_I3 + p_m3*t_14;
+    const double t_16 = t_13 + t_15;
+    dE[0] = 0;
+    dE[1] = p_g*(-t_2 - t_7) - t_4 + t_8*(-p_l1*t_7 - t_3);
+    dE[2] = -1.0*(omega2*omega2)*t_10 - omega2*omega3*t_10 - p_g*t_2 - t_3*t_8 - t_4;
+    dE[3] = 1.0*omega1*(p_I1 + (p_l1*p_l1)*(p_m1 + p_m2 + p_m3)) + omega2*t_12 + omega3*t_11;
+    dE[4] = omega1*t_12 + 1.0*omega2*(p_I2 + p_I3 + (p_lc2*p_lc2)*p_m2 + p_m3*((p_l2*p_l2) + t_14) + 2.0*t_13) + omega3*t_16;
+    dE[5] = omega1*t_11 + omega2*t_16 + 1.0*omega3*t_15;
+}
+
 /* plant.parameter_C */
 double wac_parameter_C(const double p[12])
 {
@@ -534,6 +578,18 @@ double wac_parameter_C(const double p[12])
     const double p_lc2 = p[6];
     const double p_lc3 = p[7];
     return (p_l2*p_m3 + p_lc2*p_m2)/(p_lc3*p_m3);
+}
+
+/* numerator and denominator of plant.parameter_C */
+void wac_manifold_moments(const double p[12], double *first, double *second)
+{
+    const double p_m2 = p[1];
+    const double p_m3 = p[2];
+    const double p_l2 = p[4];
+    const double p_lc2 = p[6];
+    const double p_lc3 = p[7];
+    *first = p_l2*p_m3 + p_lc2*p_m2;
+    *second = p_lc3*p_m3;
 }
 
 /* plant.first_arm_slope */

@@ -36,12 +36,17 @@ void wac_gravity(const double p[12], const double q[3], double G[3]);
 void wac_gravity_jacobian(const double p[12], const double q[3], double dG[9]);
 /* Total energy T + V [J] (plant.WAcrobotModel.energy). */
 double wac_energy(const double p[12], const double x[6]);
+/* dE/dx (6): the energy output's row of the directional derivatives. */
+void wac_energy_gradient(const double p[12], const double x[6], double dE[6]);
 /* Output map of the plant FMU: theta3_abs = theta2 + theta3 [rad], x = l1 theta1 [m]. */
 double wac_theta3_abs(const double x[6]);
 double wac_position(const double p[12], const double x[6]);
 
 /* Equilibrium manifold (plant/equilibrium.py). C = (m3 l2 + m2 lc2) / (m3 lc3), eq. 15. */
 double wac_parameter_C(const double p[12]);
+/* Gravity moments per unit g: first = m3 l2 + m2 lc2 (eq. 13), second = m3 lc3 (eq. 17);
+ * C = first / second, bit for bit. */
+void wac_manifold_moments(const double p[12], double *first, double *second);
 /* Largest |theta2| (first-arm branch) and |theta3_abs| (second-arm branch) with an equilibrium. */
 double wac_first_arm_limit(const double p[12]);
 double wac_second_arm_limit(const double p[12]);
