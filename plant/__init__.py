@@ -8,7 +8,8 @@ from .dynamics import STATE_NAMES, STATE_UNITS, WAcrobotModel
 from .equilibrium import (Equilibrium, InfeasibleEquilibrium, equilibrium_first_arm,
                           equilibrium_second_arm, first_arm_limit, first_arm_slope, parameter_C,
                           second_arm_limit, second_arm_slope)
-from .integrate import DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, advance, rk4_step, substep_count
+from .integrate import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, MAX_SUBSTEPS, TooManySubsteps,
+                        advance, rk4_step, substep_count)
 from .linearize import linearize_equilibrium
 
 __version__ = "0.1.0"
@@ -18,5 +19,6 @@ __all__ = [
     "PARAMETER_DESCRIPTIONS", "WAcrobotModel", "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium",
     "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",
     "equilibrium_second_arm", "first_arm_slope", "second_arm_slope", "advance", "rk4_step",
-    "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT", "linearize_equilibrium",
+    "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT", "MAX_SUBSTEPS", "TooManySubsteps",
+    "linearize_equilibrium",
 ]

@@ -84,8 +84,12 @@ def second_arm_limit(params: WAcrobotParameters | None = None) -> float:
     return math.asin(c) if c < 1.0 else math.pi / 2
 
 
-def _check(name, value, ratio, limit, c):
-    bad = np.abs(ratio) > 1.0 + 1e-15
+def _check(name, value, limit, c):
+    # The one feasibility rule of both branches, shared by the scenario check, the controller's
+    # references and the plant: |angle| <= limit. Beyond pi/2 (possible when the arcsin exists
+    # for every angle) the held arm is below the horizontal and the manifold repeats itself, so
+    # the controller refuses it too; the 1e-12 slack accepts the limit itself after rounding.
+    bad = ~(np.abs(value) <= limit + 1e-12)   # also refuses NaN
     if np.any(bad):
         worst = float(np.asarray(value)[bad].flat[0]) if np.ndim(value) else float(value)
         raise InfeasibleEquilibrium(
@@ -99,12 +103,13 @@ def equilibrium_first_arm(theta2, params: WAcrobotParameters | None = None) -> E
     Raises
     ------
     InfeasibleEquilibrium
-        If |C sin theta2| > 1 (only possible when C > 1); the message states the range.
+        If |theta2| > :func:`first_arm_limit` (arcsin(1/C) when C > 1, else pi/2); the message
+        states the range.
     """
     p = _default(params)
     c = parameter_C(p)
+    _check("theta2", theta2, first_arm_limit(p), c)
     ratio = -c * np.sin(theta2)
-    _check("theta2", theta2, ratio, first_arm_limit(p), c)
     theta3_abs = np.arcsin(np.clip(ratio, -1.0, 1.0))
     tau2 = (p.m3 * p.l2 + p.m2 * p.lc2) * p.g * np.sin(theta2)
     return _equilibrium(theta2, theta3_abs, tau2)
@@ -116,12 +121,13 @@ def equilibrium_second_arm(theta3_abs, params: WAcrobotParameters | None = None)
     Raises
     ------
     InfeasibleEquilibrium
-        If |sin theta3_abs| > C (possible for Table 2, C = 0.796: |theta3_abs| <= 0.921 rad).
+        If |theta3_abs| > :func:`second_arm_limit` (arcsin(C) when C < 1, else pi/2; Table 2,
+        C = 0.796: |theta3_abs| <= 0.921 rad).
     """
     p = _default(params)
     c = parameter_C(p)
+    _check("theta3_abs", theta3_abs, second_arm_limit(p), c)
     ratio = -np.sin(theta3_abs) / c
-    _check("theta3_abs", theta3_abs, ratio, second_arm_limit(p), c)
     theta2 = np.arcsin(np.clip(ratio, -1.0, 1.0))
     tau2 = -p.m3 * p.lc3 * p.g * np.sin(theta3_abs)
     return _equilibrium(theta2, theta3_abs, tau2)

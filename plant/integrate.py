@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT"]
+__all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT",
+           "MAX_SUBSTEPS", "TooManySubsteps"]
 
 #: Longest RK4 substep [s]. At 1 ms the local error on the fastest open-loop mode
 #: (~17 1/s) is ~(0.017)^5/120 ~ 1e-11 relative: far below every tolerance used here.
@@ -21,6 +22,15 @@ DEFAULT_MAX_SUBSTEP = 1e-3
 #: the substep (32x per doubling), so longer substeps are refused rather than silently inaccurate.
 MAX_SUBSTEP_LIMIT = 1e-2
 
+#: Most RK4 substeps one communication step may take (100 s at the default 1 ms substep, a few
+#: seconds of CPU). A longer step is refused at once instead of computing for ages
+#: (doStep(t, 1e300) would plan ~1e303 substeps).
+MAX_SUBSTEPS = 100_000
+
+
+class TooManySubsteps(ValueError):
+    """A communication step needs more than :data:`MAX_SUBSTEPS` substeps."""
+
 
 def substep_count(step: float, max_substep: float) -> int:
     """Number of equal substeps so that each is at most ``max_substep`` (1 ms in 1 ms: one)."""
@@ -28,8 +38,16 @@ def substep_count(step: float, max_substep: float) -> int:
         raise ValueError(f"communication step must be positive, got {step}")
     if not max_substep > 0.0:
         raise ValueError(f"max_substep must be positive, got {max_substep}")
+    if not math.isfinite(step):
+        raise TooManySubsteps(f"communication step {step} s is not finite")
     # The 1e-9 slack keeps 1e-3/1e-3 from becoming 2 through rounding.
-    return max(1, math.ceil(step / max_substep - 1e-9))
+    n = max(1, math.ceil(step / max_substep - 1e-9))
+    if n > MAX_SUBSTEPS:
+        raise TooManySubsteps(
+            f"communication step {step:g} s needs {n:.3g} substeps of at most {max_substep:g} s; "
+            f"the limit is {MAX_SUBSTEPS} per step (at most {MAX_SUBSTEPS * max_substep:g} s): "
+            "use shorter communication steps")
+    return n
 
 
 def rk4_step(derivatives, state, tau1, tau2, h):

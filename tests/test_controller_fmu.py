@@ -228,13 +228,15 @@ def test_bad_parameters_or_initial_reference_fail_initialisation(open_controller
 
 
 def test_fixed_parameter_change_after_initialisation_is_refused(open_controller):
-    fmu = open_controller()
-    fmu.fmu.setInteger([fmu.vr["tracked_arm"]], [2])
-    fmu.fmu.setReal([fmu.vr["Q1"]], [1.0])
-    text = " ".join(fmu.log.errors())
-    assert "tracked_arm" in text and "Q1" in text and "fixed parameter" in text
-    with pytest.raises(FMICallException):
-        fmu.step(0.0, 1e-3, [0.0] * 10)
+    # The set itself is refused (fmi2Fatal: pythonfmu 0.7's only non-OK status for a set).
+    for call, name, value in (("setInteger", "tracked_arm", 2), ("setReal", "Q1", 1.0)):
+        fmu = open_controller()
+        with pytest.raises(FMICallException) as info:
+            getattr(fmu.fmu, call)([fmu.vr[name]], [value])
+        fmu.fatal = True
+        assert info.value.status == 4
+        text = " ".join(fmu.log.errors())
+        assert name in text and "fixed parameter" in text
 
 
 def test_fmu_state_round_trip(open_controller):

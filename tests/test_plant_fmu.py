@@ -197,9 +197,13 @@ def test_invalid_parameters_fail_initialisation_with_named_message(open_plant, p
 def test_fixed_parameter_change_after_initialisation_is_refused(open_plant):
     log = FmuLog()
     fmu = open_plant(START, log=log)
-    fmu.fmu.setReal([fmu.vr["m2"]], [5.0])
+    # The set itself is refused (pythonfmu 0.7 can only say so with fmi2Fatal, see
+    # fmu_src.runtime.base); the instance may then only be freed.
+    with pytest.raises(FMICallException) as info:
+        fmu.fmu.setReal([fmu.vr["m2"]], [5.0])
+    fmu._fatal = True
+    assert info.value.status == 4
     assert any("m2" in m and "fixed parameter" in m for m in log.errors())
-    assert _discarded(fmu, 0.0, 0.01, 0.0, 0.0) == FMI_DISCARD
 
 
 def test_default_experiment_runs_with_simulate_fmu(plant_fmu):

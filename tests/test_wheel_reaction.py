@@ -101,12 +101,11 @@ def test_plant_fmu_reaction_survives_fmu_state_round_trip(open_plant):
 def test_boolean_changed_after_initialisation_is_refused(open_plant):
     log = FmuLog()
     fmu = open_plant(START, parameters={"wheel_reaction": True}, log=log)
-    fmu.fmu.setBoolean([fmu.vr["wheel_reaction"]], [False])
+    with pytest.raises(FMICallException) as info:   # refused by the set itself: fmi2Fatal
+        fmu.fmu.setBoolean([fmu.vr["wheel_reaction"]], [False])
+    fmu._fatal = True
+    assert info.value.status == 4
     assert any("wheel_reaction" in m and "fixed parameter" in m for m in log.errors())
-    assert fmu.fmu.getBoolean([fmu.vr["wheel_reaction"]]) == [True]
-    with pytest.raises(FMICallException) as info:
-        fmu.step(0.0, 0.01, 0.1, 0.0)
-    assert info.value.status == FMI_DISCARD
 
 
 def test_any_nonzero_fmi2boolean_is_true(plant_fmu, plant_unzip_dir):

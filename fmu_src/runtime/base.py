@@ -7,6 +7,15 @@ next ``do_step`` returns False, which pythonfmu reports as fmi2Discard, with the
 An invalid parameter set raises at ``exit_initialization_mode`` (fmi2Fatal is the only non-OK
 status pythonfmu can return there) with a message naming the parameter.
 
+The FMI 2.0 state machine. pythonfmu 0.7 lets a slave return exactly three things: OK, fmi2Discard
+(``do_step`` returning False) and fmi2Fatal (any exception, with its text in the log). A call
+the standard forbids in the current state (setting an output, a fixed parameter after
+initialisation, anything after terminate; restoring a state that is not one of this FMU's)
+therefore raises :class:`IllegalCall`: the call returns fmi2Fatal with a message naming the
+variable, and the instance may only be freed. A step that cannot be done (before
+initialisation, after terminate, a step needing too many substeps, non-finite results) returns
+fmi2Discard with a message and keeps the last good state. docs/importing.md has the table.
+
 Foreign hosts: at instantiation the base refuses to run (a clear message, written to the FMU log
 and to stderr) when a dependency of the slave script is missing from the host's interpreter or
 when the packages already imported in the shared interpreter differ from the ones bundled in
@@ -29,7 +38,16 @@ from pythonfmu.enums import Fmi2Status
 from .provenance import bundled_code_problems, import_problem
 from .variables import DescribedBoolean, DescribedInteger, UnitReal, complete_model_description
 
-__all__ = ["WAcrobotSlaveBase"]
+__all__ = ["WAcrobotSlaveBase", "IllegalCall"]
+
+#: Marks a serialised FMU state as one of this project's (value: the slave class name).
+STATE_MARKER = "_wacrobot_fmu_state"
+#: Key of what fmi2DeSerializeFMUstate returns for bytes that are not a state of this FMU.
+STATE_REFUSED = "_wacrobot_refused_state"
+
+
+class IllegalCall(ValueError):
+    """A call FMI 2.0 forbids in the instance's current state (becomes fmi2Fatal)."""
 
 #: The slave methods pythonfmu's binary calls after construction.
 _ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
@@ -101,12 +119,14 @@ class WAcrobotSlaveBase(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._initialized = False
+        self._terminated = False
         self._in_initialization = False
         self._initial_outputs_stale = True
         self._input_faults: dict = {}
         # Per-step fast paths of get_real/set_real: value-reference tuple -> cached accessor.
         self._real_getters: dict = {}
         self._input_setters: dict = {}
+        self._output_getter = None
         self._refuse_foreign_host()
 
     def _refuse_foreign_host(self):
@@ -174,18 +194,16 @@ class WAcrobotSlaveBase(Fmi2Slave):
     def _accepted(self, vrs, values, finite_only=False):
         """The (references, values) a set call may apply; refused ones are logged as faults.
 
-        Refused: non-finite Reals (the last value is kept) and fixed parameters after
-        initialisation. A refusal is remembered until a valid value replaces it, so the next
-        doStep returns fmi2Discard and names it.
+        Refused: non-finite Reals (the last value is kept). A refusal is remembered until a
+        valid value replaces it, so the next doStep returns fmi2Discard and names it. Calls the
+        state machine forbids raise :class:`IllegalCall` first (-> fmi2Fatal).
         """
+        self._refuse_illegal_set(vrs)
         accepted_vrs, accepted = [], []
         for vr, value in zip(vrs, values):
             var = self.vars[vr]
             if finite_only and not math.isfinite(value):
                 msg = f"{var.name} = {value} is not finite; value refused, kept {var.getter()}"
-            elif self._initialized and var.causality == Fmi2Causality.parameter \
-                    and var.variability == Fmi2Variability.fixed:
-                msg = f"{var.name} is a fixed parameter and cannot change after initialisation"
             else:
                 self._input_faults.pop(var.name, None)
                 accepted_vrs.append(vr)
@@ -196,10 +214,31 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._initial_outputs_stale = True
         return accepted_vrs, accepted
 
+    def _fail(self, message):
+        """Log ``message`` as an error and raise :class:`IllegalCall` with it (-> fmi2Fatal)."""
+        self.log_error(message)
+        raise IllegalCall(message)
+
+    def _refuse_illegal_set(self, vrs):
+        """Raise :class:`IllegalCall` if FMI 2.0 forbids setting any of ``vrs`` now."""
+        if self._terminated:
+            self._fail(f"{self.instance_name}: set call after fmi2Terminate refused (only "
+                       "get calls, fmi2Reset and fmi2FreeInstance are allowed)")
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None:
+                self._fail(f"{self.instance_name}: no variable with value reference {vr}")
+            if var.causality not in (Fmi2Causality.input, Fmi2Causality.parameter):
+                self._fail(f"{self.instance_name}: {var.name} has causality "
+                           f"{var.causality.name} and cannot be set (only inputs and parameters)")
+            if self._initialized and var.variability == Fmi2Variability.fixed:
+                self._fail(f"{self.instance_name}: {var.name} is a fixed parameter and cannot "
+                           "change after initialisation; value refused (fmi2Reset first)")
+
     def set_real(self, vrs, values):
-        # Per-step fast path: finite values for inputs only, after initialisation, no pending
-        # fault. Same effect as the guarded path below at a fraction of its cost.
-        if self._initialized and not self._input_faults:
+        # Per-step fast path: finite values for inputs only, after initialisation, before
+        # terminate, no pending fault. Same effect as the guarded path below at a fraction of its cost.
+        if self._initialized and not self._input_faults and not self._terminated:
             names = self._input_setters.get(tuple(vrs))
             if names is None:
                 names = self._input_setters[tuple(vrs)] = self._input_names_of(vrs)
@@ -279,7 +318,13 @@ class WAcrobotSlaveBase(Fmi2Slave):
             raise ValueError(f"{self.instance_name}: invalid parameters: {exc}") from None
         self._initialized = True
 
+    def terminate(self):
+        self._terminated = True
+
     def do_step(self, current_time, step_size):
+        if self._terminated:
+            self.log_error("doStep called after fmi2Terminate; step refused")
+            return False
         if not self._initialized:
             self.log_error("doStep called before exitInitializationMode")
             return False
@@ -290,23 +335,111 @@ class WAcrobotSlaveBase(Fmi2Slave):
             self.log_error("step refused: " + "; ".join(self._input_faults.values()))
             return False
         try:
-            return self.step(current_time, step_size)
+            ok = self.step(current_time, step_size)
         except Exception:
             # Never let an exception reach pythonfmu: it would become fmi2Fatal.
             self.log_error("step failed:\n" + traceback.format_exc())
             return False
+        if ok:
+            # Safety net of every slave: a step reported OK has finite outputs (each slave
+            # checks its own results before committing them; this catches what it missed).
+            bad = self._non_finite_outputs()
+            if bad:
+                self.log_error(f"step from t = {current_time} s produced non-finite outputs "
+                               f"({', '.join(bad)}); step refused")
+                return False
+        return ok
+
+    def _non_finite_outputs(self):
+        """Names and values of Real outputs that are NaN or infinite (empty list if none)."""
+        getter = self._output_getter
+        if getter is None:
+            names = [v.local_name for v in self.vars.values()
+                     if isinstance(v, Real) and v.causality == Fmi2Causality.output]
+            getter = self._output_getter = (names, operator.attrgetter(*names) if len(names) > 1
+                                            else (lambda obj, n=names[0]: (getattr(obj, n),)))
+        names, values = getter[0], getter[1](self)
+        total = sum(values)
+        if total - total == 0.0:   # all finite (cheaper than one isfinite per output)
+            return []
+        return [f"{n} = {v}" for n, v in zip(names, values) if not math.isfinite(v)]
 
     # -- FMU state: registered variables plus hidden state ------------------------------------
+    _STATE_EXTRAS = ("_initialized", "_input_faults", STATE_MARKER)
+
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         for name in self.hidden_state + ("_initialized",):
             value = getattr(self, name)
             state[name] = list(value) if isinstance(value, tuple) else value
         state["_input_faults"] = dict(self._input_faults)
+        state[STATE_MARKER] = type(self).__name__
         return state
 
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
+        # pythonfmu calls this on the class at fmi2DeSerializeFMUstate. It must not raise: an
+        # exception there makes pythonfmu release the instance's references with no instance
+        # method in the call to take the extra ones (see _survives_pythonfmu_cleanup), and the
+        # later fmi2FreeInstance corrupts the heap. Bytes that are not a state of this FMU
+        # become a refusal that fmi2SetFMUstate reports (fmi2Fatal with the reason).
+        try:
+            state = super()._fmu_state_from_bytes(data)
+        except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+            return {STATE_REFUSED: f"not a serialised FMU state ({type(exc).__name__}: {exc})"}
+        if not isinstance(state, dict) or state.get(STATE_MARKER) != cls.__name__:
+            return {STATE_REFUSED: f"not a serialised state of {cls.__name__}"}
+        return state
+
+    def _check_state(self, state):
+        """Raise :class:`IllegalCall` unless ``state`` is a complete state of this FMU."""
+        if isinstance(state, dict) and STATE_REFUSED in state:
+            self._fail(f"{self.instance_name}: fmi2SetFMUstate refused: {state[STATE_REFUSED]}")
+        if not isinstance(state, dict) or state.get(STATE_MARKER) != type(self).__name__:
+            self._fail(f"{self.instance_name}: fmi2SetFMUstate: not a state of "
+                       f"{type(self).__name__}")
+        by_name = {v.name: v for v in self.vars.values()}
+        expected = set(by_name) | set(self.hidden_state) | set(self._STATE_EXTRAS)
+        missing, extra = sorted(expected - set(state)), sorted(set(state) - expected)
+        if missing or extra:
+            self._fail(f"{self.instance_name}: fmi2SetFMUstate: not a state of this FMU "
+                       f"(missing {missing or 'none'}, unknown {extra or 'none'})")
+        for name, value in state.items():
+            var = by_name.get(name)
+            if var is None:
+                continue
+            if isinstance(var, Real):
+                ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
+                    and math.isfinite(value)
+            elif isinstance(var, DescribedBoolean):
+                ok = isinstance(value, bool)
+            elif isinstance(var, DescribedInteger):
+                ok = isinstance(value, int) and not isinstance(value, bool)
+            else:
+                ok = True
+            if not ok:
+                kind = ("Real" if isinstance(var, Real) else "Boolean"
+                        if isinstance(var, DescribedBoolean) else "Integer")
+                self._fail(f"{self.instance_name}: fmi2SetFMUstate: {name} = {value!r} is not a "
+                           f"valid {kind} value")
+        if not isinstance(state["_initialized"], bool) or not isinstance(
+                state["_input_faults"], dict):
+            self._fail(f"{self.instance_name}: fmi2SetFMUstate: malformed bookkeeping entries")
+        for name in self.hidden_state:
+            self._check_hidden_state(name, state[name])
+
+    def _check_hidden_state(self, name, value):
+        """Validate one hidden-state entry; the default accepts lists of finite numbers."""
+        values = value if isinstance(value, list) else [value]
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   for v in values):
+            self._fail(f"{self.instance_name}: fmi2SetFMUstate: hidden state {name} = "
+                       f"{value!r} is not a list of finite numbers")
+
     def _set_fmu_state(self, state):
+        self._check_state(state)
         state = dict(state)
+        state.pop(STATE_MARKER)
         hidden = {name: state.pop(name) for name in self.hidden_state + ("_initialized",)
                   if name in state}
         faults = state.pop("_input_faults", {})

@@ -50,6 +50,10 @@ OUTPUTS = (
     ("tau2_eq", "N.m", "Feed-forward elbow torque holding the arms at the reference angles"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+class NonFiniteCommand(ArithmeticError):
+    """The control law gave a NaN or infinite output (inputs so large that the product overflows)."""
+
+
 #: A torque limit at or above this value [N.m] means no limit.
 NO_LIMIT = 1e9
 
@@ -155,23 +159,31 @@ class WAcrobotController(WAcrobotSlaveBase):
         super().exit_initialization_mode()   # validates parameters, builds the gain table
         try:
             self._update_outputs()
-        except InfeasibleEquilibrium as exc:
+        except (InfeasibleEquilibrium, NonFiniteCommand) as exc:
             self._initialized = False
             raise ValueError(f"{self.instance_name}: initial reference refused: {exc}") from None
 
     def step(self, current_time, step_size):
         try:
             self._update_outputs()
-        except InfeasibleEquilibrium as exc:
+        except (InfeasibleEquilibrium, NonFiniteCommand) as exc:
             self.log_error(f"t = {current_time:.9g} s: reference refused, outputs kept: {exc}")
             return False
         return True
 
     def _update_outputs(self):
-        (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref,
-         self.tau2_eq) = self._controller.compute(
+        outputs = self._controller.compute(
             (self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3),
             self.x_ref, self.v_ref, self.arm_ref, self.arm_rate_ref)
+        if not all(map(math.isfinite, outputs)):
+            # Finite but huge inputs (1e306) overflow the gain product: refuse, keep the outputs.
+            raise NonFiniteCommand(
+                "non-finite outputs " + ", ".join(f"{n} = {v}" for n, v in
+                                                  zip(OUTPUT_NAMES, outputs)
+                                                  if not math.isfinite(v))
+                + " from the inputs " + ", ".join(f"{n} = {getattr(self, n)}"
+                                                  for n in INPUT_NAMES))
+        (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)

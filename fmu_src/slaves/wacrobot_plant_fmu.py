@@ -11,8 +11,8 @@ from fmu_src.runtime.provenance import record_import_error
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.runtime.provenance)
     from plant import STATE_NAMES, STATE_UNITS
     from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETER_DESCRIPTIONS,
-                       PARAMETER_NAMES, PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters,
-                       advance)
+                       PARAMETER_NAMES, PARAMETER_UNITS, TooManySubsteps, WAcrobotModel,
+                       WAcrobotParameters, advance)
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -89,14 +89,21 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         try:
             x = advance(self._model.derivatives, self._x, self.tau1, self.tau2, step_size,
                         self.max_substep)
+        except TooManySubsteps as exc:
+            # Refused before any work (doStep(t, 1e300) would otherwise plan ~1e303 substeps).
+            self.log_error(f"step from t = {current_time} s refused: {exc}")
+            return False
         except (ArithmeticError, ValueError):
             # math.cos(inf) raises ValueError, a singular solve ZeroDivisionError: both mean
             # the state ran away inside the step.
             x = (math.nan,)
-        if not all(map(math.isfinite, x)):
-            self.log_error(f"state became non-finite during the step from t = {current_time} s "
-                           f"(tau1 = {self.tau1} N.m, tau2 = {self.tau2} N.m); step refused, "
-                           "last good state kept")
+        energy = self._model.energy(*x) if all(map(math.isfinite, x)) else math.nan
+        if not math.isfinite(energy):
+            # A finite but huge state (a held tau1 = 1e3 N.m) can still overflow the energy:
+            # an OK step always has finite outputs.
+            self.log_error(f"state or energy became non-finite during the step from t = "
+                           f"{current_time} s (tau1 = {self.tau1} N.m, tau2 = {self.tau2} N.m); "
+                           "step refused, last good state kept")
             return False
         self._x = x
         self._publish()
