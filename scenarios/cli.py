@@ -27,10 +27,22 @@ COMMAND_MODULES = (
 )
 
 
+def package_version() -> str:
+    """The installed distribution's version (``pyproject.toml``), or a note if not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("wacrobot")
+    except PackageNotFoundError:
+        return "unknown (not installed; run python -m pip install -e .)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wacrobot",
         description="WAcrobot FMI co-simulation: build the FMUs, verify the plant, run scenarios.")
+    parser.add_argument("--version", action="version",
+                        version=f"%(prog)s {package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:

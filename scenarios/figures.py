@@ -46,8 +46,11 @@ def _mark_end(axes, scenario):
 
 
 def responses_figure(scenario, columns, data):
-    """Positions, velocities and torques (Figs. 3, 8, 12)."""
+    """Positions, velocities and torques (Figs. 3, 8, 12), each with its reference."""
+    from .results import reference_rates
+
     c = _columns(columns, data)
+    rates = reference_rates(scenario, columns, data)
     t = c["time"]
     l1 = scenario.plant_params().l1
     fig, ax = _figure(4, 2, 10)
@@ -60,12 +63,15 @@ def responses_figure(scenario, columns, data):
     ax[1, 0].plot(t, c["theta2"], color=_COLORS["arm1"], label="theta2")
     ax[1, 0].plot(t, c["theta2_ref"], label="theta2_ref", **_REF_STYLE)
     ax[1, 0].set_ylabel("first arm theta2 [rad]")
-    ax[1, 1].plot(t, c["omega2"], color=_COLORS["arm1"])
+    ax[1, 1].plot(t, c["omega2"], color=_COLORS["arm1"], label="omega2")
+    ax[1, 1].plot(t, rates["omega2_ref"], label="omega2_ref", **_REF_STYLE)
     ax[1, 1].set_ylabel("first arm omega2 [rad/s]")
     ax[2, 0].plot(t, c["theta3_abs"], color=_COLORS["arm2"], label="theta3_abs")
     ax[2, 0].plot(t, c["theta3_abs_ref"], label="theta3_abs_ref", **_REF_STYLE)
     ax[2, 0].set_ylabel("second arm theta3_abs [rad]")
-    ax[2, 1].plot(t, c["omega2"] + c["omega3"], color=_COLORS["arm2"])
+    ax[2, 1].plot(t, c["omega2"] + c["omega3"], color=_COLORS["arm2"],
+                  label="omega3_abs = omega2 + omega3")
+    ax[2, 1].plot(t, rates["omega3_abs_ref"], label="omega3_abs_ref", **_REF_STYLE)
     ax[2, 1].set_ylabel("second arm omega3_abs [rad/s]")
     ax[3, 0].plot(t, c["tau1"], color=_COLORS["tau1"])
     ax[3, 0].set_ylabel("wheel torque tau1 [N.m]")
@@ -73,7 +79,7 @@ def responses_figure(scenario, columns, data):
     ax[3, 1].set_ylabel("elbow torque tau2 [N.m]")
     for a in ax.flat:
         a.yaxis.set_major_formatter(_formatter())
-    for a in (ax[0, 0], ax[0, 1], ax[1, 0], ax[2, 0]):
+    for a in ax[:3].flat:
         a.legend(loc="best", fontsize=8)
     _mark_end(ax, scenario)
     fig.suptitle(f"{scenario.name}: positions, velocities and torques (second arm absolute)")

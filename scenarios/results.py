@@ -16,7 +16,10 @@ column                 unit    meaning
 =====================  ======  ============================================================
 
 The reference rates of the arms come from the controller's manifold reference
-(:class:`controller.ManifoldReference`) evaluated on the recorded reference inputs.
+(:class:`controller.ManifoldReference`) evaluated on the recorded reference inputs
+(:func:`reference_rates`). ``time`` is written from the integer step index (t_k = t0 + k h in
+decimal, e.g. ``0.003``); every other value with 17 significant digits, so that the doubles
+round-trip exactly. The unit of every column is in ``metrics.json`` (``column_units``).
 
 The CSV is written as the run goes (:class:`ResultWriter` is the master's sink), so a failed run
 keeps every row it produced; the failure itself is stated in ``metrics.json`` (``"status":
@@ -24,14 +27,16 @@ keeps every row it produced; the failure itself is stated in ``metrics.json`` (`
 """
 from __future__ import annotations
 
+import io
 import json
 import math
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "ResultWriter", "error_columns", "compute_metrics",
-           "write_metrics", "read_result"]
+__all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
+           "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result"]
 
 #: Columns recorded from the FMUs (and by the in-process loop), in file order.
 RESULT_COLUMNS = ("time", "x", "theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
@@ -47,24 +52,56 @@ UNITS = {"time": "s", "x": "m", "theta1": "rad", "theta2": "rad", "theta3": "rad
          "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s"}
 
 
-def error_columns(scenario, columns, data) -> np.ndarray:
-    """Tracking errors (:data:`ERROR_COLUMNS`) for rows ``data`` with ``columns``."""
+def reference_rates(scenario, columns, data) -> dict:
+    """Reference rates of the arms at every row: ``omega2_ref`` and ``omega3_abs_ref`` [rad/s].
+
+    They come from the controller's manifold reference (:class:`controller.ManifoldReference`)
+    evaluated on the recorded reference inputs, as the controller computes them.
+    """
     from controller import ManifoldReference
 
     col = {name: data[:, i] for i, name in enumerate(columns)}
     reference = ManifoldReference(scenario.design_params(), scenario.tracked_arm)
     ref = reference.ref(col["x_ref"], col["v_ref"], col["arm_ref"], col["arm_rate_ref"])
     omega2_ref = np.asarray(ref.state[4], float)
-    omega3_abs_ref = omega2_ref + np.asarray(ref.state[5], float)
+    return {"omega2_ref": omega2_ref,
+            "omega3_abs_ref": omega2_ref + np.asarray(ref.state[5], float)}
+
+
+def error_columns(scenario, columns, data) -> np.ndarray:
+    """Tracking errors (:data:`ERROR_COLUMNS`) for rows ``data`` with ``columns``."""
+    col = {name: data[:, i] for i, name in enumerate(columns)}
+    rates = reference_rates(scenario, columns, data)
     l1 = scenario.plant_params().l1
     return np.column_stack([
         col["x"] - col["x_ref"],
         l1 * col["omega1"] - col["v_ref"],
         col["theta2"] - col["theta2_ref"],
-        col["omega2"] - omega2_ref,
+        col["omega2"] - rates["omega2_ref"],
         col["theta3_abs"] - col["theta3_abs_ref"],
-        col["omega2"] + col["omega3"] - omega3_abs_ref,
+        col["omega2"] + col["omega3"] - rates["omega3_abs_ref"],
     ])
+
+
+def time_texts(start, step, first, count) -> list:
+    """``time`` as written in ``result.csv`` for rows ``first .. first + count - 1``.
+
+    Row k is at t_k = start + k step, formatted from the integer k in decimal arithmetic on the
+    step as written (``repr``), so that the file says ``0.003``, never
+    ``0.0030000000000000001``: exact, and the shortest such text.
+    """
+    start_d, step_d = Decimal(repr(float(start))), Decimal(repr(float(step)))
+    digits = max(0, -start_d.as_tuple().exponent, -step_d.as_tuple().exponent)
+    scale = 10 ** digits
+    start_i, step_i = int(start_d * scale), int(step_d * scale)
+    texts = []
+    for k in range(first, first + count):
+        value = start_i + k * step_i
+        sign, value = ("-", -value) if value < 0 else ("", value)
+        whole, frac = divmod(value, scale)
+        frac_text = f"{frac:0{digits}d}".rstrip("0") if digits else ""
+        texts.append(f"{sign}{whole}.{frac_text}" if frac_text else f"{sign}{whole}")
+    return texts
 
 
 class ResultWriter:
@@ -95,8 +132,17 @@ class ResultWriter:
         if rows.size == 0:
             return
         full = np.hstack([rows, error_columns(self.scenario, self.columns, rows)])
-        # repr precision: the CSV round-trips the doubles exactly.
-        np.savetxt(self._file, full, delimiter=",", fmt="%.17g")
+        times = time_texts(self.scenario.start_time, self.scenario.step, self.rows, len(rows))
+        on_grid = self.columns[0] == "time" and np.allclose(
+            np.array(times, float), rows[:, 0], rtol=0.0, atol=1e-9 * self.scenario.step)
+        if not on_grid:         # not the regular grid of communication points: write as is
+            np.savetxt(self._file, full, delimiter=",", fmt="%.17g")
+        else:
+            # repr precision: the CSV round-trips the doubles exactly.
+            text = io.StringIO()
+            np.savetxt(text, full[:, 1:], delimiter=",", fmt="%.17g")
+            self._file.write("".join(f"{t},{line}\n" for t, line in
+                                     zip(times, text.getvalue().splitlines())))
         self._file.flush()
         self.rows += len(rows)
 
@@ -122,21 +168,40 @@ def _rms(v):
     return float(np.sqrt(np.mean(np.square(v)))) if len(v) else math.nan
 
 
+def _settling_time(t, e, end, half_step):
+    """Seconds after ``end`` until ``e`` stays <= 2 % of ``max(e)`` (NaN if it never does)."""
+    if not len(e) or t[-1] <= end + half_step:
+        return math.nan
+    band = 0.02 * float(e.max())
+    outside = np.flatnonzero((e > band) & (t > end - half_step))
+    if not len(outside):
+        return 0.0
+    last = outside[-1]
+    if last == len(e) - 1:
+        return math.nan
+    return max(float(t[last + 1] - end), 0.0)
+
+
 def compute_metrics(scenario, columns, data, wall_time, status="ok", message=None,
                     coupling=None, step=None, engine="fmu") -> dict:
     """The ``metrics.json`` content for rows ``data`` (base columns) of ``scenario``.
 
     For every tracked quantity (wheel position and velocity, both arm angles and rates):
     ``max`` and ``rms`` of |error| over the run, ``final`` = |error| at the last row, and
-    ``max_after_end`` = max |error| once every reference is constant (t >= trajectory end).
-    Also the peak torques, the wall time and the real-time factor (simulated seconds per
-    wall-clock second; > 1 is faster than real time).
+    ``max_strictly_after_end`` = max |error| over the rows strictly after the trajectories end
+    (t > trajectory_end: the instant they end, often the peak, is excluded) and
+    ``settling_time_after_end`` = seconds from the trajectory end until |error| stays within 2 %
+    of its run maximum (0 if it already is at the end; null if it never settles).
+    Also the peak torques, the wall time, the real-time factor (simulated seconds per
+    wall-clock second; > 1 is faster than real time) and ``column_units``: the unit of every
+    ``result.csv`` column, in file order.
     """
     data = np.asarray(data, float)
     col = {name: data[:, i] for i, name in enumerate(columns)}
     errors = error_columns(scenario, columns, data) if len(data) else np.zeros((0, 6))
     t = col["time"] if len(data) else np.zeros(0)
-    after = t >= scenario.trajectory_end - 1e-12
+    half_step = 0.5 * (step or scenario.step)
+    after = t > scenario.trajectory_end + half_step
     tracking = {}
     for j, name in enumerate(ERROR_COLUMNS):
         e = np.abs(errors[:, j])
@@ -145,7 +210,8 @@ def compute_metrics(scenario, columns, data, wall_time, status="ok", message=Non
             "max": float(e.max()) if len(e) else math.nan,
             "rms": _rms(e),
             "final": float(e[-1]) if len(e) else math.nan,
-            "max_after_end": float(e[after].max()) if after.any() else math.nan,
+            "max_strictly_after_end": float(e[after].max()) if after.any() else math.nan,
+            "settling_time_after_end": _settling_time(t, e, scenario.trajectory_end, half_step),
         }
     simulated = float(t[-1] - t[0]) if len(t) > 1 else 0.0
     metrics = {
@@ -169,6 +235,7 @@ def compute_metrics(scenario, columns, data, wall_time, status="ok", message=Non
         },
         "wall_time": float(wall_time),
         "real_time_factor": simulated / wall_time if wall_time > 0 else math.nan,
+        "column_units": {name: UNITS[name] for name in (*RESULT_COLUMNS, *ERROR_COLUMNS)},
     }
     return metrics
 

@@ -188,10 +188,15 @@ def _write_log(path, scenario, result):
 
 # -- the command ----------------------------------------------------------------------------------
 def format_table(rows) -> str:
-    """Markdown table of the main metrics of several scenarios."""
+    """Markdown table of the main metrics of several scenarios (``summary.md``).
+
+    Errors are absolute, simulated minus reference; ``final`` is at the stop time;
+    ``simulation [s]`` is the master's run (instantiation to shutdown, figures excluded) and
+    ``x real time`` the simulated seconds per second of it.
+    """
     head = ("| scenario | status | max x err [m] | max theta2 err [rad] | max theta3_abs err "
-            "[rad] | final x err [m] | final arm err [rad] | peak tau1 [N.m] | peak tau2 [N.m] "
-            "| wall [s] | RT factor |")
+            "[rad] | final x err [m] | final tracked-arm err [rad] | peak tau1 [N.m] | "
+            "peak tau2 [N.m] | simulation [s] | x real time |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for m in rows:
         e = m["tracking_error"]
@@ -241,14 +246,45 @@ def main_run(args) -> int:
     totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
     write_metrics(out / "summary.json", {"scenarios": rows, "total_wall_time": totals["waited"],
                                          "stage_seconds": totals["stages"]})
+    from .report import write_index
+    page = write_index(out, rows, table, _run_settings(args, rows, fmu_paths, totals))
+    progress.heading(f"results page: {page}")
     return 1 if failed else 0
+
+
+def _run_settings(args, rows, fmu_paths, totals) -> dict:
+    """What the results page states about the run (label -> text)."""
+    import platform
+    from datetime import datetime, timezone
+
+    from .cli import package_version
+
+    def distinct(key, fmt=str):
+        return ", ".join(sorted({fmt(m[key]) for m in rows if m.get(key) is not None})) or "-"
+
+    stages = ", ".join(f"{'simulation' if k == 'simulate' else k} {v:.1f} s"
+                       for k, v in totals["stages"].items())
+    return {
+        "scenarios": ", ".join(m["scenario"] for m in rows),
+        "coupling": distinct("coupling"),
+        "communication step [s]": distinct("step", lambda v: f"{v:g}"),
+        "simulated time per scenario [s]": distinct("simulated_time", lambda v: f"{v:g}"),
+        "figures": "no" if args.no_figures else "yes",
+        "animations": "no" if args.no_animation else "yes",
+        "FMUs": ", ".join(str(p) for p in fmu_paths.values()),
+        "waited [s]": f"{totals['waited']:.1f} ({stages}; other {totals['other']:.1f} s)",
+        "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "software": f"wacrobot {package_version()}, Python {platform.python_version()}, "
+                    f"{platform.system()} {platform.machine()}",
+    }
 
 
 def register(subparsers):
     p = subparsers.add_parser(
         "run", help="run scenarios through the plant and controller FMUs",
         description="Run scenarios (shipped names or .toml files) through the FMUs; write "
-                    "result.csv, metrics.json, figures and an animation per scenario.")
+                    "result.csv, metrics.json, run.log, figures and an animation per scenario, "
+                    "and summary.md, summary.json and the page index.html over all of them.")
     p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help=f"scenario name ({', '.join(PAPER_SCENARIOS)}) or path to a .toml file")
     p.add_argument("--all", action="store_true", help="run every paper scenario")
@@ -261,5 +297,6 @@ def register(subparsers):
                    help="where the FMUs are (built there if missing or stale; default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--quiet", action="store_true",
+                   help="no stage lines, bars or totals (only the summary table and errors)")
     p.set_defaults(func=main_run)

@@ -19,6 +19,7 @@ the master, which warns when a requested step exceeds them. ``wacrobot stability
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -190,9 +191,11 @@ def register(subparsers):
         description="Largest stable communication step of a scenario's closed loop: linear "
                     "sampled-data analysis at the starting equilibrium and bisection on the "
                     "nonlinear in-process loop.")
-    p.add_argument("scenarios", nargs="*", default=["wheels"], metavar="SCENARIO")
+    p.add_argument("scenarios", nargs="*", default=["wheels"], metavar="SCENARIO",
+                   help="scenario name or path to a .toml file (default: wheels)")
     p.add_argument("--all", action="store_true", help="every paper scenario")
-    p.add_argument("--coupling", choices=COUPLINGS, nargs="+", default=list(COUPLINGS))
+    p.add_argument("--coupling", choices=COUPLINGS, nargs="+", default=list(COUPLINGS),
+                   help="coupling scheme(s) to analyse (default: both)")
     p.set_defaults(func=_cli_stability)
 
 
@@ -203,7 +206,7 @@ def _cli_stability(args) -> int:
     try:
         scenarios = [load_scenario(n) for n in names]
     except ScenarioError as exc:
-        print(f"error: {exc}")
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     print("| scenario | coupling | linear, start [ms] | linear, min along path [ms] | "
           "nonlinear bisection [ms] |")

@@ -147,8 +147,11 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
 
 
 def register(subparsers):
-    p = subparsers.add_parser("build", help="build the plant and controller FMUs",
-                              description="Build the FMI 2.0 co-simulation FMUs with pythonfmu.")
+    p = subparsers.add_parser(
+        "build", help="build the three FMUs (plant, controller, reference source)",
+        description="Build the three FMI 2.0 co-simulation FMUs with pythonfmu: "
+                    "WAcrobotPlant.fmu, WAcrobotController.fmu and WAcrobotReference.fmu "
+                    "(the reference source of the SSP export).")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default: %(default)s)")
     p.set_defaults(func=_cli_build)
 
