@@ -14,7 +14,7 @@ import sys
 #: Modules that contribute subcommands, in the order ``--help`` lists them.
 COMMAND_MODULES = (
     "scenarios.packaging.build",
-    "scenarios.verification.verify_plant",
+    "scenarios.verification.cli",
     "scenarios.runner",
     "scenarios.manifold",
     "scenarios.interop.ssp",

@@ -39,9 +39,9 @@ def plant_unzip_dir(plant_fmu, tmp_path_factory) -> Path:
 @pytest.fixture
 def open_plant(plant_fmu, plant_unzip_dir):
     """Factory ``open_plant(initial, parameters=None, log=None)``: an initialised
-    :class:`scenarios.verification.verify_plant.FmuPlant` with logging on; all are closed after the test."""
+    :class:`scenarios.verification.plants.FmuPlant` with logging on; all are closed after the test."""
     from scenarios.engine.fmu_log import FmuLog
-    from scenarios.verification.verify_plant import FmuPlant
+    from scenarios.verification.plants import FmuPlant
 
     opened = []
 

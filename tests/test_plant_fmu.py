@@ -11,7 +11,8 @@ from fmpy.fmi1 import FMICallException
 
 from plant import WAcrobotModel, WAcrobotParameters, advance
 from scenarios.engine.fmu_log import FmuLog
-from scenarios.verification.verify_plant import SIGNALS, ModelPlant
+from scenarios.verification.cases import SIGNALS
+from scenarios.verification.plants import ModelPlant
 
 FMI_OK, FMI_DISCARD, FMI_FATAL = 0, 2, 4
 

@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +9,7 @@ import pytest
 from plant import (ParameterError, WAcrobotModel, WAcrobotParameters, advance,
                    equilibrium_first_arm, equilibrium_second_arm, linearize_equilibrium)
 
-sys.path.insert(0, str(Path(__file__).parent / "reference"))
-from wacrobot_lagrangian import LagrangianModel, derive  # noqa: E402
+from scenarios.verification.lagrangian import LagrangianModel, derive
 
 RNG_SEED = 20240607
 

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import csv
 import io
-import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -13,10 +12,12 @@ import pytest
 
 from plant import WAcrobotModel
 from scenarios.cli import main as wacrobot
-from scenarios.verification.verify_plant import (INPUTS, SIGNALS, ModelPlant, compare, find_reference_dir,
-                                    load_cases, read_trace, simulate, verify)
-
-REFERENCE_DIR = Path(__file__).parent / "reference"
+from scenarios.verification.cases import (INPUTS, REFERENCE_DIR, SIGNALS, find_reference_dir,
+                                          load_cases)
+from scenarios.verification.compare import compare, verify_fmu
+from scenarios.verification.plants import ModelPlant, simulate
+from scenarios.verification.reports import format_table
+from scenarios.verification.traces import read_trace
 CASES = load_cases(REFERENCE_DIR)
 ISSUE_CASES = {"free_fall_small_tilt", "sine_near_upright", "swing_from_hanging",
                "constant_torques"}
@@ -51,18 +52,16 @@ def test_csv_is_in_the_cross_check_format_with_model_description_names(plant_fmu
         np.testing.assert_array_equal(trace["tau2"], [case.tau2(float(x)) for x in t])
 
 
-def test_a_reference_is_reproduced_by_the_generator():
-    """The committed CSV is what tests/reference/generate.py computes (one short case)."""
-    sys.path.insert(0, str(REFERENCE_DIR))
-    import generate
+def test_a_reference_is_reproduced_by_make_reference(tmp_path):
+    """Regenerating a shipped case from its own JSON reproduces its CSV and JSON bit for bit
+    (one short case here; all five were checked when the cases became package data)."""
+    from scenarios.verification.make_reference import make_reference
 
-    case = next(c for c in CASES if c.name == "sine_near_upright")
-    model = generate.LagrangianModel(generate.TABLE2)
-    spec = next(s for s in generate.CASES if s["name"] == case.name)
-    fresh = generate.reference_trace(model, generate.build_case(spec))
-    stored = read_trace(REFERENCE_DIR / case.csv_name)
-    for name in ("time",) + SIGNALS + INPUTS:
-        np.testing.assert_allclose(stored[name], fresh[name], rtol=0, atol=1e-12, err_msg=name)
+    shipped = REFERENCE_DIR / "sine_near_upright.json"
+    make_reference(shipped, tmp_path)
+    assert (tmp_path / "sine_near_upright.csv").read_bytes() == \
+        (REFERENCE_DIR / "sine_near_upright.csv").read_bytes()
+    assert (tmp_path / "sine_near_upright.json").read_text() == shipped.read_text()
 
 
 def test_verify_plant_passes_on_the_built_fmu(plant_fmu, capsys):
@@ -79,6 +78,8 @@ def test_verify_plant_reports_missing_inputs(tmp_path, capsys):
     assert "wacrobot build" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError, match="reference cases not found"):
         find_reference_dir(tmp_path)
+    with pytest.raises(FileNotFoundError, match="reference folder not found"):
+        find_reference_dir(tmp_path / "nowhere")
 
 
 def _in_process_rows(model):
@@ -155,9 +156,9 @@ def test_a_model_with_one_wrong_term_fails_the_same_comparison(altered):
     assert max(r.max_error / r.tolerance for r in failed) > 10
 
 
-def test_verify_function_prints_a_table(plant_fmu):
-    out = io.StringIO()
-    assert verify(plant_fmu, REFERENCE_DIR, out=out)
-    table = out.getvalue()
+def test_verify_fmu_tables_every_signal_of_every_case(plant_fmu):
+    result = verify_fmu(plant_fmu)
+    assert result.passed and result.reference_dir == REFERENCE_DIR
+    table = format_table(result.rows)
     assert "max error" in table and "tolerance" in table and "window" in table
     assert sum(line.endswith(" pass") for line in table.splitlines()) == len(CASES) * len(SIGNALS)

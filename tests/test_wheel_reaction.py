@@ -23,7 +23,8 @@ from scenarios.inprocess import run_inprocess
 from scenarios.results import compute_metrics
 from scenarios.spec import ScenarioError, load_scenario, scenario_from_dict
 from scenarios.stability import is_stable
-from scenarios.verification.verify_plant import SIGNALS, ModelPlant
+from scenarios.verification.cases import SIGNALS
+from scenarios.verification.plants import ModelPlant
 
 FMI_DISCARD, FMI_FATAL = 2, 4
 STATE = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")

@@ -15,7 +15,8 @@ Geometry (x forward, y up, angles positive when the arm leans towards +x):
 * elbow at the wheel centre + l2 (sin theta2, cos theta2); second-arm centre of mass at the
   elbow + lc3 (sin(theta2 + theta3), cos(theta2 + theta3)), spinning at theta2' + theta3'.
 
-Used by ``tests/reference/generate.py`` (the reference traces) and by the plant tests.
+Used by :mod:`scenarios.verification.make_reference` (the reference traces) and by the plant
+tests. Needs sympy (the ``reference`` extra).
 """
 from __future__ import annotations
 

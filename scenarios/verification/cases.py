@@ -1,0 +1,333 @@
+"""The reference-case format: what a case applies to the plant and how it is judged.
+
+A case is one JSON file, ``<name>.json``, with its trace ``<name>.csv`` beside it (written by
+``wacrobot make-reference``). The format is documented in ``docs/ci.md``; in short:
+
+``name``
+    File stem of the case (letters, digits, ``_``, ``-``, ``.``).
+``description``
+    One line for the reports.
+``initial``
+    ``theta1_start`` ... ``omega3_start`` [rad, rad/s] (the plant FMU's parameter names); a state
+    not given starts at 0.
+``tau1``, ``tau2``
+    Torque laws ``offset + amplitude * sin(2 pi frequency t + phase)`` [N.m, Hz, rad], sampled
+    at every communication point t_k = k*h and held over [t_k, t_k + h), as an FMI importer does.
+``step``, ``stop_time``
+    Communication step and last communication point [s] (``stop_time`` a whole number of steps).
+``window_end``
+    The signals are compared over [0, window_end] [s] (see ``make_reference`` for how it is
+    chosen; near the upright the motion is chaotic and two correct integrators part).
+``tolerances``
+    Signal -> largest absolute error allowed (a subset of :data:`SIGNALS`).
+``parameters``
+    Start values given to the FMU before initialisation: physical parameters (``m1`` ... ``g``),
+    ``max_substep``, ``wheel_reaction`` (true/false). Empty means the FMU's own defaults.
+
+Other keys (``window_note``, ``reference_integrator``, ``equations``) record how the trace was
+made and are carried along.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# Imported here, before any FMU runs: a pythonfmu instance prepends its (temporary) resources
+# folder to sys.path, and a first import after that would pick the FMU's bundled copy.
+import plant
+
+__all__ = ["SIGNALS", "INPUTS", "STATE_NAMES", "INITIAL_NAMES", "PHYSICAL_PARAMETERS",
+           "CASE_PARAMETERS", "REFERENCE_DIR", "CaseError", "TorqueLaw", "Case", "load_case",
+           "load_cases", "time_grid", "find_reference_dir"]
+
+STATE_NAMES = plant.STATE_NAMES
+#: Plant outputs compared against the reference, in CSV column order.
+SIGNALS = STATE_NAMES + ("theta3_abs", "x", "energy")
+#: Applied torques, recorded in the CSV (the value held over [t_k, t_k + h)).
+INPUTS = ("tau1", "tau2")
+#: FMU parameter names of the initial state.
+INITIAL_NAMES = tuple(f"{n}_start" for n in STATE_NAMES)
+#: The physical parameters (Table 2 of the paper), in the plant's order.
+PHYSICAL_PARAMETERS = tuple(plant.PARAMETER_NAMES)
+#: Every parameter a case may set.
+CASE_PARAMETERS = PHYSICAL_PARAMETERS + ("max_substep", "wheel_reaction")
+#: The reference cases shipped with the package.
+REFERENCE_DIR = Path(__file__).resolve().parent / "reference"
+
+_NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
+_KNOWN_KEYS = {"name", "description", "initial", "tau1", "tau2", "step", "stop_time",
+               "window_end", "tolerances", "parameters", "window_note", "reference_integrator",
+               "equations"}
+
+
+class CaseError(ValueError):
+    """A case definition is malformed; the message names the file and the field."""
+
+
+def _number(value, what) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CaseError(f"{what} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise CaseError(f"{what} must be finite, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class TorqueLaw:
+    """tau(t) = offset + amplitude * sin(2 pi frequency t + phase), one per actuator [N.m]."""
+
+    offset: float = 0.0
+    amplitude: float = 0.0
+    frequency: float = 0.0
+    phase: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        if self.amplitude == 0.0:
+            return self.offset
+        return self.offset + self.amplitude * math.sin(2.0 * math.pi * self.frequency * t
+                                                       + self.phase)
+
+    def as_dict(self) -> dict:
+        return dict(offset=self.offset, amplitude=self.amplitude, frequency=self.frequency,
+                    phase=self.phase)
+
+    @classmethod
+    def from_dict(cls, d, what) -> "TorqueLaw":
+        if not isinstance(d, dict):
+            raise CaseError(f"{what} must be an object with offset/amplitude/frequency/phase")
+        unknown = set(d) - {"offset", "amplitude", "frequency", "phase"}
+        if unknown:
+            raise CaseError(f"{what} has unknown keys {sorted(unknown)} (known: offset, "
+                            "amplitude, frequency, phase)")
+        return cls(**{k: _number(v, f"{what}.{k}") for k, v in d.items()})
+
+
+@dataclass(frozen=True)
+class Case:
+    """One open-loop reference case (format: module docstring and ``docs/ci.md``).
+
+    Attributes
+    ----------
+    name : str
+    description : str
+    initial : dict
+        ``theta1_start`` ... ``omega3_start`` (FMU parameter names) [rad, rad/s].
+    tau1, tau2 : TorqueLaw
+        Torque laws, sampled at the communication points and held.
+    step : float
+        Communication step [s].
+    stop_time : float
+        Last communication point [s] (a multiple of ``step``).
+    window_end : float
+        Signals are compared over [0, window_end] [s].
+    tolerances : dict
+        Signal -> max absolute error allowed.
+    parameters : dict
+        FMU start values (names of :data:`CASE_PARAMETERS`); empty means the FMU's defaults.
+    window_note : str
+        How ``window_end`` was chosen.
+    extra : dict
+        Provenance keys carried along (``reference_integrator``, ``equations``).
+    """
+
+    name: str
+    description: str
+    initial: dict
+    tau1: TorqueLaw
+    tau2: TorqueLaw
+    step: float
+    stop_time: float
+    window_end: float
+    tolerances: dict
+    parameters: dict = field(default_factory=dict)
+    window_note: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def csv_name(self) -> str:
+        return f"{self.name}.csv"
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.stop_time / self.step))
+
+    def torques(self, t: float) -> tuple:
+        return self.tau1(t), self.tau2(t)
+
+    def initial_state(self) -> tuple:
+        return tuple(float(self.initial[n]) for n in INITIAL_NAMES)
+
+    def start_values(self) -> dict:
+        """What an FMU is given before initialisation: parameters, then the initial state."""
+        values = dict(self.parameters)
+        values.update(self.initial)
+        return values
+
+    def as_dict(self) -> dict:
+        d = dict(name=self.name, description=self.description, initial=dict(self.initial),
+                 tau1=self.tau1.as_dict(), tau2=self.tau2.as_dict(), step=self.step,
+                 stop_time=self.stop_time, window_end=self.window_end,
+                 tolerances=dict(self.tolerances), parameters=dict(self.parameters),
+                 window_note=self.window_note)
+        d.update(self.extra)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, require_window=True) -> "Case":
+        """Validate and build a case; ``require_window=False`` for a definition to integrate.
+
+        Without ``window_end`` (allowed only then) the window is the whole run; without
+        ``tolerances`` the mapping is empty and the generator fills in its defaults.
+
+        Raises
+        ------
+        CaseError
+            Naming the field.
+        """
+        if not isinstance(d, dict):
+            raise CaseError("a case definition must be a JSON object")
+        unknown = set(d) - _KNOWN_KEYS
+        if unknown:
+            raise CaseError(f"unknown keys {sorted(unknown)} (known: {', '.join(sorted(_KNOWN_KEYS))})")
+        for key in ("name", "step", "stop_time") + (("window_end", "tolerances")
+                                                     if require_window else ()):
+            if key not in d:
+                raise CaseError(f"missing required key '{key}'")
+        name = d["name"]
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise CaseError(f"name {name!r} must be a file stem (letters, digits, _ - .)")
+        given = d.get("initial", {})
+        if not isinstance(given, dict):
+            raise CaseError("initial must be an object of theta1_start ... omega3_start")
+        bad = set(given) - set(INITIAL_NAMES)
+        if bad:
+            raise CaseError(f"initial has unknown names {sorted(bad)} (known: "
+                            f"{', '.join(INITIAL_NAMES)})")
+        initial = {n: _number(given.get(n, 0.0), f"initial.{n}") for n in INITIAL_NAMES}
+        step = _number(d["step"], "step")
+        stop = _number(d["stop_time"], "stop_time")
+        if not step > 0.0:
+            raise CaseError(f"step = {step} s must be positive")
+        n = stop / step
+        if not n >= 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
+            raise CaseError(f"stop_time = {stop} s is not a whole number (>= 1) of steps of "
+                            f"{step} s")
+        window = _number(d.get("window_end", stop), "window_end")
+        if not 0.0 < window <= stop + 1e-12:
+            raise CaseError(f"window_end = {window} s must satisfy 0 < window_end <= stop_time "
+                            f"= {stop} s")
+        tolerances = d.get("tolerances", {})
+        if not isinstance(tolerances, dict):
+            raise CaseError("tolerances must be an object signal -> absolute error")
+        bad = set(tolerances) - set(SIGNALS)
+        if bad:
+            raise CaseError(f"tolerances for unknown signals {sorted(bad)} (known: "
+                            f"{', '.join(SIGNALS)})")
+        tolerances = {k: _number(v, f"tolerances.{k}") for k, v in tolerances.items()}
+        bad = [k for k, v in tolerances.items() if not v > 0.0]
+        if bad:
+            raise CaseError(f"tolerances must be positive: {bad}")
+        if require_window and not tolerances:
+            raise CaseError("tolerances is empty: nothing would be compared")
+        parameters = d.get("parameters", {})
+        if not isinstance(parameters, dict):
+            raise CaseError("parameters must be an object name -> value")
+        bad = set(parameters) - set(CASE_PARAMETERS)
+        if bad:
+            raise CaseError(f"parameters has unknown names {sorted(bad)} (known: "
+                            f"{', '.join(CASE_PARAMETERS)})")
+        params = {}
+        for k, v in parameters.items():
+            if k == "wheel_reaction":
+                if not isinstance(v, bool):
+                    raise CaseError(f"parameters.wheel_reaction must be true or false, got {v!r}")
+                params[k] = v
+            else:
+                params[k] = _number(v, f"parameters.{k}")
+        return cls(name=name, description=str(d.get("description", "")), initial=initial,
+                   tau1=TorqueLaw.from_dict(d.get("tau1", {}), "tau1"),
+                   tau2=TorqueLaw.from_dict(d.get("tau2", {}), "tau2"),
+                   step=step, stop_time=stop, window_end=window, tolerances=tolerances,
+                   parameters=params, window_note=str(d.get("window_note", "")),
+                   extra={k: d[k] for k in ("reference_integrator", "equations") if k in d})
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise CaseError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CaseError(f"{path}: not valid JSON: {exc}") from None
+
+
+def load_case(path, require_window=True) -> Case:
+    """Read one ``<case>.json`` definition (see :meth:`Case.from_dict`)."""
+    path = Path(path)
+    try:
+        return Case.from_dict(_read_json(path), require_window)
+    except CaseError as exc:
+        raise CaseError(f"{path}: {exc}" if not str(exc).startswith(str(path)) else str(exc)) \
+            from None
+
+
+def load_cases(reference_dir, names=None) -> list:
+    """Every case of ``reference_dir`` (``*.json`` with a CSV beside it), sorted by name.
+
+    Parameters
+    ----------
+    reference_dir : path
+    names : iterable of str, optional
+        Only these cases (each must exist).
+
+    Raises
+    ------
+    FileNotFoundError
+        No case in the folder, a named case missing, or a case without its CSV.
+    CaseError
+        A malformed definition.
+    """
+    reference_dir = Path(reference_dir)
+    cases = [load_case(p) for p in sorted(reference_dir.glob("*.json"))]
+    if not cases:
+        raise FileNotFoundError(f"no reference cases (*.json) in {reference_dir}")
+    if names:
+        names = list(names)
+        known = {c.name for c in cases}
+        missing = [n for n in names if n not in known]
+        if missing:
+            raise FileNotFoundError(f"no case {', '.join(missing)} in {reference_dir} "
+                                    f"(have {', '.join(sorted(known))})")
+        cases = [c for c in cases if c.name in names]
+    for case in cases:
+        if not (reference_dir / case.csv_name).is_file():
+            raise FileNotFoundError(f"{reference_dir / case.csv_name} is missing (the trace of "
+                                    f"case {case.name}; make it with `wacrobot make-reference`)")
+    return cases
+
+
+def time_grid(case: Case) -> np.ndarray:
+    """Communication points t_k = k*h, k = 0..N (computed as k*h: no accumulated drift)."""
+    return np.arange(case.n_steps + 1) * case.step
+
+
+def find_reference_dir(explicit=None) -> Path:
+    """``explicit`` if given, else the cases shipped with the package.
+
+    Raises
+    ------
+    FileNotFoundError
+        The folder does not exist or holds no ``*.json`` case.
+    """
+    folder = Path(explicit) if explicit is not None else REFERENCE_DIR
+    if not folder.is_dir():
+        raise FileNotFoundError(f"reference folder not found: {folder}")
+    if not any(folder.glob("*.json")):
+        raise FileNotFoundError(f"reference cases not found: no *.json in {folder}")
+    return folder

@@ -1,0 +1,225 @@
+"""``wacrobot export-cross-check DIR``: plant FMUs in the layout of the FMI cross-check repository.
+
+For every plant FMU given and every FMI type it supports (``cs``, ``me``), this writes::
+
+    DIR/fmus/2.0/<cs|me>/<platform>/<tool>/<tool version>/<Model>/
+        <Model>.fmu        the FMU as given
+        <Model>_in.csv     the torques tau1, tau2 at every communication point
+        <Model>_ref.csv    the plant outputs, integrated with the independent reference model
+        <Model>_ref.opt    StartTime, StopTime, StepSize, RelTol
+        ReadMe.md          what the experiment is and how the reference was made
+
+The experiment is what the FMU's own defaults and the input file define: no start value is
+changed (a cross-check importer sets none), so the reference is integrated from the initial state
+and parameters the model description declares; the torques are smooth laws sampled at every
+communication point, so an importer that interpolates the input linearly and one that samples it
+at the communication points apply the same values. The reference comes from
+:mod:`scenarios.verification.make_reference` (sympy-derived equations, DOP853 at 1e-12, the
+torques held over each step as a co-simulation FMU sees them).
+
+``fmpy.cross_check.validate_vendor_repo.validate_repo`` checks such a folder and
+``python -m fmpy.cross_check --simulate --fmus_dir DIR`` runs it.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..engine.stepper import FmuContractError
+from .cases import CASE_PARAMETERS, INITIAL_NAMES, INPUTS, SIGNALS, TorqueLaw
+from .traces import write_trace
+
+__all__ = ["DEFAULT_TAU1", "DEFAULT_TAU2", "DEFAULT_STEP", "ExportedModel", "plant_defaults",
+           "export_cross_check"]
+
+#: The torques of the exported experiment (smooth, zero at t = 0) [N.m, Hz].
+DEFAULT_TAU1 = TorqueLaw(amplitude=0.02, frequency=0.5)
+DEFAULT_TAU2 = TorqueLaw(amplitude=0.1, frequency=1.0)
+#: Communication step [s]: 10 substeps of the plant's 1 ms, <= 1000 samples for a 5 s run (the
+#: cross-check rules ask for small reference files).
+DEFAULT_STEP = 1e-2
+FMI_TYPES = ("cs", "me")
+_SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
+
+
+@dataclass(frozen=True)
+class ExportedModel:
+    """One exported model folder."""
+
+    fmu: Path
+    fmi_type: str
+    folder: Path
+
+
+def _read(fmu):
+    from fmpy import read_model_description
+
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        raise FileNotFoundError(f"FMU not found: {fmu}")
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as exc:
+        raise FmuContractError(f"{fmu.name} is not a readable FMU: {exc}") from None
+    if md.fmiVersion != "2.0":
+        raise FmuContractError(f"{fmu.name} is FMI {md.fmiVersion}; the export is for FMI 2.0")
+    return md
+
+
+def plant_defaults(md) -> dict:
+    """The FMU's own start values of the initial state and of the case parameters.
+
+    Raises
+    ------
+    FmuContractError
+        Not a plant FMU (a contract input, output or initial-state parameter is missing).
+    """
+    variables = {v.name: v for v in md.modelVariables}
+    missing = [n for n in INPUTS if getattr(variables.get(n), "causality", None) != "input"]
+    missing += [n for n in SIGNALS if getattr(variables.get(n), "causality", None) != "output"]
+    missing += [n for n in INITIAL_NAMES if n not in variables]
+    if missing:
+        raise FmuContractError(f"{md.modelName} is not a WAcrobot plant FMU: it lacks "
+                               f"{', '.join(missing)}")
+    values = {}
+    for name in INITIAL_NAMES + CASE_PARAMETERS:
+        v = variables.get(name)
+        if v is None or v.start is None:
+            continue
+        if v.type == "Boolean":
+            values[name] = str(v.start).lower() in ("true", "1")
+        else:
+            values[name] = float(v.start)
+    return values
+
+
+def _tool(md, tool, tool_version):
+    generated = (md.generationTool or "").split()
+    name = tool or (generated[0] if generated else "wacrobot")
+    if tool_version is None:
+        tool_version = generated[1] if len(generated) > 1 else "unknown"
+    return _SAFE.sub("_", name), _SAFE.sub("_", str(tool_version))
+
+
+def _readme(model, fmi_type, case, md, tool, version) -> str:
+    params = ", ".join(f"{k} = {v!r}" for k, v in case.parameters.items())
+    initial = ", ".join(f"{k} = {v!r}" for k, v in case.initial.items())
+    return f"""# {model} ({fmi_type.upper()}, FMI 2.0)
+
+{md.description or md.modelName}
+
+Exported by `wacrobot export-cross-check` (generation tool: {tool} {version}).
+
+## Experiment
+
+Start time 0 s, stop time {case.stop_time:g} s, communication step {case.step:g} s
+(see `{model}_ref.opt`). No start value is changed: the FMU's defaults apply
+({initial}; {params}).
+
+Inputs (`{model}_in.csv`, one row per communication point, held over each step):
+
+- `tau1` = {case.tau1.offset:g} + {case.tau1.amplitude:g} sin(2 pi {case.tau1.frequency:g} t + {case.tau1.phase:g}) N.m
+- `tau2` = {case.tau2.offset:g} + {case.tau2.amplitude:g} sin(2 pi {case.tau2.frequency:g} t + {case.tau2.phase:g}) N.m
+
+## Reference
+
+`{model}_ref.csv` holds the outputs {', '.join(SIGNALS)} at every communication point,
+integrated with an independent model (equations derived with sympy from the geometry and
+the energies, not from the FMU's code) by scipy's DOP853 at rtol = atol = 1e-12, restarted at
+every communication point with the torques of that point held, as a co-simulation FMU sees
+them. The plant FMU integrates with RK4 (substeps <= max_substep): within the cross-check's
+band it matches the reference over the whole run.
+"""
+
+
+def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_version=None,
+                       step_size=DEFAULT_STEP, stop_time=None, tau1=DEFAULT_TAU1,
+                       tau2=DEFAULT_TAU2, platform=None) -> list:
+    """Write ``fmus`` in the cross-check layout below ``out_dir``; return what was exported.
+
+    Parameters
+    ----------
+    out_dir : path
+        The repository root (``fmus/2.0/...`` is created below it).
+    fmus : sequence of path
+        Plant FMUs (any build: Python, native; CS, ME or both).
+    fmi_types : sequence of {"cs", "me"}
+        Which interfaces to export, where the FMU has them.
+    tool, tool_version : str, optional
+        Folder names; default: the FMU's ``generationTool`` (name, version).
+    step_size : float
+        Communication step of the experiment [s].
+    stop_time : float, optional
+        Default: the FMU's DefaultExperiment stop time, else 5 s.
+    tau1, tau2 : TorqueLaw
+        The input torques.
+    platform : str, optional
+        Default: this machine's (``fmpy.platform``, e.g. ``linux64``).
+
+    Returns
+    -------
+    list of ExportedModel
+
+    Raises
+    ------
+    FileNotFoundError, FmuContractError, ValueError
+        A missing or unreadable FMU, not a plant FMU, no binary for the platform, or an
+        experiment that does not divide into whole steps.
+    """
+    import fmpy
+    import zipfile
+
+    from .make_reference import lagrangian_model, prepare_case, reference_trace
+
+    platform = platform or fmpy.platform
+    unknown = set(fmi_types) - set(FMI_TYPES)
+    if unknown:
+        raise ValueError(f"unknown FMI type(s) {sorted(unknown)}; known: cs, me")
+    out_dir = Path(out_dir)
+    exported = []
+    for fmu in fmus:
+        fmu = Path(fmu)
+        md = _read(fmu)
+        defaults = plant_defaults(md)
+        stop = stop_time
+        if stop is None:
+            stop = (float(md.defaultExperiment.stopTime) if md.defaultExperiment is not None
+                    and md.defaultExperiment.stopTime is not None else 5.0)
+        model = _SAFE.sub("_", fmu.stem)
+        definition = dict(name=model, description=f"cross-check experiment of {model}",
+                          initial={k: v for k, v in defaults.items() if k in INITIAL_NAMES},
+                          parameters={k: v for k, v in defaults.items()
+                                      if k not in INITIAL_NAMES},
+                          tau1=tau1.as_dict(), tau2=tau2.as_dict(), step=step_size,
+                          stop_time=stop)
+        case, _ = prepare_case(definition)
+        with zipfile.ZipFile(fmu) as z:
+            names = z.namelist()
+        interfaces = {"cs": md.coSimulation, "me": md.modelExchange}
+        wanted = [t for t in fmi_types if interfaces[t] is not None]
+        if not wanted:
+            raise FmuContractError(f"{fmu.name} offers none of the FMI types "
+                                   f"{', '.join(fmi_types)}")
+        for fmi_type in wanted:
+            identifier = interfaces[fmi_type].modelIdentifier
+            if not any(n.startswith(f"binaries/{platform}/{identifier}.") for n in names):
+                raise FmuContractError(f"{fmu.name} has no {platform} binary for "
+                                       f"{identifier} ({fmi_type})")
+        reference = reference_trace(lagrangian_model(case), case)
+        tool_name, version = _tool(md, tool, tool_version)
+        for fmi_type in wanted:
+            folder = out_dir / "fmus" / "2.0" / fmi_type / platform / tool_name / version / model
+            folder.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(fmu, folder / f"{model}.fmu")
+            write_trace(folder / f"{model}_ref.csv", reference, columns=SIGNALS)
+            write_trace(folder / f"{model}_in.csv", reference, columns=INPUTS)
+            (folder / f"{model}_ref.opt").write_text(
+                f"StartTime,0.0\nStopTime,{case.stop_time!r}\nStepSize,{case.step!r}\n"
+                "RelTol,1e-06\n", encoding="utf-8")
+            (folder / "ReadMe.md").write_text(_readme(model, fmi_type, case, md, tool_name,
+                                                      version), encoding="utf-8")
+            exported.append(ExportedModel(fmu, fmi_type, folder))
+    return exported
+
