@@ -11,9 +11,10 @@ Nothing here knows a particular model: the stepper sees variable names.
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 from .fmu_log import FmuLog
-from .master import load_fmu
+from .master import load_fmu, release_instance
 
 __all__ = ["FmuStepper", "FmuContractError"]
 
@@ -152,21 +153,17 @@ class FmuStepper:
             raise
 
     def close(self):
-        """Terminate and free the instance; skipped after fmi2Fatal, as FMI requires."""
+        """Terminate and free the instance, by the engine's one rule
+        (:func:`~scenarios.engine.master.release_instance`: nothing after fmi2Fatal)."""
         if not self._instantiated:
             return
+        fmu = self.fmu
+        handle = SimpleNamespace(instantiated=True, fatal=self._fatal, c=fmu.component,
+                                 f_term=fmu.dll.fmi2Terminate, f_free=fmu.dll.fmi2FreeInstance,
+                                 fmu=fmu)
         self._instantiated = False
-        # After fmi2Fatal FMI forbids calling into the instance (and unloading the library
-        # under it is no safer): it is leaked on purpose.
-        if not self._fatal:
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
+        release_instance(handle, on_error=lambda call, status: self.log.note(
+            fmu.instanceName, f"{call} returned status {status}", "error"))
 
     def __enter__(self):
         return self
