@@ -20,10 +20,20 @@ __all__ = ["RunProgress", "Stage"]
 class Stage:
     """A running stage: :meth:`update` moves its bar, :meth:`note` adds to its final line."""
 
-    def __init__(self, bar):
+    def __init__(self, bar, printer):
         self._bar = bar
         self._done = 0
+        self._printer = printer
         self.notes = []
+
+    def write(self, text):
+        """Print a line now, above the bar (which is redrawn below it)."""
+        if self._bar is None:
+            self._printer(text)
+            return
+        from tqdm import tqdm
+
+        tqdm.write(text, file=sys.stdout)
 
     def update(self, done, total=None):
         """``done`` of ``total`` units finished (absolute count, not an increment)."""
@@ -62,6 +72,12 @@ class RunProgress:
         self.bar_delay = bar_delay
         #: stage name -> summed seconds over all scenarios, in the order first seen
         self.stage_totals: dict[str, float] = {}
+        #: stage name -> summed seconds of that stage done in worker processes (overlapping)
+        self.background_totals: dict[str, float] = {}
+
+    def add_background(self, name, seconds):
+        """Count ``seconds`` of stage ``name`` done in a worker process, in parallel."""
+        self.background_totals[name] = self.background_totals.get(name, 0.0) + seconds
 
     def _print(self, text):
         if not self.quiet:
@@ -95,7 +111,7 @@ class RunProgress:
             bar = tqdm(total=total, desc=f"{label} {name}".strip(), unit=unit, leave=False,
                        file=sys.stderr, delay=self.bar_delay, mininterval=0.25,
                        dynamic_ncols=True)
-        stage = Stage(bar)
+        stage = Stage(bar, self._print)
         t0 = time.perf_counter()
         try:
             yield stage
@@ -116,10 +132,13 @@ class RunProgress:
     def totals(self, what="") -> dict:
         """Print and return the totals: waited, per stage, and what the stages do not cover.
 
+        Stages of this process add up with "other" to the time waited; stages done in worker
+        processes (:meth:`add_background`) overlapped them and are stated apart.
+
         Returns
         -------
         dict
-            ``{"waited": s, "stages": {name: s}, "other": s}`` [s].
+            ``{"waited": s, "stages": {name: s}, "background": {name: s}, "other": s}`` [s].
         """
         waited = self.elapsed()
         other = max(waited - sum(self.stage_totals.values()), 0.0)
@@ -129,5 +148,10 @@ class RunProgress:
             title = "simulation" if name == "simulate" else name
             parts.append(f"{title} {seconds:.1f} s ({share:.0f} %)")
         parts.append(f"other {other:.1f} s (start-up, FMU check, result files)")
-        self._print(f"{what}{waited:.1f} s waited in all: " + ", ".join(parts))
-        return {"waited": waited, "stages": dict(self.stage_totals), "other": other}
+        text = f"{what}{waited:.1f} s waited in all: " + ", ".join(parts)
+        if self.background_totals:
+            text += ("; in worker processes, alongside: " + ", ".join(
+                f"{name} {seconds:.1f} s" for name, seconds in self.background_totals.items()))
+        self._print(text)
+        return {"waited": waited, "stages": dict(self.stage_totals),
+                "background": dict(self.background_totals), "other": other}

@@ -120,10 +120,24 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
     are in ``metrics["stage_seconds"]``.
     """
     from .progress import RunProgress
+    from .render import render_outputs
 
     if progress is None:
         progress = RunProgress(quiet=not show_progress)
     s = scenario.with_overrides(step=step, coupling=coupling)
+    metrics, result = simulate_and_save(s, out_dir, fmu_paths, progress)
+    if len(result.data) > 1 and (figures or animation):
+        drawn = render_outputs(s, result.columns, result.data, Path(out_dir) / s.name, figures,
+                               animation, progress=progress, label=s.name)
+        metrics["stage_seconds"].update(drawn.pop("stage_seconds"))
+        metrics.update(drawn)
+        write_metrics(Path(out_dir) / s.name / "metrics.json", metrics)
+    return metrics
+
+
+def simulate_and_save(s, out_dir, fmu_paths, progress):
+    """The ``simulate`` stage of :func:`run_and_save`: ``result.csv``, ``run.log``,
+    ``metrics.json``; returns ``(metrics, RunResult)``."""
     out = Path(out_dir) / s.name
     out.mkdir(parents=True, exist_ok=True)
     stage_seconds = {}
@@ -145,6 +159,7 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
                                   step=result.step_size)
         metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
         metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
+        metrics["stage_seconds"] = stage_seconds
         write_metrics(out / "metrics.json", metrics)
         stage.note(f"{result.steps} steps in {result.wall_time:.2f} s of simulation "
                    f"({metrics['real_time_factor']:.1f}x real time)")
@@ -152,26 +167,8 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
             e = metrics["tracking_error"]
             stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
                        f"{e[s.arm_name]['max']:.4g} rad")
-    if len(result.data) > 1:
-        if figures:
-            from .figures import FIGURE_NAMES, scenario_figures
-            with progress.stage("figures", s.name, total=len(FIGURE_NAMES), unit="figure",
-                                times=stage_seconds) as stage:
-                paths = scenario_figures(s, result.columns, result.data, out,
-                                         progress=stage.update)
-                metrics["figures"] = [str(p) for p in paths]
-                stage.note(", ".join(p.name for p in paths))
-        if animation:
-            from .animate import animate_scenario
-            with progress.stage("animation", s.name, unit="frame",
-                                times=stage_seconds) as stage:
-                paths = animate_scenario(s, result.columns, result.data, out,
-                                         progress=stage.update)
-                metrics["animation"] = [str(p) for p in paths]
-                stage.note(", ".join(p.name for p in paths))
-    metrics["stage_seconds"] = stage_seconds
-    write_metrics(out / "metrics.json", metrics)
-    return metrics
+    write_metrics(out / "metrics.json", metrics)    # with the simulate stage's seconds
+    return metrics, result
 
 
 def _write_log(path, scenario, result):
@@ -221,6 +218,7 @@ def main_run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from .progress import RunProgress
+    from .render import Renderer, default_jobs
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
     try:
@@ -230,29 +228,38 @@ def main_run(args) -> int:
         return 1
     out = Path(args.out)
     rows, failed = [], 0
-    for number, s in enumerate(scenarios, start=1):
-        progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
-        metrics = run_and_save(s, out, fmu_paths, figures=not args.no_figures,
-                               animation=not args.no_animation, progress=progress)
-        rows.append(metrics)
-        if metrics["status"] != "ok":
-            failed += 1
-            print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-        else:
-            progress.heading(f"  -> {out / s.name}")
+    draw = not (args.no_figures and args.no_animation)
+    jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
+    with Renderer(progress, jobs) as renderer:      # workers start before any FMU does
+        for number, s in enumerate(scenarios, start=1):
+            progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
+            metrics, result = simulate_and_save(s, out, fmu_paths, progress)
+            rows.append(metrics)
+            if metrics["status"] != "ok":
+                failed += 1
+                print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
+            if len(result.data) > 1:
+                folder = out / s.name
+                renderer.submit(s, result.columns, result.data, folder, metrics,
+                                figures=not args.no_figures, animation=not args.no_animation,
+                                write=lambda m, f=folder: write_metrics(f / "metrics.json", m))
+            renderer.poll()
+        renderer.finish()
     table = format_table(rows)
     (out / "summary.md").write_text(table + "\n", encoding="utf-8")
     print(table)
     totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
     write_metrics(out / "summary.json", {"scenarios": rows, "total_wall_time": totals["waited"],
-                                         "stage_seconds": totals["stages"]})
+                                         "stage_seconds": totals["stages"],
+                                         "worker_stage_seconds": totals["background"],
+                                         "jobs": jobs})
     from .report import write_index
-    page = write_index(out, rows, table, _run_settings(args, rows, fmu_paths, totals))
+    page = write_index(out, rows, table, _run_settings(args, rows, fmu_paths, totals, jobs))
     progress.heading(f"results page: {page}")
     return 1 if failed else 0
 
 
-def _run_settings(args, rows, fmu_paths, totals) -> dict:
+def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
     """What the results page states about the run (label -> text)."""
     import platform
     from datetime import datetime, timezone
@@ -273,10 +280,25 @@ def _run_settings(args, rows, fmu_paths, totals) -> dict:
         "animations": "no" if args.no_animation else "yes",
         "FMUs": ", ".join(str(p) for p in fmu_paths.values()),
         "waited [s]": f"{totals['waited']:.1f} ({stages}; other {totals['other']:.1f} s)",
+        "drawn by": (f"{jobs} worker processes, while the next scenario simulated ("
+                     + ", ".join(f"{k} {v:.1f} s" for k, v in totals["background"].items())
+                     + ")") if jobs else "this process, after each simulation",
         "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
         "software": f"wacrobot {package_version()}, Python {platform.python_version()}, "
                     f"{platform.system()} {platform.machine()}",
     }
+
+
+def _non_negative_int(text):
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
 
 
 def register(subparsers):
@@ -297,6 +319,10 @@ def register(subparsers):
                    help="where the FMUs are (built there if missing or stale; default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
+    p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",
+                   help="worker processes drawing figures and animations while the next "
+                        "scenario simulates (default: 2 on a multi-core machine; 0: draw in "
+                        "this process, after each simulation)")
     p.add_argument("--quiet", action="store_true",
                    help="no stage lines, bars or totals (only the summary table and errors)")
     p.set_defaults(func=main_run)

@@ -10,7 +10,6 @@ import shutil
 import subprocess
 import warnings
 from html.parser import HTMLParser
-from pathlib import Path
 
 import pytest
 
@@ -32,7 +31,8 @@ def results(fmu_dir, tmp_path_factory):
         path.write_text(TINY.format(**keys))
         files.append(str(path))
     out = folder / "results"
-    assert main(["run", *files, "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"]) == 0
+    assert main(["run", *files, "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet",
+                 "--jobs", "1"]) == 0   # one worker process: the default path, cheaper
     return out
 
 
