@@ -9,9 +9,12 @@ from .schedule import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, M
                        survey_manifold, weight_matrix)
 from .law import ControlOutput, TrackingController
 
+#: Controller modes: the FMU's Integer ``mode`` value -> name (scenario key ``[controller] mode``).
+MODES = {1: "quasi-static", 2: "dynamic"}
+
 __all__ = [
     "LSPB", "ManifoldReference", "Reference", "TRACKED_ARMS", "check_tracked_arm",
     "GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS", "MAX_POINTS",
     "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
-    "survey_manifold", "ControlOutput", "TrackingController",
+    "survey_manifold", "ControlOutput", "TrackingController", "MODES",
 ]

@@ -1,5 +1,10 @@
 """The gain-scheduled tracking law u = u_eq(sigma) - K(sigma) (x - x_ref), optional saturation.
 
+Two modes share the gains: ``quasi-static`` (the paper's, :meth:`TrackingController.compute`:
+references and feed-forward from the equilibrium manifold) and ``dynamic``
+(:meth:`TrackingController.compute_dynamic`: u = u_ff - K(sigma) (x - x_plan) along a plan of
+:mod:`controller.planner`).
+
 ``TrackingController.output`` is the per-step hot path of the controller FMU: everything that
 does not depend on the inputs (the LQR family, the interpolation slopes, the manifold
 constants) is prepared in the constructor, and a call is ~30 multiply-adds on plain floats.
@@ -121,6 +126,45 @@ class TrackingController:
             tau1 = max(-self.tau1_max, min(self.tau1_max, tau1))
             tau2 = max(-self.tau2_max, min(self.tau2_max, tau2))
         return tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq
+
+    def compute_dynamic(self, state, plan_state, tau1_ff, tau2_ff, arm_ref) -> tuple:
+        """The dynamic mode, u = u_ff - K(sigma) (x - x_plan), as a plain 5-tuple.
+
+        Parameters
+        ----------
+        state, plan_state : sequence of 6 float
+            Measured and planned state (theta1, theta2, theta3 rel, omega1, omega2, omega3 rel).
+        tau1_ff, tau2_ff : float
+            Feed-forward torques of the plan [N.m] (:mod:`controller.planner`).
+        arm_ref : float
+            Tracked arm reference angle [rad]: the scheduling variable (the plan follows it).
+
+        Returns
+        -------
+        (tau1, tau2, theta2_plan, theta3_abs_plan, tau2_eq) : the torques, the planned arm
+        angles (the references of this mode) and the manifold's holding torque at ``arm_ref``.
+
+        Raises
+        ------
+        plant.InfeasibleEquilibrium
+            If ``arm_ref`` has no equilibrium (the gain schedule is defined on the manifold).
+        """
+        tau2_eq = self.reference.scalar(0.0, 0.0, arm_ref, 0.0)[3]
+        t1, t2, t3, w1, w2, w3 = state
+        p0, p1, p2, p3, p4, p5 = plan_state
+        e0, e1, e2, e3, e4, e5 = t1 - p0, t2 - p1, t3 - p2, w1 - p3, w2 - p4, w3 - p5
+        sched = self.schedule
+        i, f = sched.locate(arm_ref)
+        a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5 = sched._base[i]
+        c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = sched._delta[i]
+        tau1 = tau1_ff - (a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5
+                          + f * (c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3 + c4 * e4 + c5 * e5))
+        tau2 = tau2_ff - (b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * e4 + b5 * e5
+                          + f * (d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3 + d4 * e4 + d5 * e5))
+        if self._saturate:
+            tau1 = max(-self.tau1_max, min(self.tau1_max, tau1))
+            tau2 = max(-self.tau2_max, min(self.tau2_max, tau2))
+        return tau1, tau2, p1, p1 + p2, tau2_eq
 
     def reference_state(self, x_ref, v_ref, arm_ref, arm_rate_ref):
         """The full reference (see :meth:`controller.ManifoldReference.ref`)."""

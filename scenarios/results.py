@@ -16,7 +16,9 @@ column                 unit    meaning
 =====================  ======  ============================================================
 
 The reference rates of the arms come from the controller's manifold reference
-(:class:`controller.ManifoldReference`) evaluated on the recorded reference inputs.
+(:class:`controller.ManifoldReference`) evaluated on the recorded reference inputs; in the
+dynamic mode the rows also hold the plan (``theta1_plan .. omega3_plan``, ``tau1_ff``,
+``tau2_ff``) and the references are the plan's.
 
 The CSV is written as the run goes (:class:`ResultWriter` is the master's sink), so a failed run
 keeps every row it produced; the failure itself is stated in ``metrics.json`` (``"status":
@@ -43,7 +45,9 @@ UNITS = {"time": "s", "x": "m", "theta1": "rad", "theta2": "rad", "theta3": "rad
          "omega1": "rad/s", "omega2": "rad/s", "omega3": "rad/s", "theta3_abs": "rad",
          "energy": "J", "x_ref": "m", "v_ref": "m/s", "arm_ref": "rad", "arm_rate_ref": "rad/s",
          "theta2_ref": "rad", "theta3_abs_ref": "rad", "tau1": "N.m", "tau2": "N.m",
-         "tau2_eq": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
+         "tau2_eq": "N.m", "theta1_plan": "rad", "theta2_plan": "rad", "theta3_plan": "rad",
+         "omega1_plan": "rad/s", "omega2_plan": "rad/s", "omega3_plan": "rad/s",
+         "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
          "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s"}
 
 
@@ -53,9 +57,13 @@ def error_columns(scenario, columns, data) -> np.ndarray:
 
     col = {name: data[:, i] for i, name in enumerate(columns)}
     reference = ManifoldReference(scenario.design_params(), scenario.tracked_arm)
-    ref = reference.ref(col["x_ref"], col["v_ref"], col["arm_ref"], col["arm_rate_ref"])
-    omega2_ref = np.asarray(ref.state[4], float)
-    omega3_abs_ref = omega2_ref + np.asarray(ref.state[5], float)
+    if "omega2_plan" in col:   # dynamic mode: the references are the plan's
+        omega2_ref = col["omega2_plan"]
+        omega3_abs_ref = omega2_ref + col["omega3_plan"]
+    else:
+        ref = reference.ref(col["x_ref"], col["v_ref"], col["arm_ref"], col["arm_rate_ref"])
+        omega2_ref = np.asarray(ref.state[4], float)
+        omega3_abs_ref = omega2_ref + np.asarray(ref.state[5], float)
     l1 = scenario.plant_params().l1
     return np.column_stack([
         col["x"] - col["x_ref"],

@@ -21,7 +21,8 @@ import numpy as np
 
 from .engine.master import FMUSpec, Master, StepLimitWarning
 from .results import RESULT_COLUMNS, ResultWriter, compute_metrics, write_metrics
-from .spec import COUPLINGS, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
+from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
+from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
 __all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
            "PLANT", "CONTROLLER", "DEFAULT_OUT", "DEFAULT_FMU_DIR"]
@@ -84,29 +85,47 @@ def known_step_limit(scenario, coupling):
     return KNOWN_STABLE_STEP.get(coupling, {}).get(scenario.name)
 
 
+def result_columns(scenario) -> tuple:
+    """Columns the run records: :data:`RESULT_COLUMNS`, plus the plan in the dynamic mode."""
+    return RESULT_COLUMNS + (PLAN_COLUMNS if scenario.mode == "dynamic" else ())
+
+
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
-    """The :class:`Master` of ``scenario``: controller then plant (the Gauss-Seidel order)."""
+    """The :class:`Master` of ``scenario``: controller then plant (the Gauss-Seidel order).
+
+    In the dynamic mode the plan (:data:`PLAN_COLUMNS`) is an external input of the controller
+    after the references; ``scenario`` must already start at the plan's start
+    (:func:`scenarios.dynamic.prepare`).
+    """
     coupling = coupling or scenario.coupling
     step = step or scenario.step
     fmus = [FMUSpec("controller", str(fmu_paths[CONTROLLER]), scenario.controller_start_values()),
             FMUSpec("plant", str(fmu_paths[PLANT]), scenario.plant_start_values())]
-    record = [(col, RECORD[col]) for col in RESULT_COLUMNS[1:]]
-    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in REFERENCE_INPUTS], record,
+    columns = result_columns(scenario)
+    record = [(col, RECORD.get(col, f"controller.{col}")) for col in columns[1:]]
+    external = REFERENCE_INPUTS + columns[len(RESULT_COLUMNS):]
+    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external], record,
                   step_size=step, start_time=scenario.start_time, stop_time=scenario.stop_time,
                   coupling=coupling, stable_step_limit=known_step_limit(scenario, coupling))
 
 
 def reference_table(scenario, step=None) -> np.ndarray:
-    """References at every communication point, columns as :data:`REFERENCE_INPUTS`."""
+    """References at every communication point, columns as :data:`REFERENCE_INPUTS` (and, in
+    the dynamic mode, the plan's :data:`PLAN_COLUMNS` after them)."""
     s = scenario.with_overrides(step=step)
+    s, plan = prepare(s)
     refs = s.references(s.times())
-    return np.column_stack([np.asarray(refs[n], float) for n in REFERENCE_INPUTS])
+    table = np.column_stack([np.asarray(refs[n], float) for n in REFERENCE_INPUTS])
+    return table if plan is None else np.hstack([table, plan_table(s, plan)])
 
 
 def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, progress=None,
                      chunk=1000):
-    """Run ``scenario`` through the FMUs; returns the :class:`scenarios.engine.master.RunResult`."""
-    s = scenario.with_overrides(step=step, coupling=coupling)
+    """Run ``scenario`` through the FMUs; returns the :class:`scenarios.engine.master.RunResult`.
+
+    In the dynamic mode the run starts at the plan's start (see :func:`scenarios.dynamic.prepare`).
+    """
+    s, _ = prepare(scenario.with_overrides(step=step, coupling=coupling))
     master = scenario_master(s, fmu_paths)
     return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk)
 
@@ -116,6 +135,8 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
                  animation=True, show_progress=True) -> dict:
     """Run one scenario through the FMUs and write its folder; return the metrics dict."""
     s = scenario.with_overrides(step=step, coupling=coupling)
+    original_start = s.start_time
+    s, plan = prepare(s)
     out = Path(out_dir) / s.name
     out.mkdir(parents=True, exist_ok=True)
     bar = None
@@ -130,20 +151,24 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
             bar.update(done - last[0])
             last[0] = done
 
-    with ResultWriter(out / "result.csv", s) as writer, warnings.catch_warnings(record=True) as w:
+    with ResultWriter(out / "result.csv", s, result_columns(s)) as writer, warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always", StepLimitWarning)
         result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=progress)
     if bar is not None:
         bar.close()
     for warning in w:
         print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
-    _write_log(out / "run.log", s, result)
+    plan_info = None if plan is None else plan_metrics(s, plan, original_start)
+    _write_log(out / "run.log", s, result, plan_info)
     status = "ok" if result.ok else "failed"
     message = None if result.ok else (
         f"run stopped at t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
         f"keeps the {len(result.data)} rows produced: {result.error}")
     metrics = compute_metrics(s, result.columns, result.data, result.wall_time, status=status,
                               message=message, coupling=result.coupling, step=result.step_size)
+    metrics["mode"] = s.mode
+    if plan_info is not None:
+        metrics["plan"] = plan_info
     metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
     metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
     write_metrics(out / "metrics.json", metrics)
@@ -160,10 +185,14 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
     return metrics
 
 
-def _write_log(path, scenario, result):
+def _write_log(path, scenario, result, plan_info=None):
     lines = [f"scenario {scenario.name} ({scenario.source})",
+             f"controller mode {scenario.mode}",
              f"coupling {result.coupling}, step {result.step_size:g} s, "
              f"{result.steps} steps, wall time {result.wall_time:.3f} s"]
+    if plan_info is not None:
+        lines.append(plan_info["note"])
+        lines.append("plan: " + json.dumps({k: v for k, v in plan_info.items() if k != "note"}))
     for inst, values in result.start_values.items():
         lines.append(f"start values of {inst}: " + json.dumps(values))
     lines += [str(r) for r in result.log]
@@ -197,7 +226,10 @@ def main_run(args) -> int:
         return 2
     try:
         scenarios = [load_scenario(n) for n in names]
-        scenarios = [s.with_overrides(step=args.step, coupling=args.coupling) for s in scenarios]
+        scenarios = [s.with_overrides(step=args.step, coupling=args.coupling, mode=args.mode,
+                                      lead=args.lead) for s in scenarios]
+        for s in scenarios:   # a dynamic task without a feasible plan is refused before any run
+            prepare(s)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -243,6 +275,12 @@ def register(subparsers):
                    help="communication step [s] (default: the scenario's, 1 ms)")
     p.add_argument("--coupling", choices=COUPLINGS, default=None,
                    help="coupling scheme (default: the scenario's, gauss-seidel)")
+    p.add_argument("--mode", choices=tuple(MODES), default=None,
+                   help="controller mode (default: the scenario's, quasi-static = the paper's); "
+                        "dynamic tracks a planned motion with feed-forward torques")
+    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
+                   help="dynamic mode: pre-actuation time before the earliest trajectory start "
+                        "(default: chosen by the planner from the zero dynamics)")
     p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
                    help="where the FMUs are (built there if missing or stale; default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")

@@ -23,6 +23,8 @@ A scenario file is small and declarative (see ``docs/scenarios.md`` for the full
     [plant]                  # optional overrides, keyed by plant FMU variable names
     # wheel_reaction = true  # Booleans are TOML true/false (the first arm receives -tau1)
     [controller]             # optional overrides, keyed by controller FMU variable names
+    # mode = "dynamic"       # "quasi-static" (default, the paper's) or "dynamic" (planned
+    # lead = 1.8             # motion + feed-forward); lead [s]: pre-actuation (default: planner)
 
 The run starts on the equilibrium of the manifold at the references' initial values (wheel at
 ``wheel.start``, tracked arm at ``arm.start``, the other arm where the plant's equilibrium
@@ -45,7 +47,7 @@ import numpy as np
 from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
-__all__ = ["Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
+__all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
 
 #: The scenarios shipped with the package, in the paper's order.
@@ -71,6 +73,11 @@ _PLANT_KEYS = set(MODEL_KEYS) | {"max_substep"}
 _CONTROLLER_KEYS = set(MODEL_KEYS) | {f"Q{i}" for i in range(1, 7)} | {
     "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
 _INTEGER_CONTROLLER_KEYS = {"schedule_points"}
+#: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``.
+MODES = {"quasi-static": 1, "dynamic": 2}
+DEFAULT_MODE = "quasi-static"
+#: Keys of ``[controller]`` that are scenario settings, not FMU variables.
+_CONTROLLER_SETTINGS = {"mode", "lead"}
 
 
 class ScenarioError(ValueError):
@@ -142,6 +149,10 @@ class Scenario:
     coupling: str = DEFAULT_COUPLING
     plant_parameters: dict = field(default_factory=dict)
     controller_parameters: dict = field(default_factory=dict)
+    #: Controller mode, a key of :data:`MODES`; ``lead`` [s] is the dynamic mode's pre-actuation
+    #: (None: the planner's default from the zero dynamics).
+    mode: str = DEFAULT_MODE
+    lead: float | None = None
 
     def __post_init__(self):
         # Built once; LSPB objects are immutable in use.
@@ -190,6 +201,8 @@ class Scenario:
     def controller_start_values(self) -> dict:
         values = dict(self.controller_parameters)
         values["tracked_arm"] = int(self.tracked_arm)
+        if self.mode != DEFAULT_MODE:
+            values["mode"] = MODES[self.mode]
         return values
 
     def plant_params(self) -> WAcrobotParameters:
@@ -206,9 +219,14 @@ class Scenario:
         """True when neither plant nor controller parameters are overridden."""
         return not self.plant_parameters and not self.controller_parameters
 
-    def with_overrides(self, step=None, coupling=None, stop_time=None) -> "Scenario":
-        """A copy with a different step, coupling or stop time (validated again)."""
+    def with_overrides(self, step=None, coupling=None, stop_time=None, mode=None,
+                       lead=None) -> "Scenario":
+        """A copy with a different step, coupling, stop time, mode or lead (validated again)."""
         changes = {}
+        if mode is not None:
+            changes["mode"] = _mode(self.source, "controller.mode", mode)
+        if lead is not None:
+            changes["lead"] = _lead(self.source, "controller.lead", lead)
         if step is not None:
             changes["step"] = _positive(self.source, "step", step)
         if stop_time is not None:
@@ -280,8 +298,17 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
     coupling = _coupling(source, "coupling", data.get("coupling", DEFAULT_COUPLING))
 
     plant_parameters = _overrides(source, "plant", data.get("plant", {}), _PLANT_KEYS, set())
-    controller_parameters = _overrides(source, "controller", data.get("controller", {}),
-                                       _CONTROLLER_KEYS, _INTEGER_CONTROLLER_KEYS)
+    controller_table = data.get("controller", {})
+    settings = {}
+    if isinstance(controller_table, dict):
+        settings = {k: controller_table[k] for k in _CONTROLLER_SETTINGS if k in controller_table}
+        controller_table = {k: v for k, v in controller_table.items()
+                            if k not in _CONTROLLER_SETTINGS}
+    controller_parameters = _overrides(source, "controller", controller_table,
+                                       _CONTROLLER_KEYS | _CONTROLLER_SETTINGS,
+                                       _INTEGER_CONTROLLER_KEYS)
+    mode = _mode(source, "controller.mode", settings.get("mode", DEFAULT_MODE))
+    lead = _lead(source, "controller.lead", settings["lead"]) if "lead" in settings else None
     if "max_substep" in plant_parameters and not (
             0.0 < plant_parameters["max_substep"] <= MAX_SUBSTEP_LIMIT):
         raise ScenarioError(source, "plant.max_substep",
@@ -324,7 +351,7 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                         initial_state=tuple(state[n] for n in STATE_NAMES), step=step,
                         start_time=start_time, stop_time=stop_time, coupling=coupling,
                         plant_parameters=plant_parameters,
-                        controller_parameters=controller_parameters)
+                        controller_parameters=controller_parameters, mode=mode, lead=lead)
     _check_timing(scenario)
     return scenario
 
@@ -368,6 +395,20 @@ def _positive(source, key, value):
 def _coupling(source, key, value):
     if value not in COUPLINGS:
         raise ScenarioError(source, key, f"{value!r} is not one of {', '.join(COUPLINGS)}")
+    return value
+
+
+def _mode(source, key, value):
+    if value not in MODES:
+        raise ScenarioError(source, key, f"{value!r} is not one of "
+                            + ", ".join(f'"{m}"' for m in MODES))
+    return value
+
+
+def _lead(source, key, value):
+    value = _number(source, key, value)
+    if value < 0.0:
+        raise ScenarioError(source, key, f"must be >= 0 s (the pre-actuation time), got {value}")
     return value
 
 

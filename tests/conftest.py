@@ -54,3 +54,35 @@ def open_plant(plant_fmu, plant_unzip_dir):
     yield factory
     for fmu in opened:
         fmu.close()
+
+
+#: The coupling schemes every scenario runs with in ``fmu_runs``.
+COUPLINGS = ("gauss-seidel", "jacobi")
+
+
+@pytest.fixture(scope="session")
+def fmu_paths(fmu_dir):
+    """{model identifier: path} of the plant and controller FMUs a scenario run needs."""
+    from scenarios.runner import CONTROLLER, PLANT
+
+    paths = {PLANT: fmu_dir / f"{PLANT}.fmu", CONTROLLER: fmu_dir / f"{CONTROLLER}.fmu"}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    if missing:
+        pytest.fail(f"FMUs not built: {missing}")
+    return paths
+
+
+@pytest.fixture(scope="session")
+def fmu_runs(fmu_paths):
+    """(scenario name, coupling) -> (Scenario, RunResult) of the paper's scenarios in their
+    default (quasi-static) mode, each run once per session (shared by several test modules)."""
+    from scenarios.runner import run_scenario_fmu
+    from scenarios.spec import PAPER_SCENARIOS, load_scenario
+
+    runs = {}
+    for name in PAPER_SCENARIOS:
+        scenario = load_scenario(name)
+        for coupling in COUPLINGS:
+            runs[name, coupling] = (scenario, run_scenario_fmu(scenario, fmu_paths,
+                                                               coupling=coupling))
+    return runs

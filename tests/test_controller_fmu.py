@@ -19,8 +19,10 @@ from scenarios.engine.fmu_log import FmuLog
 FMI_DISCARD = 2
 INPUTS = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
           "x_ref", "v_ref", "arm_ref", "arm_rate_ref")
+PLAN_INPUTS = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "omega2_plan",
+               "omega3_plan", "tau1_ff", "tau2_ff")
 OUTPUTS = ("tau1", "tau2", "theta2_ref", "theta3_abs_ref", "tau2_eq")
-INTEGERS = ("tracked_arm", "schedule_points")
+INTEGERS = ("tracked_arm", "schedule_points", "mode")
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +110,7 @@ def test_model_description_units_descriptions_integers(controller_fmu):
     with zipfile.ZipFile(controller_fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     variables = {v.get("name"): v for v in root.iter("ScalarVariable")}
-    for name in INPUTS:
+    for name in INPUTS + PLAN_INPUTS:
         assert variables[name].get("causality") == "input"
     for name in OUTPUTS:
         assert variables[name].get("causality") == "output"
@@ -129,7 +131,7 @@ def test_model_description_units_descriptions_integers(controller_fmu):
     index = {v.get("name"): i + 1 for i, v in enumerate(root.iter("ScalarVariable"))}
     outputs = {int(u.get("index")): u for u in root.find("ModelStructure/Outputs")}
     tau1_deps = set(map(int, outputs[index["tau1"]].get("dependencies").split()))
-    assert tau1_deps == {index[n] for n in INPUTS}
+    assert tau1_deps == {index[n] for n in INPUTS + PLAN_INPUTS}
 
 
 def test_fmpy_validate_reports_no_problems(controller_fmu):

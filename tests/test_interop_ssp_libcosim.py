@@ -44,9 +44,10 @@ def test_exported_system_structure(ssp_dir, name):
     assert float(step.get("baseStepSize")) == scenario.step
     connections = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
                     c.get("endConnector")) for c in root.iter(f"{{{NS['ssd']}}}Connection")}
-    assert len(connections) == 12
+    assert len(connections) == 20   # 6 states, 4 references, 8 plan signals, 2 torques
     assert ("controller", "tau2", "plant", "tau2") in connections
     assert ("reference", "arm_ref", "controller", "arm_ref") in connections
+    assert ("reference", "tau2_ff", "controller", "tau2_ff") in connections
     bound = {}
     for component in root.iter(f"{{{NS['ssd']}}}Component"):
         for p in component.iter(f"{{{NS['ssv']}}}Parameter"):

@@ -1,8 +1,8 @@
 """The paper's scenarios through the two FMUs: cross-check with the in-process loop (1e-9),
 the tracking bounds of issue 4, the written results, and the CLI.
 
-Each (scenario, coupling) runs through the FMUs once per session (``fmu_runs``); every test
-reads from that.
+Each (scenario, coupling) runs through the FMUs once per session (``fmu_runs``, in conftest.py);
+every test reads from that.
 """
 from __future__ import annotations
 
@@ -13,31 +13,9 @@ import pytest
 
 from scenarios.inprocess import run_inprocess
 from scenarios.results import ERROR_COLUMNS, RESULT_COLUMNS, compute_metrics
-from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
 from scenarios.spec import PAPER_SCENARIOS, load_scenario
 
 COUPLINGS = ("gauss-seidel", "jacobi")
-
-
-@pytest.fixture(scope="session")
-def fmu_paths(fmu_dir):
-    paths = {PLANT: fmu_dir / f"{PLANT}.fmu", CONTROLLER: fmu_dir / f"{CONTROLLER}.fmu"}
-    missing = [str(p) for p in paths.values() if not p.is_file()]
-    if missing:
-        pytest.fail(f"FMUs not built: {missing}")
-    return paths
-
-
-@pytest.fixture(scope="session")
-def fmu_runs(fmu_paths):
-    """(scenario, coupling) -> (Scenario, RunResult), each run once."""
-    runs = {}
-    for name in PAPER_SCENARIOS:
-        scenario = load_scenario(name)
-        for coupling in COUPLINGS:
-            runs[name, coupling] = (scenario, run_scenario_fmu(scenario, fmu_paths,
-                                                               coupling=coupling))
-    return runs
 
 
 @pytest.mark.parametrize("coupling", COUPLINGS)

@@ -14,7 +14,7 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
-    from controller import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE,
+    from controller import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, MODES,
                             TrackingController)
     from plant import STATE_NAMES, STATE_UNITS
     from plant import (PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
@@ -40,13 +40,30 @@ REFERENCE_INPUTS = (
                        "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling variable"),
     ("arm_rate_ref", "rad/s", "Rate of the tracked arm angle reference"),
 )
-INPUT_NAMES = STATE_NAMES + tuple(r[0] for r in REFERENCE_INPUTS)
+#: Inputs of the dynamic mode (mode = 2): the planned state and the feed-forward torques of
+#: controller.planner (the reference source FMU plays them). Declared after every older variable.
+PLAN_INPUTS = (
+    ("theta1_plan", "rad", "Planned wheel rotation angle (dynamic mode)"),
+    ("theta2_plan", "rad", "Planned first-arm angle from the vertical (dynamic mode)"),
+    ("theta3_plan", "rad", "Planned second-arm angle relative to the first arm (dynamic mode)"),
+    ("omega1_plan", "rad/s", "Planned wheel angular velocity (dynamic mode)"),
+    ("omega2_plan", "rad/s", "Planned first-arm angular velocity (dynamic mode)"),
+    ("omega3_plan", "rad/s", "Planned second-arm angular velocity relative to the first arm "
+                             "(dynamic mode)"),
+    ("tau1_ff", "N.m", "Feed-forward wheel torque of the plan (dynamic mode)"),
+    ("tau2_ff", "N.m", "Feed-forward elbow torque of the plan (dynamic mode)"),
+)
+INPUT_NAMES = STATE_NAMES + tuple(r[0] for r in REFERENCE_INPUTS) + tuple(
+    r[0] for r in PLAN_INPUTS)
 OUTPUTS = (
-    ("tau1", "N.m", "Wheel torque command, u_eq - K (x - x_ref) (held over the step)"),
-    ("tau2", "N.m", "Elbow torque command, tau2_eq - K (x - x_ref) (held over the step)"),
-    ("theta2_ref", "rad", "First-arm reference angle (tracked, or calculated from the manifold)"),
+    ("tau1", "N.m", "Wheel torque command, u_eq - K (x - x_ref) (mode 1) or "
+                    "tau1_ff - K (x - x_plan) (mode 2), held over the step"),
+    ("tau2", "N.m", "Elbow torque command, tau2_eq - K (x - x_ref) (mode 1) or "
+                    "tau2_ff - K (x - x_plan) (mode 2), held over the step"),
+    ("theta2_ref", "rad", "First-arm reference angle (tracked, or calculated from the manifold; "
+                          "the planned angle in mode 2)"),
     ("theta3_abs_ref", "rad", "Absolute second-arm reference angle (calculated from the "
-                              "manifold, or tracked)"),
+                              "manifold, or tracked; the planned angle in mode 2)"),
     ("tau2_eq", "N.m", "Feed-forward elbow torque holding the arms at the reference angles"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
@@ -64,7 +81,8 @@ class WAcrobotController(WAcrobotSlaveBase):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=12.0, step_size=1e-3)
     # The torques use every input; the calculated references only the tracked angle.
     output_dependencies = {"tau1": INPUT_NAMES, "tau2": INPUT_NAMES,
-                           "theta2_ref": ("arm_ref",), "theta3_abs_ref": ("arm_ref",),
+                           "theta2_ref": ("arm_ref", "theta2_plan"),
+                           "theta3_abs_ref": ("arm_ref", "theta2_plan", "theta3_plan"),
                            "tau2_eq": ("arm_ref",)}
 
     def __init__(self, **kwargs):
@@ -116,6 +134,13 @@ class WAcrobotController(WAcrobotSlaveBase):
             "arm receives -tau1, the physically complete actuation; false = tau1 acts on the "
             "wheels only, the paper's actuation); sets the input matrix B of every LQR design",
             start=False)
+        for name, unit, desc in PLAN_INPUTS:
+            self.declare(name, "input", unit, desc)
+        self.declare_integer(
+            "mode", "parameter", "Control law: 1 = quasi-static (the paper's: u = u_eq(sigma) - "
+            "K(sigma)(x - x_ref), references from the equilibrium manifold), 2 = dynamic "
+            "(u = u_ff - K(sigma)(x - x_plan) with the inputs *_plan, tau1_ff, tau2_ff; "
+            "theta2_ref and theta3_abs_ref then output the planned angles)", start=1)
         self._controller = None
         self._controller_key = None
 
@@ -141,6 +166,9 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     # -- FMI -----------------------------------------------------------------------------------
     def initialize(self):
+        if isinstance(self.mode, bool) or self.mode not in MODES:
+            raise ValueError(f"mode = {self.mode!r} is invalid: use 1 (quasi-static) or 2 "
+                             "(dynamic)")
         if self._controller_key != self._parameter_key():
             self._build_controller()
 
@@ -168,6 +196,13 @@ class WAcrobotController(WAcrobotSlaveBase):
         return True
 
     def _update_outputs(self):
+        if self.mode == 2:
+            (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref,
+             self.tau2_eq) = self._controller.compute_dynamic(
+                (self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3),
+                (self.theta1_plan, self.theta2_plan, self.theta3_plan, self.omega1_plan,
+                 self.omega2_plan, self.omega3_plan), self.tau1_ff, self.tau2_ff, self.arm_ref)
+            return
         (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref,
          self.tau2_eq) = self._controller.compute(
             (self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3),

@@ -247,7 +247,9 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
 
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
-    s = scenario.with_overrides(stop_time=stop_time, coupling="jacobi")
+    from scenarios.dynamic import prepare
+
+    s, _ = prepare(scenario.with_overrides(stop_time=stop_time, coupling="jacobi"))
     with tempfile.TemporaryDirectory(prefix="wacrobot_cosim_") as tmp:
         tmp = Path(tmp)
         if ssp is None:

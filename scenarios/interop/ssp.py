@@ -8,7 +8,12 @@ The archive holds ``SystemStructure.ssd`` and, under ``resources/``, the three F
   tracked arm angle) as outputs; it replaces the references the fmpy master evaluates itself.
 
 Connections: plant ``theta1..omega3`` -> controller inputs of the same names; reference
-``x_ref v_ref arm_ref arm_rate_ref`` -> controller; controller ``tau1 tau2`` -> plant.
+``x_ref v_ref arm_ref arm_rate_ref`` and the plan ``theta1_plan .. omega3_plan tau1_ff tau2_ff``
+-> controller; controller ``tau1 tau2`` -> plant. In the dynamic mode (``mode = 2`` for the
+controller and the reference) the archive's reference FMU is a copy of WAcrobotReference.fmu
+with the scenario's plan table ``resources/plan.csv`` inside (the FMU plays it), and the
+experiment starts at the plan's start (pre-actuation); in the quasi-static mode the plan outputs
+are 0 and the controller ignores them.
 Parameter bindings (inline ``ssv:ParameterSet`` per component) carry the scenario's start values:
 the plant's parameter overrides and initial state (``<state>_start``), the controller's
 overrides and ``tracked_arm``, the reference's LSPB parameters.
@@ -46,6 +51,11 @@ for _prefix, _uri in NAMESPACES.items():
 INSTANCES = {"plant": "WAcrobotPlant", "controller": "WAcrobotController",
              "reference": "WAcrobotReference"}
 REFERENCE_NAMES = ("x_ref", "v_ref", "arm_ref", "arm_rate_ref")
+#: The plan signals of the dynamic mode (reference outputs -> controller inputs).
+PLAN_NAMES = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "omega2_plan",
+              "omega3_plan", "tau1_ff", "tau2_ff")
+#: Name of the plan table inside the reference FMU's resources (its PLAN_FILE).
+PLAN_RESOURCE = "resources/plan.csv"
 DEFAULT_OUT = Path("build") / "ssp"
 
 
@@ -56,7 +66,7 @@ def _q(prefix, tag):
 def connections():
     """``(start element, start connector, end element, end connector)`` of the closed loop."""
     conns = [("plant", n, "controller", n) for n in STATE_NAMES]
-    conns += [("reference", n, "controller", n) for n in REFERENCE_NAMES]
+    conns += [("reference", n, "controller", n) for n in REFERENCE_NAMES + PLAN_NAMES]
     conns += [("controller", n, "plant", n) for n in ("tau1", "tau2")]
     return conns
 
@@ -73,6 +83,8 @@ def reference_start_values(scenario) -> dict:
         values.update({f"{prefix}_start": profile.start, f"{prefix}_end": profile.end,
                        f"{prefix}_t0": profile.t0, f"{prefix}_duration": profile.duration,
                        f"{prefix}_blend": profile.blend})
+    if scenario.mode == "dynamic":
+        values["mode"] = 2
     return values
 
 
@@ -224,8 +236,11 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     """
     from scenarios.spec import load_scenario
 
+    from scenarios.dynamic import plan_table, prepare
+
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
+    scenario, plan = prepare(scenario)
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.ssp"
     with tempfile.TemporaryDirectory(prefix="wacrobot_ssp_") as tmp:
         if fmu_dir is None:
@@ -238,6 +253,9 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         missing = [str(p) for p in paths.values() if not p.is_file()]
         if missing:
             raise FileNotFoundError(f"FMU(s) not found: {', '.join(missing)} (run wacrobot build)")
+        if plan is not None:
+            paths["reference"] = _with_plan(paths["reference"], Path(tmp) / "planned",
+                                            scenario.times(), plan_table(scenario, plan))
         root = system_structure(scenario, paths)
         out.parent.mkdir(parents=True, exist_ok=True)
         with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -246,6 +264,26 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
                 # FMUs are zip files already; storing them uncompressed costs nothing.
                 archive.write(path, f"resources/{path.name}", compress_type=zipfile.ZIP_STORED)
     return out
+
+
+def _with_plan(fmu, folder: Path, times, table) -> Path:
+    """A copy of the reference FMU ``fmu`` in ``folder`` with the plan table as a resource."""
+    import io
+
+    import numpy as np
+
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / Path(fmu).name
+    text = io.StringIO()
+    text.write(",".join(("time",) + PLAN_NAMES) + "\n")
+    # repr precision: the FMU plays exactly the values the fmpy master sets.
+    np.savetxt(text, np.column_stack([times, table]), delimiter=",", fmt="%.17g")
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in source.infolist():
+            if item.filename != PLAN_RESOURCE:
+                out.writestr(item, source.read(item.filename))
+        out.writestr(PLAN_RESOURCE, text.getvalue())
+    return target
 
 
 def register(subparsers):

@@ -1,0 +1,90 @@
+"""The dynamic controller mode of a scenario: its plan, the run interval, the plan inputs.
+
+In ``mode = "dynamic"`` the controller tracks a plan of :mod:`controller.planner` made for the
+scenario's LSPBs on the controller's design model, u = u_ff - K(sigma) (x - x_plan). The plan
+pre-actuates: the run therefore starts ``lead`` seconds (rounded up to whole steps) before the
+earliest trajectory start, at rest on the manifold at the trajectories' start values, and every
+result covers that whole interval (metrics.json and run.log say so).
+
+A task without a feasible plan (the stable inversion has no bounded solution, the untracked arm
+would fall, or u_ff exceeds the controller's ``tau1_max``/``tau2_max``) is refused with a
+:class:`scenarios.spec.ScenarioError` before anything runs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .spec import ScenarioError
+
+__all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
+           "plan_metrics", "NO_LIMIT"]
+
+from controller.planner import PLAN_COLUMNS, PLAN_UNITS, PlanError, plan_motion
+
+#: A controller torque limit at or above this value [N.m] means no limit (as in the FMU).
+NO_LIMIT = 1e9
+
+_cache: dict = {}
+
+
+def _limits(scenario):
+    limits = []
+    for name in ("tau1_max", "tau2_max"):
+        value = float(scenario.controller_parameters.get(name, math.inf))
+        limits.append(math.inf if value >= NO_LIMIT else value)
+    return tuple(limits)
+
+
+def scenario_plan(scenario):
+    """The :class:`controller.planner.MotionPlan` of ``scenario`` (computed once per task).
+
+    Raises
+    ------
+    ScenarioError
+        If the task has no feasible plan; the message says why.
+    """
+    params = scenario.design_params()
+    key = (scenario.wheel, scenario.arm, scenario.tracked_arm, repr(params), scenario.lead,
+           _limits(scenario))
+    if key not in _cache:
+        try:
+            _cache[key] = plan_motion(scenario.wheel.lspb(), scenario.arm.lspb(), params,
+                                      scenario.tracked_arm, lead=scenario.lead,
+                                      tau_max=_limits(scenario))
+        except PlanError as exc:
+            raise ScenarioError(scenario.source, "controller.mode",
+                                f"dynamic mode refused: {exc}") from None
+    return _cache[key]
+
+
+def prepare(scenario):
+    """``(scenario, plan)`` ready to run: for the dynamic mode the scenario starts at the plan's
+    start (whole steps before it); for the quasi-static mode ``(scenario, None)``."""
+    if scenario.mode != "dynamic":
+        return scenario, None
+    plan = scenario_plan(scenario)
+    start = scenario.start_time
+    if plan.t_begin < start:
+        steps = math.ceil((start - plan.t_begin) / scenario.step - 1e-9)
+        start = start - steps * scenario.step
+        scenario = dataclasses.replace(scenario, start_time=start)
+    return scenario, plan
+
+
+def plan_table(scenario, plan) -> np.ndarray:
+    """The plan inputs (:data:`PLAN_COLUMNS`) at every communication point of ``scenario``."""
+    return plan.table(scenario.times())
+
+
+def plan_metrics(scenario, plan, original_start) -> dict:
+    """What metrics.json says about the dynamic mode: lead, run interval, plan figures."""
+    summary = plan.summary(scenario.times())
+    summary.update(run_start=scenario.start_time, scenario_start=original_start,
+                   note=(f"dynamic mode: the run starts {original_start - scenario.start_time:.6g}"
+                         f" s before the scenario's start (pre-actuation, lead {plan.lead:g} s);"
+                         " every result covers the whole interval "
+                         f"[{scenario.start_time:.6g}, {scenario.stop_time:.6g}] s"))
+    return summary
