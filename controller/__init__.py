@@ -7,11 +7,12 @@ from .reference import TRACKED_ARMS, ManifoldReference, Reference, check_tracked
 from .schedule import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, MAX_POINTS,
                        STABILISABILITY_TOL, GainSchedule, design_lqr, stabilisability_margin,
                        survey_manifold, weight_matrix)
-from .law import ControlOutput, TrackingController
+from .law import CONTROLLER_PARAMETER_NAMES, NO_LIMIT, ControlOutput, TrackingController
 
 __all__ = [
     "LSPB", "ManifoldReference", "Reference", "TRACKED_ARMS", "check_tracked_arm",
     "GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS", "MAX_POINTS",
     "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
-    "survey_manifold", "ControlOutput", "TrackingController",
+    "survey_manifold", "ControlOutput", "TrackingController", "NO_LIMIT",
+    "CONTROLLER_PARAMETER_NAMES",
 ]

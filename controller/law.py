@@ -7,14 +7,25 @@ constants) is prepared in the constructor, and a call is ~30 multiply-adds on pl
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import NamedTuple
 
 from plant import WAcrobotParameters
 
 from .reference import ManifoldReference
-from .schedule import DEFAULT_Q, DEFAULT_R, GainSchedule
+from .schedule import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, GainSchedule
 
-__all__ = ["ControlOutput", "TrackingController"]
+__all__ = ["ControlOutput", "TrackingController", "NO_LIMIT", "CONTROLLER_PARAMETER_NAMES"]
+
+#: A torque limit at or above this value [N.m] means no limit (an FMU parameter cannot be inf).
+NO_LIMIT = 1e9
+
+#: The controller's parameters by their FMU variable names (see
+#: :meth:`TrackingController.from_parameters`), besides the design model's physical parameters
+#: and ``wheel_reaction``.
+CONTROLLER_PARAMETER_NAMES = ("tracked_arm", *(f"Q{i}" for i in range(1, 7)), "R1", "R2",
+                              "schedule_min", "schedule_max", "schedule_points", "tau1_max",
+                              "tau2_max")
 
 
 class ControlOutput(NamedTuple):
@@ -34,6 +45,13 @@ class ControlOutput(NamedTuple):
     theta2_ref: float
     theta3_abs_ref: float
     tau2_eq: float
+
+
+def _getter(values):
+    """``get(name, default)`` on a mapping or on an object's attributes."""
+    if isinstance(values, Mapping):
+        return values.get
+    return lambda name, default: getattr(values, name, default)
 
 
 def _limit(name, value):
@@ -80,6 +98,40 @@ class TrackingController:
         self.tracked_arm = self.reference.tracked_arm
         self._saturate = math.isfinite(self.tau1_max) or math.isfinite(self.tau2_max)
 
+    @classmethod
+    def from_parameters(cls, values) -> "TrackingController":
+        """The controller for a set of controller-FMU parameter values; the one home of their rules.
+
+        Parameters
+        ----------
+        values : mapping or object
+            Values by FMU variable name (a mapping, or an object with those attributes such
+            as the controller slave): the design model (see
+            :meth:`plant.WAcrobotParameters.from_values`) and
+            :data:`CONTROLLER_PARAMETER_NAMES`. A name that is missing takes its default.
+            The FMU conventions: ``schedule_min = schedule_max = 0`` with
+            ``schedule_points > 1`` selects the tracked arm's default range
+            (:data:`controller.DEFAULT_SCHEDULE`); a torque limit >= :data:`NO_LIMIT` means no
+            limit.
+
+        Raises
+        ------
+        ValueError
+            For any invalid value (see the class).
+        """
+        get = _getter(values)
+        lo, hi = get("schedule_min", 0.0), get("schedule_max", 0.0)
+        n = get("schedule_points", DEFAULT_POINTS)
+        if lo == 0.0 and hi == 0.0 and n > 1:
+            lo = hi = None   # the tracked arm's default range
+        tau1_max, tau2_max = (math.inf if v >= NO_LIMIT else v for v in
+                              (get("tau1_max", NO_LIMIT), get("tau2_max", NO_LIMIT)))
+        return cls(WAcrobotParameters.from_values(values), get("tracked_arm", 1),
+                   Q=[get(f"Q{i}", DEFAULT_Q[i - 1]) for i in range(1, 7)],
+                   R=[get(f"R{i}", DEFAULT_R[i - 1]) for i in range(1, 3)],
+                   schedule_min=lo, schedule_max=hi, schedule_points=n,
+                   tau1_max=tau1_max, tau2_max=tau2_max)
+
     def output(self, state, x_ref, v_ref, arm_ref, arm_rate_ref) -> ControlOutput:
         """Control torques and calculated references for one state and reference.
 
@@ -108,10 +160,9 @@ class TrackingController:
         t1, t2, t3, w1, w2, w3 = state
         e0, e1, e2 = t1 - r[0], t2 - r[1], t3 - r[2]
         e3, e4, e5 = w1 - r[3], w2 - r[4], w3 - r[5]
-        sched = self.schedule
-        i, f = sched.locate(arm_ref)
-        a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5 = sched._base[i]
-        c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = sched._delta[i]
+        f, base, delta = self.schedule.interval(arm_ref)
+        a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5 = base
+        c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = delta
         # K(sigma) e = K_i e + f (K_{i+1} - K_i) e
         tau1 = -(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5
                  + f * (c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3 + c4 * e4 + c5 * e5))

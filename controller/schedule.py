@@ -247,11 +247,21 @@ class GainSchedule:
         i = int(pos)
         return i, pos - i
 
+    def interval(self, sigma: float):
+        """The grid interval of ``sigma``: ``(fraction, base, delta)``, clamped at the ends.
+
+        ``base`` is the gain K_i at the interval's left end and ``delta`` = K_{i+1} - K_i, both
+        as 12 plain floats (row-major K, tau1 row first), so that
+        K(sigma) = base + fraction * delta. This is the per-step path of the tracking law.
+        """
+        i, f = self.locate(sigma)
+        return f, self._base[i], self._delta[i]
+
     def gain(self, sigma):
         """K(sigma): (2, 6) array for a scalar, (..., 2, 6) for an array of sigma."""
         if np.ndim(sigma) == 0:
-            i, f = self.locate(float(sigma))
-            return np.array([b + f * d for b, d in zip(self._base[i], self._delta[i])]).reshape(2, 6)
+            f, base, delta = self.interval(float(sigma))
+            return np.array([b + f * d for b, d in zip(base, delta)]).reshape(2, 6)
         sigma = np.asarray(sigma, dtype=float)
         if len(self.grid) == 1:
             return np.broadcast_to(self.gains[0], sigma.shape + (2, 6)).copy()

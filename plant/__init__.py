@@ -2,8 +2,8 @@
 
 Physics lives here and only here; the FMU adapters, the controller and the tests call it.
 """
-from .params import (PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS, ParameterError,
-                     WAcrobotParameters)
+from .params import (PARAMETER_DEFAULTS, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
+                     PARAMETERS, ParameterError, ParameterSpec, WAcrobotParameters)
 from .dynamics import STATE_NAMES, STATE_UNITS, WAcrobotModel
 from .equilibrium import (Equilibrium, InfeasibleEquilibrium, equilibrium_first_arm,
                           equilibrium_second_arm, first_arm_limit, first_arm_slope, parameter_C,
@@ -14,8 +14,8 @@ from .linearize import linearize_equilibrium
 __version__ = "0.1.0"
 
 __all__ = [
-    "WAcrobotParameters", "ParameterError", "PARAMETER_NAMES", "PARAMETER_UNITS",
-    "PARAMETER_DESCRIPTIONS", "WAcrobotModel", "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium",
+    "WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS", "PARAMETER_NAMES",
+    "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS", "WAcrobotModel", "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium",
     "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",
     "equilibrium_second_arm", "first_arm_slope", "second_arm_slope", "advance", "rk4_step",
     "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT", "linearize_equilibrium",

@@ -23,17 +23,13 @@ import numpy as np
 
 from plant import DEFAULT_MAX_SUBSTEP, WAcrobotModel, advance
 
+from .results import RESULT_COLUMNS
 from .spec import Scenario
 
-__all__ = ["run_inprocess", "controller_for", "InProcessResult", "NO_LIMIT"]
+__all__ = ["run_inprocess", "controller_for", "InProcessResult"]
 
-#: The controller FMU treats a torque limit at or above this value as "no limit".
-NO_LIMIT = 1e9
-
-#: Row columns, in the order the FMU runner records them too.
-COLUMNS = ("time", "x", "theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
-           "theta3_abs", "energy", "x_ref", "v_ref", "arm_ref", "arm_rate_ref", "theta2_ref",
-           "theta3_abs_ref", "tau1", "tau2", "tau2_eq")
+#: Row columns: the result columns the FMU runner records too.
+COLUMNS = RESULT_COLUMNS
 
 
 class InProcessResult:
@@ -55,23 +51,12 @@ class InProcessResult:
 def controller_for(scenario: Scenario):
     """The :class:`controller.TrackingController` the controller FMU builds for ``scenario``.
 
-    Mirrors the FMU's parameter semantics: Q/R entries not overridden keep their defaults,
-    ``schedule_min = schedule_max = 0`` (the default) selects the tracked arm's default range,
-    a torque limit >= 1e9 N.m means no limit.
+    Both call :meth:`controller.TrackingController.from_parameters` with the same values (the
+    FMU's start values), so the FMU's parameter rules are applied here unchanged.
     """
-    from controller import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, TrackingController
+    from controller import TrackingController
 
-    p = scenario.controller_parameters
-    q = [p.get(f"Q{i}", DEFAULT_Q[i - 1]) for i in range(1, 7)]
-    r = [p.get(f"R{i}", DEFAULT_R[i - 1]) for i in range(1, 3)]
-    lo, hi = p.get("schedule_min", 0.0), p.get("schedule_max", 0.0)
-    n = p.get("schedule_points", DEFAULT_POINTS)
-    if lo == 0.0 and hi == 0.0 and n > 1:
-        lo = hi = None
-    limits = [math.inf if p.get(k, NO_LIMIT) >= NO_LIMIT else p[k] for k in ("tau1_max", "tau2_max")]
-    return TrackingController(scenario.design_params(), scenario.tracked_arm, Q=q, R=r,
-                              schedule_min=lo, schedule_max=hi, schedule_points=n,
-                              tau1_max=limits[0], tau2_max=limits[1])
+    return TrackingController.from_parameters(scenario.controller_start_values())
 
 
 def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,

@@ -45,12 +45,13 @@ import numpy as np
 from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
+from .engine.master import COUPLINGS
+
 __all__ = ["Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
 
 #: The scenarios shipped with the package, in the paper's order.
 PAPER_SCENARIOS = ("wheels", "wheels-arm-1rad", "arm", "wheels-and-arm", "second-arm")
-COUPLINGS = ("gauss-seidel", "jacobi")
 
 #: Defaults documented in docs/scenarios.md (the paper gives no timing).
 DEFAULT_STEP = 1e-3
@@ -330,8 +331,7 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
 
 
 def _model_parameters(overrides) -> WAcrobotParameters:
-    return WAcrobotParameters().replace(
-        **{k: v for k, v in overrides.items() if k in MODEL_KEYS})
+    return WAcrobotParameters.from_values(overrides)
 
 
 # -- validation helpers -------------------------------------------------------------------------
@@ -383,9 +383,10 @@ def _overrides(source, section, table, allowed, integers):
                                     f"must be true or false, got {value!r}")
             out[key] = value
         elif key in integers:
-            if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+            # 1 is a fixed gain (GainSchedule); it then needs schedule_min = schedule_max.
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ScenarioError(source, f"{section}.{key}",
-                                    f"must be an integer >= 2, got {value!r}")
+                                    f"must be an integer >= 1, got {value!r}")
             out[key] = int(value)
         else:
             out[key] = _number(source, f"{section}.{key}", value)

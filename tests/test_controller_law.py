@@ -102,3 +102,38 @@ def test_arm_scenario_bound(arm1):
     x, err = closed_loop(arm1, (0.0,) * 6, 12.0, arm=arm)
     assert err[:, 1].max() <= 0.002
     assert abs(x[1] - 0.8) <= 1e-3 and abs(P.l1 * x[0]) <= 1e-3
+
+
+def test_from_parameters_applies_the_fmu_conventions_once():
+    """The controller FMU's parameter values, as a mapping or as attributes, give one design."""
+    from types import SimpleNamespace
+
+    from controller import DEFAULT_SCHEDULE, NO_LIMIT
+
+    values = dict(m1=1.5, I3=0.014, wheel_reaction=True, tracked_arm=2, Q1=20.0, R2=0.2,
+                  schedule_min=0.0, schedule_max=0.0, schedule_points=5, tau1_max=NO_LIMIT,
+                  tau2_max=0.7, unrelated=1.0)
+    by_mapping = TrackingController.from_parameters(values)
+    by_attributes = TrackingController.from_parameters(SimpleNamespace(**values))
+    hand = TrackingController(WAcrobotParameters(m1=1.5, I3=0.014, wheel_reaction=True), 2,
+                              Q=(20, 100, 100, 0, 0, 0), R=(0.1, 0.2),
+                              schedule_min=DEFAULT_SCHEDULE[2][0],
+                              schedule_max=DEFAULT_SCHEDULE[2][1], schedule_points=5,
+                              tau2_max=0.7)
+    for ctrl in (by_mapping, by_attributes):
+        assert ctrl.params == hand.params and ctrl.tracked_arm == 2
+        assert np.array_equal(ctrl.schedule.grid, np.linspace(-0.8, 0.8, 5))  # 0 and 0: default
+        assert np.array_equal(ctrl.schedule.gains, hand.schedule.gains)
+        assert ctrl.tau1_max == math.inf and ctrl.tau2_max == 0.7          # 1e9: no limit
+    # one point at 0 and 0 is a fixed gain at the upright, not the default range
+    fixed = TrackingController.from_parameters(dict(schedule_points=1))
+    assert np.array_equal(fixed.schedule.grid, [0.0])
+    assert np.array_equal(fixed.schedule.gain(0.7), fixed.schedule.gain(-0.3))
+
+
+def test_gain_schedule_interval_is_the_interpolated_gain(arm1):
+    sched = arm1.schedule
+    f, base, delta = sched.interval(0.43)
+    k = np.array(base) + f * np.array(delta)
+    assert np.allclose(k.reshape(2, 6), sched.gain(np.array(0.43)), rtol=1e-13, atol=1e-13)
+    assert 0.0 <= f < 1.0

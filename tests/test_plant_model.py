@@ -272,3 +272,38 @@ def test_lqr_designed_on_the_printed_model_destabilises_the_correct_plant():
         k = np.linalg.solve(r, bp.T @ solve_continuous_are(ap, bp, q, r))
         assert np.linalg.eigvals(ap - bp @ k).real.max() < 0                   # fine on paper
         assert np.linalg.eigvals(a - b @ k).real.max() == pytest.approx(expected, abs=1e-3)
+
+
+def test_parameter_table_is_the_one_source():
+    from plant import PARAMETER_DEFAULTS, PARAMETER_UNITS, PARAMETERS
+
+    defaults = WAcrobotParameters()
+    assert tuple(p.name for p in PARAMETERS) == ("m1", "m2", "m3", "l1", "l2", "l3", "lc2",
+                                                 "lc3", "I1", "I2", "I3", "g")
+    # Table 2 of the paper, independently of the table
+    assert (defaults.m1, defaults.m3, defaults.lc3, defaults.I3) == (1.22, 0.72, 0.225, 1.3138e-2)
+    for p in PARAMETERS:
+        assert getattr(defaults, p.name) == PARAMETER_DEFAULTS[p.name] == p.default
+        assert f"{p.name} : float" in WAcrobotParameters.__doc__
+        assert f"[{PARAMETER_UNITS[p.name]}]" in WAcrobotParameters.__doc__
+    assert WAcrobotParameters(g=0.0).g == 0.0          # zero gravity is allowed, zero mass not
+    with pytest.raises(ParameterError, match="m2 = 0.0 kg must be positive"):
+        WAcrobotParameters(m2=0)
+
+
+def test_from_values_reads_the_model_names_only():
+    from types import SimpleNamespace
+
+    values = {"m1": 2.0, "wheel_reaction": True, "Q1": 5.0, "tau1": 0.3}
+    for source in (values, SimpleNamespace(**values)):
+        p = WAcrobotParameters.from_values(source)
+        assert p == WAcrobotParameters(m1=2.0, wheel_reaction=True)
+    with pytest.raises(ParameterError, match="lc2"):
+        WAcrobotParameters.from_values({"l2": 0.05})
+
+
+def test_parameters_pickle_and_compare():
+    import pickle
+
+    p = WAcrobotParameters(m2=0.3)
+    assert pickle.loads(pickle.dumps(p)) == p and hash(p) == hash(WAcrobotParameters(m2=0.3))

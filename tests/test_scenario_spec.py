@@ -112,3 +112,15 @@ def test_bad_toml_is_reported(tmp_path):
     path.write_text("tracked_arm = = 1\n")
     with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario(str(path))
+
+
+def test_one_schedule_point_is_a_fixed_gain_and_zero_is_refused():
+    from scenarios.inprocess import controller_for
+
+    data = _base()
+    data.update(controller={"schedule_points": 1})
+    ctrl = controller_for(scenario_from_dict(data))
+    assert list(ctrl.schedule.grid) == [0.0]
+    data.update(controller={"schedule_points": 0})
+    with pytest.raises(ScenarioError, match=r"controller.schedule_points.*integer >= 1"):
+        scenario_from_dict(data)

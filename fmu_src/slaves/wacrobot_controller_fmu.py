@@ -6,19 +6,16 @@ table is built once, at exitInitializationMode; doStep only evaluates the law.
 """
 from __future__ import annotations
 
-import math
-
 from pythonfmu import DefaultExperiment
 
 from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
-    from controller import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE,
-                            TrackingController)
+    from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
+                            DEFAULT_SCHEDULE, NO_LIMIT, TrackingController)
     from plant import STATE_NAMES, STATE_UNITS
-    from plant import (PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
-                       InfeasibleEquilibrium, WAcrobotParameters)
+    from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -50,8 +47,6 @@ OUTPUTS = (
     ("tau2_eq", "N.m", "Feed-forward elbow torque holding the arms at the reference angles"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
-#: A torque limit at or above this value [N.m] means no limit.
-NO_LIMIT = 1e9
 
 
 class WAcrobotController(WAcrobotSlaveBase):
@@ -79,11 +74,9 @@ class WAcrobotController(WAcrobotSlaveBase):
             "tracked_arm", "parameter", "Tracked arm: 1 = first-arm angle theta2 (eq. 14 gives "
             "the second arm), 2 = absolute second-arm angle theta3_abs (eq. 18 gives the first "
             "arm)", start=1)
-        defaults = WAcrobotParameters()
-        for name in PARAMETER_NAMES:
-            self.declare(name, "parameter", PARAMETER_UNITS[name],
-                         "Design model: " + PARAMETER_DESCRIPTIONS[name][0].lower()
-                         + PARAMETER_DESCRIPTIONS[name][1:], start=getattr(defaults, name))
+        for p in PARAMETERS:
+            self.declare(p.name, "parameter", p.unit, "Design model: "
+                         + p.description[0].lower() + p.description[1:], start=p.default)
         for i, (state, w) in enumerate(zip(STATE_NAMES, DEFAULT_Q), 1):
             self.declare(f"Q{i}", "parameter", "1",
                          f"LQR state weight on {state} (diagonal of Q, >= 0; SI units of "
@@ -121,22 +114,12 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     # -- parameters ----------------------------------------------------------------------------
     def _parameter_key(self):
-        names = PARAMETER_NAMES + tuple(f"Q{i}" for i in range(1, 7)) + (
-            "R1", "R2", "schedule_min", "schedule_max", "tau1_max", "tau2_max")
-        return (self.tracked_arm, self.schedule_points, bool(self.wheel_reaction)) + tuple(
-            getattr(self, n) for n in names)
+        return tuple(getattr(self, n) for n in
+                     PARAMETER_NAMES + ("wheel_reaction",) + CONTROLLER_PARAMETER_NAMES)
 
     def _build_controller(self):
-        params = WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES},
-                                    wheel_reaction=bool(self.wheel_reaction))
-        lo, hi, n = self.schedule_min, self.schedule_max, self.schedule_points
-        if lo == 0.0 and hi == 0.0 and n > 1:
-            lo = hi = None   # the tracked arm's default range
-        limits = [math.inf if v >= NO_LIMIT else v for v in (self.tau1_max, self.tau2_max)]
-        self._controller = TrackingController(
-            params, self.tracked_arm, Q=[getattr(self, f"Q{i}") for i in range(1, 7)],
-            R=[self.R1, self.R2], schedule_min=lo, schedule_max=hi, schedule_points=n,
-            tau1_max=limits[0], tau2_max=limits[1])
+        # The parameter rules (default range, no-limit value) live in from_parameters alone.
+        self._controller = TrackingController.from_parameters(self)
         self._controller_key = self._parameter_key()
 
     # -- FMI -----------------------------------------------------------------------------------

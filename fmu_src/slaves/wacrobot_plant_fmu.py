@@ -10,9 +10,8 @@ from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.runtime.provenance)
     from plant import STATE_NAMES, STATE_UNITS
-    from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETER_DESCRIPTIONS,
-                       PARAMETER_NAMES, PARAMETER_UNITS, WAcrobotModel, WAcrobotParameters,
-                       advance)
+    from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETERS, WAcrobotModel,
+                       WAcrobotParameters, advance)
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -49,10 +48,8 @@ class WAcrobotPlant(WAcrobotSlaveBase):
         self.declare("theta3_abs", "output", "rad", "Second-arm angle from the vertical, theta2 + theta3")
         self.declare("x", "output", "m", "Wheel-centre position, l1*theta1")
         self.declare("energy", "output", "J", "Total mechanical energy T + V (paper eq. 3 datum)")
-        defaults = WAcrobotParameters()
-        for name in PARAMETER_NAMES:
-            self.declare(name, "parameter", PARAMETER_UNITS[name], PARAMETER_DESCRIPTIONS[name],
-                         start=getattr(defaults, name))
+        for p in PARAMETERS:
+            self.declare(p.name, "parameter", p.unit, p.description, start=p.default)
         for name, unit, desc in zip(STATE_NAMES, STATE_UNITS, _STATE_DESCRIPTIONS):
             self.declare(f"{name}_start", "parameter", unit, f"Initial value: {desc[0].lower()}{desc[1:]}")
         self.declare("max_substep", "parameter", "s",
@@ -62,13 +59,12 @@ class WAcrobotPlant(WAcrobotSlaveBase):
             "wheel_reaction", "parameter", "Wheel-motor reaction: true = the motor's stator is "
             "fixed to the first arm, which receives -tau1 (physically complete actuation); "
             "false = tau1 acts on the wheels only (the paper's actuation)", start=False)
-        self._model = WAcrobotModel(defaults)
+        self._model = WAcrobotModel(WAcrobotParameters())
         self._x = (0.0,) * 6
         self._publish()
 
     def _parameters(self):
-        return WAcrobotParameters(**{name: getattr(self, name) for name in PARAMETER_NAMES},
-                                  wheel_reaction=bool(self.wheel_reaction))
+        return WAcrobotParameters.from_values(self)
 
     def initialize(self):
         params = self._parameters()
