@@ -29,8 +29,8 @@ from typing import NamedTuple
 import numpy as np
 
 from plant import (InfeasibleEquilibrium, WAcrobotParameters, equilibrium_first_arm,
-                   equilibrium_second_arm, first_arm_limit, first_arm_slope, parameter_C,
-                   second_arm_limit, second_arm_slope)
+                   equilibrium_second_arm, first_arm_limit, first_arm_slope, gravity_moments,
+                   infeasible, parameter_C, second_arm_limit, second_arm_slope)
 
 __all__ = ["Reference", "ManifoldReference", "TRACKED_ARMS"]
 
@@ -83,8 +83,9 @@ class ManifoldReference:
         p = self.params
         self._inv_l1 = 1.0 / p.l1
         self._c = parameter_C(p)
-        self._first_moment_g = (p.m3 * p.l2 + p.m2 * p.lc2) * p.g   # eq. 13 coefficient
-        self._second_moment_g = p.m3 * p.lc3 * p.g                   # eq. 17 coefficient
+        arm1, arm2 = gravity_moments(p)
+        self._first_moment_g = arm1 * p.g    # eq. 13 coefficient
+        self._second_moment_g = arm2 * p.g   # eq. 17 coefficient
         #: Largest |tracked angle| [rad] with an equilibrium.
         self.limit = first_arm_limit(p) if self.tracked_arm == 1 else second_arm_limit(p)
         self.tracked_name = TRACKED_ARMS[self.tracked_arm]
@@ -95,10 +96,7 @@ class ManifoldReference:
         return (-self.limit, self.limit)
 
     def _infeasible(self, value) -> InfeasibleEquilibrium:
-        name, limit = self.tracked_name, self.limit
-        return InfeasibleEquilibrium(
-            f"no equilibrium for {name} = {value:.6g} rad: with C = {self._c:.6g} the feasible "
-            f"range is |{name}| <= {limit:.6g} rad ({math.degrees(limit):.4g} deg)")
+        return infeasible(self.tracked_name, value, self.limit, self._c)
 
     def ref(self, x_ref, v_ref, arm_ref, arm_rate_ref) -> Reference:
         """Reference for wheel position/velocity [m, m/s] and tracked angle/rate [rad, rad/s].

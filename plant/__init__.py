@@ -6,8 +6,9 @@ from .params import (PARAMETER_DEFAULTS, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES
                      PARAMETERS, ParameterError, ParameterSpec, WAcrobotParameters)
 from .dynamics import STATE_NAMES, STATE_UNITS, WAcrobotModel
 from .equilibrium import (Equilibrium, InfeasibleEquilibrium, equilibrium_first_arm,
-                          equilibrium_second_arm, first_arm_limit, first_arm_slope, parameter_C,
-                          second_arm_limit, second_arm_slope)
+                          equilibrium_second_arm, first_arm_limit, first_arm_slope,
+                          gravity_moments, infeasible, parameter_C, second_arm_limit,
+                          second_arm_slope)
 from .integrate import DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, advance, rk4_step, substep_count
 from .linearize import linearize_equilibrium
 
@@ -15,8 +16,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     "WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS", "PARAMETER_NAMES",
-    "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS", "WAcrobotModel", "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium",
-    "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",
+    "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS", "WAcrobotModel",
+    "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium", "gravity_moments",
+    "infeasible", "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",
     "equilibrium_second_arm", "first_arm_slope", "second_arm_slope", "advance", "rk4_step",
     "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT", "linearize_equilibrium",
 ]

@@ -17,6 +17,7 @@ from math import cos, sin
 
 import numpy as np
 
+from .equilibrium import gravity_moments
 from .params import WAcrobotParameters
 
 __all__ = ["WAcrobotModel", "STATE_NAMES", "STATE_UNITS"]
@@ -43,9 +44,9 @@ class WAcrobotModel:
         self.params = p
         # Coefficients that the configuration does not change.
         self._m11 = (p.m1 + p.m2 + p.m3) * p.l1 ** 2 + p.I1
-        self._a = p.m3 * p.l2 + p.m2 * p.lc2          # first-arm gravity moment / g
-        self._b = p.m3 * p.lc3                         # second-arm gravity moment / g
-        self._c = p.m3 * p.l2 * p.lc3                  # elbow coupling
+        # Gravity moments / g of the arms (the manifold's constants, see plant.equilibrium).
+        self._arm1_moment, self._arm2_moment = gravity_moments(p)
+        self._elbow = p.m3 * p.l2 * p.lc3              # elbow coupling
         self._j22 = p.m2 * p.lc2 ** 2 + p.m3 * (p.l2 ** 2 + p.lc3 ** 2) + p.I2 + p.I3
         self._j33 = p.m3 * p.lc3 ** 2 + p.I3
         self._v0 = (p.m1 + p.m2 + p.m3) * p.l1 * p.g   # constant of the paper's eq. 3
@@ -53,18 +54,18 @@ class WAcrobotModel:
         self._l1 = p.l1
         self._reaction = p.wheel_reaction
         # Products the hot path uses.
-        self._l1a = p.l1 * self._a
-        self._l1b = p.l1 * self._b
-        self._ag = self._a * p.g
-        self._bg = self._b * p.g
+        self._l1_arm1 = p.l1 * self._arm1_moment
+        self._l1_arm2 = p.l1 * self._arm2_moment
+        self._g_arm1 = self._arm1_moment * p.g
+        self._g_arm2 = self._arm2_moment * p.g
 
     # -- the equations, written once ---------------------------------------------------------
     def _mass_terms(self, t2, t3):
         """The six distinct elements (M11, M12, M13, M22, M23, M33) of the symmetric M(q)."""
         c2, c23, c3 = cos(t2), cos(t2 + t3), cos(t3)
-        l1, a, b, c = self._l1, self._a, self._b, self._c
-        m13 = l1 * b * c23
-        m12 = l1 * a * c2 + m13
+        l1, arm1, arm2, c = self._l1, self._arm1_moment, self._arm2_moment, self._elbow
+        m13 = l1 * arm2 * c23
+        m12 = l1 * arm1 * c2 + m13
         m23 = self._j33 + c * c3
         m22 = self._j22 + 2.0 * c * c3
         return self._m11, m12, m13, m22, m23, self._j33
@@ -72,13 +73,13 @@ class WAcrobotModel:
     def _bias_terms(self, t2, t3, w2, w3):
         """Coriolis/centrifugal H(q, q') and gravity G(q) terms, each a 3-tuple."""
         s2, s23, s3 = sin(t2), sin(t2 + t3), sin(t3)
-        l1, a, b, c, g = self._l1, self._a, self._b, self._c, self._g
+        l1, arm1, arm2, c, g = self._l1, self._arm1_moment, self._arm2_moment, self._elbow, self._g
         w23 = w2 + w3
-        h1 = -l1 * (a * s2 * w2 * w2 + b * s23 * w23 * w23)
+        h1 = -l1 * (arm1 * s2 * w2 * w2 + arm2 * s23 * w23 * w23)
         h2 = -c * s3 * (2.0 * w2 * w3 + w3 * w3)
         h3 = c * s3 * w2 * w2
-        g3 = -b * g * s23
-        g2 = -a * g * s2 + g3
+        g3 = -arm2 * g * s23
+        g2 = -arm1 * g * s2 + g3
         return (h1, h2, h3), (0.0, g2, g3)
 
     def _generalized_forces(self, tau1, tau2):
@@ -104,20 +105,20 @@ class WAcrobotModel:
         t23 = t2 + t3
         s2 = sin(t2)
         s23 = sin(t23)
-        l1a_c2 = self._l1a * cos(t2)
-        m13 = self._l1b * cos(t23)
+        l1a_c2 = self._l1_arm1 * cos(t2)
+        m13 = self._l1_arm2 * cos(t23)
         m12 = l1a_c2 + m13
-        cc3 = self._c * c3
+        cc3 = self._elbow * c3
         m33 = self._j33
         m23 = m33 + cc3
         m22 = self._j22 + cc3 + cc3
         m11 = self._m11
         w23 = w2 + w3
-        cs3 = self._c * s3
-        bg23 = self._bg * s23
+        cs3 = self._elbow * s3
+        bg23 = self._g_arm2 * s23
         # r = S tau - H - G
-        r1 = tau1 + self._l1a * s2 * w2 * w2 + self._l1b * s23 * w23 * w23
-        r2 = cs3 * (w2 + w23) * w3 + self._ag * s2 + bg23
+        r1 = tau1 + self._l1_arm1 * s2 * w2 * w2 + self._l1_arm2 * s23 * w23 * w23
+        r2 = cs3 * (w2 + w23) * w3 + self._g_arm1 * s2 + bg23
         if self._reaction:
             r2 -= tau1
         r3 = tau2 - cs3 * w2 * w2 + bg23
@@ -148,10 +149,11 @@ class WAcrobotModel:
 
     def energy(self, t1, t2, t3, w1, w2, w3):
         """Total energy T + V [J], with V as in the paper's eq. 3 (wheel-centre height l1 kept)."""
-        a, b, c, d, e, f = self._mass_terms(t2, t3)
-        kinetic = 0.5 * (a * w1 * w1 + d * w2 * w2 + f * w3 * w3) \
-            + b * w1 * w2 + c * w1 * w3 + e * w2 * w3
-        potential = self._v0 + self._g * (self._a * cos(t2) + self._b * cos(t2 + t3))
+        m11, m12, m13, m22, m23, m33 = self._mass_terms(t2, t3)
+        kinetic = 0.5 * (m11 * w1 * w1 + m22 * w2 * w2 + m33 * w3 * w3) \
+            + m12 * w1 * w2 + m13 * w1 * w3 + m23 * w2 * w3
+        potential = self._v0 + self._g * (self._arm1_moment * cos(t2)
+                                          + self._arm2_moment * cos(t2 + t3))
         return kinetic + potential
 
     def input_power(self, w1, w2, w3, tau1, tau2):
@@ -182,8 +184,8 @@ class WAcrobotModel:
     def gravity_jacobian(self, q) -> np.ndarray:
         """dG/dq, 3x3 [N.m/rad]."""
         c2, c23 = cos(float(q[1])), cos(float(q[1]) + float(q[2]))
-        gb = -self._b * self._g * c23
-        ga = -self._a * self._g * c2
+        gb = -self._arm2_moment * self._g * c23
+        ga = -self._arm1_moment * self._g * c2
         return np.array([[0.0, 0.0, 0.0], [0.0, ga + gb, gb], [0.0, gb, gb]])
 
     def state_derivative(self, x, u) -> np.ndarray:

@@ -25,7 +25,7 @@ import numpy as np
 
 from .params import WAcrobotParameters
 
-__all__ = ["Equilibrium", "InfeasibleEquilibrium", "parameter_C", "first_arm_limit",
+__all__ = ["Equilibrium", "InfeasibleEquilibrium", "gravity_moments", "infeasible", "parameter_C", "first_arm_limit",
            "second_arm_limit", "equilibrium_first_arm", "equilibrium_second_arm",
            "first_arm_slope", "second_arm_slope"]
 
@@ -62,10 +62,20 @@ def _default(params):
     return WAcrobotParameters() if params is None else params
 
 
+def gravity_moments(params: WAcrobotParameters | None = None) -> tuple:
+    """Gravity moments / g of the first and second arm: (m3 l2 + m2 lc2, m3 lc3) [kg.m].
+
+    The constants of the manifold: C is their ratio, tau2_eq their product with g and the
+    sine of the arm's angle (eqs. 13, 15, 17); the dynamics' G(q) is built from them too.
+    """
+    p = _default(params)
+    return p.m3 * p.l2 + p.m2 * p.lc2, p.m3 * p.lc3
+
+
 def parameter_C(params: WAcrobotParameters | None = None) -> float:
     """C = (m3 l2 + m2 lc2) / (m3 lc3), eq. 15 (0.7963 for Table 2; the paper prints 0.763)."""
-    p = _default(params)
-    return (p.m3 * p.l2 + p.m2 * p.lc2) / (p.m3 * p.lc3)
+    arm1, arm2 = gravity_moments(params)
+    return arm1 / arm2
 
 
 def first_arm_limit(params: WAcrobotParameters | None = None) -> float:
@@ -84,13 +94,18 @@ def second_arm_limit(params: WAcrobotParameters | None = None) -> float:
     return math.asin(c) if c < 1.0 else math.pi / 2
 
 
+def infeasible(name: str, value: float, limit: float, c: float) -> InfeasibleEquilibrium:
+    """The error for a tracked angle ``name`` = ``value`` outside ``|name| <= limit`` (C = c)."""
+    return InfeasibleEquilibrium(
+        f"no equilibrium for {name} = {value:.6g} rad: with C = {c:.6g} the feasible range is "
+        f"|{name}| <= {limit:.6g} rad ({math.degrees(limit):.4g} deg)")
+
+
 def _check(name, value, ratio, limit, c):
     bad = np.abs(ratio) > 1.0 + 1e-15
     if np.any(bad):
         worst = float(np.asarray(value)[bad].flat[0]) if np.ndim(value) else float(value)
-        raise InfeasibleEquilibrium(
-            f"no equilibrium for {name} = {worst:.6g} rad: with C = {c:.6g} the feasible range is "
-            f"|{name}| <= {limit:.6g} rad ({math.degrees(limit):.4g} deg)")
+        raise infeasible(name, worst, limit, c)
 
 
 def equilibrium_first_arm(theta2, params: WAcrobotParameters | None = None) -> Equilibrium:
@@ -106,7 +121,7 @@ def equilibrium_first_arm(theta2, params: WAcrobotParameters | None = None) -> E
     ratio = -c * np.sin(theta2)
     _check("theta2", theta2, ratio, first_arm_limit(p), c)
     theta3_abs = np.arcsin(np.clip(ratio, -1.0, 1.0))
-    tau2 = (p.m3 * p.l2 + p.m2 * p.lc2) * p.g * np.sin(theta2)
+    tau2 = gravity_moments(p)[0] * p.g * np.sin(theta2)
     return _equilibrium(theta2, theta3_abs, tau2)
 
 
@@ -123,7 +138,7 @@ def equilibrium_second_arm(theta3_abs, params: WAcrobotParameters | None = None)
     ratio = -np.sin(theta3_abs) / c
     _check("theta3_abs", theta3_abs, ratio, second_arm_limit(p), c)
     theta2 = np.arcsin(np.clip(ratio, -1.0, 1.0))
-    tau2 = -p.m3 * p.lc3 * p.g * np.sin(theta3_abs)
+    tau2 = -gravity_moments(p)[1] * p.g * np.sin(theta3_abs)
     return _equilibrium(theta2, theta3_abs, tau2)
 
 

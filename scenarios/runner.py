@@ -173,7 +173,7 @@ def _write_log(path, scenario, result):
 
 
 # -- the command ----------------------------------------------------------------------------------
-def format_table(rows) -> str:
+def metrics_table(rows) -> str:
     """Markdown table of the main metrics of several scenarios."""
     head = ("| scenario | status | max x err [m] | max theta2 err [rad] | max theta3_abs err "
             "[rad] | final x err [m] | final arm err [rad] | peak tau1 [N.m] | peak tau2 [N.m] "
@@ -222,7 +222,7 @@ def main_run(args) -> int:
             print(f"{s.name:16s} ok: max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
                   f"{e[s.arm_name]['max']:.4g} rad, wall {metrics['wall_time']:.2f} s "
                   f"-> {out / s.name}", flush=True)
-    table = format_table(rows)
+    table = metrics_table(rows)
     (out / "summary.md").write_text(table + "\n", encoding="utf-8")
     write_metrics(out / "summary.json", {"scenarios": rows,
                                          "total_wall_time": _time.perf_counter() - t_start})
