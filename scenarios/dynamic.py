@@ -19,13 +19,11 @@ import numpy as np
 
 from .spec import ScenarioError
 
-__all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
-           "plan_metrics", "NO_LIMIT"]
-
+from controller import NO_LIMIT
 from controller.planner import PLAN_COLUMNS, PLAN_UNITS, PlanError, plan_motion
 
-#: A controller torque limit at or above this value [N.m] means no limit (as in the FMU).
-NO_LIMIT = 1e9
+__all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
+           "plan_metrics"]
 
 _cache: dict = {}
 
