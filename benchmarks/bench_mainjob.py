@@ -171,9 +171,9 @@ def _replace_block(text, name, new):
 
 
 def _summary_table(summary) -> str:
-    from scenarios.runner import format_table
+    from scenarios.runner import metrics_table
 
-    return format_table(summary["scenarios"])
+    return metrics_table(summary["scenarios"])
 
 
 def update(parallel, serial, animation_s, build_s, suite_s, where, out):

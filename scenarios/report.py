@@ -48,7 +48,7 @@ def _e(value) -> str:
 
 
 def _table_html(markdown_table: str) -> str:
-    """A Markdown pipe table (``format_table``'s output) as an HTML table."""
+    """A Markdown pipe table (``metrics_table``'s output) as an HTML table."""
     lines = [line.strip() for line in markdown_table.strip().splitlines() if line.strip()]
     cells = [[c.strip() for c in line.strip("|").split("|")] for line in lines]
     head, body = cells[0], [row for row in cells[2:]]

@@ -17,9 +17,11 @@ column                 unit    meaning
 
 The reference rates of the arms come from the controller's manifold reference
 (:class:`controller.ManifoldReference`) evaluated on the recorded reference inputs
-(:func:`reference_rates`). ``time`` is written from the integer step index (t_k = t0 + k h in
-decimal, e.g. ``0.003``); every other value with 17 significant digits, so that the doubles
-round-trip exactly. The unit of every column is in ``metrics.json`` (``column_units``).
+(:func:`reference_rates`); in the dynamic mode the rows also hold the plan (``theta1_plan ..
+omega3_plan``, ``tau1_ff``, ``tau2_ff``) and the references are the plan's. ``time`` is written
+from the integer step index (t_k = t0 + k h in decimal, e.g. ``0.003``); every other value with
+17 significant digits, so that the doubles round-trip exactly. The unit of every column is in
+``metrics.json`` (``column_units``).
 
 The CSV is written as the run goes (:class:`ResultWriter` is the master's sink), so a failed run
 keeps every row it produced; the failure itself is stated in ``metrics.json`` (``"status":
@@ -48,7 +50,9 @@ UNITS = {"time": "s", "x": "m", "theta1": "rad", "theta2": "rad", "theta3": "rad
          "omega1": "rad/s", "omega2": "rad/s", "omega3": "rad/s", "theta3_abs": "rad",
          "energy": "J", "x_ref": "m", "v_ref": "m/s", "arm_ref": "rad", "arm_rate_ref": "rad/s",
          "theta2_ref": "rad", "theta3_abs_ref": "rad", "tau1": "N.m", "tau2": "N.m",
-         "tau2_eq": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
+         "tau2_eq": "N.m", "theta1_plan": "rad", "theta2_plan": "rad", "theta3_plan": "rad",
+         "omega1_plan": "rad/s", "omega2_plan": "rad/s", "omega3_plan": "rad/s",
+         "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
          "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s"}
 
 
@@ -56,11 +60,15 @@ def reference_rates(scenario, columns, data) -> dict:
     """Reference rates of the arms at every row: ``omega2_ref`` and ``omega3_abs_ref`` [rad/s].
 
     They come from the controller's manifold reference (:class:`controller.ManifoldReference`)
-    evaluated on the recorded reference inputs, as the controller computes them.
+    evaluated on the recorded reference inputs, as the controller computes them; in the dynamic
+    mode they are the plan's rates.
     """
     from controller import ManifoldReference
 
     col = {name: data[:, i] for i, name in enumerate(columns)}
+    if "omega2_plan" in col:   # dynamic mode: the references are the plan's
+        omega2_ref = col["omega2_plan"]
+        return {"omega2_ref": omega2_ref, "omega3_abs_ref": omega2_ref + col["omega3_plan"]}
     reference = ManifoldReference(scenario.design_params(), scenario.tracked_arm)
     ref = reference.ref(col["x_ref"], col["v_ref"], col["arm_ref"], col["arm_rate_ref"])
     omega2_ref = np.asarray(ref.state[4], float)
@@ -235,7 +243,7 @@ def compute_metrics(scenario, columns, data, wall_time, status="ok", message=Non
         },
         "wall_time": float(wall_time),
         "real_time_factor": simulated / wall_time if wall_time > 0 else math.nan,
-        "column_units": {name: UNITS[name] for name in (*RESULT_COLUMNS, *ERROR_COLUMNS)},
+        "column_units": {name: UNITS[name] for name in (*columns, *ERROR_COLUMNS)},
     }
     return metrics
 
