@@ -1,0 +1,467 @@
+/* FMI-agnostic core of the native WAcrobotController (see controller_core.h).
+ *
+ * Validation follows the pythonfmu controller in the same order (the design model as
+ * plant.WAcrobotParameters, the torque limits, tracked_arm, Q, R, then the schedule as
+ * controller.GainSchedule), so the first complaint is about the same parameter.
+ *
+ * The manifold comes from the generated equations (plant/equilibrium.py printed by
+ * scenarios/packaging/codegen.py): C and the gravity moments from wac_manifold_moments (bit for
+ * bit plant.parameter_C), the feasible ranges from wac_first/second_arm_limit, and the design
+ * points from wac_equilibrium_first/second_arm, as controller/schedule.py takes them from plant.
+ * The per-step reference evaluates the same closed forms inline with those constants, in the
+ * order of controller/reference.py's scalar path, so both controllers agree to rounding. Every
+ * grid point is also checked to be an equilibrium of the generated model (G2(q_eq) = 0 and
+ * tau2_eq = G3(q_eq) to rounding), so a manifold inconsistent with the dynamics fails loudly.
+ */
+#include "controller_core.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "care.h"
+#include "wacrobot_equations.h"
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+static const char *const PARAMETER_NAMES[WAC_CTRL_NPARAM] = {
+    "m1", "m2", "m3", "l1", "l2", "l3", "lc2", "lc3", "I1", "I2", "I3", "g"};
+static const char *const PARAMETER_UNITS[WAC_CTRL_NPARAM] = {
+    "kg", "kg", "kg", "m", "m", "m", "m", "m", "kg.m2", "kg.m2", "kg.m2", "m/s2"};
+
+/* Table 2 of the paper (plant.WAcrobotParameters defaults). */
+static const double TABLE2[WAC_CTRL_NPARAM] = {
+    1.22, 0.28, 0.72, 0.05, 0.15, 0.45, 0.075, 0.225, 1.53e-3, 5.98e-4, 1.3138e-2, 9.81};
+static const double DEFAULT_Q[6] = {10.0, 100.0, 100.0, 0.0, 0.0, 0.0};
+static const double DEFAULT_R[2] = {0.1, 0.1};
+/* controller.schedule.DEFAULT_SCHEDULE per tracked arm */
+static const double DEFAULT_RANGE[3][2] = {{0.0, 0.0}, {-1.2, 1.2}, {-0.8, 0.8}};
+static const char *const TRACKED_NAME[3] = {"", "theta2", "theta3_abs"};
+
+const char *wac_ctrl_parameter_name(int i)
+{
+    return (i >= 0 && i < WAC_CTRL_NPARAM) ? PARAMETER_NAMES[i] : "?";
+}
+
+static void say(char *msg, size_t size, const char *fmt, ...)
+{
+    if (!msg || size == 0) return;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, size, fmt, ap);
+    va_end(ap);
+}
+
+void wac_ctrl_default_params(wac_ctrl_params *p)
+{
+    memset(p, 0, sizeof *p);
+    memcpy(p->design, TABLE2, sizeof TABLE2);
+    p->wheel_reaction = 0;
+    p->tracked_arm = 1;
+    memcpy(p->Q, DEFAULT_Q, sizeof DEFAULT_Q);
+    memcpy(p->R, DEFAULT_R, sizeof DEFAULT_R);
+    p->schedule_min = p->schedule_max = 0.0;
+    p->schedule_points = WAC_CTRL_DEFAULT_POINTS;
+    p->tau1_max = p->tau2_max = WAC_CTRL_NO_LIMIT;
+}
+
+int wac_ctrl_same_params(const wac_ctrl_params *a, const wac_ctrl_params *b)
+{
+    for (int i = 0; i < WAC_CTRL_NPARAM; ++i) if (a->design[i] != b->design[i]) return 0;
+    for (int i = 0; i < 6; ++i) if (a->Q[i] != b->Q[i]) return 0;
+    return (!a->wheel_reaction) == (!b->wheel_reaction) && a->tracked_arm == b->tracked_arm
+           && a->R[0] == b->R[0] && a->R[1] == b->R[1]
+           && a->schedule_min == b->schedule_min && a->schedule_max == b->schedule_max
+           && a->schedule_points == b->schedule_points
+           && a->tau1_max == b->tau1_max && a->tau2_max == b->tau2_max;
+}
+
+wac_ctrl *wac_ctrl_create(void)
+{
+    return calloc(1, sizeof(wac_ctrl));
+}
+
+void wac_ctrl_destroy(wac_ctrl *ctrl)
+{
+    if (!ctrl) return;
+    wac_ctrl_release(ctrl);
+    free(ctrl);
+}
+
+int wac_ctrl_table(const wac_ctrl *ctrl, const double **grid, const double **gains)
+{
+    if (!ctrl->ready) return 0;
+    if (grid) *grid = ctrl->grid;
+    if (gains) *gains = ctrl->gains;
+    return ctrl->points;
+}
+
+void wac_ctrl_release(wac_ctrl *ctrl)
+{
+    free(ctrl->grid);
+    free(ctrl->gains);
+    free(ctrl->base);
+    free(ctrl->delta);
+    ctrl->grid = ctrl->gains = ctrl->base = ctrl->delta = NULL;
+    ctrl->ready = 0;
+}
+
+/* ---- validation (messages as the pythonfmu controller's) ----------------------------------- */
+
+static wac_ctrl_status check_design_model(const double *d, char *msg, size_t size)
+{
+    for (int i = 0; i < WAC_CTRL_NPARAM; ++i) {
+        double v = d[i];
+        if (!isfinite(v)) {
+            say(msg, size, "parameter %s = %g is not finite", PARAMETER_NAMES[i], v);
+            return WAC_CTRL_INVALID_PARAMETER;
+        }
+        if (i == WAC_P_g ? v < 0.0 : !(v > 0.0)) {
+            say(msg, size, "parameter %s = %.15g %s must be %s", PARAMETER_NAMES[i], v,
+                PARAMETER_UNITS[i], i == WAC_P_g ? ">= 0" : "positive");
+            return WAC_CTRL_INVALID_PARAMETER;
+        }
+    }
+    if (d[WAC_P_lc2] > d[WAC_P_l2]) {
+        say(msg, size, "parameter lc2 = %.15g m must not exceed l2 = %.15g m", d[WAC_P_lc2], d[WAC_P_l2]);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    if (d[WAC_P_lc3] > d[WAC_P_l3]) {
+        say(msg, size, "parameter lc3 = %.15g m must not exceed l3 = %.15g m", d[WAC_P_lc3], d[WAC_P_l3]);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    return WAC_CTRL_OK;
+}
+
+static wac_ctrl_status torque_limit(const char *name, double value, double *limit,
+                                    char *msg, size_t size)
+{
+    if (value >= WAC_CTRL_NO_LIMIT) value = INFINITY;
+    if (!(value > 0.0)) {   /* also refuses nan */
+        say(msg, size, "%s = %.15g N.m must be positive (%g or more = no limit)", name, value,
+            WAC_CTRL_NO_LIMIT);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    *limit = value;
+    return WAC_CTRL_OK;
+}
+
+static wac_ctrl_status check_weights(const wac_ctrl_params *p, char *msg, size_t size)
+{
+    for (int i = 0; i < 6; ++i) {
+        if (!isfinite(p->Q[i])) {
+            say(msg, size, "Q%d = %g must be finite", i + 1, p->Q[i]);
+            return WAC_CTRL_INVALID_PARAMETER;
+        }
+        if (p->Q[i] < 0.0) {
+            say(msg, size, "Q%d = %g must be non-negative (Q must be positive semi-definite)",
+                i + 1, p->Q[i]);
+            return WAC_CTRL_INVALID_PARAMETER;
+        }
+    }
+    for (int i = 0; i < 2; ++i) {
+        if (!isfinite(p->R[i])) {
+            say(msg, size, "R%d = %g must be finite", i + 1, p->R[i]);
+            return WAC_CTRL_INVALID_PARAMETER;
+        }
+        if (!(p->R[i] > 0.0)) {
+            say(msg, size, "R%d = %g must be positive (R must be positive definite)",
+                i + 1, p->R[i]);
+            return WAC_CTRL_INVALID_PARAMETER;
+        }
+    }
+    return WAC_CTRL_OK;
+}
+
+/* ---- manifold ------------------------------------------------------------------------------ */
+
+static void manifold_constants(wac_ctrl *c, const double *design)
+{
+    double first, second;
+    wac_manifold_moments(design, &first, &second);   /* m3 l2 + m2 lc2, m3 lc3 */
+    c->c = first / second;                           /* == wac_parameter_C, eq. 15 */
+    c->first_moment_g = first * design[WAC_P_g];
+    c->second_moment_g = second * design[WAC_P_g];
+    c->inv_l1 = 1.0 / design[WAC_P_l1];
+    c->limit = c->tracked_arm == 1 ? wac_first_arm_limit(design) : wac_second_arm_limit(design);
+}
+
+static void infeasible(const wac_ctrl *c, double value, char *msg, size_t size)
+{
+    const char *name = TRACKED_NAME[c->tracked_arm];
+    say(msg, size, "no equilibrium for %s = %.6g rad: with C = %.6g the feasible range is "
+        "|%s| <= %.6g rad (%.4g deg)", name, value, c->c, name, c->limit,
+        c->limit * 180.0 / M_PI);
+}
+
+/* The manifold point and rates for the tracked angle sigma and its rate (reference.py's scalar
+ * path, the same operations in the same order). */
+static wac_ctrl_status manifold_point(const wac_ctrl *ctrl, double sigma, double rate,
+                                      double *theta2, double *theta3_abs, double *omega2,
+                                      double *omega3_abs, double *tau2, char *msg, size_t size)
+{
+    double c = ctrl->c;
+    if (!(-ctrl->limit <= sigma && sigma <= ctrl->limit)) {   /* also refuses nan */
+        infeasible(ctrl, sigma, msg, size);
+        return WAC_CTRL_INFEASIBLE_REFERENCE;
+    }
+    if (ctrl->tracked_arm == 1) {
+        double s2 = sin(sigma);
+        double ratio = -c * s2;
+        ratio = ratio < -1.0 ? -1.0 : (ratio > 1.0 ? 1.0 : ratio);
+        double root = 1.0 - ratio * ratio;
+        *theta2 = sigma;
+        *omega2 = rate;
+        *theta3_abs = asin(ratio);
+        /* d theta3_abs / d theta2 = -C cos theta2 / sqrt(1 - C^2 sin^2 theta2) */
+        *omega3_abs = -c * cos(sigma) / sqrt(root > 1e-300 ? root : 1e-300) * rate;
+        *tau2 = ctrl->first_moment_g * s2;
+    } else {
+        double s3 = sin(sigma);
+        double ratio = -s3 / c;
+        ratio = ratio < -1.0 ? -1.0 : (ratio > 1.0 ? 1.0 : ratio);
+        double root = 1.0 - ratio * ratio;
+        *theta3_abs = sigma;
+        *omega3_abs = rate;
+        *theta2 = asin(ratio);
+        if (root > 0.0) {
+            *omega2 = -cos(sigma) / c / sqrt(root) * rate;
+        } else if (rate == 0.0) {
+            *omega2 = 0.0;
+        } else {
+            say(msg, size, "theta3_abs = %.6g rad is at the edge of the feasible range "
+                "|theta3_abs| <= %.6g rad, where the first arm's rate would be unbounded: "
+                "arm_rate_ref must be 0 there", sigma, ctrl->limit);
+            return WAC_CTRL_INFEASIBLE_REFERENCE;
+        }
+        *tau2 = -ctrl->second_moment_g * s3;
+    }
+    return WAC_CTRL_OK;
+}
+
+/* ---- design -------------------------------------------------------------------------------- */
+
+static wac_ctrl_status design_point(const wac_ctrl *c, const wac_ctrl_params *p, double sigma,
+                                    int index, double K[12], wac_care_info *info,
+                                    char *msg, size_t size)
+{
+    const char *name = TRACKED_NAME[c->tracked_arm];
+    double eq[5];   /* theta2, theta3 (relative), theta3_abs, tau1, tau2 */
+    int found = c->tracked_arm == 1 ? wac_equilibrium_first_arm(p->design, sigma, eq)
+                                    : wac_equilibrium_second_arm(p->design, sigma, eq);
+    if (found != 0) {
+        say(msg, size, "LQR design failed at %s = %.6g rad (grid point %d of %d): no "
+            "equilibrium there", name, sigma, index + 1, c->points);
+        return WAC_CTRL_DESIGN_FAILED;
+    }
+    double tau2 = eq[4];
+    /* The manifold point must be an equilibrium of the generated model (see file comment). */
+    double q[3] = {0.0, eq[0], eq[1]}, G[3];
+    wac_gravity(p->design, q, G);
+    double scale = fabs(c->first_moment_g) + fabs(c->second_moment_g);
+    if (fabs(G[1]) > 1e-12 * scale || fabs(G[2] - tau2) > 1e-12 * scale) {
+        say(msg, size, "LQR design failed at %s = %.6g rad (grid point %d of %d): the manifold "
+            "point is not an equilibrium of the generated model (G2 = %.3g N.m, G3 - tau2_eq = "
+            "%.3g N.m)", name, sigma, index + 1, c->points, G[1], G[2] - tau2);
+        return WAC_CTRL_DESIGN_FAILED;
+    }
+    double x[6] = {0.0, eq[0], eq[1], 0.0, 0.0, 0.0}, u[2] = {0.0, tau2};
+    double A[36], B[12], Q[36] = {0}, P[36];
+    wac_jacobians(p->design, p->wheel_reaction != 0, x, u, A, B);
+    for (int i = 0; i < 6; ++i) Q[i * 6 + i] = p->Q[i];
+    for (int i = 0; i < 36; ++i)
+        if (!isfinite(A[i]) || (i < 12 && !isfinite(B[i]))) {
+            say(msg, size, "LQR design failed at %s = %.6g rad (grid point %d of %d): the "
+                "linearisation is not finite", name, sigma, index + 1, c->points);
+            return WAC_CTRL_DESIGN_FAILED;
+        }
+    wac_care_status st = wac_care_solve(A, B, Q, p->R, P, K, info);
+    if (st != WAC_CARE_OK) {
+        say(msg, size, "LQR design failed at %s = %.6g rad (grid point %d of %d): %s", name,
+            sigma, index + 1, c->points, wac_care_status_text(st));
+        return WAC_CTRL_DESIGN_FAILED;
+    }
+    return WAC_CTRL_OK;
+}
+
+wac_ctrl_status wac_ctrl_design(wac_ctrl *ctrl, const wac_ctrl_params *params,
+                                char *msg, size_t size)
+{
+    wac_ctrl c;
+    wac_ctrl_status st;
+    memset(&c, 0, sizeof c);
+    c.params = *params;
+    const wac_ctrl_params *p = &c.params;
+
+    if ((st = check_design_model(p->design, msg, size)) != WAC_CTRL_OK) return st;
+    if ((st = torque_limit("tau1_max", p->tau1_max, &c.tau1_max, msg, size)) != WAC_CTRL_OK)
+        return st;
+    if ((st = torque_limit("tau2_max", p->tau2_max, &c.tau2_max, msg, size)) != WAC_CTRL_OK)
+        return st;
+    c.saturate = isfinite(c.tau1_max) || isfinite(c.tau2_max);
+    if (p->tracked_arm != 1 && p->tracked_arm != 2) {
+        say(msg, size, "tracked_arm = %d is invalid: use 1 (first-arm angle theta2) or 2 "
+            "(absolute second-arm angle theta3_abs)", p->tracked_arm);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    c.tracked_arm = p->tracked_arm;
+    if ((st = check_weights(p, msg, size)) != WAC_CTRL_OK) return st;
+
+    /* Schedule range: 0 and 0 with more than one point selects the tracked arm's default. */
+    int n = p->schedule_points;
+    double lo = p->schedule_min, hi = p->schedule_max;
+    if (lo == 0.0 && hi == 0.0 && n > 1) {
+        lo = DEFAULT_RANGE[c.tracked_arm][0];
+        hi = DEFAULT_RANGE[c.tracked_arm][1];
+    }
+    if (n < 1 || n > WAC_CTRL_MAX_POINTS) {
+        say(msg, size, "schedule_points = %d must be an integer in 1..%d", n,
+            WAC_CTRL_MAX_POINTS);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    if (!isfinite(lo) || !isfinite(hi)) {
+        say(msg, size, "%s = %g must be finite", isfinite(lo) ? "schedule_max" : "schedule_min",
+            isfinite(lo) ? hi : lo);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    manifold_constants(&c, p->design);
+    if (!(-c.limit <= lo && lo <= hi && hi <= c.limit)) {
+        say(msg, size, "schedule range [%g, %g] rad must satisfy -%.6g <= schedule_min <= "
+            "schedule_max <= %.6g rad: the feasible range of %s on the manifold (C = %.6g)",
+            lo, hi, c.limit, c.limit, TRACKED_NAME[c.tracked_arm], c.c);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    if (n == 1 && lo != hi) {
+        say(msg, size, "schedule_points = 1 (a fixed gain) needs schedule_min == schedule_max");
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    if (n > 1 && !(lo < hi)) {
+        say(msg, size, "schedule_points = %d needs schedule_min < schedule_max, got [%g, %g]",
+            n, lo, hi);
+        return WAC_CTRL_INVALID_PARAMETER;
+    }
+    c.schedule_min = lo;
+    c.schedule_max = hi;
+    c.points = n;
+    c.intervals = n > 1 ? n - 1 : 1;
+    c.inv_spacing = n > 1 ? (double)(n - 1) / (hi - lo) : 0.0;
+
+    c.grid = malloc(sizeof(double) * (size_t)n);
+    c.gains = malloc(sizeof(double) * 12 * (size_t)n);
+    c.base = malloc(sizeof(double) * 12 * (size_t)c.intervals);
+    c.delta = malloc(sizeof(double) * 12 * (size_t)c.intervals);
+    if (!c.grid || !c.gains || !c.base || !c.delta) {
+        wac_ctrl_release(&c);
+        say(msg, size, "out of memory for a gain table of %d points", n);
+        return WAC_CTRL_NO_MEMORY;
+    }
+    /* numpy.linspace: lo + j * step, the last point exactly hi */
+    double step = n > 1 ? (hi - lo) / (double)(n - 1) : 0.0;
+    for (int j = 0; j < n; ++j) c.grid[j] = (double)j * step + lo;
+    if (n > 1) c.grid[n - 1] = hi;
+
+    for (int j = 0; j < n; ++j) {
+        wac_care_info info;
+        st = design_point(&c, p, c.grid[j], j, c.gains + 12 * j, &info, msg, size);
+        if (st != WAC_CTRL_OK) { wac_ctrl_release(&c); return st; }
+        if (info.sign_iterations > c.max_sign_iterations) c.max_sign_iterations = info.sign_iterations;
+        if (info.newton_steps > c.max_newton_steps) c.max_newton_steps = info.newton_steps;
+        if (info.residual > c.max_residual) c.max_residual = info.residual;
+    }
+    /* Per interval the gain at its left end and the difference to its right end. */
+    if (n == 1) {
+        memcpy(c.base, c.gains, sizeof(double) * 12);
+        memset(c.delta, 0, sizeof(double) * 12);
+    } else {
+        for (int i = 0; i < c.intervals; ++i)
+            for (int k = 0; k < 12; ++k) {
+                c.base[12 * i + k] = c.gains[12 * i + k];
+                c.delta[12 * i + k] = c.gains[12 * (i + 1) + k] - c.gains[12 * i + k];
+            }
+    }
+    c.ready = 1;
+    wac_ctrl_release(ctrl);
+    *ctrl = c;
+    if (msg && size) msg[0] = '\0';
+    return WAC_CTRL_OK;
+}
+
+/* ---- law ----------------------------------------------------------------------------------- */
+
+/* (interval index, fraction in [0, 1]) of sigma on the grid, clamped (schedule.py locate). */
+static void locate(const wac_ctrl *c, double sigma, int *index, double *fraction)
+{
+    double pos = (sigma - c->schedule_min) * c->inv_spacing;
+    if (pos <= 0.0) { *index = 0; *fraction = 0.0; return; }
+    if (pos >= c->intervals) {
+        *index = c->intervals - 1;
+        *fraction = c->inv_spacing != 0.0 ? 1.0 : 0.0;
+        return;
+    }
+    int i = (int)pos;
+    *index = i;
+    *fraction = pos - i;
+}
+
+void wac_ctrl_gain(const wac_ctrl *c, double sigma, double K[12])
+{
+    int i;
+    double f;
+    locate(c, sigma, &i, &f);
+    for (int k = 0; k < 12; ++k) K[k] = c->base[12 * i + k] + f * c->delta[12 * i + k];
+}
+
+wac_ctrl_status wac_ctrl_reference(const wac_ctrl *ctrl, double x_ref, double v_ref,
+                                   double arm_ref, double arm_rate_ref, double state[6],
+                                   double ref[3], char *msg, size_t size)
+{
+    double theta2, theta3_abs, omega2, omega3_abs, tau2;
+    wac_ctrl_status st = manifold_point(ctrl, arm_ref, arm_rate_ref, &theta2, &theta3_abs,
+                                        &omega2, &omega3_abs, &tau2, msg, size);
+    if (st != WAC_CTRL_OK) return st;
+    state[0] = x_ref * ctrl->inv_l1;
+    state[1] = theta2;
+    state[2] = theta3_abs - theta2;
+    state[3] = v_ref * ctrl->inv_l1;
+    state[4] = omega2;
+    state[5] = omega3_abs - omega2;
+    ref[0] = theta2;
+    ref[1] = theta3_abs;
+    ref[2] = tau2;
+    return WAC_CTRL_OK;
+}
+
+wac_ctrl_status wac_ctrl_output(const wac_ctrl *ctrl, const double x[6], const double refs[4],
+                                double out[5], char *msg, size_t size)
+{
+    double r[6], ref[3], e[6];
+    wac_ctrl_status st = wac_ctrl_reference(ctrl, refs[0], refs[1], refs[2], refs[3], r, ref,
+                                            msg, size);
+    if (st != WAC_CTRL_OK) return st;
+    for (int k = 0; k < 6; ++k) e[k] = x[k] - r[k];
+    int i;
+    double f;
+    locate(ctrl, refs[2], &i, &f);
+    const double *a = ctrl->base + 12 * i, *d = ctrl->delta + 12 * i;
+    /* K(sigma) e = K_i e + f (K_{i+1} - K_i) e, summed in law.py's order */
+    double ka = a[0] * e[0] + a[1] * e[1] + a[2] * e[2] + a[3] * e[3] + a[4] * e[4] + a[5] * e[5];
+    double kd = d[0] * e[0] + d[1] * e[1] + d[2] * e[2] + d[3] * e[3] + d[4] * e[4] + d[5] * e[5];
+    double tau1 = -(ka + f * kd);
+    ka = a[6] * e[0] + a[7] * e[1] + a[8] * e[2] + a[9] * e[3] + a[10] * e[4] + a[11] * e[5];
+    kd = d[6] * e[0] + d[7] * e[1] + d[8] * e[2] + d[9] * e[3] + d[10] * e[4] + d[11] * e[5];
+    double tau2 = ref[2] - (ka + f * kd);
+    if (ctrl->saturate) {
+        tau1 = tau1 > ctrl->tau1_max ? ctrl->tau1_max : (tau1 < -ctrl->tau1_max ? -ctrl->tau1_max : tau1);
+        tau2 = tau2 > ctrl->tau2_max ? ctrl->tau2_max : (tau2 < -ctrl->tau2_max ? -ctrl->tau2_max : tau2);
+    }
+    out[0] = tau1;
+    out[1] = tau2;
+    out[2] = ref[0];
+    out[3] = ref[1];
+    out[4] = ref[2];
+    return WAC_CTRL_OK;
+}
