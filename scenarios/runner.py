@@ -219,7 +219,12 @@ def main_run(args) -> int:
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
     try:
-        fmu_paths = ensure_fmus(args.fmu_dir, quiet=args.quiet)
+        if getattr(args, "native", False):
+            from scenarios.packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
+            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
+                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
+        else:
+            fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
@@ -257,8 +262,11 @@ def register(subparsers):
                    help="communication step [s] (default: the scenario's, 1 ms)")
     p.add_argument("--coupling", choices=COUPLINGS, default=None,
                    help="coupling scheme (default: the scenario's, gauss-seidel)")
-    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
-                   help="where the FMUs are (built there if missing or stale; default: %(default)s)")
+    p.add_argument("--fmu-dir", default=None,
+                   help=f"where the FMUs are (built there if missing or stale; default: "
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native)")
+    p.add_argument("--native", action="store_true",
+                   help="use the native C FMUs (wacrobot build --native) instead of pythonfmu's")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

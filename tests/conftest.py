@@ -54,3 +54,14 @@ def open_plant(plant_fmu, plant_unzip_dir):
     yield factory
     for fmu in opened:
         fmu.close()
+
+
+@pytest.fixture(scope="session")
+def native_fmu_dir(tmp_path_factory, request) -> Path:
+    """Folder holding the freshly built native FMUs (compiled once; binaries cached by source
+    hash in pytest's cache folder). A model whose C sources do not exist yet is absent."""
+    from scenarios.packaging.native import build_native_fmus
+
+    out = tmp_path_factory.mktemp("fmu_native")
+    build_native_fmus(out, cache_dir=request.config.cache.mkdir("wacrobot-native"))
+    return out

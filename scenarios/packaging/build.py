@@ -147,13 +147,21 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
 
 
 def register(subparsers):
-    p = subparsers.add_parser("build", help="build the plant and controller FMUs",
-                              description="Build the FMI 2.0 co-simulation FMUs with pythonfmu.")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default: %(default)s)")
+    p = subparsers.add_parser("build", help="build the plant, controller and reference FMUs",
+                              description="Build the FMI 2.0 FMUs: with pythonfmu (default), or "
+                                          "as native C FMUs (--native: ME + CS plant, no Python "
+                                          "needed by the host; needs a C compiler).")
+    p.add_argument("--native", action="store_true",
+                   help="build the native C FMUs (default folder build/fmu-native)")
+    p.add_argument("--out", default=None,
+                   help=f"output folder (default: {DEFAULT_OUT}, or build/fmu-native with --native)")
     p.set_defaults(func=_cli_build)
 
 
 def _cli_build(args) -> int:
-    for name, path in build_fmus(args.out).items():
+    if args.native:
+        from .native import cli_build_native
+        return cli_build_native(args.out)
+    for name, path in build_fmus(args.out or DEFAULT_OUT).items():
         print(f"built {name}: {path}")
     return 0

@@ -28,6 +28,7 @@ from sympy.printing.precedence import PRECEDENCE
 
 import plant.dynamics
 import plant.equilibrium
+import plant.integrate
 from plant import PARAMETER_NAMES, STATE_NAMES, WAcrobotModel
 
 __all__ = ["OUT_DIR", "generate", "write", "main"]
@@ -182,6 +183,10 @@ _HEADER = """{banner}#ifndef WACROBOT_EQUATIONS_H
 #define WAC_N_STATES 6
 #define WAC_N_INPUTS 2
 {pindex}
+/* plant.integrate: longest RK4 substep accepted [s], most substeps per communication step. */
+#define WAC_MAX_SUBSTEP_LIMIT {max_substep_limit!r}
+#define WAC_MAX_SUBSTEPS {max_substeps}
+
 /* xdot = f(x, u) (plant.WAcrobotModel.derivatives). */
 void wac_derivatives(const double p[12], int wheel_reaction, const double x[6],
                      const double u[2], double xdot[6]);
@@ -335,7 +340,9 @@ def _equations() -> dict:
     banner = _BANNER.format(version=sp.__version__)
     pindex = "".join(f"#define WAC_P_{n} {i}\n" for i, n in enumerate(PARAMETER_NAMES))
     header = _HEADER.format(banner=banner, pnames=" ".join(PARAMETER_NAMES),
-                            xnames=" ".join(STATE_NAMES), pindex=pindex)
+                            xnames=" ".join(STATE_NAMES), pindex=pindex,
+                            max_substep_limit=plant.integrate.MAX_SUBSTEP_LIMIT,
+                            max_substeps=plant.integrate.MAX_SUBSTEPS)
     src = [_SOURCE_HEAD.format(banner=banner)]
     lines = []
     px = [(_P, "p"), (_X, "x"), (_U, "u")]

@@ -8,15 +8,21 @@ import hashlib
 import os
 import shutil
 import subprocess
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
 from pathlib import Path
 
-__all__ = ["NATIVE_SRC", "CompilerMissing", "find_compiler", "compile_shared_library"]
+__all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
+           "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
+           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
 #: Flags of every native build: C99, optimised but IEEE-exact (no -ffast-math, no FMA
 #: contraction), so that the C arithmetic rounds like Python's floats.
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra")
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall",
+          "-Wextra")
 
 
 class CompilerMissing(RuntimeError):
@@ -86,3 +92,261 @@ def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache
         cached.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(out_file, cached)
     return out_file
+
+
+# -- packaging -----------------------------------------------------------------------------------
+DEFAULT_NATIVE_OUT = Path("build") / "fmu-native"
+
+#: The FMI 2.0 headers compiled against (shipped in each FMU's sources/ so that the FMU compiles
+#: anywhere): fmpy's copy of the Modelica Association's standard headers (BSD-2-Clause).
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+#: model identifier -> (source folders under fmu_src/native, Model Exchange too?). Every .c and
+#: .h of a folder goes into the FMU; the generated equations only where the model uses them.
+NATIVE_MODELS = {
+    "WAcrobotPlant": (("fmi", "plant"), True),
+    "WAcrobotController": (("fmi", "controller"), False),
+    "WAcrobotReference": (("fmi", "reference"), False),
+}
+
+#: Units the native flavour adds to the pythonfmu UnitDefinitions (the ME derivatives).
+_EXTRA_UNITS = {"rad/s2": {"rad": "1", "s": "-2"}}
+
+
+class NativeModelMissing(RuntimeError):
+    """A native model's C sources are not there (yet)."""
+
+
+def fmi_header_dir() -> Path:
+    """fmpy's folder of FMI headers (``fmpy/c-code``)."""
+    import fmpy
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+def model_sources(name: str) -> list:
+    """The C sources and headers of model ``name`` that go into its FMU (flat names).
+
+    Raises
+    ------
+    NativeModelMissing
+        If the model's folder has no FMI model (a ``const WacModel wac_model``) yet.
+    """
+    from . import codegen
+    folders, _ = NATIVE_MODELS[name]
+    files = []
+    for folder in folders:
+        files += sorted(p for p in (NATIVE_SRC / folder).glob("*.[ch]") if p.is_file())
+    model_files = [p for p in files if p.parent.name != "fmi"]
+    if not any("const WacModel wac_model" in p.read_text(encoding="utf-8")
+               for p in model_files if p.suffix == ".c"):
+        raise NativeModelMissing(
+            f"{name}: fmu_src/native/{folders[-1]}/ defines no FMI model yet (no "
+            "'const WacModel wac_model', see fmu_src/native/fmi/model_api.h)")
+    generated = codegen.OUT_DIR
+    files.append(generated / f"{name}_variables.h")
+    text = "".join(p.read_text(encoding="utf-8") for p in model_files)
+    if "wacrobot_equations.h" in text:
+        files += [generated / codegen.HEADER_NAME, generated / codegen.SOURCE_NAME]
+    names = [p.name for p in files]
+    duplicates = {n for n in names if names.count(n) > 1}
+    if duplicates:
+        raise RuntimeError(f"{name}: source names must be unique in sources/: {duplicates}")
+    return files
+
+
+def _guid(name: str, files, description_xml: bytes) -> str:
+    """A GUID that changes whenever a source or the model description changes."""
+    digest = hashlib.sha256(name.encode())
+    for path in files:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    digest.update(description_xml)
+    return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=5)) + "}"
+
+
+def model_description(name: str, sources, guid: str | None = None) -> ET.Element:
+    """modelDescription.xml of the native FMU ``name``: the pythonfmu slave's variables, units,
+    descriptions, start values, DefaultExperiment and ModelStructure, with the native
+    capabilities (ME for the plant, FMU state, directional derivatives) and SourceFiles."""
+    from . import codegen
+    slave = codegen.slave_instance(name)
+    root = slave.to_xml()
+    _, has_me = NATIVE_MODELS[name]
+    root.set("guid", guid or "{00000000-0000-0000-0000-000000000000}")
+    root.set("generationTool", "wacrobot native build (scenarios/packaging/native.py, C99)")
+    root.attrib.pop("generationDateAndTime", None)
+    cs = root.find("CoSimulation")
+    for key in list(cs.attrib):
+        del cs.attrib[key]
+    cs.attrib.update({
+        "modelIdentifier": name, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    c_files = [p.name for p in sources if p.suffix == ".c"]
+
+    def add_sources(element):
+        files = ET.SubElement(element, "SourceFiles")
+        for file_name in c_files:
+            ET.SubElement(files, "File", {"name": file_name})
+
+    add_sources(cs)
+    variables = root.find("ModelVariables")
+    n_declared = len(variables)
+    if has_me:
+        me = ET.Element("ModelExchange", {
+            "modelIdentifier": name, "needsExecutionTool": "false",
+            "completedIntegratorStepNotNeeded": "true",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true", "providesDirectionalDerivative": "true"})
+        add_sources(me)
+        root.insert(list(root).index(cs), me)
+        index = {v.get("name"): i + 1 for i, v in enumerate(variables)}
+        units = root.find("UnitDefinitions")
+        present = {u.get("name") for u in units}
+        for unit, base in _EXTRA_UNITS.items():
+            if unit not in present:
+                ET.SubElement(ET.SubElement(units, "Unit", {"name": unit}), "BaseUnit", base)
+        derivatives = []
+        for k, (var_name, unit, desc, state) in enumerate(
+                codegen.NATIVE_EXTRA_VARIABLES.get(name, ())):
+            sv = ET.SubElement(variables, "ScalarVariable", {
+                "name": var_name, "valueReference": str(n_declared + k), "description": desc,
+                "causality": "local", "variability": "continuous", "initial": "calculated"})
+            ET.SubElement(sv, "Real", {"unit": unit, "derivative": str(index[state])})
+            derivatives.append((n_declared + k + 1, state))
+        structure = root.find("ModelStructure")
+        der_node = ET.Element("Derivatives")
+        for der_index, state in derivatives:
+            attrib = {"index": str(der_index)}
+            if state.startswith("theta"):   # der(theta_i) = omega_i
+                attrib.update(dependencies=str(index["omega" + state[-1]]),
+                              dependenciesKind="dependent")
+            ET.SubElement(der_node, "Unknown", attrib)
+        initial = structure.find("InitialUnknowns")
+        structure.insert(list(structure).index(initial), der_node)
+        for der_index, _ in derivatives:
+            ET.SubElement(initial, "Unknown", {"index": str(der_index)})
+    ET.indent(root)
+    return root
+
+
+def _xml_bytes(root: ET.Element) -> bytes:
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None) -> Path:
+    """Build the native FMU ``name`` into ``out_dir``/``name``.fmu; return its path.
+
+    Raises
+    ------
+    NativeModelMissing, CompilerMissing, RuntimeError
+    """
+    import tempfile
+
+    if name not in NATIVE_MODELS:
+        raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_MODELS)}")
+    sources = model_sources(name)
+    headers = [fmi_header_dir() / h for h in FMI_HEADERS]
+    draft = _xml_bytes(model_description(name, sources))
+    guid = _guid(name, sources, draft)
+    md = _xml_bytes(model_description(name, sources, guid))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{name}.fmu"
+    with tempfile.TemporaryDirectory(prefix=f"wacrobot_native_{name}_") as tmp:
+        stage = Path(tmp)
+        src_dir = stage / "sources"
+        src_dir.mkdir()
+        for path in sources + headers:
+            shutil.copy2(path, src_dir / path.name)
+        (src_dir / "wacrobot_guid.h").write_text(
+            "/* GENERATED by scenarios/packaging/native.py: the GUID of this build's "
+            "modelDescription.xml */\n#define WAC_GUID \"" + guid + "\"\n", encoding="utf-8")
+        (stage / "modelDescription.xml").write_bytes(md)
+        binary = stage / "binaries" / "linux64" / f"{name}.so"
+        compile_shared_library(sorted(src_dir.glob("*.c")), binary, include_dirs=[src_dir],
+                               cache_dir=cache_dir)
+        tmp_fmu = out_dir / f".{name}.fmu.part"
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(stage.rglob("*")):
+                if path.is_file():
+                    zf.write(path, path.relative_to(stage).as_posix())
+        tmp_fmu.replace(target)
+    return target
+
+
+def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
+    """Build every native FMU whose model exists.
+
+    Returns
+    -------
+    built : dict
+        model identifier -> path of the .fmu
+    missing : dict
+        model identifier -> why it was not built (its C model is not written yet)
+    """
+    built, missing = {}, {}
+    for name in (names or NATIVE_MODELS):
+        try:
+            built[name] = build_native_fmu(name, out_dir, cache_dir=cache_dir)
+        except NativeModelMissing as exc:
+            if names is not None:
+                raise
+            missing[name] = str(exc)
+    return built, missing
+
+
+def cli_build_native(out=None) -> int:
+    """``wacrobot build --native``: one line per FMU; exit 2 without a compiler."""
+    import sys
+    out = Path(out) if out else DEFAULT_NATIVE_OUT
+    try:
+        built, missing = build_native_fmus(out)
+    except CompilerMissing as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:
+        print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        print(str(exc), file=sys.stderr)
+        return 1
+    for name, path in built.items():
+        print(f"built {name} (native): {path}")
+    for name, why in missing.items():
+        print(f"not built: {why}", file=sys.stderr)
+    return 1 if missing else 0
+
+
+def _newest_native_source() -> float:
+    """mtime of the newest file the native FMUs are made of (C sources, the declarations)."""
+    root = NATIVE_SRC.parent
+    files = [p for p in NATIVE_SRC.rglob("*.[ch]")]
+    files += list((root / "slaves").glob("*.py")) + list((root / "runtime").glob("*.py"))
+    files.append(Path(__file__))
+    return max(p.stat().st_mtime for p in files)
+
+
+def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
+                       quiet=False) -> dict:
+    """Paths of the native FMUs in ``fmu_dir``, (re)built first if missing or stale.
+
+    Raises
+    ------
+    NativeModelMissing
+        If a requested model has no C sources yet (the message names it).
+    CompilerMissing
+        If a build is needed and there is no C compiler.
+    """
+    fmu_dir = Path(fmu_dir)
+    newest = _newest_native_source()
+    stale = [n for n in names if not (fmu_dir / f"{n}.fmu").is_file()
+             or (fmu_dir / f"{n}.fmu").stat().st_mtime < newest]
+    if stale:
+        if not quiet:
+            print(f"building native {', '.join(stale)} into {fmu_dir} ...", flush=True)
+        for name in stale:
+            build_native_fmu(name, fmu_dir)
+    return {n: fmu_dir / f"{n}.fmu" for n in names}

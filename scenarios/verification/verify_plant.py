@@ -458,6 +458,9 @@ def register(subparsers):
     p.add_argument("--reference-dir", default=None,
                    help="folder of <case>.json + <case>.csv (default: tests/reference under the "
                         "current directory, else under the source tree)")
+    p.add_argument("--model-exchange", action="store_true",
+                   help="drive the FMU's Model Exchange interface with fmpy's CVode (rtol 1e-12) "
+                        "instead of co-simulation (the native plant has both)")
     p.set_defaults(func=_cli_verify)
 
 
@@ -467,8 +470,12 @@ def _cli_verify(args) -> int:
               file=sys.stderr)
         return 2
     try:
-        ok = verify(args.fmu, args.reference_dir)
-    except FileNotFoundError as exc:
+        if getattr(args, "model_exchange", False):
+            from .verify_me import verify_me
+            ok = verify_me(args.fmu, args.reference_dir)
+        else:
+            ok = verify(args.fmu, args.reference_dir)
+    except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0 if ok else 1

@@ -25,6 +25,10 @@
 #define WAC_P_I3 10
 #define WAC_P_g 11
 
+/* plant.integrate: longest RK4 substep accepted [s], most substeps per communication step. */
+#define WAC_MAX_SUBSTEP_LIMIT 0.01
+#define WAC_MAX_SUBSTEPS 100000
+
 /* xdot = f(x, u) (plant.WAcrobotModel.derivatives). */
 void wac_derivatives(const double p[12], int wheel_reaction, const double x[6],
                      const double u[2], double xdot[6]);

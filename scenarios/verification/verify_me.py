@@ -1,0 +1,156 @@
+"""The plant's Model Exchange interface against the reference traces (fmpy's CVode integrates).
+
+The reference cases hold the torques over each communication step, as the co-simulation plant
+does. Here the host integrates: at each communication point the torques are set, CVode is
+re-initialised (the right-hand side jumps there) and integrates to the next point at the
+tolerance given. The same cases, compare windows and tolerances as ``wacrobot verify-plant``.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from ..engine.fmu_log import FmuLog
+from .verify_plant import (INPUTS, SIGNALS, ComparisonRow, compare, find_reference_dir,
+                           format_table, load_cases, read_trace, simulate)
+
+__all__ = ["MePlant", "DEFAULT_RTOL", "run_case_me", "verify_me"]
+
+#: CVode relative tolerance (absolute tolerance: the same times the unit nominals).
+DEFAULT_RTOL = 1e-12
+
+
+class _NoInput:
+    """fmpy's CVode wrapper calls ``input.apply`` only from root functions (there are none)."""
+
+    def apply(self, t):
+        pass
+
+
+class MePlant:
+    """The plant FMU's Model Exchange interface, driven like :class:`FmuPlant` (step by step).
+
+    Parameters
+    ----------
+    fmu_path : path
+        An FMU with a ``<ModelExchange>`` element (the native plant).
+    parameters, initial : dict, optional
+        Start values (parameters, ``*_start``).
+    rtol : float
+        CVode relative tolerance.
+    """
+
+    def __init__(self, fmu_path, parameters=None, initial=None, log=None, rtol=DEFAULT_RTOL):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Model
+        from fmpy.sundials import CVodeSolver
+
+        md = read_model_description(str(fmu_path))
+        if md.modelExchange is None:
+            raise ValueError(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
+                             "co-simulation only; build the native plant: wacrobot build --native)")
+        self.log = FmuLog() if log is None else log
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self._dir = extract(str(fmu_path), unzipdir=tempfile.mkdtemp(prefix="wacrobot_me_"))
+        self.fmu = FMU2Model(guid=md.guid, unzipDirectory=self._dir,
+                             modelIdentifier=md.modelExchange.modelIdentifier,
+                             instanceName="plant_me")
+        self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=True)
+        self._open = True
+        values = dict(parameters or {})
+        values.update(initial or {})
+        try:
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+            flags = {k: v for k, v in values.items() if isinstance(v, bool)}
+            reals = {k: v for k, v in values.items() if k not in flags}
+            if flags:
+                self.fmu.setBoolean([self.vr[k] for k in flags], list(flags.values()))
+            if reals:
+                self.fmu.setReal([self.vr[k] for k in reals], [float(v) for v in reals.values()])
+            self.fmu.exitInitializationMode()
+            self.fmu.newDiscreteStates()
+            self.fmu.enterContinuousTimeMode()
+        except Exception:
+            self.close()
+            raise
+        self.nx = md.numberOfContinuousStates
+        self._solver = CVodeSolver(
+            nx=self.nx, nz=0, get_x=self.fmu.getContinuousStates,
+            set_x=self.fmu.setContinuousStates, get_dx=self.fmu.getDerivatives,
+            get_z=self.fmu.getEventIndicators,
+            get_nominals=self.fmu.getNominalsOfContinuousStates, set_time=self.fmu.setTime,
+            input=_NoInput(), startTime=0.0, maxStep=1e-2, relativeTolerance=rtol,
+            maxNumSteps=100000)
+        self._out_vrs = [self.vr[n] for n in SIGNALS]
+        self._in_vrs = [self.vr[n] for n in INPUTS]
+
+    def outputs(self) -> list:
+        return self.fmu.getReal(self._out_vrs)
+
+    def step(self, t, h, tau1, tau2):
+        """Hold (tau1, tau2) and integrate from t to t + h."""
+        self.fmu.setTime(t)
+        self.fmu.setReal(self._in_vrs, [tau1, tau2])
+        self._solver.reset(t)   # the right-hand side jumps with the torques
+        t_end = t + h
+        reached = t
+        while reached < t_end - 1e-12 * max(1.0, abs(t_end)):
+            _, _, reached = self._solver.step(reached, t_end)
+        self.fmu.setTime(t_end)
+        self.fmu.completedIntegratorStep()
+
+    def close(self):
+        if getattr(self, "_open", False):
+            self._open = False
+            try:
+                self.fmu.terminate()
+            except Exception:   # already in an error state: free anyway
+                pass
+            self.fmu.freeInstance()
+        shutil.rmtree(getattr(self, "_dir", ""), ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def run_case_me(fmu_path, case, reference_dir, rtol=DEFAULT_RTOL, echo=None):
+    """Run ``case`` through the Model Exchange interface and compare; return (rows, FmuLog)."""
+    reference = read_trace(Path(reference_dir) / case.csv_name)
+    log = FmuLog(echo=echo)
+    try:
+        with MePlant(fmu_path, case.parameters, case.initial, log=log, rtol=rtol) as fmu:
+            trace = simulate(fmu, case, until=case.window_end)
+    except Exception as exc:   # an FMI call or CVode failed: a failed row, not a traceback
+        detail = "; ".join(log.errors()) or str(exc)
+        return [ComparisonRow(case.name, "(fmu ME)", math.inf, 0.0, case.window_end, False,
+                              f"{type(exc).__name__}: {detail}")], log
+    return compare(case, reference, trace), log
+
+
+def verify_me(fmu_path, reference_dir=None, rtol=DEFAULT_RTOL, out=None) -> bool:
+    """Every reference case through Model Exchange + CVode; print the table; True if all pass."""
+    from fmpy import read_model_description
+
+    out = sys.stdout if out is None else out
+    if read_model_description(str(fmu_path)).modelExchange is None:
+        raise ValueError(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
+                         "co-simulation only; build the native plant: wacrobot build --native)")
+    reference_dir = find_reference_dir(reference_dir)
+    rows = []
+    cases = load_cases(reference_dir)
+    for case in cases:
+        rows.extend(run_case_me(fmu_path, case, reference_dir, rtol, echo=out)[0])
+    print(f"plant FMU (Model Exchange, fmpy CVode rtol = {rtol:g}): {fmu_path}\n"
+          f"reference: {reference_dir} ({len(cases)} cases)", file=out)
+    print(format_table(rows), file=out)
+    failed = [r for r in rows if not r.passed]
+    print(f"{len(rows) - len(failed)}/{len(rows)} checks passed"
+          + ("" if not failed else f"; FAILED: {sorted({r.case for r in failed})}"), file=out)
+    return not failed
