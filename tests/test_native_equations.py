@@ -21,9 +21,10 @@ _D = ctypes.POINTER(ctypes.c_double)
 @pytest.fixture(scope="module")
 def eqlib(request, tmp_path_factory):
     src = codegen.OUT_DIR / codegen.SOURCE_NAME
-    cache = request.config.cache.mkdir("wacrobot-native")
+    cache = getattr(request.config, "cache", None)
+    cache = cache.mkdir("wacrobot-native") if cache else None
     so = compile_shared_library([src], tmp_path_factory.mktemp("eq") / "libwaceq.so",
-                                cache_dir=cache)
+                                cache_dir=cache, extra_flags=("-fvisibility=default",))
     lib = ctypes.CDLL(str(so))
     for name in ("wac_energy", "wac_parameter_C", "wac_first_arm_slope", "wac_second_arm_slope",
                  "wac_first_arm_limit", "wac_second_arm_limit", "wac_theta3_abs",

@@ -47,8 +47,12 @@ def find_compiler() -> str:
         "install gcc (Debian/Ubuntu: apt-get install gcc) or set CC")
 
 
-def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache_dir=None):
+def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache_dir=None,
+                           extra_flags=()):
     """Compile C ``sources`` into the shared library ``out_file`` (libc and libm only).
+
+    Only symbols marked for export (the FMI API) are visible; ``extra_flags`` (e.g.
+    ``("-fvisibility=default",)`` for a test library of the equations) come last and win.
 
     With ``cache_dir``, the library is kept there under the SHA-256 of the sources, headers,
     flags and compiler, and copied to ``out_file`` when nothing changed (no recompilation).
@@ -67,7 +71,8 @@ def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache
     compiler = find_compiler()
     sources = [Path(s) for s in sources]
     out_file = Path(out_file)
-    args = list(CFLAGS) + [f"-I{d}" for d in include_dirs] + [f"-D{d}" for d in defines]
+    args = (list(CFLAGS) + [f"-I{d}" for d in include_dirs] + [f"-D{d}" for d in defines]
+            + list(extra_flags))
     cached = None
     if cache_dir is not None:
         digest = hashlib.sha256()

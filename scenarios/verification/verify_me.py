@@ -7,17 +7,22 @@ tolerance given. The same cases, compare windows and tolerances as ``wacrobot ve
 """
 from __future__ import annotations
 
-import math
 import shutil
-import sys
 import tempfile
+import time as _time
 from pathlib import Path
 
 from ..engine.fmu_log import FmuLog
-from .verify_plant import (INPUTS, SIGNALS, ComparisonRow, compare, find_reference_dir,
-                           format_table, load_cases, read_trace, simulate)
+from .cases import INPUTS, SIGNALS, find_reference_dir, load_cases
+from .compare import CaseResult, Verification, compare
+from .plants import simulate
+from .traces import read_trace
 
-__all__ = ["MePlant", "DEFAULT_RTOL", "run_case_me", "verify_me"]
+__all__ = ["MePlant", "DEFAULT_RTOL", "run_case_me", "verify_fmu_me", "NoModelExchange"]
+
+
+class NoModelExchange(ValueError):
+    """The FMU has no Model Exchange interface."""
 
 #: CVode relative tolerance (absolute tolerance: the same times the unit nominals).
 DEFAULT_RTOL = 1e-12
@@ -50,7 +55,7 @@ class MePlant:
 
         md = read_model_description(str(fmu_path))
         if md.modelExchange is None:
-            raise ValueError(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
+            raise NoModelExchange(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
                              "co-simulation only; build the native plant: wacrobot build --native)")
         self.log = FmuLog() if log is None else log
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -120,37 +125,47 @@ class MePlant:
         self.close()
 
 
-def run_case_me(fmu_path, case, reference_dir, rtol=DEFAULT_RTOL, echo=None):
-    """Run ``case`` through the Model Exchange interface and compare; return (rows, FmuLog)."""
+def run_case_me(fmu_path, case, reference_dir, rtol=DEFAULT_RTOL, echo=None) -> CaseResult:
+    """Run ``case`` through the Model Exchange interface up to its window and compare."""
     reference = read_trace(Path(reference_dir) / case.csv_name)
     log = FmuLog(echo=echo)
+    t0 = _time.perf_counter()
     try:
         with MePlant(fmu_path, case.parameters, case.initial, log=log, rtol=rtol) as fmu:
             trace = simulate(fmu, case, until=case.window_end)
-    except Exception as exc:   # an FMI call or CVode failed: a failed row, not a traceback
-        detail = "; ".join(log.errors()) or str(exc)
-        return [ComparisonRow(case.name, "(fmu ME)", math.inf, 0.0, case.window_end, False,
-                              f"{type(exc).__name__}: {detail}")], log
-    return compare(case, reference, trace), log
+    except NoModelExchange:
+        raise
+    except Exception as exc:   # an FMI call or CVode failed: a failed case, not a traceback
+        detail = "; ".join(log.errors())
+        return CaseResult(case, error=f"{type(exc).__name__}: {exc}"
+                          + (f": {detail}" if detail else ""),
+                          wall_time=_time.perf_counter() - t0)
+    return CaseResult(case, compare(case, reference, trace), wall_time=_time.perf_counter() - t0)
 
 
-def verify_me(fmu_path, reference_dir=None, rtol=DEFAULT_RTOL, out=None) -> bool:
-    """Every reference case through Model Exchange + CVode; print the table; True if all pass."""
+def verify_fmu_me(fmu_path, reference_dir=None, cases=None, echo=None,
+                  rtol=DEFAULT_RTOL) -> Verification:
+    """:func:`scenarios.verification.compare.verify_fmu` through Model Exchange + CVode.
+
+    Raises
+    ------
+    NoModelExchange
+        The FMU is co-simulation only (e.g. a pythonfmu FMU).
+    FileNotFoundError, CaseError, TraceError
+        As ``verify_fmu``.
+    """
     from fmpy import read_model_description
 
-    out = sys.stdout if out is None else out
+    fmu_path = Path(fmu_path)
+    if not fmu_path.is_file():
+        raise FileNotFoundError(f"plant FMU not found: {fmu_path}")
     if read_model_description(str(fmu_path)).modelExchange is None:
-        raise ValueError(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
-                         "co-simulation only; build the native plant: wacrobot build --native)")
+        raise NoModelExchange(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
+                              "co-simulation only; build the native plant: wacrobot build "
+                              "--native)")
     reference_dir = find_reference_dir(reference_dir)
-    rows = []
-    cases = load_cases(reference_dir)
-    for case in cases:
-        rows.extend(run_case_me(fmu_path, case, reference_dir, rtol, echo=out)[0])
-    print(f"plant FMU (Model Exchange, fmpy CVode rtol = {rtol:g}): {fmu_path}\n"
-          f"reference: {reference_dir} ({len(cases)} cases)", file=out)
-    print(format_table(rows), file=out)
-    failed = [r for r in rows if not r.passed]
-    print(f"{len(rows) - len(failed)}/{len(rows)} checks passed"
-          + ("" if not failed else f"; FAILED: {sorted({r.case for r in failed})}"), file=out)
-    return not failed
+    selected = load_cases(reference_dir, cases)
+    for case in selected:
+        read_trace(reference_dir / case.csv_name)
+    results = [run_case_me(fmu_path, case, reference_dir, rtol, echo=echo) for case in selected]
+    return Verification(fmu_path, reference_dir, results)
