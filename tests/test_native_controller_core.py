@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import GainSchedule, ManifoldReference, TrackingController
+from controller import ManifoldReference, TrackingController
 from plant import PARAMETER_NAMES, WAcrobotParameters
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,6 +27,7 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
                                 reason="no C compiler")
 
 _D6, _D12, _D2 = ctypes.c_double * 6, ctypes.c_double * 12, ctypes.c_double * 2
+MESSAGE = 1024   # WAC_CTRL_MESSAGE
 
 
 class Params(ctypes.Structure):
@@ -61,6 +62,10 @@ def core(tmp_path_factory):
                                     ctypes.POINTER(ctypes.c_double),
                                     ctypes.POINTER(ctypes.c_double), ctypes.c_char_p,
                                     ctypes.c_size_t]
+    lib.wac_ctrl_output_dynamic.argtypes = [
+        ctypes.c_void_p, ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double),
+        ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.POINTER(ctypes.c_double),
+        ctypes.c_char_p, ctypes.c_size_t]
     lib.wac_ctrl_reference.argtypes = [ctypes.c_void_p] + [ctypes.c_double] * 4 + [
         ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double), ctypes.c_char_p,
         ctypes.c_size_t]
@@ -83,8 +88,8 @@ class NativeController:
                 getattr(p, key)[:] = value
             else:
                 setattr(p, key, value)
-        msg = ctypes.create_string_buffer(512)
-        self.status = lib.wac_ctrl_design(self.handle, ctypes.byref(p), msg, 512)
+        msg = ctypes.create_string_buffer(MESSAGE)
+        self.status = lib.wac_ctrl_design(self.handle, ctypes.byref(p), msg, MESSAGE)
         self.message = msg.value.decode()
 
     def table(self):
@@ -96,15 +101,22 @@ class NativeController:
 
     def output(self, state, refs):
         out = (ctypes.c_double * 5)()
-        msg = ctypes.create_string_buffer(512)
+        msg = ctypes.create_string_buffer(MESSAGE)
         status = self.lib.wac_ctrl_output(self.handle, _D6(*state),
-                                          (ctypes.c_double * 4)(*refs), out, msg, 512)
+                                          (ctypes.c_double * 4)(*refs), out, msg, MESSAGE)
+        return status, tuple(out), msg.value.decode()
+
+    def output_dynamic(self, state, plan, u_ff, arm_ref):
+        out = (ctypes.c_double * 5)()
+        msg = ctypes.create_string_buffer(MESSAGE)
+        status = self.lib.wac_ctrl_output_dynamic(self.handle, _D6(*state), _D6(*plan),
+                                                  _D2(*u_ff), arm_ref, out, msg, MESSAGE)
         return status, tuple(out), msg.value.decode()
 
     def reference(self, *refs):
         state, ref = _D6(), (ctypes.c_double * 3)()
-        msg = ctypes.create_string_buffer(512)
-        status = self.lib.wac_ctrl_reference(self.handle, *refs, state, ref, msg, 512)
+        msg = ctypes.create_string_buffer(MESSAGE)
+        status = self.lib.wac_ctrl_reference(self.handle, *refs, state, ref, msg, MESSAGE)
         return status, tuple(state) + tuple(ref), msg.value.decode()
 
     def __del__(self):
@@ -127,6 +139,22 @@ WEIGHTS = {
     "paper": dict(Q=(10.0, 100.0, 100.0, 0.0, 0.0, 0.0), R=(0.1, 0.1)),
     "other": dict(Q=(1.0, 50.0, 20.0, 0.5, 0.1, 0.2), R=(1.0, 0.05)),
 }
+
+
+_PYTHON_CONTROLLERS: dict = {}
+
+
+def python_controller(params=None, **kw):
+    """TrackingController(params, **kw), built once per argument set (its LQR design through
+    control.lqr is the slow part of these tests)."""
+    params = WAcrobotParameters() if params is None else params
+    kw = dict(dict(tracked_arm=1, tau1_max=math.inf, tau2_max=math.inf) | WEIGHTS["paper"], **kw)
+    kw = {k: (tuple(map(float, v)) if isinstance(v, (list, tuple)) else v)
+          for k, v in kw.items()}
+    key = (params, tuple(sorted(kw.items())))
+    if key not in _PYTHON_CONTROLLERS:
+        _PYTHON_CONTROLLERS[key] = TrackingController(params, **kw)
+    return _PYTHON_CONTROLLERS[key]
 
 
 def python_kwargs(kw):
@@ -157,7 +185,8 @@ def test_gains_match_control_lqr_at_every_grid_point(core, design, tracked_arm):
                               **grid_range)
     assert native.status == 0, native.message
     grid, gains = native.table()
-    python = GainSchedule(params, tracked_arm, weights["Q"], weights["R"], **grid_range)
+    python = python_controller(params, **python_kwargs(dict(
+        tracked_arm=tracked_arm, **weights, **grid_range))).schedule
     np.testing.assert_array_equal(grid, python.grid)
     assert gains.shape == python.gains.shape == (25, 2, 6)
     assert np.max(relative_gain_error(gains, python.gains)) <= 1e-9
@@ -174,9 +203,7 @@ def test_custom_grids_match_control_lqr(core, kw):
     native = NativeController(core, **kw)
     assert native.status == 0, native.message
     grid, gains = native.table()
-    py = python_kwargs(kw)
-    python = GainSchedule(None, py.pop("tracked_arm", 1), py.pop("Q", WEIGHTS["paper"]["Q"]),
-                          py.pop("R", WEIGHTS["paper"]["R"]), **py)
+    python = python_controller(**python_kwargs(kw)).schedule
     np.testing.assert_array_equal(grid, python.grid)
     assert np.max(relative_gain_error(gains, python.gains)) <= 1e-9
 
@@ -239,7 +266,7 @@ def test_control_law_matches_tracking_controller_at_random_states(core, case):
     py = python_kwargs(case)
     py = {k: (math.inf if k.endswith("_max") and k.startswith("tau") and v >= 1e9 else v)
           for k, v in py.items()}
-    python = TrackingController(**py)
+    python = python_controller(**py)
     limit = python.reference.limit
     rng = np.random.default_rng(2026)
     clipped = 0
@@ -259,12 +286,69 @@ def test_control_law_matches_tracking_controller_at_random_states(core, case):
         assert clipped > 10   # the saturation was exercised, not just present
 
 
+@pytest.mark.parametrize("case", [dict(), dict(tracked_arm=2, tau1_max=0.05, tau2_max=0.4)])
+def test_dynamic_law_is_feed_forward_minus_scheduled_gain_times_plan_error(core, case):
+    # mode 2 of the controller FMU: u = u_ff - K(arm_ref) (x - x_plan), the planned arm angles
+    # as references, tau2_eq of the manifold at arm_ref; expectation from the Python schedule
+    native = NativeController(core, **case)
+    py = {k: (math.inf if k.startswith("tau") and v >= 1e9 else v) for k, v in case.items()}
+    python = python_controller(**python_kwargs(py))
+    rng = np.random.default_rng(13)
+    clipped = 0
+    for _ in range(200):
+        arm = rng.uniform(-1.0, 1.0) * min(python.reference.limit, 1.5)
+        state = rng.normal(0.0, [20.0, 0.3, 0.3, 5.0, 1.0, 1.0])
+        plan = state + rng.normal(0.0, [0.5, 0.05, 0.05, 0.2, 0.1, 0.1])
+        u_ff = rng.normal(0.0, 0.5, 2)
+        tau = u_ff - python.schedule.gain(arm) @ (state - plan)
+        tau = np.clip(tau, [-python.tau1_max, -python.tau2_max], [python.tau1_max,
+                                                                   python.tau2_max])
+        expected = (*tau, plan[1], plan[1] + plan[2],
+                    python.reference.scalar(0.0, 0.0, arm, 0.0)[3])
+        status, out, msg = native.output_dynamic(state, plan, u_ff, arm)
+        assert status == 0, msg
+        assert out == pytest.approx(expected, rel=1e-10, abs=1e-10)
+        if hasattr(python, "compute_dynamic"):   # the pythonfmu controller's own law
+            assert out == pytest.approx(python.compute_dynamic(state, plan, *u_ff, arm),
+                                        rel=1e-10, abs=1e-10)
+        clipped += bool(case) and abs(out[0]) == python.tau1_max
+    assert clipped > 10 if case else clipped == 0
+    status, _, msg = native.output_dynamic((0,) * 6, (0,) * 6, (0, 0), 2.0)
+    assert status == 3 and msg.startswith("no equilibrium for ")
+
+
+@pytest.mark.parametrize("limits", ({}, dict(tau1_max=0.5, tau2_max=2.0)))
+def test_overflowing_inputs_are_refused_or_saturated_as_in_python(core, limits):
+    # K e with |e| = 1e306 overflows; inf - inf is nan. Python refuses non-finite outputs (the
+    # FMU), and its saturation max(-m, min(m, nan)) gives +m: the native law does the same.
+    native = NativeController(core, **limits)
+    py = {k: (math.inf if v >= 1e9 else v) for k, v in limits.items()}
+    python = python_controller(**python_kwargs(py))
+    for state in ((1e308, -1e308, 0, 0, 0, 0), (1e306, 1e306, 1e306, 0, 0, 0),
+                  (0, 0, 0, -1e306, 0, 0), (1e306, -1e306, 0, 0, 0, 0)):
+        refs = (0.0, 0.0, 0.2, 0.0)
+        expected = python.compute(state, *refs)
+        status, out, msg = native.output(state, refs)
+        if all(map(math.isfinite, expected)):
+            assert status == 0
+            assert out == pytest.approx(expected, rel=1e-10, abs=0.0)
+        else:
+            assert status == 5
+            bad = [n for n, v in zip(("tau1", "tau2"), expected) if not math.isfinite(v)]
+            assert msg.startswith(f"non-finite outputs {bad[0]} = ")
+            assert f"from the inputs theta1 = {state[0]!r}" in msg
+            assert msg.endswith("arm_ref = 0.2, arm_rate_ref = 0")
+    # -inf + inf = nan in tau1: refused without limits, +tau1_max with them (Python's min/max)
+    status, out, _ = native.output((1e308, -1e308, 0, 0, 0, 0), (0.0, 0.0, 0.2, 0.0))
+    assert (status, out[0]) == (0, 0.5) if limits else status == 5
+
+
 def test_out_of_range_reference_leaves_outputs_untouched(core):
     native = NativeController(core, tracked_arm=2)
     out = (ctypes.c_double * 5)(*range(5))
-    msg = ctypes.create_string_buffer(512)
+    msg = ctypes.create_string_buffer(MESSAGE)
     status = core.wac_ctrl_output(native.handle, _D6(), (ctypes.c_double * 4)(0, 0, 1.0, 0),
-                                  out, msg, 512)
+                                  out, msg, MESSAGE)
     assert status == 3 and "theta3_abs = 1 rad" in msg.value.decode()
     assert list(out) == [0.0, 1.0, 2.0, 3.0, 4.0]
 
@@ -323,8 +407,8 @@ def test_every_invalid_parameter_is_refused_naming_it(core, kw, name):
             setattr(p, key, value)
     handle = core.wac_ctrl_create()
     try:
-        msg = ctypes.create_string_buffer(512)
-        assert core.wac_ctrl_design(handle, ctypes.byref(p), msg, 512) == 1
+        msg = ctypes.create_string_buffer(MESSAGE)
+        assert core.wac_ctrl_design(handle, ctypes.byref(p), msg, MESSAGE) == 1
         assert name in msg.value.decode(), msg.value.decode()
         assert core.wac_ctrl_table(handle, None, None) == 0
     finally:
@@ -353,8 +437,8 @@ def test_failed_redesign_keeps_the_previous_table(core):
     p = Params()
     core.wac_ctrl_default_params(ctypes.byref(p))
     p.R[1] = -1.0
-    msg = ctypes.create_string_buffer(512)
-    assert core.wac_ctrl_design(native.handle, ctypes.byref(p), msg, 512) == 1
+    msg = ctypes.create_string_buffer(MESSAGE)
+    assert core.wac_ctrl_design(native.handle, ctypes.byref(p), msg, MESSAGE) == 1
     grid2, gains2 = native.table()
     np.testing.assert_array_equal(gains2, gains)
     assert native.output((0.0,) * 6, (0.0, 0.0, 0.3, 0.0))[0] == 0

@@ -392,6 +392,33 @@ wac_ctrl_status wac_ctrl_design(wac_ctrl *ctrl, const wac_ctrl_params *params,
 
 /* ---- law ----------------------------------------------------------------------------------- */
 
+/* Python's min(a, b) and max(a, b): the first argument unless the second compares smaller
+ * (larger), so a nan second argument gives the first. */
+static double py_min(double a, double b) { return b < a ? b : a; }
+static double py_max(double a, double b) { return b > a ? b : a; }
+
+/* The shortest %g form of v that reads back exactly (like Python's repr), in buf[32]. */
+static const char *shortest(double v, char buf[32])
+{
+    for (int digits = 15; digits <= 17; ++digits) {
+        snprintf(buf, 32, "%.*g", digits, v);
+        if (strtod(buf, NULL) == v) break;
+    }
+    return buf;
+}
+
+/* snprintf at msg + used; returns the characters added (0 once the buffer is full). */
+static size_t append(char *msg, size_t size, size_t used, const char *fmt, ...)
+{
+    if (!msg || used + 1 >= size) return 0;
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(msg + used, size - used, fmt, ap);
+    va_end(ap);
+    if (n < 0) return 0;
+    return (size_t)n < size - used ? (size_t)n : size - used - 1;
+}
+
 /* (interval index, fraction in [0, 1]) of sigma on the grid, clamped (schedule.py locate). */
 static void locate(const wac_ctrl *c, double sigma, int *index, double *fraction)
 {
@@ -435,33 +462,98 @@ wac_ctrl_status wac_ctrl_reference(const wac_ctrl *ctrl, double x_ref, double v_
     return WAC_CTRL_OK;
 }
 
+/* K(sigma) e = K_i e + f (K_{i+1} - K_i) e, one sum per torque, in law.py's order. */
+static void gain_product(const wac_ctrl *ctrl, double sigma, const double e[6], double ke[2])
+{
+    int i;
+    double f;
+    locate(ctrl, sigma, &i, &f);
+    const double *a = ctrl->base + 12 * i, *d = ctrl->delta + 12 * i;
+    for (int row = 0; row < 2; ++row, a += 6, d += 6) {
+        double ka = a[0] * e[0] + a[1] * e[1] + a[2] * e[2] + a[3] * e[3] + a[4] * e[4]
+                    + a[5] * e[5];
+        double kd = d[0] * e[0] + d[1] * e[1] + d[2] * e[2] + d[3] * e[3] + d[4] * e[4]
+                    + d[5] * e[5];
+        ke[row] = ka + f * kd;
+    }
+}
+
+/* Saturate (law.py: max(-m, min(m, tau)), Python's min/max on nan), refuse non-finite outputs
+ * (finite but huge inputs overflow the gain product: the pythonfmu controller refuses them,
+ * naming the outputs and the inputs), and write out[5]. */
+static wac_ctrl_status finish(const wac_ctrl *ctrl, double tau1, double tau2,
+                              const double ref[3], const char *const *input_names,
+                              const double *inputs, int n_inputs, double out[5], char *msg,
+                              size_t size)
+{
+    static const char *const OUT[5] = {"tau1", "tau2", "theta2_ref", "theta3_abs_ref",
+                                       "tau2_eq"};
+    if (ctrl->saturate) {
+        tau1 = py_max(-ctrl->tau1_max, py_min(ctrl->tau1_max, tau1));
+        tau2 = py_max(-ctrl->tau2_max, py_min(ctrl->tau2_max, tau2));
+    }
+    const double result[5] = {tau1, tau2, ref[0], ref[1], ref[2]};
+    int finite = 1;
+    for (int k = 0; k < 5; ++k) finite = finite && isfinite(result[k]);
+    if (!finite) {
+        size_t used = 0;
+        int first = 1;
+        if (msg && size) msg[0] = '\0';
+        used += append(msg, size, used, "non-finite outputs ");
+        for (int j = 0; j < 5; ++j)
+            if (!isfinite(result[j])) {
+                used += append(msg, size, used, "%s%s = %g", first ? "" : ", ", OUT[j],
+                               result[j]);
+                first = 0;
+            }
+        used += append(msg, size, used, " from the inputs ");
+        for (int j = 0; j < n_inputs; ++j) {
+            char value[32];
+            used += append(msg, size, used, "%s%s = %s", j ? ", " : "", input_names[j],
+                           shortest(inputs[j], value));
+        }
+        return WAC_CTRL_NONFINITE_OUTPUT;
+    }
+    memcpy(out, result, sizeof result);
+    return WAC_CTRL_OK;
+}
+
 wac_ctrl_status wac_ctrl_output(const wac_ctrl *ctrl, const double x[6], const double refs[4],
                                 double out[5], char *msg, size_t size)
 {
-    double r[6], ref[3], e[6];
+    static const char *const IN[10] = {"theta1", "theta2", "theta3", "omega1", "omega2",
+                                       "omega3", "x_ref", "v_ref", "arm_ref", "arm_rate_ref"};
+    double r[6], ref[3], e[6], ke[2], inputs[10];
     wac_ctrl_status st = wac_ctrl_reference(ctrl, refs[0], refs[1], refs[2], refs[3], r, ref,
                                             msg, size);
     if (st != WAC_CTRL_OK) return st;
     for (int k = 0; k < 6; ++k) e[k] = x[k] - r[k];
-    int i;
-    double f;
-    locate(ctrl, refs[2], &i, &f);
-    const double *a = ctrl->base + 12 * i, *d = ctrl->delta + 12 * i;
-    /* K(sigma) e = K_i e + f (K_{i+1} - K_i) e, summed in law.py's order */
-    double ka = a[0] * e[0] + a[1] * e[1] + a[2] * e[2] + a[3] * e[3] + a[4] * e[4] + a[5] * e[5];
-    double kd = d[0] * e[0] + d[1] * e[1] + d[2] * e[2] + d[3] * e[3] + d[4] * e[4] + d[5] * e[5];
-    double tau1 = -(ka + f * kd);
-    ka = a[6] * e[0] + a[7] * e[1] + a[8] * e[2] + a[9] * e[3] + a[10] * e[4] + a[11] * e[5];
-    kd = d[6] * e[0] + d[7] * e[1] + d[8] * e[2] + d[9] * e[3] + d[10] * e[4] + d[11] * e[5];
-    double tau2 = ref[2] - (ka + f * kd);
-    if (ctrl->saturate) {
-        tau1 = tau1 > ctrl->tau1_max ? ctrl->tau1_max : (tau1 < -ctrl->tau1_max ? -ctrl->tau1_max : tau1);
-        tau2 = tau2 > ctrl->tau2_max ? ctrl->tau2_max : (tau2 < -ctrl->tau2_max ? -ctrl->tau2_max : tau2);
-    }
-    out[0] = tau1;
-    out[1] = tau2;
-    out[2] = ref[0];
-    out[3] = ref[1];
-    out[4] = ref[2];
-    return WAC_CTRL_OK;
+    gain_product(ctrl, refs[2], e, ke);
+    memcpy(inputs, x, 6 * sizeof(double));
+    memcpy(inputs + 6, refs, 4 * sizeof(double));
+    /* u = u_eq - K e with u_eq = (0, tau2_eq) */
+    return finish(ctrl, -ke[0], ref[2] - ke[1], ref, IN, inputs, 10, out, msg, size);
+}
+
+wac_ctrl_status wac_ctrl_output_dynamic(const wac_ctrl *ctrl, const double x[6],
+                                        const double plan[6], const double u_ff[2],
+                                        double arm_ref, double out[5], char *msg, size_t size)
+{
+    static const char *const IN[15] = {
+        "theta1", "theta2", "theta3", "omega1", "omega2", "omega3", "arm_ref", "theta1_plan",
+        "theta2_plan", "theta3_plan", "omega1_plan", "omega2_plan", "omega3_plan", "tau1_ff",
+        "tau2_ff"};
+    double r[6], ref[3], e[6], ke[2], inputs[15];
+    /* the manifold's holding torque at arm_ref (and its feasibility: the gains live there) */
+    wac_ctrl_status st = wac_ctrl_reference(ctrl, 0.0, 0.0, arm_ref, 0.0, r, ref, msg, size);
+    if (st != WAC_CTRL_OK) return st;
+    for (int k = 0; k < 6; ++k) e[k] = x[k] - plan[k];
+    gain_product(ctrl, arm_ref, e, ke);
+    memcpy(inputs, x, 6 * sizeof(double));
+    inputs[6] = arm_ref;
+    memcpy(inputs + 7, plan, 6 * sizeof(double));
+    memcpy(inputs + 13, u_ff, 2 * sizeof(double));
+    const double planned[3] = {plan[1], plan[1] + plan[2], ref[2]};
+    return finish(ctrl, u_ff[0] - ke[0], u_ff[1] - ke[1], planned, IN, inputs, 15, out, msg,
+                  size);
 }

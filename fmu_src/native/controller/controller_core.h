@@ -22,7 +22,7 @@
 #define WAC_CTRL_MAX_POINTS 2001    /* controller.schedule.MAX_POINTS */
 #define WAC_CTRL_DEFAULT_POINTS 25  /* controller.schedule.DEFAULT_POINTS */
 #define WAC_CTRL_NO_LIMIT 1e9       /* a torque limit at or above this [N.m] means no limit */
-#define WAC_CTRL_MESSAGE 512        /* size of the message buffers the functions fill */
+#define WAC_CTRL_MESSAGE 1024       /* size of the message buffers the functions fill */
 
 /* The parameters of the controller FMU, with the FMU's meaning. */
 typedef struct {
@@ -41,7 +41,8 @@ typedef enum {
     WAC_CTRL_INVALID_PARAMETER = 1,   /* the message names the parameter */
     WAC_CTRL_DESIGN_FAILED = 2,       /* the message names the grid point */
     WAC_CTRL_INFEASIBLE_REFERENCE = 3,/* arm_ref (or its rate) has no equilibrium */
-    WAC_CTRL_NO_MEMORY = 4
+    WAC_CTRL_NO_MEMORY = 4,
+    WAC_CTRL_NONFINITE_OUTPUT = 5     /* huge inputs overflowed the law (outputs not written) */
 } wac_ctrl_status;
 
 /* A designed controller. Zero-initialise before the first wac_ctrl_design. */
@@ -98,9 +99,18 @@ wac_ctrl_status wac_ctrl_reference(const wac_ctrl *ctrl, double x_ref, double v_
                                    double ref[3], char *msg, size_t msg_size);
 
 /* The control law: x[6] measured state, refs[4] = (x_ref, v_ref, arm_ref, arm_rate_ref);
- * out[5] = (tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq). out is untouched on failure. */
+ * out[5] = (tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq). out is untouched on failure:
+ * WAC_CTRL_INFEASIBLE_REFERENCE, or WAC_CTRL_NONFINITE_OUTPUT when finite but huge inputs
+ * overflow the law (the message names the outputs and all inputs). */
 wac_ctrl_status wac_ctrl_output(const wac_ctrl *ctrl, const double x[6], const double refs[4],
                                 double out[5], char *msg, size_t msg_size);
+
+/* The dynamic mode (controller.TrackingController.compute_dynamic): u = u_ff - K(sigma)
+ * (x - x_plan) with sigma = arm_ref; out[5] = (tau1, tau2, theta2_plan, theta3_abs_plan,
+ * tau2_eq at arm_ref). Same saturation and refusals as wac_ctrl_output. */
+wac_ctrl_status wac_ctrl_output_dynamic(const wac_ctrl *ctrl, const double x[6],
+                                        const double plan[6], const double u_ff[2],
+                                        double arm_ref, double out[5], char *msg, size_t size);
 
 /* K(sigma) (2x6, row-major), interpolated and clamped exactly as the law uses it. */
 void wac_ctrl_gain(const wac_ctrl *ctrl, double sigma, double K[12]);

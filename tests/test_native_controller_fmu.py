@@ -1,0 +1,254 @@
+"""The native WAcrobotController FMU (fmu_src/native/controller) against the pythonfmu one.
+
+Both flavours get the same parameters and the same input sequence through fmpy and must give
+the same outputs (the Python controller is the reference); bad parameters, infeasible
+references and FMU states from other instances are handled as the FMI 2.0 state machine and
+the pythonfmu flavour demand, with a message naming the cause.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+from scenarios.engine.fmu_log import FmuLog
+from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
+from scenarios.spec import load_scenario
+
+FMI_DISCARD, FMI_ERROR = 2, 3
+INPUTS = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
+          "x_ref", "v_ref", "arm_ref", "arm_rate_ref")
+OUTPUTS = ("tau1", "tau2", "theta2_ref", "theta3_abs_ref", "tau2_eq")
+
+
+@pytest.fixture(scope="module")
+def native_controller(native_fmu_dir, tmp_path_factory):
+    path = native_fmu_dir / f"{CONTROLLER}.fmu"
+    return path, extract(str(path), unzipdir=str(tmp_path_factory.mktemp("native_ctrl")))
+
+
+@pytest.fixture(scope="module")
+def python_controller(fmu_dir, tmp_path_factory):
+    path = fmu_dir / f"{CONTROLLER}.fmu"
+    return path, extract(str(path), unzipdir=str(tmp_path_factory.mktemp("python_ctrl")))
+
+
+class Controller:
+    """One controller instance through fmpy, logging on; ``init`` returns the FMI status."""
+
+    def __init__(self, fmu, name="ctrl"):
+        path, unzip_dir = fmu
+        self.md = read_model_description(str(path))
+        self.var = {v.name: v for v in self.md.modelVariables}
+        self.log = FmuLog()
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip_dir,
+                             modelIdentifier=CONTROLLER, instanceName=name)
+        self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=True)
+        self.fatal = False
+
+    def set(self, name, value):
+        v = self.var[name]
+        if v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            self.fmu.setReal([v.valueReference], [float(value)])
+
+    def init(self, parameters=None, inputs=None):
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for name, value in (parameters or {}).items():
+            self.set(name, value)
+        self.set_inputs([0.0] * 10 if inputs is None else inputs)
+        initial = self.outputs()   # read in initialisation mode, as libcosim does
+        try:
+            self.fmu.exitInitializationMode()
+        except FMICallException as exc:
+            self.fatal = exc.status == 4
+            return exc.status, initial
+        return 0, initial
+
+    def set_inputs(self, values):
+        self.fmu.setReal([self.var[n].valueReference for n in INPUTS], list(values))
+
+    def outputs(self):
+        return np.array(self.fmu.getReal([self.var[n].valueReference for n in OUTPUTS]))
+
+    def step(self, t, h, values):
+        self.set_inputs(values)
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        return self.outputs()
+
+    def close(self):
+        if self.fatal:   # after fmi2Fatal FMI forbids calling into the instance
+            return
+        try:
+            self.fmu.terminate()
+        except FMICallException:   # not allowed after a failed initialisation
+            pass
+        self.fmu.freeInstance()
+
+
+def input_sequence(tracked_arm, n, seed):
+    """Plant-like states and smooth references that also leave the default gain grid."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    arm = (0.85 if tracked_arm == 1 else 0.6) * np.sin(2 * np.pi * t / (n * 1e-3)) * 1.5
+    arm = np.clip(arm, -1.3, 1.3) if tracked_arm == 1 else np.clip(arm, -0.9, 0.9)
+    refs = np.column_stack([0.3 * t, 0.3 + 0 * t, arm, np.gradient(arm, t)])
+    states = rng.normal(0.0, [5.0, 0.2, 0.2, 2.0, 0.5, 0.5], size=(n, 6))
+    states[:, 1] += arm if tracked_arm == 1 else 0.0
+    return np.hstack([states, refs])
+
+
+CASES = {
+    "defaults": {},
+    "second_arm": dict(tracked_arm=2),
+    "reaction_weights_limits": dict(wheel_reaction=True, Q1=1.0, Q2=50.0, Q3=20.0, Q4=0.5,
+                                    Q5=0.1, Q6=0.2, R1=1.0, R2=0.05, tau1_max=0.05,
+                                    tau2_max=0.6),
+    "design_model_grid": dict(m3=0.8, lc3=0.2, I3=1.1e-2, g=9.7, schedule_min=-0.4,
+                              schedule_max=0.9, schedule_points=6),
+    "fixed_gain": dict(tracked_arm=2, schedule_min=0.25, schedule_max=0.25,
+                       schedule_points=1, tau2_max=1e9),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_native_outputs_equal_pythonfmu_step_by_step(native_controller, python_controller,
+                                                     case):
+    params = CASES[case]
+    arm = params.get("tracked_arm", 1)
+    inputs = input_sequence(arm, 300, seed=len(case))
+    native, python = Controller(native_controller), Controller(python_controller)
+    try:
+        status_n, initial_n = native.init(params, inputs[0])
+        status_p, initial_p = python.init(params, inputs[0])
+        assert status_n == status_p == 0, native.log.text()
+        # K e with |K| ~ 300 and |e| ~ 5: gains equal to ~1e-12 give torques equal to ~1e-9
+        # absolute, 1e-12 of the largest torque
+        for a, b in ((initial_n, initial_p), (native.outputs(), python.outputs())):
+            assert np.max(np.abs(a - b)) <= 1e-10 * max(1.0, np.max(np.abs(b)))
+        out_n = np.array([native.step(k * 1e-3, 1e-3, u) for k, u in enumerate(inputs[1:])])
+        out_p = np.array([python.step(k * 1e-3, 1e-3, u) for k, u in enumerate(inputs[1:])])
+    finally:
+        native.close()
+        python.close()
+    scale = np.max(np.abs(out_p), axis=0)
+    assert np.all(np.abs(out_n - out_p) <= 1e-10 * np.maximum(scale, 1.0))
+    if "tau1_max" in params:   # the saturation was active, not just configured
+        assert np.sum(np.abs(out_n[:, 0]) == params["tau1_max"]) > 10
+    assert not native.log.errors()
+
+
+BAD = [
+    (dict(tracked_arm=3), "tracked_arm"),
+    (dict(schedule_points=0), "schedule_points"),
+    (dict(schedule_points=1, schedule_min=0.1, schedule_max=0.2), "schedule_points = 1"),
+    (dict(tracked_arm=2, schedule_min=-0.5, schedule_max=1.0), "schedule_max"),
+    (dict(m1=-1.0), "m1"),
+    (dict(lc3=0.5), "lc3"),
+    (dict(Q2=-1.0), "Q2"),
+    (dict(R1=0.0), "R1"),
+    (dict(tau1_max=-2.0), "tau1_max"),
+    (dict(g=0.0), "grid point 1 of 25"),      # not stabilisable: the design fails there
+]
+
+
+@pytest.mark.parametrize("params,name", BAD, ids=[n for _, n in BAD])
+def test_invalid_parameter_set_is_fmi2error_naming_it(native_controller, params, name):
+    ctrl = Controller(native_controller)
+    try:
+        status, _ = ctrl.init(params)
+        assert status == FMI_ERROR
+        errors = [r.message for r in ctrl.log.records if r.status == "error"]
+        assert any("invalid parameters" in m and name in m for m in errors), ctrl.log.text()
+        with pytest.raises(FMICallException):   # the instance is unusable, and says so
+            ctrl.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+    finally:
+        ctrl.close()
+
+
+def test_infeasible_reference_discards_the_step_and_keeps_the_outputs(native_controller):
+    ctrl = Controller(native_controller)
+    try:
+        assert ctrl.init(dict(tracked_arm=2), [0.0] * 8 + [0.3, 0.0])[0] == 0
+        good = ctrl.step(0.0, 1e-3, [0.0] * 8 + [0.3, 0.0])
+        with pytest.raises(FMICallException) as exc:
+            ctrl.step(1e-3, 1e-3, [0.0] * 8 + [1.0, 0.0])   # |theta3_abs| > arcsin C = 0.921
+        assert exc.value.status == FMI_DISCARD
+        np.testing.assert_array_equal(ctrl.outputs(), good)
+        assert "reference refused, outputs kept: no equilibrium for theta3_abs = 1 rad" in \
+            ctrl.log.errors()[-1]
+        after = ctrl.step(1e-3, 1e-3, [0.0] * 8 + [0.4, 0.0])   # a valid one steps again
+        assert after[3] == 0.4
+    finally:
+        ctrl.close()
+
+
+def test_overflowing_inputs_discard_the_step_like_pythonfmu(native_controller,
+                                                           python_controller):
+    huge = [1e308, -1e308, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0]   # K e = -inf + inf
+    for fmu in (native_controller, python_controller):
+        ctrl = Controller(fmu)
+        try:
+            assert ctrl.init({}, [0.0] * 8 + [0.2, 0.0])[0] == 0
+            good = ctrl.step(0.0, 1e-3, [0.0] * 8 + [0.2, 0.0])
+            with pytest.raises(FMICallException) as exc:
+                ctrl.step(1e-3, 1e-3, huge)
+            assert exc.value.status == FMI_DISCARD
+            np.testing.assert_array_equal(ctrl.outputs(), good)
+            assert "reference refused, outputs kept: non-finite outputs tau1 = nan" in \
+                ctrl.log.errors()[-1]
+            assert "from the inputs theta1 = 1e+308, theta2 = -1e+308" in ctrl.log.errors()[-1]
+        finally:
+            ctrl.close()
+
+
+def test_infeasible_initial_reference_fails_initialisation(native_controller):
+    ctrl = Controller(native_controller)
+    try:
+        status, _ = ctrl.init({}, [0.0] * 8 + [1.7, 0.0])   # theta2 beyond pi/2
+        assert status == FMI_ERROR
+        assert "initial reference refused: no equilibrium for theta2 = 1.7 rad" in \
+            ctrl.log.text()
+    finally:
+        ctrl.close()
+
+
+def test_fmu_state_of_another_instance_brings_its_gain_table(native_controller):
+    first, second = Controller(native_controller, "a"), Controller(native_controller, "b")
+    u = [0.1, 0.05, -0.02, 0.3, 0.1, -0.2, 0.004, 0.1, 0.35, 0.2]
+    try:
+        assert first.init({}, u)[0] == 0
+        assert second.init(dict(R1=1.0, R2=0.5, Q1=3.0), u)[0] == 0
+        own = first.fmu.getFMUstate()
+        out_first, out_second = first.step(0.0, 1e-3, u), second.step(0.0, 1e-3, u)
+        assert np.max(np.abs(out_first[:2] - out_second[:2])) > 1e-3   # different designs
+        blob = second.fmu.serializeFMUstate(second.fmu.getFMUstate())
+        first.fmu.setFMUstate(first.fmu.deSerializeFMUstate(blob))
+        np.testing.assert_array_equal(first.step(1e-3, 1e-3, u), second.step(1e-3, 1e-3, u))
+        first.fmu.setFMUstate(own)   # and back: the original design again
+        np.testing.assert_array_equal(first.step(0.0, 1e-3, u), out_first)
+        first.fmu.freeFMUstate(own)
+    finally:
+        first.close()
+        second.close()
+
+
+@pytest.mark.parametrize("name", ("wheels-and-arm", "second-arm"))
+def test_closed_loop_with_the_native_controller_equals_pythonfmu(native_fmu_dir, fmu_dir,
+                                                                 name):
+    scenario = load_scenario(name).with_overrides(stop_time=4.0)
+    python = run_scenario_fmu(scenario, {PLANT: fmu_dir / f"{PLANT}.fmu",
+                                         CONTROLLER: fmu_dir / f"{CONTROLLER}.fmu"})
+    mixed = run_scenario_fmu(scenario, {PLANT: fmu_dir / f"{PLANT}.fmu",
+                                        CONTROLLER: native_fmu_dir / f"{CONTROLLER}.fmu"})
+    assert python.error is None and mixed.error is None
+    assert python.columns == mixed.columns
+    a, b = python.data, mixed.data
+    assert a.shape == b.shape and a.shape[0] == scenario.n_steps + 1
+    assert np.max(np.abs(a - b)) <= 1e-9
