@@ -71,7 +71,8 @@ def register(subparsers):
     p.add_argument("--tool", help="tool folder name (default: from generationTool)")
     p.add_argument("--tool-version", help="tool version folder (default: from generationTool)")
     p.add_argument("--step-size", type=float, default=None, metavar="S",
-                   help="communication step [s] (default: 0.01)")
+                   help="communication step [s] (default: the FMU's DefaultExperiment step, "
+                        "doubled up to 1000 steps, as fmpy's cross-check runner does)")
     p.add_argument("--stop-time", type=float, default=None, metavar="S",
                    help="stop time [s] (default: the FMU's DefaultExperiment, else 5)")
     p.set_defaults(func=_cli_export)
@@ -130,7 +131,7 @@ def _cli_make_reference(args) -> int:
 def _cli_export(args) -> int:
     from ..engine.stepper import FmuContractError
     from .cases import CaseError
-    from .cross_check import DEFAULT_STEP, FMI_TYPES, export_cross_check
+    from .cross_check import FMI_TYPES, export_cross_check
     from .make_reference import ReferenceUnavailable
 
     fmus = args.fmus or [str(DEFAULT_FMU)]
@@ -141,7 +142,7 @@ def _cli_export(args) -> int:
         exported = export_cross_check(
             args.out, fmus, fmi_types=tuple(args.types or FMI_TYPES), tool=args.tool,
             tool_version=args.tool_version,
-            step_size=DEFAULT_STEP if args.step_size is None else args.step_size,
+            step_size=args.step_size,
             stop_time=args.stop_time)
     except (FileNotFoundError, FmuContractError, CaseError, ReferenceUnavailable, ValueError,
             RuntimeError, OSError) as exc:

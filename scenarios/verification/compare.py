@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.fmu_log import FmuLog
+from ..engine.stepper import FmuContractError
 from .cases import INPUTS, Case, find_reference_dir, load_cases
-from .plants import FmuPlant, simulate
+from .plants import FmuPlant, check_host_can_run, simulate
 from .traces import read_trace
 
 __all__ = ["ComparisonRow", "CaseResult", "Verification", "compare", "run_case", "verify_fmu"]
@@ -133,7 +134,9 @@ def run_case(fmu_path, case: Case, reference_dir, echo=None, unzip_dir=None) -> 
         with FmuPlant(fmu_path, case.parameters, case.initial, log=log,
                       unzip_dir=unzip_dir) as fmu:
             trace = simulate(fmu, case, until=case.window_end)
-    except FMICallException as exc:
+    except FmuContractError:
+        raise
+    except (FMICallException, Exception) as exc:   # fmpy raises a bare Exception on instantiate
         detail = "; ".join(log.errors())
         return CaseResult(case, error=f"{exc}" + (f": {detail}" if detail else ""),
                           wall_time=_time.perf_counter() - t0)
@@ -160,7 +163,8 @@ def verify_fmu(fmu_path, reference_dir=None, cases=None, echo=None) -> Verificat
     scenarios.verification.cases.CaseError, scenarios.verification.traces.TraceError
         A malformed case or trace.
     scenarios.engine.stepper.FmuContractError
-        Not a plant FMU, or a case sets a parameter the FMU lacks.
+        Not a plant FMU, a case sets a parameter the FMU lacks, or a pythonfmu FMU bundles code
+        other than this process runs (:func:`~scenarios.verification.plants.check_host_can_run`).
     """
     fmu_path = Path(fmu_path)
     if not fmu_path.is_file():
@@ -169,5 +173,6 @@ def verify_fmu(fmu_path, reference_dir=None, cases=None, echo=None) -> Verificat
     selected = load_cases(reference_dir, cases)
     for case in selected:             # a bad trace is bad input: found before anything runs
         read_trace(reference_dir / case.csv_name)
+    check_host_can_run(fmu_path)
     results = [run_case(fmu_path, case, reference_dir, echo=echo) for case in selected]
     return Verification(fmu_path, reference_dir, results)

@@ -32,14 +32,15 @@ from .cases import CASE_PARAMETERS, INITIAL_NAMES, INPUTS, SIGNALS, TorqueLaw
 from .traces import write_trace
 
 __all__ = ["DEFAULT_TAU1", "DEFAULT_TAU2", "DEFAULT_STEP", "ExportedModel", "plant_defaults",
-           "export_cross_check"]
+           "runner_step", "export_cross_check"]
 
 #: The torques of the exported experiment (smooth, zero at t = 0) [N.m, Hz].
 DEFAULT_TAU1 = TorqueLaw(amplitude=0.02, frequency=0.5)
 DEFAULT_TAU2 = TorqueLaw(amplitude=0.1, frequency=1.0)
-#: Communication step [s]: 10 substeps of the plant's 1 ms, <= 1000 samples for a 5 s run (the
-#: cross-check rules ask for small reference files).
+#: Communication step [s] when the FMU declares no DefaultExperiment stepSize.
 DEFAULT_STEP = 1e-2
+#: The cross-check asks for at most this many samples; fmpy's runner doubles the step to get there.
+MAX_SAMPLES = 1000
 FMI_TYPES = ("cs", "me")
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
 
@@ -95,6 +96,22 @@ def plant_defaults(md) -> dict:
     return values
 
 
+def runner_step(md, start_time, stop_time) -> float:
+    """The communication step a cross-check runner uses for this FMU and run.
+
+    ``python -m fmpy.cross_check`` simulates a co-simulation FMU with ``fmpy.simulate_fmu``,
+    whose step is the DefaultExperiment ``stepSize`` doubled until the run has at most
+    :data:`MAX_SAMPLES` steps (``_ref.opt``'s StepSize is used for model exchange only). The
+    reference is integrated on exactly that grid, so runner and reference do the same experiment.
+    """
+    experiment = md.defaultExperiment
+    h = (float(experiment.stepSize) if experiment is not None and experiment.stepSize
+         else DEFAULT_STEP)
+    while (stop_time - start_time) / h > MAX_SAMPLES:
+        h *= 2
+    return h
+
+
 def _tool(md, tool, tool_version):
     generated = (md.generationTool or "").split()
     name = tool or (generated[0] if generated else "wacrobot")
@@ -115,8 +132,9 @@ Exported by `wacrobot export-cross-check` (generation tool: {tool} {version}).
 ## Experiment
 
 Start time 0 s, stop time {case.stop_time:g} s, communication step {case.step:g} s
-(see `{model}_ref.opt`). No start value is changed: the FMU's defaults apply
-({initial}; {params}).
+(see `{model}_ref.opt`; the step is the FMU's DefaultExperiment step doubled until the run
+has at most {MAX_SAMPLES} steps, which is the step fmpy's cross-check runner uses). No start
+value is changed: the FMU's defaults apply ({initial}; {params}).
 
 Inputs (`{model}_in.csv`, one row per communication point, held over each step):
 
@@ -135,7 +153,7 @@ band it matches the reference over the whole run.
 
 
 def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_version=None,
-                       step_size=DEFAULT_STEP, stop_time=None, tau1=DEFAULT_TAU1,
+                       step_size=None, stop_time=None, tau1=DEFAULT_TAU1,
                        tau2=DEFAULT_TAU2, platform=None) -> list:
     """Write ``fmus`` in the cross-check layout below ``out_dir``; return what was exported.
 
@@ -149,8 +167,9 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         Which interfaces to export, where the FMU has them.
     tool, tool_version : str, optional
         Folder names; default: the FMU's ``generationTool`` (name, version).
-    step_size : float
-        Communication step of the experiment [s].
+    step_size : float, optional
+        Communication step of the experiment [s]; default: :func:`runner_step` (what fmpy's
+        cross-check runner will use; another step makes the runner's experiment differ).
     stop_time : float, optional
         Default: the FMU's DefaultExperiment stop time, else 5 s.
     tau1, tau2 : TorqueLaw
@@ -187,12 +206,13 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         if stop is None:
             stop = (float(md.defaultExperiment.stopTime) if md.defaultExperiment is not None
                     and md.defaultExperiment.stopTime is not None else 5.0)
+        step = runner_step(md, 0.0, stop) if step_size is None else float(step_size)
         model = _SAFE.sub("_", fmu.stem)
         definition = dict(name=model, description=f"cross-check experiment of {model}",
                           initial={k: v for k, v in defaults.items() if k in INITIAL_NAMES},
                           parameters={k: v for k, v in defaults.items()
                                       if k not in INITIAL_NAMES},
-                          tau1=tau1.as_dict(), tau2=tau2.as_dict(), step=step_size,
+                          tau1=tau1.as_dict(), tau2=tau2.as_dict(), step=step,
                           stop_time=stop)
         case, _ = prepare_case(definition)
         with zipfile.ZipFile(fmu) as z:

@@ -6,6 +6,8 @@ this is how a test runs a deliberately altered model through the very code ``ver
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 import plant
@@ -13,7 +15,46 @@ import plant
 from ..engine.stepper import FmuContractError, FmuStepper
 from .cases import INPUTS, SIGNALS, Case, time_grid
 
-__all__ = ["FmuPlant", "ModelPlant", "simulate"]
+__all__ = ["FmuPlant", "ModelPlant", "simulate", "HostMismatchError", "check_host_can_run"]
+
+
+class HostMismatchError(FmuContractError):
+    """A pythonfmu FMU bundles code that differs from the code this process already runs."""
+
+
+def check_host_can_run(fmu_path):
+    """Refuse, before instantiation, a pythonfmu FMU this process cannot run faithfully.
+
+    Every pythonfmu FMU runs in the host's interpreter and shares its ``sys.modules``: if this
+    process already imported ``plant`` (the ``wacrobot`` command does) and the FMU bundles a
+    different ``plant``, the FMU would run the host's copy; its instantiation refuses that
+    (:mod:`fmu_src.runtime.provenance`). This check says so up front, as bad input. FMUs without
+    a build fingerprint (native builds, other tools) pass.
+
+    Raises
+    ------
+    HostMismatchError
+        Naming the differing packages and what to do.
+    """
+    from fmu_src.runtime.provenance import bundled_code_problems
+
+    from ..engine.master import load_fmu
+
+    try:
+        _, unzip_dir = load_fmu(fmu_path)
+    except FileNotFoundError:
+        raise
+    except Exception:
+        return                       # FmuStepper reports an unreadable FMU with its reason
+    resources = Path(unzip_dir) / "resources"
+    slave = resources / "slavemodule.txt"
+    module = slave.read_text(encoding="utf-8").strip() if slave.is_file() else ""
+    problems = bundled_code_problems(resources, module)
+    if problems:
+        raise HostMismatchError(
+            f"{Path(fmu_path).name} bundles code that differs from this wacrobot installation "
+            f"({'; '.join(problems)}); a pythonfmu FMU shares the host's interpreter, so verify "
+            "it with the wacrobot that built it (pip install that version)")
 
 
 class FmuPlant(FmuStepper):
