@@ -187,7 +187,7 @@ def _write_log(path, scenario, result):
 
 
 # -- the command ----------------------------------------------------------------------------------
-def format_table(rows) -> str:
+def metrics_table(rows) -> str:
     """Markdown table of the main metrics of several scenarios."""
     head = ("| scenario | status | max x err [m] | max theta2 err [rad] | max theta3_abs err "
             "[rad] | final x err [m] | final arm err [rad] | peak tau1 [N.m] | peak tau2 [N.m] "
@@ -235,7 +235,7 @@ def main_run(args) -> int:
             print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
         else:
             progress.heading(f"  -> {out / s.name}")
-    table = format_table(rows)
+    table = metrics_table(rows)
     (out / "summary.md").write_text(table + "\n", encoding="utf-8")
     print(table)
     totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
