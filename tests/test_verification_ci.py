@@ -89,12 +89,21 @@ def heavy_plant_fmu(tmp_path_factory):
 
     folder = tmp_path_factory.mktemp("heavy")
     script, _ = build.FMU_SCRIPTS["WAcrobotPlant"]
-    text = Path(script).read_text()
-    assert text.count("defaults = WAcrobotParameters()") == 1
     modified = folder / "src" / Path(script).name
     modified.parent.mkdir()
-    modified.write_text(text.replace("defaults = WAcrobotParameters()",
-                                     f"defaults = WAcrobotParameters().replace(m3={HEAVY_M3})"))
+    # The slave with a different default for m3 (what a user's edited plant amounts to).
+    modified.write_text(Path(script).read_text() + f"""
+
+_unmodified_init = WAcrobotPlant.__init__
+
+
+def _heavier_second_arm(self, **kwargs):
+    _unmodified_init(self, **kwargs)
+    self.m3 = {HEAVY_M3}
+
+
+WAcrobotPlant.__init__ = _heavier_second_arm
+""")
     # Built in its own process: pythonfmu instantiates the slave while building, and this
     # process already runs the unmodified slave module of the same name.
     program = (
