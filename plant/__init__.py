@@ -13,6 +13,7 @@ from .integrate import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, MAX_SUBSTEPS, To
                         advance, rk4_step, substep_count)
 from .linearize import linearize_equilibrium
 
+#: The project's version, written only here (pyproject.toml and the FMUs read it).
 __version__ = "0.1.0"
 
 __all__ = [

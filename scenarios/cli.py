@@ -28,6 +28,16 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser with every command of :data:`COMMAND_MODULES`.
+
+    Raises
+    ------
+    scenarios.packaging.PackagingError
+        A command module is missing or has no ``register``: a broken installation, never
+        skipped (a silently missing command would hide it).
+    """
+    from scenarios.packaging import PackagingError
+
     parser = argparse.ArgumentParser(
         prog="wacrobot",
         description="WAcrobot FMI co-simulation: build the FMUs, verify the plant, run scenarios.")
@@ -36,15 +46,24 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
-            if exc.name == name:      # a command not written yet
-                continue
-            raise
+            if exc.name != name:      # the module exists; something it imports is missing
+                raise
+            raise PackagingError(f"command module {name} is missing: the installation is "
+                                 "incomplete") from None
+        if not callable(getattr(module, "register", None)):
+            raise PackagingError(f"command module {name} defines no register(subparsers)")
         module.register(sub)
     return parser
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    from scenarios.packaging import PackagingError
+
+    try:
+        parser = build_parser()
+    except PackagingError as exc:
+        print(f"wacrobot: packaging error: {exc}", file=sys.stderr)
+        return 1
     args = parser.parse_args(argv)
     args.started = STARTED if argv is None else time.perf_counter()
     if not getattr(args, "func", None):

@@ -68,6 +68,9 @@ def test_invalid_parameter_is_fatal_at_initialisation_and_named(plant_fmu):
     assert result.error.fatal
     assert "m1" in str(result.error)
     assert len(result.data) == 0
+    # the fatal instance was left alone (not freed, FMI forbids it) and the host is sound
+    again = _plant_master(plant_fmu, {"theta2_start": 0.01}, stop=0.01).run(np.zeros((11, 2)))
+    assert again.ok and 0.01 < again.column("theta2")[-1] < 0.0101
 
 
 @pytest.mark.parametrize("external, record, start, expected", [

@@ -55,6 +55,49 @@ _ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initiali
                  "set_real", "set_integer", "set_boolean", "set_string", "_get_fmu_state",
                  "_set_fmu_state")
 
+#: pythonfmu versions whose double release after an exception was measured and is compensated by
+#: :func:`_survives_pythonfmu_cleanup` (tests/test_interop_hosts.py drives it in a host).
+PYTHONFMU_VERIFIED = ("0.7.0",)
+
+
+def _running_pythonfmu_version() -> str:
+    # The pythonfmu that runs this FMU is the host interpreter's, not the one we built with.
+    import pythonfmu
+
+    version = getattr(pythonfmu, "__version__", None)
+    if version is None:   # pragma: no cover - every pythonfmu release has __version__
+        from importlib import metadata
+        try:
+            version = metadata.version("pythonfmu")
+        except metadata.PackageNotFoundError:
+            version = "unknown"
+    return str(version)
+
+
+def pythonfmu_version_problem(version: str | None = None) -> str | None:
+    """None for a pythonfmu the crash workaround was verified with, else a warning to log.
+
+    Parameters
+    ----------
+    version : str, optional
+        The version to judge (default: the pythonfmu running this code).
+    """
+    version = _running_pythonfmu_version() if version is None else version
+    if version in PYTHONFMU_VERIFIED:
+        return None
+    return (f"pythonfmu {version} is not a version the WAcrobot FMUs were verified with "
+            f"({', '.join(PYTHONFMU_VERIFIED)}): the workaround for pythonfmu 0.7's double "
+            "release after an exception is still applied (it leaks a few objects per failing "
+            "call if this version no longer releases twice), but freeing an instance after an "
+            "error may crash the host if pythonfmu changed otherwise; install pythonfmu=="
+            f"{PYTHONFMU_VERIFIED[-1]}")
+
+
+#: Computed once, where the workaround is installed; logged by every instance.
+_PYTHONFMU_PROBLEM = pythonfmu_version_problem()
+if _PYTHONFMU_PROBLEM:   # pragma: no cover - the test environment pins a verified version
+    print(f"warning: {_PYTHONFMU_PROBLEM}", file=sys.stderr, flush=True)
+
 _py_incref = ctypes.pythonapi.Py_IncRef
 _py_incref.argtypes = [ctypes.py_object]
 _py_incref.restype = None
@@ -128,6 +171,8 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._input_setters: dict = {}
         self._output_getter = None
         self._refuse_foreign_host()
+        if _PYTHONFMU_PROBLEM:   # pragma: no cover - see PYTHONFMU_VERIFIED
+            self.log(_PYTHONFMU_PROBLEM, Fmi2Status.warning)
 
     def _refuse_foreign_host(self):
         """Raise (-> instantiation fails) if the host cannot run this FMU's own code."""

@@ -488,7 +488,6 @@ class _Run:
             warnings.warn(msg, StepLimitWarning, stacklevel=3)
             self.note("master", msg, "warning")
         error = None
-        done = 0
         t_wall = _time.perf_counter()
         try:
             for name, model in master._models.items():

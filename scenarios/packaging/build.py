@@ -24,6 +24,8 @@ import plant
 
 from fmu_src.runtime.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE, build_fingerprint
 
+from . import PackagingError
+
 __all__ = ["FMU_SCRIPTS", "DEFAULT_OUT", "PACKAGE_REQUIREMENTS", "build_fmus", "requirements_for"]
 
 SLAVES = Path(__file__).resolve().parents[2] / "fmu_src" / "slaves"
@@ -56,10 +58,9 @@ def _package_dir(name: str) -> Path:
 
 
 def _project_version() -> str:
-    try:
-        return metadata.version("wacrobot")
-    except metadata.PackageNotFoundError:
-        return plant.__version__
+    # plant.__version__ is the one source (pyproject.toml reads it); installed metadata may be
+    # stale in an editable install.
+    return plant.__version__
 
 
 def requirements_for(packages) -> list:
@@ -123,8 +124,14 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
     out_dir : path
         Destination folder (created if needed).
     names : iterable of str, optional
-        Model identifiers to build (default: every entry of :data:`FMU_SCRIPTS` whose script
-        exists).
+        Model identifiers to build (default: every entry of :data:`FMU_SCRIPTS`).
+
+    Raises
+    ------
+    ValueError
+        An unknown model identifier.
+    PackagingError
+        A slave script of :data:`FMU_SCRIPTS` is missing (nothing is built then).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -132,12 +139,14 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
         unknown = set(names) - set(FMU_SCRIPTS)
         if unknown:
             raise ValueError(f"unknown FMU(s) {sorted(unknown)}; known: {sorted(FMU_SCRIPTS)}")
+    wanted = [n for n in FMU_SCRIPTS if names is None or n in names]
+    missing = [f"{n} ({FMU_SCRIPTS[n][0]})" for n in wanted if not Path(FMU_SCRIPTS[n][0]).is_file()]
+    if missing:
+        raise PackagingError("slave script missing for " + ", ".join(missing)
+                             + ": the installation is incomplete")
     built = {}
-    for name, (script, packages) in FMU_SCRIPTS.items():
-        if names is not None and name not in names:
-            continue
-        if names is None and not Path(script).is_file():
-            continue  # a slave script not written yet
+    for name in wanted:
+        script, packages = FMU_SCRIPTS[name]
         with tempfile.TemporaryDirectory(prefix=f"wacrobot_{name}_") as tmp:
             project_files = _stage(name, Path(script), packages, Path(tmp))
             path = FmuBuilder.build_FMU(script, dest=out_dir / f"{name}.fmu",
