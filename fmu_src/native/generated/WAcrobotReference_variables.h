@@ -21,8 +21,17 @@
 #define VR_arm_t0 11
 #define VR_arm_duration 12
 #define VR_arm_blend 13
+#define VR_theta1_plan 14
+#define VR_theta2_plan 15
+#define VR_theta3_plan 16
+#define VR_omega1_plan 17
+#define VR_omega2_plan 18
+#define VR_omega3_plan 19
+#define VR_tau1_ff 20
+#define VR_tau2_ff 21
+#define VR_mode 22
 
-#define WAC_N_VARIABLES 14
+#define WAC_N_VARIABLES 23
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */
 static const WacVariable wac_variables[WAC_N_VARIABLES] = {
@@ -40,6 +49,15 @@ static const WacVariable wac_variables[WAC_N_VARIABLES] = {
     {"arm_t0", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 0.0},
     {"arm_duration", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 10.0},
     {"arm_blend", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 2.0},
+    {"theta1_plan", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"theta2_plan", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"theta3_plan", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"omega1_plan", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"omega2_plan", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"omega3_plan", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"tau1_ff", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"tau2_ff", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"mode", WAC_INTEGER, WAC_PARAMETER, WAC_FIXED, 1.0},
 };
 #endif
 
