@@ -21,6 +21,8 @@ FMI_DISCARD, FMI_ERROR = 2, 3
 INPUTS = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
           "x_ref", "v_ref", "arm_ref", "arm_rate_ref")
 OUTPUTS = ("tau1", "tau2", "theta2_ref", "theta3_abs_ref", "tau2_eq")
+PLAN_INPUTS = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "omega2_plan",
+               "omega3_plan", "tau1_ff", "tau2_ff")
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +146,40 @@ def test_native_outputs_equal_pythonfmu_step_by_step(native_controller, python_c
     assert not native.log.errors()
 
 
+@pytest.mark.parametrize("params", [dict(mode=2), dict(mode=2, tracked_arm=2, tau2_max=0.5)])
+def test_dynamic_mode_equals_pythonfmu_step_by_step(native_controller, python_controller,
+                                                     params):
+    arm = params.get("tracked_arm", 1)
+    inputs = input_sequence(arm, 200, seed=13)
+    rng = np.random.default_rng(5)
+    plans = np.hstack([inputs[:, :6] + rng.normal(0.0, 0.05, (200, 6)),
+                       rng.normal(0.0, 0.5, (200, 2))])
+    runs = []
+    for fmu in (native_controller, python_controller):
+        ctrl = Controller(fmu)
+        try:
+            ctrl.fmu.setupExperiment(startTime=0.0)
+            ctrl.fmu.enterInitializationMode()
+            for name, value in params.items():
+                ctrl.set(name, value)
+            ctrl.fmu.setReal([ctrl.var[n].valueReference for n in PLAN_INPUTS], list(plans[0]))
+            ctrl.set_inputs(inputs[0])
+            ctrl.fmu.exitInitializationMode()
+            out = [ctrl.outputs()]
+            for k in range(1, 200):
+                ctrl.fmu.setReal([ctrl.var[n].valueReference for n in PLAN_INPUTS],
+                                 list(plans[k]))
+                out.append(ctrl.step((k - 1) * 1e-3, 1e-3, inputs[k]))
+            runs.append(np.array(out))
+        finally:
+            ctrl.close()
+    native, python = runs
+    np.testing.assert_array_equal(native[:, 2], plans[:, 1])   # the planned angles
+    assert np.max(np.abs(native - python)) <= 1e-10 * max(1.0, np.max(np.abs(python)))
+
+
 BAD = [
+    (dict(mode=3), "mode = 3"),
     (dict(tracked_arm=3), "tracked_arm"),
     (dict(schedule_points=0), "schedule_points"),
     (dict(schedule_points=1, schedule_min=0.1, schedule_max=0.2), "schedule_points = 1"),
