@@ -128,12 +128,11 @@ def time_suite() -> float:
 
 
 def chart(runs, target_ratio, path):
-    """Stacked bars: where the seconds of each ``run --all`` variant go, and the target."""
+    """Stacked bars: where the seconds of each ``run --all`` variant go, and each target."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 3.4), dpi=100, layout="constrained")
+    fig = Figure(figsize=(8, 3.8), dpi=100, layout="constrained")
     ax = fig.add_subplot()
-    labels = []
     colors = {"simulation": "tab:blue", "figures": "tab:orange", "animation": "tab:green",
               "waiting for workers": "tab:red", "other": "0.6"}
     for row, (label, r) in enumerate(runs):
@@ -144,21 +143,20 @@ def chart(runs, target_ratio, path):
         parts["other"] = max(r["command"] - sum(parts.values()), 0.0)
         left = 0.0
         for name, seconds in parts.items():
-            ax.barh(row, seconds, left=left, color=colors[name],
-                    label=name if row == 0 or name not in ("waiting for workers",) else None)
+            ax.barh(row, seconds, left=left, height=0.6, color=colors[name], label=name)
             left += seconds
-        ax.text(left, row, f"  {r['command']:.1f} s = {r['ratio']:.2f}x the simulations",
-                va="center", fontsize=9)
-        labels.append(label)
-    sims = runs[0][1]["simulations"]
-    ax.axvline(target_ratio * sims, color="k", linestyle="--", linewidth=1,
-               label=f"target: {target_ratio:g}x the summed simulations ({sims:.1f} s)")
-    ax.set_yticks(range(len(labels)), labels)
+        target = target_ratio * r["simulations"]
+        ax.plot([target, target], [row - 0.4, row + 0.4], color="k", linestyle="--",
+                linewidth=1.2, label=f"target: {target_ratio:g}x that run's simulations")
+        ax.text(max(left, target), row, f"  {r['command']:.0f} s = {r['ratio']:.2f}x its "
+                f"simulations ({r['simulations']:.0f} s)", va="center", fontsize=9)
+    ax.set_yticks(range(len(runs)), [label for label, _ in runs])
     ax.set_xlabel("seconds of `wacrobot run --all` (figures and animations included)")
     handles, names = ax.get_legend_handles_labels()
     unique = dict(zip(names, handles))
-    ax.legend(unique.values(), unique.keys(), fontsize=8, loc="lower right")
-    ax.set_xlim(0, max(r["command"] for _, r in runs) * 1.45)
+    fig.legend(unique.values(), unique.keys(), fontsize=8, loc="outside lower center", ncols=3)
+    ax.set_xlim(0, max(max(r["command"], target_ratio * r["simulations"])
+                       for _, r in runs) * 1.6)
     fig.savefig(path)
 
 
@@ -197,11 +195,13 @@ def update(parallel, serial, animation_s, build_s, suite_s, where, out):
     measured = (
         f"Measured by `python benchmarks/bench_mainjob.py --update` on {where}: a 12 s "
         f"scenario runs through the FMUs in {min(sims):.2f}-{max(sims):.2f} s "
-        f"({min(rtf):.0f}-{max(rtf):.0f}x faster than real time); the whole `wacrobot run "
+        f"({min(rtf):.1f}-{max(rtf):.1f}x real time); the whole `wacrobot run "
         f"--all` with figures and animations took {parallel['command']:.1f} s, "
-        f"{parallel['ratio']:.1f}x its five simulations ({serial['command']:.1f} s, "
-        f"{serial['ratio']:.1f}x, with `--jobs 0`); one animation {animation_s:.1f} s. "
-        f"Details in [docs/performance.md](docs/performance.md).")
+        f"{parallel['ratio']:.1f}x its five simulations, which the worker processes slowed "
+        f"down ({parallel['command'] / serial['simulations']:.1f}x the "
+        f"{serial['simulations']:.1f} s they took with `--jobs 0`, where the whole command took "
+        f"{serial['command']:.1f} s, {serial['ratio']:.1f}x); one animation "
+        f"{animation_s:.1f} s. Details in [docs/performance.md](docs/performance.md).")
     results = f"{_summary_table(parallel['summary'])}\n\n{textwrap.fill(measured, width=96)}"
     text = _replace_block(text, "results", results)
     readme.write_text(text, encoding="utf-8")
