@@ -280,6 +280,9 @@ def register(subparsers):
     p.add_argument("--stop-time", type=float, help="override the scenario's stop time [s]")
     p.add_argument("--ssp", help="use this exported .ssp instead of exporting one")
     p.add_argument("--fmu-dir", help="export these FMUs instead of building fresh ones")
+    p.add_argument("--native", action="store_true",
+                   help="check the native C FMUs (default folder build/fmu-native, built if "
+                        "missing or stale) instead of freshly built pythonfmu FMUs")
     p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
                    help="largest allowed difference (default: %(default)g)")
     p.set_defaults(func=_cli_check)
@@ -289,7 +292,11 @@ def _cli_check(args) -> int:
     from scenarios.spec import ScenarioError
 
     try:
-        report = cosim_check(args.scenario, args.stop_time, args.ssp, args.fmu_dir,
+        fmu_dir = args.fmu_dir
+        if getattr(args, "native", False) and not args.ssp:
+            from scenarios.packaging.native import native_fmu_folder
+            fmu_dir = native_fmu_folder(fmu_dir)
+        report = cosim_check(args.scenario, args.stop_time, args.ssp, fmu_dir,
                              args.tolerance)
     except (ScenarioError, LibcosimError, RuntimeError, FileNotFoundError, ValueError) as exc:
         print(f"cosim-check: {exc}", file=sys.stderr)

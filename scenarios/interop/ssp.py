@@ -294,6 +294,9 @@ def register(subparsers):
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
     p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
     p.add_argument("--fmu-dir", help="use the FMUs in this folder instead of building them")
+    p.add_argument("--native", action="store_true",
+                   help="pack the native C FMUs (default folder build/fmu-native, built if "
+                        "missing or stale) instead of freshly built pythonfmu FMUs")
     p.set_defaults(func=_cli_export)
 
 
@@ -301,8 +304,12 @@ def _cli_export(args) -> int:
     from scenarios.spec import ScenarioError
 
     try:
-        path = export_ssp(args.scenario, args.out, args.fmu_dir)
-    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        fmu_dir = args.fmu_dir
+        if getattr(args, "native", False):
+            from scenarios.packaging.native import native_fmu_folder
+            fmu_dir = native_fmu_folder(fmu_dir)
+        path = export_ssp(args.scenario, args.out, fmu_dir)
+    except (ScenarioError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"export-ssp: {exc}")
         return 2
     print(f"wrote {path}")

@@ -15,7 +15,8 @@ from pathlib import Path
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
-           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus"]
+           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus",
+           "native_fmu_folder"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
@@ -355,3 +356,12 @@ def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
         for name in stale:
             build_native_fmu(name, fmu_dir)
     return {n: fmu_dir / f"{n}.fmu" for n in names}
+
+
+def native_fmu_folder(fmu_dir=None, quiet=True) -> Path:
+    """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else
+    :data:`DEFAULT_NATIVE_OUT` with the three FMUs (re)built there if missing or stale."""
+    if fmu_dir is not None:
+        return Path(fmu_dir)
+    ensure_native_fmus(DEFAULT_NATIVE_OUT, quiet=quiet)
+    return DEFAULT_NATIVE_OUT

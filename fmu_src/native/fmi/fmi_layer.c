@@ -133,6 +133,7 @@ struct WacInstance {
     uint32_t magic;
     fmi2CallbackFunctions callbacks;
     char *name;
+    char *resource_dir;           /* decoded path of fmuResourceLocation ("" if none) */
     fmi2Type type;
     int logging_on;
     unsigned state;
@@ -172,6 +173,44 @@ void **wac_cache(WacInstance *inst) { return &inst->cache; }
 const char *wac_instance_name(const WacInstance *inst) { return inst->name; }
 double wac_start_time(const WacInstance *inst) { return inst->start_time; }
 int wac_is_initialized(const WacInstance *inst) { return inst->initialized; }
+const char *wac_resource_dir(const WacInstance *inst) { return inst->resource_dir; }
+
+static int hex_digit(char c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+/* file:///a/b%20c/ or file:/a/b/ or file://localhost/a/ -> /a/b c (malloc'd; "" otherwise). */
+static char *resource_path(const char *uri)
+{
+    const char *p = NULL;
+    if (uri && strncmp(uri, "file://localhost/", 17) == 0)
+        p = uri + 16;
+    else if (uri && strncmp(uri, "file:///", 8) == 0)
+        p = uri + 7;
+    else if (uri && strncmp(uri, "file:/", 6) == 0)
+        p = uri + 5;
+    char *out = malloc((p ? strlen(p) : 0) + 1);
+    if (!out)
+        return NULL;
+    size_t j = 0;
+    for (; p && *p; p++) {
+        int hi, lo;
+        if (*p == '%' && (hi = hex_digit(p[1])) >= 0 && (lo = hex_digit(p[2])) >= 0) {
+            out[j++] = (char)(hi * 16 + lo);
+            p += 2;
+        } else {
+            out[j++] = *p;
+        }
+    }
+    while (j > 1 && out[j - 1] == '/')
+        j--;
+    out[j] = '\0';
+    return out;
+}
 
 static fmi2Status to_fmi(WacStatus s)
 {
@@ -327,7 +366,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
-    (void)fmuResourceLocation;
     (void)visible;
     WacInstance probe;   /* logs through the host's logger before anything is allocated */
     memset(&probe, 0, sizeof probe);
@@ -359,11 +397,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     inst->callbacks = probe.callbacks;
     inst->name = malloc(strlen(instanceName) + 1);
+    inst->resource_dir = resource_path(fmuResourceLocation);
     inst->real = calloc(wac_model.n_variables ? wac_model.n_variables : 1, sizeof(double));
     inst->integer = calloc(wac_model.n_variables ? wac_model.n_variables : 1, sizeof(int));
     inst->data = calloc(wac_model.data_size ? wac_model.data_size : 1, 1);
-    if (!inst->name || !inst->real || !inst->integer || !inst->data) {
+    if (!inst->name || !inst->resource_dir || !inst->real || !inst->integer || !inst->data) {
         free(inst->name);
+        free(inst->resource_dir);
         free(inst->real);
         free(inst->integer);
         free(inst->data);
@@ -388,6 +428,7 @@ void fmi2FreeInstance(fmi2Component c)
         wac_model.free_cache(inst);
     inst->magic = 0;
     free(inst->name);
+    free(inst->resource_dir);
     free(inst->real);
     free(inst->integer);
     free(inst->data);

@@ -58,6 +58,9 @@ void **wac_cache(WacInstance *inst);        /* the model's unsaved cache pointer
 const char *wac_instance_name(const WacInstance *inst);
 double wac_start_time(const WacInstance *inst);   /* from fmi2SetupExperiment (0 by default) */
 int wac_is_initialized(const WacInstance *inst);   /* after a successful initialize() */
+/* The FMU's resources folder as a file-system path (from fmuResourceLocation, a file: URI),
+ * without a trailing slash; "" if the host gave none or not a file: URI. */
+const char *wac_resource_dir(const WacInstance *inst);
 /* printf-style; reaches the host's logger for every status (no debug flag needed). */
 void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)
 #if defined(__GNUC__)

@@ -3,9 +3,16 @@
  * The two LSPB trajectories of controller/trajectory.py (same formulas, same operation order,
  * same validation messages) with the timing of fmu_src/slaves/wacrobot_reference_fmu.py: the
  * outputs hold r(t_start) from initialisation mode on and r(t + h) after doStep(t, h).
+ * Mode 2 (dynamic) also plays the plan table resources/plan.csv (header
+ * time,theta1_plan,...,tau2_ff; linear interpolation, end rows held); in mode 1 the plan
+ * outputs are 0. The table is a cache (not part of the FMU state): it is read again from the
+ * resources folder when a state is restored into a fresh instance.
  */
+#include <errno.h>
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 #define WAC_VARIABLE_TABLE
 #include "WAcrobotReference_variables.h"
@@ -15,9 +22,147 @@ typedef struct {
     double start, end, t0, duration, blend, velocity, acceleration;
 } Lspb;
 
+#define N_PLAN 8
+#define PLAN_FILE "plan.csv"
+static const unsigned PLAN_VR[N_PLAN] = {
+    VR_theta1_plan, VR_theta2_plan, VR_theta3_plan, VR_omega1_plan, VR_omega2_plan,
+    VR_omega3_plan, VR_tau1_ff, VR_tau2_ff};
+
 typedef struct {
     Lspb profile[2];   /* wheel, arm */
+    int mode;          /* the mode the cache was built for */
 } ReferenceData;
+
+/* The plan table (cache): n rows of time + N_PLAN values. */
+typedef struct {
+    size_t n;
+    size_t cursor;
+    double *rows;      /* n * (1 + N_PLAN) */
+} Plan;
+
+static void free_plan(WacInstance *inst)
+{
+    Plan *plan = *wac_cache(inst);
+    if (plan) {
+        free(plan->rows);
+        free(plan);
+    }
+    *wac_cache(inst) = NULL;
+}
+
+/* fmu_src.slaves.wacrobot_reference_fmu.read_plan_table; returns NULL and a message. */
+static Plan *read_plan(const char *path, char *msg, size_t n_msg)
+{
+    static const char *header = "time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,"
+                                "omega2_plan,omega3_plan,tau1_ff,tau2_ff";
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        snprintf(msg, n_msg, "mode = 2 needs the plan table %s in the FMU's resources folder "
+                 "(%s): %s; wacrobot export-ssp writes it", PLAN_FILE, path, strerror(errno));
+        return NULL;
+    }
+    Plan *plan = calloc(1, sizeof *plan);
+    size_t capacity = 0, line_no = 0;
+    char line[4096];
+    int have_header = 0, ok = plan != NULL;
+    while (ok && fgets(line, sizeof line, f)) {
+        line_no++;
+        size_t len = strlen(line);
+        while (len && (line[len - 1] == '\n' || line[len - 1] == '\r' || line[len - 1] == ' '))
+            line[--len] = '\0';
+        if (!len)
+            continue;
+        if (!have_header) {
+            char cleaned[4096];
+            size_t j = 0;
+            for (size_t i = 0; line[i] && j + 1 < sizeof cleaned; i++)
+                if (line[i] != '"' && line[i] != ' ')
+                    cleaned[j++] = line[i];
+            cleaned[j] = '\0';
+            if (strcmp(cleaned, header) != 0) {
+                snprintf(msg, n_msg, "plan table %s: header must be %s", path, header);
+                ok = 0;
+            }
+            have_header = 1;
+            continue;
+        }
+        if (plan->n == capacity) {
+            capacity = capacity ? 2 * capacity : 1024;
+            double *grown = realloc(plan->rows, capacity * (1 + N_PLAN) * sizeof(double));
+            if (!grown) {
+                snprintf(msg, n_msg, "plan table %s: out of memory", path);
+                ok = 0;
+                break;
+            }
+            plan->rows = grown;
+        }
+        double *row = plan->rows + plan->n * (1 + N_PLAN);
+        char *p = line, *end;
+        int count = 0;
+        while (count <= N_PLAN) {
+            row[count] = strtod(p, &end);
+            if (end == p || !isfinite(row[count]))
+                break;
+            count++;
+            p = end;
+            while (*p == ' ')
+                p++;
+            if (*p == ',')
+                p++;
+            else
+                break;
+        }
+        if (count != 1 + N_PLAN || *p != '\0') {
+            snprintf(msg, n_msg, "plan table %s line %lu: needs %d finite numbers", path,
+                     (unsigned long)line_no, 1 + N_PLAN);
+            ok = 0;
+        } else if (plan->n && !(row[0] > row[-(1 + N_PLAN)])) {
+            snprintf(msg, n_msg, "plan table %s line %lu: times must increase", path,
+                     (unsigned long)line_no);
+            ok = 0;
+        } else {
+            plan->n++;
+        }
+    }
+    fclose(f);
+    if (ok && plan->n == 0) {
+        snprintf(msg, n_msg, "plan table %s is empty", path);
+        ok = 0;
+    }
+    if (!ok && plan) {
+        free(plan->rows);
+        free(plan);
+        plan = NULL;
+    }
+    return plan;
+}
+
+/* WAcrobotReference._plan_row: the plan outputs at t. */
+static void plan_row(Plan *plan, double t, double out[N_PLAN])
+{
+    const size_t w = 1 + N_PLAN;
+    const double *rows = plan->rows;
+    if (t <= rows[0]) {
+        memcpy(out, rows + 1, N_PLAN * sizeof(double));
+        return;
+    }
+    if (t >= rows[(plan->n - 1) * w]) {
+        memcpy(out, rows + (plan->n - 1) * w + 1, N_PLAN * sizeof(double));
+        return;
+    }
+    size_t k = plan->cursor < plan->n && rows[plan->cursor * w] <= t ? plan->cursor : 0;
+    while (rows[(k + 1) * w] <= t)
+        k++;
+    plan->cursor = k;
+    const double *a = rows + k * w, *b = rows + (k + 1) * w;
+    if (a[0] == t) {
+        memcpy(out, a + 1, N_PLAN * sizeof(double));
+        return;
+    }
+    const double f = (t - a[0]) / (b[0] - a[0]);
+    for (int i = 0; i < N_PLAN; i++)
+        out[i] = a[1 + i] + f * (b[1 + i] - a[1 + i]);
+}
 
 /* (prefix, parameter references start/end/t0/duration/blend, output position/velocity). */
 static const struct {
@@ -109,6 +254,27 @@ static WacStatus build(WacInstance *inst, int report)
             return WAC_ERROR;
         }
     }
+    const int mode = wac_int(inst)[VR_mode];
+    if (mode != 1 && mode != 2) {
+        if (report)
+            wac_log(inst, WAC_ERROR, "%s: invalid parameters: mode = %d is invalid: use 1 "
+                    "(quasi-static) or 2 (dynamic)", wac_instance_name(inst), mode);
+        return WAC_ERROR;
+    }
+    d->mode = mode;
+    free_plan(inst);
+    if (mode == 2) {
+        char path[4096], msg[4600];
+        snprintf(path, sizeof path, "%s/%s", wac_resource_dir(inst), PLAN_FILE);
+        Plan *plan = read_plan(path, msg, sizeof msg);
+        if (!plan) {
+            if (report)
+                wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst),
+                        msg);
+            return WAC_ERROR;
+        }
+        *wac_cache(inst) = plan;
+    }
     return WAC_OK;
 }
 
@@ -116,8 +282,13 @@ static void publish(WacInstance *inst, double t)
 {
     ReferenceData *d = wac_data(inst);
     double *r = wac_real(inst);
+    double plan[N_PLAN] = {0};
     for (int k = 0; k < 2; k++)
         lspb_eval(&d->profile[k], t, &r[TRAJ[k].pos], &r[TRAJ[k].vel]);
+    if (*wac_cache(inst))
+        plan_row(*wac_cache(inst), t, plan);
+    for (int i = 0; i < N_PLAN; i++)
+        r[PLAN_VR[i]] = plan[i];
 }
 
 static WacStatus initialize(WacInstance *inst)
@@ -142,6 +313,14 @@ static WacStatus do_step(WacInstance *inst, double t, double h)
     return WAC_OK;
 }
 
+/* A restored state carries the parameters; the plan table is re-read if the mode needs it. */
+static WacStatus restored(WacInstance *inst)
+{
+    if (!wac_is_initialized(inst))
+        return WAC_OK;
+    return build(inst, 1);
+}
+
 const WacModel wac_model = {
     .model_identifier = "WAcrobotReference",
     .guid = WAC_GUID,
@@ -155,4 +334,6 @@ const WacModel wac_model = {
     .initialize = initialize,
     .initial_outputs = initial_outputs,
     .do_step = do_step,
+    .restored = restored,
+    .free_cache = free_plan,
 };
