@@ -129,8 +129,16 @@ def fmi_header_dir() -> Path:
     return Path(fmpy.__file__).resolve().parent / "c-code"
 
 
-def model_sources(name: str) -> list:
+def model_sources(name: str, model_files=None) -> list:
     """The C sources and headers of model ``name`` that go into its FMU (flat names).
+
+    Parameters
+    ----------
+    name : str
+        Model identifier (its interface: the variables of the pythonfmu slave of that name).
+    model_files : list of path, optional
+        Other model sources for the same interface instead of ``fmu_src/native/<model>/``
+        (the benchmark's do-nothing models of the same shape).
 
     Raises
     ------
@@ -139,12 +147,15 @@ def model_sources(name: str) -> list:
     """
     from . import codegen
     folders, _ = NATIVE_MODELS[name]
-    files = []
-    for folder in folders:
-        files += sorted(p for p in (NATIVE_SRC / folder).glob("*.[ch]") if p.is_file())
-    model_files = [p for p in files if p.parent.name != "fmi"]
+    files = sorted(p for p in (NATIVE_SRC / "fmi").glob("*.[ch]") if p.is_file())
+    if model_files is None:
+        for folder in folders[1:]:
+            files += sorted(p for p in (NATIVE_SRC / folder).glob("*.[ch]") if p.is_file())
+    else:
+        files += [Path(p) for p in model_files]
+    model_files = [p for p in files if p.parent.name != "fmi" or p.parent.parent != NATIVE_SRC]
     if not any("const WacModel wac_model" in p.read_text(encoding="utf-8")
-               for p in model_files if p.suffix == ".c"):
+               for p in model_files):
         raise NativeModelMissing(
             f"{name}: fmu_src/native/{folders[-1]}/ defines no FMI model yet (no "
             "'const WacModel wac_model', see fmu_src/native/fmi/model_api.h)")
@@ -244,8 +255,11 @@ def _xml_bytes(root: ET.Element) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None) -> Path:
+def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
+                     model_files=None) -> Path:
     """Build the native FMU ``name`` into ``out_dir``/``name``.fmu; return its path.
+
+    ``model_files``: other model sources of the same interface (see :func:`model_sources`).
 
     Raises
     ------
@@ -255,7 +269,7 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None) -> P
 
     if name not in NATIVE_MODELS:
         raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_MODELS)}")
-    sources = model_sources(name)
+    sources = model_sources(name, model_files)
     headers = [fmi_header_dir() / h for h in FMI_HEADERS]
     draft = _xml_bytes(model_description(name, sources))
     guid = _guid(name, sources, draft)
