@@ -15,7 +15,6 @@ from fmpy.fmi2 import FMU2Slave
 
 from scenarios.engine.fmu_log import FmuLog
 from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
-from scenarios.spec import load_scenario
 
 FMI_DISCARD, FMI_ERROR = 2, 3
 INPUTS = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
@@ -276,14 +275,12 @@ def test_fmu_state_of_another_instance_brings_its_gain_table(native_controller):
 
 @pytest.mark.parametrize("name", ("wheels-and-arm", "second-arm"))
 def test_closed_loop_with_the_native_controller_equals_pythonfmu(native_fmu_dir, fmu_dir,
-                                                                 name):
-    scenario = load_scenario(name).with_overrides(stop_time=4.0)
-    python = run_scenario_fmu(scenario, {PLANT: fmu_dir / f"{PLANT}.fmu",
-                                         CONTROLLER: fmu_dir / f"{CONTROLLER}.fmu"})
+                                                                 fmu_runs, name):
+    # the pythonfmu plant with the native controller, against the session's all-pythonfmu run
+    scenario, python = fmu_runs[name, "gauss-seidel"]
     mixed = run_scenario_fmu(scenario, {PLANT: fmu_dir / f"{PLANT}.fmu",
                                         CONTROLLER: native_fmu_dir / f"{CONTROLLER}.fmu"})
     assert python.error is None and mixed.error is None
     assert python.columns == mixed.columns
-    a, b = python.data, mixed.data
-    assert a.shape == b.shape and a.shape[0] == scenario.n_steps + 1
-    assert np.max(np.abs(a - b)) <= 1e-9
+    assert mixed.data.shape == python.data.shape == (scenario.n_steps + 1, len(mixed.columns))
+    assert np.max(np.abs(mixed.data - python.data)) <= 1e-9
