@@ -8,7 +8,8 @@ In one process, alternating, ``--repeat`` times each (median reported):
 
 1. the scenario through the pythonfmu plant and controller (``wacrobot build``);
 2. the same scenario through the native plant and controller (``wacrobot build --native``);
-3. the native plumbing floor: the same master and wiring on two native FMUs of exactly the same
+3. for scale, the pythonfmu plumbing floor of ``bench_scenario.py`` (two trivial pythonfmu FMUs);
+4. the native plumbing floor: the same master and wiring on two native FMUs of exactly the same
    shape (the plant's and controller's variable tables, the same FMI layer) whose doStep does
    nothing (``benchmarks/native_floor``). What remains is fmpy's ctypes call cost plus our
    master's bookkeeping; no native loop driven from Python can be cheaper.
@@ -72,13 +73,18 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     with tempfile.TemporaryDirectory(prefix="wacrobot_bench_native_") as tmp:
         flavours = build_all(Path(tmp))
+        from benchmarks.bench_scenario import floor_step_cost
         per_step = {k: [] for k in flavours}
         wall = {k: [] for k in flavours}
+        per_step["pythonfmu floor"], wall["pythonfmu floor"] = [], []
         for _ in range(args.repeat):
             for name, paths in flavours.items():
                 s, w = step_cost(scenario, paths, args.coupling)
                 per_step[name].append(s)
                 wall[name].append(w)
+            # For scale: the pythonfmu plumbing floor (two trivial pythonfmu FMUs, bench_scenario).
+            per_step["pythonfmu floor"].append(floor_step_cost(scenario, args.coupling))
+            wall["pythonfmu floor"].append(float("nan"))
     med = {k: statistics.median(v) for k, v in per_step.items()}
     med_wall = {k: statistics.median(v) for k, v in wall.items()}
     steps = scenario.n_steps
@@ -87,9 +93,9 @@ def main(argv=None) -> int:
           "(machine shared: absolute times are noisy, ratios within one run are the figure)\n")
     print("| loop | per step [us] | 12 s scenario: stepping [s] | whole run [s] | ratio |")
     print("|---|---|---|---|---|")
-    for name in flavours:
+    for name in per_step:
         ratio = ("1 (floor)" if name == "native floor" else
-                 f"{med[name] / med['native floor']:.2f}x the floor")
+                 f"{med[name] / med['native floor']:.2f}x the native floor")
         print(f"| {name} | {med[name] * 1e6:.1f} | {med[name] * steps:.3f} | "
               f"{med_wall[name]:.3f} | {ratio} |")
     speedup = med["pythonfmu"] / med["native"]

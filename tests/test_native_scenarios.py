@@ -38,3 +38,21 @@ def test_native_run_equals_pythonfmu_run(flavours, name, coupling):
         np.testing.assert_allclose(b.column(column), a.column(column), rtol=0, atol=1e-9,
                                    err_msg=column)
     assert np.max(np.abs(a.column("theta1"))) > 1e-3    # the loop did something
+
+
+def test_cosim_check_native_passes_in_libcosim(flavours, native_fmu_dir, tmp_path, capsys):
+    """``export-ssp --native`` packs the native FMUs; libcosim runs that SSP and equals our
+    master (``cosim-check --native``) to its 1e-9 tolerance."""
+    from scenarios.cli import main
+    ssp = tmp_path / "wheels.ssp"
+    assert main(["export-ssp", "wheels", "--native", "--fmu-dir", str(native_fmu_dir),
+                 "-o", str(ssp)]) == 0
+    import zipfile
+    with zipfile.ZipFile(ssp) as archive:
+        with archive.open("resources/WAcrobotPlant.fmu") as plant:
+            inner = zipfile.ZipFile(plant)
+            assert "sources/fmi_layer.c" in inner.namelist()      # the native flavour
+    capsys.readouterr()
+    assert main(["cosim-check", "wheels", "--native", "--fmu-dir", str(native_fmu_dir),
+                 "--stop-time", "1.0"]) == 0
+    assert "PASS" in capsys.readouterr().out
