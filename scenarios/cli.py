@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "scenarios.interop.ssp",
     "scenarios.interop.cosim_check",
     "scenarios.stability",
+    "scenarios.sweep.cli",
 )
 
 

@@ -1,0 +1,123 @@
+"""Benchmark of ``wacrobot sweep``: runs per second on Dask (1 and 2 workers) vs a plain loop.
+
+Run from the repository root: ``python benchmarks/bench_sweep.py [--samples 4] [--engine fmu]``.
+
+The runs are the first ``--samples`` draws of the shipped ``mismatch`` sweep (wheels-and-arm,
+12 s, steps 1/2/4 ms x both couplings: 6 runs per draw), so the per-run cost is that of a real
+sweep. Measured in one process, in rounds that alternate so that load changes hit all alike:
+
+* **plain loop**: :func:`scenarios.sweep.driver.run_serial`, the same per-sample function in a
+  loop in this process (BLAS single-threaded, as on a Dask worker);
+* **Dask, 1 worker** and **Dask, 2 workers**: :func:`scenarios.sweep.driver.run_sweep` on a
+  LocalCluster started once per size (start-up timed apart, and every worker warmed up with one
+  run, so both sides pay FMU extraction and imports before the clock starts).
+
+From the 1-worker rate it estimates a 100 000-run sweep on a 64-worker cluster: per-run cost
+on one worker (Dask's per-run overhead included) x 100 000 / 64, plus the measured start-up;
+it assumes workers as fast as this machine's cores and the scheduler not the bottleneck (it
+is: Dask's scheduler handles a few thousand tasks per second, these runs take ~1 s).
+
+Numbers only; nothing is asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))   # runnable as a script or with -m from the repository root
+
+
+def _sweep(samples):
+    from scenarios.sweep.cli import _sweep_path
+    from scenarios.sweep.spec import load_sweep
+
+    return load_sweep(_sweep_path("mismatch")).with_draws(samples)
+
+
+def _fresh(folder: Path) -> Path:
+    shutil.rmtree(folder, ignore_errors=True)
+    return folder
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=4,
+                        help="draws of the mismatch sweep (6 runs each; default %(default)s)")
+    parser.add_argument("--engine", choices=("fmu", "inprocess"), default="fmu")
+    parser.add_argument("--rounds", type=int, default=2, help="alternating rounds")
+    args = parser.parse_args(argv)
+
+    from distributed import Client
+
+    from scenarios.runner import ensure_fmus
+    from scenarios.sweep.driver import local_cluster, run_serial, run_sweep
+
+    work = Path(tempfile.mkdtemp(prefix="wacrobot_bench_sweep_"))
+    paths = ensure_fmus(work / "fmu", quiet=True) if args.engine == "fmu" else None
+    sweep = _sweep(args.samples)
+    warm = _sweep(1).with_draws(1)
+    n = sweep.size
+    print(f"{n} runs ({args.samples} draws of mismatch x 6 grid points), engine {args.engine}, "
+          f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}", flush=True)
+
+    run_serial(warm, _fresh(work / "warm"), engine=args.engine, fmu_paths=paths)
+    clusters = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        cluster = local_cluster(workers)
+        client = Client(cluster)
+        client.wait_for_workers(workers)
+        started = time.perf_counter() - t0
+        # warm every worker: one run each, pinned by running as many runs as workers
+        run_sweep(warm.with_draws(1), _fresh(work / "warm"), engine=args.engine,
+                  fmu_paths=paths, client=client, progress=False)
+        clusters[workers] = (cluster, client, started)
+
+    times = {"loop": [], 1: [], 2: []}
+    for r in range(args.rounds):
+        t = time.perf_counter()
+        run_serial(sweep, _fresh(work / "loop"), engine=args.engine, fmu_paths=paths)
+        times["loop"].append(time.perf_counter() - t)
+        for workers, (_, client, _) in clusters.items():
+            t = time.perf_counter()
+            out = run_sweep(sweep, _fresh(work / f"dask{workers}"), engine=args.engine,
+                            fmu_paths=paths, client=client, progress=False)
+            times[workers].append(time.perf_counter() - t)
+            assert out.ran == n, out
+        print(f"round {r + 1}: loop {times['loop'][-1]:.1f} s, 1 worker {times[1][-1]:.1f} s, "
+              f"2 workers {times[2][-1]:.1f} s (load {os.getloadavg()[0]:.1f})", flush=True)
+    same = (work / "loop" / "samples.csv").read_text() == (work / "dask2" / "samples.csv").read_text()
+    for cluster, client, _ in clusters.values():
+        client.close()
+        cluster.close()
+
+    loop, one, two = (statistics.median(times[k]) for k in ("loop", 1, 2))
+    per_run = one / n
+    print()
+    print("| how | wall for the runs [s] | runs/s | per run [s] | vs plain loop |")
+    print("|---|---|---|---|---|")
+    print(f"| plain loop, one process | {loop:.1f} | {n / loop:.2f} | {loop / n:.3f} | 1.00 |")
+    for k, t in ((1, one), (2, two)):
+        print(f"| Dask LocalCluster, {k} worker{'s' if k > 1 else ''} (start-up "
+              f"{clusters[k][2]:.1f} s apart) | {t:.1f} | {n / t:.2f} | {t / n:.3f} | "
+              f"{loop / t:.2f} |")
+    print()
+    print(f"Dask overhead per run (1 worker - loop): {1e3 * (one - loop) / n:+.1f} ms "
+          f"({100 * (one - loop) / loop:+.1f} %); 2-worker speed-up over 1 worker: "
+          f"{one / two:.2f}; tables identical (loop vs 2 workers): {same}")
+    big = 100_000 * per_run / 64 + clusters[1][2]
+    print(f"Estimate, 100 000 such runs on 64 workers (one core each, as fast as here): "
+          f"{big:.0f} s = {big / 3600:.2f} h ({100_000 * per_run / 3600:.1f} worker-hours)")
+    shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""``wacrobot sweep FILE --out DIR [--workers N | --scheduler ADDRESS] [--resume]
+[--engine fmu|inprocess]``: a robustness sweep on Dask, then its summary and figures."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+__all__ = ["register", "main_sweep"]
+
+
+def _error(message) -> int:
+    print(f"wacrobot sweep: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main_sweep(args) -> int:
+    from ..runner import ensure_fmus
+    from .driver import SweepStateError, run_sweep
+    from .spec import SweepError, load_sweep
+    from .summary import write_summary
+
+    try:
+        sweep = load_sweep(_sweep_path(args.file))
+        if args.samples is not None:
+            sweep = sweep.with_draws(args.samples)
+    except SweepError as exc:
+        return _error(exc)
+    if args.workers is not None and args.workers < 1:
+        return _error(f"--workers must be >= 1, got {args.workers}")
+    out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.file).stem}"
+    fmu_paths = None
+    if args.engine == "fmu":
+        try:
+            fmu_paths = ensure_fmus(args.fmu_dir, quiet=args.quiet)
+        except Exception as exc:
+            print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
+            return 1
+    if not args.quiet:
+        where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
+        print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
+              f"{sweep.grid_size} grid points), engine {args.engine}, on {where} -> {out}",
+              flush=True)
+    try:
+        outcome = run_sweep(sweep, out, engine=args.engine, fmu_paths=fmu_paths,
+                            workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                            progress=not args.quiet)
+    except SweepStateError as exc:
+        return _error(exc)
+    except (OSError, TimeoutError) as exc:
+        return _error(f"cannot reach the Dask scheduler {args.scheduler}: {exc}")
+    summary = write_summary(sweep, out)
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(outcome.counts.items()))
+    if outcome.interrupted:
+        print(f"interrupted: {outcome.ran} runs finished this time ({counts or 'none'}); "
+              f"{out / 'samples.csv'} holds them; rerun with --resume to finish", file=sys.stderr)
+        return 130
+    if not args.quiet:
+        print(f"{outcome.ran} runs in {outcome.wall_time:.1f} s ({counts or 'nothing to run'}"
+              f"{f', {outcome.skipped} already in the table' if outcome.skipped else ''}) -> "
+              f"{out / 'samples.csv'}, {summary}")
+    return 0
+
+
+def _sweep_path(text) -> Path:
+    """A path, or the name of a shipped sweep (``mismatch``)."""
+    from importlib import resources
+
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    shipped = Path(str(resources.files("scenarios").joinpath("sweeps", f"{text}.toml")))
+    return shipped if shipped.is_file() else path
+
+
+def register(subparsers):
+    from ..runner import DEFAULT_FMU_DIR
+    from .spec import ENGINES
+
+    p = subparsers.add_parser(
+        "sweep", help="robustness sweep of a scenario on Dask (Monte Carlo and grids)",
+        description="Run a sweep file (a scenario with varied keys) on a Dask cluster; write "
+                    "DIR/samples.csv as runs finish, then DIR/summary.md and figures.")
+    p.add_argument("file", metavar="FILE", help="sweep file (.toml) or a shipped sweep name "
+                                                "(mismatch)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default: results/sweep-<FILE stem>)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local cluster of N single-threaded worker processes "
+                            "(default: one per core)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="Monte Carlo draws instead of the file's 'samples' (the first N draws "
+                        "of the file are the same runs: a small sweep extends with --resume)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep DIR/samples.csv and run only the missing sample ids")
+    p.add_argument("--engine", choices=ENGINES, default="fmu",
+                   help="fmu: the plant and controller FMUs (default); inprocess: plant/ and "
+                        "controller/ called directly")
+    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
+                   help="where the FMUs are (built there if missing or stale; default: "
+                        "%(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=main_sweep)

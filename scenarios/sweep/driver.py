@@ -1,0 +1,268 @@
+"""The sweep driver on dask.distributed: submit every missing sample, write rows as they finish.
+
+* Cluster: by default a :class:`distributed.LocalCluster` with one single-threaded worker
+  process per core (:func:`local_cluster`); or any running Dask scheduler by address (see
+  ``docs/robustness.md`` for ``dask scheduler`` / ``dask worker``).
+* FMUs travel as bytes in a worker plugin (:class:`scenarios.sweep.worker.FmuBytesPlugin`), so
+  workers need no shared file system, and a restarted worker gets them again.
+* A worker that dies during a run (an FMU that segfaults, a killed process) costs the run one
+  retry on another worker (the scheduler's ``distributed.scheduler.allowed-failures``, set to 1
+  for the local cluster); if it dies again the row says ``worker-lost`` and the sweep goes on.
+* Rows are appended to ``samples.csv`` as runs finish and the file is sorted by sample id at the
+  end, also after Ctrl-C; ``resume=True`` runs only the sample ids the table lacks.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .spec import ENGINES, METRICS, Sweep
+from .table import SampleTable, columns_for, read_rows, sort_table
+from .worker import FmuBytesPlugin, run_sample
+
+__all__ = ["run_sweep", "local_cluster", "SweepOutcome", "SweepStateError", "ENGINES",
+           "SAMPLES_FILE", "STATE_FILE"]
+
+SAMPLES_FILE = "samples.csv"
+STATE_FILE = "sweep.json"
+#: One retry after a worker death, then the run is lost (distributed's default is 3).
+ALLOWED_FAILURES = 1
+
+
+class SweepStateError(RuntimeError):
+    """The output folder does not fit the request (another sweep's table, or no --resume)."""
+
+
+@dataclass
+class SweepOutcome:
+    """What :func:`run_sweep` did."""
+
+    out: Path
+    total: int
+    ran: int
+    skipped: int
+    counts: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+    interrupted: bool = False
+    workers: int = 0
+
+    @property
+    def complete(self) -> bool:
+        return not self.interrupted and sum(self.counts.values()) + self.skipped >= self.total
+
+
+def local_cluster(n_workers=None, **kwargs):
+    """A LocalCluster of single-threaded worker processes (default: one per core) whose
+    scheduler gives a run one retry after a worker death."""
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+
+    n_workers = n_workers or os.cpu_count() or 1
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.ERROR, **kwargs)
+
+
+def _state(sweep: Sweep, engine: str) -> dict:
+    return {"sweep": sweep.source, "fingerprint": sweep.fingerprint, "engine": engine,
+            "keys": list(sweep.keys), "samples": sweep.size}
+
+
+def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
+    """Check or create the output folder; return the sample ids already in its table."""
+    out = Path(out)
+    table = out / SAMPLES_FILE
+    state_file = out / STATE_FILE
+    _, rows = read_rows(table)
+    if rows and not resume:
+        raise SweepStateError(f"{table} already holds {len(rows)} rows: add --resume to finish "
+                              "that sweep, or choose another --out")
+    state = _state(sweep, engine)
+    if resume and state_file.is_file():
+        old = json.loads(state_file.read_text(encoding="utf-8"))
+        for key in ("fingerprint", "engine"):
+            if old.get(key) != state[key]:
+                raise SweepStateError(f"--resume: {out} was made by a different sweep ({key} "
+                                      f"{old.get(key)!r}, this one {state[key]!r})")
+    elif resume and rows:
+        raise SweepStateError(f"--resume: {out} has no {STATE_FILE}; cannot tell which sweep "
+                              "made its table")
+    out.mkdir(parents=True, exist_ok=True)
+    state_file.write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")
+    if rows:
+        sort_table(table)          # drop a line cut off by a hard kill before appending
+    elif table.exists():
+        table.unlink()
+    return {int(r["sample"]) for r in rows}
+
+
+def _task(sweep: Sweep, sample: int, engine: str) -> dict:
+    return {"sample": sample, "values": sweep.values(sample), "scenario_data": sweep.scenario_data,
+            "scenario_name": sweep.scenario_name, "source": sweep.source, "engine": engine,
+            "fall_angle": sweep.fall_angle}
+
+
+def _lost_row(task, reason) -> dict:
+    return {"sample": task["sample"], **task["values"], **{m: math.nan for m in METRICS},
+            "status": "worker-lost", "message": reason}
+
+
+def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
+               on_row=None) -> SweepOutcome:
+    """The same sweep in a plain loop in this process (no Dask): the benchmark's baseline.
+
+    BLAS runs single-threaded here, as on a Dask worker (distributed's nanny sets
+    ``OPENBLAS_NUM_THREADS=1`` and friends): on a loaded machine a multi-threaded OpenBLAS
+    makes each controller design (25 Riccati solves) several times slower.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from .worker import use_fmus
+
+    if engine == "fmu":
+        use_fmus(fmu_paths)
+    done = prepare_out(sweep, out, engine, resume)
+    missing = [i for i in range(sweep.size) if i not in done]
+    outcome = SweepOutcome(Path(out), sweep.size, 0, len(done), workers=0)
+    t0 = time.perf_counter()
+    with SampleTable(Path(out) / SAMPLES_FILE, columns_for(sweep.keys)) as table, \
+            threadpool_limits(limits=1):
+        for sample in missing:
+            row = run_sample(_task(sweep, sample, engine))
+            _record(table, row, outcome, on_row)
+    sort_table(Path(out) / SAMPLES_FILE)
+    outcome.wall_time = time.perf_counter() - t0
+    return outcome
+
+
+def _record(table, row, outcome, on_row):
+    table.write(row)
+    outcome.ran += 1
+    outcome.counts[row["status"]] = outcome.counts.get(row["status"], 0) + 1
+    if on_row is not None:
+        on_row(row)
+
+
+def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, scheduler=None,
+              client=None, resume=False, progress=True, on_row=None,
+              run_function=run_sample) -> SweepOutcome:
+    """Run every sample of ``sweep`` missing from ``out/samples.csv`` on a Dask cluster.
+
+    Parameters
+    ----------
+    sweep : Sweep
+    out : path-like
+        Output folder: ``samples.csv`` and ``sweep.json`` (which sweep made the table).
+    engine : {"fmu", "inprocess"}
+        ``fmu``: the plant and controller FMUs through the master (as ``wacrobot run``);
+        ``inprocess``: :func:`scenarios.inprocess.run_inprocess` (no FMUs).
+    fmu_paths : dict, optional
+        FMU name -> ``.fmu`` path, required for the ``fmu`` engine; sent to workers as bytes.
+    workers : int, optional
+        Size of the LocalCluster started when neither ``scheduler`` nor ``client`` is given
+        (default: one per core).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``).
+    client : distributed.Client, optional
+        Use this client (its cluster stays up).
+    resume : bool
+        Keep the rows already in ``out/samples.csv`` and run only the missing sample ids.
+    progress : bool
+        A tqdm progress bar over the whole sweep on stderr.
+    on_row : callable, optional
+        ``on_row(row)`` after each row is written (in the driver's process).
+    run_function : callable
+        The per-sample function executed on the workers (default
+        :func:`scenarios.sweep.worker.run_sample`).
+
+    Returns
+    -------
+    SweepOutcome
+        ``interrupted`` is True after Ctrl-C; the table then holds every finished run, sorted.
+    """
+    from distributed import Client, as_completed
+    from distributed.scheduler import KilledWorker
+
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
+    if engine == "fmu" and not fmu_paths:
+        raise ValueError("the fmu engine needs fmu_paths")
+    done = prepare_out(sweep, out, engine, resume)
+    table_path = Path(out) / SAMPLES_FILE
+    missing = [i for i in range(sweep.size) if i not in done]
+    outcome = SweepOutcome(Path(out), sweep.size, 0, len(done))
+    if not missing:
+        return outcome
+
+    own_cluster = own_client = None
+    bar = None
+    futures = []
+    t0 = time.perf_counter()
+    try:
+        if client is None:
+            if scheduler is None:
+                own_cluster = local_cluster(workers)
+                own_client = client = Client(own_cluster)
+            else:
+                own_client = client = Client(scheduler, timeout="30s")
+        if engine == "fmu":
+            plugin = FmuBytesPlugin({name: Path(p).read_bytes() for name, p in fmu_paths.items()})
+            client.register_plugin(plugin, name=plugin.name)
+        outcome.workers = len(client.scheduler_info(n_workers=-1)["workers"]) \
+            if _takes_n_workers(client) else len(client.scheduler_info()["workers"])
+        tasks = {f"wacrobot-sweep-{uuid.uuid4().hex[:8]}-{i}": _task(sweep, i, engine)
+                 for i in missing}
+        futures = [client.submit(run_function, task, key=key, pure=False)
+                   for key, task in tasks.items()]
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
+                       file=sys.stderr, mininterval=0.5, smoothing=0.05)
+        with SampleTable(table_path, columns_for(sweep.keys)) as table:
+            for future in as_completed(futures):
+                task = tasks[future.key]
+                if future.status == "finished":
+                    row = future.result()
+                else:
+                    exc = future.exception()
+                    if isinstance(exc, KilledWorker):
+                        row = _lost_row(task, f"the worker died during this run "
+                                              f"{ALLOWED_FAILURES + 1} times")
+                    else:
+                        row = {**_lost_row(task, ""), "status": "fmu-error",
+                               "message": f"{type(exc).__name__}: {exc}"}
+                future.release()
+                _record(table, row, outcome, on_row)
+                if bar is not None:
+                    bar.update(1)
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+        if futures and client is not None:
+            try:
+                client.cancel(futures)
+            except Exception:
+                pass
+    finally:
+        if bar is not None:
+            bar.close()
+        sort_table(table_path)
+        outcome.wall_time = time.perf_counter() - t0
+        if own_client is not None:
+            own_client.close()
+        if own_cluster is not None:
+            own_cluster.close()
+    return outcome
+
+
+def _takes_n_workers(client) -> bool:
+    import inspect
+
+    return "n_workers" in inspect.signature(client.scheduler_info).parameters

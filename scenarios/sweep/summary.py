@@ -1,0 +1,283 @@
+"""``summary.md`` and the figures of a sweep, from ``samples.csv`` alone.
+
+A run **passes** if its status is ``ok`` and every metric is within the sweep's ``[limits]``;
+the failure rate is the share of runs that do not pass, with a 95 % Wilson score interval
+(:meth:`scipy.stats.binomtest(...).proportion_ci`). Figures (PNG, next to ``summary.md``):
+
+* ``error_histograms.png``: histograms of the error metrics over the ``ok`` runs;
+* ``error_vs_keys.png``: wheel and first-arm errors against each varied key (relative keys as
+  the deviation from the scenario's value in %), failed runs marked;
+* ``pass_fail_map.png`` (two or more grid axes): share of passing runs per cell of the first two
+  grid axes.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .spec import METRICS, Sweep
+from .table import read_rows
+
+__all__ = ["load_table", "passes", "failure_interval", "write_summary", "summary_figures"]
+
+ERROR_METRICS = METRICS[:5]
+PERCENTILES = (5, 50, 95, 99)
+UNITS = {"max_x_error": "m", "max_theta2_error": "rad", "max_theta3_abs_error": "rad",
+         "final_x_error": "m", "final_arm_error": "rad", "peak_tau1": "N.m", "peak_tau2": "N.m"}
+
+
+def _parse(text):
+    if text == "":
+        return math.nan
+    if text in ("true", "false"):
+        return text == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def load_table(path) -> list:
+    """Rows of ``samples.csv`` with numbers parsed (missing metric = NaN), sorted by sample."""
+    _, rows = read_rows(path)
+    out = []
+    for row in rows:
+        parsed = {k: (v if k in ("status", "message") else _parse(v)) for k, v in row.items()}
+        parsed["sample"] = int(row["sample"])
+        out.append(parsed)
+    return out
+
+
+def passes(row, limits) -> bool:
+    """Status ok and every limited metric within its limit."""
+    return row["status"] == "ok" and all(row[m] <= limit for m, limit in limits.items())
+
+
+def failure_interval(failures: int, runs: int, confidence=0.95) -> tuple:
+    """``(rate, low, high)``: failure share and its Wilson score interval."""
+    from scipy.stats import binomtest
+
+    if runs == 0:
+        return math.nan, math.nan, math.nan
+    ci = binomtest(failures, runs).proportion_ci(confidence_level=confidence, method="wilson")
+    return failures / runs, float(ci.low), float(ci.high)
+
+
+def _fmt(x, digits=3):
+    if isinstance(x, str):
+        return x
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def _rate(failures, runs):
+    rate, low, high = failure_interval(failures, runs)
+    return f"{100 * rate:.1f} % [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def _severity(row, limits):
+    """How far a run is from passing: status first, then the largest metric/limit ratio."""
+    order = {"ok": 0, "diverged": 2, "fmu-error": 3, "worker-lost": 1, "infeasible": 1}
+    ratios = [row[m] / lim if lim > 0 else (math.inf if row[m] > 0 else 0.0)
+              for m, lim in limits.items()] or [row["max_theta2_error"]]
+    ratios = [r for r in ratios if not math.isnan(r)]
+    return (order.get(row["status"], 4), max(ratios) if ratios else 0.0)
+
+
+def write_summary(sweep: Sweep, out, worst=8) -> Path:
+    """Write ``out/summary.md`` (and the figures) from ``out/samples.csv``; return its path."""
+    out = Path(out)
+    rows = load_table(out / "samples.csv")
+    limits = sweep.limits
+    lines = [f"# Sweep `{Path(sweep.source).name}`: scenario `{sweep.scenario_name}`", ""]
+    if sweep.description:
+        lines += [sweep.description, ""]
+    counts = {s: sum(r["status"] == s for r in rows) for s in
+              ("ok", "diverged", "infeasible", "fmu-error", "worker-lost")}
+    lines.append(f"{len(rows)} of {sweep.size} runs in the table ({sweep.draws} draws x "
+                 f"{sweep.grid_size} grid points, seed {sweep.seed}); status: "
+                 + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".")
+    if len(rows) < sweep.size:
+        lines.append(f"**Incomplete**: {sweep.size - len(rows)} runs missing "
+                     "(`wacrobot sweep ... --resume` runs them).")
+    lines.append("")
+    criterion = "status ok" + "".join(f", {m} <= {v:g} {UNITS[m]}" for m, v in limits.items())
+    failed = sum(not passes(r, limits) for r in rows)
+    lines += [f"Pass: {criterion}. Failure rate (95 % Wilson interval): "
+              f"**{_rate(failed, len(rows))}** ({failed} of {len(rows)}).", ""]
+
+    grid = sweep.grid_axes
+    if grid:
+        lines += ["## By grid point", "",
+                  "| " + " | ".join(a.key for a in grid) + " | runs | not ok | fail | failure "
+                  "rate [95 % CI] | median max_x_error [m] | p95 max_x_error [m] | p95 "
+                  "max_theta2_error [rad] | max peak_tau2 [N.m] |",
+                  "|" + "---|" * (len(grid) + 8)]
+        for combo in itertools.product(*[a.values for a in grid]):
+            values = [a.value(v) for a, v in zip(grid, combo)]
+            cell = [r for r in rows if all(_same(r[a.key], v) for a, v in zip(grid, values))]
+            ok = [r for r in cell if r["status"] == "ok"]
+            fails = sum(not passes(r, limits) for r in cell)
+            lines.append("| " + " | ".join(_fmt(v) for v in values)
+                         + f" | {len(cell)} | {len(cell) - len(ok)} | {fails} | "
+                         f"{_rate(fails, len(cell)) if cell else '-'} | "
+                         f"{_fmt(_pct(ok, 'max_x_error', 50))} | {_fmt(_pct(ok, 'max_x_error', 95))} "
+                         f"| {_fmt(_pct(ok, 'max_theta2_error', 95))} | "
+                         f"{_fmt(_pct(ok, 'peak_tau2', 100))} |")
+        lines.append("")
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    lines += [f"## Metrics over the {len(ok)} ok runs", "",
+              "| metric | unit | " + " | ".join(f"p{p}" for p in PERCENTILES) + " | max |",
+              "|" + "---|" * (len(PERCENTILES) + 3)]
+    for m in METRICS:
+        lines.append(f"| {m} | {UNITS[m]} | " + " | ".join(_fmt(_pct(ok, m, p))
+                                                         for p in PERCENTILES + (100,)) + " |")
+    lines.append("")
+
+    keys = list(sweep.keys)
+    ranked = sorted(rows, key=lambda r: _severity(r, limits), reverse=True)[:worst]
+    lines += [f"## The {len(ranked)} worst runs", "",
+              "| sample | status | " + " | ".join(keys) + " | max_x_error [m] | "
+              "max_theta2_error [rad] | peak_tau2 [N.m] | message |",
+              "|" + "---|" * (len(keys) + 6)]
+    for r in ranked:
+        lines.append(f"| {r['sample']} | {r['status']} | " + " | ".join(
+            _fmt(r[k], 4) for k in keys) + f" | {_fmt(r['max_x_error'])} | "
+            f"{_fmt(r['max_theta2_error'])} | {_fmt(r['peak_tau2'])} | "
+            f"{r['message'][:100].replace('|', '/')} |")
+    lines.append("")
+    figures = summary_figures(sweep, rows, out)
+    if figures:
+        lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
+    path = out / "summary.md"
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def _same(a, b):
+    if isinstance(a, float) and isinstance(b, (int, float)) and not isinstance(b, bool):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=0.0) or a == b
+    return a == b
+
+
+def _pct(rows, metric, p):
+    values = np.array([r[metric] for r in rows], float)
+    values = values[np.isfinite(values)]
+    return float(np.percentile(values, p)) if len(values) else math.nan
+
+
+def _axis_values(axis, rows):
+    values = [r[axis.key] for r in rows]
+    if axis.relative:
+        return [100.0 * (v / axis.base - 1.0) for v in values], f"{axis.key}: deviation [%]"
+    return values, axis.key
+
+
+def summary_figures(sweep: Sweep, rows, out) -> list:
+    """The figures described in the module docstring; returns their paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    paths = []
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not rows:
+        return paths
+
+    fig, axes = plt.subplots(1, len(ERROR_METRICS), figsize=(3.2 * len(ERROR_METRICS), 2.8))
+    for ax, m in zip(axes, ERROR_METRICS):
+        values = np.array([r[m] for r in ok], float)
+        values = values[np.isfinite(values) & (values > 0)]
+        if len(values):
+            bins = np.geomspace(values.min(), values.max(), 30) if values.max() > \
+                1.01 * values.min() else 10
+            ax.hist(values, bins=bins, color="tab:blue")
+            ax.set_xscale("log")
+            if m in sweep.limits:
+                ax.axvline(sweep.limits[m], color="tab:red", ls="--", label="limit")
+                ax.legend(fontsize=7)
+        ax.set_xlabel(f"{m} [{UNITS[m]}]", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].set_ylabel("ok runs")
+    fig.suptitle(f"{sweep.scenario_name}: errors of the {len(ok)} ok runs", fontsize=9)
+    fig.tight_layout()
+    paths.append(out / "error_histograms.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    shown = ("max_x_error", "max_theta2_error")
+    fig, axes = plt.subplots(len(shown), len(sweep.axes), squeeze=False,
+                             figsize=(3.0 * len(sweep.axes), 2.6 * len(shown)))
+    for j, axis in enumerate(sweep.axes):
+        for i, m in enumerate(shown):
+            ax = axes[i][j]
+            for good, style in ((True, dict(s=6, c="tab:blue", label="pass")),
+                                (False, dict(s=14, c="tab:red", marker="x", label="fail"))):
+                sel = [r for r in rows if passes(r, sweep.limits) == good]
+                if not sel:
+                    continue
+                x, label = _axis_values(axis, sel)
+                if axis.is_grid and not axis.relative:
+                    categories = [str(v) for v in axis.values]
+                    x = [categories.index(str(v) if not isinstance(v, float) else
+                                          str(_match(v, axis.values))) for v in x]
+                    jitter = np.random.default_rng(0).uniform(-0.15, 0.15, len(x))
+                    x = np.array(x, float) + jitter
+                    ax.set_xticks(range(len(categories)), categories, fontsize=7)
+                y = np.array([r[m] for r in sel], float)
+                ax.scatter(x, np.where(np.isfinite(y), y, np.nan), **style)
+            ax.set_yscale("log")
+            ax.set_xlabel(_axis_values(axis, rows[:1])[1], fontsize=8)
+            if j == 0:
+                ax.set_ylabel(f"{m} [{UNITS[m]}]", fontsize=8)
+            ax.tick_params(labelsize=7)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    paths.append(out / "error_vs_keys.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    grid = sweep.grid_axes
+    if len(grid) >= 2:
+        a, b = grid[0], grid[1]
+        share = np.full((len(a.values), len(b.values)), np.nan)
+        counts = np.zeros_like(share)
+        for i, va in enumerate(a.values):
+            for k, vb in enumerate(b.values):
+                cell = [r for r in rows if _same(r[a.key], a.value(va))
+                        and _same(r[b.key], b.value(vb))]
+                counts[i, k] = len(cell)
+                if cell:
+                    share[i, k] = np.mean([passes(r, sweep.limits) for r in cell])
+        fig, ax = plt.subplots(figsize=(1.4 * len(b.values) + 2.5, 0.8 * len(a.values) + 1.6))
+        image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+        for i, k in itertools.product(range(len(a.values)), range(len(b.values))):
+            text = "-" if np.isnan(share[i, k]) else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})"
+            ax.text(k, i, text, ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(b.values)), [_fmt(v) for v in b.values])
+        ax.set_yticks(range(len(a.values)), [_fmt(v) for v in a.values])
+        ax.set_xlabel(b.key)
+        ax.set_ylabel(a.key)
+        rest = f" (pooled over {', '.join(x.key for x in grid[2:])})" if len(grid) > 2 else ""
+        ax.set_title(f"share of runs that pass{rest}", fontsize=9)
+        fig.colorbar(image, ax=ax, fraction=0.05)
+        fig.tight_layout()
+        paths.append(out / "pass_fail_map.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths
+
+
+def _match(value, candidates):
+    for c in candidates:
+        if _same(value, c):
+            return c
+    return value

@@ -1,0 +1,112 @@
+"""``samples.csv``: one row per run, appended as runs finish, sorted by sample id at the end.
+
+Columns: ``sample``, ``status``, one column per varied key (named exactly as in the sweep file,
+holding the value the run used), the metrics (:data:`scenarios.sweep.spec.METRICS`) and
+``message`` (why a run is not ``ok``). Floats are written with ``repr`` (they round-trip
+exactly), a missing metric is an empty cell, Booleans are ``true``/``false``.
+
+Each row is one ``write`` + ``flush``, so an interrupted sweep leaves every finished row on disk;
+:func:`read_rows` ignores a last line cut off mid-write, and keeps the first row of a sample id
+that appears twice.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from pathlib import Path
+
+from .spec import METRICS
+
+__all__ = ["columns_for", "SampleTable", "read_rows", "sort_table", "format_value"]
+
+
+def columns_for(keys) -> list:
+    """Column names of a sweep varying ``keys``."""
+    return ["sample", "status", *keys, *METRICS, "message"]
+
+
+def format_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return " | ".join(str(value).splitlines())
+
+
+class SampleTable:
+    """Appends rows to ``samples.csv`` (creating it with its header when new or empty)."""
+
+    def __init__(self, path, columns):
+        self.path = Path(path)
+        self.columns = list(columns)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fresh = not self.path.is_file() or self.path.stat().st_size == 0
+        self._file = open(self.path, "a", encoding="utf-8", newline="")
+        if fresh:
+            self._write_line(self.columns)
+
+    def _write_line(self, cells):
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerow(cells)
+        self._file.write(buffer.getvalue())    # one write per row
+        self._file.flush()
+
+    def write(self, row: dict):
+        self._write_line([format_value(row.get(c, "")) for c in self.columns])
+
+    def close(self):
+        if not self._file.closed:
+            self._file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def read_rows(path) -> tuple:
+    """``(columns, rows)`` of a ``samples.csv``; rows are dicts of strings sorted by sample.
+
+    A last line without its newline (cut off mid-write) and repeated sample ids are dropped.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return [], []
+    text = path.read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    reader = csv.reader(io.StringIO(text))
+    columns = next(reader, [])
+    rows, seen = [], set()
+    for cells in reader:
+        if len(cells) != len(columns):
+            continue
+        row = dict(zip(columns, cells))
+        try:
+            sample = int(row["sample"])
+        except ValueError:
+            continue
+        if sample in seen:
+            continue
+        seen.add(sample)
+        rows.append(row)
+    rows.sort(key=lambda r: int(r["sample"]))
+    return columns, rows
+
+
+def sort_table(path):
+    """Rewrite ``samples.csv`` sorted by sample id (atomically: a temporary file, then rename)."""
+    path = Path(path)
+    columns, rows = read_rows(path)
+    if not columns:
+        return
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([row[c] for c in columns])
+    os.replace(tmp, path)

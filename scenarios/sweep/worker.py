@@ -1,0 +1,167 @@
+"""One sweep run -> one row; what a Dask worker holds (the FMUs, received as bytes).
+
+A run's status is one of :data:`STATUSES`:
+
+``ok``
+    the run reached its stop time and no arm left +-``fall_angle`` (metrics over the whole run);
+``diverged``
+    the state became non-finite (the plant FMU refuses such a step with a log message; the
+    in-process loop stops) or an arm (theta2 or theta3_abs) left +-``fall_angle``: the robot
+    fell (metrics over the rows produced);
+``infeasible``
+    the scenario rejects the sample's values (e.g. a normal draw giving a negative mass, or a
+    trajectory leaving the equilibrium manifold of the drawn plant): nothing ran;
+``fmu-error``
+    any other failure of a run (an FMU returned error/fatal, a Python exception): the message
+    says what;
+``worker-lost``
+    the worker process died during the run twice (set by the driver, never here).
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .spec import METRICS
+
+__all__ = ["STATUSES", "run_sample", "FmuBytesPlugin", "use_fmus", "metrics_row"]
+
+STATUSES = ("ok", "diverged", "infeasible", "fmu-error", "worker-lost")
+
+#: FMU name -> path of the FMU file this process runs (set by the plugin or :func:`use_fmus`).
+_FMU_PATHS: dict = {}
+
+
+def use_fmus(paths: dict):
+    """Run the FMU engine with these FMU files in this process (the serial path, no Dask)."""
+    _FMU_PATHS.clear()
+    _FMU_PATHS.update({name: str(p) for name, p in paths.items()})
+
+
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin as _WorkerPlugin
+except ImportError:      # dask is a runtime dependency; keep the serial path importable anyway
+    _WorkerPlugin = object
+
+
+class FmuBytesPlugin(_WorkerPlugin):
+    """Ships the FMU files as bytes to every worker, also to workers that join or restart.
+
+    ``setup`` writes each FMU once into the worker's local directory (no shared file system is
+    assumed); the master's :func:`scenarios.engine.master.load_fmu` then extracts each FMU once
+    per worker process and reuses the extraction for every run.
+
+    Parameters
+    ----------
+    fmus : dict
+        FMU name (``WAcrobotPlant``, ...) -> the bytes of the ``.fmu`` file.
+    """
+
+    def __init__(self, fmus: dict):
+        self.fmus = dict(fmus)
+        digest = hashlib.sha256(b"".join(self.fmus[k] for k in sorted(self.fmus))).hexdigest()
+        self.digest = digest[:16]
+        self.name = f"wacrobot-fmus-{self.digest}"
+
+    def setup(self, worker):
+        folder = Path(worker.local_directory) / self.name
+        folder.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for name, data in self.fmus.items():
+            path = folder / f"{name}.fmu"
+            if not path.is_file() or path.stat().st_size != len(data):
+                tmp = path.with_suffix(f".tmp{os.getpid()}")
+                tmp.write_bytes(data)
+                os.replace(tmp, path)
+            paths[name] = path
+        use_fmus(paths)
+
+
+def metrics_row(scenario, columns, data) -> dict:
+    """The seven metric columns of ``samples.csv`` for rows ``data`` of a run."""
+    from ..results import compute_metrics
+
+    m = compute_metrics(scenario, columns, data, wall_time=0.0)
+    e = m["tracking_error"]
+    return {"max_x_error": e["x"]["max"], "max_theta2_error": e["theta2"]["max"],
+            "max_theta3_abs_error": e["theta3_abs"]["max"], "final_x_error": e["x"]["final"],
+            "final_arm_error": e[scenario.arm_name]["final"],
+            "peak_tau1": m["peak_torque"]["tau1"], "peak_tau2": m["peak_torque"]["tau2"]}
+
+
+def _fell(columns, data, limit) -> bool:
+    if not len(data):
+        return False
+    theta2 = data[:, columns.index("theta2")]
+    theta3_abs = data[:, columns.index("theta3_abs")]
+    return bool(np.max(np.abs(theta2)) > limit or np.max(np.abs(theta3_abs)) > limit)
+
+
+def run_sample(task: dict) -> dict:
+    """Run one sample and return its row; never raises (a failure is a status).
+
+    Parameters
+    ----------
+    task : dict
+        ``sample`` (id), ``values`` (dotted key -> value), ``scenario_data`` (the sweep's
+        scenario table), ``scenario_name``, ``source``, ``engine`` (``fmu`` | ``inprocess``),
+        ``fall_angle`` [rad].
+    """
+    from ..spec import ScenarioError, scenario_from_dict
+    from .spec import apply_values
+
+    row = {"sample": task["sample"], **task["values"], **{m: math.nan for m in METRICS},
+           "message": ""}
+    try:
+        scenario = scenario_from_dict(apply_values(task["scenario_data"], task["values"]),
+                                      source=f"{task['source']} sample {task['sample']}",
+                                      default_name=task["scenario_name"])
+    except ScenarioError as exc:
+        return {**row, "status": "infeasible", "message": f"{exc.key}: {exc.reason}"}
+    try:
+        if task["engine"] == "inprocess":
+            columns, data, message, diverged = _run_inprocess(scenario, task["fall_angle"])
+        else:
+            columns, data, message, diverged = _run_fmu(scenario)
+        if message is None and _fell(columns, data, task["fall_angle"]):
+            message, diverged = f"an arm left +-{task['fall_angle']:.4g} rad", True
+        status = "ok" if message is None else ("diverged" if diverged else "fmu-error")
+        if len(data):
+            row.update(metrics_row(scenario, columns, data))
+        return {**row, "status": status, "message": message or ""}
+    except Exception as exc:       # a row with the reason, never a lost row
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return {**row, "status": "fmu-error",
+                "message": f"{type(exc).__name__}: {exc} ({Path(where.filename).name}:"
+                           f"{where.lineno})"}
+
+
+def _run_fmu(scenario):
+    from ..engine.master import NonFiniteOutputError
+    from ..runner import run_scenario_fmu
+    import warnings
+
+    if not _FMU_PATHS:
+        raise RuntimeError("no FMUs on this worker (FmuBytesPlugin not registered)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")        # step-limit warnings: the sweep measures that
+        result = run_scenario_fmu(scenario, _FMU_PATHS)
+    if result.error is None:
+        return result.columns, result.data, None, False
+    text = str(result.error)
+    diverged = isinstance(result.error, NonFiniteOutputError) or "non-finite" in text
+    first_line = text.splitlines()[0]
+    detail = [m.message.splitlines()[0] for m in result.error.messages][:1]
+    return result.columns, result.data, "; ".join([first_line] + detail), diverged
+
+
+def _run_inprocess(scenario, fall_angle):
+    from ..inprocess import run_inprocess
+
+    result = run_inprocess(scenario, divergence_limit=fall_angle)
+    return result.columns, result.data, result.error, result.error is not None

@@ -1,0 +1,144 @@
+"""Sweeps on a real dask.distributed LocalCluster (one cluster for the module, 1 then 2 workers):
+the table does not depend on the number of workers or the completion order, a killed worker
+costs a retry or a ``worker-lost`` row but never a row, and an interrupted sweep resumed equals
+an uninterrupted one."""
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+
+from scenarios.sweep.driver import run_serial, run_sweep
+from scenarios.sweep.spec import sweep_from_dict
+from scenarios.sweep.table import read_rows
+
+distributed = pytest.importorskip("distributed")   # a runtime dependency: present in CI
+
+SHORT = {"stop_time": 2.0, "wheel.end": 0.2, "wheel.duration": 1.5, "wheel.blend": 0.5}
+
+
+def sweep(samples=3):
+    return sweep_from_dict({
+        "scenario": "wheels", "samples": samples, "seed": 3, "set": dict(SHORT),
+        "vary": {"plant.m3": {"distribution": "uniform", "low": 0.9, "high": 1.1,
+                              "relative": True},
+                 "controller.Q2": {"distribution": "uniform", "low": 50.0, "high": 150.0},
+                 "step": {"values": [0.002, 0.004]},
+                 "coupling": {"values": ["gauss-seidel", "jacobi"]}}}, source="small.toml")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from distributed import Client
+
+    from scenarios.sweep.driver import local_cluster
+
+    cluster = local_cluster(1)
+    client = Client(cluster)
+    yield cluster, client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def fmu_paths(fmu_dir):
+    return {n: fmu_dir / f"{n}.fmu" for n in ("WAcrobotPlant", "WAcrobotController")}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The same sweep in a plain loop in the test process (no Dask), in-process engine."""
+    folder = tmp_path_factory.mktemp("serial")
+    run_serial(sweep(), folder, engine="inprocess")
+    return (folder / "samples.csv").read_text()
+
+
+def test_one_and_two_workers_give_the_same_table(cluster, fmu_paths, reference, tmp_path):
+    cl, client = cluster
+    s = sweep()
+    one = run_sweep(s, tmp_path / "one", fmu_paths=fmu_paths, client=client, progress=False)
+    assert one.workers == 1 and one.counts == {"ok": s.size}
+    cl.scale(2)
+    client.wait_for_workers(2, timeout=120)
+    two = run_sweep(s, tmp_path / "two", fmu_paths=fmu_paths, client=client, progress=False)
+    assert two.workers == 2 and two.counts == {"ok": s.size}
+    text = (tmp_path / "one" / "samples.csv").read_text()
+    assert text == (tmp_path / "two" / "samples.csv").read_text()
+    # Every row holds its sample's values; the FMU runs equal those of the plain in-process
+    # loop (a second implementation of the same closed loop, no Dask) to rounding.
+    _, rows = read_rows(tmp_path / "two" / "samples.csv")
+    _, inproc = read_rows_text(reference)
+    assert [int(r["sample"]) for r in rows] == list(range(s.size))
+    for row, other in zip(rows, inproc):
+        values = s.values(int(row["sample"]))
+        assert float(row["plant.m3"]) == values["plant.m3"] and row["coupling"] == values["coupling"]
+        for metric in ("max_x_error", "max_theta2_error", "peak_tau2"):
+            assert float(row[metric]) == pytest.approx(float(other[metric]), rel=1e-7)
+
+
+def read_rows_text(text):
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "samples.csv"
+        path.write_text(text)
+        return read_rows(path)
+
+
+def test_killed_worker_costs_a_retry_not_a_row(cluster, reference, tmp_path):
+    _, client = cluster
+    client.wait_for_workers(2, timeout=120)
+    killed = []
+
+    def kill_a_busy_worker(row):
+        if killed:
+            return
+        busy = [w for w, keys in client.processing().items() if keys]
+        pids = client.run(os.getpid, workers=busy[:1])
+        for pid in pids.values():
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    s = sweep()
+    outcome = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
+                        on_row=kill_a_busy_worker)
+    assert killed and outcome.ran == s.size
+    _, rows = read_rows(tmp_path / "samples.csv")
+    _, expected = read_rows_text(reference)
+    assert [int(r["sample"]) for r in rows] == list(range(s.size))
+    for row, good in zip(rows, expected):
+        assert row["status"] in ("ok", "worker-lost")
+        if row["status"] == "ok":      # a retried run gives the same row as an undisturbed one
+            assert row == good
+
+
+def test_interrupted_sweep_resumed_equals_uninterrupted(cluster, reference, tmp_path):
+    _, client = cluster
+    s = sweep()
+    finished = []
+
+    def ctrl_c_after_three(row):
+        finished.append(row["sample"])
+        if len(finished) == 3:
+            raise KeyboardInterrupt
+
+    first = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
+                      on_row=ctrl_c_after_three)
+    assert first.interrupted
+    _, rows = read_rows(tmp_path / "samples.csv")
+    assert sorted(finished) == [int(r["sample"]) for r in rows]       # a valid, sorted table
+    assert (tmp_path / "samples.csv").read_text().endswith("\n")
+    with pytest.raises(RuntimeError, match="--resume"):
+        run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False)
+    # resumed through the scheduler's address, as `--scheduler tcp://...` connects
+    second = run_sweep(s, tmp_path, engine="inprocess", scheduler=client.scheduler.address,
+                       progress=False, resume=True)
+    assert second.skipped == 3 and second.ran == s.size - 3 and not second.interrupted
+    assert (tmp_path / "samples.csv").read_text() == reference
+    # more draws extend the same table: the first draws are the same runs
+    third = run_sweep(s.with_draws(4), tmp_path, engine="inprocess", client=client,
+                      progress=False, resume=True)
+    assert third.skipped == s.size and third.ran == s.grid_size
+    assert (tmp_path / "samples.csv").read_text().startswith(reference)
