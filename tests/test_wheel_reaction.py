@@ -23,7 +23,8 @@ from scenarios.inprocess import run_inprocess
 from scenarios.results import compute_metrics
 from scenarios.spec import ScenarioError, load_scenario, scenario_from_dict
 from scenarios.stability import is_stable
-from scenarios.verification.verify_plant import SIGNALS, ModelPlant
+from scenarios.verification.cases import SIGNALS
+from scenarios.verification.plants import ModelPlant
 
 FMI_DISCARD, FMI_FATAL = 2, 4
 STATE = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3")
@@ -101,12 +102,11 @@ def test_plant_fmu_reaction_survives_fmu_state_round_trip(open_plant):
 def test_boolean_changed_after_initialisation_is_refused(open_plant):
     log = FmuLog()
     fmu = open_plant(START, parameters={"wheel_reaction": True}, log=log)
-    fmu.fmu.setBoolean([fmu.vr["wheel_reaction"]], [False])
+    with pytest.raises(FMICallException) as info:   # refused by the set itself: fmi2Fatal
+        fmu.fmu.setBoolean([fmu.vr["wheel_reaction"]], [False])
+    fmu._fatal = True
+    assert info.value.status == 4
     assert any("wheel_reaction" in m and "fixed parameter" in m for m in log.errors())
-    assert fmu.fmu.getBoolean([fmu.vr["wheel_reaction"]]) == [True]
-    with pytest.raises(FMICallException) as info:
-        fmu.step(0.0, 0.01, 0.1, 0.0)
-    assert info.value.status == FMI_DISCARD
 
 
 def test_any_nonzero_fmi2boolean_is_true(plant_fmu, plant_unzip_dir):
