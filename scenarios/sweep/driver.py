@@ -117,14 +117,7 @@ def _lost_row(task, reason) -> dict:
 
 def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
                on_row=None) -> SweepOutcome:
-    """The same sweep in a plain loop in this process (no Dask): the benchmark's baseline.
-
-    BLAS runs single-threaded here, as on a Dask worker (distributed's nanny sets
-    ``OPENBLAS_NUM_THREADS=1`` and friends): on a loaded machine a multi-threaded OpenBLAS
-    makes each controller design (25 Riccati solves) several times slower.
-    """
-    from threadpoolctl import threadpool_limits
-
+    """The same sweep in a plain loop in this process (no Dask): the benchmark's baseline."""
     from .worker import use_fmus
 
     if engine == "fmu":
@@ -133,8 +126,7 @@ def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
     missing = [i for i in range(sweep.size) if i not in done]
     outcome = SweepOutcome(Path(out), sweep.size, 0, len(done), workers=0)
     t0 = time.perf_counter()
-    with SampleTable(Path(out) / SAMPLES_FILE, columns_for(sweep.keys)) as table, \
-            threadpool_limits(limits=1):
+    with SampleTable(Path(out) / SAMPLES_FILE, columns_for(sweep.keys)) as table:
         for sample in missing:
             row = run_sample(_task(sweep, sample, engine))
             _record(table, row, outcome, on_row)

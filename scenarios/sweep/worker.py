@@ -105,6 +105,11 @@ def _fell(columns, data, limit) -> bool:
 def run_sample(task: dict) -> dict:
     """Run one sample and return its row; never raises (a failure is a status).
 
+    BLAS runs single-threaded during the run, wherever it runs (a Dask worker's nanny sets
+    ``OPENBLAS_NUM_THREADS=1``; a plain process may not): one thread per run is the sweep's
+    parallelism, and on a loaded machine a multi-threaded OpenBLAS makes each controller design
+    (25 Riccati solves) several times slower.
+
     Parameters
     ----------
     task : dict
@@ -112,6 +117,13 @@ def run_sample(task: dict) -> dict:
         scenario table), ``scenario_name``, ``source``, ``engine`` (``fmu`` | ``inprocess``),
         ``fall_angle`` [rad].
     """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_sample(task)
+
+
+def _run_sample(task: dict) -> dict:
     from ..spec import ScenarioError, scenario_from_dict
     from .spec import apply_values
 
