@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+from pathlib import Path
 
 import pytest
 
@@ -14,6 +15,25 @@ from scenarios.sweep.spec import sweep_from_dict
 from scenarios.sweep.table import read_rows
 
 distributed = pytest.importorskip("distributed")   # a runtime dependency: present in CI
+
+
+def _register_this_module_by_value():
+    """Functions of this module run on workers, which cannot import the tests folder."""
+    import sys
+
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+_register_this_module_by_value()
+
+
+def extracted_fmus():
+    """On a worker: the FMU files its master extracted (scenarios.engine.master's cache)."""
+    from scenarios.engine import master
+
+    return sorted(key[0] for key in master._loaded)
 
 SHORT = {"stop_time": 2.0, "wheel.end": 0.2, "wheel.duration": 1.5, "wheel.blend": 0.5}
 
@@ -65,6 +85,12 @@ def test_one_and_two_workers_give_the_same_table(cluster, fmu_paths, reference, 
     assert two.workers == 2 and two.counts == {"ok": s.size}
     text = (tmp_path / "one" / "samples.csv").read_text()
     assert text == (tmp_path / "two" / "samples.csv").read_text()
+    # The FMUs went as bytes: each worker extracted its own copy of each FMU once, for all runs.
+    extracted = client.run(extracted_fmus)
+    assert len(extracted) == 2
+    for files in extracted.values():
+        assert [Path(f).name for f in files] == ["WAcrobotController.fmu", "WAcrobotPlant.fmu"]
+        assert not any(f.startswith(str(fmu_paths["WAcrobotPlant"].parent)) for f in files)
     # Every row holds its sample's values; the FMU runs equal those of the plain in-process
     # loop (a second implementation of the same closed loop, no Dask) to rounding.
     _, rows = read_rows(tmp_path / "two" / "samples.csv")
@@ -79,7 +105,6 @@ def test_one_and_two_workers_give_the_same_table(cluster, fmu_paths, reference, 
 
 def read_rows_text(text):
     import tempfile
-    from pathlib import Path
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "samples.csv"
@@ -142,3 +167,29 @@ def test_interrupted_sweep_resumed_equals_uninterrupted(cluster, reference, tmp_
                       progress=False, resume=True)
     assert third.skipped == s.size and third.ran == s.grid_size
     assert (tmp_path / "samples.csv").read_text().startswith(reference)
+
+
+def segfault_on_sample_one(task):
+    """The per-sample function with a run that crashes its worker like a segfaulting FMU."""
+    import ctypes
+
+    from scenarios.sweep.worker import run_sample
+
+    if task["sample"] == 1:
+        ctypes.string_at(0)            # SIGSEGV: the worker process dies
+    return run_sample(task)
+
+
+def test_a_run_that_always_kills_its_worker_is_worker_lost(cluster, reference, tmp_path):
+    _, client = cluster
+    s = sweep(samples=1)
+    outcome = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
+                        run_function=segfault_on_sample_one)
+    assert outcome.counts == {"ok": s.size - 1, "worker-lost": 1}
+    _, rows = read_rows(tmp_path / "samples.csv")
+    _, expected = read_rows_text(reference)
+    assert [r["status"] for r in rows] == ["ok", "worker-lost", "ok", "ok"]
+    assert "died during this run 2 times" in rows[1]["message"]
+    assert rows[1]["plant.m3"] == expected[1]["plant.m3"] and rows[1]["max_x_error"] == ""
+    for i in (0, 2, 3):                 # the sweep went on: the other rows are the usual ones
+        assert rows[i] == expected[i]

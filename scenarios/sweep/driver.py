@@ -221,16 +221,16 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
         with SampleTable(table_path, columns_for(sweep.keys)) as table:
             for future in as_completed(futures):
                 task = tasks[future.key]
-                if future.status == "finished":
+                try:
+                    # Waits if the result was lost with its worker after finishing (the
+                    # scheduler then computes it again: same sample, same row).
                     row = future.result()
-                else:
-                    exc = future.exception()
-                    if isinstance(exc, KilledWorker):
-                        row = _lost_row(task, f"the worker died during this run "
-                                              f"{ALLOWED_FAILURES + 1} times")
-                    else:
-                        row = {**_lost_row(task, ""), "status": "fmu-error",
-                               "message": f"{type(exc).__name__}: {exc}"}
+                except KilledWorker:
+                    row = _lost_row(task, f"the worker died during this run "
+                                          f"{ALLOWED_FAILURES + 1} times")
+                except Exception as exc:     # run_sample never raises: an infrastructure error
+                    row = {**_lost_row(task, ""), "status": "fmu-error",
+                           "message": f"{type(exc).__name__}: {exc}"}
                 future.release()
                 _record(table, row, outcome, on_row)
                 if bar is not None:

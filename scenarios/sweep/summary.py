@@ -5,8 +5,9 @@ the failure rate is the share of runs that do not pass, with a 95 % Wilson score
 (:meth:`scipy.stats.binomtest(...).proportion_ci`). Figures (PNG, next to ``summary.md``):
 
 * ``error_histograms.png``: histograms of the error metrics over the ``ok`` runs;
-* ``error_vs_keys.png``: wheel and first-arm errors against each varied key (relative keys as
-  the deviation from the scenario's value in %), failed runs marked;
+* ``error_vs_keys.png``: wheel and first-arm errors and the final tracked-arm error against each
+  varied key (relative keys as the deviation from the scenario's value in %), failed runs
+  marked;
 * ``pass_fail_map.png`` (two or more grid axes): share of passing runs per cell of the first two
   grid axes.
 """
@@ -111,6 +112,11 @@ def write_summary(sweep: Sweep, out, worst=8) -> Path:
     failed = sum(not passes(r, limits) for r in rows)
     lines += [f"Pass: {criterion}. Failure rate (95 % Wilson interval): "
               f"**{_rate(failed, len(rows))}** ({failed} of {len(rows)}).", ""]
+    ok_rows = [r for r in rows if r["status"] == "ok"]
+    if limits and ok_rows:
+        lines += ["Runs beyond each limit (of the ok runs; a run can break several): "
+                  + ", ".join(f"{m} {sum(r[m] > v for r in ok_rows)}" for m, v in limits.items())
+                  + ".", ""]
 
     grid = sweep.grid_axes
     if grid:
@@ -141,6 +147,9 @@ def write_summary(sweep: Sweep, out, worst=8) -> Path:
                                                          for p in PERCENTILES + (100,)) + " |")
     lines.append("")
 
+    sensitivity = _sensitivity(sweep, ok)
+    if sensitivity:
+        lines += sensitivity
     keys = list(sweep.keys)
     ranked = sorted(rows, key=lambda r: _severity(r, limits), reverse=True)[:worst]
     lines += [f"## The {len(ranked)} worst runs", "",
@@ -159,6 +168,29 @@ def write_summary(sweep: Sweep, out, worst=8) -> Path:
     path = out / "summary.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
+
+
+def _sensitivity(sweep, ok) -> list:
+    """Spearman rank correlation of each metric with each random key over the ok runs (the
+    grid points pooled: their draws are the same, so the grid does not bias the ranking)."""
+    from scipy.stats import spearmanr
+
+    axes = sweep.random_axes
+    if not axes or len(ok) < 5:
+        return []
+    shown = ("max_x_error", "max_theta2_error", "final_x_error", "final_arm_error", "peak_tau2")
+    lines = ["## Sensitivity (Spearman rank correlation over the ok runs)", "",
+             "| key | " + " | ".join(shown) + " |", "|" + "---|" * (len(shown) + 1)]
+    for axis in axes:
+        x = np.array([r[axis.key] for r in ok], float)
+        cells = []
+        for m in shown:
+            y = np.array([r[m] for r in ok], float)
+            keep = np.isfinite(x) & np.isfinite(y)
+            rho = spearmanr(x[keep], y[keep]).statistic if keep.sum() > 2 else math.nan
+            cells.append("-" if not np.isfinite(rho) else f"{rho:+.2f}")
+        lines.append(f"| {axis.key} | " + " | ".join(cells) + " |")
+    return lines + [""]
 
 
 def _same(a, b):
@@ -213,7 +245,7 @@ def summary_figures(sweep: Sweep, rows, out) -> list:
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 
-    shown = ("max_x_error", "max_theta2_error")
+    shown = ("max_x_error", "max_theta2_error", "final_arm_error")
     fig, axes = plt.subplots(len(shown), len(sweep.axes), squeeze=False,
                              figsize=(3.0 * len(sweep.axes), 2.6 * len(shown)))
     for j, axis in enumerate(sweep.axes):
