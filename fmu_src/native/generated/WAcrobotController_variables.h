@@ -49,8 +49,17 @@
 #define VR_tau1_max 39
 #define VR_tau2_max 40
 #define VR_wheel_reaction 41
+#define VR_theta1_plan 42
+#define VR_theta2_plan 43
+#define VR_theta3_plan 44
+#define VR_omega1_plan 45
+#define VR_omega2_plan 46
+#define VR_omega3_plan 47
+#define VR_tau1_ff 48
+#define VR_tau2_ff 49
+#define VR_mode 50
 
-#define WAC_N_VARIABLES 42
+#define WAC_N_VARIABLES 51
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */
 static const WacVariable wac_variables[WAC_N_VARIABLES] = {
@@ -96,6 +105,15 @@ static const WacVariable wac_variables[WAC_N_VARIABLES] = {
     {"tau1_max", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 1000000000.0},
     {"tau2_max", WAC_REAL, WAC_PARAMETER, WAC_FIXED, 1000000000.0},
     {"wheel_reaction", WAC_BOOLEAN, WAC_PARAMETER, WAC_FIXED, 0.0},
+    {"theta1_plan", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"theta2_plan", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"theta3_plan", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"omega1_plan", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"omega2_plan", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"omega3_plan", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"tau1_ff", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"tau2_ff", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"mode", WAC_INTEGER, WAC_PARAMETER, WAC_FIXED, 1.0},
 };
 #endif
 
