@@ -8,6 +8,8 @@
 * A worker that dies during a run (an FMU that segfaults, a killed process) costs the run one
   retry on another worker (the scheduler's ``distributed.scheduler.allowed-failures``, set to 1
   for the local cluster); if it dies again the row says ``worker-lost`` and the sweep goes on.
+  Each worker holds only the run it executes (``worker-saturation`` 1.0), so no other run is
+  blamed for the death.
 * Rows are appended to ``samples.csv`` as runs finish and the file is sorted by sample id at the
   end, also after Ctrl-C; ``resume=True`` runs only the sample ids the table lacks.
 """
@@ -33,6 +35,11 @@ SAMPLES_FILE = "samples.csv"
 STATE_FILE = "sweep.json"
 #: One retry after a worker death, then the run is lost (distributed's default is 3).
 ALLOWED_FAILURES = 1
+#: Scheduler settings of the local cluster (see docs/robustness.md for a remote one). A worker
+#: holds only the run it executes (saturation 1.0 x 1 thread; the scheduler queues the rest),
+#: so a worker's death is blamed on that run alone, not on runs merely waiting there.
+SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                    "distributed.scheduler.worker-saturation": 1.0}
 
 
 class SweepStateError(RuntimeError):
@@ -59,14 +66,14 @@ class SweepOutcome:
 
 def local_cluster(n_workers=None, **kwargs):
     """A LocalCluster of single-threaded worker processes (default: one per core) whose
-    scheduler gives a run one retry after a worker death."""
+    scheduler gives a run one retry after a worker death (:data:`SCHEDULER_CONFIG`)."""
     import logging
 
     import dask
     from distributed import LocalCluster
 
     n_workers = n_workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+    with dask.config.set(SCHEDULER_CONFIG):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, silence_logs=logging.ERROR, **kwargs)
 
