@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "scenarios.packaging.build",
     "scenarios.verification.cli",
     "scenarios.runner",
+    "scenarios.modes",
     "scenarios.manifold",
     "scenarios.interop.ssp",
     "scenarios.interop.cosim_check",

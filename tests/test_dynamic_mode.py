@@ -222,3 +222,44 @@ def test_scenario_keys_mode_and_lead_are_validated(tmp_path):
     assert s.controller_start_values()["mode"] == 2
     assert "mode" not in load_scenario("wheels").controller_start_values()
     assert WAcrobotParameters() == s.design_params()
+
+
+def test_compare_modes_table_and_figure(dynamic_runs, fmu_runs, tmp_path):
+    from scenarios.modes import format_modes_table, mode_row, modes_figure
+
+    quasi, dynamic = fmu_runs["wheels", "gauss-seidel"], dynamic_runs["wheels", "gauss-seidel"]
+    rows = [mode_row(*quasi), mode_row(*dynamic)]
+    q, d = rows
+    assert (q["mode"], d["mode"]) == ("quasi-static", "dynamic")
+    assert q["lead"] == 0.0 and d["lead"] == pytest.approx(1.8)
+    # The quasi-static untracked-arm excursion is its theta3_abs tracking error (same quantity).
+    m = compute_metrics(*quasi[:1], quasi[1].columns, quasi[1].data, quasi[1].wall_time)
+    assert q["untracked_excursion"] == pytest.approx(m["tracking_error"]["theta3_abs"]["max"])
+    # The plan leans the second arm on purpose: more than the quasi-static lag, well below 0.1.
+    assert q["untracked_excursion"] < d["untracked_excursion"] < 0.1
+    table = format_modes_table(rows)
+    ratio = f"| `wheels` | {d['max_x_error'] / q['max_x_error']:.2g} |"
+    assert ratio in table and table.count("| `wheels` |") == 3
+    path = modes_figure({"quasi-static": quasi, "dynamic": dynamic}, tmp_path / "w.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_dynamic_ssp_carries_its_plan_and_runs_in_libcosim_like_the_master(fmu_dir, tmp_path):
+    import zipfile
+
+    from scenarios.interop.cosim_check import cosim_check
+    from scenarios.interop.ssp import export_ssp
+
+    scenario = load_scenario("wheels-and-arm").with_overrides(mode="dynamic", stop_time=0.5)
+    ssp = export_ssp(scenario, tmp_path / "dyn.ssp", fmu_dir)
+    with zipfile.ZipFile(ssp) as archive:
+        ssd = archive.read("SystemStructure.ssd").decode()
+        with zipfile.ZipFile(archive.open("resources/WAcrobotReference.fmu")) as reference:
+            table = reference.read("resources/plan.csv").decode().splitlines()
+    assert 'startTime="-1.8"' in ssd
+    assert table[0] == ("time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,omega2_plan,"
+                        "omega3_plan,tau1_ff,tau2_ff")
+    assert len(table) == 1 + 2301
+    report = cosim_check(scenario, ssp=ssp)
+    assert report.ok, report.table()
+    assert report.differences["tau1"] <= 1e-9 and report.differences["theta3"] <= 1e-9

@@ -176,6 +176,7 @@ class CosimCheckReport:
     differences: dict          # column -> max abs difference
     libcosim_wall: float
     master_wall: float
+    start_time: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -183,7 +184,8 @@ class CosimCheckReport:
 
     def table(self) -> str:
         lines = [f"cosim-check {self.scenario}: libcosim (SSP, Jacobi fixed step) vs fmpy master "
-                 f"(jacobi), h = {self.step:g} s, 0..{self.stop_time:g} s, tolerance "
+                 f"(jacobi), h = {self.step:g} s, {self.start_time:g}..{self.stop_time:g} s, "
+                 "tolerance "
                  f"{self.tolerance:g}",
                  f"{'signal':<16}{'unit':<7}{'max |diff|':>12}  result"]
         for column, diff in self.differences.items():
@@ -267,7 +269,7 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
     differences.update(compare_with_master(samples, result.columns, result.data))
     differences.pop("time")
     return CosimCheckReport(s.name, s.step, s.stop_time, tolerance, differences,
-                            libcosim_wall, master_wall)
+                            libcosim_wall, master_wall, s.start_time)
 
 
 def register(subparsers):
@@ -280,16 +282,21 @@ def register(subparsers):
     p.add_argument("--stop-time", type=float, help="override the scenario's stop time [s]")
     p.add_argument("--ssp", help="use this exported .ssp instead of exporting one")
     p.add_argument("--fmu-dir", help="export these FMUs instead of building fresh ones")
+    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
+                   help="controller mode (default: the scenario's)")
+    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
+                   help="dynamic mode: pre-actuation time (default: the planner's)")
     p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
                    help="largest allowed difference (default: %(default)g)")
     p.set_defaults(func=_cli_check)
 
 
 def _cli_check(args) -> int:
-    from scenarios.spec import ScenarioError
+    from scenarios.spec import ScenarioError, load_scenario
 
     try:
-        report = cosim_check(args.scenario, args.stop_time, args.ssp, args.fmu_dir,
+        scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
+        report = cosim_check(scenario, args.stop_time, args.ssp, args.fmu_dir,
                              args.tolerance)
     except (ScenarioError, LibcosimError, RuntimeError, FileNotFoundError, ValueError) as exc:
         print(f"cosim-check: {exc}", file=sys.stderr)

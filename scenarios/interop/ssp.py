@@ -294,14 +294,21 @@ def register(subparsers):
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
     p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
     p.add_argument("--fmu-dir", help="use the FMUs in this folder instead of building them")
+    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
+                   help="controller mode (default: the scenario's); dynamic embeds the plan")
+    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
+                   help="dynamic mode: pre-actuation time (default: the planner's)")
     p.set_defaults(func=_cli_export)
 
 
 def _cli_export(args) -> int:
     from scenarios.spec import ScenarioError
 
+    from scenarios.spec import load_scenario
+
     try:
-        path = export_ssp(args.scenario, args.out, args.fmu_dir)
+        scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
+        path = export_ssp(scenario, args.out, args.fmu_dir)
     except (ScenarioError, FileNotFoundError, ValueError) as exc:
         print(f"export-ssp: {exc}")
         return 2
