@@ -56,6 +56,18 @@ def open_plant(plant_fmu, plant_unzip_dir):
         fmu.close()
 
 
+@pytest.fixture(scope="session")
+def native_fmu_dir(tmp_path_factory, request) -> Path:
+    """Folder holding the freshly built native FMUs (compiled once; binaries cached by source
+    hash in pytest's cache folder). A model whose C sources do not exist yet is absent."""
+    from scenarios.packaging.native import build_native_fmus
+
+    out = tmp_path_factory.mktemp("fmu_native")
+    cache = getattr(request.config, "cache", None)   # None with -p no:cacheprovider
+    build_native_fmus(out, cache_dir=cache.mkdir("wacrobot-native") if cache else None)
+    return out
+
+
 #: The coupling schemes every scenario runs with in ``fmu_runs``.
 COUPLINGS = ("gauss-seidel", "jacobi")
 
