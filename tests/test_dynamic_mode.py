@@ -244,14 +244,20 @@ def test_compare_modes_table_and_figure(dynamic_runs, fmu_runs, tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_dynamic_ssp_carries_its_plan_and_runs_in_libcosim_like_the_master(fmu_dir, tmp_path):
+@pytest.mark.parametrize("flavour", ["pythonfmu", "native"])
+def test_dynamic_ssp_carries_its_plan_and_runs_in_libcosim_like_the_master(
+        request, flavour, tmp_path):
+    """The reference FMU (both builds) plays the plan from the archive: libcosim, which only has
+    the SSP, equals the fmpy master, which sets the plan itself."""
     import zipfile
 
     from scenarios.interop.cosim_check import cosim_check
     from scenarios.interop.ssp import export_ssp
 
-    scenario = load_scenario("wheels-and-arm").with_overrides(mode="dynamic", stop_time=0.5)
-    ssp = export_ssp(scenario, tmp_path / "dyn.ssp", fmu_dir)
+    fmus = request.getfixturevalue("fmu_dir" if flavour == "pythonfmu" else "native_fmu_dir")
+    scenario = load_scenario("wheels-and-arm").with_overrides(
+        mode="dynamic", stop_time=0.5 if flavour == "pythonfmu" else 2.5)
+    ssp = export_ssp(scenario, tmp_path / "dyn.ssp", fmus)
     with zipfile.ZipFile(ssp) as archive:
         ssd = archive.read("SystemStructure.ssd").decode()
         with zipfile.ZipFile(archive.open("resources/WAcrobotReference.fmu")) as reference:
@@ -259,7 +265,34 @@ def test_dynamic_ssp_carries_its_plan_and_runs_in_libcosim_like_the_master(fmu_d
     assert 'startTime="-1.8"' in ssd
     assert table[0] == ("time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,omega2_plan,"
                         "omega3_plan,tau1_ff,tau2_ff")
-    assert len(table) == 1 + 2301
+    assert len(table) == 1 + round((scenario.stop_time + 1.8) / 0.001) + 1
     report = cosim_check(scenario, ssp=ssp)
     assert report.ok, report.table()
     assert report.differences["tau1"] <= 1e-9 and report.differences["theta3"] <= 1e-9
+
+
+@pytest.mark.parametrize("flavour", ["pythonfmu", "native"])
+def test_reference_fmu_in_mode_2_without_a_plan_table_fails_naming_it(request, flavour):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    from scenarios.engine.fmu_log import FmuLog
+
+    fmus = request.getfixturevalue("fmu_dir" if flavour == "pythonfmu" else "native_fmu_dir")
+    path = fmus / "WAcrobotReference.fmu"
+    md = read_model_description(str(path))
+    var = {v.name: v for v in md.modelVariables}
+    log = FmuLog()
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier="WAcrobotReference", instanceName="ref")
+    fmu.instantiate(callbacks=log.callbacks, loggingOn=True)
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setInteger([var["mode"].valueReference], [2])
+        with pytest.raises(FMICallException):
+            fmu.exitInitializationMode()
+        assert any("plan.csv" in str(r) for r in log.records), log.records
+    finally:
+        fmu.freeInstance()

@@ -146,6 +146,7 @@ struct WacInstance {
     int *integer;
     void *data;
     void *cache;
+    char *resources;              /* resources folder from fmuResourceLocation, or NULL */
 };
 
 /* The part of an instance an FMU state saves, in this order after the header. */
@@ -170,6 +171,34 @@ int *wac_int(WacInstance *inst) { return inst->integer; }
 void *wac_data(WacInstance *inst) { return inst->data; }
 void **wac_cache(WacInstance *inst) { return &inst->cache; }
 const char *wac_instance_name(const WacInstance *inst) { return inst->name; }
+const char *wac_resource_dir(const WacInstance *inst) { return inst->resources; }
+
+/* The local path of a file:// URI (file:///a/b, file:/a/b, file://localhost/a/b), %XX decoded;
+ * NULL for other schemes or when out of memory. */
+static char *uri_to_path(const char *uri)
+{
+    if (!uri || strncmp(uri, "file:", 5) != 0)
+        return NULL;
+    const char *p = uri + 5;
+    if (strncmp(p, "//localhost/", 12) == 0)
+        p += 11;
+    else if (strncmp(p, "///", 3) == 0)
+        p += 2;
+    char *out = malloc(strlen(p) + 1), *o = out;
+    if (!out)
+        return NULL;
+    for (; *p; p++) {
+        unsigned code;
+        if (p[0] == '%' && p[1] && p[2] && sscanf(p + 1, "%2x", &code) == 1) {
+            *o++ = (char)code;
+            p += 2;
+        } else {
+            *o++ = *p;
+        }
+    }
+    *o = '\0';
+    return out;
+}
 double wac_start_time(const WacInstance *inst) { return inst->start_time; }
 int wac_is_initialized(const WacInstance *inst) { return inst->initialized; }
 
@@ -327,7 +356,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
-    (void)fmuResourceLocation;
     (void)visible;
     WacInstance probe;   /* logs through the host's logger before anything is allocated */
     memset(&probe, 0, sizeof probe);
@@ -372,6 +400,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     strcpy(inst->name, instanceName);
+    inst->resources = uri_to_path(fmuResourceLocation);
     inst->magic = INSTANCE_MAGIC;
     inst->type = fmuType;
     inst->logging_on = loggingOn ? 1 : 0;
@@ -388,6 +417,7 @@ void fmi2FreeInstance(fmi2Component c)
         wac_model.free_cache(inst);
     inst->magic = 0;
     free(inst->name);
+    free(inst->resources);
     free(inst->real);
     free(inst->integer);
     free(inst->data);

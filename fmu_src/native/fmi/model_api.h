@@ -57,6 +57,8 @@ void *wac_data(WacInstance *inst);          /* the model's data block (data_size
 void **wac_cache(WacInstance *inst);        /* the model's unsaved cache pointer (NULL at first) */
 const char *wac_instance_name(const WacInstance *inst);
 double wac_start_time(const WacInstance *inst);   /* from fmi2SetupExperiment (0 by default) */
+/* The FMU's resources folder (from fmuResourceLocation, a file:// URI), or NULL if unknown. */
+const char *wac_resource_dir(const WacInstance *inst);
 int wac_is_initialized(const WacInstance *inst);   /* after a successful initialize() */
 /* printf-style; reaches the host's logger for every status (no debug flag needed). */
 void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)

@@ -3,9 +3,16 @@
  * The two LSPB trajectories of controller/trajectory.py (same formulas, same operation order,
  * same validation messages) with the timing of fmu_src/slaves/wacrobot_reference_fmu.py: the
  * outputs hold r(t_start) from initialisation mode on and r(t + h) after doStep(t, h).
+ *
+ * mode = 2 (dynamic): also plays the plan table resources/plan.csv that wacrobot writes (header
+ * "time,theta1_plan,...,tau2_ff", one row per communication point), interpolated linearly
+ * between rows and held before the first / after the last, as the pythonfmu flavour does. The
+ * table lives in the unsaved cache (it is reloaded after an FMU state is restored).
  */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 #define WAC_VARIABLE_TABLE
 #include "WAcrobotReference_variables.h"
@@ -17,7 +24,148 @@ typedef struct {
 
 typedef struct {
     Lspb profile[2];   /* wheel, arm */
+    long cursor;       /* plan row of the last lookup (a search hint) */
 } ReferenceData;
+
+#define PLAN_FILE "plan.csv"
+#define PLAN_COLS 8
+static const unsigned PLAN_VR[PLAN_COLS] = {
+    VR_theta1_plan, VR_theta2_plan, VR_theta3_plan, VR_omega1_plan, VR_omega2_plan,
+    VR_omega3_plan, VR_tau1_ff, VR_tau2_ff};
+static const char PLAN_HEADER[] = "time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,"
+                                  "omega2_plan,omega3_plan,tau1_ff,tau2_ff";
+
+typedef struct {
+    long n;
+    double *t;      /* n times */
+    double *row;    /* n x PLAN_COLS values */
+} PlanTable;
+
+static void plan_free(PlanTable *plan)
+{
+    if (plan) {
+        free(plan->t);
+        free(plan->row);
+        free(plan);
+    }
+}
+
+static void free_cache(WacInstance *inst)
+{
+    plan_free(*wac_cache(inst));
+    *wac_cache(inst) = NULL;
+}
+
+/* Reads resources/plan.csv; NULL with the reason in msg. */
+static PlanTable *plan_read(WacInstance *inst, char *msg, size_t n)
+{
+    const char *dir = wac_resource_dir(inst);
+    char path[4096], line[4096];
+    if (!dir) {
+        snprintf(msg, n, "mode = 2 needs the plan table " PLAN_FILE " in the FMU's resources "
+                 "folder, but the importer gave no file:// resource location");
+        return NULL;
+    }
+    snprintf(path, sizeof path, "%s%s" PLAN_FILE, dir,
+             dir[0] && dir[strlen(dir) - 1] == '/' ? "" : "/");
+    FILE *f = fopen(path, "r");
+    if (!f) {
+        snprintf(msg, n, "mode = 2 needs the plan table " PLAN_FILE " in the FMU's resources "
+                 "folder (%s); wacrobot export-ssp writes it", path);
+        return NULL;
+    }
+    PlanTable *plan = calloc(1, sizeof *plan);
+    long cap = 0, number = 1;
+    int ok = plan != NULL;
+    if (ok && (!fgets(line, sizeof line, f) || (line[strcspn(line, "\r\n")] = '\0',
+                                                strcmp(line, PLAN_HEADER) != 0))) {
+        snprintf(msg, n, "plan table %s: header must be %s", path, PLAN_HEADER);
+        ok = 0;
+    }
+    while (ok && fgets(line, sizeof line, f)) {
+        number++;
+        line[strcspn(line, "\r\n")] = '\0';
+        if (!line[0])
+            continue;
+        if (plan->n == cap) {
+            cap = cap ? 2 * cap : 1024;
+            double *t = realloc(plan->t, cap * sizeof *t);
+            if (t)
+                plan->t = t;
+            double *row = realloc(plan->row, cap * PLAN_COLS * sizeof *row);
+            if (row)
+                plan->row = row;
+            if (!t || !row) {
+                snprintf(msg, n, "plan table %s: out of memory", path);
+                ok = 0;
+                break;
+            }
+        }
+        double v[PLAN_COLS + 1];
+        char *p = line, *end;
+        int k;
+        for (k = 0; k <= PLAN_COLS; k++) {
+            v[k] = strtod(p, &end);
+            if (end == p || !isfinite(v[k]))
+                break;
+            p = end;
+            if (k < PLAN_COLS) {
+                if (*p != ',')
+                    break;
+                p++;
+            }
+        }
+        if (k <= PLAN_COLS || *p) {
+            snprintf(msg, n, "plan table %s line %ld: needs %d finite numbers", path, number,
+                     PLAN_COLS + 1);
+            ok = 0;
+        } else if (plan->n && !(v[0] > plan->t[plan->n - 1])) {
+            snprintf(msg, n, "plan table %s line %ld: times must increase", path, number);
+            ok = 0;
+        } else {
+            plan->t[plan->n] = v[0];
+            memcpy(plan->row + plan->n * PLAN_COLS, v + 1, PLAN_COLS * sizeof(double));
+            plan->n++;
+        }
+    }
+    fclose(f);
+    if (ok && plan->n == 0) {
+        snprintf(msg, n, "plan table %s is empty", path);
+        ok = 0;
+    }
+    if (!ok) {
+        if (!plan)
+            snprintf(msg, n, "plan table %s: out of memory", path);
+        plan_free(plan);
+        return NULL;
+    }
+    return plan;
+}
+
+/* The plan at t into out[PLAN_COLS] (fmu_src/slaves/wacrobot_reference_fmu.py _plan_row). */
+static void plan_eval(const PlanTable *plan, long *cursor, double t, double out[PLAN_COLS])
+{
+    const double *row;
+    if (t <= plan->t[0]) {
+        row = plan->row;
+    } else if (t >= plan->t[plan->n - 1]) {
+        row = plan->row + (plan->n - 1) * PLAN_COLS;
+    } else {
+        long k = (*cursor >= 0 && *cursor < plan->n && plan->t[*cursor] <= t) ? *cursor : 0;
+        while (plan->t[k + 1] <= t)
+            k++;
+        *cursor = k;
+        row = plan->row + k * PLAN_COLS;
+        if (plan->t[k] != t) {
+            const double f = (t - plan->t[k]) / (plan->t[k + 1] - plan->t[k]);
+            const double *next = row + PLAN_COLS;
+            for (int j = 0; j < PLAN_COLS; j++)
+                out[j] = row[j] + f * (next[j] - row[j]);
+            return;
+        }
+    }
+    memcpy(out, row, PLAN_COLS * sizeof(double));
+}
 
 /* (prefix, parameter references start/end/t0/duration/blend, output position/velocity). */
 static const struct {
@@ -109,6 +257,27 @@ static WacStatus build(WacInstance *inst, int report)
             return WAC_ERROR;
         }
     }
+    const int mode = wac_int(inst)[VR_mode];
+    if (mode != 1 && mode != 2) {
+        if (report)
+            wac_log(inst, WAC_ERROR, "%s: invalid parameters: mode = %d is invalid: use 1 "
+                    "(quasi-static) or 2 (dynamic)", wac_instance_name(inst), mode);
+        return WAC_ERROR;
+    }
+    if (mode == 1) {
+        free_cache(inst);
+    } else if (!*wac_cache(inst)) {
+        char msg[4400];
+        PlanTable *plan = plan_read(inst, msg, sizeof msg);
+        if (!plan) {
+            if (report)
+                wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst),
+                        msg);
+            return WAC_ERROR;
+        }
+        *wac_cache(inst) = plan;
+        d->cursor = 0;
+    }
     return WAC_OK;
 }
 
@@ -118,6 +287,20 @@ static void publish(WacInstance *inst, double t)
     double *r = wac_real(inst);
     for (int k = 0; k < 2; k++)
         lspb_eval(&d->profile[k], t, &r[TRAJ[k].pos], &r[TRAJ[k].vel]);
+    const PlanTable *plan = *wac_cache(inst);
+    if (plan && wac_int(inst)[VR_mode] == 2) {
+        double v[PLAN_COLS];
+        plan_eval(plan, &d->cursor, t, v);
+        for (int j = 0; j < PLAN_COLS; j++)
+            r[PLAN_VR[j]] = v[j];
+    }
+}
+
+static WacStatus restored(WacInstance *inst)
+{
+    /* The table is not part of the saved state: reload it for the restored parameters. */
+    free_cache(inst);
+    return wac_is_initialized(inst) ? build(inst, 1) : WAC_OK;
 }
 
 static WacStatus initialize(WacInstance *inst)
@@ -155,4 +338,6 @@ const WacModel wac_model = {
     .initialize = initialize,
     .initial_outputs = initial_outputs,
     .do_step = do_step,
+    .restored = restored,
+    .free_cache = free_cache,
 };
