@@ -286,6 +286,9 @@ def register(subparsers):
                    help="controller mode (default: the scenario's)")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
                    help="dynamic mode: pre-actuation time (default: the planner's)")
+    p.add_argument("--native", action="store_true",
+                   help="check the native C FMUs (default folder build/fmu-native, built if "
+                        "missing or stale) instead of freshly built pythonfmu FMUs")
     p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
                    help="largest allowed difference (default: %(default)g)")
     p.set_defaults(func=_cli_check)
@@ -296,7 +299,11 @@ def _cli_check(args) -> int:
 
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
-        report = cosim_check(scenario, args.stop_time, args.ssp, args.fmu_dir,
+        fmu_dir = args.fmu_dir
+        if getattr(args, "native", False) and not args.ssp:
+            from scenarios.packaging.native import native_fmu_folder
+            fmu_dir = native_fmu_folder(fmu_dir)
+        report = cosim_check(scenario, args.stop_time, args.ssp, fmu_dir,
                              args.tolerance)
     except (ScenarioError, LibcosimError, RuntimeError, FileNotFoundError, ValueError) as exc:
         print(f"cosim-check: {exc}", file=sys.stderr)

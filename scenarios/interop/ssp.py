@@ -298,18 +298,23 @@ def register(subparsers):
                    help="controller mode (default: the scenario's); dynamic embeds the plan")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
                    help="dynamic mode: pre-actuation time (default: the planner's)")
+    p.add_argument("--native", action="store_true",
+                   help="pack the native C FMUs (default folder build/fmu-native, built if "
+                        "missing or stale) instead of freshly built pythonfmu FMUs")
     p.set_defaults(func=_cli_export)
 
 
 def _cli_export(args) -> int:
-    from scenarios.spec import ScenarioError
-
-    from scenarios.spec import load_scenario
+    from scenarios.spec import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
-        path = export_ssp(scenario, args.out, args.fmu_dir)
-    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        fmu_dir = args.fmu_dir
+        if getattr(args, "native", False):
+            from scenarios.packaging.native import native_fmu_folder
+            fmu_dir = native_fmu_folder(fmu_dir)
+        path = export_ssp(scenario, args.out, fmu_dir)
+    except (ScenarioError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"export-ssp: {exc}")
         return 2
     print(f"wrote {path}")
