@@ -5,7 +5,6 @@ import csv
 import io
 import xml.etree.ElementTree as ET
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,15 +61,6 @@ def test_a_reference_is_reproduced_by_make_reference(tmp_path):
     assert (tmp_path / "sine_near_upright.csv").read_bytes() == \
         (REFERENCE_DIR / "sine_near_upright.csv").read_bytes()
     assert (tmp_path / "sine_near_upright.json").read_text() == shipped.read_text()
-
-
-def test_verify_plant_passes_on_the_built_fmu(plant_fmu, capsys):
-    assert wacrobot(["verify-plant", str(plant_fmu)]) == 0
-    out = capsys.readouterr().out
-    for case in CASES:
-        assert case.name in out
-    assert "FAIL" not in out
-    assert "checks passed" in out
 
 
 def test_verify_plant_reports_missing_inputs(tmp_path, capsys):
@@ -157,6 +147,7 @@ def test_a_model_with_one_wrong_term_fails_the_same_comparison(altered):
 
 
 def test_verify_fmu_tables_every_signal_of_every_case(plant_fmu):
+    """(The command itself, installed, runs in tests/test_verification_ci.py.)"""
     result = verify_fmu(plant_fmu)
     assert result.passed and result.reference_dir == REFERENCE_DIR
     table = format_table(result.rows)

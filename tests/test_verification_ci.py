@@ -68,6 +68,8 @@ def test_installed_package_verifies_a_plant_fmu_outside_the_checkout(installed, 
     shipped = installed / "scenarios" / "verification" / "reference"
     assert f"reference: {shipped}" in done.stdout           # package data, not the checkout
     names = sorted(p.stem for p in REFERENCE_DIR.glob("*.json"))
+    checks = len(names) * len(SIGNALS)
+    assert "FAIL" not in done.stdout and f"{checks}/{checks} checks passed" in done.stdout
     assert sorted(p.stem for p in shipped.glob("*.json")) == names
     cases = _junit_cases(work / "report.xml")
     assert sorted(cases) == names

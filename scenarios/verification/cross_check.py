@@ -121,6 +121,9 @@ def _tool(md, tool, tool_version):
 
 
 def _readme(model, fmi_type, case, md, tool, version) -> str:
+    applied = ("held over each step, as a co-simulation FMU sees them" if fmi_type == "cs"
+               else "interpolated linearly between the rows, as a model-exchange importer "
+                    "applies an input file")
     params = ", ".join(f"{k} = {v!r}" for k, v in case.parameters.items())
     initial = ", ".join(f"{k} = {v!r}" for k, v in case.initial.items())
     return f"""# {model} ({fmi_type.upper()}, FMI 2.0)
@@ -136,7 +139,7 @@ Start time 0 s, stop time {case.stop_time:g} s, communication step {case.step:g}
 has at most {MAX_SAMPLES} steps, which is the step fmpy's cross-check runner uses). No start
 value is changed: the FMU's defaults apply ({initial}; {params}).
 
-Inputs (`{model}_in.csv`, one row per communication point, held over each step):
+Inputs (`{model}_in.csv`, one row per communication point, {applied}):
 
 - `tau1` = {case.tau1.offset:g} + {case.tau1.amplitude:g} sin(2 pi {case.tau1.frequency:g} t + {case.tau1.phase:g}) N.m
 - `tau2` = {case.tau2.offset:g} + {case.tau2.amplitude:g} sin(2 pi {case.tau2.frequency:g} t + {case.tau2.phase:g}) N.m
@@ -146,9 +149,7 @@ Inputs (`{model}_in.csv`, one row per communication point, held over each step):
 `{model}_ref.csv` holds the outputs {', '.join(SIGNALS)} at every communication point,
 integrated with an independent model (equations derived with sympy from the geometry and
 the energies, not from the FMU's code) by scipy's DOP853 at rtol = atol = 1e-12, restarted at
-every communication point with the torques of that point held, as a co-simulation FMU sees
-them. The plant FMU integrates with RK4 (substeps <= max_substep): within the cross-check's
-band it matches the reference over the whole run.
+every communication point, with the torques {applied}.
 """
 
 
@@ -227,9 +228,15 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
             if not any(n.startswith(f"binaries/{platform}/{identifier}.") for n in names):
                 raise FmuContractError(f"{fmu.name} has no {platform} binary for "
                                        f"{identifier} ({fmi_type})")
-        reference = reference_trace(lagrangian_model(case), case)
+        model_equations = lagrangian_model(case)
+        # A co-simulation FMU holds each input over the step; a model-exchange importer
+        # interpolates the input file linearly: each gets the reference of what it is fed.
+        references = {t: reference_trace(model_equations, case,
+                                         inputs="held" if t == "cs" else "linear")
+                      for t in wanted}
         tool_name, version = _tool(md, tool, tool_version)
         for fmi_type in wanted:
+            reference = references[fmi_type]
             folder = out_dir / "fmus" / "2.0" / fmi_type / platform / tool_name / version / model
             folder.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(fmu, folder / f"{model}.fmu")
