@@ -43,6 +43,9 @@ def register(subparsers):
     p.add_argument("--junit-xml", metavar="FILE",
                    help="also write a JUnit XML report (one test case per reference case)")
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    p.add_argument("--model-exchange", action="store_true",
+                   help="drive the FMU's Model Exchange interface, integrated by fmpy's CVode "
+                        "(rtol 1e-12), instead of co-simulation (the native plant has both)")
     p.set_defaults(func=_cli_verify)
 
     p = subparsers.add_parser(
@@ -92,8 +95,12 @@ def _cli_verify(args) -> int:
         for path, option in ((args.junit_xml, "--junit-xml"), (args.json, "--json")):
             if path:
                 _writable(path, option)
-        result = verify_fmu(fmu, args.reference_dir, args.cases, echo=sys.stdout)
-    except (FileNotFoundError, CaseError, TraceError, FmuContractError) as exc:
+        if getattr(args, "model_exchange", False):
+            from .verify_me import verify_fmu_me
+            result = verify_fmu_me(fmu, args.reference_dir, args.cases, echo=sys.stdout)
+        else:
+            result = verify_fmu(fmu, args.reference_dir, args.cases, echo=sys.stdout)
+    except (FileNotFoundError, CaseError, TraceError, FmuContractError, ValueError) as exc:
         return _error(exc)
     print(f"plant FMU: {fmu}\nreference: {result.reference_dir} ({len(result.results)} cases)")
     print(format_table(result.rows))
