@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "scenarios.interop.ssp",
     "scenarios.interop.cosim_check",
     "scenarios.stability",
+    "scenarios.sweep.cli",
 )
 
 
