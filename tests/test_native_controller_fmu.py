@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import shutil
+from pathlib import Path
+
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
@@ -111,8 +114,10 @@ CASES = {
     "reaction_weights_limits": dict(wheel_reaction=True, Q1=1.0, Q2=50.0, Q3=20.0, Q4=0.5,
                                     Q5=0.1, Q6=0.2, R1=1.0, R2=0.05, tau1_max=0.05,
                                     tau2_max=0.6),
-    "design_model_grid": dict(m3=0.8, lc3=0.2, I3=1.1e-2, g=9.7, schedule_min=-0.4,
-                              schedule_max=0.9, schedule_points=6),
+    # every design-model parameter off its default (a value-reference mix-up would show)
+    "design_model_grid": dict(m1=1.3, m2=0.3, m3=0.8, l1=0.055, l2=0.16, l3=0.47, lc2=0.08,
+                              lc3=0.2, I1=1.6e-3, I2=6.2e-4, I3=1.1e-2, g=9.7,
+                              schedule_min=-0.4, schedule_max=0.9, schedule_points=6),
     "fixed_gain": dict(tracked_arm=2, schedule_min=0.25, schedule_max=0.25,
                        schedule_points=1, tau2_max=1e9),
 }
@@ -284,3 +289,48 @@ def test_closed_loop_with_the_native_controller_equals_pythonfmu(native_fmu_dir,
     assert python.columns == mixed.columns
     assert mixed.data.shape == python.data.shape == (scenario.n_steps + 1, len(mixed.columns))
     assert np.max(np.abs(mixed.data - python.data)) <= 1e-9
+
+
+def test_reset_releases_the_table_and_the_next_initialisation_designs_anew(native_controller):
+    u = [0.1, 0.05, -0.02, 0.3, 0.1, -0.2, 0.004, 0.1, 0.35, 0.2]
+    reused, fresh = Controller(native_controller, "reused"), Controller(native_controller)
+    try:
+        assert reused.init({}, u)[0] == 0
+        reused.step(0.0, 1e-3, u)
+        reused.fmu.reset()
+        assert reused.init(dict(R1=1.0, tracked_arm=2), u)[0] == 0
+        assert fresh.init(dict(R1=1.0, tracked_arm=2), u)[0] == 0
+        np.testing.assert_array_equal(reused.step(0.0, 1e-3, u), fresh.step(0.0, 1e-3, u))
+    finally:
+        reused.close()
+        fresh.close()
+
+
+def test_rebuilt_from_its_listed_sources_gives_the_same_outputs(native_controller, tmp_path):
+    # what another platform's tool does: compile exactly the SourceFiles of the model
+    # description from sources/ (plain cc, none of our flags; fmpy's CMake route is tested on
+    # the plant in test_native_build.py) and get the same controller
+    import subprocess
+    import xml.etree.ElementTree as ET
+    path, _ = native_controller
+    rebuilt = Path(extract(str(path), unzipdir=str(tmp_path / "rebuilt")))
+    shutil.rmtree(rebuilt / "binaries")
+    listed = [f.get("name") for f in
+              ET.parse(rebuilt / "modelDescription.xml").find("CoSimulation/SourceFiles")]
+    assert {"controller_core.c", "care.c", "wacrobot_controller.c", "fmi_layer.c"} <= set(listed)
+    binary = rebuilt / "binaries" / "linux64" / f"{CONTROLLER}.so"
+    binary.parent.mkdir(parents=True)
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    subprocess.run([compiler, "-shared", "-fPIC", "-O0", f"-I{rebuilt / 'sources'}", "-o",
+                    str(binary), *(str(rebuilt / "sources" / n) for n in listed), "-lm"],
+                   check=True, capture_output=True, text=True)
+    inputs = input_sequence(2, 100, seed=3)
+    runs = []
+    for fmu in (native_controller, (path, str(rebuilt))):
+        ctrl = Controller(fmu)
+        try:
+            assert ctrl.init(dict(tracked_arm=2, tau2_max=0.5), inputs[0])[0] == 0
+            runs.append([ctrl.step(k * 1e-3, 1e-3, u) for k, u in enumerate(inputs[1:])])
+        finally:
+            ctrl.close()
+    np.testing.assert_allclose(runs[1], runs[0], rtol=1e-12, atol=1e-12)
