@@ -12,6 +12,10 @@ Row k: time t_k, the plant outputs at t_k, the references r(t_k), the torques ap
 paths call the same :func:`plant.advance` and :meth:`controller.TrackingController.compute`,
 the traces agree with the FMU run to rounding: the cross-check test requires 1e-9.
 
+In the dynamic mode (``[controller] mode = "dynamic"``) the loop starts at the plan's start and
+evaluates :meth:`controller.TrackingController.compute_dynamic` on the plan table the FMU run
+feeds the controller (:mod:`scenarios.dynamic`); the rows then also hold the plan columns.
+
 It is also the fast path for parameter sweeps (e.g. the stability bisection): no FMU loading.
 """
 from __future__ import annotations
@@ -78,7 +82,9 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         ``error`` is a message when the state became non-finite or diverged; ``data`` keeps
         the rows up to that point.
     """
-    s = scenario.with_overrides(step=step, coupling=coupling, stop_time=stop_time)
+    from .dynamic import PLAN_COLUMNS, plan_table, prepare
+
+    s, plan = prepare(scenario.with_overrides(step=step, coupling=coupling, stop_time=stop_time))
     h, t0, n = s.step, s.start_time, s.n_steps
     model = WAcrobotModel(s.plant_params())
     derivatives = model.derivatives
@@ -91,23 +97,36 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
     xr, vr, ar, wr = (np.asarray(refs[k], float).tolist()
                       for k in ("x_ref", "v_ref", "arm_ref", "arm_rate_ref"))
     jacobi = s.coupling == "jacobi"
+    if plan is None:
+        columns, extra = COLUMNS, [()] * (n + 1)
 
-    rows = np.full((n + 1, len(COLUMNS)), np.nan)
+        def law(y, k):
+            return compute(y, xr[k], vr[k], ar[k], wr[k])
+    else:   # the dynamic mode, on the plan table the FMU run sets as inputs
+        columns = COLUMNS + PLAN_COLUMNS
+        extra = [tuple(row) for row in plan_table(s, plan).tolist()]
+        compute_dynamic = ctrl.compute_dynamic
+
+        def law(y, k):
+            p = extra[k]
+            return compute_dynamic(y, p[:6], p[6], p[7], ar[k])
+
+    rows = np.full((n + 1, len(columns)), np.nan)
     y = tuple(float(v) for v in s.initial_state)
     error = None
     t_wall = _time.perf_counter()
-    held = compute(y, xr[0], vr[0], ar[0], wr[0])     # u_init (exit initialisation)
+    held = law(y, 0)     # u_init (exit initialisation)
     last_out = last_applied = held
     k = 0
     for k in range(n + 1):
         t = t0 + k * h
         if k < n:
-            out = compute(y, xr[k], vr[k], ar[k], wr[k])
+            out = law(y, k)
             applied = held if jacobi else out
         else:   # last row: the held values of the last step
             out, applied = last_out, last_applied
         rows[k] = (t, l1 * y[0], *y, y[1] + y[2], energy(*y), xr[k], vr[k], ar[k], wr[k],
-                   out[2], out[3], applied[0], applied[1], out[4])
+                   out[2], out[3], applied[0], applied[1], out[4], *extra[k])
         if k == n:
             break
         y_next = advance(derivatives, y, applied[0], applied[1], h, max_substep)
@@ -126,4 +145,4 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         last_out, last_applied = out, applied
     wall = _time.perf_counter() - t_wall
     data = rows[:k + 1] if error is None else rows[:k]
-    return InProcessResult(COLUMNS, data, error, wall, len(data) - 1, h, s.coupling)
+    return InProcessResult(columns, data, error, wall, len(data) - 1, h, s.coupling)

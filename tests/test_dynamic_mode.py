@@ -178,6 +178,18 @@ def test_dynamic_mode_tracks_ten_times_tighter(dynamic_runs, fmu_runs, name, cou
     _compare(_metrics(scenario, run), _metrics(*quasi), scenario.arm_name)
 
 
+@pytest.mark.parametrize("coupling", COUPLINGS)
+@pytest.mark.parametrize("name", ["wheels", "wheels-and-arm"])
+def test_fmu_dynamic_run_equals_the_in_process_loop(dynamic_runs, name, coupling):
+    from scenarios.inprocess import run_inprocess
+
+    scenario, fmu = dynamic_runs[name, coupling]
+    inproc = run_inprocess(scenario, coupling=coupling)
+    assert inproc.ok and inproc.columns == fmu.columns
+    assert inproc.data.shape == fmu.data.shape == (13801, len(fmu.columns))
+    assert np.abs(inproc.data - fmu.data).max() <= 1e-9
+
+
 def test_dynamic_run_is_refused_before_it_starts(tmp_path, fmu_paths):
     path = tmp_path / "limited.toml"
     path.write_text('tracked_arm = 1\n[wheel]\nstart = 0.0\nend = 1.5\n'
