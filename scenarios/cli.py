@@ -20,10 +20,12 @@ COMMAND_MODULES = (
     "scenarios.packaging.build",
     "scenarios.verification.cli",
     "scenarios.runner",
+    "scenarios.modes",
     "scenarios.manifold",
     "scenarios.interop.ssp",
     "scenarios.interop.cosim_check",
     "scenarios.stability",
+    "scenarios.sweep.cli",
 )
 
 
