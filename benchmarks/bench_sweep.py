@@ -1,6 +1,7 @@
 """Benchmark of ``wacrobot sweep``: runs per second on Dask (1 and 2 workers) vs a plain loop.
 
-Run from the repository root: ``python benchmarks/bench_sweep.py [--samples 4] [--engine fmu]``.
+Run from the repository root:
+``python benchmarks/bench_sweep.py [--samples 4] [--engine fmu|native|inprocess]``.
 
 The runs are the first ``--samples`` draws of the shipped ``mismatch`` sweep (wheels-and-arm,
 12 s, steps 1/2/4 ms x both couplings: 6 runs per draw), so the per-run cost is that of a real
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=4,
                         help="draws of the mismatch sweep (6 runs each; default %(default)s)")
-    parser.add_argument("--engine", choices=("fmu", "inprocess"), default="fmu")
+    parser.add_argument("--engine", choices=("fmu", "native", "inprocess"), default="fmu")
     parser.add_argument("--rounds", type=int, default=2, help="alternating rounds")
     args = parser.parse_args(argv)
 
@@ -60,7 +61,13 @@ def main(argv=None) -> int:
     from scenarios.sweep.driver import local_cluster, run_serial, run_sweep
 
     work = Path(tempfile.mkdtemp(prefix="wacrobot_bench_sweep_"))
-    paths = ensure_fmus(work / "fmu", quiet=True) if args.engine == "fmu" else None
+    paths = None
+    if args.engine == "fmu":
+        paths = ensure_fmus(work / "fmu", quiet=True)
+    elif args.engine == "native":
+        from scenarios.packaging.native import ensure_native_fmus
+        paths = ensure_native_fmus(work / "fmu-native", names=("WAcrobotPlant",
+                                                               "WAcrobotController"), quiet=True)
     sweep = _sweep(args.samples)
     warm = _sweep(1).with_draws(1)
     n = sweep.size

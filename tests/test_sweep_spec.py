@@ -213,3 +213,20 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert main(["sweep", str(tmp_path / "none.toml")]) == 2
     assert main(["sweep", "mismatch", "--workers", "0"]) == 2
     assert not (tmp_path / "o").exists()
+
+
+def test_native_engine_gives_the_inprocess_rows(native_fmu_dir, tmp_path):
+    """``--engine native``: the native C FMUs through the master, same rows to rounding."""
+    from scenarios.sweep.driver import run_serial
+
+    sweep = sweep_from_dict(small(samples=1))
+    paths = {n: native_fmu_dir / f"{n}.fmu" for n in ("WAcrobotPlant", "WAcrobotController")}
+    run_serial(sweep, tmp_path / "native", engine="native", fmu_paths=paths)
+    run_serial(sweep, tmp_path / "inprocess", engine="inprocess")
+    _, native = read_rows(tmp_path / "native" / "samples.csv")
+    _, inproc = read_rows(tmp_path / "inprocess" / "samples.csv")
+    assert [r["status"] for r in native] == ["ok", "ok"]
+    for a, b in zip(native, inproc):
+        assert a["plant.m3"] == b["plant.m3"] and a["step"] == b["step"]
+        for metric in ("max_x_error", "max_theta2_error", "final_x_error", "peak_tau1"):
+            assert float(a[metric]) == pytest.approx(float(b[metric]), rel=1e-7)

@@ -1,5 +1,5 @@
 """``wacrobot sweep FILE --out DIR [--workers N | --scheduler ADDRESS] [--resume]
-[--engine fmu|inprocess]``: a robustness sweep on Dask, then its summary and figures."""
+[--engine fmu|native|inprocess]``: a robustness sweep on Dask, then its summary and figures."""
 from __future__ import annotations
 
 import sys
@@ -14,7 +14,7 @@ def _error(message) -> int:
 
 
 def main_sweep(args) -> int:
-    from ..runner import ensure_fmus
+    from ..runner import CONTROLLER, DEFAULT_FMU_DIR, PLANT, ensure_fmus
     from .driver import SweepStateError, run_sweep
     from .spec import SweepError, load_sweep
     from .summary import write_summary
@@ -29,12 +29,16 @@ def main_sweep(args) -> int:
         return _error(f"--workers must be >= 1, got {args.workers}")
     out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.file).stem}"
     fmu_paths = None
-    if args.engine == "fmu":
-        try:
-            fmu_paths = ensure_fmus(args.fmu_dir, quiet=args.quiet)
-        except Exception as exc:
-            print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
-            return 1
+    try:
+        if args.engine == "fmu":
+            fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
+        elif args.engine == "native":
+            from ..packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
+            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
+                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
+    except Exception as exc:
+        print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
+        return 1
     if not args.quiet:
         where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
         print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
@@ -96,10 +100,11 @@ def register(subparsers):
     p.add_argument("--resume", action="store_true",
                    help="keep DIR/samples.csv and run only the missing sample ids")
     p.add_argument("--engine", choices=ENGINES, default="fmu",
-                   help="fmu: the plant and controller FMUs (default); inprocess: plant/ and "
+                   help="fmu: the pythonfmu plant and controller FMUs (default); native: the "
+                        "native C FMUs (wacrobot build --native); inprocess: plant/ and "
                         "controller/ called directly")
-    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
-                   help="where the FMUs are (built there if missing or stale; default: "
-                        "%(default)s)")
+    p.add_argument("--fmu-dir", default=None,
+                   help=f"where the FMUs are (built there if missing or stale; default: "
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --engine native)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main_sweep)

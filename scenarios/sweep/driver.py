@@ -75,7 +75,7 @@ def local_cluster(n_workers=None, **kwargs):
     n_workers = n_workers or os.cpu_count() or 1
     with dask.config.set(SCHEDULER_CONFIG):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.ERROR, **kwargs)
+                            dashboard_address=":0", silence_logs=logging.ERROR, **kwargs)
 
 
 def _state(sweep: Sweep, engine: str) -> dict:
@@ -127,7 +127,7 @@ def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
     """The same sweep in a plain loop in this process (no Dask): the benchmark's baseline."""
     from .worker import use_fmus
 
-    if engine == "fmu":
+    if engine != "inprocess":
         use_fmus(fmu_paths)
     done = prepare_out(sweep, out, engine, resume)
     missing = [i for i in range(sweep.size) if i not in done]
@@ -160,11 +160,12 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
     sweep : Sweep
     out : path-like
         Output folder: ``samples.csv`` and ``sweep.json`` (which sweep made the table).
-    engine : {"fmu", "inprocess"}
-        ``fmu``: the plant and controller FMUs through the master (as ``wacrobot run``);
-        ``inprocess``: :func:`scenarios.inprocess.run_inprocess` (no FMUs).
+    engine : {"fmu", "native", "inprocess"}
+        ``fmu`` / ``native``: the plant and controller FMUs ``fmu_paths`` (pythonfmu or native
+        C) through the master, as ``wacrobot run [--native]``; ``inprocess``:
+        :func:`scenarios.inprocess.run_inprocess` (no FMUs).
     fmu_paths : dict, optional
-        FMU name -> ``.fmu`` path, required for the ``fmu`` engine; sent to workers as bytes.
+        FMU name -> ``.fmu`` path, required for the FMU engines; sent to workers as bytes.
     workers : int, optional
         Size of the LocalCluster started when neither ``scheduler`` nor ``client`` is given
         (default: one per core).
@@ -192,8 +193,8 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
 
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
-    if engine == "fmu" and not fmu_paths:
-        raise ValueError("the fmu engine needs fmu_paths")
+    if engine != "inprocess" and not fmu_paths:
+        raise ValueError(f"the {engine} engine needs fmu_paths")
     done = prepare_out(sweep, out, engine, resume)
     table_path = Path(out) / SAMPLES_FILE
     missing = [i for i in range(sweep.size) if i not in done]
@@ -212,7 +213,7 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
                 own_client = client = Client(own_cluster)
             else:
                 own_client = client = Client(scheduler, timeout="30s")
-        if engine == "fmu":
+        if engine != "inprocess":
             plugin = FmuBytesPlugin({name: Path(p).read_bytes() for name, p in fmu_paths.items()})
             client.register_plugin(plugin, name=plugin.name)
         outcome.workers = len(client.scheduler_info(n_workers=-1)["workers"]) \

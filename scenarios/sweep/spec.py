@@ -53,8 +53,9 @@ from ..spec import ScenarioError, Scenario, scenario_from_dict, scenario_path
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
            "DISTRIBUTIONS", "ENGINES"]
 
-#: How each run is simulated: the FMUs through the master, or plant/ and controller/ directly.
-ENGINES = ("fmu", "inprocess")
+#: How each run is simulated: the pythonfmu FMUs or the native C FMUs through the master, or
+#: plant/ and controller/ called directly.
+ENGINES = ("fmu", "native", "inprocess")
 
 #: Metric columns of ``samples.csv`` (see :mod:`scenarios.sweep.worker`), all >= 0.
 METRICS = ("max_x_error", "max_theta2_error", "max_theta3_abs_error", "final_x_error",
