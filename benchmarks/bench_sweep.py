@@ -13,10 +13,13 @@ sweep. Measured in one process, in rounds that alternate so that load changes hi
   LocalCluster started once per size (start-up timed apart, and every worker warmed up with one
   run, so both sides pay FMU extraction and imports before the clock starts).
 
-From the 1-worker rate it estimates a 100 000-run sweep on a 64-worker cluster: per-run cost
-on one worker (Dask's per-run overhead included) x 100 000 / 64, plus the measured start-up;
-it assumes workers as fast as this machine's cores and the scheduler not the bottleneck (it
-is: Dask's scheduler handles a few thousand tasks per second, these runs take ~1 s).
+Wall times on a shared machine measure the share of the CPU the runs got as much as the runs;
+so the benchmark also counts CPU seconds: the driver process (with the LocalCluster's scheduler,
+which runs in it) plus every worker process (``psutil`` on each worker). From the 1-worker CPU
+per run (Dask's per-run overhead included) it estimates a 100 000-run sweep on a 64-worker
+cluster: CPU per run x 100 000 / 64, plus the measured start-up; it assumes dedicated cores as
+fast as these and the scheduler not the bottleneck (Dask's scheduler handles a few thousand
+tasks per second; these runs take about a second each).
 
 Numbers only; nothing is asserted.
 """
@@ -40,6 +43,14 @@ def _sweep(samples):
     from scenarios.sweep.spec import load_sweep
 
     return load_sweep(_sweep_path("mismatch")).with_draws(samples)
+
+
+def _worker_cpu():
+    """On a worker: CPU seconds (user + system) of its process so far."""
+    import psutil
+
+    t = psutil.Process().cpu_times()
+    return t.user + t.system
 
 
 def _fresh(folder: Path) -> Path:
@@ -88,40 +99,52 @@ def main(argv=None) -> int:
         clusters[workers] = (cluster, client, started)
 
     times = {"loop": [], 1: [], 2: []}
+    cpu = {"loop": [], 1: [], 2: []}     # CPU seconds of driver (+ scheduler) + workers
     for r in range(args.rounds):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         run_serial(sweep, _fresh(work / "loop"), engine=args.engine, fmu_paths=paths)
         times["loop"].append(time.perf_counter() - t)
+        cpu["loop"].append(time.process_time() - c)
         for workers, (_, client, _) in clusters.items():
-            t = time.perf_counter()
+            before = sum(client.run(_worker_cpu).values())
+            t, c = time.perf_counter(), time.process_time()
             out = run_sweep(sweep, _fresh(work / f"dask{workers}"), engine=args.engine,
                             fmu_paths=paths, client=client, progress=False)
             times[workers].append(time.perf_counter() - t)
+            cpu[workers].append(time.process_time() - c
+                                + sum(client.run(_worker_cpu).values()) - before)
             assert out.ran == n, out
-        print(f"round {r + 1}: loop {times['loop'][-1]:.1f} s, 1 worker {times[1][-1]:.1f} s, "
-              f"2 workers {times[2][-1]:.1f} s (load {os.getloadavg()[0]:.1f})", flush=True)
+        print(f"round {r + 1}: wall (CPU) loop {times['loop'][-1]:.1f} s "
+              f"({cpu['loop'][-1]:.1f} s), 1 worker {times[1][-1]:.1f} s ({cpu[1][-1]:.1f} s), "
+              f"2 workers {times[2][-1]:.1f} s ({cpu[2][-1]:.1f} s) "
+              f"(load {os.getloadavg()[0]:.1f})", flush=True)
     same = (work / "loop" / "samples.csv").read_text() == (work / "dask2" / "samples.csv").read_text()
     for cluster, client, _ in clusters.values():
         client.close()
         cluster.close()
 
     loop, one, two = (statistics.median(times[k]) for k in ("loop", 1, 2))
-    per_run = one / n
+    cloop, cone, ctwo = (statistics.median(cpu[k]) for k in ("loop", 1, 2))
     print()
-    print("| how | wall for the runs [s] | runs/s | per run [s] | vs plain loop |")
-    print("|---|---|---|---|---|")
-    print(f"| plain loop, one process | {loop:.1f} | {n / loop:.2f} | {loop / n:.3f} | 1.00 |")
-    for k, t in ((1, one), (2, two)):
+    print("| how | wall for the runs [s] | runs/s | wall per run [s] | CPU per run [s] "
+          "| runs/s vs plain loop |")
+    print("|---|---|---|---|---|---|")
+    print(f"| plain loop, one process | {loop:.1f} | {n / loop:.2f} | {loop / n:.3f} "
+          f"| {cloop / n:.3f} | 1.00 |")
+    for k, t, c in ((1, one, cone), (2, two, ctwo)):
         print(f"| Dask LocalCluster, {k} worker{'s' if k > 1 else ''} (start-up "
-              f"{clusters[k][2]:.1f} s apart) | {t:.1f} | {n / t:.2f} | {t / n:.3f} | "
-              f"{loop / t:.2f} |")
+              f"{clusters[k][2]:.1f} s apart) | {t:.1f} | {n / t:.2f} | {t / n:.3f} "
+              f"| {c / n:.3f} | {loop / t:.2f} |")
     print()
-    print(f"Dask overhead per run (1 worker - loop): {1e3 * (one - loop) / n:+.1f} ms "
-          f"({100 * (one - loop) / loop:+.1f} %); 2-worker speed-up over 1 worker: "
+    print(f"Dask overhead per run: wall (1 worker - loop) {1e3 * (one - loop) / n:+.0f} ms, "
+          f"CPU (driver + scheduler + workers, 1 worker - loop) {1e3 * (cone - cloop) / n:+.0f} "
+          f"ms ({100 * (cone - cloop) / cloop:+.1f} %); 2-worker speed-up over 1 worker: "
           f"{one / two:.2f}; tables identical (loop vs 2 workers): {same}")
+    per_run = cone / n      # on a dedicated core a run's wall time is its CPU time
     big = 100_000 * per_run / 64 + clusters[1][2]
-    print(f"Estimate, 100 000 such runs on 64 workers (one core each, as fast as here): "
-          f"{big:.0f} s = {big / 3600:.2f} h ({100_000 * per_run / 3600:.1f} worker-hours)")
+    print(f"Estimate, 100 000 such runs on 64 dedicated single-thread workers: "
+          f"{100_000 * per_run / 3600:.1f} CPU-hours / 64 + start-up = {big:.0f} s "
+          f"= {big / 3600:.2f} h (per run {per_run:.3f} s of CPU, Dask included)")
     shutil.rmtree(work, ignore_errors=True)
     return 0
 
