@@ -2,13 +2,11 @@
 from __future__ import annotations
 
 import math
-import tomllib
 
 import numpy as np
 import pytest
 
 from plant import WAcrobotParameters
-from scenarios.spec import scenario_path
 from scenarios.sweep.spec import SweepError, load_sweep, sweep_from_dict
 from scenarios.sweep.summary import failure_interval, load_table, write_summary
 from scenarios.sweep.table import SampleTable, columns_for, read_rows, sort_table
