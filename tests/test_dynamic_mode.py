@@ -308,3 +308,49 @@ def test_reference_fmu_in_mode_2_without_a_plan_table_fails_naming_it(request, f
         assert any("plan.csv" in str(r) for r in log.records), log.records
     finally:
         fmu.freeInstance()
+
+
+@pytest.mark.parametrize("flavour", ["pythonfmu", "native"])
+def test_reference_fmu_plays_a_plan_table_interpolating_and_across_fmu_states(
+        request, flavour, tmp_path):
+    """A 3-row table: values between rows are the linear interpolation, the end rows are held
+    outside it, and a restored FMU state plays on from where it was saved."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from scenarios.engine.fmu_log import FmuLog
+    from scenarios.interop.ssp import PLAN_NAMES, _with_plan
+
+    fmus = request.getfixturevalue("fmu_dir" if flavour == "pythonfmu" else "native_fmu_dir")
+    times = np.array([0.0, 0.1, 0.3])
+    table = np.array([np.arange(8) + 1.0, 10.0 * (np.arange(8) + 1.0), -np.arange(8) - 1.0])
+    path = _with_plan(fmus / "WAcrobotReference.fmu", tmp_path, times, table)
+    md = read_model_description(str(path))
+    var = {v.name: v.valueReference for v in md.modelVariables}
+    log = FmuLog()
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier="WAcrobotReference", instanceName="ref")
+    fmu.instantiate(callbacks=log.callbacks, loggingOn=True)
+    plan = [var[n] for n in PLAN_NAMES]
+    try:
+        fmu.setupExperiment(startTime=-0.05)
+        fmu.enterInitializationMode()
+        fmu.setInteger([var["mode"]], [2])
+        fmu.exitInitializationMode()
+        assert fmu.getReal(plan) == pytest.approx(table[0], abs=0)     # held before the table
+        fmu.doStep(-0.05, 0.1)                                          # -> t = 0.05
+        assert fmu.getReal(plan) == pytest.approx(0.5 * (table[0] + table[1]), rel=1e-12)
+        state = fmu.getFMUstate()
+        fmu.doStep(0.05, 0.2)                                           # -> t = 0.25
+        expected = table[1] + 0.75 * (table[2] - table[1])
+        assert fmu.getReal(plan) == pytest.approx(expected, rel=1e-12)
+        fmu.doStep(0.25, 0.5)                                           # -> 0.75: held
+        assert fmu.getReal(plan) == pytest.approx(table[2], abs=0)
+        fmu.setFMUstate(state)
+        assert fmu.getReal(plan) == pytest.approx(0.5 * (table[0] + table[1]), rel=1e-12)
+        fmu.doStep(0.05, 0.2)
+        assert fmu.getReal(plan) == pytest.approx(expected, rel=1e-12)
+        fmu.freeFMUstate(state)
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()

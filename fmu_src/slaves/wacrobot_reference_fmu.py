@@ -143,8 +143,9 @@ class WAcrobotReference(WAcrobotSlaveBase):
         if isinstance(self.mode, bool) or self.mode not in (1, 2):
             raise ValueError(f"mode = {self.mode!r} is invalid: use 1 (quasi-static) or 2 "
                              "(dynamic)")
-        self._plan = None
-        if self.mode == 2:
+        if self.mode == 1:
+            self._plan = None
+        elif self._plan is None:   # the table is a resource of this FMU: read it once
             path = os.path.join(self.resources or "", PLAN_FILE)
             if not os.path.isfile(path):
                 raise ValueError(f"mode = 2 needs the plan table {PLAN_FILE} in the FMU's "
@@ -188,3 +189,9 @@ class WAcrobotReference(WAcrobotSlaveBase):
     def step(self, current_time, step_size):
         self._publish(current_time + step_size)
         return True
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state)
+        # The profiles (and whether a plan plays) follow the restored parameters.
+        if self._initialized:
+            self._build()
