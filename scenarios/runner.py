@@ -19,8 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .engine.master import FMUSpec, Master, StepLimitWarning
-from .results import RESULT_COLUMNS, ResultWriter, compute_metrics, write_metrics
+from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
+from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
+from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
+                         prepare_output_folder, write_text_atomic)
+from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
+                      write_metrics)
 from .spec import COUPLINGS, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
 __all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
@@ -112,12 +116,43 @@ def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, p
 
 
 # -- one scenario to its folder -----------------------------------------------------------------
+class RunInterrupted(MasterError):
+    """The user pressed Ctrl-C: the run stopped between two blocks of steps."""
+
+
 def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures=True,
-                 animation=True, show_progress=True) -> dict:
-    """Run one scenario through the FMUs and write its folder; return the metrics dict."""
+                 animation=True, show_progress=True, interrupt=None) -> dict:
+    """Run one scenario through the FMUs and write its folder; return the metrics dict.
+
+    The folder ``out_dir/<name>`` is written aside and replaces the previous one whole when the
+    run ends, whatever its status (``ok``, ``failed`` or ``interrupted``; see
+    :mod:`scenarios.run_output`). ``interrupt`` (an :class:`InterruptFlag`) stops the run
+    between blocks of steps when set.
+    """
     s = scenario.with_overrides(step=step, coupling=coupling)
-    out = Path(out_dir) / s.name
-    out.mkdir(parents=True, exist_ok=True)
+    staged = StagedFolder(out_dir, s.name)
+    metrics = None
+    try:
+        metrics = _run_into(staged, s, fmu_paths, figures, animation, show_progress, interrupt)
+    except BaseException as exc:
+        # Whatever stopped us (a second Ctrl-C, a bug), the folder says so instead of staying
+        # half-written or keeping an older verdict.
+        status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+        stub = {"scenario": s.name, "status": status,
+                "message": f"{type(exc).__name__}: {exc}"}
+        try:
+            previous = json.loads(staged.file("metrics.json").read_text(encoding="utf-8"))
+            stub = {**previous, **stub}
+        except (OSError, ValueError):
+            pass
+        write_metrics(staged.file("metrics.json"), stub)
+        raise
+    finally:
+        staged.commit()
+    return metrics
+
+
+def _run_into(staged, s, fmu_paths, figures, animation, show_progress, interrupt):
     bar = None
     if show_progress:
         from tqdm import tqdm
@@ -129,34 +164,45 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
         if bar is not None:
             bar.update(done - last[0])
             last[0] = done
+        if interrupt is not None and interrupt.requested and done < s.n_steps:
+            exc = RunInterrupted("master", "Ctrl-C", s.start_time + done * s.step,
+                                 "interrupted by the user")
+            exc.rows_done = done   # rows 0..done-1 are complete
+            raise exc
 
-    with ResultWriter(out / "result.csv", s) as writer, warnings.catch_warnings(record=True) as w:
+    with ResultWriter(staged.file("result.csv"), s) as writer, \
+            warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always", StepLimitWarning)
         result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=progress)
     if bar is not None:
         bar.close()
     for warning in w:
         print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
-    _write_log(out / "run.log", s, result)
-    status = "ok" if result.ok else "failed"
-    message = None if result.ok else (
-        f"run stopped at t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
-        f"keeps the {len(result.data)} rows produced: {result.error}")
+    _write_log(staged.file("run.log"), s, result)
+    if result.ok:
+        status, message = "ok", None
+    else:
+        status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
+        message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
+                   f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
+                   f"keeps the {len(result.data)} rows produced: {result.error}")
     metrics = compute_metrics(s, result.columns, result.data, result.wall_time, status=status,
                               message=message, coupling=result.coupling, step=result.step_size)
+    metrics["rows"] = writer.rows
     metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
     metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
-    write_metrics(out / "metrics.json", metrics)
-    if len(result.data) > 1:
+    write_metrics(staged.file("metrics.json"), metrics)
+    stopped = interrupt is not None and interrupt.requested
+    if len(result.data) > 1 and not stopped:
         if figures:
             from .figures import scenario_figures
-            metrics["figures"] = [str(p) for p in scenario_figures(s, result.columns,
-                                                                  result.data, out)]
-        if animation:
+            metrics["figures"] = [str(staged.final_path(p)) for p in scenario_figures(
+                s, result.columns, result.data, staged.path)]
+        if animation and not (interrupt is not None and interrupt.requested):
             from .animate import animate_scenario
-            metrics["animation"] = [str(p) for p in animate_scenario(s, result.columns,
-                                                                    result.data, out)]
-        write_metrics(out / "metrics.json", metrics)
+            metrics["animation"] = [str(staged.final_path(p)) for p in animate_scenario(
+                s, result.columns, result.data, staged.path)]
+        write_metrics(staged.file("metrics.json"), metrics)
     return metrics
 
 
@@ -191,6 +237,9 @@ def format_table(rows) -> str:
 
 
 def main_run(args) -> int:
+    if args.all and args.scenarios:
+        print("wacrobot run: give scenario names or files, or --all, not both", file=sys.stderr)
+        return 2
     names = list(PAPER_SCENARIOS) if args.all else list(args.scenarios)
     if not names:
         print("wacrobot run: give scenario names or files, or --all", file=sys.stderr)
@@ -198,7 +247,20 @@ def main_run(args) -> int:
     try:
         scenarios = [load_scenario(n) for n in names]
         scenarios = [s.with_overrides(step=args.step, coupling=args.coupling) for s in scenarios]
-    except ScenarioError as exc:
+        seen = {}
+        for s in scenarios:
+            if s.name in seen:
+                raise ScenarioError(s.source, "name", f"scenario '{s.name}' is given twice (also "
+                                    f"{seen[s.name]}): both would write the folder {s.name}")
+            seen[s.name] = s.source
+        for s in scenarios:
+            check_run_size(s, allow_large=getattr(args, "allow_large_run", False))
+    except (ScenarioError, RunTooLarge) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        out = prepare_output_folder(args.out)
+    except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
@@ -206,27 +268,53 @@ def main_run(args) -> int:
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
-    out = Path(args.out)
-    rows, failed = [], 0
+    try:
+        for name, path in fmu_paths.items():
+            check_fmu(path, name)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    rows, failed, interrupted = [], 0, False
     t_start = _time.perf_counter()
-    for s in scenarios:
-        metrics = run_and_save(s, out, fmu_paths, figures=not args.no_figures,
-                               animation=not args.no_animation,
-                               show_progress=not args.quiet)
-        rows.append(metrics)
-        if metrics["status"] != "ok":
-            failed += 1
-            print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-        elif not args.quiet:
-            e = metrics["tracking_error"]
-            print(f"{s.name:16s} ok: max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
-                  f"{e[s.arm_name]['max']:.4g} rad, wall {metrics['wall_time']:.2f} s "
-                  f"-> {out / s.name}", flush=True)
-    table = format_table(rows)
-    (out / "summary.md").write_text(table + "\n", encoding="utf-8")
-    write_metrics(out / "summary.json", {"scenarios": rows,
-                                         "total_wall_time": _time.perf_counter() - t_start})
+    try:
+        with OutputLock(out), InterruptFlag() as interrupt:
+            for s in scenarios:
+                if interrupt.requested:
+                    interrupted = True
+                    break
+                metrics = run_and_save(s, out, fmu_paths, figures=not args.no_figures,
+                                       animation=not args.no_animation,
+                                       show_progress=not args.quiet, interrupt=interrupt)
+                rows.append(metrics)
+                if metrics["status"] == "interrupted":
+                    interrupted = True
+                    print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
+                          file=sys.stderr)
+                    break
+                if metrics["status"] != "ok":
+                    failed += 1
+                    print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
+                elif not args.quiet:
+                    e = metrics["tracking_error"]
+                    print(f"{s.name:16s} ok: max |x err| {e['x']['max']:.4g} m, max "
+                          f"|{s.arm_name} err| {e[s.arm_name]['max']:.4g} rad, wall "
+                          f"{metrics['wall_time']:.2f} s -> {out / s.name}", flush=True)
+            interrupted = interrupted or interrupt.requested
+            table = format_table(rows)
+            write_text_atomic(out / "summary.md", table + "\n")
+            write_text_atomic(out / "summary.json", json.dumps(_json_safe(
+                {"scenarios": rows, "interrupted": interrupted,
+                 "total_wall_time": _time.perf_counter() - t_start}), indent=2) + "\n")
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("wacrobot run: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(table)
+    if interrupted:
+        print("wacrobot run: interrupted; later scenarios were not run", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 1 if failed else 0
 
 
@@ -248,4 +336,6 @@ def register(subparsers):
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument(OVERRIDE_FLAG, dest="allow_large_run", action="store_true",
+                   help="run scenarios above the size limit (see docs/scenarios.md)")
     p.set_defaults(func=main_run)

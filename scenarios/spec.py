@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .run_output import check_name
 from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
@@ -256,7 +257,14 @@ def load_scenario(name_or_path) -> Scenario:
     """
     path = scenario_path(name_or_path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(path, None, f"not a UTF-8 text file (byte {exc.start}: "
+                            f"{exc.reason}); scenario files are UTF-8 TOML") from None
+    except OSError as exc:
+        raise ScenarioError(path, None, f"cannot be read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(path, None, f"not valid TOML: {exc}") from None
     return scenario_from_dict(data, source=path, default_name=path.stem)
@@ -266,6 +274,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
     """Validate a parsed scenario table (see :func:`load_scenario`)."""
     _unknown(source, "", data, _TOP_KEYS)
     name = _string(source, "name", data.get("name", default_name))
+    try:
+        check_name(name)
+    except ValueError as exc:
+        hint = "" if "name" in data else " (it comes from the file name: add a name key)"
+        raise ScenarioError(source, "name", f"{exc}{hint}") from None
     description = _string(source, "description", data.get("description", ""))
     if "tracked_arm" not in data:
         raise ScenarioError(source, "tracked_arm", "missing value: 1 (first arm theta2) or 2 "
@@ -425,6 +438,14 @@ def _check_timing(s: Scenario):
     if s.stop_time <= s.start_time:
         raise ScenarioError(s.source, "stop_time",
                             f"must be after start_time = {s.start_time} s, got {s.stop_time}")
+    # Times t_k = t0 + k h must stay distinct and accurate: h at least 1000 ulps of the largest
+    # time (start_time = 1e15 has a 0.125 s ulp and would lose a 1 ms step silently).
+    resolution = 1000.0 * math.ulp(max(abs(s.start_time), abs(s.stop_time)))
+    if s.step < resolution:
+        raise ScenarioError(s.source, "start_time" if 2 * abs(s.start_time) >= abs(s.stop_time)
+                            else "stop_time", f"times near {max(abs(s.start_time), abs(s.stop_time)):g} s "
+                            f"resolve only {resolution / 1000.0:g} s: the step {s.step:g} s "
+                            f"would be lost in rounding (it must be >= {resolution:g} s)")
     n = (s.stop_time - s.start_time) / s.step
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise ScenarioError(s.source, "step", f"{s.step} s does not divide the run "

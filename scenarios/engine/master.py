@@ -605,8 +605,10 @@ class _Run:
                 progress(n)
         except MasterError as exc:
             self.t_loop_end = _time.perf_counter()
-            # Rows 0..k-1 are complete; row k was not finished.
-            exc.rows_done = k
+            # Rows 0..k-1 are complete; row k was not finished (unless the error comes from the
+            # progress callback, between steps, and says how many rows are complete).
+            if getattr(exc, "rows_done", None) is None:
+                exc.rows_done = k
             raise
         return n
 

@@ -1,0 +1,154 @@
+"""Size and time of a run, estimated before anything runs; absurd requests are refused.
+
+A run keeps every row in memory (the figures, the animation and the metrics need the whole
+trace) and streams them to ``result.csv`` as it goes. :func:`estimate` gives steps, rows,
+memory, CSV size and wall time from the scenario alone; :func:`check_run_size` refuses a run
+above :data:`MAX_STEPS` (``--allow-large-run`` overrides) and, always, one whose result buffer
+would not fit in the machine's memory.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+__all__ = ["RunEstimate", "RunTooLarge", "estimate", "check_run_size", "check_fmu", "MAX_STEPS",
+           "STEP_US", "CSV_BYTES_PER_VALUE", "OVERRIDE_FLAG"]
+
+#: Most communication steps a run may take without ``--allow-large-run``: 1e6 is 1000 s at the
+#: default 1 ms, about 200 MB of rows in memory, 0.5 GB of CSV and one to two minutes.
+MAX_STEPS = 1_000_000
+#: The flag that lifts :data:`MAX_STEPS`.
+OVERRIDE_FLAG = "--allow-large-run"
+#: Wall time per communication step through the two FMUs [us] used for the estimate: the
+#: measured ~50-60 us (README) rounded up for a shared, slower machine.
+STEP_US = 80.0
+#: Bytes per value in result.csv (%.17g plus a comma).
+CSV_BYTES_PER_VALUE = 23
+
+
+class RunTooLarge(ValueError):
+    """A run refused before it started; the message has the numbers and the override."""
+
+
+@dataclass(frozen=True)
+class RunEstimate:
+    """What a run needs, from its timing alone."""
+
+    steps: int
+    rows: int
+    columns: int
+    memory_bytes: int
+    csv_bytes: int
+    seconds: float
+
+    def describe(self) -> str:
+        return (f"{self.steps:,} steps, {self.rows:,} rows x {self.columns} columns: "
+                f"~{_size(self.memory_bytes)} in memory, ~{_size(self.csv_bytes)} of CSV, "
+                f"~{_duration(self.seconds)}")
+
+
+def estimate(scenario, columns=None) -> RunEstimate:
+    """Steps, rows, memory [bytes], CSV size [bytes] and wall time [s] of ``scenario``."""
+    from .results import ERROR_COLUMNS, RESULT_COLUMNS
+
+    steps = int(round((scenario.stop_time - scenario.start_time) / scenario.step))
+    rows = steps + 1
+    recorded = len(RESULT_COLUMNS) if columns is None else int(columns)
+    csv_columns = recorded + len(ERROR_COLUMNS)
+    # The master's rows, the reference table (4 columns) and the time vector, in doubles.
+    memory = rows * (recorded + 4 + 1) * 8
+    return RunEstimate(steps, rows, csv_columns, memory, rows * csv_columns * CSV_BYTES_PER_VALUE,
+                       steps * STEP_US * 1e-6)
+
+
+def check_run_size(scenario, allow_large=False) -> RunEstimate:
+    """Refuse ``scenario`` if it is too large to run; return its estimate otherwise.
+
+    Raises
+    ------
+    RunTooLarge
+        Above :data:`MAX_STEPS` steps unless ``allow_large``; always when the rows would not
+        fit in the available memory.
+    """
+    est = estimate(scenario)
+    what = f"scenario {scenario.name}: {est.describe()}"
+    available = _available_memory()
+    if available is not None and est.memory_bytes > 0.8 * available:
+        raise RunTooLarge(f"{what}; only ~{_size(available)} of memory is available: "
+                          "use a larger step or a shorter stop_time")
+    if est.steps > MAX_STEPS and not allow_large:
+        raise RunTooLarge(f"{what}; more than {MAX_STEPS:,} steps needs {OVERRIDE_FLAG} "
+                          "(or use a larger step or a shorter stop_time)")
+    return est
+
+
+def _available_memory():
+    """Bytes of memory available to a new allocation (Linux: MemAvailable), or None."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _size(n) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} PB"   # pragma: no cover
+
+
+def _duration(seconds) -> str:
+    if seconds < 120:
+        return f"{seconds:.3g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.3g} min"
+    hours = seconds / 3600
+    return f"{hours:.3g} h" if hours < 48 or not math.isfinite(hours) else f"{hours / 24:.3g} days"
+
+
+def check_fmu(path, model_name, required=()):
+    """Prove that ``path`` is a readable co-simulation FMU of ``model_name`` before use.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and what is wrong with it (missing, empty, not a zip archive, no or an
+        unreadable modelDescription.xml, another model, no co-simulation interface, missing
+        variables).
+    """
+    import zipfile
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"FMU {path}: no such file")
+    if path.stat().st_size == 0:
+        raise ValueError(f"FMU {path}: the file is empty (rebuild it with `wacrobot build`)")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"FMU {path}: not an FMU (not a zip archive)")
+    try:
+        from fmpy import read_model_description
+        md = read_model_description(str(path))
+    except Exception as exc:   # fmpy raises many kinds for broken archives
+        raise ValueError(f"FMU {path}: unreadable modelDescription.xml "
+                         f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                         ) from None
+    if md.modelName != model_name:
+        raise ValueError(f"FMU {path}: contains the model {md.modelName!r}, expected "
+                         f"{model_name!r}")
+    if md.coSimulation is None:
+        raise ValueError(f"FMU {path}: has no co-simulation interface")
+    names = {v.name for v in md.modelVariables}
+    missing = [n for n in required if n not in names]
+    if missing:
+        raise ValueError(f"FMU {path}: lacks the variables {', '.join(missing)}")
+    return md
