@@ -45,7 +45,17 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        # Ctrl-C outside a run's own handling (while loading, building, plotting).
+        print(f"wacrobot {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        # A file-system problem the command did not foresee: still one line, not a traceback.
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"wacrobot {args.command}: error:{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

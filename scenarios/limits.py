@@ -12,7 +12,8 @@ import math
 import os
 from dataclasses import dataclass
 
-__all__ = ["RunEstimate", "RunTooLarge", "estimate", "check_run_size", "check_fmu", "MAX_STEPS",
+__all__ = ["RunEstimate", "RunTooLarge", "estimate", "check_run_size", "check_fmu", "check_ssp",
+           "MAX_STEPS",
            "STEP_US", "CSV_BYTES_PER_VALUE", "OVERRIDE_FLAG"]
 
 #: Most communication steps a run may take without ``--allow-large-run``: 1e6 is 1000 s at the
@@ -73,13 +74,14 @@ def check_run_size(scenario, allow_large=False) -> RunEstimate:
     """
     est = estimate(scenario)
     what = f"scenario {scenario.name}: {est.describe()}"
-    available = _available_memory()
-    if available is not None and est.memory_bytes > 0.8 * available:
-        raise RunTooLarge(f"{what}; only ~{_size(available)} of memory is available: "
-                          "use a larger step or a shorter stop_time")
     if est.steps > MAX_STEPS and not allow_large:
         raise RunTooLarge(f"{what}; more than {MAX_STEPS:,} steps needs {OVERRIDE_FLAG} "
                           "(or use a larger step or a shorter stop_time)")
+    available = _available_memory()
+    if available is not None and est.memory_bytes > 0.8 * available:
+        raise RunTooLarge(f"{what}; only ~{_size(available)} of memory is available, even "
+                          f"{OVERRIDE_FLAG} cannot run it: use a larger step or a shorter "
+                          "stop_time")
     return est
 
 
@@ -152,3 +154,46 @@ def check_fmu(path, model_name, required=()):
     if missing:
         raise ValueError(f"FMU {path}: lacks the variables {', '.join(missing)}")
     return md
+
+
+def check_ssp(path, models):
+    """Prove that ``path`` is an SSP archive with ``SystemStructure.ssd`` and every FMU of
+    ``models`` (model names, stored as ``resources/<model>.fmu``) before use.
+
+    Raises
+    ------
+    ValueError
+        Naming the archive and what is missing or broken (the broken FMU by name).
+    """
+    import tempfile
+    import zipfile
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"SSP {path}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"SSP {path}: not an SSP archive (not a zip file)")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            if "SystemStructure.ssd" not in names:
+                raise ValueError(f"SSP {path}: no SystemStructure.ssd")
+            missing = [m for m in models if f"resources/{m}.fmu" not in names]
+            if missing:
+                raise ValueError(f"SSP {path}: lacks resources/{missing[0]}.fmu"
+                                 + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+            with tempfile.TemporaryDirectory(prefix="wacrobot_sspcheck_") as tmp:
+                for model in models:
+                    target = Path(tmp) / f"{model}.fmu"
+                    target.write_bytes(archive.read(f"resources/{model}.fmu"))
+                    try:
+                        check_fmu(target, model)
+                    except ValueError as exc:
+                        raise ValueError(f"SSP {path}: resources/{model}.fmu is broken: "
+                                         f"{str(exc).split(': ', 1)[-1]}") from None
+            bad = archive.testzip()
+            if bad is not None:
+                raise ValueError(f"SSP {path}: member {bad} is corrupt (CRC mismatch)")
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise ValueError(f"SSP {path}: damaged archive ({exc})") from None

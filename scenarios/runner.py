@@ -80,12 +80,11 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
 
 # -- the closed loop ------------------------------------------------------------------------------
 def known_step_limit(scenario, coupling):
-    """Largest stable step measured for this scenario and coupling, or None if not known."""
-    from .stability import KNOWN_STABLE_STEP
+    """Largest stable step measured for this scenario (by content, not name) and coupling, or
+    None if not known."""
+    from .stability import known_stable_step
 
-    if not scenario.uses_default_models():
-        return None
-    return KNOWN_STABLE_STEP.get(coupling, {}).get(scenario.name)
+    return known_stable_step(scenario, coupling)
 
 
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
@@ -259,11 +258,6 @@ def main_run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
-        out = prepare_output_folder(args.out)
-    except OutputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    try:
         fmu_paths = ensure_fmus(args.fmu_dir)
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
@@ -272,6 +266,11 @@ def main_run(args) -> int:
         for name, path in fmu_paths.items():
             check_fmu(path, name)
     except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        out = prepare_output_folder(args.out)
+    except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rows, failed, interrupted = [], 0, False

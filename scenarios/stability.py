@@ -18,11 +18,13 @@ the master, which warns when a requested step exceeds them. ``wacrobot stability
 """
 from __future__ import annotations
 
+import functools
 import math
+import sys
 
 import numpy as np
 
-__all__ = ["KNOWN_STABLE_STEP", "closed_loop_matrix", "spectral_radius", "linear_step_limit",
+__all__ = ["KNOWN_STABLE_STEP", "known_stable_step", "scenario_content_key", "closed_loop_matrix", "spectral_radius", "linear_step_limit",
            "path_linear_step_limit", "stable_at",
            "is_stable", "nonlinear_step_limit", "upright_design"]
 
@@ -39,6 +41,34 @@ KNOWN_STABLE_STEP: dict = {
     "jacobi": {"wheels": 0.003921, "wheels-arm-1rad": 0.008283, "arm": 0.003921,
                "wheels-and-arm": 0.003921, "second-arm": 0.003921},
 }
+
+
+def scenario_content_key(scenario) -> tuple:
+    """What a scenario IS for stability: task, start, timing and models, not its name, file,
+    description, step or coupling. Two scenarios with equal keys have the same step limit."""
+    return (scenario.tracked_arm, scenario.wheel, scenario.arm, tuple(scenario.initial_state),
+            scenario.start_time, scenario.stop_time,
+            tuple(sorted(scenario.plant_parameters.items())),
+            tuple(sorted(scenario.controller_parameters.items())))
+
+
+@functools.lru_cache(maxsize=None)
+def _known_keys() -> dict:
+    """Content key of each shipped scenario in :data:`KNOWN_STABLE_STEP` -> its name."""
+    from .spec import load_scenario
+
+    names = {n for table in KNOWN_STABLE_STEP.values() for n in table}
+    return {scenario_content_key(load_scenario(n)): n for n in sorted(names)}
+
+
+def known_stable_step(scenario, coupling):
+    """Measured largest stable step of ``scenario`` under ``coupling`` [s], or None.
+
+    Looked up by content (:func:`scenario_content_key`): a renamed copy of a shipped scenario
+    gets the shipped limit, a file that only shares a shipped name does not.
+    """
+    name = _known_keys().get(scenario_content_key(scenario))
+    return None if name is None else KNOWN_STABLE_STEP.get(coupling, {}).get(name)
 
 
 def upright_design(scenario=None, sigma=None):
@@ -89,7 +119,14 @@ def linear_step_limit(a, b, k, coupling, h_min=1e-4, h_max=0.2, rtol=1e-6) -> fl
     grid = np.geomspace(h_min, h_max, 400)
     rho = [spectral_radius(a, b, k, h, coupling) for h in grid]
     if rho[0] >= 1.0:
-        raise ValueError(f"{coupling}: unstable already at h = {h_min} s")
+        worst = float(np.max(np.linalg.eigvals(a - b @ k).real))
+        if worst >= 0.0:
+            raise ValueError(f"the closed loop is unstable at every communication step: even "
+                             f"in continuous time A - B K has a pole with real part "
+                             f"{worst:.4g} 1/s (check the plant and controller parameters)")
+        raise ValueError(f"{coupling}: the sampled closed loop is unstable already at the "
+                         f"smallest step examined, h = {h_min} s (continuous-time poles "
+                         f"have real parts <= {worst:.4g} 1/s)")
     above = [i for i, r in enumerate(rho) if r >= 1.0]
     if not above:
         return math.inf
@@ -203,7 +240,7 @@ def _cli_stability(args) -> int:
     try:
         scenarios = [load_scenario(n) for n in names]
     except ScenarioError as exc:
-        print(f"error: {exc}")
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     print("| scenario | coupling | linear, start [ms] | linear, min along path [ms] | "
           "nonlinear bisection [ms] |")
@@ -211,8 +248,12 @@ def _cli_stability(args) -> int:
     for s in scenarios:
         a, b, k = upright_design(s)
         for coupling in args.coupling:
-            lin = linear_step_limit(a, b, k, coupling)
-            path = path_linear_step_limit(s, coupling)
+            try:
+                lin = linear_step_limit(a, b, k, coupling)
+                path = path_linear_step_limit(s, coupling)
+            except ValueError as exc:
+                print(f"error: scenario {s.name}: {exc}", file=sys.stderr)
+                return 2
             nonlin = nonlinear_step_limit(s, coupling)
             print(f"| {s.name} | {coupling} | {1e3 * lin:.3f} | {1e3 * path:.3f} | "
                   f"{1e3 * nonlin:.3f} |", flush=True)

@@ -217,3 +217,298 @@ def test_an_ok_plant_step_always_has_finite_outputs(tau1, unzipped):
             last = now
     finally:
         fmu.free()
+
+
+# -- commands: one clear line, the right exit code, nothing else changed on disk ---------------
+SHORT = """
+tracked_arm = 1
+stop_time = 0.5
+[arm]
+start = 0.0
+end = 0.2
+duration = 0.4
+blend = 0.1
+"""
+#: Fails at t = 0.5 s: a 50 ms Jacobi step is far beyond the loop's stable step.
+DIVERGING = """
+name = "short"
+tracked_arm = 1
+stop_time = 3.0
+step = 0.05
+coupling = "jacobi"
+[arm]
+start = 0.0
+end = 0.3
+duration = 1.0
+blend = 0.3
+"""
+
+
+def snapshot(root):
+    """Every file and folder under ``root`` -> (size, mtime_ns) (folders: None)."""
+    out = {}
+    for path in sorted(root.rglob("*")):
+        rel = path.relative_to(root).as_posix()
+        out[rel] = None if path.is_dir() else (path.stat().st_size, path.stat().st_mtime_ns)
+    return out
+
+
+def changed(before, after):
+    return sorted(k for k in set(before) | set(after) if before.get(k, "gone") != after.get(k, "gone"))
+
+
+def cli(argv, capsys):
+    from scenarios.cli import main
+    code = main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _write(path, text):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _scenario(tmp, filename, text=SHORT, **keys):
+    extra = "".join(f"{k} = {v}\n" for k, v in keys.items())
+    return _write(tmp / filename, extra + text)
+
+
+def _setup_empty_fmu_dir(tmp, fmu_dir):
+    bad = tmp / "fmus"
+    bad.mkdir()
+    for model in ("WAcrobotPlant", "WAcrobotController"):
+        (bad / f"{model}.fmu").write_bytes((fmu_dir / f"{model}.fmu").read_bytes())
+    (bad / "WAcrobotPlant.fmu").write_bytes(b"")
+    return bad
+
+
+def _setup_swapped_fmu_dir(tmp, fmu_dir):
+    bad = tmp / "fmus"
+    bad.mkdir()
+    (bad / "WAcrobotPlant.fmu").write_bytes((fmu_dir / "WAcrobotController.fmu").read_bytes())
+    (bad / "WAcrobotController.fmu").write_bytes((fmu_dir / "WAcrobotController.fmu").read_bytes())
+    return bad
+
+
+def _ssp_without_plant(tmp, fmu_dir):
+    import zipfile
+    path = tmp / "noplant.ssp"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("SystemStructure.ssd", "<x/>")
+        for model in ("WAcrobotController", "WAcrobotReference"):
+            archive.write(fmu_dir / f"{model}.fmu", f"resources/{model}.fmu")
+    return path
+
+
+def _truncated_ssp(tmp, fmu_dir):
+    from scenarios.interop.ssp import export_ssp
+    full = export_ssp("wheels", tmp / "full.ssp", fmu_dir)
+    data = full.read_bytes()
+    full.unlink()
+    path = tmp / "truncated.ssp"
+    path.write_bytes(data[: len(data) // 2])
+    return path
+
+
+FMUS = "{fmus}"   # replaced by the session's freshly built FMU folder
+#: (id, setup(tmp, fmu_dir) -> argv, exit code, stderr fragment, paths that may change)
+CLI_CASES = [
+    ("name-escapes-out",
+     lambda t, f: ["run", _scenario(t, "esc.toml", name='"../../escaped"'), "--out", t / "out",
+                   "--fmu-dir", f], 2, "not a valid scenario name", ()),
+    ("name-absolute",
+     lambda t, f: ["run", _scenario(t, "abs.toml", name='"/tmp/abs"'), "--out", t / "out",
+                   "--fmu-dir", f], 2, "not a valid scenario name", ()),
+    ("name-from-unsafe-file-name",
+     lambda t, f: ["run", _scenario(t, "my run.toml"), "--out", t / "out", "--fmu-dir", f], 2,
+     "add a name key", ()),
+    ("same-scenario-twice",
+     lambda t, f: ["run", "wheels", "wheels", "--out", t / "out", "--fmu-dir", f], 2,
+     "given twice", ()),
+    ("same-name-two-files",
+     lambda t, f: ["run", _scenario(t, "a.toml", name='"x"'), _scenario(t, "b.toml", name='"x"'),
+                   "--out", t / "out", "--fmu-dir", f], 2, "given twice", ()),
+    ("all-and-names",
+     lambda t, f: ["run", "--all", "arm", "--out", t / "out", "--fmu-dir", f], 2, "not both", ()),
+    ("out-under-a-file",
+     lambda t, f: ["run", "wheels", "--out", _write(t / "plain", "x") / "sub", "--fmu-dir", f],
+     2, "is a file", ()),
+    ("out-is-a-file",
+     lambda t, f: ["run", "wheels", "--out", _write(t / "plain", "x"), "--fmu-dir", f],
+     2, "output folder", ()),
+    ("stop-time-1e9",
+     lambda t, f: ["run", _write(t / "long.toml", "tracked_arm = 1\nstop_time = 1e9\n"),
+                   "--out", t / "out", "--fmu-dir", f], 2,
+     "1,000,000,000,000 steps, 1,000,000,000,001 rows", ()),
+    ("stop-time-1e9-even-with-override",
+     lambda t, f: ["run", _write(t / "long.toml", "tracked_arm = 1\nstop_time = 1e9\n"),
+                   "--allow-large-run", "--out", t / "out", "--fmu-dir", f], 2,
+     "cannot run it", ()),
+    ("step-1e-7",
+     lambda t, f: ["run", "wheels", "--step", "1e-7", "--out", t / "out", "--fmu-dir", f], 2,
+     "--allow-large-run", ()),
+    ("start-time-1e15",
+     lambda t, f: ["run", _write(t / "late.toml", "tracked_arm = 1\nstart_time = 1e15\n"
+                                 "stop_time = 1.000000000000012e15\n"), "--out", t / "out",
+                   "--fmu-dir", f], 2, "lost in rounding", ()),
+    ("first-arm-beyond-horizontal",
+     lambda t, f: ["run", _write(t / "arm2.toml", "tracked_arm = 1\n[arm]\nstart = 0.0\nend = 2.0\n"),
+                   "--out", t / "out", "--fmu-dir", f], 2, "feasible range is |theta2| <= 1.5708", ()),
+    ("first-arm-1.6",
+     lambda t, f: ["run", _write(t / "arm3.toml", "tracked_arm = 1\n[arm]\nstart = 1.6\nend = 0.0\n"),
+                   "--out", t / "out", "--fmu-dir", f], 2, "arm.start", ()),
+    ("second-arm-beyond-limit",
+     lambda t, f: ["run", _write(t / "arm4.toml", "tracked_arm = 2\n[arm]\nstart = 0.0\nend = -3.0\n"),
+                   "--out", t / "out", "--fmu-dir", f], 2, "|theta3_abs| <= 0.921", ()),
+    ("scenario-random-bytes",
+     lambda t, f: ["run", _bytes(t / "rand.toml", bytes(range(256)) * 3), "--out", t / "out",
+                   "--fmu-dir", f], 2, "not a UTF-8 text file", ()),
+    ("scenario-utf16",
+     lambda t, f: ["run", _bytes(t / "u16.toml", "tracked_arm = 1\n".encode("utf-16")), "--out",
+                   t / "out", "--fmu-dir", f], 2, "not a UTF-8 text file", ()),
+    ("empty-plant-fmu",
+     lambda t, f: ["run", "wheels", "--out", t / "out", "--fmu-dir", _setup_empty_fmu_dir(t, f)],
+     2, "WAcrobotPlant.fmu: the file is empty", ()),
+    ("controller-fmu-as-plant",
+     lambda t, f: ["run", "wheels", "--out", t / "out", "--fmu-dir", _setup_swapped_fmu_dir(t, f)],
+     2, "contains the model 'WAcrobotController', expected 'WAcrobotPlant'", ()),
+    ("export-ssp-to-a-folder",
+     lambda t, f: ["export-ssp", "wheels", "-o", t, "--fmu-dir", f], 2, "is a folder", ()),
+    ("export-ssp-under-a-file",
+     lambda t, f: ["export-ssp", "wheels", "-o", _write(t / "plain", "x") / "a.ssp",
+                   "--fmu-dir", f], 2, "is a file", ()),
+    ("cosim-check-random-ssp",
+     lambda t, f: ["cosim-check", "wheels", "--ssp", _bytes(t / "r.ssp", bytes(range(256)))],
+     2, "not an SSP archive", ()),
+    ("cosim-check-truncated-ssp",
+     lambda t, f: ["cosim-check", "wheels", "--ssp", _truncated_ssp(t, f)], 2, "SSP", ()),
+    ("cosim-check-ssp-without-plant",
+     lambda t, f: ["cosim-check", "wheels", "--ssp", _ssp_without_plant(t, f)], 2,
+     "lacks resources/WAcrobotPlant.fmu", ()),
+    ("verify-plant-on-controller",
+     lambda t, f: ["verify-plant", f / "WAcrobotController.fmu"], 2,
+     "contains the model 'WAcrobotController'", ()),
+    ("verify-plant-empty-file",
+     lambda t, f: ["verify-plant", _bytes(t / "e.fmu", b"")], 2, "the file is empty", ()),
+    ("stability-random-bytes",
+     lambda t, f: ["stability", _bytes(t / "rand.toml", b"\xff\xfe\x00")], 2, "not a UTF-8", ()),
+]
+
+
+def _bytes(path, data):
+    path.write_bytes(data)
+    return path
+
+
+@pytest.mark.parametrize("case", CLI_CASES, ids=[c[0] for c in CLI_CASES])
+def test_command_mistake_is_one_line_with_exit_code(case, tmp_path, fmu_dir, capsys,
+                                                    monkeypatch):
+    name, setup, expected, fragment, may_change = case
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)   # anything written relative to the cwd would show up here
+    argv = setup(work, fmu_dir)
+    before = snapshot(tmp_path)
+    code, out, err = cli(argv, capsys)
+    assert code == expected, (out, err)
+    assert fragment in err, err
+    assert "Traceback" not in err + out
+    assert len(err.strip().splitlines()) == 1, err
+    assert changed(before, snapshot(tmp_path)) == sorted(may_change)
+    assert not (tmp_path.parent / "escaped").exists()
+
+
+# -- what is on disk after ok / failed / interrupted -------------------------------------------
+def _csv_rows(path):
+    with open(path, encoding="ascii") as f:
+        return sum(1 for _ in f) - 1   # minus the header
+
+
+def _run_args(scenario, out, fmu_dir, *extra):
+    return ["run", scenario, "--out", out, "--fmu-dir", fmu_dir, "--quiet", "--no-animation",
+            *extra]
+
+
+def test_a_rerun_replaces_the_scenario_folder_whole(tmp_path, fmu_dir, capsys):
+    out = tmp_path / "out"
+    good = _scenario(tmp_path, "good.toml", name='"short"')
+    code, _, err = cli(_run_args(good, out, fmu_dir), capsys)
+    assert code == 0, err
+    folder = out / "short"
+    first = json.loads((folder / "metrics.json").read_text())
+    assert first["status"] == "ok" and first["rows"] == 501 == _csv_rows(folder / "result.csv")
+    assert (folder / "responses.png").is_file()
+
+    # A re-run that fails before anything runs (a broken FMU) changes nothing at all.
+    broken = _setup_empty_fmu_dir(tmp_path, fmu_dir)
+    before = snapshot(out)
+    code, _, err = cli(_run_args(good, out, broken), capsys)
+    assert code == 2 and "the file is empty" in err
+    assert changed(before, snapshot(out)) == []
+
+    # A re-run that fails mid-run replaces the folder: its own verdict, its own rows, and no
+    # figure of the earlier run.
+    diverging = _write(tmp_path / "diverging.toml", DIVERGING)
+    code, _, err = cli(_run_args(diverging, out, fmu_dir, "--no-figures"), capsys)
+    assert code == 1 and "FAILED short" in err
+    second = json.loads((folder / "metrics.json").read_text())
+    assert second["status"] == "failed" and "non-finite" in second["message"]
+    assert second["rows"] == _csv_rows(folder / "result.csv") == 10   # t = 0 .. 0.45 s
+    assert sorted(p.name for p in folder.iterdir()) == ["metrics.json", "result.csv", "run.log"]
+    assert sorted(p.name for p in out.iterdir()) == [".wacrobot.lock", "short", "summary.json",
+                                                     "summary.md"]
+    from fmpy.util import read_csv
+    assert len(read_csv(str(folder / "result.csv"))) == 10
+
+
+def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, fmu_dir, capsys):
+    from scenarios.run_output import OutputLock
+
+    out = tmp_path / "out"
+    out.mkdir()
+    scenario = _scenario(tmp_path, "s.toml")
+    with OutputLock(out):
+        before = snapshot(tmp_path)
+        code, _, err = cli(_run_args(scenario, out, fmu_dir), capsys)
+        assert code == 2 and "in use by another wacrobot run" in err
+        assert changed(before, snapshot(tmp_path)) == []
+
+
+def test_ctrl_c_marks_the_scenario_interrupted_and_stops(tmp_path, fmu_dir, capsys):
+    """A real SIGINT in the middle of a run: exit 130, the rows it had, no later scenario."""
+    import os
+    import signal
+    import threading
+    import time
+
+    out = tmp_path / "out"
+    sent = threading.Event()
+
+    def interrupt_when_running():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            staged = list(out.glob(".wheels.partial-*/result.csv"))
+            if staged and staged[0].stat().st_size > 50_000:   # a few blocks of rows
+                os.kill(os.getpid(), signal.SIGINT)
+                sent.set()
+                return
+            time.sleep(0.01)
+
+    watcher = threading.Thread(target=interrupt_when_running, daemon=True)
+    watcher.start()
+    code, _, err = cli(["run", "wheels", "arm", "--out", out, "--fmu-dir", fmu_dir, "--quiet",
+                        "--no-figures", "--no-animation"], capsys)
+    watcher.join(5)
+    assert sent.is_set()
+    assert code == 130, err
+    metrics = json.loads((out / "wheels" / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted"
+    assert 1 < metrics["rows"] == _csv_rows(out / "wheels" / "result.csv") < 12001
+    assert not (out / "arm").exists()                   # the next scenario never started
+    log = (out / "wheels" / "run.log").read_text()
+    assert "fatal" not in log.lower()
+    assert "interrupted" in err and "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True

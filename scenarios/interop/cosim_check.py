@@ -252,6 +252,10 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
         tmp = Path(tmp)
         if ssp is None:
             ssp = export_ssp(s, tmp / f"{s.name}.ssp", fmu_dir)
+        else:
+            from scenarios.interop.ssp import INSTANCES
+            from scenarios.limits import check_ssp
+            check_ssp(ssp, list(INSTANCES.values()))   # ValueError naming what is broken
         fmu_paths = _extract_fmus(ssp, tmp)
         t_wall = _time.perf_counter()
         samples = run_libcosim(ssp, s.stop_time, s.step, s.start_time)

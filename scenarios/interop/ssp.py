@@ -22,6 +22,7 @@ the writer uses exactly those. It ignores (with a log warning) parameter values 
 from __future__ import annotations
 
 import math
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -227,6 +228,9 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.ssp"
+    if out.is_dir():
+        raise ValueError(f"output {out} is a folder: give the .ssp file to write "
+                         f"(e.g. {out / (scenario.name + '.ssp')})")
     with tempfile.TemporaryDirectory(prefix="wacrobot_ssp_") as tmp:
         if fmu_dir is None:
             from scenarios.packaging.build import build_fmus
@@ -238,13 +242,25 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         missing = [str(p) for p in paths.values() if not p.is_file()]
         if missing:
             raise FileNotFoundError(f"FMU(s) not found: {', '.join(missing)} (run wacrobot build)")
+        from scenarios.limits import check_fmu
+        for model, path in zip(INSTANCES.values(), paths.values()):
+            check_fmu(path, model)   # ValueError naming the broken FMU
         root = system_structure(scenario, paths)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as archive:
-            archive.writestr("SystemStructure.ssd", ssd_text(root))
-            for path in paths.values():
-                # FMUs are zip files already; storing them uncompressed costs nothing.
-                archive.write(path, f"resources/{path.name}", compress_type=zipfile.ZIP_STORED)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except (FileExistsError, NotADirectoryError):
+            raise ValueError(f"output {out}: a part of its path is a file, not a folder") from None
+        # Written aside and renamed: a failed export never leaves half an archive at ``out``.
+        partial = out.with_name(f".{out.name}.partial")
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+                archive.writestr("SystemStructure.ssd", ssd_text(root))
+                for path in paths.values():
+                    # FMUs are zip files already; storing them uncompressed costs nothing.
+                    archive.write(path, f"resources/{path.name}", compress_type=zipfile.ZIP_STORED)
+            partial.replace(out)
+        finally:
+            partial.unlink(missing_ok=True)
     return out
 
 
@@ -265,7 +281,10 @@ def _cli_export(args) -> int:
     try:
         path = export_ssp(args.scenario, args.out, args.fmu_dir)
     except (ScenarioError, FileNotFoundError, ValueError) as exc:
-        print(f"export-ssp: {exc}")
+        print(f"export-ssp: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"export-ssp: cannot write {args.out}: {exc.strerror}", file=sys.stderr)
         return 2
     print(f"wrote {path}")
     return 0

@@ -466,9 +466,11 @@ def _cli_verify(args) -> int:
         print(f"error: plant FMU not found: {args.fmu} (run `wacrobot build` first)",
               file=sys.stderr)
         return 2
+    from scenarios.limits import check_fmu
     try:
+        check_fmu(args.fmu, "WAcrobotPlant", SIGNALS + INPUTS)
         ok = verify(args.fmu, args.reference_dir)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0 if ok else 1
