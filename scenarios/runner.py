@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time as _time
 import warnings
 from pathlib import Path
 
@@ -21,10 +20,10 @@ import numpy as np
 
 from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
 from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
-from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_output_folder, write_text_atomic)
 from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
                       write_metrics)
+from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
+                         prepare_output_folder, write_text_atomic)
 from .spec import COUPLINGS, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
 __all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
@@ -120,19 +119,26 @@ class RunInterrupted(MasterError):
 
 
 def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures=True,
-                 animation=True, show_progress=True, interrupt=None) -> dict:
+                 animation=True, show_progress=True, progress=None, interrupt=None) -> dict:
     """Run one scenario through the FMUs and write its folder; return the metrics dict.
+
+    ``progress`` (a :class:`scenarios.progress.RunProgress`) reports the stages as they happen;
+    without it, one is made that is silent unless ``show_progress``. The seconds of each stage
+    are in ``metrics["stage_seconds"]``.
 
     The folder ``out_dir/<name>`` is written aside and replaces the previous one whole when the
     run ends, whatever its status (``ok``, ``failed`` or ``interrupted``; see
     :mod:`scenarios.run_output`). ``interrupt`` (an :class:`InterruptFlag`) stops the run
     between blocks of steps when set.
     """
+    from .progress import RunProgress
+
+    if progress is None:
+        progress = RunProgress(quiet=not show_progress)
     s = scenario.with_overrides(step=step, coupling=coupling)
     staged = StagedFolder(out_dir, s.name)
-    metrics = None
     try:
-        metrics = _run_into(staged, s, fmu_paths, figures, animation, show_progress, interrupt)
+        return _run_into(staged, s, fmu_paths, figures, animation, progress, interrupt)
     except BaseException as exc:
         # Whatever stopped us (a second Ctrl-C, a bug), the folder says so instead of staying
         # half-written or keeping an older verdict.
@@ -148,60 +154,70 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
         raise
     finally:
         staged.commit()
-    return metrics
 
 
-def _run_into(staged, s, fmu_paths, figures, animation, show_progress, interrupt):
-    bar = None
-    if show_progress:
-        from tqdm import tqdm
-        bar = tqdm(total=s.n_steps, desc=f"{s.name:16s}", unit="step", leave=False,
-                   file=sys.stderr, mininterval=0.5)
-    last = [0]
+def _run_into(staged, s, fmu_paths, figures, animation, progress, interrupt):
+    """The body of :func:`run_and_save`, writing into the staging folder."""
+    def stopped():
+        return interrupt is not None and interrupt.requested
 
-    def progress(done):
-        if bar is not None:
-            bar.update(done - last[0])
-            last[0] = done
-        if interrupt is not None and interrupt.requested and done < s.n_steps:
-            exc = RunInterrupted("master", "Ctrl-C", s.start_time + done * s.step,
-                                 "interrupted by the user")
-            exc.rows_done = done   # rows 0..done-1 are complete
-            raise exc
+    stage_seconds = {}
+    with progress.stage("simulate", s.name, total=s.n_steps, unit="step",
+                        times=stage_seconds) as stage:
+        def step_progress(done):
+            stage.update(done)
+            if stopped() and done < s.n_steps:
+                exc = RunInterrupted("master", "Ctrl-C", s.start_time + done * s.step,
+                                     "interrupted by the user")
+                exc.rows_done = done   # rows 0..done-1 are complete
+                raise exc
 
-    with ResultWriter(staged.file("result.csv"), s) as writer, \
-            warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always", StepLimitWarning)
-        result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=progress)
-    if bar is not None:
-        bar.close()
-    for warning in w:
-        print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
-    _write_log(staged.file("run.log"), s, result)
-    if result.ok:
-        status, message = "ok", None
-    else:
-        status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
-        message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
-                   f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
-                   f"keeps the {len(result.data)} rows produced: {result.error}")
-    metrics = compute_metrics(s, result.columns, result.data, result.wall_time, status=status,
-                              message=message, coupling=result.coupling, step=result.step_size)
-    metrics["rows"] = writer.rows
-    metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
-    metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
-    write_metrics(staged.file("metrics.json"), metrics)
-    stopped = interrupt is not None and interrupt.requested
-    if len(result.data) > 1 and not stopped:
-        if figures:
-            from .figures import scenario_figures
-            metrics["figures"] = [str(staged.final_path(p)) for p in scenario_figures(
-                s, result.columns, result.data, staged.path)]
-        if animation and not (interrupt is not None and interrupt.requested):
-            from .animate import animate_scenario
-            metrics["animation"] = [str(staged.final_path(p)) for p in animate_scenario(
-                s, result.columns, result.data, staged.path)]
+        with ResultWriter(staged.file("result.csv"), s) as writer, \
+                warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always", StepLimitWarning)
+            result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=step_progress)
+        for warning in w:
+            print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
+        _write_log(staged.file("run.log"), s, result)
+        if result.ok:
+            status, message = "ok", None
+        else:
+            status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
+            message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
+                       f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
+                       f"keeps the {len(result.data)} rows produced: {result.error}")
+        metrics = compute_metrics(s, result.columns, result.data, result.wall_time,
+                                  status=status, message=message, coupling=result.coupling,
+                                  step=result.step_size)
+        metrics["rows"] = writer.rows
+        metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
+        metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
         write_metrics(staged.file("metrics.json"), metrics)
+        stage.note(f"{result.steps} steps in {result.wall_time:.2f} s of simulation "
+                   f"({metrics['real_time_factor']:.1f}x real time)")
+        if result.ok:
+            e = metrics["tracking_error"]
+            stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
+                       f"{e[s.arm_name]['max']:.4g} rad")
+    if len(result.data) > 1 and not stopped():
+        if figures:
+            from .figures import FIGURE_NAMES, scenario_figures
+            with progress.stage("figures", s.name, total=len(FIGURE_NAMES), unit="figure",
+                                times=stage_seconds) as stage:
+                paths = scenario_figures(s, result.columns, result.data, staged.path,
+                                         progress=stage.update)
+                metrics["figures"] = [str(staged.final_path(p)) for p in paths]
+                stage.note(", ".join(p.name for p in paths))
+        if animation and not stopped():
+            from .animate import animate_scenario
+            with progress.stage("animation", s.name, unit="frame",
+                                times=stage_seconds) as stage:
+                paths = animate_scenario(s, result.columns, result.data, staged.path,
+                                         progress=stage.update)
+                metrics["animation"] = [str(staged.final_path(p)) for p in paths]
+                stage.note(", ".join(p.name for p in paths))
+    metrics["stage_seconds"] = stage_seconds
+    write_metrics(staged.file("metrics.json"), metrics)
     return metrics
 
 
@@ -257,53 +273,48 @@ def main_run(args) -> int:
     except (ScenarioError, RunTooLarge) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from .progress import RunProgress
+
+    progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
     try:
-        fmu_paths = ensure_fmus(args.fmu_dir)
+        fmu_paths = ensure_fmus(args.fmu_dir, quiet=args.quiet)
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
     try:
         for name, path in fmu_paths.items():
             check_fmu(path, name)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    try:
         out = prepare_output_folder(args.out)
-    except OutputError as exc:
+    except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rows, failed, interrupted = [], 0, False
-    t_start = _time.perf_counter()
     try:
         with OutputLock(out), InterruptFlag() as interrupt:
-            for s in scenarios:
+            for number, s in enumerate(scenarios, start=1):
                 if interrupt.requested:
-                    interrupted = True
                     break
+                progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
                 metrics = run_and_save(s, out, fmu_paths, figures=not args.no_figures,
-                                       animation=not args.no_animation,
-                                       show_progress=not args.quiet, interrupt=interrupt)
+                                       animation=not args.no_animation, progress=progress,
+                                       interrupt=interrupt)
                 rows.append(metrics)
                 if metrics["status"] == "interrupted":
-                    interrupted = True
                     print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
                           file=sys.stderr)
-                    break
-                if metrics["status"] != "ok":
+                elif metrics["status"] != "ok":
                     failed += 1
                     print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-                elif not args.quiet:
-                    e = metrics["tracking_error"]
-                    print(f"{s.name:16s} ok: max |x err| {e['x']['max']:.4g} m, max "
-                          f"|{s.arm_name} err| {e[s.arm_name]['max']:.4g} rad, wall "
-                          f"{metrics['wall_time']:.2f} s -> {out / s.name}", flush=True)
-            interrupted = interrupted or interrupt.requested
+                else:
+                    progress.heading(f"  -> {out / s.name}")
+            interrupted = interrupt.requested
             table = format_table(rows)
             write_text_atomic(out / "summary.md", table + "\n")
+            totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
             write_text_atomic(out / "summary.json", json.dumps(_json_safe(
                 {"scenarios": rows, "interrupted": interrupted,
-                 "total_wall_time": _time.perf_counter() - t_start}), indent=2) + "\n")
+                 "total_wall_time": totals["waited"], "stage_seconds": totals["stages"]}),
+                indent=2, allow_nan=False) + "\n")
     except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -336,5 +347,5 @@ def register(subparsers):
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument(OVERRIDE_FLAG, dest="allow_large_run", action="store_true",
-                   help="run scenarios above the size limit (see docs/scenarios.md)")
+                   help="run scenarios above the size limit of 1e6 steps (docs/scenarios.md)")
     p.set_defaults(func=main_run)
