@@ -43,13 +43,23 @@ KNOWN_STABLE_STEP: dict = {
 }
 
 
+#: Scenario fields that do not change what is simulated (or that the limit is a function of).
+_NOT_CONTENT = frozenset({"name", "description", "source", "step", "coupling"})
+
+
 def scenario_content_key(scenario) -> tuple:
-    """What a scenario IS for stability: task, start, timing and models, not its name, file,
-    description, step or coupling. Two scenarios with equal keys have the same step limit."""
-    return (scenario.tracked_arm, scenario.wheel, scenario.arm, tuple(scenario.initial_state),
-            scenario.start_time, scenario.stop_time,
-            tuple(sorted(scenario.plant_parameters.items())),
-            tuple(sorted(scenario.controller_parameters.items())))
+    """What a scenario IS for stability: every field except its name, file, description, step
+    and coupling (so a key added to scenarios later counts automatically). Two scenarios with
+    equal keys have the same step limit."""
+    import dataclasses
+
+    key = []
+    for f in dataclasses.fields(scenario):
+        if f.name in _NOT_CONTENT:
+            continue
+        value = getattr(scenario, f.name)
+        key.append((f.name, tuple(sorted(value.items())) if isinstance(value, dict) else value))
+    return tuple(key)
 
 
 @functools.lru_cache(maxsize=None)

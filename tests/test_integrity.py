@@ -512,3 +512,35 @@ def test_ctrl_c_marks_the_scenario_interrupted_and_stops(tmp_path, fmu_dir, caps
     assert "interrupted" in err and "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True
+
+
+# -- the known stable step belongs to what a scenario is, not to its name ----------------------
+def test_known_stable_step_follows_the_content_not_the_name(tmp_path):
+    import tomllib
+    from importlib import resources
+
+    from scenarios.runner import known_step_limit
+    from scenarios.spec import load_scenario
+    from scenarios.stability import KNOWN_STABLE_STEP
+
+    text = resources.files("scenarios").joinpath("wheels.toml").read_text(encoding="utf-8")
+    assert "name" not in tomllib.loads(text)
+    renamed = load_scenario(_write(tmp_path / "my-copy.toml", text))
+    assert renamed.name == "my-copy"
+    for coupling, table in KNOWN_STABLE_STEP.items():
+        assert known_step_limit(renamed, coupling) == table["wheels"]
+    # A user's own wheels.toml with another trajectory inherits nothing.
+    other = load_scenario(_write(tmp_path / "own" / "wheels.toml",
+                                 text.replace("end = 1.5", "end = 0.7")))
+    assert other.name == "wheels" and other.wheel.end == 0.7
+    assert all(known_step_limit(other, c) is None for c in KNOWN_STABLE_STEP)
+
+
+def test_stability_of_an_unstable_loop_says_so():
+    import numpy as np
+
+    from scenarios.stability import linear_step_limit
+
+    a, b = np.array([[1.0]]), np.array([[1.0]])
+    with pytest.raises(ValueError, match="unstable at every communication step.*real part 1 1/s"):
+        linear_step_limit(a, b, np.array([[0.0]]), "gauss-seidel")
