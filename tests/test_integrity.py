@@ -389,9 +389,9 @@ CLI_CASES = [
      "lacks resources/WAcrobotPlant.fmu", ()),
     ("verify-plant-on-controller",
      lambda t, f: ["verify-plant", f / "WAcrobotController.fmu"], 2,
-     "contains the model 'WAcrobotController'", ()),
+     "not a WAcrobot plant FMU", ()),
     ("verify-plant-empty-file",
-     lambda t, f: ["verify-plant", _bytes(t / "e.fmu", b"")], 2, "the file is empty", ()),
+     lambda t, f: ["verify-plant", _bytes(t / "e.fmu", b"")], 2, "not a readable FMU", ()),
     ("stability-random-bytes",
      lambda t, f: ["stability", _bytes(t / "rand.toml", b"\xff\xfe\x00")], 2, "not a UTF-8", ()),
 ]

@@ -88,15 +88,9 @@ def _cli_verify(args) -> int:
     from .reports import format_table, summary, write_json, write_junit
     from .traces import TraceError
 
-    from ..limits import check_fmu
-
     fmu = Path(args.fmu)
     if not fmu.is_file():
         return _error(f"plant FMU not found: {fmu} (run `wacrobot build` first)")
-    try:
-        check_fmu(fmu, "WAcrobotPlant")   # an empty, foreign or wrong FMU: named, exit 2
-    except ValueError as exc:
-        return _error(exc)
     try:
         for path, option in ((args.junit_xml, "--junit-xml"), (args.json, "--json")):
             if path:
