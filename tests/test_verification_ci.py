@@ -280,36 +280,58 @@ def test_make_reference_without_sympy_says_how_to_get_it(tmp_path, capsys, monke
 
 # -- the FMI cross-check layout -----------------------------------------------------------------
 @pytest.fixture(scope="module")
-def cross_check_export(plant_fmu, tmp_path_factory):
+def cross_check_export(plant_fmu, native_fmu_dir, tmp_path_factory):
+    """The pythonfmu plant (CS) and the native plant (CS and ME) exported together."""
     out = tmp_path_factory.mktemp("xc")
-    assert wacrobot(["export-cross-check", str(out), "--fmu", str(plant_fmu)]) == 0
+    assert wacrobot(["export-cross-check", str(out), "--fmu", str(plant_fmu),
+                     "--fmu", str(native_fmu_dir / "WAcrobotPlant.fmu")]) == 0
     return out
+
+
+def _model_folders(root):
+    return sorted(p.parent for p in (root / "fmus").rglob("*.fmu"))
 
 
 def test_cross_check_export_has_the_layout_and_passes_fmpys_validator(cross_check_export):
     from fmpy import platform
     from fmpy.cross_check.validate_vendor_repo import validate_repo
 
-    folder = (cross_check_export / "fmus" / "2.0" / "cs" / platform / "PythonFMU" / "0.7.0"
-              / "WAcrobotPlant")
-    names = sorted(p.name for p in folder.iterdir())
-    assert names == sorted(["WAcrobotPlant.fmu", "WAcrobotPlant_in.csv", "WAcrobotPlant_ref.csv",
-                            "WAcrobotPlant_ref.opt", "ReadMe.md"])
+    from scenarios.verification.cross_check import DEFAULT_TAU1, DEFAULT_TAU2
+
+    base = cross_check_export / "fmus" / "2.0"
+    folders = _model_folders(cross_check_export)
+    assert [f.relative_to(base).as_posix() for f in folders] == sorted([
+        f"cs/{platform}/PythonFMU/0.7.0/WAcrobotPlant",
+        f"cs/{platform}/wacrobot/0.1.0/WAcrobotPlant",
+        f"me/{platform}/wacrobot/0.1.0/WAcrobotPlant"])
     fmu_count, result_count, problems = validate_repo(str(cross_check_export))
-    assert (fmu_count, problems) == (1, [])
-    # The experiment the FMU's defaults define: 5 s, fmpy's runner step (1 ms doubled to 1000
-    # steps at most: 8 ms), inputs on the same grid as the reference.
-    opt = dict(line.split(",") for line in (folder / "WAcrobotPlant_ref.opt").read_text().split())
-    assert float(opt["StopTime"]) == 5.0 and float(opt["StepSize"]) == 0.008
-    ref = read_trace(folder / "WAcrobotPlant_ref.csv")
-    inputs = read_trace(folder / "WAcrobotPlant_in.csv")
-    assert list(ref) == ["time", *SIGNALS] and list(inputs) == ["time", "tau1", "tau2"]
-    np.testing.assert_array_equal(ref["time"], np.arange(626) * 0.008)
-    np.testing.assert_array_equal(inputs["time"], ref["time"])
-    assert ref["theta2"][0] == 0.0 and np.ptp(ref["theta2"]) > math.pi   # it falls, swings over
+    assert (fmu_count, problems) == (3, [])
+    for folder in folders:
+        assert sorted(p.name for p in folder.iterdir()) == sorted([
+            "WAcrobotPlant.fmu", "WAcrobotPlant_in.csv", "WAcrobotPlant_ref.csv",
+            "WAcrobotPlant_ref.opt", "ReadMe.md"])
+        # The experiment the FMU's defaults define: 5 s, fmpy's runner step (1 ms doubled to
+        # 1000 steps at most: 8 ms).
+        opt = dict(line.split(",") for line in (folder / "WAcrobotPlant_ref.opt").read_text().split())
+        assert float(opt["StopTime"]) == 5.0 and float(opt["StepSize"]) == 0.008
+        ref = read_trace(folder / "WAcrobotPlant_ref.csv")
+        assert list(ref) == ["time", *SIGNALS]
+        np.testing.assert_array_equal(ref["time"], np.arange(626) * 0.008)
+        assert ref["theta2"][0] == 0.0 and np.ptp(ref["theta2"]) > math.pi   # falls, swings over
+        # The input is a step function: t_k twice, the held value before and after the jump.
+        inputs = read_trace(folder / "WAcrobotPlant_in.csv")
+        assert list(inputs) == ["time", "tau1", "tau2"]
+        np.testing.assert_array_equal(inputs["time"], np.repeat(ref["time"], 2)[1:-1])
+        for name, law in (("tau1", DEFAULT_TAU1), ("tau2", DEFAULT_TAU2)):
+            samples = [law(float(t)) for t in ref["time"][:-1]]
+            np.testing.assert_array_equal(inputs[name], np.repeat(samples, 2))   # k over [t_k, t_k+1]
+        assert np.ptp(inputs["tau2"]) > 0.19                  # 0.1 N.m amplitude: a real input
+    # Same defaults, same experiment: one reference for all three.
+    refs = {(f / "WAcrobotPlant_ref.csv").read_bytes() for f in folders}
+    assert len(refs) == 1
 
 
-def test_fmpy_cross_check_runner_puts_the_result_inside_the_tube(cross_check_export, tmp_path):
+def test_fmpy_cross_check_runner_puts_every_result_inside_the_tube(cross_check_export, tmp_path):
     done = subprocess.run([sys.executable, "-m", "fmpy.cross_check", "--simulate",
                            "--fmus_dir", str(cross_check_export),
                            "--report", str(tmp_path / "report.html")],
@@ -317,11 +339,36 @@ def test_fmpy_cross_check_runner_puts_the_result_inside_the_tube(cross_check_exp
     assert done.returncode == 0, done.stderr
     html = (tmp_path / "report.html").read_text()
     rows = re.findall(r"<tr><td>([^<]*)</td>(.*?)</tr>", html, re.S)
-    assert len(rows) == 1 and rows[0][0].endswith("WAcrobotPlant")
-    labels = re.findall(r'class="label (label-\w+)"[^>]*>([^<]*)<', rows[0][1])
-    # model description, options, input, reference, documentation (n/a), simulation, result
-    assert [lab for lab, _ in labels if lab == "label-danger"] == []
-    assert labels[-1] == ("label-success", "100 %")        # every sample inside the tube
+    assert sorted(Path(r[0]) for r in rows) == _model_folders(cross_check_export)
+    for folder, cells in rows:
+        labels = re.findall(r'class="label (label-\w+)"[^>]*>([^<]*)<', cells)
+        # model description, options, input, reference, documentation (n/a), simulation, result
+        assert [lab for lab, _ in labels if lab == "label-danger"] == [], folder
+        assert labels[-1] == ("label-success", "100 %"), folder   # every sample in the tube
+
+
+@pytest.mark.filterwarnings("ignore:Please import:DeprecationWarning")   # fmpy's scipy import
+def test_model_exchange_export_integrated_by_fmpy_stays_inside_the_tube(cross_check_export):
+    """fmpy's runner simulates a CS+ME FMU as co-simulation even in the me/ folder; this runs
+    the native plant's Model Exchange interface on the me/ files (CVode at the file's RelTol,
+    an input event at every step) and applies the cross-check's own band check."""
+    import fmpy
+    from fmpy.cross_check import validate_result
+    from fmpy.util import read_csv, read_ref_opt_file
+
+    folder = next(f for f in _model_folders(cross_check_export) if "/me/" in f.as_posix())
+    opt = read_ref_opt_file(str(folder / "WAcrobotPlant_ref.opt"))
+    reference = read_csv(str(folder / "WAcrobotPlant_ref.csv"))
+    result = fmpy.simulate_fmu(str(folder / "WAcrobotPlant.fmu"), fmi_type="ModelExchange",
+                               step_size=opt["StepSize"], stop_time=opt["StopTime"],
+                               relative_tolerance=opt["RelTol"],
+                               input=read_csv(str(folder / "WAcrobotPlant_in.csv")),
+                               output=list(reference.dtype.names[1:]))
+    assert validate_result(result, reference, opt["StartTime"], opt["StopTime"]) is None
+    # Closer than the band: the first second (before the chaos amplifies CVode's error).
+    early = reference["time"] <= 1.0
+    got = np.interp(reference["time"][early], result["time"], result["theta2"])
+    assert np.max(np.abs(got - reference["theta2"][early])) < 1e-5
 
 
 def test_export_refuses_a_controller_fmu(fmu_dir, tmp_path, capsys):

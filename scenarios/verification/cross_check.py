@@ -12,8 +12,8 @@ For every plant FMU given and every FMI type it supports (``cs``, ``me``), this 
 The experiment is what the FMU's own defaults and the input file define: no start value is
 changed (a cross-check importer sets none), so the reference is integrated from the initial state
 and parameters the model description declares; the torques are smooth laws sampled at every
-communication point, so an importer that interpolates the input linearly and one that samples it
-at the communication points apply the same values. The reference comes from
+communication point and written as a step function (:func:`write_held_inputs`), so every kind of
+importer applies the held values the reference used. The reference comes from
 :mod:`scenarios.verification.make_reference` (sympy-derived equations, DOP853 at 1e-12, the
 torques held over each step as a co-simulation FMU sees them).
 
@@ -22,10 +22,13 @@ torques held over each step as a co-simulation FMU sees them).
 """
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from ..engine.stepper import FmuContractError
 from .cases import CASE_PARAMETERS, INITIAL_NAMES, INPUTS, SIGNALS, TorqueLaw
@@ -41,6 +44,10 @@ DEFAULT_TAU2 = TorqueLaw(amplitude=0.1, frequency=1.0)
 DEFAULT_STEP = 1e-2
 #: The cross-check asks for at most this many samples; fmpy's runner doubles the step to get there.
 MAX_SAMPLES = 1000
+#: Relative tolerance for a model-exchange importer's integrator. The run from the upright is
+#: chaotic (an e-fold every 0.06 s): fmpy's CVode at 1e-6 leaves the cross-check band, at 1e-8
+#: it stays inside; 1e-10 leaves a margin.
+REL_TOL = 1e-10
 FMI_TYPES = ("cs", "me")
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
 
@@ -113,17 +120,40 @@ def runner_step(md, start_time, stop_time) -> float:
 
 
 def _tool(md, tool, tool_version):
+    """Tool and version folder names: from ``generationTool`` ("PythonFMU 0.7.0"), else
+    ``wacrobot`` and the model's version."""
     generated = (md.generationTool or "").split()
     name = tool or (generated[0] if generated else "wacrobot")
     if tool_version is None:
-        tool_version = generated[1] if len(generated) > 1 else "unknown"
+        if len(generated) > 1 and generated[1][:1].isdigit():
+            tool_version = generated[1]
+        else:
+            tool_version = md.version or "unknown"
     return _SAFE.sub("_", name), _SAFE.sub("_", str(tool_version))
 
 
+def write_held_inputs(path, trace):
+    """The torques as a step function: each value from its communication point to the next.
+
+    Each inner communication point t_k appears twice, with the value held up to it and the
+    value from it on (the cross-check CSV's way to write a discontinuity), so an importer that
+    interpolates the file linearly, a co-simulation FMU and a model-exchange integrator (an
+    input event at every t_k) all apply exactly the held torques the reference used.
+    """
+    times = np.asarray(trace["time"], float)
+    values = np.column_stack([np.asarray(trace[n], float) for n in INPUTS])
+    with open(path, "w", newline="") as f:
+        f.write(",".join(f'"{n}"' for n in ("time",) + INPUTS) + "\n")
+        for k, t in enumerate(times):
+            if 0 < k:
+                f.write(",".join(repr(float(v)) for v in (t, *values[k - 1])) + "\n")
+            if k < len(times) - 1 or k == 0:
+                f.write(",".join(repr(float(v)) for v in (t, *values[k])) + "\n")
+
+
 def _readme(model, fmi_type, case, md, tool, version) -> str:
-    applied = ("held over each step, as a co-simulation FMU sees them" if fmi_type == "cs"
-               else "interpolated linearly between the rows, as a model-exchange importer "
-                    "applies an input file")
+    applied = ("held over each communication step (each inner point is listed twice, before "
+               "and after the jump)")
     params = ", ".join(f"{k} = {v!r}" for k, v in case.parameters.items())
     initial = ", ".join(f"{k} = {v!r}" for k, v in case.initial.items())
     return f"""# {model} ({fmi_type.upper()}, FMI 2.0)
@@ -139,7 +169,7 @@ Start time 0 s, stop time {case.stop_time:g} s, communication step {case.step:g}
 has at most {MAX_SAMPLES} steps, which is the step fmpy's cross-check runner uses). No start
 value is changed: the FMU's defaults apply ({initial}; {params}).
 
-Inputs (`{model}_in.csv`, one row per communication point, {applied}):
+Inputs (`{model}_in.csv`, {applied}):
 
 - `tau1` = {case.tau1.offset:g} + {case.tau1.amplitude:g} sin(2 pi {case.tau1.frequency:g} t + {case.tau1.phase:g}) N.m
 - `tau2` = {case.tau2.offset:g} + {case.tau2.amplitude:g} sin(2 pi {case.tau2.frequency:g} t + {case.tau2.phase:g}) N.m
@@ -149,7 +179,7 @@ Inputs (`{model}_in.csv`, one row per communication point, {applied}):
 `{model}_ref.csv` holds the outputs {', '.join(SIGNALS)} at every communication point,
 integrated with an independent model (equations derived with sympy from the geometry and
 the energies, not from the FMU's code) by scipy's DOP853 at rtol = atol = 1e-12, restarted at
-every communication point, with the torques {applied}.
+every communication point with the torques of that point held over the step.
 """
 
 
@@ -199,6 +229,7 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         raise ValueError(f"unknown FMI type(s) {sorted(unknown)}; known: cs, me")
     out_dir = Path(out_dir)
     exported = []
+    references = {}
     for fmu in fmus:
         fmu = Path(fmu)
         md = _read(fmu)
@@ -228,23 +259,21 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
             if not any(n.startswith(f"binaries/{platform}/{identifier}.") for n in names):
                 raise FmuContractError(f"{fmu.name} has no {platform} binary for "
                                        f"{identifier} ({fmi_type})")
-        model_equations = lagrangian_model(case)
-        # A co-simulation FMU holds each input over the step; a model-exchange importer
-        # interpolates the input file linearly: each gets the reference of what it is fed.
-        references = {t: reference_trace(model_equations, case,
-                                         inputs="held" if t == "cs" else "linear")
-                      for t in wanted}
+        # FMUs with the same defaults share the experiment: integrate it once.
+        key = json.dumps(dict(definition, name=""), sort_keys=True)
+        if key not in references:
+            references[key] = reference_trace(lagrangian_model(case), case)
+        reference = references[key]
         tool_name, version = _tool(md, tool, tool_version)
         for fmi_type in wanted:
-            reference = references[fmi_type]
             folder = out_dir / "fmus" / "2.0" / fmi_type / platform / tool_name / version / model
             folder.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(fmu, folder / f"{model}.fmu")
             write_trace(folder / f"{model}_ref.csv", reference, columns=SIGNALS)
-            write_trace(folder / f"{model}_in.csv", reference, columns=INPUTS)
+            write_held_inputs(folder / f"{model}_in.csv", reference)
             (folder / f"{model}_ref.opt").write_text(
                 f"StartTime,0.0\nStopTime,{case.stop_time!r}\nStepSize,{case.step!r}\n"
-                "RelTol,1e-06\n", encoding="utf-8")
+                f"RelTol,{REL_TOL!r}\n", encoding="utf-8")
             (folder / "ReadMe.md").write_text(_readme(model, fmi_type, case, md, tool_name,
                                                       version), encoding="utf-8")
             exported.append(ExportedModel(fmu, fmi_type, folder))

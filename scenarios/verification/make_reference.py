@@ -119,35 +119,16 @@ def _trace(model, case, states):
     return out
 
 
-def reference_trace(model, case, inputs="held") -> dict:
-    """DOP853 step by step, restarted at every communication point.
-
-    Parameters
-    ----------
-    inputs : {"held", "linear"}
-        ``"held"``: the torques sampled at t_k are held over [t_k, t_k+1] (what a co-simulation
-        FMU sees); ``"linear"``: interpolated linearly between the samples (what an importer
-        of a model-exchange FMU applies from an input file).
-    """
+def reference_trace(model, case) -> dict:
+    """DOP853 step by step, torques sampled at t_k and held over [t_k, t_k+1]."""
     from scipy.integrate import solve_ivp
 
-    if inputs not in ("held", "linear"):
-        raise ValueError(f"inputs must be 'held' or 'linear', got {inputs!r}")
     times = time_grid(case)
     x = np.array(case.initial_state(), float)
     states = [x.copy()]
     for k in range(len(times) - 1):
-        t_k, t_next = float(times[k]), float(times[k + 1])
-        tau = np.array(case.torques(t_k))
-        if inputs == "held":
-            def rhs(t, y, tau=tau):
-                return model.rhs(y, tau)
-        else:
-            slope = (np.array(case.torques(t_next)) - tau) / (t_next - t_k)
-
-            def rhs(t, y, tau=tau, slope=slope, t_k=t_k):
-                return model.rhs(y, tau + slope * (t - t_k))
-        sol = solve_ivp(rhs, (times[k], times[k + 1]), x,
+        tau = case.torques(float(times[k]))
+        sol = solve_ivp(lambda t, y: model.rhs(y, tau), (times[k], times[k + 1]), x,
                         method="DOP853", rtol=RTOL, atol=ATOL)
         if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
             raise RuntimeError(f"{case.name}: DOP853 failed at t = {times[k]}: {sol.message}")
