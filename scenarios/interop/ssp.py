@@ -294,6 +294,10 @@ def register(subparsers):
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
     p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
     p.add_argument("--fmu-dir", help="use the FMUs in this folder instead of building them")
+    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
+                   help="controller mode (default: the scenario's); dynamic embeds the plan")
+    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
+                   help="dynamic mode: pre-actuation time (default: the planner's)")
     p.add_argument("--native", action="store_true",
                    help="pack the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")
@@ -301,14 +305,15 @@ def register(subparsers):
 
 
 def _cli_export(args) -> int:
-    from scenarios.spec import ScenarioError
+    from scenarios.spec import ScenarioError, load_scenario
 
     try:
+        scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
         fmu_dir = args.fmu_dir
         if getattr(args, "native", False):
             from scenarios.packaging.native import native_fmu_folder
             fmu_dir = native_fmu_folder(fmu_dir)
-        path = export_ssp(args.scenario, args.out, fmu_dir)
+        path = export_ssp(scenario, args.out, fmu_dir)
     except (ScenarioError, FileNotFoundError, ValueError, RuntimeError) as exc:
         print(f"export-ssp: {exc}")
         return 2
