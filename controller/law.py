@@ -162,21 +162,29 @@ class TrackingController:
         """:meth:`output` as a plain 5-tuple (tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq)."""
         r, theta2_ref, theta3_abs_ref, tau2_eq = self.reference.scalar(
             x_ref, v_ref, arm_ref, arm_rate_ref)
+        k1, k2 = self._feedback(state, r, arm_ref)
+        tau1, tau2 = -k1, tau2_eq - k2
+        if self._saturate:
+            tau1, tau2 = self._limited(tau1, tau2)
+        return tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq
+
+    def _feedback(self, state, target, sigma):
+        """K(sigma) (state - target) on plain floats: K_i e + f (K_{i+1} - K_i) e, both rows."""
         t1, t2, t3, w1, w2, w3 = state
-        e0, e1, e2 = t1 - r[0], t2 - r[1], t3 - r[2]
-        e3, e4, e5 = w1 - r[3], w2 - r[4], w3 - r[5]
-        f, base, delta = self.schedule.interval(arm_ref)
+        r0, r1, r2, r3, r4, r5 = target
+        e0, e1, e2, e3, e4, e5 = t1 - r0, t2 - r1, t3 - r2, w1 - r3, w2 - r4, w3 - r5
+        f, base, delta = self.schedule.interval(sigma)
         a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5 = base
         c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = delta
-        # K(sigma) e = K_i e + f (K_{i+1} - K_i) e
-        tau1 = -(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5
-                 + f * (c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3 + c4 * e4 + c5 * e5))
-        tau2 = tau2_eq - (b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * e4 + b5 * e5
-                          + f * (d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3 + d4 * e4 + d5 * e5))
-        if self._saturate:
-            tau1 = max(-self.tau1_max, min(self.tau1_max, tau1))
-            tau2 = max(-self.tau2_max, min(self.tau2_max, tau2))
-        return tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq
+        return ((a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5
+                 + f * (c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3 + c4 * e4 + c5 * e5)),
+                (b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * e4 + b5 * e5
+                 + f * (d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3 + d4 * e4 + d5 * e5)))
+
+    def _limited(self, tau1, tau2):
+        """The torques clipped to [-max, max]."""
+        return (max(-self.tau1_max, min(self.tau1_max, tau1)),
+                max(-self.tau2_max, min(self.tau2_max, tau2)))
 
     def compute_dynamic(self, state, plan_state, tau1_ff, tau2_ff, arm_ref) -> tuple:
         """The dynamic mode, u = u_ff - K(sigma) (x - x_plan), as a plain 5-tuple.
@@ -201,21 +209,11 @@ class TrackingController:
             If ``arm_ref`` has no equilibrium (the gain schedule is defined on the manifold).
         """
         tau2_eq = self.reference.scalar(0.0, 0.0, arm_ref, 0.0)[3]
-        t1, t2, t3, w1, w2, w3 = state
-        p0, p1, p2, p3, p4, p5 = plan_state
-        e0, e1, e2, e3, e4, e5 = t1 - p0, t2 - p1, t3 - p2, w1 - p3, w2 - p4, w3 - p5
-        sched = self.schedule
-        i, f = sched.locate(arm_ref)
-        a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5 = sched._base[i]
-        c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = sched._delta[i]
-        tau1 = tau1_ff - (a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5
-                          + f * (c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3 + c4 * e4 + c5 * e5))
-        tau2 = tau2_ff - (b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3 + b4 * e4 + b5 * e5
-                          + f * (d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3 + d4 * e4 + d5 * e5))
+        k1, k2 = self._feedback(state, plan_state, arm_ref)
+        tau1, tau2 = tau1_ff - k1, tau2_ff - k2
         if self._saturate:
-            tau1 = max(-self.tau1_max, min(self.tau1_max, tau1))
-            tau2 = max(-self.tau2_max, min(self.tau2_max, tau2))
-        return tau1, tau2, p1, p1 + p2, tau2_eq
+            tau1, tau2 = self._limited(tau1, tau2)
+        return tau1, tau2, plan_state[1], plan_state[1] + plan_state[2], tau2_eq
 
     def reference_state(self, x_ref, v_ref, arm_ref, arm_rate_ref):
         """The full reference (see :meth:`controller.ManifoldReference.ref`)."""
