@@ -18,8 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .engine.master import FMUSpec, Master, StepLimitWarning
-from .results import RESULT_COLUMNS, ResultWriter, compute_metrics, write_metrics
+from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
+from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
+from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
+                      write_metrics)
+from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
+                         prepare_output_folder, write_text_atomic)
 from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
@@ -76,12 +80,11 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
 
 # -- the closed loop ------------------------------------------------------------------------------
 def known_step_limit(scenario, coupling):
-    """Largest stable step measured for this scenario and coupling, or None if not known."""
-    from .stability import KNOWN_STABLE_STEP
+    """Largest stable step measured for this scenario (by content, not name) and coupling, or
+    None if not known."""
+    from .stability import known_stable_step
 
-    if not scenario.uses_default_models():
-        return None
-    return KNOWN_STABLE_STEP.get(coupling, {}).get(scenario.name)
+    return known_stable_step(scenario, coupling)
 
 
 def result_columns(scenario) -> tuple:
@@ -130,71 +133,123 @@ def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, p
 
 
 # -- one scenario to its folder -----------------------------------------------------------------
+class RunInterrupted(MasterError):
+    """The user pressed Ctrl-C: the run stopped between two blocks of steps."""
+
+
 def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures=True,
-                 animation=True, show_progress=True, progress=None) -> dict:
+                 animation=True, show_progress=True, progress=None, interrupt=None,
+                 rows_out=None) -> dict:
     """Run one scenario through the FMUs and write its folder; return the metrics dict.
 
     ``progress`` (a :class:`scenarios.progress.RunProgress`) reports the stages as they happen;
     without it, one is made that is silent unless ``show_progress``. The seconds of each stage
     are in ``metrics["stage_seconds"]``.
+
+    The folder ``out_dir/<name>`` is written aside and replaces the previous one whole when the
+    run ends, whatever its status (``ok``, ``failed`` or ``interrupted``; see
+    :mod:`scenarios.run_output`). ``interrupt`` (an :class:`InterruptFlag`) stops the run
+    between blocks of steps when set. ``rows_out`` (a dict), if given, receives the scenario
+    as run and the run's ``columns`` and ``data`` (for drawing them elsewhere).
     """
     from .progress import RunProgress
-    from .render import render_outputs
 
     if progress is None:
         progress = RunProgress(quiet=not show_progress)
     s = scenario.with_overrides(step=step, coupling=coupling)
-    metrics, result, s = simulate_and_save(s, out_dir, fmu_paths, progress)
-    if len(result.data) > 1 and (figures or animation):
-        drawn = render_outputs(s, result.columns, result.data, Path(out_dir) / s.name, figures,
-                               animation, progress=progress, label=s.name)
-        metrics["stage_seconds"].update(drawn.pop("stage_seconds"))
-        metrics.update(drawn)
-        write_metrics(Path(out_dir) / s.name / "metrics.json", metrics)
-    return metrics
-
-
-def simulate_and_save(s, out_dir, fmu_paths, progress):
-    """The ``simulate`` stage of :func:`run_and_save`: ``result.csv``, ``run.log``,
-    ``metrics.json``; returns ``(metrics, RunResult, scenario as run)`` (in the dynamic mode
-    the run starts at the plan's start, see :func:`scenarios.dynamic.prepare`)."""
     original_start = s.start_time
     s, plan = prepare(s)
-    out = Path(out_dir) / s.name
-    out.mkdir(parents=True, exist_ok=True)
+    staged = StagedFolder(out_dir, s.name)
+    try:
+        return _run_into(staged, s, plan, original_start, fmu_paths, figures, animation,
+                         progress, interrupt, rows_out)
+    except BaseException as exc:
+        # Whatever stopped us (a second Ctrl-C, a bug), the folder says so instead of staying
+        # half-written or keeping an older verdict.
+        status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+        stub = {"scenario": s.name, "status": status,
+                "message": f"{type(exc).__name__}: {exc}"}
+        try:
+            previous = json.loads(staged.file("metrics.json").read_text(encoding="utf-8"))
+            stub = {**previous, **stub}
+        except (OSError, ValueError):
+            pass
+        write_metrics(staged.file("metrics.json"), stub)
+        raise
+    finally:
+        staged.commit()
+
+
+def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, progress,
+              interrupt, rows_out=None):
+    """The body of :func:`run_and_save`, writing into the staging folder."""
+    def stopped():
+        return interrupt is not None and interrupt.requested
+
     stage_seconds = {}
     with progress.stage("simulate", s.name, total=s.n_steps, unit="step",
                         times=stage_seconds) as stage:
-        with ResultWriter(out / "result.csv", s, result_columns(s)) as writer, \
+        def step_progress(done):
+            stage.update(done)
+            if stopped() and done < s.n_steps:
+                exc = RunInterrupted("master", "Ctrl-C", s.start_time + done * s.step,
+                                     "interrupted by the user")
+                exc.rows_done = done   # rows 0..done-1 are complete
+                raise exc
+
+        with ResultWriter(staged.file("result.csv"), s, result_columns(s)) as writer, \
                 warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always", StepLimitWarning)
-            result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=stage.update)
+            result = run_scenario_fmu(s, fmu_paths, sink=writer, progress=step_progress)
         for warning in w:
             print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
         plan_info = None if plan is None else plan_metrics(s, plan, original_start)
-        _write_log(out / "run.log", s, result, plan_info)
-        status = "ok" if result.ok else "failed"
-        message = None if result.ok else (
-            f"run stopped at t = {result.error.time:.6g} s after {result.steps} steps; "
-            f"result.csv keeps the {len(result.data)} rows produced: {result.error}")
+        _write_log(staged.file("run.log"), s, result, plan_info)
+        if result.ok:
+            status, message = "ok", None
+        else:
+            status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
+            message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
+                       f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
+                       f"keeps the {len(result.data)} rows produced: {result.error}")
         metrics = compute_metrics(s, result.columns, result.data, result.wall_time,
                                   status=status, message=message, coupling=result.coupling,
                                   step=result.step_size)
+        metrics["rows"] = writer.rows
         metrics["mode"] = s.mode
         if plan_info is not None:
             metrics["plan"] = plan_info
         metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
         metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
-        metrics["stage_seconds"] = stage_seconds
-        write_metrics(out / "metrics.json", metrics)
+        write_metrics(staged.file("metrics.json"), metrics)
         stage.note(f"{result.steps} steps in {result.wall_time:.2f} s of simulation "
                    f"({metrics['real_time_factor']:.1f}x real time)")
         if result.ok:
             e = metrics["tracking_error"]
             stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
                        f"{e[s.arm_name]['max']:.4g} rad")
-    write_metrics(out / "metrics.json", metrics)    # with the simulate stage's seconds
-    return metrics, result, s
+    if rows_out is not None:
+        rows_out.update(scenario=s, columns=result.columns, data=result.data)
+    if len(result.data) > 1 and not stopped():
+        if figures:
+            from .figures import FIGURE_NAMES, scenario_figures
+            with progress.stage("figures", s.name, total=len(FIGURE_NAMES), unit="figure",
+                                times=stage_seconds) as stage:
+                paths = scenario_figures(s, result.columns, result.data, staged.path,
+                                         progress=stage.update)
+                metrics["figures"] = [str(staged.final_path(p)) for p in paths]
+                stage.note(", ".join(p.name for p in paths))
+        if animation and not stopped():
+            from .animate import animate_scenario
+            with progress.stage("animation", s.name, unit="frame",
+                                times=stage_seconds) as stage:
+                paths = animate_scenario(s, result.columns, result.data, staged.path,
+                                         progress=stage.update)
+                metrics["animation"] = [str(staged.final_path(p)) for p in paths]
+                stage.note(", ".join(p.name for p in paths))
+    metrics["stage_seconds"] = stage_seconds
+    write_metrics(staged.file("metrics.json"), metrics)
+    return metrics
 
 
 def _write_log(path, scenario, result, plan_info=None):
@@ -237,6 +292,9 @@ def metrics_table(rows) -> str:
 
 
 def main_run(args) -> int:
+    if args.all and args.scenarios:
+        print("wacrobot run: give scenario names or files, or --all, not both", file=sys.stderr)
+        return 2
     names = list(PAPER_SCENARIOS) if args.all else list(args.scenarios)
     if not names:
         print("wacrobot run: give scenario names or files, or --all", file=sys.stderr)
@@ -247,11 +305,18 @@ def main_run(args) -> int:
                                       lead=args.lead) for s in scenarios]
         for s in scenarios:   # a dynamic task without a feasible plan is refused before any run
             prepare(s)
-    except ScenarioError as exc:
+        seen = {}
+        for s in scenarios:
+            if s.name in seen:
+                raise ScenarioError(s.source, "name", f"scenario '{s.name}' is given twice (also "
+                                    f"{seen[s.name]}): both would write the folder {s.name}")
+            seen[s.name] = s.source
+        for s in scenarios:
+            check_run_size(s, allow_large=getattr(args, "allow_large_run", False))
+    except (ScenarioError, RunTooLarge) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from .progress import RunProgress
-    from .render import Renderer, default_jobs
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
     try:
@@ -264,36 +329,73 @@ def main_run(args) -> int:
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
-    out = Path(args.out)
-    rows, failed = [], 0
+    try:
+        for name, path in fmu_paths.items():
+            check_fmu(path, name)
+        out = prepare_output_folder(args.out)
+    except (ValueError, OutputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    rows, failed, interrupted = [], 0, False
+    from .render import Renderer, default_jobs
+
     draw = not (args.no_figures and args.no_animation)
     jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
-    with Renderer(progress, jobs) as renderer:      # workers start before any FMU does
-        for number, s in enumerate(scenarios, start=1):
-            progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
-            metrics, result, s = simulate_and_save(s, out, fmu_paths, progress)
-            rows.append(metrics)
-            if metrics["status"] != "ok":
-                failed += 1
-                print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-            if len(result.data) > 1:
-                folder = out / s.name
-                renderer.submit(s, result.columns, result.data, folder, metrics,
-                                figures=not args.no_figures, animation=not args.no_animation,
-                                write=lambda m, f=folder: write_metrics(f / "metrics.json", m))
-            renderer.poll()
-        renderer.finish()
-    table = metrics_table(rows)
-    (out / "summary.md").write_text(table + "\n", encoding="utf-8")
+    try:
+        with OutputLock(out), InterruptFlag() as interrupt, \
+                Renderer(progress, jobs) as renderer:    # workers start before any FMU does
+            for number, s in enumerate(scenarios, start=1):
+                if interrupt.requested:
+                    break
+                progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
+                held = {}
+                metrics = run_and_save(s, out, fmu_paths,
+                                       figures=not args.no_figures and not jobs,
+                                       animation=not args.no_animation and not jobs,
+                                       progress=progress, interrupt=interrupt, rows_out=held)
+                if (jobs and metrics["status"] != "interrupted"
+                        and len(held.get("data", ())) > 1):
+                    folder = out / s.name
+                    renderer.submit(held["scenario"], held["columns"], held["data"], folder,
+                                    metrics, figures=not args.no_figures,
+                                    animation=not args.no_animation,
+                                    write=lambda m, f=folder: write_metrics(f / "metrics.json",
+                                                                            m))
+                renderer.poll()
+                rows.append(metrics)
+                if metrics["status"] == "interrupted":
+                    print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
+                          file=sys.stderr)
+                elif metrics["status"] != "ok":
+                    failed += 1
+                    print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
+                else:
+                    progress.heading(f"  -> {out / s.name}")
+            if not interrupt.requested:
+                renderer.finish()
+            interrupted = interrupt.requested
+            table = metrics_table(rows)
+            write_text_atomic(out / "summary.md", table + "\n")
+            totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
+            write_text_atomic(out / "summary.json", json.dumps(_json_safe(
+                {"scenarios": rows, "interrupted": interrupted,
+                 "total_wall_time": totals["waited"], "stage_seconds": totals["stages"],
+                 "worker_stage_seconds": totals["background"], "jobs": jobs}),
+                indent=2, allow_nan=False) + "\n")
+            from .report import write_index
+            page = write_index(out, rows, table,
+                               _run_settings(args, rows, fmu_paths, totals, jobs))
+            progress.heading(f"results page: {page}")
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("wacrobot run: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(table)
-    totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
-    write_metrics(out / "summary.json", {"scenarios": rows, "total_wall_time": totals["waited"],
-                                         "stage_seconds": totals["stages"],
-                                         "worker_stage_seconds": totals["background"],
-                                         "jobs": jobs})
-    from .report import write_index
-    page = write_index(out, rows, table, _run_settings(args, rows, fmu_paths, totals, jobs))
-    progress.heading(f"results page: {page}")
+    if interrupted:
+        print("wacrobot run: interrupted; later scenarios were not run", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return 1 if failed else 0
 
 
@@ -372,4 +474,6 @@ def register(subparsers):
                         "this process, after each simulation)")
     p.add_argument("--quiet", action="store_true",
                    help="no stage lines, bars or totals (only the summary table and errors)")
+    p.add_argument(OVERRIDE_FLAG, dest="allow_large_run", action="store_true",
+                   help="run scenarios above the size limit of 1e6 steps (docs/scenarios.md)")
     p.set_defaults(func=main_run)
