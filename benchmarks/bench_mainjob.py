@@ -2,8 +2,8 @@
 
 Run from the repository root: ``python benchmarks/bench_mainjob.py [--suite] [--update]``.
 
-1. ``wacrobot run --all`` in a fresh process, as a user runs it, once with the default worker
-   processes and once with ``--jobs 0`` (everything in one process), FMUs built beforehand (the
+1. ``wacrobot run --all`` in a fresh process, as a user runs it, once with ``--jobs 2`` (two worker
+   processes draw) and once with ``--jobs 0`` (everything in one process, the default), FMUs built beforehand (the
    build is measured apart). Measured: the wall time of the whole command from outside (start-up
    included) and, from ``summary.json``, the five simulations' own seconds (the master's run of
    each scenario) and the seconds per stage. The target of issue 10 is the ratio
@@ -185,8 +185,8 @@ def update(parallel, serial, animation_s, build_s, suite_s, where, out):
         "The first command installs the project, builds the three FMUs into `build/fmu/`, runs "
         "the paper's five scenarios through them and writes results, metrics, figures, "
         "animations and a page to open in a browser (`results/index.html`) to `results/`: "
-        f"`wacrobot build` took {build_s:.0f} s and `wacrobot run --all` {parallel['command']:.0f} s "
-        f"({parallel['simulations']:.1f} s of it the five simulations) on {where} (the pip "
+        f"`wacrobot build` took {build_s:.0f} s and `wacrobot run --all` {serial['command']:.0f} s "
+        f"({serial['simulations']:.1f} s of it the five simulations) on {where} (the pip "
         "install not counted). The second installs the test extras and runs the test suite "
         f"({suite}`.ci/run` runs exactly this command).")
     text = _replace_block(text, "quickstart", textwrap.fill(quick, width=96))
@@ -202,7 +202,7 @@ def update(parallel, serial, animation_s, build_s, suite_s, where, out):
         f"{serial['simulations']:.1f} s they took with `--jobs 0`, where the whole command took "
         f"{serial['command']:.1f} s, {serial['ratio']:.1f}x); one animation "
         f"{animation_s:.1f} s. Details in [docs/performance.md](docs/performance.md).")
-    results = f"{_summary_table(parallel['summary'])}\n\n{textwrap.fill(measured, width=96)}"
+    results = f"{_summary_table(serial['summary'])}\n\n{textwrap.fill(measured, width=96)}"
     text = _replace_block(text, "results", results)
     readme.write_text(text, encoding="utf-8")
     for target, (scenario, name) in README_FIGURES.items():
@@ -223,7 +223,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         build_fmus(tmp / "fmu")
         build_s = time.perf_counter() - t0
-        parallel = run_all(tmp / "parallel", tmp / "fmu")
+        parallel = run_all(tmp / "parallel", tmp / "fmu", jobs=2)
         serial = run_all(tmp / "serial", tmp / "fmu", jobs=0)
         animation_s = time_animation(tmp / "parallel")
         suite_s = time_suite() if args.suite else None

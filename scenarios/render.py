@@ -14,14 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["Renderer", "render_outputs", "default_jobs"]
-
-
-def default_jobs() -> int:
-    """Worker processes used by default: 2, or 1 on a single-core machine."""
-    import os
-
-    return 2 if (os.cpu_count() or 1) > 1 else 1
+__all__ = ["Renderer", "render_outputs"]
 
 
 def render_outputs(scenario, columns, data, out_dir, figures=True, animation=True,

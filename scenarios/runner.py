@@ -337,10 +337,10 @@ def main_run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rows, failed, interrupted = [], 0, False
-    from .render import Renderer, default_jobs
+    from .render import Renderer
 
     draw = not (args.no_figures and args.no_animation)
-    jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
+    jobs = (0 if args.jobs is None else args.jobs) if draw else 0
     try:
         with OutputLock(out), InterruptFlag() as interrupt, \
                 Renderer(progress, jobs) as renderer:    # workers start before any FMU does
@@ -470,8 +470,8 @@ def register(subparsers):
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",
                    help="worker processes drawing figures and animations while the next "
-                        "scenario simulates (default: 2 on a multi-core machine; 0: draw in "
-                        "this process, after each simulation)")
+                        "scenario simulates (default: 0, draw in this process after each "
+                        "simulation: faster on 2 shared cores, see docs/performance.md)")
     p.add_argument("--quiet", action="store_true",
                    help="no stage lines, bars or totals (only the summary table and errors)")
     p.add_argument(OVERRIDE_FLAG, dest="allow_large_run", action="store_true",
