@@ -124,3 +124,14 @@ def test_one_schedule_point_is_a_fixed_gain_and_zero_is_refused():
     data.update(controller={"schedule_points": 0})
     with pytest.raises(ScenarioError, match=r"controller.schedule_points.*integer >= 1"):
         scenario_from_dict(data)
+
+
+def test_controller_keys_are_the_controller_fmu_parameters():
+    """spec keeps its key set (it must not import python-control to read a file); it has to
+    name exactly the parameters TrackingController.from_parameters reads."""
+    from controller import CONTROLLER_PARAMETER_NAMES
+    from plant import PARAMETER_NAMES
+    from scenarios import spec
+
+    expected = set(PARAMETER_NAMES) | {"wheel_reaction"} | set(CONTROLLER_PARAMETER_NAMES)
+    assert spec._CONTROLLER_KEYS | {"tracked_arm"} == expected   # tracked_arm is top level
