@@ -138,7 +138,8 @@ class RunInterrupted(MasterError):
 
 
 def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures=True,
-                 animation=True, show_progress=True, progress=None, interrupt=None) -> dict:
+                 animation=True, show_progress=True, progress=None, interrupt=None,
+                 rows_out=None) -> dict:
     """Run one scenario through the FMUs and write its folder; return the metrics dict.
 
     ``progress`` (a :class:`scenarios.progress.RunProgress`) reports the stages as they happen;
@@ -148,7 +149,8 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
     The folder ``out_dir/<name>`` is written aside and replaces the previous one whole when the
     run ends, whatever its status (``ok``, ``failed`` or ``interrupted``; see
     :mod:`scenarios.run_output`). ``interrupt`` (an :class:`InterruptFlag`) stops the run
-    between blocks of steps when set.
+    between blocks of steps when set. ``rows_out`` (a dict), if given, receives the scenario
+    as run and the run's ``columns`` and ``data`` (for drawing them elsewhere).
     """
     from .progress import RunProgress
 
@@ -160,7 +162,7 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
     staged = StagedFolder(out_dir, s.name)
     try:
         return _run_into(staged, s, plan, original_start, fmu_paths, figures, animation,
-                         progress, interrupt)
+                         progress, interrupt, rows_out)
     except BaseException as exc:
         # Whatever stopped us (a second Ctrl-C, a bug), the folder says so instead of staying
         # half-written or keeping an older verdict.
@@ -179,7 +181,7 @@ def run_and_save(scenario, out_dir, fmu_paths, coupling=None, step=None, figures
 
 
 def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, progress,
-              interrupt):
+              interrupt, rows_out=None):
     """The body of :func:`run_and_save`, writing into the staging folder."""
     def stopped():
         return interrupt is not None and interrupt.requested
@@ -226,6 +228,8 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
             e = metrics["tracking_error"]
             stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
                        f"{e[s.arm_name]['max']:.4g} rad")
+    if rows_out is not None:
+        rows_out.update(scenario=s, columns=result.columns, data=result.data)
     if len(result.data) > 1 and not stopped():
         if figures:
             from .figures import FIGURE_NAMES, scenario_figures
@@ -266,10 +270,15 @@ def _write_log(path, scenario, result, plan_info=None):
 
 # -- the command ----------------------------------------------------------------------------------
 def metrics_table(rows) -> str:
-    """Markdown table of the main metrics of several scenarios."""
+    """Markdown table of the main metrics of several scenarios (``summary.md``).
+
+    Errors are absolute, simulated minus reference; ``final`` is at the stop time;
+    ``simulation [s]`` is the master's run (instantiation to shutdown, figures excluded) and
+    ``x real time`` the simulated seconds per second of it.
+    """
     head = ("| scenario | status | max x err [m] | max theta2 err [rad] | max theta3_abs err "
-            "[rad] | final x err [m] | final arm err [rad] | peak tau1 [N.m] | peak tau2 [N.m] "
-            "| wall [s] | RT factor |")
+            "[rad] | final x err [m] | final tracked-arm err [rad] | peak tau1 [N.m] | "
+            "peak tau2 [N.m] | simulation [s] | x real time |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for m in rows:
         e = m["tracking_error"]
@@ -328,15 +337,31 @@ def main_run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rows, failed, interrupted = [], 0, False
+    from .render import Renderer, default_jobs
+
+    draw = not (args.no_figures and args.no_animation)
+    jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
     try:
-        with OutputLock(out), InterruptFlag() as interrupt:
+        with OutputLock(out), InterruptFlag() as interrupt, \
+                Renderer(progress, jobs) as renderer:    # workers start before any FMU does
             for number, s in enumerate(scenarios, start=1):
                 if interrupt.requested:
                     break
                 progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
-                metrics = run_and_save(s, out, fmu_paths, figures=not args.no_figures,
-                                       animation=not args.no_animation, progress=progress,
-                                       interrupt=interrupt)
+                held = {}
+                metrics = run_and_save(s, out, fmu_paths,
+                                       figures=not args.no_figures and not jobs,
+                                       animation=not args.no_animation and not jobs,
+                                       progress=progress, interrupt=interrupt, rows_out=held)
+                if (jobs and metrics["status"] != "interrupted"
+                        and len(held.get("data", ())) > 1):
+                    folder = out / s.name
+                    renderer.submit(held["scenario"], held["columns"], held["data"], folder,
+                                    metrics, figures=not args.no_figures,
+                                    animation=not args.no_animation,
+                                    write=lambda m, f=folder: write_metrics(f / "metrics.json",
+                                                                            m))
+                renderer.poll()
                 rows.append(metrics)
                 if metrics["status"] == "interrupted":
                     print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
@@ -346,14 +371,21 @@ def main_run(args) -> int:
                     print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
                 else:
                     progress.heading(f"  -> {out / s.name}")
+            if not interrupt.requested:
+                renderer.finish()
             interrupted = interrupt.requested
             table = metrics_table(rows)
             write_text_atomic(out / "summary.md", table + "\n")
             totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
             write_text_atomic(out / "summary.json", json.dumps(_json_safe(
                 {"scenarios": rows, "interrupted": interrupted,
-                 "total_wall_time": totals["waited"], "stage_seconds": totals["stages"]}),
+                 "total_wall_time": totals["waited"], "stage_seconds": totals["stages"],
+                 "worker_stage_seconds": totals["background"], "jobs": jobs}),
                 indent=2, allow_nan=False) + "\n")
+            from .report import write_index
+            page = write_index(out, rows, table,
+                               _run_settings(args, rows, fmu_paths, totals, jobs))
+            progress.heading(f"results page: {page}")
     except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -367,11 +399,54 @@ def main_run(args) -> int:
     return 1 if failed else 0
 
 
+def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
+    """What the results page states about the run (label -> text)."""
+    import platform
+    from datetime import datetime, timezone
+
+    from .cli import package_version
+
+    def distinct(key, fmt=str):
+        return ", ".join(sorted({fmt(m[key]) for m in rows if m.get(key) is not None})) or "-"
+
+    stages = ", ".join(f"{'simulation' if k == 'simulate' else k} {v:.1f} s"
+                       for k, v in totals["stages"].items())
+    return {
+        "scenarios": ", ".join(m["scenario"] for m in rows),
+        "coupling": distinct("coupling"),
+        "communication step [s]": distinct("step", lambda v: f"{v:g}"),
+        "simulated time per scenario [s]": distinct("simulated_time", lambda v: f"{v:g}"),
+        "figures": "no" if args.no_figures else "yes",
+        "animations": "no" if args.no_animation else "yes",
+        "FMUs": ", ".join(str(p) for p in fmu_paths.values()),
+        "waited [s]": f"{totals['waited']:.1f} ({stages}; other {totals['other']:.1f} s)",
+        "drawn by": (f"{jobs} worker processes, while the next scenario simulated ("
+                     + ", ".join(f"{k} {v:.1f} s" for k, v in totals["background"].items())
+                     + ")") if jobs else "this process, after each simulation",
+        "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "software": f"wacrobot {package_version()}, Python {platform.python_version()}, "
+                    f"{platform.system()} {platform.machine()}",
+    }
+
+
+def _non_negative_int(text):
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def register(subparsers):
     p = subparsers.add_parser(
         "run", help="run scenarios through the plant and controller FMUs",
         description="Run scenarios (shipped names or .toml files) through the FMUs; write "
-                    "result.csv, metrics.json, figures and an animation per scenario.")
+                    "result.csv, metrics.json, run.log, figures and an animation per scenario, "
+                    "and summary.md, summary.json and the page index.html over all of them.")
     p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help=f"scenario name ({', '.join(PAPER_SCENARIOS)}) or path to a .toml file")
     p.add_argument("--all", action="store_true", help="run every paper scenario")
@@ -393,7 +468,12 @@ def register(subparsers):
                    help="use the native C FMUs (wacrobot build --native) instead of pythonfmu's")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",
+                   help="worker processes drawing figures and animations while the next "
+                        "scenario simulates (default: 2 on a multi-core machine; 0: draw in "
+                        "this process, after each simulation)")
+    p.add_argument("--quiet", action="store_true",
+                   help="no stage lines, bars or totals (only the summary table and errors)")
     p.add_argument(OVERRIDE_FLAG, dest="allow_large_run", action="store_true",
                    help="run scenarios above the size limit of 1e6 steps (docs/scenarios.md)")
     p.set_defaults(func=main_run)

@@ -237,9 +237,11 @@ def register(subparsers):
         description="Largest stable communication step of a scenario's closed loop: linear "
                     "sampled-data analysis at the starting equilibrium and bisection on the "
                     "nonlinear in-process loop.")
-    p.add_argument("scenarios", nargs="*", default=["wheels"], metavar="SCENARIO")
+    p.add_argument("scenarios", nargs="*", default=["wheels"], metavar="SCENARIO",
+                   help="scenario name or path to a .toml file (default: wheels)")
     p.add_argument("--all", action="store_true", help="every paper scenario")
-    p.add_argument("--coupling", choices=COUPLINGS, nargs="+", default=list(COUPLINGS))
+    p.add_argument("--coupling", choices=COUPLINGS, nargs="+", default=list(COUPLINGS),
+                   help="coupling scheme(s) to analyse (default: both)")
     p.set_defaults(func=_cli_stability)
 
 

@@ -156,10 +156,12 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
 
 
 def register(subparsers):
-    p = subparsers.add_parser("build", help="build the plant, controller and reference FMUs",
-                              description="Build the FMI 2.0 FMUs: with pythonfmu (default), or "
-                                          "as native C FMUs (--native: ME + CS plant, no Python "
-                                          "needed by the host; needs a C compiler).")
+    p = subparsers.add_parser(
+        "build", help="build the three FMUs (plant, controller, reference source)",
+        description="Build the three FMI 2.0 FMUs, WAcrobotPlant.fmu, WAcrobotController.fmu "
+                    "and WAcrobotReference.fmu (the reference source of the SSP export): with "
+                    "pythonfmu (default), or as native C FMUs (--native: ME + CS plant, no "
+                    "Python needed by the host; needs a C compiler).")
     p.add_argument("--native", action="store_true",
                    help="build the native C FMUs (default folder build/fmu-native)")
     p.add_argument("--out", default=None,
