@@ -340,7 +340,7 @@ def main_run(args) -> int:
     from .render import Renderer
 
     draw = not (args.no_figures and args.no_animation)
-    jobs = (0 if args.jobs is None else args.jobs) if draw else 0
+    jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
     try:
         with OutputLock(out), InterruptFlag() as interrupt, \
                 Renderer(progress, jobs) as renderer:    # workers start before any FMU does
@@ -397,6 +397,18 @@ def main_run(args) -> int:
         print("wacrobot run: interrupted; later scenarios were not run", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 1 if failed else 0
+
+
+def default_jobs() -> int:
+    """Drawing workers when ``--jobs`` is not given: one per core, at most two.
+
+    Measured on 2 idle cores (docs/performance.md): ``run --all`` took 14.0 s with two workers
+    and 21.3 s drawing in-process; on cores that other work keeps busy the workers slow the
+    simulations instead, hence ``--jobs 0``.
+    """
+    import os
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(2, cores or 1))
 
 
 def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
@@ -470,8 +482,9 @@ def register(subparsers):
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",
                    help="worker processes drawing figures and animations while the next "
-                        "scenario simulates (default: 0, draw in this process after each "
-                        "simulation: faster on 2 shared cores, see docs/performance.md)")
+                        "scenario simulates (default: one per core, at most 2; 0 draws in this "
+                        "process after each simulation, faster on a machine whose cores are "
+                        "busy; see docs/performance.md)")
     p.add_argument("--quiet", action="store_true",
                    help="no stage lines, bars or totals (only the summary table and errors)")
     p.add_argument(OVERRIDE_FLAG, dest="allow_large_run", action="store_true",
