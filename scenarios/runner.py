@@ -62,12 +62,12 @@ def _newest_source_mtime() -> float:
 
 def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False) -> dict:
     """Paths of the FMUs in ``fmu_dir``, (re)built first if missing or older than the sources."""
+    from scenarios.packaging import stale_fmus
     from scenarios.packaging.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
     newest = _newest_source_mtime()
-    stale = [n for n in names if not (fmu_dir / f"{n}.fmu").is_file()
-             or (fmu_dir / f"{n}.fmu").stat().st_mtime < newest]
+    stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         if not quiet:
             print(f"building {', '.join(stale)} into {fmu_dir} ...", flush=True)

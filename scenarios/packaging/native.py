@@ -13,6 +13,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from . import stale_fmus
+
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
            "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus",
@@ -362,8 +364,7 @@ def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
     """
     fmu_dir = Path(fmu_dir)
     newest = _newest_native_source()
-    stale = [n for n in names if not (fmu_dir / f"{n}.fmu").is_file()
-             or (fmu_dir / f"{n}.fmu").stat().st_mtime < newest]
+    stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         if not quiet:
             print(f"building native {', '.join(stale)} into {fmu_dir} ...", flush=True)
