@@ -127,3 +127,45 @@ def test_invalid_master_arguments():
         Master([], [], [], [], step_size=1e-3, stop_time=1.0, coupling="random")
     with pytest.raises(ValueError, match="whole steps"):
         Master([], [], [], [], step_size=0.3, stop_time=1.0)
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_crossed_wiring_between_two_plants_matches_an_independent_loop(plant_fmu, coupling):
+    # Plant b is driven by plant a's arm angles in crossed order (a.theta3 -> b.tau1,
+    # a.theta2 -> b.tau2) and a by external torques listed in reverse: neither copy is one
+    # contiguous run, so the master's per-run copies are exercised against plant/ directly.
+    steps, h = 100, 1e-3
+    ext = np.column_stack([np.full(steps + 1, 0.02), 0.01 * np.cos(np.arange(steps + 1))])
+    master = Master(
+        [FMUSpec("a", str(plant_fmu), {"theta2_start": 0.01}),
+         FMUSpec("b", str(plant_fmu), {"theta2_start": -0.01})],
+        [("a.theta3", "b.tau1"), ("a.theta2", "b.tau2")],
+        ["a.tau2", "a.tau1"],
+        [("a_theta2", "a.theta2"), ("a_theta3", "a.theta3"), ("b_tau1", "b.tau1"),
+         ("b_tau2", "b.tau2"), ("b_theta2", "b.theta2"), ("b_theta1", "b.theta1")],
+        step_size=h, stop_time=steps * h, coupling=coupling)
+    result = master.run(ext)
+    assert result.ok, result.error
+
+    model = WAcrobotModel()
+    ya = (0.0, 0.01, 0.0, 0.0, 0.0, 0.0)
+    yb = (0.0, -0.01, 0.0, 0.0, 0.0, 0.0)
+    b_inputs = []
+    for k in range(steps):
+        ya_next = advance(model.derivatives, ya, ext[k, 1], ext[k, 0], h)
+        source = ya_next if coupling == "gauss-seidel" else ya
+        b_inputs.append((source[2], source[1]))
+        yb = advance(model.derivatives, yb, source[2], source[1], h)
+        ya = ya_next
+    b_inputs = np.array(b_inputs)
+    assert np.allclose(result.column("b_tau1")[:-1], b_inputs[:, 0], rtol=0, atol=1e-13)
+    assert np.allclose(result.column("b_tau2")[:-1], b_inputs[:, 1], rtol=0, atol=1e-13)
+    assert result.column("a_theta2")[-1] == pytest.approx(ya[1], abs=1e-12)
+    assert result.column("a_theta3")[-1] == pytest.approx(ya[2], abs=1e-12)
+    assert result.column("b_theta2")[-1] == pytest.approx(yb[1], abs=1e-12)
+    assert result.column("b_theta1")[-1] == pytest.approx(yb[0], abs=1e-12)
+    assert abs(yb[0]) > 1e-6    # b was really driven through the crossed connections
+    # Row k holds a's outputs at t_k; b's inputs are those of its step from t_k.
+    shift = 1 if coupling == "gauss-seidel" else 0
+    assert np.array_equal(result.column("b_tau1")[:-1],
+                          result.column("a_theta3")[shift:steps + shift])

@@ -37,8 +37,13 @@ for the step from t_k (the torque the plant actually receives). The last row, at
 the held inputs and feedthrough outputs of the last step.
 
 Hot loop. Values travel through one flat numpy array whose slices are handed to the FMI
-functions as C pointers; connections are fancy-index copies; the ctypes functions are called
-directly with status checks, so the master adds only a few microseconds per step to the FMUs.
+functions as C addresses. Connections and external inputs are copied as contiguous runs
+(slice views, one per run of consecutive indices); the three FMI calls of a step go through
+ctypes prototypes bound once per instance that take plain integer addresses (fmpy's own
+bindings convert pointer objects on every call, about a third of a microsecond each); the
+per-step record is one copy of the buffer into a block that becomes rows every ``chunk`` steps.
+Per step and FMU the master thus adds about 2 us to the FMU's own work (see
+``benchmarks/bench_native.py``: the native plumbing floor).
 """
 from __future__ import annotations
 
@@ -321,7 +326,7 @@ class _Layout:
 class _Instance:
     """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
 
-    def __init__(self, model: _Model, ports: dict, values, index, logger_callbacks):
+    def __init__(self, model: _Model, ports: dict, values, ext, index, logger_callbacks):
         from fmpy.fmi2 import FMU2Slave
 
         self.model = model
@@ -338,21 +343,36 @@ class _Instance:
         self.fatal = False
         for key, value in ports.items():
             setattr(self, key, value)
-        c_double_p = ctypes.POINTER(ctypes.c_double)
         self.n_in, self.n_out = len(self.inputs), len(self.outputs)
-        self.in_view = self.out_view = self.in_ptr = self.out_ptr = None
+        # The C addresses of this instance's input and output slices of the buffer, and of
+        # their value-reference arrays (kept alive here).
+        self.in_view = values[0:0]
+        self.out_view = values[0:0]
         if self.n_in:
             i0 = index[(self.name, self.inputs[0])]
             self.in_view = values[i0:i0 + self.n_in]
-            self.in_ptr = self.in_view.ctypes.data_as(c_double_p)
         if self.n_out:
             o0 = index[(self.name, self.outputs[0])]
             self.out_view = values[o0:o0 + self.n_out]
-            self.out_ptr = self.out_view.ctypes.data_as(c_double_p)
+        self.in_addr = self.in_view.ctypes.data
+        self.out_addr = self.out_view.ctypes.data
+        # Summing a memoryview is the cheapest finiteness test on a few doubles (~0.15 us
+        # against ~0.7 us for ndarray.sum).
+        self.out_memory = memoryview(self.out_view)
         self.in_vr = (ctypes.c_uint * self.n_in)(
             *[self.variables[v].valueReference for v in self.inputs])
         self.out_vr = (ctypes.c_uint * self.n_out)(
             *[self.variables[v].valueReference for v in self.outputs])
+        self.in_vr_addr = ctypes.addressof(self.in_vr)
+        self.out_vr_addr = ctypes.addressof(self.out_vr)
+        # Connections as (destination view, source view) pairs, one per contiguous run.
+        self.connection_runs = [(values[d:d + n], values[s:s + n])
+                                for d, s, n in _runs(self.dst_idx, self.src_idx)]
+        # External inputs: this instance's columns of the table, and per contiguous run
+        # (destination view, column block); row k of the block is the value at t_k.
+        self.ext_block = np.ascontiguousarray(ext[:, self.ext_cols])
+        self.ext_runs = [(values[d:d + n], self.ext_block[:, s:s + n])
+                         for d, s, n in _runs(self.ext_idx, np.arange(self.ext_idx.size))]
 
     def bind(self):
         """Look the FMI functions up once (after instantiation) for the hot loop."""
@@ -361,11 +381,35 @@ class _Instance:
         self.f_setup = dll.fmi2SetupExperiment
         self.f_enter = dll.fmi2EnterInitializationMode
         self.f_exit = dll.fmi2ExitInitializationMode
-        self.f_set = dll.fmi2SetReal
-        self.f_get = dll.fmi2GetReal
-        self.f_step = dll.fmi2DoStep
+        self.f_set = _SET_OR_GET_REAL(_address(dll.fmi2SetReal))
+        self.f_get = _SET_OR_GET_REAL(_address(dll.fmi2GetReal))
+        self.f_step = _DO_STEP(_address(dll.fmi2DoStep))
         self.f_term = dll.fmi2Terminate
         self.f_free = dll.fmi2FreeInstance
+
+
+# The hot-loop prototypes: component and arrays as plain addresses (see the module doc).
+# fmi2SetReal/fmi2GetReal(component, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[])
+_SET_OR_GET_REAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
+                                    ctypes.c_size_t, ctypes.c_void_p)
+# fmi2DoStep(component, currentCommunicationPoint, communicationStepSize, noSetFMUStatePrior)
+_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                            ctypes.c_int)
+
+
+def _address(function) -> int:
+    return ctypes.cast(function, ctypes.c_void_p).value
+
+
+def _runs(dst_idx, src_idx) -> list:
+    """``(dst_start, src_start, length)`` of the maximal runs where both indices go up by one."""
+    runs = []
+    for d, s in zip(dst_idx.tolist(), src_idx.tolist()):
+        if runs and d == runs[-1][0] + runs[-1][2] and s == runs[-1][1] + runs[-1][2]:
+            runs[-1][2] += 1
+        else:
+            runs.append([d, s, 1])
+    return [tuple(r) for r in runs]
 
 
 class Master:
@@ -492,7 +536,8 @@ class _Run:
         try:
             for name, model in master._models.items():
                 self.instances.append(_Instance(model, self.layout.ports[name], self.values,
-                                                self.layout.index, self.log.callbacks))
+                                                self.ext, self.layout.index,
+                                                self.log.callbacks))
             self.instantiate()
             self.initialise()
             done = self.step_all()
@@ -536,80 +581,134 @@ class _Run:
 
     def initialise(self):
         """Exit initialisation with the initial outputs propagated to the connected inputs."""
-        t0, values, ext = self.master.start_time, self.values, self.ext
+        t0, values = self.master.start_time, self.values
         ready = set()
         order = ([i for i in self.instances if not i.feedthrough]
                  + [i for i in self.instances if i.feedthrough])
         for inst in order:
             since = len(self.log.records)
-            self.gather_inputs(inst, values, ext, 0, available=ready)
+            self.gather_inputs(inst, values, 0, available=ready)
             self.set_inputs(inst, t0, since)
             self.check(inst, "fmi2ExitInitializationMode", inst.f_exit(inst.c), t0, since)
             self.get_outputs(inst, t0, since)
             ready.add(inst.name)
         for inst in self.instances:   # propagate initial outputs to every connected input
             since = len(self.log.records)
-            self.gather_inputs(inst, values, ext, 0)
+            self.gather_inputs(inst, values, 0)
             self.set_inputs(inst, t0, since)
 
     def step_all(self) -> int:
-        """Step from t0 to t_N filling the rows; return the number of steps (see module doc)."""
+        """Step from t0 to t_N filling the rows; return the number of steps (see module doc).
+
+        The loop body is the FMI calls of :meth:`set_inputs`, :meth:`do_step` and
+        :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
+        as much as the ctypes call itself. After each step the whole buffer is copied into
+        ``history`` (row j + 1 = after the j-th step of the block, row 0 = before its first);
+        :meth:`fill_rows` turns a block into rows before the sink or progress sees them.
+        """
         master, layout = self.master, self.layout
         h, t0, n = master.step_size, master.start_time, master.n_steps
-        values, ext, rows, instances = self.values, self.ext, self.rows, self.instances
-        pre_cols, pre_idx = layout.pre_cols, layout.pre_idx
-        post_cols, post_idx = layout.post_cols, layout.post_idx
+        values, rows, instances = self.values, self.rows, self.instances
         progress, sink, chunk = self.progress, self.sink, self.chunk
-        gather, set_inputs = self.gather_inputs, self.set_inputs
-        do_step, get_outputs = self.do_step, self.get_outputs
+        records, check, non_finite = self.log.records, self.check, self.non_finite
         jacobi = master.coupling == "jacobi"
-        k = 0
+        # What each instance's calls need, unpacked once (attribute lookups cost per step).
+        inputs_plan = [(inst, inst.c, inst.connection_runs, inst.ext_runs, inst.f_set,
+                        inst.n_in, inst.in_vr_addr, inst.in_addr) for inst in instances]
+        step_plan = [(inst, inst.c, inst.f_step) for inst in instances]
+        outputs_plan = [(inst, inst.c, inst.f_get, inst.n_out, inst.out_vr_addr, inst.out_addr,
+                         inst.out_memory) for inst in instances]
+        plan = [a + b[2:] + c[2:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
+        history = np.empty((min(chunk, n) + 1, layout.size))
+        history[0] = values
+        k = start = 0
+        filled = 0   # rows[:filled] are final
         self.t_loop = _time.perf_counter()
         try:
-            for k in range(n):
-                t = t0 + k * h
-                row = rows[k]
-                row[0] = t
-                row[pre_cols] = values[pre_idx]
-                if jacobi:
-                    for inst in instances:
-                        gather(inst, values, ext, k)
-                        set_inputs(inst, t)
-                    for inst in instances:
-                        do_step(inst, t, h)
-                    for inst in instances:
-                        get_outputs(inst, t + h)
-                else:
-                    for inst in instances:
-                        gather(inst, values, ext, k)
-                        set_inputs(inst, t)
-                        do_step(inst, t, h)
-                        get_outputs(inst, t + h)
-                row[post_cols] = values[post_idx]
-                if (k + 1) % chunk == 0:
-                    if progress is not None:
-                        progress(k + 1)
-                    if sink is not None:
-                        sink.write(rows[self.rows_written:k + 1])
-                        self.rows_written = k + 1
+            for start in range(0, n, chunk):
+                stop = min(start + chunk, n)
+                for k in range(start, stop):
+                    t = t0 + k * h
+                    since = len(records)
+                    if jacobi:
+                        for inst, c, conn, ext_runs, f_set, n_in, in_vr, in_p in inputs_plan:
+                            for dst, src in conn:
+                                dst[...] = src
+                            for dst, block in ext_runs:
+                                dst[...] = block[k]
+                            if n_in:
+                                status = f_set(c, in_vr, n_in, in_p)
+                                if status:
+                                    check(inst, "fmi2SetReal", status, t, since)
+                        for inst, c, f_step in step_plan:
+                            status = f_step(c, t, h, 1)
+                            if status:
+                                check(inst, "fmi2DoStep", status, t, since)
+                        for inst, c, f_get, n_out, out_vr, out_p, out_memory in outputs_plan:
+                            if n_out:
+                                status = f_get(c, out_vr, n_out, out_p)
+                                if status:
+                                    check(inst, "fmi2GetReal", status, t + h, since)
+                                total = sum(out_memory)
+                                if total - total != 0.0:   # NaN or inf (or an overflowing sum)
+                                    non_finite(inst, t + h)
+                    else:
+                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, in_p, f_step, f_get,
+                             n_out, out_vr, out_p, out_memory) in plan:
+                            for dst, src in conn:
+                                dst[...] = src
+                            for dst, block in ext_runs:
+                                dst[...] = block[k]
+                            if n_in:
+                                status = f_set(c, in_vr, n_in, in_p)
+                                if status:
+                                    check(inst, "fmi2SetReal", status, t, since)
+                            status = f_step(c, t, h, 1)
+                            if status:
+                                check(inst, "fmi2DoStep", status, t, since)
+                            if n_out:
+                                status = f_get(c, out_vr, n_out, out_p)
+                                if status:
+                                    check(inst, "fmi2GetReal", status, t + h, since)
+                                total = sum(out_memory)
+                                if total - total != 0.0:
+                                    non_finite(inst, t + h)
+                    history[k - start + 1] = values
+                self.fill_rows(history, start, stop)
+                filled = stop
+                history[0] = history[stop - start]
+                if progress is not None:
+                    progress(stop)
+                if sink is not None:
+                    sink.write(rows[self.rows_written:stop])
+                    self.rows_written = stop
             row = rows[n]
             row[0] = t0 + n * h
             for inst in instances:   # the references at t_N are known; nothing is stepped
-                if inst.ext_idx.size:
-                    values[inst.ext_idx] = ext[n, inst.ext_cols]
-            row[pre_cols] = values[pre_idx]
-            row[post_cols] = values[post_idx]
+                for dst, block in inst.ext_runs:
+                    dst[...] = block[n]
+            row[layout.pre_cols] = values[layout.pre_idx]
+            row[layout.post_cols] = values[layout.post_idx]
             self.t_loop_end = _time.perf_counter()
-            if progress is not None and n % chunk:
-                progress(n)
         except MasterError as exc:
             self.t_loop_end = _time.perf_counter()
             # Rows 0..k-1 are complete; row k was not finished (unless the error comes from the
             # progress callback, between steps, and says how many rows are complete).
+            if filled < k:
+                self.fill_rows(history, start, k)
             if getattr(exc, "rows_done", None) is None:
                 exc.rows_done = k
             raise
         return n
+
+    def fill_rows(self, history, start, stop):
+        """Rows ``start..stop-1`` from the buffer copies of their block (see :meth:`step_all`)."""
+        layout, h, t0 = self.layout, self.master.step_size, self.master.start_time
+        m = stop - start
+        block = self.rows[start:stop]
+        block[:, 0] = t0 + np.arange(start, stop) * h   # the same t_k = t0 + k h as the loop
+        block[:, layout.pre_cols] = history[:m][:, layout.pre_idx]
+        block[:, layout.post_cols] = history[1:m + 1][:, layout.post_idx]
 
     def shutdown(self):
         """Terminate and free every instance (see :func:`release_instance` for the rule)."""
@@ -651,43 +750,41 @@ class _Run:
         self.check(inst, f"{call}({name}={value!r})", status, t, since)
 
     @staticmethod
-    def gather_inputs(inst, values, ext, k, available=None):
+    def gather_inputs(inst, values, k, available=None):
         if available is None:
-            if inst.src_idx.size:
-                values[inst.dst_idx] = values[inst.src_idx]
+            for dst, src in inst.connection_runs:
+                dst[...] = src
         else:
             # Initialisation: only from sources that have already exited initialisation.
             for s, d, owner in zip(inst.src_idx, inst.dst_idx, inst.src_owner):
                 if owner in available:
                     values[d] = values[s]
-        if inst.ext_idx.size:
-            values[inst.ext_idx] = ext[k, inst.ext_cols]
+        for dst, block in inst.ext_runs:
+            dst[...] = block[k]
 
     def set_inputs(self, inst, t, since=None):
         if inst.n_in:
-            status = inst.f_set(inst.c, inst.in_vr, inst.n_in, inst.in_ptr)
+            status = inst.f_set(inst.c, inst.in_vr_addr, inst.n_in, inst.in_addr)
             if status:
                 self.check(inst, "fmi2SetReal", status, t, since)
 
     def get_outputs(self, inst, t, since=None):
         if inst.n_out:
-            status = inst.f_get(inst.c, inst.out_vr, inst.n_out, inst.out_ptr)
+            status = inst.f_get(inst.c, inst.out_vr_addr, inst.n_out, inst.out_addr)
             if status:
                 self.check(inst, "fmi2GetReal", status, t, since)
-            total = float(inst.out_view.sum())
-            if total - total != 0.0:   # NaN or inf somewhere (cheaper than isfinite().all())
-                bad = [f"{name} = {val}" for name, val in zip(inst.outputs, inst.out_view)
-                       if not math.isfinite(val)]
-                if bad:
-                    raise NonFiniteOutputError(inst.name, "fmi2GetReal", t,
-                                               "non-finite output: " + ", ".join(bad),
-                                               self.messages(inst.name, 0))
+            total = sum(inst.out_memory)
+            if total - total != 0.0:   # NaN or inf somewhere (or a sum that overflowed)
+                self.non_finite(inst, t)
 
-    def do_step(self, inst, t, h):
-        since = len(self.log.records)
-        status = inst.f_step(inst.c, t, h, 1)
-        if status:
-            self.check(inst, "fmi2DoStep", status, t, since)
+    def non_finite(self, inst, t):
+        """Raise :class:`NonFiniteOutputError` if an output of ``inst`` is NaN or infinite."""
+        bad = [f"{name} = {val}" for name, val in zip(inst.outputs, inst.out_view)
+               if not math.isfinite(val)]
+        if bad:
+            raise NonFiniteOutputError(inst.name, "fmi2GetReal", t,
+                                       "non-finite output: " + ", ".join(bad),
+                                       self.messages(inst.name, 0))
 
 
 def release_instance(inst, on_error=None):
