@@ -354,8 +354,6 @@ class _Instance:
         if self.n_out:
             o0 = index[(self.name, self.outputs[0])]
             self.out_view = values[o0:o0 + self.n_out]
-        self.in_addr = self.in_view.ctypes.data
-        self.out_addr = self.out_view.ctypes.data
         # Summing a memoryview is the cheapest finiteness test on a few doubles (~0.15 us
         # against ~0.7 us for ndarray.sum).
         self.out_memory = memoryview(self.out_view)
@@ -363,8 +361,13 @@ class _Instance:
             *[self.variables[v].valueReference for v in self.inputs])
         self.out_vr = (ctypes.c_uint * self.n_out)(
             *[self.variables[v].valueReference for v in self.outputs])
-        self.in_vr_addr = ctypes.addressof(self.in_vr)
-        self.out_vr_addr = ctypes.addressof(self.out_vr)
+        # The hot loop's arguments as ready ctypes objects (see _FMI_CALL).
+        self.in_vr_arg = ctypes.c_void_p(ctypes.addressof(self.in_vr))
+        self.n_in_arg = ctypes.c_size_t(self.n_in)
+        self.in_arg = ctypes.c_void_p(self.in_view.ctypes.data)
+        self.out_vr_arg = ctypes.c_void_p(ctypes.addressof(self.out_vr))
+        self.n_out_arg = ctypes.c_size_t(self.n_out)
+        self.out_arg = ctypes.c_void_p(self.out_view.ctypes.data)
         # Connections as (destination view, source view) pairs, one per contiguous run.
         self.connection_runs = [(values[d:d + n], values[s:s + n])
                                 for d, s, n in _runs(self.dst_idx, self.src_idx)]
@@ -381,20 +384,20 @@ class _Instance:
         self.f_setup = dll.fmi2SetupExperiment
         self.f_enter = dll.fmi2EnterInitializationMode
         self.f_exit = dll.fmi2ExitInitializationMode
-        self.f_set = _SET_OR_GET_REAL(_address(dll.fmi2SetReal))
-        self.f_get = _SET_OR_GET_REAL(_address(dll.fmi2GetReal))
-        self.f_step = _DO_STEP(_address(dll.fmi2DoStep))
+        self.c_arg = ctypes.c_void_p(self.c)
+        self.f_set = _FMI_CALL(_address(dll.fmi2SetReal))
+        self.f_get = _FMI_CALL(_address(dll.fmi2GetReal))
+        self.f_step = _FMI_CALL(_address(dll.fmi2DoStep))
         self.f_term = dll.fmi2Terminate
         self.f_free = dll.fmi2FreeInstance
 
 
-# The hot-loop prototypes: component and arrays as plain addresses (see the module doc).
-# fmi2SetReal/fmi2GetReal(component, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[])
-_SET_OR_GET_REAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p,
-                                    ctypes.c_size_t, ctypes.c_void_p)
-# fmi2DoStep(component, currentCommunicationPoint, communicationStepSize, noSetFMUStatePrior)
-_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                            ctypes.c_int)
+# The hot loop's FMI functions: fmi2Status result, no declared argument types, so every argument
+# is passed as a ready ctypes object of the C type (c_void_p, c_size_t, c_double, c_int) with no
+# conversion per call (fmpy's bindings convert on each call: ~0.2 us of the ~0.6 us a call costs).
+#   fmi2SetReal / fmi2GetReal(component, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[])
+#   fmi2DoStep(component, currentCommunicationPoint, communicationStepSize, noSetFMUStatePrior)
+_FMI_CALL = ctypes.CFUNCTYPE(ctypes.c_int)
 
 
 def _address(function) -> int:
@@ -613,12 +616,15 @@ class _Run:
         records, check, non_finite = self.log.records, self.check, self.non_finite
         jacobi = master.coupling == "jacobi"
         # What each instance's calls need, unpacked once (attribute lookups cost per step).
-        inputs_plan = [(inst, inst.c, inst.connection_runs, inst.ext_runs, inst.f_set,
-                        inst.n_in, inst.in_vr_addr, inst.in_addr) for inst in instances]
-        step_plan = [(inst, inst.c, inst.f_step) for inst in instances]
-        outputs_plan = [(inst, inst.c, inst.f_get, inst.n_out, inst.out_vr_addr, inst.out_addr,
+        inputs_plan = [(inst, inst.c_arg, inst.connection_runs, inst.ext_runs, inst.f_set,
+                        inst.n_in, inst.in_vr_arg, inst.n_in_arg, inst.in_arg)
+                       for inst in instances]
+        step_plan = [(inst, inst.c_arg, inst.f_step) for inst in instances]
+        outputs_plan = [(inst, inst.c_arg, inst.f_get, inst.n_out, inst.out_vr_arg,
+                         inst.n_out_arg, inst.out_arg,
                          inst.out_memory) for inst in instances]
         plan = [a + b[2:] + c[2:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
+        t_arg, h_arg, no_prior_state = ctypes.c_double(), ctypes.c_double(h), ctypes.c_int(1)
         history = np.empty((min(chunk, n) + 1, layout.size))
         history[0] = values
         k = start = 0
@@ -629,45 +635,48 @@ class _Run:
                 stop = min(start + chunk, n)
                 for k in range(start, stop):
                     t = t0 + k * h
+                    t_arg.value = t
                     since = len(records)
                     if jacobi:
-                        for inst, c, conn, ext_runs, f_set, n_in, in_vr, in_p in inputs_plan:
+                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, n_in_arg,
+                             in_p) in inputs_plan:
                             for dst, src in conn:
                                 dst[...] = src
                             for dst, block in ext_runs:
                                 dst[...] = block[k]
                             if n_in:
-                                status = f_set(c, in_vr, n_in, in_p)
+                                status = f_set(c, in_vr, n_in_arg, in_p)
                                 if status:
                                     check(inst, "fmi2SetReal", status, t, since)
                         for inst, c, f_step in step_plan:
-                            status = f_step(c, t, h, 1)
+                            status = f_step(c, t_arg, h_arg, no_prior_state)
                             if status:
                                 check(inst, "fmi2DoStep", status, t, since)
-                        for inst, c, f_get, n_out, out_vr, out_p, out_memory in outputs_plan:
+                        for (inst, c, f_get, n_out, out_vr, n_out_arg, out_p,
+                             out_memory) in outputs_plan:
                             if n_out:
-                                status = f_get(c, out_vr, n_out, out_p)
+                                status = f_get(c, out_vr, n_out_arg, out_p)
                                 if status:
                                     check(inst, "fmi2GetReal", status, t + h, since)
                                 total = sum(out_memory)
                                 if total - total != 0.0:   # NaN or inf (or an overflowing sum)
                                     non_finite(inst, t + h)
                     else:
-                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, in_p, f_step, f_get,
-                             n_out, out_vr, out_p, out_memory) in plan:
+                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, n_in_arg, in_p,
+                             f_step, f_get, n_out, out_vr, n_out_arg, out_p, out_memory) in plan:
                             for dst, src in conn:
                                 dst[...] = src
                             for dst, block in ext_runs:
                                 dst[...] = block[k]
                             if n_in:
-                                status = f_set(c, in_vr, n_in, in_p)
+                                status = f_set(c, in_vr, n_in_arg, in_p)
                                 if status:
                                     check(inst, "fmi2SetReal", status, t, since)
-                            status = f_step(c, t, h, 1)
+                            status = f_step(c, t_arg, h_arg, no_prior_state)
                             if status:
                                 check(inst, "fmi2DoStep", status, t, since)
                             if n_out:
-                                status = f_get(c, out_vr, n_out, out_p)
+                                status = f_get(c, out_vr, n_out_arg, out_p)
                                 if status:
                                     check(inst, "fmi2GetReal", status, t + h, since)
                                 total = sum(out_memory)
@@ -764,13 +773,13 @@ class _Run:
 
     def set_inputs(self, inst, t, since=None):
         if inst.n_in:
-            status = inst.f_set(inst.c, inst.in_vr_addr, inst.n_in, inst.in_addr)
+            status = inst.f_set(inst.c_arg, inst.in_vr_arg, inst.n_in_arg, inst.in_arg)
             if status:
                 self.check(inst, "fmi2SetReal", status, t, since)
 
     def get_outputs(self, inst, t, since=None):
         if inst.n_out:
-            status = inst.f_get(inst.c, inst.out_vr_addr, inst.n_out, inst.out_addr)
+            status = inst.f_get(inst.c_arg, inst.out_vr_arg, inst.n_out_arg, inst.out_arg)
             if status:
                 self.check(inst, "fmi2GetReal", status, t, since)
             total = sum(inst.out_memory)
