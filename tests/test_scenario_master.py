@@ -169,3 +169,26 @@ def test_crossed_wiring_between_two_plants_matches_an_independent_loop(plant_fmu
     shift = 1 if coupling == "gauss-seidel" else 0
     assert np.array_equal(result.column("b_tau1")[:-1],
                           result.column("a_theta3")[shift:steps + shift])
+
+
+@pytest.mark.parametrize("chunk", [0, -3, 2.5, True])
+def test_a_chunk_that_is_not_a_positive_whole_number_is_refused(plant_fmu, chunk):
+    with pytest.raises(ValueError, match="chunk must be a positive whole number"):
+        _plant_master(plant_fmu, {}, stop=0.01).run(np.zeros((11, 2)), chunk=chunk)
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 10, 11, 10_000])
+def test_rows_and_sink_blocks_do_not_depend_on_the_chunk(plant_fmu, chunk):
+    torques = np.column_stack([0.01 * np.sin(np.arange(11)), np.full(11, 0.02)])
+    master = _plant_master(plant_fmu, {"theta2_start": 0.01}, stop=0.01)
+    blocks, calls = [], []
+
+    class Sink:
+        def write(self, block):
+            blocks.append(np.array(block))
+
+    result = master.run(torques, sink=Sink(), progress=calls.append, chunk=chunk)
+    reference = master.run(torques, chunk=1000)
+    assert result.ok and np.array_equal(result.data, reference.data)
+    assert np.array_equal(np.vstack(blocks), result.data)     # every row once, in order
+    assert calls == list(range(chunk, 10, chunk)) + [10]      # after each block and the last

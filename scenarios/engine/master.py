@@ -485,10 +485,13 @@ class Master:
         external_values : ndarray, shape (n_steps + 1, len(external_inputs))
             Value of every external input at each communication point t_k.
         progress : callable, optional
-            ``progress(steps_done)`` called every ``chunk`` steps.
+            ``progress(steps_done)`` called every ``chunk`` steps and after the last.
         sink : object, optional
             With ``write(rows)`` (ndarray) called with each new block of rows as the run goes,
             and once more with the remaining rows when the run ends or fails.
+        chunk : int
+            Steps per block of rows (default 1000): the rows reach ``sink`` and ``progress`` is
+            called once per block.
 
         Returns
         -------
@@ -498,8 +501,12 @@ class Master:
         Raises
         ------
         ValueError
-            ``external_values`` has the wrong shape (nothing was run).
+            ``external_values`` has the wrong shape or ``chunk`` is not a positive integer
+            (nothing was run).
         """
+        if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+            raise ValueError(f"chunk must be a positive whole number of steps, got {chunk!r}")
+        chunk = int(chunk)
         external_values = np.asarray(external_values, dtype=float)
         expected = (self.n_steps + 1, len(self.external_inputs))
         if external_values.shape != expected:
