@@ -124,6 +124,26 @@ class TrackingController:
         ValueError
             For any invalid value (see the class).
         """
+        return cls(**cls._arguments(values))
+
+    @classmethod
+    def check_parameters(cls, values) -> None:
+        """Apply the rules of :meth:`from_parameters` without designing the gains (cheap): a
+        scenario is refused before any FMU starts.
+
+        Raises
+        ------
+        ValueError
+            For any invalid value (not for an LQR design that fails at a grid point).
+        """
+        args = cls._arguments(values)
+        _limit("tau1_max", args.pop("tau1_max"))
+        _limit("tau2_max", args.pop("tau2_max"))
+        GainSchedule.check_arguments(**args)
+
+    @staticmethod
+    def _arguments(values) -> dict:
+        """The constructor's keyword arguments for a set of controller-FMU parameter values."""
         get = _getter(values)
         lo, hi = get("schedule_min", 0.0), get("schedule_max", 0.0)
         n = get("schedule_points", DEFAULT_POINTS)
@@ -131,11 +151,12 @@ class TrackingController:
             lo = hi = None   # the tracked arm's default range
         tau1_max, tau2_max = (math.inf if v >= NO_LIMIT else v for v in
                               (get("tau1_max", NO_LIMIT), get("tau2_max", NO_LIMIT)))
-        return cls(WAcrobotParameters.from_values(values), get("tracked_arm", 1),
-                   Q=[get(f"Q{i}", DEFAULT_Q[i - 1]) for i in range(1, 7)],
-                   R=[get(f"R{i}", DEFAULT_R[i - 1]) for i in range(1, 3)],
-                   schedule_min=lo, schedule_max=hi, schedule_points=n,
-                   tau1_max=tau1_max, tau2_max=tau2_max)
+        return dict(params=WAcrobotParameters.from_values(values),
+                    tracked_arm=get("tracked_arm", 1),
+                    Q=[get(f"Q{i}", DEFAULT_Q[i - 1]) for i in range(1, 7)],
+                    R=[get(f"R{i}", DEFAULT_R[i - 1]) for i in range(1, 3)],
+                    schedule_min=lo, schedule_max=hi, schedule_points=n,
+                    tau1_max=tau1_max, tau2_max=tau2_max)
 
     def output(self, state, x_ref, v_ref, arm_ref, arm_rate_ref) -> ControlOutput:
         """Control torques and calculated references for one state and reference.

@@ -187,14 +187,8 @@ class GainSchedule:
                  Q=DEFAULT_Q, R=DEFAULT_R, schedule_min=None, schedule_max=None,
                  schedule_points=None):
         self.params = WAcrobotParameters() if params is None else params
-        self.tracked_arm = check_tracked_arm(tracked_arm)
-        self.Q = weight_matrix("Q", Q, 6, definite=False)
-        self.R = weight_matrix("R", R, 2, definite=True)
-        lo_default, hi_default = DEFAULT_SCHEDULE[self.tracked_arm]
-        lo = lo_default if schedule_min is None else float(schedule_min)
-        hi = hi_default if schedule_max is None else float(schedule_max)
-        n = DEFAULT_POINTS if schedule_points is None else schedule_points
-        self._check_range(lo, hi, n)
+        (self.tracked_arm, self.Q, self.R, lo, hi, n) = self.check_arguments(
+            self.params, tracked_arm, Q, R, schedule_min, schedule_max, schedule_points)
         self.schedule_min, self.schedule_max, self.schedule_points = lo, hi, int(n)
         self.grid = np.linspace(lo, hi, int(n)) if n > 1 else np.array([lo])
         model = WAcrobotModel(self.params)
@@ -204,19 +198,46 @@ class GainSchedule:
         self.margins = np.array([d[2] for d in designs])
         self._prepare_interpolation()
 
-    def _check_range(self, lo, hi, n):
-        name = TRACKED_ARMS[self.tracked_arm]
+    @classmethod
+    def check_arguments(cls, params, tracked_arm=1, Q=DEFAULT_Q, R=DEFAULT_R, schedule_min=None,
+                        schedule_max=None, schedule_points=None):
+        """Validate the arguments of the class without designing any gain (cheap).
+
+        Returns
+        -------
+        tuple
+            ``(tracked_arm, Q, R, schedule_min, schedule_max, schedule_points)`` with the
+            defaults filled in and Q, R as matrices.
+
+        Raises
+        ------
+        ValueError
+            As the class does for an invalid argument (not for a failing LQR design).
+        """
+        tracked_arm = check_tracked_arm(tracked_arm)
+        Q = weight_matrix("Q", Q, 6, definite=False)
+        R = weight_matrix("R", R, 2, definite=True)
+        lo_default, hi_default = DEFAULT_SCHEDULE[tracked_arm]
+        lo = lo_default if schedule_min is None else float(schedule_min)
+        hi = hi_default if schedule_max is None else float(schedule_max)
+        n = DEFAULT_POINTS if schedule_points is None else schedule_points
+        cls._check_range(params, tracked_arm, lo, hi, n)
+        return tracked_arm, Q, R, lo, hi, n
+
+    @staticmethod
+    def _check_range(params, tracked_arm, lo, hi, n):
+        name = TRACKED_ARMS[tracked_arm]
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_POINTS:
             raise ValueError(f"schedule_points = {n!r} must be an integer in 1..{MAX_POINTS}")
         for label, v in (("schedule_min", lo), ("schedule_max", hi)):
             if not math.isfinite(v):
                 raise ValueError(f"{label} = {v} must be finite")
-        limit = ManifoldReference(self.params, self.tracked_arm).limit
+        limit = ManifoldReference(params, tracked_arm).limit
         if not (-limit <= lo <= hi <= limit):
             raise ValueError(
                 f"schedule range [{lo:g}, {hi:g}] rad must satisfy "
                 f"-{limit:.6g} <= schedule_min <= schedule_max <= {limit:.6g} rad: the feasible "
-                f"range of {name} on the manifold (C = {parameter_C(self.params):.6g})")
+                f"range of {name} on the manifold (C = {parameter_C(params):.6g})")
         if n == 1 and lo != hi:
             raise ValueError("schedule_points = 1 (a fixed gain) needs schedule_min == schedule_max")
         if n > 1 and not lo < hi:

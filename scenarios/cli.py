@@ -39,6 +39,29 @@ def package_version() -> str:
         return "unknown (not installed; run python -m pip install -e .)"
 
 
+class OneLineErrorParser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line on stderr (exit 2), not the usage block.
+
+    Every subcommand's parser is of this class too (``add_subparsers`` uses the parent's).
+    """
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def non_negative_number(text) -> float:
+    """argparse type: a finite number >= 0 (a tolerance); else a one-line usage error."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every command of :data:`COMMAND_MODULES`.
 
@@ -50,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     """
     from scenarios.packaging import PackagingError
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrorParser(
         prog="wacrobot",
         description="WAcrobot FMI co-simulation: build the FMUs, verify the plant, run scenarios.")
     parser.add_argument("--version", action="version",

@@ -13,7 +13,7 @@ import os
 from dataclasses import dataclass
 
 __all__ = ["RunEstimate", "RunTooLarge", "estimate", "check_run_size", "check_fmu", "check_ssp",
-           "MAX_STEPS",
+           "check_process_count", "usable_cores", "MAX_STEPS", "PROCESSES_PER_CORE",
            "STEP_US", "CSV_BYTES_PER_VALUE", "OVERRIDE_FLAG"]
 
 #: Most communication steps a run may take without ``--allow-large-run``: 1e6 is 1000 s at the
@@ -26,6 +26,11 @@ OVERRIDE_FLAG = "--allow-large-run"
 STEP_US = 80.0
 #: Bytes per value in result.csv (%.17g plus a comma).
 CSV_BYTES_PER_VALUE = 23
+#: Most local worker processes per core a command may start (``run --jobs``, ``sweep
+#: --workers``): more only share the same cores, and each costs a Python process (~100 MB with
+#: the FMUs); a mistyped 1000000 would otherwise start processes until the machine runs out
+#: of memory.
+PROCESSES_PER_CORE = 4
 
 
 class RunTooLarge(ValueError):
@@ -115,6 +120,32 @@ def _duration(seconds) -> str:
         return f"{seconds / 60:.3g} min"
     hours = seconds / 3600
     return f"{hours:.3g} h" if hours < 48 or not math.isfinite(hours) else f"{hours / 24:.3g} days"
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def check_process_count(option, count) -> int:
+    """``count`` if a command may start that many local worker processes, else ValueError.
+
+    Parameters
+    ----------
+    option : str
+        The option that asked for them (``--jobs``), named in the message.
+    count : int
+        Processes asked for; at most :data:`PROCESSES_PER_CORE` per usable core.
+    """
+    cores = usable_cores()
+    most = PROCESSES_PER_CORE * cores
+    if count > most:
+        raise ValueError(f"{option} {count} is more than {most} local processes "
+                         f"({PROCESSES_PER_CORE} per core, {cores} core"
+                         f"{'s' if cores != 1 else ''} here)")
+    return count
 
 
 def check_fmu(path, model_name, required=()):

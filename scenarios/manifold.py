@@ -8,6 +8,8 @@ Table 2, and every curve comes from ``plant``'s manifold functions over their fe
 """
 from __future__ import annotations
 
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -80,18 +82,24 @@ def register(subparsers):
 
 
 def _cli_manifold(args) -> int:
-    bad = [c for c in args.c_values if not c > 0.0]
+    bad = [c for c in args.c_values if not (math.isfinite(c) and c > 0.0)]
     if bad:
-        print(f"error: --C values must be positive, got {bad}")
+        print(f"error: --C values must be finite and positive, got {bad}", file=sys.stderr)
         return 2
     out = Path(args.out)
     if out.is_dir() or not out.suffix:
         # `--out results` means the folder, as for `wacrobot run --out`.
         out = out / DEFAULT_OUT.name
     if out.suffix.lower() != ".png":
-        print(f"error: --out {args.out}: the figure is a PNG file (or give a folder)")
+        print(f"error: --out {args.out}: the figure is a PNG file (or give a folder)",
+              file=sys.stderr)
+        return 2
+    try:
+        figure = manifold_figure(args.c_values)
+    except ValueError as exc:   # a C no valid parameter set has (ParameterError is one)
+        print(f"error: --C {' '.join(f'{c:g}' for c in args.c_values)}: {exc}", file=sys.stderr)
         return 2
     out.parent.mkdir(parents=True, exist_ok=True)
-    manifold_figure(args.c_values).savefig(out)
+    figure.savefig(out)
     print(f"wrote {out}")
     return 0

@@ -183,7 +183,15 @@ def _cli(args) -> int:
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR)
+    from .limits import check_fmu
+    from .run_output import OutputError
+    try:
+        fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR)
+        for name, path in fmu_paths.items():
+            check_fmu(path, name)
+    except (OutputError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         rows = compare_modes(scenarios, fmu_paths, args.out, args.coupling,
                              figures=not args.no_figures)

@@ -61,7 +61,13 @@ def _newest_source_mtime() -> float:
 
 
 def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False) -> dict:
-    """Paths of the FMUs in ``fmu_dir``, (re)built first if missing or older than the sources."""
+    """Paths of the FMUs in ``fmu_dir``, (re)built first if missing or older than the sources.
+
+    Raises
+    ------
+    scenarios.run_output.OutputError
+        If a build is needed and ``fmu_dir`` is not a folder that can be written (bad input).
+    """
     from scenarios.packaging import stale_fmus
     from scenarios.packaging.build import build_fmus
 
@@ -69,6 +75,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     newest = _newest_source_mtime()
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
+        prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building {', '.join(stale)} into {fmu_dir} ...", flush=True)
         build_fmus(fmu_dir, names=stale)
@@ -326,6 +333,9 @@ def main_run(args) -> int:
                                            names=(PLANT, CONTROLLER), quiet=args.quiet)
         else:
             fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
+    except OutputError as exc:
+        print(f"error: --fmu-dir: {exc}", file=sys.stderr)
+        return 2
     except Exception as exc:
         print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
@@ -450,7 +460,11 @@ def _non_negative_int(text):
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+    from .limits import check_process_count
+    try:
+        return check_process_count("--jobs", value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def register(subparsers):

@@ -304,7 +304,7 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                             "(absolute second-arm angle theta3_abs)")
     tracked_arm = data["tracked_arm"]
     if isinstance(tracked_arm, bool) or tracked_arm not in (1, 2):
-        raise ScenarioError(source, "tracked_arm", f"{tracked_arm!r} is not 1 (first arm theta2) "
+        raise ScenarioError(source, "tracked_arm", f"{_shown(tracked_arm)} is not 1 (first arm theta2) "
                             "or 2 (absolute second-arm angle theta3_abs)")
     step = _positive(source, "step", data.get("step", DEFAULT_STEP))
     start_time = _number(source, "start_time", data.get("start_time", 0.0))
@@ -330,9 +330,17 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                             f"{plant_parameters['max_substep']}")
     try:
         plant_p = _model_parameters(plant_parameters)
-        design_p = _model_parameters(controller_parameters)
     except ParameterError as exc:
-        raise ScenarioError(source, "plant/controller", str(exc)) from None
+        raise ScenarioError(source, "plant", str(exc)) from None
+    try:
+        design_p = _model_parameters(controller_parameters)
+        # The controller FMU's own rules (weights, schedule, torque limits), applied here so
+        # that a bad value is refused before any FMU starts instead of as an fmi2Fatal.
+        from controller import TrackingController
+        TrackingController.check_parameters({**controller_parameters,
+                                             "tracked_arm": int(tracked_arm)})
+    except ValueError as exc:   # ParameterError is one
+        raise ScenarioError(source, "controller", str(exc)) from None
 
     wheel = _trajectory(source, "wheel", data.get("wheel", {"start": 0.0, "end": 0.0}),
                         start_time)
@@ -375,6 +383,14 @@ def _model_parameters(overrides) -> WAcrobotParameters:
 
 
 # -- validation helpers -------------------------------------------------------------------------
+def _shown(value) -> str:
+    """``repr(value)`` shortened (a few items of a list, the start of a long string): a message
+    stays one readable line whatever the file holds."""
+    import reprlib
+
+    return reprlib.repr(value)
+
+
 def _unknown(source, prefix, table, allowed):
     for key in table:
         if key not in allowed:
@@ -385,13 +401,13 @@ def _unknown(source, prefix, table, allowed):
 
 def _string(source, key, value):
     if not isinstance(value, str):
-        raise ScenarioError(source, key, f"must be a string, got {value!r}")
+        raise ScenarioError(source, key, f"must be a string, got {_shown(value)}")
     return value
 
 
 def _number(source, key, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(source, key, f"must be a number, got {value!r}")
+        raise ScenarioError(source, key, f"must be a number, got {_shown(value)}")
     value = float(value)
     if not math.isfinite(value):
         raise ScenarioError(source, key, f"must be finite, got {value}")
@@ -407,13 +423,13 @@ def _positive(source, key, value):
 
 def _coupling(source, key, value):
     if value not in COUPLINGS:
-        raise ScenarioError(source, key, f"{value!r} is not one of {', '.join(COUPLINGS)}")
+        raise ScenarioError(source, key, f"{_shown(value)} is not one of {', '.join(COUPLINGS)}")
     return value
 
 
 def _mode(source, key, value):
     if value not in MODES:
-        raise ScenarioError(source, key, f"{value!r} is not one of "
+        raise ScenarioError(source, key, f"{_shown(value)} is not one of "
                             + ", ".join(f'"{m}"' for m in MODES))
     return value
 
@@ -434,13 +450,13 @@ def _overrides(source, section, table, allowed, integers):
         if key in _BOOLEAN_KEYS:
             if not isinstance(value, bool):
                 raise ScenarioError(source, f"{section}.{key}",
-                                    f"must be true or false, got {value!r}")
+                                    f"must be true or false, got {_shown(value)}")
             out[key] = value
         elif key in integers:
             # 1 is a fixed gain (GainSchedule); it then needs schedule_min = schedule_max.
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ScenarioError(source, f"{section}.{key}",
-                                    f"must be an integer >= 1, got {value!r}")
+                                    f"must be an integer >= 1, got {_shown(value)}")
             out[key] = int(value)
         else:
             out[key] = _number(source, f"{section}.{key}", value)
@@ -489,6 +505,9 @@ def _check_timing(s: Scenario):
                             f"resolve only {resolution / 1000.0:g} s: the step {s.step:g} s "
                             f"would be lost in rounding (it must be >= {resolution:g} s)")
     n = (s.stop_time - s.start_time) / s.step
+    if round(n) < 1:   # would pass the divisibility test below
+        raise ScenarioError(s.source, "step", f"{s.step:g} s is longer than the run "
+                            f"{s.start_time}..{s.stop_time} s")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise ScenarioError(s.source, "step", f"{s.step} s does not divide the run "
                             f"{s.start_time}..{s.stop_time} s into whole steps")

@@ -266,7 +266,11 @@ def _cli_stability(args) -> int:
             except ValueError as exc:
                 print(f"error: scenario {s.name}: {exc}", file=sys.stderr)
                 return 2
-            nonlin = nonlinear_step_limit(s, coupling)
+            try:
+                nonlin = nonlinear_step_limit(s, coupling)
+            except ValueError as exc:   # unstable even at the smallest step tried
+                print(f"error: scenario {s.name}: {exc}", file=sys.stderr)
+                return 1
             print(f"| {s.name} | {coupling} | {1e3 * lin:.3f} | {1e3 * path:.3f} | "
                   f"{1e3 * nonlin:.3f} |", flush=True)
     return 0

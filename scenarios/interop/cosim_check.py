@@ -277,6 +277,8 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
 
 
 def register(subparsers):
+    from scenarios.cli import non_negative_number
+
     p = subparsers.add_parser(
         "cosim-check", help="run a scenario in libcosim from its SSP and compare with fmpy",
         description="Export the scenario as SSP, run it in libcosim (OSP) and in the fmpy "
@@ -293,8 +295,9 @@ def register(subparsers):
     p.add_argument("--native", action="store_true",
                    help="check the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")
-    p.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
-                   help="largest allowed difference (default: %(default)g)")
+    p.add_argument("--tolerance", type=non_negative_number, default=DEFAULT_TOLERANCE,
+                   help="largest allowed difference, in each signal's unit (rad, rad/s, m, "
+                        "N.m; default: %(default)g)")
     p.set_defaults(func=_cli_check)
 
 

@@ -366,6 +366,8 @@ def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
     newest = _newest_native_source()
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
+        from scenarios.run_output import prepare_output_folder
+        prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building native {', '.join(stale)} into {fmu_dir} ...", flush=True)
         for name in stale:

@@ -14,6 +14,7 @@ def _error(message) -> int:
 
 
 def main_sweep(args) -> int:
+    from ..run_output import OutputError
     from ..runner import CONTROLLER, DEFAULT_FMU_DIR, PLANT, ensure_fmus
     from .driver import SweepStateError, run_sweep
     from .spec import SweepError, load_sweep
@@ -27,6 +28,18 @@ def main_sweep(args) -> int:
         return _error(exc)
     if args.workers is not None and args.workers < 1:
         return _error(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None:
+        from ..limits import check_process_count
+        try:
+            check_process_count("--workers", args.workers)
+        except ValueError as exc:
+            return _error(f"{exc}; a larger cluster is reached with --scheduler")
+    if args.scheduler is not None:
+        try:
+            _check_scheduler_address(args.scheduler)
+        except ValueError as exc:
+            return _error(f"--scheduler {args.scheduler!r} is not a Dask scheduler address "
+                          f"({exc}); give e.g. tcp://10.0.0.5:8786")
     out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.file).stem}"
     fmu_paths = None
     try:
@@ -36,6 +49,8 @@ def main_sweep(args) -> int:
             from ..packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
             fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
                                            names=(PLANT, CONTROLLER), quiet=args.quiet)
+    except OutputError as exc:
+        return _error(f"--fmu-dir: {exc}")
     except Exception as exc:
         print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
@@ -63,6 +78,19 @@ def main_sweep(args) -> int:
               f"{f', {outcome.skipped} already in the table' if outcome.skipped else ''}) -> "
               f"{out / 'samples.csv'}, {summary}")
     return 0
+
+
+def _check_scheduler_address(address):
+    """Raise ValueError unless ``address`` parses as a Dask address with a known scheme (and a
+    host and port for the network schemes), before anything is written or connected."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    scheme, location = parse_address(address)
+    if scheme not in backends:
+        raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(sorted(backends))}")
+    if scheme in ("tcp", "tls", "ws", "wss"):
+        parse_host_port(location)
 
 
 def _sweep_path(text) -> Path:

@@ -71,6 +71,10 @@ _TOP_KEYS = {"scenario", "samples", "seed", "description", "set", "vary", "limit
 _NO_BASE = {"controller.schedule_min", "controller.schedule_max", "controller.tau1_max",
             "controller.tau2_max"}
 DEFAULT_FALL_ANGLE = math.pi / 2
+#: Most runs a sweep may have (draws x grid points): each run is one simulation of about a
+#: second, so 1e6 runs are days of a large cluster; the ids of the runs still to do are held in
+#: memory, and 1e12 of them would exhaust it before the first run.
+MAX_RUNS = 1_000_000
 #: Top-level scenario keys that may vary (the others name the task itself).
 _VARIABLE_TOP_KEYS = ("step", "stop_time", "coupling")
 _FIXED_TOP_KEYS = ("name", "description", "tracked_arm", "start_time")
@@ -170,7 +174,7 @@ class Sweep:
             raise SweepError(self.source, "samples", f"must be an integer >= 1, got {draws!r}")
         if not self.random_axes:
             raise SweepError(self.source, "samples", "no key is random: nothing to draw")
-        return dataclasses.replace(self, draws=draws)
+        return _check_size(dataclasses.replace(self, draws=draws))
 
     @property
     def keys(self) -> tuple:
@@ -329,6 +333,16 @@ def sweep_from_dict(data: dict, source="<dict>", base_dir=None) -> Sweep:
                   scenario_name=scenario_name, axes=axes, draws=draws, seed=seed, limits=limits,
                   fall_angle=fall_angle, fingerprint=fingerprint)
     _check_values(sweep)
+    return _check_size(sweep)
+
+
+def _check_size(sweep) -> "Sweep":
+    """``sweep`` if it has at most :data:`MAX_RUNS` runs, else :class:`SweepError`."""
+    if sweep.size > MAX_RUNS:
+        key = "samples" if sweep.draws > 1 else "vary"
+        raise SweepError(sweep.source, key, f"{sweep.size:,} runs ({sweep.draws:,} draws x "
+                         f"{sweep.grid_size:,} grid points) are more than the {MAX_RUNS:,} a "
+                         "sweep may have: use fewer samples or grid values")
     return sweep
 
 

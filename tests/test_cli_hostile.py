@@ -1,0 +1,215 @@
+"""Hostile and careless command lines, found by an outside-in audit of every ``wacrobot`` command.
+
+Each case is a mistake that once escaped the project's rules (a traceback, a usage block, a
+fork bomb, a run that started and failed as fmi2Fatal, a file written before the refusal): it
+must now be one line on stderr with exit code 2 (bad input) or 1 (a failed analysis), and
+nothing on disk may change, inside the working folder or out of it. All of them are refused
+before any FMU runs, so the file takes seconds.
+"""
+from __future__ import annotations
+
+import pytest
+
+from tests.test_integrity import _write, changed, snapshot
+
+#: Quasi-static, 0.5 s, a small first-arm move: valid except for the key a case adds.
+SHORT = """tracked_arm = 1
+stop_time = 0.5
+[arm]
+start = 0.0
+end = 0.2
+duration = 0.4
+blend = 0.1
+"""
+#: The first arm to 1.4 rad in 0.1 s: the loop diverges at any step (quasi-static).
+TOO_FAST = """tracked_arm = 1
+stop_time = 0.3
+[arm]
+start = 0.0
+end = 1.4
+duration = 0.1
+blend = 0.05
+"""
+
+
+def _toml(tmp, text, section="", **keys):
+    """A scenario file: ``SHORT`` plus ``keys`` (in ``[section]`` if given)."""
+    extra = (f"[{section}]\n" if section else "") + "".join(f"{k} = {v}\n" for k, v in keys.items())
+    body = SHORT + extra if section else extra + SHORT
+    return _write(tmp / "case.toml", body)
+
+
+def _run(*argv):
+    return lambda t, f: ["run", *[a(t) if callable(a) else a for a in argv], "--out", t / "out",
+                         "--fmu-dir", f, "--quiet", "--no-figures", "--no-animation"]
+
+
+def _a_file(t):
+    return _write(t / "plain.txt", "not a folder")
+
+
+#: (id, setup(tmp, fmu_dir) -> argv, exit code, stderr fragment)
+CASES = [
+    # A step longer than the run passed the whole-steps test (12 / 1e300 rounds to 0 steps) and
+    # the master raised a traceback after the scenario folder had been started.
+    ("step-longer-than-run", _run("wheels", "--step", "1e300"), 2, "longer than the run"),
+    ("step-1e8", _run("wheels", "--step", "1e8"), 2, "longer than the run"),
+    ("step-in-file-longer-than-run", lambda t, f: _run(_toml(t, "", step=5.0))(t, f), 2,
+     "key 'step': 5 s is longer than the run"),
+    # --jobs 1000000 started processes until the machine ran out of memory.
+    ("jobs-million", _run("wheels", "--jobs", "1000000"), 2, "more than"),
+    ("sweep-workers-100000",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--workers", "100000", "--engine",
+                   "inprocess", "--out", t / "sw", "--quiet"], 2, "more than"),
+    # --samples 1e12 was killed by the kernel (out of memory) after writing sweep.json.
+    ("sweep-samples-1e12",
+     lambda t, f: ["sweep", "mismatch", "--samples", str(10 ** 12), "--workers", "1", "--engine",
+                   "inprocess", "--out", t / "sw", "--quiet"], 2,
+     "are more than the 1,000,000 a sweep may have"),
+    # A malformed scheduler address was a ValueError traceback after sweep.json was written.
+    ("sweep-scheduler-no-port",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "notanaddress",
+                   "--engine", "inprocess", "--out", t / "sw", "--quiet"], 2,
+     "not a Dask scheduler address"),
+    ("sweep-scheduler-unknown-scheme",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "foo://h:1",
+                   "--engine", "inprocess", "--out", t / "sw", "--quiet"], 2, "unknown scheme"),
+    # Invalid controller parameters reached the FMU: fmi2Fatal at initialisation, exit 1,
+    # a multi-line traceback-like log and a results folder for a run that never was.
+    ("controller-Q-negative", lambda t, f: _run(_toml(t, "", section="controller", Q1=-10.0))(t, f),
+     2, "key 'controller': Q1 = -10 must be non-negative"),
+    ("controller-R-zero", lambda t, f: _run(_toml(t, "", section="controller", R2=0.0))(t, f),
+     2, "key 'controller': R2 = 0 must be positive"),
+    ("controller-schedule-points-huge",
+     lambda t, f: _run(_toml(t, "", section="controller", schedule_points=10 ** 8))(t, f), 2,
+     "schedule_points = 100000000 must be an integer in 1..2001"),
+    ("controller-schedule-reversed",
+     lambda t, f: _run(_toml(t, "", section="controller", schedule_min=1.0,
+                             schedule_max=-1.0))(t, f), 2, "schedule range [1, -1] rad"),
+    ("controller-schedule-beyond-manifold",
+     lambda t, f: _run(_toml(t, "", section="controller", schedule_min=-2.0,
+                             schedule_max=2.0))(t, f), 2, "the feasible range of theta2"),
+    ("controller-tau-limit-zero",
+     lambda t, f: _run(_toml(t, "", section="controller", tau2_max=0.0))(t, f), 2,
+     "tau2_max = 0.0 N.m must be positive"),
+    # The key was 'plant/controller' for either table.
+    ("plant-mass-negative", lambda t, f: _run(_toml(t, "", section="plant", m1=-1.0))(t, f), 2,
+     "key 'plant': parameter m1 = -1.0 kg must be positive"),
+    ("design-mass-zero", lambda t, f: _run(_toml(t, "", section="controller", m3=0.0))(t, f), 2,
+     "key 'controller': parameter m3 = 0.0 kg must be positive"),
+    # A 100 000-element array was echoed whole: a 500 kB "line".
+    ("huge-array-value",
+     lambda t, f: _run(_write(t / "arr.toml", "tracked_arm = 1\nstop_time = ["
+                              + ", ".join(["1.0"] * 100_000) + "]\n"))(t, f), 2,
+     "must be a number, got [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, ...]"),
+    # --fmu-dir naming a file: "could not build the FMUs: [Errno 17] File exists", exit 1.
+    ("run-fmu-dir-is-a-file", lambda t, f: ["run", "wheels", "--out", t / "out", "--fmu-dir",
+                                            _a_file(t), "--quiet"], 2, "--fmu-dir"),
+    ("compare-modes-fmu-dir-is-a-file",
+     lambda t, f: ["compare-modes", "wheels", "--out", t / "m", "--fmu-dir", _a_file(t)], 2,
+     "a file of that name"),
+    ("compare-modes-controller-as-plant",
+     lambda t, f: ["compare-modes", "wheels", "--out", t / "m", "--fmu-dir",
+                   _swapped(t, f)], 2, "expected 'WAcrobotPlant'"),
+    ("sweep-fmu-dir-is-a-file",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--workers", "1", "--fmu-dir",
+                   _a_file(t), "--out", t / "sw", "--quiet"], 2, "--fmu-dir"),
+    # A negative or NaN tolerance made every signal FAIL (exit 1) instead of a usage error.
+    ("cosim-tolerance-negative", lambda t, f: ["cosim-check", "wheels", "--tolerance", "-1"], 2,
+     "argument --tolerance: must be a finite number >= 0"),
+    ("cosim-tolerance-nan", lambda t, f: ["cosim-check", "wheels", "--tolerance", "nan"], 2,
+     "argument --tolerance"),
+    # manifold: C = inf was a ParameterError traceback; its other errors went to stdout.
+    ("manifold-C-inf", lambda t, f: ["manifold", "--C", "inf", "--out", t / "m.png"], 2,
+     "finite and positive"),
+    ("manifold-C-negative", lambda t, f: ["manifold", "--C", "-1", "--out", t / "m.png"], 2,
+     "finite and positive"),
+    ("manifold-out-not-png", lambda t, f: ["manifold", "--out", t / "m.txt"], 2, "PNG file"),
+    # argparse printed its usage block (7 lines) before the one line that matters.
+    ("usage-step-not-a-number", _run("wheels", "--step", "abc"), 2,
+     "argument --step: invalid float value: 'abc'"),
+    ("usage-unknown-option", lambda t, f: ["run", "wheels", "--stepp", "0.001"], 2,
+     "unrecognized arguments"),
+    ("usage-unknown-command", lambda t, f: ["runn", "wheels"], 2, "invalid choice"),
+    ("usage-jobs-negative", _run("wheels", "--jobs", "-1"), 2, "must be >= 0"),
+]
+
+
+def _swapped(tmp, fmu_dir):
+    bad = tmp / "fmus"
+    bad.mkdir()
+    data = (fmu_dir / "WAcrobotController.fmu").read_bytes()
+    (bad / "WAcrobotPlant.fmu").write_bytes(data)
+    (bad / "WAcrobotController.fmu").write_bytes(data)
+    return bad
+
+
+def _cli(argv, capsys):
+    from scenarios.cli import main
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:   # argparse's usage errors
+        code = exc.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_hostile_input_is_one_line_and_changes_nothing(case, tmp_path, fmu_dir, capsys,
+                                                       monkeypatch):
+    name, setup, expected, fragment = case
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)   # anything written relative to the cwd would show up here
+    argv = setup(work, fmu_dir)
+    before = snapshot(tmp_path)
+    code, out, err = _cli(argv, capsys)
+    assert code == expected, (out, err)
+    assert fragment in err, err
+    assert "Traceback" not in err + out
+    assert len(err.strip().splitlines()) == 1, err
+    assert len(err) < 600, err
+    assert changed(before, snapshot(tmp_path)) == []
+
+
+def test_process_limit_follows_the_cores(monkeypatch):
+    """The one rule for --jobs and --workers: at most PROCESSES_PER_CORE per usable core."""
+    from scenarios import limits
+
+    monkeypatch.setattr(limits, "usable_cores", lambda: 3)
+    assert limits.check_process_count("--jobs", 12) == 12
+    with pytest.raises(ValueError, match=r"--jobs 13 is more than 12 local processes \(4 per "
+                                         r"core, 3 cores here\)"):
+        limits.check_process_count("--jobs", 13)
+
+
+def test_controller_checks_are_the_fmu_rules_without_the_design():
+    """check_parameters refuses what from_parameters refuses, and accepts what it accepts."""
+    from controller import TrackingController
+
+    good = {"tracked_arm": 2, "Q1": 5.0, "schedule_points": 1, "schedule_min": 0.1,
+            "schedule_max": 0.1, "tau1_max": 2.0}
+    TrackingController.check_parameters(good)
+    assert TrackingController.from_parameters(good).schedule.grid.tolist() == [0.1]
+    for bad in ({"Q3": float("nan")}, {"R1": -1.0}, {"schedule_points": 0},
+                {"tracked_arm": 3}, {"tau1_max": float("nan")},
+                {"schedule_points": 1, "schedule_min": 0.0, "schedule_max": 0.5}):
+        with pytest.raises(ValueError) as checked:
+            TrackingController.check_parameters(bad)
+        with pytest.raises(ValueError) as built:
+            TrackingController.from_parameters(bad)
+        assert str(checked.value) == str(built.value)
+
+
+def test_stability_of_a_diverging_task_is_one_line(tmp_path, capsys, monkeypatch):
+    """A task unstable even at 1 ms was a ValueError traceback from the bisection; now exit 1
+    (the analysis ran and failed) with one line. The linear analysis along the path (tens of
+    seconds on a busy machine, not what is tested) is replaced by a constant."""
+    from scenarios import stability
+
+    monkeypatch.setattr(stability, "path_linear_step_limit", lambda s, coupling: 0.004)
+    code, out, err = _cli(["stability", _write(tmp_path / "fast.toml", TOO_FAST), "--coupling",
+                           "jacobi"], capsys)
+    assert code == 1, (out, err)
+    assert err.strip() == "error: scenario fast: fast/jacobi is not stable at h = 0.001 s"
+    assert "Traceback" not in out
