@@ -304,7 +304,7 @@ def test_fmu_state_round_trip_and_refusals(plant_cs, native_fmu_dir, tmp_path):
         with pytest.raises(FMICallException):
             other.fmu.deSerializeFMUstate(bad)
         assert any(why in m for m in other.log.errors()), (why, other.log.errors())
-    other.fmu.doStep(0.3, 0.01)                                  # the refusals changed nothing
+    other.fmu.doStep(0.15, 0.01)     # the refusals changed nothing (the time is still 0.15 s)
 
 
 def run_on(inst):

@@ -139,6 +139,8 @@ struct WacInstance {
     unsigned state;
     double time;
     double start_time;
+    int stop_time_defined;        /* fmi2SetupExperiment: a doStep past stop_time is an error */
+    double stop_time;
     int initialized;
     int outputs_stale;            /* initialisation mode: outputs need initial_outputs() */
     int me_dirty;                 /* ME: outputs need update_outputs() */
@@ -351,6 +353,8 @@ static void reset_values(WacInstance *inst)
     inst->cache = NULL;
     inst->state = ST_INSTANTIATED;
     inst->time = inst->start_time = 0.0;
+    inst->stop_time_defined = 0;
+    inst->stop_time = 0.0;
     inst->initialized = 0;
     inst->outputs_stale = 1;
     inst->me_dirty = 1;
@@ -435,14 +439,38 @@ void fmi2FreeInstance(fmi2Component c)
     free(inst);
 }
 
+/* The <LogCategories> of every native model description (the pythonfmu ones'). */
+static const char *const LOG_CATEGORIES[] = {"logStatusWarning", "logStatusDiscard",
+                                             "logStatusError", "logStatusFatal", "logAll"};
+
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    (void)nCategories;
-    (void)categories;
     WacInstance *inst = c;
     if (!allowed(inst, F_SetDebugLogging))
         return fmi2Error;
+    /* FMI 2.0 (2.1.5): the categories are those of <LogCategories>; refuse any other name
+     * (as the Reference FMUs do) instead of silently switching everything. */
+    if (nCategories > 0 && !categories) {
+        layer_log(inst, fmi2Error, "fmi2SetDebugLogging: %lu categories but a NULL array",
+                  (unsigned long)nCategories);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nCategories; i++) {
+        size_t k = 0;
+        while (k < sizeof LOG_CATEGORIES / sizeof *LOG_CATEGORIES &&
+               (!categories[i] || strcmp(categories[i], LOG_CATEGORIES[k]) != 0))
+            k++;
+        if (k == sizeof LOG_CATEGORIES / sizeof *LOG_CATEGORIES) {
+            layer_log(inst, fmi2Error, "fmi2SetDebugLogging: unknown log category \"%s\" (the "
+                      "model description declares logStatusWarning, logStatusDiscard, "
+                      "logStatusError, logStatusFatal, logAll); logging unchanged",
+                      categories[i] ? categories[i] : "(null)");
+            return fmi2Error;
+        }
+    }
+    /* Errors and warnings always reach the logger; the flag only adds the informational
+     * messages, which belong to logAll. */
     inst->logging_on = loggingOn ? 1 : 0;
     return fmi2OK;
 }
@@ -462,6 +490,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
         return fmi2Error;
     }
     inst->start_time = inst->time = startTime;
+    inst->stop_time_defined = stopTimeDefined ? 1 : 0;
+    inst->stop_time = stopTimeDefined ? stopTime : 0.0;
     return fmi2OK;
 }
 
@@ -748,8 +778,18 @@ static int valid_state(WacInstance *inst, const char *call, const unsigned char 
         }
     }
     if (h.input_fault < 0 || h.input_fault > (int32_t)wac_model.n_variables ||
-        (h.initialized != 0 && h.initialized != 1)) {
+        (h.input_fault > 0 && wac_model.variables[h.input_fault - 1].causality != WAC_INPUT) ||
+        (h.initialized != 0 && h.initialized != 1) || !isfinite(h.time) ||
+        !isfinite(h.start_time) || h.reserved != 0) {
         layer_log(inst, fmi2Error, "%s: FMU state refused: malformed bookkeeping", call);
+        return 0;
+    }
+    /* Running or terminated means initialised; before initialisation it cannot be. A state
+     * claiming otherwise would step a model whose data block was never set up. */
+    if (((h.state & (ST_RUNNING | ST_TERMINATED)) && !h.initialized) ||
+        ((h.state & (ST_INSTANTIATED | ST_INITIALIZATION)) && h.initialized)) {
+        layer_log(inst, fmi2Error, "%s: FMU state refused: machine state %s with initialised "
+                  "= %d is inconsistent", call, state_name(h.state), (int)h.initialized);
         return 0;
     }
     switch (h.state) {
@@ -776,7 +816,8 @@ wrong_type:
     return 0;
 }
 
-static fmi2Status restore(WacInstance *inst, const unsigned char *in)
+/* Copy a validated state into the instance (no model callback). */
+static void apply_state(WacInstance *inst, const unsigned char *in)
 {
     StateHeader h;
     memcpy(&h, in, sizeof h);
@@ -798,13 +839,31 @@ static fmi2Status restore(WacInstance *inst, const unsigned char *in)
     inst->start_time = h.start_time;
     inst->outputs_stale = 1;
     inst->me_dirty = 1;
+}
+
+/* Restore a validated state. If the model refuses it (restored(): invalid parameters, an
+ * inconsistent data block), the instance gets its previous state back: a refused
+ * fmi2SetFMUstate changes nothing, as documented. */
+static fmi2Status restore(WacInstance *inst, const unsigned char *in)
+{
+    unsigned char *previous = NULL;
     if (wac_model.restored) {
-        WacStatus s = wac_model.restored(inst);
-        if (s >= WAC_DISCARD) {
-            inst->state = ST_ERROR;
+        previous = malloc(state_size());
+        if (!previous) {
+            layer_log(inst, fmi2Error, "fmi2SetFMUstate: out of memory");
             return fmi2Error;
         }
+        serialize(inst, previous);
     }
+    apply_state(inst, in);
+    if (wac_model.restored && wac_model.restored(inst) >= WAC_DISCARD) {
+        apply_state(inst, previous);
+        if (wac_model.restored(inst) >= WAC_DISCARD)   /* cannot happen: it was accepted */
+            inst->state = ST_ERROR;
+        free(previous);
+        return fmi2Error;
+    }
+    free(previous);
     return fmi2OK;
 }
 
@@ -850,6 +909,9 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     if (FMUstate && *FMUstate) {
         if (!valid_state(inst, "fmi2FreeFMUstate", *FMUstate, state_size()))
             return fmi2Error;
+        /* Wipe the magic: a host that keeps using the freed pointer (undefined behaviour)
+         * most likely meets "not a ... FMU state" instead of a state that looks valid. */
+        memset(*FMUstate, 0, sizeof(StateHeader));
         free(*FMUstate);
         *FMUstate = NULL;
     }
@@ -922,6 +984,13 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
         return fmi2Error;
     if ((nKnown && !dvKnown) || (nUnknown && !dvUnknown))
         return fmi2Error;
+    if (!inst->initialized) {
+        /* The model's parameters live in its data block only after initialisation: computing
+         * here would return NaN with fmi2OK. */
+        layer_log(inst, fmi2Error, "fmi2GetDirectionalDerivative: parameters not validated yet "
+                  "(call fmi2ExitInitializationMode first)");
+        return fmi2Error;
+    }
     for (size_t i = 0; i < nKnown; i++) {
         if (!isfinite(dvKnown[i])) {
             layer_log(inst, fmi2Error, "fmi2GetDirectionalDerivative: seed %g of %s is not "
@@ -968,6 +1037,14 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2OK;
 }
 
+/* Equal communication times up to rounding (relative 1e-9, absolute 1e-9 s near 0): a master
+ * that computes t = t0 + k h and an FMU that adds the steps differ by a few ulps only. */
+static int same_time(double a, double b)
+{
+    const double scale = fmax(1.0, fmax(fabs(a), fabs(b)));
+    return fabs(a - b) <= 1e-9 * scale;
+}
+
 /* Longest communication step [s] accepted: far beyond any scenario (12 s), short enough that a
  * model's internal substep loop stays bounded (the plant at max_substep = 1 ms: 3.6e6 RK4
  * substeps, well under a second), so a typo in the host cannot hang it. */
@@ -994,6 +1071,25 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         layer_log(inst, fmi2Error, "fmi2DoStep: communication point %g s is not finite",
                   currentCommunicationPoint);
         return fmi2Discard;
+    }
+    /* FMI 2.0 (4.2.2): the first step starts at startTime, every later one where the last
+     * ended; going back needs fmi2SetFMUstate. A gap or overlap would silently shift a
+     * time-dependent model (the reference source) against the others: refuse it, as the
+     * Reference FMUs do, and change nothing (the host may retry from the right point). */
+    if (!same_time(currentCommunicationPoint, inst->time)) {
+        layer_log(inst, fmi2Error, "fmi2DoStep: communication point %.17g s is not the FMU's "
+                  "time %.17g s (the start time or the end of the last step): gaps, overlaps "
+                  "and going back (without fmi2SetFMUstate) are refused",
+                  currentCommunicationPoint, inst->time);
+        return fmi2Error;
+    }
+    if (inst->stop_time_defined &&
+        currentCommunicationPoint + communicationStepSize > inst->stop_time &&
+        !same_time(currentCommunicationPoint + communicationStepSize, inst->stop_time)) {
+        layer_log(inst, fmi2Error, "fmi2DoStep: the step from %.17g s by %g s ends past the stop "
+                  "time %.17g s given to fmi2SetupExperiment; step refused",
+                  currentCommunicationPoint, communicationStepSize, inst->stop_time);
+        return fmi2Error;
     }
     if (inst->input_fault) {
         layer_log(inst, fmi2Error, "step refused: input %s was set to a non-finite value "

@@ -23,7 +23,9 @@
  * state-machine state and the model's `data` block (data_size bytes, copied byte for byte:
  * plain values only, NO POINTERS). Caches a model can rebuild from parameters (e.g. a gain
  * table) belong in `*wac_cache(inst)` (never saved; freed through free_cache); after a state
- * is restored the layer calls restored(), where the model rebuilds them if needed.
+ * is restored the layer calls restored(), where the model rebuilds them if needed and checks
+ * that the state is one it can run (WAC_ERROR refuses it: the layer then puts the previous
+ * state back, so a refused fmi2SetFMUstate changes nothing).
  *
  * Every callback returns WAC_OK, or WAC_DISCARD / WAC_ERROR after logging why with
  * wac_log(inst, WAC_ERROR, ...) (the message always reaches the host's logger).

@@ -111,6 +111,33 @@ static WacStatus initial_outputs(WacInstance *inst)
     return WAC_OK;
 }
 
+/* A restored FMU state: the parameters in use (data block) must be the valid parameter
+ * values the state reports, and the state finite; otherwise the bytes were tampered with
+ * (or come from another build) and would simulate something else than getReal shows. */
+static WacStatus restored(WacInstance *inst)
+{
+    if (!wac_is_initialized(inst))
+        return WAC_OK;
+    if (check_parameters(inst, 0) != WAC_OK) {
+        wac_log(inst, WAC_ERROR, "%s: FMU state refused: it holds invalid parameters",
+                wac_instance_name(inst));
+        return check_parameters(inst, 1);
+    }
+    const PlantData *d = plant(inst);
+    const double *r = wac_real(inst);
+    int consistent = d->wheel_reaction == (wac_int(inst)[VR_wheel_reaction] != 0);
+    for (int i = 0; i < WAC_N_PARAMETERS; i++)
+        consistent = consistent && d->p[i] == r[PARAM_VR[i]];
+    for (int i = 0; i < WAC_N_STATES; i++)   /* (ME outputs follow the states lazily) */
+        consistent = consistent && isfinite(d->x[i]);
+    if (!consistent) {
+        wac_log(inst, WAC_ERROR, "%s: FMU state refused: its model data do not match its "
+                "parameter and state values (tampered or foreign bytes)", wac_instance_name(inst));
+        return WAC_ERROR;
+    }
+    return WAC_OK;
+}
+
 /* plant.integrate.rk4_step, same operation order. */
 static void rk4_step(const PlantData *d, const double x[6], const double u[2], double h,
                      double out[6])
@@ -307,6 +334,6 @@ const WacModel wac_model = {
     .derivatives = derivatives,
     .update_outputs = update_outputs,
     .directional_derivative = directional_derivative,
-    .restored = NULL,
+    .restored = restored,
     .free_cache = NULL,
 };
