@@ -190,7 +190,7 @@ def test_infeasible_reference_during_step_discards_and_keeps_outputs(open_contro
     assert fmu.outputs() == before
     text = " ".join(fmu.log.errors())
     assert "theta3_abs" in text and "feasible range" in text and "0.92" in text
-    assert fmu.step(2e-3, 1e-3, good) == before      # recovers with a feasible reference
+    assert fmu.step(1e-3, 1e-3, good) == before      # recovers (the refused step did not advance)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
@@ -204,7 +204,7 @@ def test_non_finite_input_discards(open_controller, bad):
     assert info.value.status == FMI_DISCARD
     assert fmu.outputs() == before
     assert any("omega2" in m and "not finite" in m for m in fmu.log.errors())
-    fmu.step(2e-3, 1e-3, [0.0] * 10)   # a finite value clears the fault
+    fmu.step(1e-3, 1e-3, [0.0] * 10)   # a finite value clears the fault (still at 1 ms)
 
 
 @pytest.mark.parametrize("parameters, inputs, words", [

@@ -137,6 +137,12 @@ def _guard_entry_points(cls):
             setattr(cls, name, _survives_pythonfmu_cleanup(method))
 
 
+def _same_time(a: float, b: float) -> bool:
+    """Equal communication times up to rounding (relative 1e-9, absolute 1e-9 s near 0), the
+    native layer's rule: a master computing t0 + k h and an FMU adding steps differ by ulps."""
+    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+
+
 class WAcrobotSlaveBase(Fmi2Slave):
     """Base of the WAcrobot slaves; subclasses implement :meth:`initialize` and :meth:`step`.
 
@@ -166,6 +172,11 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._in_initialization = False
         self._initial_outputs_stale = True
         self._input_faults: dict = {}
+        # Simulation time: fmi2SetupExperiment's start (and optional stop) time, then the end of
+        # the last successful step; doStep must start exactly there (FMI 2.0, 4.2.2).
+        self._start_time = 0.0
+        self._stop_time = None
+        self._time = 0.0
         # Per-step fast paths of get_real/set_real: value-reference tuple -> cached accessor.
         self._real_getters: dict = {}
         self._input_setters: dict = {}
@@ -178,6 +189,9 @@ class WAcrobotSlaveBase(Fmi2Slave):
         """Raise (-> instantiation fails) if the host cannot run this FMU's own code."""
         module = type(self).__module__
         problems = []
+        if not self.instance_name:
+            # FMI 2.0 (2.1.5): the instance name must be non-empty; the native build refuses it.
+            problems.append("fmi2Instantiate needs a non-empty instance name")
         missing = import_problem(module, self.resources)
         if missing:
             problems.append(missing)
@@ -306,6 +320,12 @@ class WAcrobotSlaveBase(Fmi2Slave):
     def set_integer(self, vrs, values):
         super().set_integer(*self._accepted(vrs, values))
 
+    def set_string(self, vrs, values):
+        # No String variables: the state machine refuses (after terminate, unknown references)
+        # like the other setters; pythonfmu then refuses any reference left (not a String).
+        self._refuse_illegal_set(vrs)
+        super().set_string(vrs, values)
+
     def set_boolean(self, vrs, values):
         accepted_vrs, accepted = self._accepted(vrs, values)
         # fmi2Boolean is an int in C; store a real bool so getters and the FMU state (JSON) see
@@ -333,11 +353,19 @@ class WAcrobotSlaveBase(Fmi2Slave):
             if not isinstance(var, Real):
                 return False
             names.append(var.local_name)
+        if not names:   # nvr = 0 is a legal call (attrgetter() of nothing raises)
+            return lambda obj: []
         if len(names) == 1:
             name = names[0]
             return lambda obj: [getattr(obj, name)]
         many = operator.attrgetter(*names)
         return lambda obj: list(many(obj))
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        # pythonfmu passes stop_time = None when stopTimeDefined is false. The tolerance is for
+        # variable-step integrators; every slave here steps at fixed internal substeps.
+        self._start_time = self._time = float(start_time)
+        self._stop_time = None if stop_time is None else float(stop_time)
 
     def enter_initialization_mode(self):
         self._in_initialization = True
@@ -362,6 +390,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
             # pythonfmu reports this as fmi2Fatal with the exception text in the log.
             raise ValueError(f"{self.instance_name}: invalid parameters: {exc}") from None
         self._initialized = True
+        self._time = self._start_time
 
     def terminate(self):
         self._terminated = True
@@ -375,6 +404,21 @@ class WAcrobotSlaveBase(Fmi2Slave):
             return False
         if not (step_size > 0.0 and math.isfinite(step_size)):
             self.log_error(f"communication step {step_size} s refused: it must be positive")
+            return False
+        if not _same_time(current_time, self._time):
+            # FMI 2.0 (4.2.2): the first step starts at startTime, every later one where the
+            # last ended; going back needs fmi2SetFMUstate. The native build returns fmi2Error.
+            self.log_error(f"fmi2DoStep: communication point {current_time!r} s is not the "
+                           f"FMU's time {self._time!r} s (the start time or the end of the last "
+                           "step): gaps, overlaps and going back (without fmi2SetFMUstate) "
+                           "are refused")
+            return False
+        end = current_time + step_size
+        if self._stop_time is not None and end > self._stop_time \
+                and not _same_time(end, self._stop_time):
+            self.log_error(f"fmi2DoStep: the step from {current_time!r} s by {step_size} s ends "
+                           f"past the stop time {self._stop_time!r} s given to "
+                           "fmi2SetupExperiment; step refused")
             return False
         if self._input_faults:
             self.log_error("step refused: " + "; ".join(self._input_faults.values()))
@@ -393,6 +437,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
                 self.log_error(f"step from t = {current_time} s produced non-finite outputs "
                                f"({', '.join(bad)}); step refused")
                 return False
+            self._time = end
         return ok
 
     def _non_finite_outputs(self):
@@ -410,11 +455,11 @@ class WAcrobotSlaveBase(Fmi2Slave):
         return [f"{n} = {v}" for n, v in zip(names, values) if not math.isfinite(v)]
 
     # -- FMU state: registered variables plus hidden state ------------------------------------
-    _STATE_EXTRAS = ("_initialized", "_input_faults", STATE_MARKER)
+    _STATE_EXTRAS = ("_initialized", "_time", "_input_faults", STATE_MARKER)
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
-        for name in self.hidden_state + ("_initialized",):
+        for name in self.hidden_state + ("_initialized", "_time"):
             value = getattr(self, name)
             state[name] = list(value) if isinstance(value, tuple) else value
         state["_input_faults"] = dict(self._input_faults)
@@ -467,8 +512,10 @@ class WAcrobotSlaveBase(Fmi2Slave):
                         if isinstance(var, DescribedBoolean) else "Integer")
                 self._fail(f"{self.instance_name}: fmi2SetFMUstate: {name} = {value!r} is not a "
                            f"valid {kind} value")
+        time = state["_time"]
         if not isinstance(state["_initialized"], bool) or not isinstance(
-                state["_input_faults"], dict):
+                state["_input_faults"], dict) or isinstance(time, bool) or not isinstance(
+                time, (int, float)) or not math.isfinite(time):
             self._fail(f"{self.instance_name}: fmi2SetFMUstate: malformed bookkeeping entries")
         for name in self.hidden_state:
             self._check_hidden_state(name, state[name])
@@ -485,7 +532,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._check_state(state)
         state = dict(state)
         state.pop(STATE_MARKER)
-        hidden = {name: state.pop(name) for name in self.hidden_state + ("_initialized",)
+        hidden = {name: state.pop(name) for name in self.hidden_state + ("_initialized", "_time")
                   if name in state}
         faults = state.pop("_input_faults", {})
         super()._set_fmu_state(state)

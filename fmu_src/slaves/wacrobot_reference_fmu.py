@@ -128,9 +128,6 @@ class WAcrobotReference(WAcrobotSlaveBase):
         self._plan = None
         self._cursor = 0
 
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._start_time = float(start_time)
-
     def _build(self):
         profiles = {}
         for prefix, *_ in TRAJECTORIES:
