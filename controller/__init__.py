@@ -2,6 +2,7 @@
 
 Builds on ``plant`` (equilibrium manifold, exact linearisation); see docs/controller.md.
 """
+from .blas import blas_limit_problem, single_blas_thread
 from .trajectory import LSPB
 from .reference import TRACKED_ARMS, ManifoldReference, Reference, check_tracked_arm
 from .schedule import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, MAX_POINTS,
@@ -17,5 +18,5 @@ __all__ = [
     "GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS", "MAX_POINTS",
     "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
     "survey_manifold", "ControlOutput", "TrackingController", "NO_LIMIT",
-    "CONTROLLER_PARAMETER_NAMES", "MODES",
+    "CONTROLLER_PARAMETER_NAMES", "MODES", "single_blas_thread", "blas_limit_problem",
 ]

@@ -21,6 +21,7 @@ from plant import (InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters,
                    equilibrium_first_arm, equilibrium_second_arm, linearize_equilibrium,
                    parameter_C)
 
+from .blas import single_blas_thread
 from .reference import ManifoldReference, TRACKED_ARMS, check_tracked_arm
 
 __all__ = ["GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS",
@@ -118,6 +119,9 @@ def _equilibrium(tracked_arm, sigma, params):
 def design_lqr(model: WAcrobotModel, tracked_arm: int, sigma: float, Q, R):
     """LQR design at one manifold point.
 
+    Runs under the caller's BLAS threading; a loop over many points belongs inside
+    :func:`controller.blas.single_blas_thread` (as :class:`GainSchedule` does).
+
     Returns
     -------
     K : ndarray (2, 6)
@@ -198,7 +202,8 @@ class GainSchedule:
         self.schedule_min, self.schedule_max, self.schedule_points = lo, hi, int(n)
         self.grid = np.linspace(lo, hi, int(n)) if n > 1 else np.array([lo])
         model = WAcrobotModel(self.params)
-        designs = [design_lqr(model, self.tracked_arm, s, self.Q, self.R) for s in self.grid]
+        with single_blas_thread():   # 6x6 solves: BLAS threads only cost (controller/blas.py)
+            designs = [design_lqr(model, self.tracked_arm, s, self.Q, self.R) for s in self.grid]
         self.gains = np.array([d[0] for d in designs])
         self.poles = np.array([d[1] for d in designs])
         self.margins = np.array([d[2] for d in designs])
@@ -292,13 +297,14 @@ def survey_manifold(params: WAcrobotParameters | None = None, tracked_arm: int =
     sigma = np.linspace(-limit, limit, samples)
     margin = np.empty(samples)
     worst = np.full(samples, np.nan)
-    for j, s in enumerate(sigma):
-        try:
-            _, poles, margin[j] = design_lqr(model, tracked_arm, s, q, r)
-            worst[j] = float(np.max(poles.real))
-        except InfeasibleEquilibrium:
-            margin[j] = np.nan
-        except ValueError:
-            A, B = linearize_equilibrium(model, _equilibrium(tracked_arm, s, params))
-            margin[j] = stabilisability_margin(A, B)
+    with single_blas_thread():
+        for j, s in enumerate(sigma):
+            try:
+                _, poles, margin[j] = design_lqr(model, tracked_arm, s, q, r)
+                worst[j] = float(np.max(poles.real))
+            except InfeasibleEquilibrium:
+                margin[j] = np.nan
+            except ValueError:
+                A, B = linearize_equilibrium(model, _equilibrium(tracked_arm, s, params))
+                margin[j] = stabilisability_margin(A, B)
     return dict(sigma=sigma, margin=margin, max_real_pole=worst, feasible_limit=limit)

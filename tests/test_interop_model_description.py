@@ -113,8 +113,10 @@ def test_controller_initial_outputs_depend_on_its_inputs(fmu_dir):
 
 
 @pytest.mark.parametrize("model, needs", [("WAcrobotPlant", {"numpy"}),
-                                          ("WAcrobotController", {"numpy", "scipy", "control"}),
-                                          ("WAcrobotReference", {"numpy", "scipy", "control"})])
+                                          ("WAcrobotController", {"numpy", "scipy", "control",
+                                                                  "threadpoolctl"}),
+                                          ("WAcrobotReference", {"numpy", "scipy", "control",
+                                                                 "threadpoolctl"})])
 def test_requirements_file_is_what_pythonfmu_deploy_installs(fmu_dir, model, needs, monkeypatch):
     import pythonfmu.deploy as deploy
 

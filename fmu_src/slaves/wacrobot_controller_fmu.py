@@ -9,13 +9,15 @@ from __future__ import annotations
 import math
 
 from pythonfmu import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
-                            DEFAULT_SCHEDULE, MODES, NO_LIMIT, TrackingController)
+                            DEFAULT_SCHEDULE, MODES, NO_LIMIT, TrackingController,
+                            blas_limit_problem)
     from plant import STATE_NAMES, STATE_UNITS
     from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
     from plant import __version__ as PLANT_VERSION
@@ -142,6 +144,7 @@ class WAcrobotController(WAcrobotSlaveBase):
             "theta2_ref and theta3_abs_ref then output the planned angles)", start=1)
         self._controller = None
         self._controller_key = None
+        self._blas_problem_logged = False
 
     # -- parameters ----------------------------------------------------------------------------
     def _parameter_key(self):
@@ -152,6 +155,13 @@ class WAcrobotController(WAcrobotSlaveBase):
         # The parameter rules (default range, no-limit value) live in from_parameters alone.
         self._controller = TrackingController.from_parameters(self)
         self._controller_key = self._parameter_key()
+        problem = blas_limit_problem()
+        if problem and not self._blas_problem_logged:
+            # The host's Python may lack threadpoolctl (requirements.txt lists it): the design
+            # still works, only slower; say so once per instance.
+            self._blas_problem_logged = True
+            self.log(f"{problem}; it is listed in {self.resources}/requirements.txt",
+                     Fmi2Status.warning)
 
     # -- FMI -----------------------------------------------------------------------------------
     def initialize(self):

@@ -41,7 +41,7 @@ FMU_SCRIPTS = {
 #: bundled package -> distributions it imports (their version specifiers come from pyproject).
 PACKAGE_REQUIREMENTS = {
     "plant": ("numpy",),
-    "controller": ("numpy", "scipy", "control"),
+    "controller": ("numpy", "scipy", "control", "threadpoolctl"),
     "fmu_src": (),
 }
 

@@ -105,10 +105,10 @@ def _fell(columns, data, limit) -> bool:
 def run_sample(task: dict) -> dict:
     """Run one sample and return its row; never raises (a failure is a status).
 
-    BLAS runs single-threaded during the run, wherever it runs (a Dask worker's nanny sets
+    BLAS runs single-threaded during the whole run, wherever it runs (a Dask worker's nanny sets
     ``OPENBLAS_NUM_THREADS=1``; a plain process may not): one thread per run is the sweep's
-    parallelism, and on a loaded machine a multi-threaded OpenBLAS makes each controller design
-    (25 Riccati solves) several times slower.
+    parallelism. The controller design limits itself anyway (:mod:`controller.blas`, whose
+    limit this is: one mechanism, re-entrant).
 
     Parameters
     ----------
@@ -117,9 +117,9 @@ def run_sample(task: dict) -> dict:
         scenario table), ``scenario_name``, ``source``, ``engine`` (``fmu`` | ``inprocess``),
         ``fall_angle`` [rad].
     """
-    from threadpoolctl import threadpool_limits
+    from controller.blas import single_blas_thread
 
-    with threadpool_limits(limits=1):
+    with single_blas_thread():
         return _run_sample(task)
 
 
