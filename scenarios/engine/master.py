@@ -610,9 +610,9 @@ class _Run:
     def step_all(self) -> int:
         """Step from t0 to t_N filling the rows; return the number of steps (see module doc).
 
-        The loop body is the FMI calls of :meth:`set_inputs`, :meth:`do_step` and
+        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, fmi2DoStep and
         :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
-        as much as the ctypes call itself. After each step the whole buffer is copied into
+        a fifth of the ctypes call itself. After each step the whole buffer is copied into
         ``history`` (row j + 1 = after the j-th step of the block, row 0 = before its first);
         :meth:`fill_rows` turns a block into rows before the sink or progress sees them.
         """
