@@ -2,10 +2,11 @@
 
 Guarantees (docs/scenarios.md, "What is on disk"):
 
-* **One run per output folder.** :class:`OutputLock` holds an exclusive ``flock`` on
-  ``OUT/.wacrobot.lock`` for the whole command; a second command into the same folder is
-  refused at once with the other run's process id. The kernel drops the lock when the process
-  ends, however it ends, so a crash leaves no stale lock.
+* **One command per output folder.** :class:`OutputLock` holds an exclusive ``flock`` on
+  ``OUT/.wacrobot.lock`` for the whole command (``wacrobot run`` or ``wacrobot sweep``); a
+  second command into the same folder is refused at once with the holder's command and process
+  id. The kernel drops the lock when the process ends, however it ends, so a crash leaves no
+  stale lock (a lock file naming a dead process is simply taken over).
 * **Each scenario folder is replaced whole.** A scenario writes into a fresh staging folder
   ``OUT/.NAME.partial-PID`` (:class:`StagedFolder`); when the run ends, ok, failed or
   interrupted, the staging folder replaces ``OUT/NAME`` by two renames. A reader sees the
@@ -28,8 +29,9 @@ import shutil
 import signal
 from pathlib import Path
 
-__all__ = ["OutputError", "OutputLock", "StagedFolder", "InterruptFlag", "check_name", "inside",
-           "prepare_output_folder", "write_text_atomic", "NAME_PATTERN", "EXIT_INTERRUPTED"]
+__all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
+           "check_name", "inside", "prepare_output_folder", "write_text_atomic",
+           "run_result_marks", "NAME_PATTERN", "EXIT_INTERRUPTED"]
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, the shell's convention).
 EXIT_INTERRUPTED = 130
@@ -84,45 +86,128 @@ def prepare_output_folder(out) -> Path:
     return out.resolve()
 
 
+def _temporary_name(path: Path) -> Path:
+    """The hidden temporary file beside ``path`` that is renamed over it (``.NAME.tmp-PID``;
+    one left by a killed command is removed by the next :class:`OutputLock` of the folder)."""
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
 def write_text_atomic(path, text: str):
     """Write ``text`` to ``path`` through a temporary file and a rename (never half a file)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    with StagedFiles() as staged:
+        staged.file(path).write_text(text, encoding="utf-8")
+
+
+class StagedFiles:
+    """Files written aside and renamed over their final paths together when the block ends.
+
+    ``with StagedFiles(root) as staged: write(staged.file(final_path))``: each
+    :meth:`file` is a temporary path beside its final one. When the block ends without an
+    exception every temporary file replaces its final path (one ``os.replace`` each, in the order
+    asked, so a reader sees the previous file or the new one, never half a file); when it raises,
+    the temporary files are removed and every final path keeps its previous content.
+
+    Parameters
+    ----------
+    root : path-like, optional
+        When given, every final path is proven to lie inside it (:func:`inside`).
+    """
+
+    def __init__(self, root=None):
+        self.root = None if root is None else Path(root)
+        self._pending = []     # (temporary, final)
+
+    def file(self, final) -> Path:
+        """The temporary path to write instead of ``final``."""
+        final = Path(final) if self.root is None else inside(self.root, final)
+        tmp = _temporary_name(final)
+        self._pending.append((tmp, final))
+        return tmp
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        pending, self._pending = self._pending, []
+        if exc_type is None:
+            try:
+                for tmp, final in pending:
+                    os.replace(tmp, final)
+                return False
+            except BaseException:
+                _discard(tmp for tmp, _ in pending)
+                raise
+        _discard(tmp for tmp, _ in pending)
+        return False
+
+
+def _discard(paths):
+    for path in paths:
+        try:
+            path.unlink()
+        except OSError:
+            pass
 
 
 class OutputLock:
     """Exclusive use of an output folder for one command (``with OutputLock(out): ...``).
 
+    The lock file holds the holder's process id and command (``1234 wacrobot sweep``) for the
+    message of a refused command; the lock itself is the ``flock``, which the kernel releases
+    when the holder ends, so a file naming a dead process is taken over.
+
+    Parameters
+    ----------
+    out : path-like
+        The (prepared) output folder.
+    command : str
+        What holds the folder, as the refusal of another command names it.
+    check : callable, optional
+        ``check(out)`` runs once the lock is taken, before anything is written (not even this
+        process id): if it raises, the lock is released and the exception propagates, so a
+        command refused for what the folder holds leaves every byte of it as it was.
+
     Raises
     ------
     OutputError
-        When another process holds the folder; the message names its process id.
+        When another process holds the folder; the message names the folder, the holder's
+        command and its process id.
     """
 
-    def __init__(self, out):
+    def __init__(self, out, command="wacrobot run", check=None):
         self.out = Path(out)
         self.path = self.out / LOCK_NAME
+        self.command = " ".join(str(command).split())
+        self.check = check
         self._fd = None
 
     def __enter__(self):
         try:
             import fcntl
         except ImportError:   # pragma: no cover - Windows: no advisory locks; documented
+            if self.check is not None:
+                self.check(self.out)
             return self
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             try:
-                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+                holder = os.pread(fd, 200, 0).decode("utf-8", "replace").split()
             finally:
                 os.close(fd)
-            raise OutputError(f"output folder {self.out} is in use by another wacrobot run "
-                              f"(pid {holder}); wait for it or give another --out") from None
+            pid = holder[0] if holder else "unknown"
+            command = " ".join(holder[1:]) or "wacrobot command"
+            raise OutputError(f"output folder {self.out} is in use by another {command} "
+                              f"(pid {pid}); wait for it or give another --out") from None
+        if self.check is not None:
+            try:
+                self.check(self.out)
+            except BaseException:
+                os.close(fd)
+                raise
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        os.pwrite(fd, f"{os.getpid()} {self.command}\n".encode("utf-8"), 0)
         self._fd = fd
         _remove_leftovers(self.out)
         return self
@@ -135,13 +220,42 @@ class OutputLock:
 
 
 def _remove_leftovers(out: Path):
-    """Staging folders of runs that were killed outright (we hold the lock: none is live)."""
+    """Staging folders and temporary files of commands that were killed outright (we hold the
+    lock: none is live)."""
     for leftover in out.glob(".*.partial-*"):
         if leftover.is_dir():
             shutil.rmtree(leftover, ignore_errors=True)
     for leftover in out.glob(".*.old-*"):
         if leftover.is_dir():
             shutil.rmtree(leftover, ignore_errors=True)
+    for leftover in out.glob(".*.tmp-*"):
+        if leftover.is_file() and not leftover.is_symlink():
+            _discard([leftover])
+
+
+def run_result_marks(out) -> list:
+    """What in folder ``out`` shows a ``wacrobot run`` result: its ``summary.json`` (a dict
+    with ``scenarios``), its ``index.html``, scenario folders holding ``metrics.json`` or
+    ``result.csv``; an empty list when there is none (or no folder)."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    marks = []
+    summary = out / "summary.json"
+    if summary.is_file():
+        import json
+        try:
+            data = json.loads(summary.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            data = None
+        if isinstance(data, dict) and "scenarios" in data:
+            marks.append("summary.json")
+    if (out / "index.html").is_file():
+        marks.append("index.html")
+    marks += sorted(f"{child.name}/" for child in out.iterdir() if child.is_dir()
+                    and not child.name.startswith(".")
+                    and ((child / "metrics.json").is_file() or (child / "result.csv").is_file()))
+    return marks
 
 
 class StagedFolder:

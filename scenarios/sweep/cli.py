@@ -14,20 +14,46 @@ def _error(message) -> int:
 
 
 def main_sweep(args) -> int:
-    from ..runner import CONTROLLER, DEFAULT_FMU_DIR, PLANT, ensure_fmus
-    from .driver import SweepStateError, run_sweep
-    from .spec import SweepError, load_sweep
-    from .summary import write_summary
+    from ..run_output import EXIT_INTERRUPTED, OutputError
+    from .output import SweepStateError, check_folder, sweep_output
+    from .spec import SweepError
 
     try:
-        sweep = load_sweep(_sweep_path(args.file))
-        if args.samples is not None:
-            sweep = sweep.with_draws(args.samples)
+        sweep = _load(args)
     except SweepError as exc:
         return _error(exc)
     if args.workers is not None and args.workers < 1:
         return _error(f"--workers must be >= 1, got {args.workers}")
     out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.file).stem}"
+    try:
+        # Refused at once, before anything is written, if the folder is held or does not fit.
+        with sweep_output(out, check=lambda folder: check_folder(
+                sweep, folder, args.engine, args.resume)) as folder:
+            return _sweep_in(sweep, folder, args)
+    except (SweepStateError, OutputError) as exc:
+        return _error(exc)
+    except KeyboardInterrupt:
+        print(f"wacrobot sweep: interrupted; {out / 'samples.csv'} holds the finished runs "
+              "(rerun with --resume)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _load(args):
+    """The sweep of ``args.file`` with ``--samples`` applied (SweepError if it is invalid)."""
+    from .spec import load_sweep
+
+    sweep = load_sweep(_sweep_path(args.file))
+    return sweep.with_draws(args.samples) if args.samples is not None else sweep
+
+
+def _sweep_in(sweep, out, args) -> int:
+    """The sweep and its summary in the checked, locked folder ``out``."""
+    from ..run_output import EXIT_INTERRUPTED
+    from ..runner import CONTROLLER, DEFAULT_FMU_DIR, PLANT, ensure_fmus
+    from .driver import run_sweep
+    from .output import SUMMARY_FILE
+    from .summary import write_summary
+
     fmu_paths = None
     try:
         if args.engine == "fmu":
@@ -47,17 +73,28 @@ def main_sweep(args) -> int:
     try:
         outcome = run_sweep(sweep, out, engine=args.engine, fmu_paths=fmu_paths,
                             workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                            progress=not args.quiet)
-    except SweepStateError as exc:
-        return _error(exc)
+                            progress=not args.quiet, lock=False)
     except (OSError, TimeoutError) as exc:
-        return _error(f"cannot reach the Dask scheduler {args.scheduler}: {exc}")
-    summary = write_summary(sweep, out)
+        if args.scheduler:
+            return _error(f"cannot reach the Dask scheduler {args.scheduler}: {exc}")
+        print(f"wacrobot sweep: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    try:
+        summary = write_summary(sweep, out)
+    except (Exception, KeyboardInterrupt) as exc:
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        why = "interrupted" if interrupted else f"{type(exc).__name__}: {exc}".splitlines()[0]
+        print(f"wacrobot sweep: error: could not write the summary ({why}); "
+              f"{out / SUMMARY_FILE} and the figures are the previous ones; "
+              f"{out / 'samples.csv'} holds the runs (--resume writes the summary again)",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED if interrupted or outcome.interrupted else 1
     counts = ", ".join(f"{k} {v}" for k, v in sorted(outcome.counts.items()))
     if outcome.interrupted:
         print(f"interrupted: {outcome.ran} runs finished this time ({counts or 'none'}); "
-              f"{out / 'samples.csv'} holds them; rerun with --resume to finish", file=sys.stderr)
-        return 130
+              f"{out / 'samples.csv'} holds them and {summary} sums them up; rerun with "
+              "--resume to finish", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if not args.quiet:
         print(f"{outcome.ran} runs in {outcome.wall_time:.1f} s ({counts or 'nothing to run'}"
               f"{f', {outcome.skipped} already in the table' if outcome.skipped else ''}) -> "

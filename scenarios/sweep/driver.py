@@ -11,28 +11,31 @@
   Each worker holds only the run it executes (``worker-saturation`` 1.0), so no other run is
   blamed for the death.
 * Rows are appended to ``samples.csv`` as runs finish and the file is sorted by sample id at the
-  end, also after Ctrl-C; ``resume=True`` runs only the sample ids the table lacks.
+  end, also after Ctrl-C; ``resume=True`` runs only the sample ids the table lacks, after
+  proving the table is this sweep's (:mod:`.output`).
+* The output folder is locked for the sweep (:func:`.output.sweep_output`), unless the caller
+  holds it (``lock=False``, as ``wacrobot sweep`` does for the sweep and its summary).
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
 import time
 import uuid
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..run_output import inside
+from .output import (SAMPLES_FILE, STATE_FILE, SweepStateError, check_folder, open_sweep_folder,
+                     sweep_output, sweep_state, write_state)
 from .spec import ENGINES, METRICS, Sweep
-from .table import SampleTable, columns_for, read_rows, sort_table
+from .table import SampleTable, columns_for, sort_table
 from .worker import FmuBytesPlugin, run_sample
 
 __all__ = ["run_sweep", "local_cluster", "SweepOutcome", "SweepStateError", "ENGINES",
            "SAMPLES_FILE", "STATE_FILE"]
-
-SAMPLES_FILE = "samples.csv"
-STATE_FILE = "sweep.json"
 #: One retry after a worker death, then the run is lost (distributed's default is 3).
 ALLOWED_FAILURES = 1
 #: Scheduler settings of the local cluster (see docs/robustness.md for a remote one). A worker
@@ -40,10 +43,6 @@ ALLOWED_FAILURES = 1
 #: so a worker's death is blamed on that run alone, not on runs merely waiting there.
 SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
                     "distributed.scheduler.worker-saturation": 1.0}
-
-
-class SweepStateError(RuntimeError):
-    """The output folder does not fit the request (another sweep's table, or no --resume)."""
 
 
 @dataclass
@@ -78,37 +77,29 @@ def local_cluster(n_workers=None, **kwargs):
                             dashboard_address=":0", silence_logs=logging.ERROR, **kwargs)
 
 
-def _state(sweep: Sweep, engine: str) -> dict:
-    return {"sweep": sweep.source, "fingerprint": sweep.fingerprint, "engine": engine,
-            "keys": list(sweep.keys), "samples": sweep.size}
-
-
 def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
-    """Check or create the output folder; return the sample ids already in its table."""
-    out = Path(out)
-    table = out / SAMPLES_FILE
-    state_file = out / STATE_FILE
-    _, rows = read_rows(table)
-    if rows and not resume:
-        raise SweepStateError(f"{table} already holds {len(rows)} rows: add --resume to finish "
-                              "that sweep, or choose another --out")
-    state = _state(sweep, engine)
-    if resume and state_file.is_file():
-        old = json.loads(state_file.read_text(encoding="utf-8"))
-        for key in ("fingerprint", "engine"):
-            if old.get(key) != state[key]:
-                raise SweepStateError(f"--resume: {out} was made by a different sweep ({key} "
-                                      f"{old.get(key)!r}, this one {state[key]!r})")
-    elif resume and rows:
-        raise SweepStateError(f"--resume: {out} has no {STATE_FILE}; cannot tell which sweep "
-                              "made its table")
-    out.mkdir(parents=True, exist_ok=True)
-    state_file.write_text(json.dumps(state, indent=2) + "\n", encoding="utf-8")
+    """Check or create the (locked) output folder; return the sample ids already in its table.
+
+    Everything is checked before anything is written: a refusal (:class:`SweepStateError`,
+    :class:`~scenarios.run_output.OutputError`) leaves the folder as it was.
+    """
+    out = open_sweep_folder(out)
+    rows = check_folder(sweep, out, engine, resume)
+    table = inside(out, out / SAMPLES_FILE)
+    write_state(out, sweep_state(sweep, engine))
     if rows:
         sort_table(table)          # drop a line cut off by a hard kill before appending
     elif table.exists():
-        table.unlink()
+        table.unlink()             # a header without rows
     return {int(r["sample"]) for r in rows}
+
+
+def _locked(sweep, out, engine, resume, lock):
+    """The output folder, held for this sweep when ``lock`` (checked before anything is
+    written), else only opened."""
+    if not lock:
+        return nullcontext(open_sweep_folder(out))
+    return sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine, resume))
 
 
 def _task(sweep: Sweep, sample: int, engine: str) -> dict:
@@ -129,16 +120,19 @@ def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
 
     if engine != "inprocess":
         use_fmus(fmu_paths)
-    done = prepare_out(sweep, out, engine, resume)
-    missing = [i for i in range(sweep.size) if i not in done]
-    outcome = SweepOutcome(Path(out), sweep.size, 0, len(done), workers=0)
-    t0 = time.perf_counter()
-    with SampleTable(Path(out) / SAMPLES_FILE, columns_for(sweep.keys)) as table:
-        for sample in missing:
-            row = run_sample(_task(sweep, sample, engine))
-            _record(table, row, outcome, on_row)
-    sort_table(Path(out) / SAMPLES_FILE)
-    outcome.wall_time = time.perf_counter() - t0
+    with _locked(sweep, out, engine, resume, lock=True) as out:
+        done = prepare_out(sweep, out, engine, resume)
+        missing = [i for i in range(sweep.size) if i not in done]
+        outcome = SweepOutcome(out, sweep.size, 0, len(done), workers=0)
+        t0 = time.perf_counter()
+        try:
+            with SampleTable(out / SAMPLES_FILE, columns_for(sweep.keys)) as table:
+                for sample in missing:
+                    row = run_sample(_task(sweep, sample, engine))
+                    _record(table, row, outcome, on_row)
+        finally:
+            sort_table(out / SAMPLES_FILE)
+        outcome.wall_time = time.perf_counter() - t0
     return outcome
 
 
@@ -152,7 +146,7 @@ def _record(table, row, outcome, on_row):
 
 def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, scheduler=None,
               client=None, resume=False, progress=True, on_row=None,
-              run_function=run_sample) -> SweepOutcome:
+              run_function=run_sample, lock=True) -> SweepOutcome:
     """Run every sample of ``sweep`` missing from ``out/samples.csv`` on a Dask cluster.
 
     Parameters
@@ -182,23 +176,39 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
     run_function : callable
         The per-sample function executed on the workers (default
         :func:`scenarios.sweep.worker.run_sample`).
+    lock : bool
+        Hold ``out`` for the sweep (:func:`scenarios.sweep.output.sweep_output`); False when
+        the caller already holds it.
 
     Returns
     -------
     SweepOutcome
         ``interrupted`` is True after Ctrl-C; the table then holds every finished run, sorted.
-    """
-    from distributed import Client, as_completed
-    from distributed.scheduler import KilledWorker
 
+    Raises
+    ------
+    SweepStateError, scenarios.run_output.OutputError
+        ``out`` cannot hold this sweep (see :mod:`scenarios.sweep.output`) or another command
+        holds it; nothing in ``out`` has changed then.
+    """
     if engine not in ENGINES:
         raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
     if engine != "inprocess" and not fmu_paths:
         raise ValueError(f"the {engine} engine needs fmu_paths")
+    with _locked(sweep, out, engine, resume, lock) as out:
+        return _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume,
+                          progress, on_row, run_function)
+
+
+def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume, progress,
+               on_row, run_function) -> SweepOutcome:
+    from distributed import Client, as_completed
+    from distributed.scheduler import KilledWorker
+
     done = prepare_out(sweep, out, engine, resume)
-    table_path = Path(out) / SAMPLES_FILE
+    table_path = inside(out, out / SAMPLES_FILE)
     missing = [i for i in range(sweep.size) if i not in done]
-    outcome = SweepOutcome(Path(out), sweep.size, 0, len(done))
+    outcome = SweepOutcome(out, sweep.size, 0, len(done))
     if not missing:
         return outcome
 

@@ -10,6 +10,11 @@ the failure rate is the share of runs that do not pass, with a 95 % Wilson score
   marked;
 * ``pass_fail_map.png`` (two or more grid axes): share of passing runs per cell of the first two
   grid axes.
+
+The figures and ``summary.md`` are rendered to temporary files and renamed over the previous
+ones only when all of them are done (figures first, then ``summary.md``); a failure leaves the
+previous summary and figures as they were. A figure this summary does not draw (no rows, fewer
+than two grid axes) is removed, so none describes other rows.
 """
 from __future__ import annotations
 
@@ -19,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..run_output import StagedFiles, inside
+from .output import FIGURE_FILES, SAMPLES_FILE, SUMMARY_FILE
 from .spec import METRICS, Sweep
 from .table import read_rows
 
@@ -92,9 +99,12 @@ def _severity(row, limits):
 
 
 def write_summary(sweep: Sweep, out, worst=8) -> Path:
-    """Write ``out/summary.md`` (and the figures) from ``out/samples.csv``; return its path."""
-    out = Path(out)
-    rows = load_table(out / "samples.csv")
+    """Write ``out/summary.md`` (and the figures) from ``out/samples.csv``; return its path.
+
+    All or nothing: on an exception the previous ``summary.md`` and figures are unchanged.
+    """
+    out = Path(out).resolve()
+    rows = load_table(inside(out, out / SAMPLES_FILE))
     limits = sweep.limits
     lines = [f"# Sweep `{Path(sweep.source).name}`: scenario `{sweep.scenario_name}`", ""]
     if sweep.description:
@@ -162,11 +172,17 @@ def write_summary(sweep: Sweep, out, worst=8) -> Path:
             f"{_fmt(r['max_theta2_error'])} | {_fmt(r['peak_tau2'])} | "
             f"{r['message'][:100].replace('|', '/')} |")
     lines.append("")
-    figures = summary_figures(sweep, rows, out)
-    if figures:
-        lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
-    path = out / "summary.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
+    path = out / SUMMARY_FILE
+    with StagedFiles(out) as staged:
+        figures = summary_figures(sweep, rows, out, staged)
+        if figures:
+            lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
+        staged.file(path).write_text("\n".join(lines), encoding="utf-8")
+    drawn = {p.name for p in figures}
+    for name in FIGURE_FILES:
+        stale = inside(out, out / name)
+        if name not in drawn and stale.is_file():
+            stale.unlink()
     return path
 
 
@@ -212,8 +228,15 @@ def _axis_values(axis, rows):
     return values, axis.key
 
 
-def summary_figures(sweep: Sweep, rows, out) -> list:
-    """The figures described in the module docstring; returns their paths."""
+def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
+    """The figures described in the module docstring; returns their paths in ``out``.
+
+    With ``staged`` (a :class:`~scenarios.run_output.StagedFiles`) the figures are written to
+    its temporary files and appear when its block ends; without, they are replaced together.
+    """
+    if staged is None:
+        with StagedFiles(out) as own:
+            return summary_figures(sweep, rows, out, own)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -223,6 +246,13 @@ def summary_figures(sweep: Sweep, rows, out) -> list:
     ok = [r for r in rows if r["status"] == "ok"]
     if not rows:
         return paths
+
+    def save(fig, name):
+        try:
+            fig.savefig(staged.file(out / name), dpi=110, format="png")
+        finally:
+            plt.close(fig)
+        paths.append(out / name)
 
     fig, axes = plt.subplots(1, len(ERROR_METRICS), figsize=(3.2 * len(ERROR_METRICS), 2.8))
     for ax, m in zip(axes, ERROR_METRICS):
@@ -241,9 +271,7 @@ def summary_figures(sweep: Sweep, rows, out) -> list:
     axes[0].set_ylabel("ok runs")
     fig.suptitle(f"{sweep.scenario_name}: errors of the {len(ok)} ok runs", fontsize=9)
     fig.tight_layout()
-    paths.append(out / "error_histograms.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "error_histograms.png")
 
     shown = ("max_x_error", "max_theta2_error", "final_arm_error")
     fig, axes = plt.subplots(len(shown), len(sweep.axes), squeeze=False,
@@ -273,9 +301,7 @@ def summary_figures(sweep: Sweep, rows, out) -> list:
             ax.tick_params(labelsize=7)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    paths.append(out / "error_vs_keys.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "error_vs_keys.png")
 
     grid = sweep.grid_axes
     if len(grid) >= 2:
@@ -302,9 +328,7 @@ def summary_figures(sweep: Sweep, rows, out) -> list:
         ax.set_title(f"share of runs that pass{rest}", fontsize=9)
         fig.colorbar(image, ax=ax, fraction=0.05)
         fig.tight_layout()
-        paths.append(out / "pass_fail_map.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        save(fig, "pass_fail_map.png")
     return paths
 
 

@@ -6,20 +6,26 @@ holding the value the run used), the metrics (:data:`scenarios.sweep.spec.METRIC
 exactly), a missing metric is an empty cell, Booleans are ``true``/``false``.
 
 Each row is one ``write`` + ``flush``, so an interrupted sweep leaves every finished row on disk;
-:func:`read_rows` ignores a last line cut off mid-write, and keeps the first row of a sample id
-that appears twice.
+:func:`read_rows` ignores a last line cut off mid-write (no newline: a hard kill). Any other
+damage (a line with the wrong number of cells, a sample id that is not a whole number or that
+appears twice) is refused by ``read_rows(path, strict=True)``, which a resumed sweep uses;
+the lenient reading keeps the first row of an id and skips damaged lines.
 """
 from __future__ import annotations
 
 import csv
 import io
 import math
-import os
 from pathlib import Path
 
+from ..run_output import StagedFiles
 from .spec import METRICS
 
-__all__ = ["columns_for", "SampleTable", "read_rows", "sort_table", "format_value"]
+__all__ = ["columns_for", "SampleTable", "read_rows", "sort_table", "format_value", "TableError"]
+
+
+class TableError(ValueError):
+    """A ``samples.csv`` line that no sweep writes (the message names the line)."""
 
 
 def columns_for(keys) -> list:
@@ -67,10 +73,12 @@ class SampleTable:
         self.close()
 
 
-def read_rows(path) -> tuple:
+def read_rows(path, strict=False) -> tuple:
     """``(columns, rows)`` of a ``samples.csv``; rows are dicts of strings sorted by sample.
 
-    A last line without its newline (cut off mid-write) and repeated sample ids are dropped.
+    A last line without its newline (cut off mid-write) is dropped. Other damage: with
+    ``strict`` a :class:`TableError`; without, a damaged line or a repeated sample id is
+    skipped (the first row of an id is kept).
     """
     path = Path(path)
     if not path.is_file():
@@ -80,18 +88,32 @@ def read_rows(path) -> tuple:
         text = text[:text.rfind("\n") + 1]
     reader = csv.reader(io.StringIO(text))
     columns = next(reader, [])
-    rows, seen = [], set()
+    if strict and columns and "sample" not in columns:
+        raise TableError("the header has no 'sample' column")
+    if "sample" not in columns:
+        return columns, []
+    rows, seen = [], {}
     for cells in reader:
+        line = reader.line_num
         if len(cells) != len(columns):
+            if strict:
+                raise TableError(f"line {line} has {len(cells)} cells, the header "
+                                 f"{len(columns)}")
             continue
         row = dict(zip(columns, cells))
         try:
             sample = int(row["sample"])
         except ValueError:
+            if strict:
+                raise TableError(f"line {line}: sample id {row['sample']!r} is not a whole "
+                                 "number") from None
             continue
         if sample in seen:
+            if strict:
+                raise TableError(f"sample {sample} is in the table twice (lines {seen[sample]} "
+                                 f"and {line})")
             continue
-        seen.add(sample)
+        seen[sample] = line
         rows.append(row)
     rows.sort(key=lambda r: int(r["sample"]))
     return columns, rows
@@ -103,10 +125,9 @@ def sort_table(path):
     columns, rows = read_rows(path)
     if not columns:
         return
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as f:
+    with StagedFiles() as staged, open(staged.file(path), "w", encoding="utf-8",
+                                       newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(columns)
         for row in rows:
             writer.writerow([row[c] for c in columns])
-    os.replace(tmp, path)
