@@ -30,8 +30,9 @@ import signal
 from pathlib import Path
 
 __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
-           "check_name", "inside", "prepare_output_folder", "write_text_atomic",
-           "run_result_marks", "NAME_PATTERN", "EXIT_INTERRUPTED"]
+           "check_name", "inside", "prepare_output_folder", "prepare_run_folder",
+           "write_text_atomic", "run_result_marks", "NAME_PATTERN", "EXIT_INTERRUPTED",
+           "SWEEP_STATE_FILE"]
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, the shell's convention).
 EXIT_INTERRUPTED = 130
@@ -39,6 +40,8 @@ EXIT_INTERRUPTED = 130
 #: letter or digit (so never '.', '..' or a hidden file), at most 64 characters.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 LOCK_NAME = ".wacrobot.lock"
+#: The state file that ``wacrobot sweep`` writes first in its folder (scenarios/sweep/output.py).
+SWEEP_STATE_FILE = "sweep.json"
 
 
 class OutputError(Exception):
@@ -90,6 +93,15 @@ def _temporary_name(path: Path) -> Path:
     """The hidden temporary file beside ``path`` that is renamed over it (``.NAME.tmp-PID``;
     one left by a killed command is removed by the next :class:`OutputLock` of the folder)."""
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+def prepare_run_folder(out) -> Path:
+    """:func:`prepare_output_folder` for ``wacrobot run``, which refuses a sweep's folder (its
+    ``summary.md`` would replace the sweep's)."""
+    if (Path(out) / SWEEP_STATE_FILE).is_file():
+        raise OutputError(f"output folder {out} holds a wacrobot sweep ({SWEEP_STATE_FILE}), "
+                          "not run results: give another --out")
+    return prepare_output_folder(out)
 
 
 def write_text_atomic(path, text: str):

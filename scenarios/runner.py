@@ -23,7 +23,7 @@ from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
 from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
                       write_metrics)
 from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_output_folder, write_text_atomic)
+                         prepare_run_folder, write_text_atomic)
 from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
@@ -332,7 +332,7 @@ def main_run(args) -> int:
     try:
         for name, path in fmu_paths.items():
             check_fmu(path, name)
-        out = prepare_output_folder(args.out)
+        out = prepare_run_folder(args.out)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -144,8 +144,9 @@ def test_a_sweep_into_a_folder_held_by_another_command_is_refused(tmp_path, caps
 
 
 def test_a_run_into_a_folder_held_by_a_sweep_is_refused(tmp_path, capsys, fmu_dir):
-    file = sweep_file(tmp_path)
-    out = sweep_folder(tmp_path / "out", load_sweep(file), [0, 1])
+    """A sweep that has just taken its new folder (no sweep.json yet, which a run refuses)."""
+    out = tmp_path / "out"
+    out.mkdir()
     holder = hold(out, "wacrobot sweep")
     try:
         before = snapshot(tmp_path)
@@ -156,6 +157,19 @@ def test_a_run_into_a_folder_held_by_a_sweep_is_refused(tmp_path, capsys, fmu_di
         assert snapshot(tmp_path) == before
     finally:
         release(holder)
+
+
+def test_a_run_into_a_sweep_folder_is_refused(tmp_path, capsys, fmu_dir):
+    """The other way round: a run's summary.md would replace the sweep's."""
+    file = sweep_file(tmp_path)
+    out = sweep_folder(tmp_path / "out", load_sweep(file), [0, 1])
+    (out / "summary.md").write_text("the sweep's summary\n")
+    before = snapshot(tmp_path)
+    code, _, err = cli(["run", "wheels", "--out", out, "--fmu-dir", fmu_dir, "--quiet"], capsys)
+    assert code == 2
+    assert err.strip() == (f"error: output folder {out} holds a wacrobot sweep (sweep.json), "
+                           "not run results: give another --out")
+    assert snapshot(tmp_path) == before
 
 
 def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path, capsys, no_figures):

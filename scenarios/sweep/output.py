@@ -25,7 +25,7 @@ import json
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..run_output import (OutputLock, inside, prepare_output_folder,
+from ..run_output import (SWEEP_STATE_FILE, OutputLock, inside, prepare_output_folder,
                           run_result_marks, write_text_atomic)
 from .spec import Sweep
 from .table import TableError, columns_for, format_value, read_rows
@@ -36,7 +36,7 @@ __all__ = ["SweepStateError", "SAMPLES_FILE", "STATE_FILE", "SUMMARY_FILE", "FIG
            "read_state", "write_state", "check_table"]
 
 SAMPLES_FILE = "samples.csv"
-STATE_FILE = "sweep.json"
+STATE_FILE = SWEEP_STATE_FILE
 SUMMARY_FILE = "summary.md"
 #: Every figure a summary can write (the ones a summary does not write again are removed).
 FIGURE_FILES = ("error_histograms.png", "error_vs_keys.png", "pass_fail_map.png")
@@ -212,12 +212,23 @@ def check_table(sweep: Sweep, path) -> list:
             f"{path} holds sample {last}, beyond this sweep's {sweep.size} runs (ids 0.."
             f"{sweep.size - 1}): it was made with more draws; resume with --samples {draws} or "
             "more, or give another --out")
+    grid_keys = {a.key for a in sweep.grid_axes}
+    expected = {}      # sample i is draw i // grid_size at grid point i % grid_size: the random
+    #                    values depend on the draw alone, the grid values on the point alone
+
+    def value(key, sample):
+        draw, cell = divmod(sample, sweep.grid_size)
+        first = cell if key in grid_keys else draw * sweep.grid_size
+        if first not in expected:
+            expected[first] = sweep.values(first)
+        return expected[first][key]
+
     for row in rows:
         sample = int(row["sample"])
         if row["status"] not in STATUSES:
             raise SweepStateError(f"{path}: sample {sample} has status {row['status']!r}, not "
                                   f"one of {', '.join(STATUSES)}: not a table this sweep wrote")
-        values = sweep.values(sample)
+        values = {key: value(key, sample) for key in sweep.keys}
         for key in sweep.keys:
             if row[key] != format_value(values[key]):
                 raise SweepStateError(
