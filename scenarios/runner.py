@@ -75,6 +75,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     newest = _newest_source_mtime()
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
+        from .run_output import prepare_output_folder
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building {', '.join(stale)} into {fmu_dir} ...", flush=True)
