@@ -172,6 +172,21 @@ def test_a_run_into_a_sweep_folder_is_refused(tmp_path, capsys, fmu_dir):
     assert snapshot(tmp_path) == before
 
 
+def test_the_python_api_takes_the_same_lock(tmp_path):
+    from scenarios.run_output import OutputError
+    from scenarios.sweep.driver import run_serial, run_sweep
+
+    sweep = load_sweep(sweep_file(tmp_path))
+    out = sweep_folder(tmp_path / "out", sweep, [0])
+    with OutputLock(out, command="wacrobot run"):
+        before = snapshot(tmp_path)
+        for run in (run_serial, run_sweep):
+            with pytest.raises(OutputError, match=f"in use by another wacrobot run "
+                                                  f"\\(pid {os.getpid()}\\)"):
+                run(sweep, out, engine="inprocess", resume=True)
+        assert snapshot(tmp_path) == before
+
+
 def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path, capsys, no_figures):
     file = sweep_file(tmp_path)
     sweep = load_sweep(file)
@@ -435,3 +450,28 @@ def test_ctrl_c_exits_130_releases_the_lock_and_sums_up_the_rows_present(tmp_pat
     with OutputLock(out):                       # released: this process can take it again
         pass
     assert not list(out.glob(".*.tmp-*"))
+
+
+def test_ctrl_c_while_the_summary_is_drawn_keeps_the_previous_one(tmp_path, capsys,
+                                                                   monkeypatch):
+    from scenarios.sweep import summary
+
+    file = sweep_file(tmp_path)
+    sweep = load_sweep(file)
+    out = sweep_folder(tmp_path / "out", sweep, range(sweep.size))
+    before = snapshot(tmp_path)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(summary, "summary_figures", interrupted)
+    code, _, err = cli(sweep_cli(file, out, "--resume"), capsys)
+    assert code == 130
+    assert err.strip().splitlines() == [
+        f"wacrobot sweep: error: could not write the summary (interrupted); no summary.md was "
+        f"written; {out / 'samples.csv'} holds the runs (--resume writes the summary again)"]
+    after = snapshot(tmp_path)
+    after.pop("out/.wacrobot.lock"), before.pop("out/.wacrobot.lock")
+    assert after == before
+    with OutputLock(out):
+        pass

@@ -79,13 +79,15 @@ def _sweep_in(sweep, out, args) -> int:
             return _error(f"cannot reach the Dask scheduler {args.scheduler}: {exc}")
         print(f"wacrobot sweep: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    had_summary = (out / SUMMARY_FILE).is_file()
     try:
         summary = write_summary(sweep, out)
     except (Exception, KeyboardInterrupt) as exc:
         interrupted = isinstance(exc, KeyboardInterrupt)
         why = "interrupted" if interrupted else f"{type(exc).__name__}: {exc}".splitlines()[0]
-        print(f"wacrobot sweep: error: could not write the summary ({why}); "
-              f"{out / SUMMARY_FILE} and the figures are the previous ones; "
+        kept = (f"{out / SUMMARY_FILE} and the figures are the previous ones" if had_summary
+                else f"no {SUMMARY_FILE} was written")
+        print(f"wacrobot sweep: error: could not write the summary ({why}); {kept}; "
               f"{out / 'samples.csv'} holds the runs (--resume writes the summary again)",
               file=sys.stderr)
         return EXIT_INTERRUPTED if interrupted or outcome.interrupted else 1
