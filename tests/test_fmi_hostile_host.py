@@ -175,6 +175,27 @@ def _serialized_state_carries_its_time(host, flavour):
             (host.step(2 * H), OK)]
 
 
+# -- the initialisation calls outside their state -------------------------------------------------
+def _again_mid_run(call):
+    """setupExperiment / enter / exitInitializationMode in step mode: FMI 2.0 forbids them; the
+    pythonfmu plant once re-initialised silently (back to its start state, fmi2OK)."""
+    def action(host, flavour):
+        host.init()
+        assert host.step(0.0, 0.01) == OK
+        before = host.outputs_now()
+        status = {"setup": lambda: host.setup(5.0),
+                  "enter": lambda: host.dll.fmi2EnterInitializationMode(host.c),
+                  "exit": lambda: host.dll.fmi2ExitInitializationMode(host.c)}[call]()
+        if flavour == "pythonfmu":   # fmi2Fatal: the host may only free the instance now
+            return [(status, FATAL)]
+        return [(status, ERROR), (host.outputs_now() == before, True), (host.step(0.01), OK)]
+    return action
+
+
+_NOT_IN_STEP_MODE = {"native": "is not allowed in state step mode",
+                     "pythonfmu": "is only allowed after fmi2Instantiate or fmi2Reset"}
+
+
 # -- getters and setters ------------------------------------------------------------------------
 _GETTERS = ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString")
 _SETTERS = ("fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString")
@@ -211,6 +232,11 @@ CASES = [
     ("setFMUstate-then-redo", _set_state_then_redo, "is not the FMU's time", None),
     ("serialized-state-carries-its-time", _serialized_state_carries_its_time,
      "is not the FMU's time 0.002", None),
+    ("setupExperiment-mid-run", _again_mid_run("setup"), _NOT_IN_STEP_MODE, None),
+    ("enterInitializationMode-mid-run", _again_mid_run("enter"), _NOT_IN_STEP_MODE, None),
+    ("exitInitializationMode-mid-run", _again_mid_run("exit"),
+     {"native": "is not allowed in state step mode",
+      "pythonfmu": "called outside initialisation mode"}, None),
     ("nvr-0-getters-and-setters", _no_values, None, None),
     ("setString-after-terminate", _set_string_after_terminate, None, None),
 ]
@@ -228,6 +254,8 @@ def test_hostile_call_sequence_gets_the_standard_answer(case, flavour, model, un
         results = action(host, flavour)
         got = [status for status, _ in results]
         assert got == [expected for _, expected in results], host.log.text()
+        if isinstance(fragment, dict):
+            fragment = fragment[flavour]
         if fragment:
             assert fragment in host.log.text(), host.log.text()
         else:

@@ -361,13 +361,27 @@ class WAcrobotSlaveBase(Fmi2Slave):
         many = operator.attrgetter(*names)
         return lambda obj: list(many(obj))
 
+    def _refuse_after_instantiated(self, call):
+        """Raise :class:`IllegalCall` unless the instance is still as instantiated (or reset).
+
+        FMI 2.0 allows fmi2SetupExperiment and fmi2EnterInitializationMode only there. pythonfmu
+        forwards them in any state, and the slaves would re-initialise silently: the plant
+        restarted from its start state with fmi2OK in the middle of a run."""
+        if self._in_initialization or self._initialized or self._terminated:
+            state = ("initialisation mode" if self._in_initialization else "terminated"
+                     if self._terminated else "step mode")
+            self._fail(f"{self.instance_name}: {call} is only allowed after fmi2Instantiate or "
+                       f"fmi2Reset, not in {state}; refused (nothing changed)")
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         # pythonfmu passes stop_time = None when stopTimeDefined is false. The tolerance is for
         # variable-step integrators; every slave here steps at fixed internal substeps.
+        self._refuse_after_instantiated("fmi2SetupExperiment")
         self._start_time = self._time = float(start_time)
         self._stop_time = None if stop_time is None else float(stop_time)
 
     def enter_initialization_mode(self):
+        self._refuse_after_instantiated("fmi2EnterInitializationMode")
         self._in_initialization = True
         self._initial_outputs_stale = True
 
@@ -381,6 +395,9 @@ class WAcrobotSlaveBase(Fmi2Slave):
             self.log(f"initial outputs not available yet: {exc}", Fmi2Status.warning)
 
     def exit_initialization_mode(self):
+        if not self._in_initialization:
+            self._fail(f"{self.instance_name}: fmi2ExitInitializationMode called outside "
+                       "initialisation mode; refused (nothing changed)")
         self._in_initialization = False
         if self._input_faults:
             raise ValueError("; ".join(self._input_faults.values()))
