@@ -413,3 +413,38 @@ def test_pythonfmu_state_carries_its_time(unzipped):
         assert json.loads(host.serialize())["_time"] == 0.25 + H
     finally:
         host.free()
+
+
+@pytest.mark.parametrize("flavour", ("native", "pythonfmu"))
+@pytest.mark.parametrize("model, parameter, driven", [("WAcrobotPlant", "m3", "tau2"),
+                                                      ("WAcrobotController", "R2", "theta2")])
+def test_two_instances_in_one_process_stay_independent(flavour, model, parameter, driven,
+                                                       unzipped):
+    """Interleaved calls on two instances of one FMU with different parameters: each gives
+    exactly the trace of an instance run alone (no shared state in the binary or the slave)."""
+    def run(hosts):
+        for k in range(20):
+            for host in hosts:
+                host.dll.fmi2SetReal(host.c, (ctypes.c_uint * 1)(host.vr[driven]), 1,
+                                     (ctypes.c_double * 1)(0.05 * math.sin(k)))
+                assert host.step(k * 0.01, 0.01) == OK, host.log.text()
+        return [host.outputs_now() for host in hosts]
+
+    def opened(name, value):
+        host = Host(*unzipped[flavour, model], name=name)
+        host.setup()
+        host.dll.fmi2EnterInitializationMode(host.c)
+        host.dll.fmi2SetReal(host.c, (ctypes.c_uint * 1)(host.vr[parameter]), 1,
+                             (ctypes.c_double * 1)(value))
+        assert host.dll.fmi2ExitInitializationMode(host.c) == OK, host.log.text()
+        return host
+
+    first, second = opened("first", 0.72), opened("second", 1.5)
+    alone_first, alone_second = opened("alone1", 0.72), opened("alone2", 1.5)
+    try:
+        together = run([first, second])
+        assert together == run([alone_first]) + run([alone_second])
+        assert together[0] != together[1]
+    finally:
+        for host in (first, second, alone_first, alone_second):
+            host.free()
