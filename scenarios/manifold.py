@@ -77,7 +77,9 @@ def register(subparsers):
     p.add_argument("--out", default=str(DEFAULT_OUT),
                    help="PNG file, or a folder to write manifold.png into (default: %(default)s)")
     p.add_argument("--C", dest="c_values", type=float, nargs="+", default=list(DEFAULT_C_VALUES),
-                   metavar="C", help="values of C (default: %(default)s; Table 2 is always added)")
+                   metavar="C", help="values of the dimensionless C = (m3 l2 + m2 lc2) / "
+                                     "(m3 lc3), each > 0 (default: %(default)s; Table 2's is "
+                                     "always added)")
     p.set_defaults(func=_cli_manifold)
 
 

@@ -486,8 +486,8 @@ def register(subparsers):
                    help="controller mode (default: the scenario's, quasi-static = the paper's); "
                         "dynamic tracks a planned motion with feed-forward torques")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time before the earliest trajectory start "
-                        "(default: chosen by the planner from the zero dynamics)")
+                   help="dynamic mode: pre-actuation time [s] before the earliest trajectory "
+                        "start (default: chosen by the planner from the zero dynamics)")
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
                         f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native)")

@@ -213,3 +213,32 @@ def test_stability_of_a_diverging_task_is_one_line(tmp_path, capsys, monkeypatch
     assert code == 1, (out, err)
     assert err.strip() == "error: scenario fast: fast/jacobi is not stable at h = 0.001 s"
     assert "Traceback" not in out
+
+
+#: Float options whose value has no physical unit.
+DIMENSIONLESS = {("manifold", "--C")}
+
+
+def test_every_option_states_its_default_and_unit():
+    """--help of every command: each optional option with a value says its default, each
+    number its unit in brackets (a flag's default, off, needs no words)."""
+    import argparse
+
+    from scenarios.cli import build_parser
+
+    commands = next(a for a in build_parser()._actions
+                    if isinstance(a, argparse._SubParsersAction)).choices
+    silent, unitless = [], []
+    for command, parser in commands.items():
+        for action in parser._actions:
+            if not action.option_strings or action.nargs == 0:   # positionals, flags, --help
+                continue
+            option = action.option_strings[-1]
+            if not action.required and "default" not in (action.help or ""):
+                silent.append(f"{command} {option}")
+            numeric = action.type is float or getattr(action.type, "__name__", "").endswith(
+                "_number")
+            if numeric and (command, option) not in DIMENSIONLESS and "[" not in action.help:
+                unitless.append(f"{command} {option}")
+    assert silent == [] and unitless == [], (silent, unitless)
+    assert len(commands) >= 11

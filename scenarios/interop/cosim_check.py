@@ -285,19 +285,22 @@ def register(subparsers):
                     "master in Jacobi mode at the same step, print the largest difference per "
                     "signal and exit non-zero if any exceeds the tolerance.")
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
-    p.add_argument("--stop-time", type=float, help="override the scenario's stop time [s]")
-    p.add_argument("--ssp", help="use this exported .ssp instead of exporting one")
-    p.add_argument("--fmu-dir", help="export these FMUs instead of building fresh ones")
+    p.add_argument("--stop-time", type=float,
+                   help="stop time [s] (default: the scenario's, 12 s for the shipped ones)")
+    p.add_argument("--ssp",
+                   help="use this exported .ssp (default: export the scenario to a temporary one)")
+    p.add_argument("--fmu-dir", help="export the FMUs in this folder (default: pythonfmu FMUs "
+                                     "freshly built in a temporary folder)")
     p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
                    help="controller mode (default: the scenario's)")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time (default: the planner's)")
+                   help="dynamic mode: pre-actuation time [s] (default: the planner's)")
     p.add_argument("--native", action="store_true",
                    help="check the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")
     p.add_argument("--tolerance", type=non_negative_number, default=DEFAULT_TOLERANCE,
-                   help="largest allowed difference, in each signal's unit (rad, rad/s, m, "
-                        "N.m; default: %(default)g)")
+                   help="largest allowed difference [the signal's unit: rad, rad/s, m or "
+                        "N.m] (default: %(default)g)")
     p.set_defaults(func=_cli_check)
 
 

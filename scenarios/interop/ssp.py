@@ -309,11 +309,12 @@ def register(subparsers):
                     "a scenario into an SSP 1.0 archive that libcosim (and other SSP tools) run.")
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
     p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
-    p.add_argument("--fmu-dir", help="use the FMUs in this folder instead of building them")
+    p.add_argument("--fmu-dir", help="use the FMUs in this folder (default: pythonfmu FMUs "
+                                     "freshly built in a temporary folder)")
     p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
                    help="controller mode (default: the scenario's); dynamic embeds the plan")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time (default: the planner's)")
+                   help="dynamic mode: pre-actuation time [s] (default: the planner's)")
     p.add_argument("--native", action="store_true",
                    help="pack the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")

@@ -161,10 +161,12 @@ def register(subparsers):
                        help="local cluster of N single-threaded worker processes "
                             "(default: one per core)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+                       help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+                            "(default: a local cluster, see --workers)")
     p.add_argument("--samples", type=int, default=None, metavar="N",
-                   help="Monte Carlo draws instead of the file's 'samples' (the first N draws "
-                        "of the file are the same runs: a small sweep extends with --resume)")
+                   help="Monte Carlo draws instead of the file's 'samples' (default: the "
+                        "file's; the first N draws of the file are the same runs: a small sweep "
+                        "extends with --resume; at most 1e6 runs in all)")
     p.add_argument("--resume", action="store_true",
                    help="keep DIR/samples.csv and run only the missing sample ids")
     p.add_argument("--engine", choices=ENGINES, default="fmu",

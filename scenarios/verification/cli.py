@@ -39,10 +39,11 @@ def register(subparsers):
                    help="folder of <case>.json + <case>.csv, e.g. made by make-reference "
                         "(default: the cases shipped with wacrobot)")
     p.add_argument("--case", action="append", dest="cases", metavar="NAME",
-                   help="run only this case (repeatable)")
+                   help="run only this case (repeatable; default: every case)")
     p.add_argument("--junit-xml", metavar="FILE",
-                   help="also write a JUnit XML report (one test case per reference case)")
-    p.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+                   help="also write a JUnit XML report (one test case per reference case; "
+                        "default: none)")
+    p.add_argument("--json", metavar="FILE", help="also write the results as JSON (default: none)")
     p.add_argument("--model-exchange", action="store_true",
                    help="drive the FMU's Model Exchange interface, integrated by fmpy's CVode "
                         "(rtol 1e-12), instead of co-simulation (the native plant has both)")
