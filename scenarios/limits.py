@@ -148,8 +148,11 @@ def check_process_count(option, count) -> int:
     return count
 
 
-def check_fmu(path, model_name, required=()):
+def check_fmu(path, model_name, required=(), native=False):
     """Prove that ``path`` is a readable co-simulation FMU of ``model_name`` before use.
+
+    ``native=True`` also requires a native C FMU, not one made by pythonfmu (``--native`` must
+    not run the Python FMUs of a folder under the native name).
 
     Raises
     ------
@@ -180,6 +183,10 @@ def check_fmu(path, model_name, required=()):
                          f"{model_name!r}")
     if md.coSimulation is None:
         raise ValueError(f"FMU {path}: has no co-simulation interface")
+    tool = md.generationTool or ""
+    if native and tool.startswith("PythonFMU"):
+        raise ValueError(f"FMU {path}: made by {tool}, not a native C FMU (build those with "
+                         "`wacrobot build --native`)")
     names = {v.name for v in md.modelVariables}
     missing = [n for n in required if n not in names]
     if missing:

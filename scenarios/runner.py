@@ -342,7 +342,7 @@ def main_run(args) -> int:
         return 1
     try:
         for name, path in fmu_paths.items():
-            check_fmu(path, name)
+            check_fmu(path, name, native=getattr(args, "native", False))
         out = prepare_run_folder(args.out)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)

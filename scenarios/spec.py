@@ -367,6 +367,12 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
     for key, value in initial.items():
         state[key] = _number(source, f"initial.{key}", value)
     state = {k: float(v) + 0.0 for k, v in state.items()}   # no -0.0 in files
+    from plant import WAcrobotModel
+    energy = WAcrobotModel(plant_p).energy(*(state[n] for n in STATE_NAMES))
+    if not math.isfinite(energy):
+        # The plant FMU would refuse its own initial outputs (a failed run, not a run).
+        raise ScenarioError(source, "initial", f"the starting state has no finite energy "
+                            f"({energy} J): its values are too large")
 
     scenario = Scenario(name=name, description=description, source=str(source),
                         tracked_arm=int(tracked_arm), wheel=wheel, arm=arm,

@@ -97,6 +97,9 @@ CASES = [
      "key 'plant': parameter m1 = -1.0 kg must be positive"),
     ("design-mass-zero", lambda t, f: _run(_toml(t, "", section="controller", m3=0.0))(t, f), 2,
      "key 'controller': parameter m3 = 0.0 kg must be positive"),
+    # A start so fast that the plant's energy overflows: the run started and failed at t = 0.
+    ("initial-rate-1e300", lambda t, f: _run(_toml(t, "", section="initial", omega1=1e300))(t, f),
+     2, "key 'initial': the starting state has no finite energy (inf J)"),
     # A 100 000-element array was echoed whole: a 500 kB "line".
     ("huge-array-value",
      lambda t, f: _run(_write(t / "arr.toml", "tracked_arm = 1\nstop_time = ["
@@ -111,9 +114,19 @@ CASES = [
     ("compare-modes-controller-as-plant",
      lambda t, f: ["compare-modes", "wheels", "--out", t / "m", "--fmu-dir",
                    _swapped(t, f)], 2, "expected 'WAcrobotPlant'"),
+    # --native with a folder of pythonfmu FMUs ran them, and the results said nothing.
+    ("run-native-given-pythonfmu-fmus",
+     lambda t, f: _run("wheels", "--native")(t, _copied(t, f)), 2,
+     "made by PythonFMU 0.7.0, not a native C FMU"),
     ("sweep-fmu-dir-is-a-file",
      lambda t, f: ["sweep", "mismatch", "--samples", "1", "--workers", "1", "--fmu-dir",
                    _a_file(t), "--out", t / "sw", "--quiet"], 2, "--fmu-dir"),
+    # A report path that is a folder was found out only after every case had run.
+    ("verify-plant-junit-into-a-folder",
+     lambda t, f: ["verify-plant", f / "WAcrobotPlant.fmu", "--junit-xml", t], 2,
+     "is a folder; give the report's file name"),
+    ("verify-plant-json-into-a-folder",
+     lambda t, f: ["verify-plant", f / "WAcrobotPlant.fmu", "--json", t], 2, "is a folder"),
     # A negative or NaN tolerance made every signal FAIL (exit 1) instead of a usage error.
     ("cosim-tolerance-negative", lambda t, f: ["cosim-check", "wheels", "--tolerance", "-1"], 2,
      "argument --tolerance: must be a finite number >= 0"),
@@ -142,6 +155,15 @@ def _swapped(tmp, fmu_dir):
     (bad / "WAcrobotPlant.fmu").write_bytes(data)
     (bad / "WAcrobotController.fmu").write_bytes(data)
     return bad
+
+
+def _copied(tmp, fmu_dir):
+    """A copy of the session's FMUs (newer than every source: nothing rebuilds over them)."""
+    import shutil
+
+    copy = tmp / "copied-fmus"
+    shutil.copytree(fmu_dir, copy)
+    return copy
 
 
 def _cli(argv, capsys):

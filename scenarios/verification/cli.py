@@ -20,9 +20,16 @@ def _error(message) -> int:
 
 
 def _writable(path, option):
+    """Refuse a report path that cannot be written before the cases run (minutes, for ME)."""
+    import os
+
     parent = Path(path).resolve().parent
     if not parent.is_dir():
         raise FileNotFoundError(f"{option} {path}: folder {parent} does not exist")
+    if Path(path).is_dir():
+        raise FileNotFoundError(f"{option} {path}: is a folder; give the report's file name")
+    if not os.access(parent, os.W_OK):
+        raise FileNotFoundError(f"{option} {path}: folder {parent} is not writable")
 
 
 def register(subparsers):
