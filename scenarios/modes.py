@@ -119,10 +119,20 @@ def modes_figure(runs, path) -> Path:
     return path
 
 
-def compare_modes(scenarios, fmu_paths, out=DEFAULT_OUT, coupling=None, figures=True) -> list:
-    """Run every scenario in both modes; write the figures and summaries; return the rows."""
+def compare_modes(scenarios, fmu_paths, out=DEFAULT_OUT, coupling=None, figures=True,
+                  interrupt=None) -> list:
+    """Run every scenario in both modes; write the figures and summaries; return the rows.
+
+    ``interrupt`` (a :class:`scenarios.run_output.InterruptFlag`) stops the current run between
+    blocks of steps when set (never inside an FMU call, which pythonfmu turns into fmi2Fatal);
+    then KeyboardInterrupt is raised and the summaries are not rewritten.
+    """
     from .dynamic import prepare
-    from .runner import run_scenario_fmu
+    from .runner import RunInterrupted, run_scenario_fmu
+
+    def stop_when_asked(done):
+        if interrupt is not None and interrupt.requested:
+            raise RunInterrupted("master", "Ctrl-C", None, "interrupted by the user")
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -131,13 +141,17 @@ def compare_modes(scenarios, fmu_paths, out=DEFAULT_OUT, coupling=None, figures=
         runs = {}
         for mode in MODE_NAMES:
             s, _ = prepare(base.with_overrides(mode=mode, coupling=coupling))
-            run = run_scenario_fmu(s, fmu_paths)
+            run = run_scenario_fmu(s, fmu_paths, progress=stop_when_asked)
+            if isinstance(run.error, RunInterrupted):
+                raise KeyboardInterrupt
             if not run.ok:
                 raise RuntimeError(f"{s.name} ({mode}) failed: {run.error}")
             runs[mode] = (s, run)
             rows.append(mode_row(s, run))
         if figures:
             modes_figure(runs, out / f"{base.name}_modes.png")
+    if interrupt is not None and interrupt.requested:   # pressed while drawing
+        raise KeyboardInterrupt
     table = format_modes_table(rows)
     (out / "summary.md").write_text(table + "\n", encoding="utf-8")
     (out / "summary.json").write_text(json.dumps({"rows": rows}, indent=2) + "\n",
@@ -192,9 +206,11 @@ def _cli(args) -> int:
     except (OutputError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    from .run_output import InterruptFlag
     try:
-        rows = compare_modes(scenarios, fmu_paths, args.out, args.coupling,
-                             figures=not args.no_figures)
+        with InterruptFlag() as interrupt:
+            rows = compare_modes(scenarios, fmu_paths, args.out, args.coupling,
+                                 figures=not args.no_figures, interrupt=interrupt)
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -264,3 +264,20 @@ def test_every_option_states_its_default_and_unit():
                 unitless.append(f"{command} {option}")
     assert silent == [] and unitless == [], (silent, unitless)
     assert len(commands) >= 11
+
+
+def test_compare_modes_stops_between_blocks_on_ctrl_c(tmp_path, fmu_paths):
+    """Ctrl-C in compare-modes reached the FMU as a KeyboardInterrupt inside fmi2DoStep
+    (fmi2Fatal, exit 1); now the flag stops the run between blocks and nothing is written."""
+    from scenarios.modes import compare_modes
+    from scenarios.spec import load_scenario
+
+    class CtrlCPressed:
+        requested = True
+
+    task = load_scenario(_write(tmp_path / "task.toml", SHORT.replace("stop_time = 0.5",
+                                                                       "stop_time = 2.5")))
+    with pytest.raises(KeyboardInterrupt):
+        compare_modes([task], fmu_paths, tmp_path / "modes", figures=False,
+                      interrupt=CtrlCPressed())
+    assert list((tmp_path / "modes").iterdir()) == []
