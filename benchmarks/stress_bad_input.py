@@ -85,15 +85,18 @@ def worker_steps(fmu_dir: Path) -> int:
     controller = tests.Raw(fmu_dir / "WAcrobotController.fmu",
                            extract(str(fmu_dir / "WAcrobotController.fmu")), "initialized")
     statuses = collections.Counter()
-    t = 0.0
+    # Each FMU's own time: a refused step does not advance it, and a doStep that does not
+    # start there is refused (FMI 2.0), which would hide the bad steps behind that refusal.
+    t = {"plant": 0.0, "controller": 0.0}
     for h in (1e-3, 0.02, 0.5, 101.0, 1e300, math.inf, math.nan, 0.0, -1e-3):
         for tau1 in (0.0, 1e3, 1e160, 1e306):
             plant.set_real("tau1", tau1)
-            statuses[plant.do_step(t, h)] += 1
             controller.set_real("theta2", tau1)
-            statuses[controller.do_step(t, h)] += 1
-            if math.isfinite(h) and h > 0:
-                t += h
+            for name, fmu in (("plant", plant), ("controller", controller)):
+                status = fmu.do_step(t[name], h)
+                statuses[status] += 1
+                if status == 0:
+                    t[name] += h
     plant.free()
     controller.free()
     print(dict(statuses))

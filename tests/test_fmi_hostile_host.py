@@ -192,6 +192,12 @@ def _again_mid_run(call):
     return action
 
 
+def _bad_experiment(start, stop):
+    def action(host, flavour):
+        return [(host.setup(start, stop), {"native": ERROR, "pythonfmu": FATAL}[flavour])]
+    return action
+
+
 _NOT_IN_STEP_MODE = {"native": "is not allowed in state step mode",
                      "pythonfmu": "is only allowed after fmi2Instantiate or fmi2Reset"}
 
@@ -237,6 +243,8 @@ CASES = [
     ("exitInitializationMode-mid-run", _again_mid_run("exit"),
      {"native": "is not allowed in state step mode",
       "pythonfmu": "called outside initialisation mode"}, None),
+    ("stop-time-before-start-time", _bad_experiment(1.0, 0.5), "stop >= start", None),
+    ("start-time-nan", _bad_experiment(math.nan, None), "stop >= start", None),
     ("nvr-0-getters-and-setters", _no_values, None, None),
     ("setString-after-terminate", _set_string_after_terminate, None, None),
 ]

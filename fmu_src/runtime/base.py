@@ -377,6 +377,9 @@ class WAcrobotSlaveBase(Fmi2Slave):
         # pythonfmu passes stop_time = None when stopTimeDefined is false. The tolerance is for
         # variable-step integrators; every slave here steps at fixed internal substeps.
         self._refuse_after_instantiated("fmi2SetupExperiment")
+        if not math.isfinite(start_time) or (stop_time is not None and not stop_time >= start_time):
+            self._fail(f"{self.instance_name}: fmi2SetupExperiment: start time {start_time} s / "
+                       f"stop time {stop_time} s refused (finite, stop >= start)")
         self._start_time = self._time = float(start_time)
         self._stop_time = None if stop_time is None else float(stop_time)
 
