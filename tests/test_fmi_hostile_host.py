@@ -456,3 +456,90 @@ def test_two_instances_in_one_process_stay_independent(flavour, model, parameter
     finally:
         for host in (first, second, alone_first, alone_second):
             host.free()
+
+
+def test_native_me_plant_refuses_wrong_sizes_and_answers_the_event_calls(unzipped):
+    """Model Exchange calls with wrong array lengths are fmi2Error (nothing read past the
+    arrays), the event interface of a model without events answers 'nothing happens'."""
+    from fmpy.fmi2 import fmi2EventInfo
+    path, unzip_dir = unzipped["native", "WAcrobotPlant"]
+    host = Host(path, unzip_dir, kind="me")
+    d, c = host.dll, ctypes.c_void_p(host.c)
+    seven = (ctypes.c_double * 7)(0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    try:
+        host.init()
+        info = fmi2EventInfo()
+        assert d.fmi2NewDiscreteStates(c, ctypes.byref(info)) == OK
+        assert (info.newDiscreteStatesNeeded, info.terminateSimulation,
+                info.nextEventTimeDefined) == (0, 0, 0)
+        assert d.fmi2EnterContinuousTimeMode(c) == OK
+        assert d.fmi2SetContinuousStates(c, seven, 5) == ERROR
+        assert d.fmi2SetContinuousStates(c, seven, 7) == ERROR
+        assert "5 states given, the model has 6" in host.log.text()
+        assert d.fmi2SetContinuousStates(c, seven, 6) == OK
+        derivatives = (ctypes.c_double * 7)()
+        assert d.fmi2GetDerivatives(c, derivatives, 5) == ERROR
+        assert d.fmi2GetDerivatives(c, derivatives, 6) == OK
+        assert derivatives[:3] == [0.0, 0.0, 0.0] and derivatives[4] > 0.0   # at rest, tilted
+        assert d.fmi2GetEventIndicators(c, None, 0) == OK
+        assert d.fmi2GetEventIndicators(c, derivatives, 1) == ERROR
+        d.fmi2SetTime.argtypes = [ctypes.c_void_p, ctypes.c_double]
+        assert d.fmi2SetTime(c, math.nan) == ERROR
+        assert d.fmi2SetTime(c, -1.0) == OK          # integrators step back after a rejection
+        enter, stop = ctypes.c_int(7), ctypes.c_int(7)
+        assert d.fmi2CompletedIntegratorStep(c, 1, ctypes.byref(enter), ctypes.byref(stop)) == OK
+        assert (enter.value, stop.value) == (0, 0)
+    finally:
+        host.free()
+
+
+@pytest.mark.parametrize("flavour", ("native", "pythonfmu"))
+@pytest.mark.parametrize("model", MODELS)
+def test_reset_restores_the_start_values(flavour, model, unzipped):
+    """FMI 2.0 2.1.6: after fmi2Reset 'all variables have their default values': a parameter
+    set before the first run is back at its start value and the second run equals the run of
+    a fresh instance."""
+    used = Host(*unzipped[flavour, model], name="used")
+    fresh = Host(*unzipped[flavour, model], name="fresh")
+    parameter = next(v for v in used.md.modelVariables
+                     if v.causality == "parameter" and v.type == "Real" and float(v.start) > 0)
+    ref = (ctypes.c_uint * 1)(parameter.valueReference)
+    try:
+        used.setup()
+        used.dll.fmi2EnterInitializationMode(used.c)
+        used.dll.fmi2SetReal(used.c, ref, 1, (ctypes.c_double * 1)(float(parameter.start) * 1.1))
+        used.dll.fmi2ExitInitializationMode(used.c)
+        for k in range(5):
+            assert used.step(k * 0.01, 0.01) == OK
+        assert used.dll.fmi2Reset(used.c) == OK
+        for host in (used, fresh):
+            host.init()
+            for k in range(5):
+                assert host.step(k * 0.01, 0.01) == OK
+        value = (ctypes.c_double * 1)()
+        assert used.dll.fmi2GetReal(used.c, ref, 1, value) == OK
+        assert value[0] == float(parameter.start)
+        assert used.outputs_now() == fresh.outputs_now()
+    finally:
+        used.free()
+        fresh.free()
+
+
+@pytest.mark.parametrize("flavour", ("native", "pythonfmu"))
+def test_fmu_state_pointer_of_another_model_is_refused(flavour, unzipped):
+    """A state pointer of the plant handed to a controller instance (both of one flavour, one
+    process): refused, the controller is unchanged (native: fmi2Error; pythonfmu: fmi2Fatal)."""
+    plant = Host(*unzipped[flavour, "WAcrobotPlant"], name="plant").init()
+    controller = Host(*unzipped[flavour, "WAcrobotController"], name="controller").init()
+    try:
+        state = plant.get_state()
+        status = controller.dll.fmi2SetFMUstate(controller.c, state)
+        assert status == {"native": ERROR, "pythonfmu": FATAL}[flavour]
+        assert ("another model" if flavour == "native" else "not a state of WAcrobotController") \
+            in controller.log.text(), controller.log.text()
+        plant.dll.fmi2FreeFMUstate(plant.c, ctypes.byref(state))
+        if flavour == "native":
+            assert controller.step(0.0) == OK
+    finally:
+        plant.free()
+        controller.free()
