@@ -24,6 +24,20 @@ def main_sweep(args) -> int:
         return _error(exc)
     if args.workers is not None and args.workers < 1:
         return _error(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None:
+        from ..limits import check_process_count
+        try:
+            check_process_count("--workers", args.workers)
+        except ValueError as exc:
+            return _error(f"{exc}; a larger cluster is reached with --scheduler")
+    if args.scheduler is not None:
+        try:
+            _check_scheduler_address(args.scheduler)
+        except ValueError as exc:
+            return _error(f"--scheduler {args.scheduler!r} is not a Dask scheduler address "
+                          f"({exc}); give e.g. tcp://10.0.0.5:8786")
+    if args.fmu_dir and Path(args.fmu_dir).exists() and not Path(args.fmu_dir).is_dir():
+        return _error(f"--fmu-dir {args.fmu_dir}: a file, not a folder")
     out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.file).stem}"
     try:
         # Refused at once, before anything is written, if the folder is held or does not fit.
@@ -48,7 +62,7 @@ def _load(args):
 
 def _sweep_in(sweep, out, args) -> int:
     """The sweep and its summary in the checked, locked folder ``out``."""
-    from ..run_output import EXIT_INTERRUPTED
+    from ..run_output import EXIT_INTERRUPTED, OutputError
     from ..runner import CONTROLLER, DEFAULT_FMU_DIR, PLANT, ensure_fmus
     from .driver import run_sweep
     from .output import SUMMARY_FILE
@@ -62,6 +76,8 @@ def _sweep_in(sweep, out, args) -> int:
             from ..packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
             fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
                                            names=(PLANT, CONTROLLER), quiet=args.quiet)
+    except OutputError as exc:   # --fmu-dir cannot be created or written
+        return _error(f"--fmu-dir: {exc}")
     except Exception as exc:
         print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
@@ -102,6 +118,19 @@ def _sweep_in(sweep, out, args) -> int:
               f"{f', {outcome.skipped} already in the table' if outcome.skipped else ''}) -> "
               f"{out / 'samples.csv'}, {summary}")
     return 0
+
+
+def _check_scheduler_address(address):
+    """Raise ValueError unless ``address`` parses as a Dask address with a known scheme (and a
+    host and port for the network schemes), before anything is written or connected."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    scheme, location = parse_address(address)
+    if scheme not in backends:
+        raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(sorted(backends))}")
+    if scheme in ("tcp", "tls", "ws", "wss"):
+        parse_host_port(location)
 
 
 def _sweep_path(text) -> Path:
