@@ -8,6 +8,8 @@ Table 2, and every curve comes from ``plant``'s manifold functions over their fe
 """
 from __future__ import annotations
 
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -75,23 +77,31 @@ def register(subparsers):
     p.add_argument("--out", default=str(DEFAULT_OUT),
                    help="PNG file, or a folder to write manifold.png into (default: %(default)s)")
     p.add_argument("--C", dest="c_values", type=float, nargs="+", default=list(DEFAULT_C_VALUES),
-                   metavar="C", help="values of C (default: %(default)s; Table 2 is always added)")
+                   metavar="C", help="values of the dimensionless C = (m3 l2 + m2 lc2) / "
+                                     "(m3 lc3), each > 0 (default: %(default)s; Table 2's is "
+                                     "always added)")
     p.set_defaults(func=_cli_manifold)
 
 
 def _cli_manifold(args) -> int:
-    bad = [c for c in args.c_values if not c > 0.0]
+    bad = [c for c in args.c_values if not (math.isfinite(c) and c > 0.0)]
     if bad:
-        print(f"error: --C values must be positive, got {bad}")
+        print(f"error: --C values must be finite and positive, got {bad}", file=sys.stderr)
         return 2
     out = Path(args.out)
     if out.is_dir() or not out.suffix:
         # `--out results` means the folder, as for `wacrobot run --out`.
         out = out / DEFAULT_OUT.name
     if out.suffix.lower() != ".png":
-        print(f"error: --out {args.out}: the figure is a PNG file (or give a folder)")
+        print(f"error: --out {args.out}: the figure is a PNG file (or give a folder)",
+              file=sys.stderr)
+        return 2
+    try:
+        figure = manifold_figure(args.c_values)
+    except ValueError as exc:   # a C no valid parameter set has (ParameterError is one)
+        print(f"error: --C {' '.join(f'{c:g}' for c in args.c_values)}: {exc}", file=sys.stderr)
         return 2
     out.parent.mkdir(parents=True, exist_ok=True)
-    manifold_figure(args.c_values).savefig(out)
+    figure.savefig(out)
     print(f"wrote {out}")
     return 0
