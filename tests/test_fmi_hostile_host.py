@@ -225,6 +225,27 @@ def _set_string_after_terminate(host, flavour):
     return [(status, {"native": ERROR, "pythonfmu": FATAL}[flavour])]
 
 
+# -- documented differences between the flavours (docs/importing.md, the misuse table) -----------
+def _documented(call, native, pythonfmu):
+    """One call whose status docs/importing.md gives per flavour (pythonfmu's limits)."""
+    def action(host, flavour):
+        first_real = next(v.valueReference for v in host.md.modelVariables if v.type == "Real")
+        calls = {
+            "terminate-twice": lambda: (host.init(), host.dll.fmi2Terminate(host.c),
+                                        host.dll.fmi2Terminate(host.c))[-1],
+            "get-before-init": lambda: host.dll.fmi2GetReal(
+                host.c, (ctypes.c_uint * 1)(first_real), 1, (ctypes.c_double * 1)()),
+            "unknown-value-reference": lambda: (host.init(), host.dll.fmi2GetReal(
+                host.c, (ctypes.c_uint * 1)(99999), 1, (ctypes.c_double * 1)()))[-1],
+            "getBoolean-on-a-real": lambda: (host.init(), host.dll.fmi2GetBoolean(
+                host.c, (ctypes.c_uint * 1)(first_real), 1, (ctypes.c_int * 1)()))[-1],
+            "unknown-log-category": lambda: host.dll.fmi2SetDebugLogging(
+                host.c, 1, 1, (ctypes.c_char_p * 1)(b"logEverything")),
+        }
+        return [(calls[call](), {"native": native, "pythonfmu": pythonfmu}[flavour])]
+    return action
+
+
 #: (id, action(host, flavour) -> [(status, expected)], message fragment or None, flavours)
 CASES = [
     ("first-step-not-at-start-time", _first_step_not_at_start, "is not the FMU's time", None),
@@ -246,6 +267,14 @@ CASES = [
     ("stop-time-before-start-time", _bad_experiment(1.0, 0.5), "stop >= start", None),
     ("start-time-nan", _bad_experiment(math.nan, None), "stop >= start", None),
     ("nvr-0-getters-and-setters", _no_values, None, None),
+    ("terminate-twice", _documented("terminate-twice", ERROR, OK), None, None),
+    ("get-before-initialisation", _documented("get-before-init", ERROR, OK), None, None),
+    ("unknown-value-reference", _documented("unknown-value-reference", ERROR, FATAL),
+     {"native": "unknown value reference 99999", "pythonfmu": "99999"}, None),
+    ("getBoolean-on-a-real", _documented("getBoolean-on-a-real", ERROR, FATAL),
+     {"native": "is not a Boolean", "pythonfmu": "is not of type Boolean"}, None),
+    ("unknown-log-category", _documented("unknown-log-category", ERROR, OK),
+     {"native": "unknown log category", "pythonfmu": None}, None),
     ("setString-after-terminate", _set_string_after_terminate, None, None),
 ]
 
