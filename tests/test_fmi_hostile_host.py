@@ -192,6 +192,12 @@ def _again_mid_run(call):
     return action
 
 
+def _bad_experiment(start, stop):
+    def action(host, flavour):
+        return [(host.setup(start, stop), {"native": ERROR, "pythonfmu": FATAL}[flavour])]
+    return action
+
+
 _NOT_IN_STEP_MODE = {"native": "is not allowed in state step mode",
                      "pythonfmu": "is only allowed after fmi2Instantiate or fmi2Reset"}
 
@@ -219,6 +225,27 @@ def _set_string_after_terminate(host, flavour):
     return [(status, {"native": ERROR, "pythonfmu": FATAL}[flavour])]
 
 
+# -- documented differences between the flavours (docs/importing.md, the misuse table) -----------
+def _documented(call, native, pythonfmu):
+    """One call whose status docs/importing.md gives per flavour (pythonfmu's limits)."""
+    def action(host, flavour):
+        first_real = next(v.valueReference for v in host.md.modelVariables if v.type == "Real")
+        calls = {
+            "terminate-twice": lambda: (host.init(), host.dll.fmi2Terminate(host.c),
+                                        host.dll.fmi2Terminate(host.c))[-1],
+            "get-before-init": lambda: host.dll.fmi2GetReal(
+                host.c, (ctypes.c_uint * 1)(first_real), 1, (ctypes.c_double * 1)()),
+            "unknown-value-reference": lambda: (host.init(), host.dll.fmi2GetReal(
+                host.c, (ctypes.c_uint * 1)(99999), 1, (ctypes.c_double * 1)()))[-1],
+            "getBoolean-on-a-real": lambda: (host.init(), host.dll.fmi2GetBoolean(
+                host.c, (ctypes.c_uint * 1)(first_real), 1, (ctypes.c_int * 1)()))[-1],
+            "unknown-log-category": lambda: host.dll.fmi2SetDebugLogging(
+                host.c, 1, 1, (ctypes.c_char_p * 1)(b"logEverything")),
+        }
+        return [(calls[call](), {"native": native, "pythonfmu": pythonfmu}[flavour])]
+    return action
+
+
 #: (id, action(host, flavour) -> [(status, expected)], message fragment or None, flavours)
 CASES = [
     ("first-step-not-at-start-time", _first_step_not_at_start, "is not the FMU's time", None),
@@ -237,7 +264,17 @@ CASES = [
     ("exitInitializationMode-mid-run", _again_mid_run("exit"),
      {"native": "is not allowed in state step mode",
       "pythonfmu": "called outside initialisation mode"}, None),
+    ("stop-time-before-start-time", _bad_experiment(1.0, 0.5), "stop >= start", None),
+    ("start-time-nan", _bad_experiment(math.nan, None), "stop >= start", None),
     ("nvr-0-getters-and-setters", _no_values, None, None),
+    ("terminate-twice", _documented("terminate-twice", ERROR, OK), None, None),
+    ("get-before-initialisation", _documented("get-before-init", ERROR, OK), None, None),
+    ("unknown-value-reference", _documented("unknown-value-reference", ERROR, FATAL),
+     {"native": "unknown value reference 99999", "pythonfmu": "99999"}, None),
+    ("getBoolean-on-a-real", _documented("getBoolean-on-a-real", ERROR, FATAL),
+     {"native": "is not a Boolean", "pythonfmu": "is not of type Boolean"}, None),
+    ("unknown-log-category", _documented("unknown-log-category", ERROR, OK),
+     {"native": "unknown log category", "pythonfmu": None}, None),
     ("setString-after-terminate", _set_string_after_terminate, None, None),
 ]
 
@@ -448,3 +485,90 @@ def test_two_instances_in_one_process_stay_independent(flavour, model, parameter
     finally:
         for host in (first, second, alone_first, alone_second):
             host.free()
+
+
+def test_native_me_plant_refuses_wrong_sizes_and_answers_the_event_calls(unzipped):
+    """Model Exchange calls with wrong array lengths are fmi2Error (nothing read past the
+    arrays), the event interface of a model without events answers 'nothing happens'."""
+    from fmpy.fmi2 import fmi2EventInfo
+    path, unzip_dir = unzipped["native", "WAcrobotPlant"]
+    host = Host(path, unzip_dir, kind="me")
+    d, c = host.dll, ctypes.c_void_p(host.c)
+    seven = (ctypes.c_double * 7)(0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    try:
+        host.init()
+        info = fmi2EventInfo()
+        assert d.fmi2NewDiscreteStates(c, ctypes.byref(info)) == OK
+        assert (info.newDiscreteStatesNeeded, info.terminateSimulation,
+                info.nextEventTimeDefined) == (0, 0, 0)
+        assert d.fmi2EnterContinuousTimeMode(c) == OK
+        assert d.fmi2SetContinuousStates(c, seven, 5) == ERROR
+        assert d.fmi2SetContinuousStates(c, seven, 7) == ERROR
+        assert "5 states given, the model has 6" in host.log.text()
+        assert d.fmi2SetContinuousStates(c, seven, 6) == OK
+        derivatives = (ctypes.c_double * 7)()
+        assert d.fmi2GetDerivatives(c, derivatives, 5) == ERROR
+        assert d.fmi2GetDerivatives(c, derivatives, 6) == OK
+        assert derivatives[:3] == [0.0, 0.0, 0.0] and derivatives[4] > 0.0   # at rest, tilted
+        assert d.fmi2GetEventIndicators(c, None, 0) == OK
+        assert d.fmi2GetEventIndicators(c, derivatives, 1) == ERROR
+        d.fmi2SetTime.argtypes = [ctypes.c_void_p, ctypes.c_double]
+        assert d.fmi2SetTime(c, math.nan) == ERROR
+        assert d.fmi2SetTime(c, -1.0) == OK          # integrators step back after a rejection
+        enter, stop = ctypes.c_int(7), ctypes.c_int(7)
+        assert d.fmi2CompletedIntegratorStep(c, 1, ctypes.byref(enter), ctypes.byref(stop)) == OK
+        assert (enter.value, stop.value) == (0, 0)
+    finally:
+        host.free()
+
+
+@pytest.mark.parametrize("flavour", ("native", "pythonfmu"))
+@pytest.mark.parametrize("model", MODELS)
+def test_reset_restores_the_start_values(flavour, model, unzipped):
+    """FMI 2.0 2.1.6: after fmi2Reset 'all variables have their default values': a parameter
+    set before the first run is back at its start value and the second run equals the run of
+    a fresh instance."""
+    used = Host(*unzipped[flavour, model], name="used")
+    fresh = Host(*unzipped[flavour, model], name="fresh")
+    parameter = next(v for v in used.md.modelVariables
+                     if v.causality == "parameter" and v.type == "Real" and float(v.start) > 0)
+    ref = (ctypes.c_uint * 1)(parameter.valueReference)
+    try:
+        used.setup()
+        used.dll.fmi2EnterInitializationMode(used.c)
+        used.dll.fmi2SetReal(used.c, ref, 1, (ctypes.c_double * 1)(float(parameter.start) * 1.1))
+        used.dll.fmi2ExitInitializationMode(used.c)
+        for k in range(5):
+            assert used.step(k * 0.01, 0.01) == OK
+        assert used.dll.fmi2Reset(used.c) == OK
+        for host in (used, fresh):
+            host.init()
+            for k in range(5):
+                assert host.step(k * 0.01, 0.01) == OK
+        value = (ctypes.c_double * 1)()
+        assert used.dll.fmi2GetReal(used.c, ref, 1, value) == OK
+        assert value[0] == float(parameter.start)
+        assert used.outputs_now() == fresh.outputs_now()
+    finally:
+        used.free()
+        fresh.free()
+
+
+@pytest.mark.parametrize("flavour", ("native", "pythonfmu"))
+def test_fmu_state_pointer_of_another_model_is_refused(flavour, unzipped):
+    """A state pointer of the plant handed to a controller instance (both of one flavour, one
+    process): refused, the controller is unchanged (native: fmi2Error; pythonfmu: fmi2Fatal)."""
+    plant = Host(*unzipped[flavour, "WAcrobotPlant"], name="plant").init()
+    controller = Host(*unzipped[flavour, "WAcrobotController"], name="controller").init()
+    try:
+        state = plant.get_state()
+        status = controller.dll.fmi2SetFMUstate(controller.c, state)
+        assert status == {"native": ERROR, "pythonfmu": FATAL}[flavour]
+        assert ("another model" if flavour == "native" else "not a state of WAcrobotController") \
+            in controller.log.text(), controller.log.text()
+        plant.dll.fmi2FreeFMUstate(plant.c, ctypes.byref(state))
+        if flavour == "native":
+            assert controller.step(0.0) == OK
+    finally:
+        plant.free()
+        controller.free()
