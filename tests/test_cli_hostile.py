@@ -74,6 +74,18 @@ CASES = [
     ("sweep-scheduler-unknown-scheme",
      lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "foo://h:1",
                    "--engine", "inprocess", "--out", t / "sw", "--quiet"], 2, "unknown scheme"),
+    # A grid of 2000 repeated values was echoed whole in the message.
+    ("sweep-grid-repeated-2000",
+     lambda t, f: ["sweep", _write(t / "rep.toml", 'scenario = "wheels"\n[vary]\n"step" = '
+                                   '{ values = [' + ", ".join(["0.001"] * 2000) + "] }\n"),
+                   "--engine", "inprocess", "--out", t / "sw"], 2,
+     "0.001 is given 2000 times in the list of 2000 values"),
+    # Grids multiply: 1200 x 1200 values are 1.44e6 runs.
+    ("sweep-grid-product-too-large",
+     lambda t, f: ["sweep", _write(t / "big.toml", 'scenario = "wheels"\n[vary]\n' + "".join(
+         f'"controller.Q{i}" = {{ values = [' + ", ".join(str(float(v)) for v in range(1, 1201))
+         + "] }\n" for i in (1, 2))), "--engine", "inprocess", "--out", t / "sw"], 2,
+     "1,440,000 runs (1 draws x 1,440,000 grid points) are more than the 1,000,000"),
     # Invalid controller parameters reached the FMU: fmi2Fatal at initialisation, exit 1,
     # a multi-line traceback-like log and a results folder for a run that never was.
     ("controller-Q-negative", lambda t, f: _run(_toml(t, "", section="controller", Q1=-10.0))(t, f),

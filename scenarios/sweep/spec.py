@@ -41,6 +41,7 @@ import hashlib
 import itertools
 import json
 import math
+import reprlib
 import tomllib
 import zlib
 from dataclasses import dataclass, field
@@ -332,8 +333,9 @@ def sweep_from_dict(data: dict, source="<dict>", base_dir=None) -> Sweep:
     sweep = Sweep(source=str(source), description=description, scenario_data=scenario_data,
                   scenario_name=scenario_name, axes=axes, draws=draws, seed=seed, limits=limits,
                   fall_angle=fall_angle, fingerprint=fingerprint)
+    _check_size(sweep)   # before checking every grid point: there may be 1e12 of them
     _check_values(sweep)
-    return _check_size(sweep)
+    return sweep
 
 
 def _check_size(sweep) -> "Sweep":
@@ -398,7 +400,11 @@ def _axis(source, key, spec, base: Scenario, scenario_data: dict) -> Axis:
         if not isinstance(values, list) or not values:
             raise SweepError(source, f"{where}.values", "must be a non-empty list")
         if len(set(map(repr, values))) != len(values):
-            raise SweepError(source, f"{where}.values", f"repeated values in {values}")
+            seen = set()
+            repeated = next(v for v in values if repr(v) in seen or seen.add(repr(v)))
+            raise SweepError(source, f"{where}.values", f"{repeated!r} is given "
+                             f"{sum(repr(v) == repr(repeated) for v in values)} times in the list "
+                             f"of {len(values)} values")
         if relative and any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
             raise SweepError(source, f"{where}.values", "relative values must be numbers")
         extra = set(spec) - {"values", "relative"}
@@ -471,7 +477,7 @@ def _check(sweep, values):
         scenario_from_dict(sweep.scenario_dict(values), source=sweep.source,
                            default_name=sweep.scenario_name)
     except ScenarioError as exc:
-        shown = ", ".join(f"{k} = {v!r}" for k, v in values.items())
+        shown = ", ".join(f"{k} = {reprlib.repr(v)}" for k, v in values.items())
         raise SweepError(sweep.source, _culprit(exc, values), f"{exc.reason} (at {shown})") \
             from None
 
@@ -494,11 +500,11 @@ def _table(source, key, value) -> dict:
 
 def _integer(source, key, value, minimum):
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise SweepError(source, key, f"must be an integer >= {minimum}, got {value!r}")
+        raise SweepError(source, key, f"must be an integer >= {minimum}, got {reprlib.repr(value)}")
     return int(value)
 
 
 def _float(source, key, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SweepError(source, key, f"must be a finite number, got {value!r}")
+        raise SweepError(source, key, f"must be a finite number, got {reprlib.repr(value)}")
     return float(value)
