@@ -12,7 +12,12 @@ alternately
 
 first with nothing started by this script, then with one busy-loop process
 (``python -c 'while True: pass'``) that the script starts and kills. Figures are medians over
-rounds of the best of ``--repeat`` designs; ratios are taken within each round. Results go to
+rounds of the best of ``--repeat`` designs; ratios are taken within each round.
+
+``--fmu-hosts`` adds the user's view: ``exitInitializationMode`` (where the controller FMU
+designs its gains) of the pythonfmu controller FMU in fresh fmpy host processes, alternately a
+complete host and one without threadpoolctl (hidden by an import hook: the FMU then designs
+with BLAS's own thread pool), 5 instances each after a first one. Results go to
 docs/performance.md (Controller section) by hand.
 """
 from __future__ import annotations
@@ -78,10 +83,67 @@ def _measure(label: str, rounds: int, repeat: int) -> dict:
     return row
 
 
+_FMU_HOST = """
+import importlib.abc, statistics, sys, time
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path, host = sys.argv[1], sys.argv[2]
+if host == "without threadpoolctl":
+    class Missing(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "threadpoolctl" or name.startswith("threadpoolctl."):
+                raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+    sys.meta_path.insert(0, Missing())
+md = read_model_description(path)
+folder = extract(path)
+times = []
+for k in range(6):
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, instanceName=f"c{k}",
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    t0 = time.perf_counter()
+    fmu.exitInitializationMode()
+    times.append(time.perf_counter() - t0)
+    fmu.terminate()
+    fmu.freeInstance()
+print(statistics.median(times[1:]))
+"""
+
+
+def _fmu_hosts(rounds: int, busy_loop: bool) -> None:
+    """Median exitInitializationMode of the controller FMU per host kind, ``rounds`` hosts each."""
+    import tempfile
+    from scenarios.packaging.build import build_fmus
+    fmu = build_fmus(tempfile.mkdtemp(prefix="wacrobot_bench_blas_"),
+                     names=["WAcrobotController"])["WAcrobotController"]
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if busy_loop else None
+    try:
+        results = {"complete host": [], "without threadpoolctl": []}
+        for _ in range(rounds):
+            for host, times in results.items():
+                out = subprocess.run([sys.executable, "-c", _FMU_HOST, str(fmu), host],
+                                     capture_output=True, text=True, check=True)
+                times.append(float(out.stdout.split()[-1]))
+    finally:
+        if busy:
+            busy.kill()
+            busy.wait()
+    label = "one busy-loop process" if busy_loop else "idle (nothing started)"
+    print(f"  controller FMU exitInitializationMode, {label}: " + "; ".join(
+        f"{host} {statistics.median(t) * 1e3:.0f} ms "
+        f"({', '.join(f'{x * 1e3:.0f}' for x in sorted(t))})" for host, t in results.items()),
+        flush=True)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5, help="alternating as-is/1-thread rounds")
     parser.add_argument("--repeat", type=int, default=3, help="designs per measurement (best)")
+    parser.add_argument("--fmu-hosts", action="store_true",
+                        help="also time the controller FMU's initialisation in fmpy host "
+                             "processes with and without threadpoolctl")
     args = parser.parse_args(argv)
     if args.rounds < 1 or args.repeat < 1:
         parser.error("--rounds and --repeat must be at least 1")
@@ -101,6 +163,9 @@ def main(argv=None) -> int:
     finally:
         busy.kill()
         busy.wait()
+    if args.fmu_hosts:
+        _fmu_hosts(args.rounds, busy_loop=False)
+        _fmu_hosts(args.rounds, busy_loop=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -3,8 +3,9 @@
 The gain schedule is 25 Riccati solves and eigen/singular-value decompositions on 6x6
 matrices. For matrices that small a BLAS thread pool only costs: OpenBLAS wakes its threads for
 every call, and on a busy machine they spin waiting for a core. Measured on 2 shared cores
-(benchmarks/bench_blas.py, docs/performance.md): the default schedule takes 7-10 times longer
-with OpenBLAS's default thread pool than with one thread, idle or with the other core busy.
+(benchmarks/bench_blas.py, docs/performance.md): the default schedule took 7.5-8.4 times longer
+(median; single rounds 2-15) with OpenBLAS's default thread pool than with one thread, with
+nothing else started or with the other core busy.
 The number of threads does not change a single bit of the gains (tests/test_controller_blas.py).
 
 :func:`single_blas_thread` limits every BLAS library loaded in the process (numpy's and scipy's

@@ -160,8 +160,8 @@ class WAcrobotController(WAcrobotSlaveBase):
             # The host's Python may lack threadpoolctl (requirements.txt lists it): the design
             # still works, only slower; say so once per instance.
             self._blas_problem_logged = True
-            self.log(f"{problem}; it is listed in {self.resources}/requirements.txt",
-                     Fmi2Status.warning)
+            self.log(f"{problem} (the Python packages this FMU uses are listed in "
+                     f"{self.resources}/requirements.txt)", Fmi2Status.warning)
 
     # -- FMI -----------------------------------------------------------------------------------
     def initialize(self):
