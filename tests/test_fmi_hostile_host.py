@@ -202,6 +202,19 @@ _NOT_IN_STEP_MODE = {"native": "is not allowed in state step mode",
                      "pythonfmu": "is only allowed after fmi2Instantiate or fmi2Reset"}
 
 
+def _state_saved_in_initialisation_mode(host, flavour):
+    # The state carries the state machine: restored, the instance is in initialisation mode
+    # again and leaves it as usual (the pythonfmu flags once stayed those of the later state).
+    host.setup()
+    host.dll.fmi2EnterInitializationMode(host.c)
+    saved = host.get_state()
+    statuses = [(host.dll.fmi2ExitInitializationMode(host.c), OK), (host.step(0.0), OK),
+                (host.dll.fmi2SetFMUstate(host.c, saved), OK),
+                (host.dll.fmi2ExitInitializationMode(host.c), OK), (host.step(0.0), OK)]
+    host.dll.fmi2FreeFMUstate(host.c, ctypes.byref(saved))
+    return statuses
+
+
 # -- getters and setters ------------------------------------------------------------------------
 _GETTERS = ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString")
 _SETTERS = ("fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString")
@@ -257,6 +270,7 @@ CASES = [
     ("master-time-t0-plus-k-h", _accumulated_master_time, None, None),
     ("step-past-stop-time", _past_stop_time, "past the stop time 1", None),
     ("setFMUstate-then-redo", _set_state_then_redo, "is not the FMU's time", None),
+    ("state-saved-in-initialisation-mode", _state_saved_in_initialisation_mode, None, None),
     ("serialized-state-carries-its-time", _serialized_state_carries_its_time,
      "is not the FMU's time 0.002", None),
     ("setupExperiment-mid-run", _again_mid_run("setup"), _NOT_IN_STEP_MODE, None),

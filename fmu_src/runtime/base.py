@@ -475,11 +475,14 @@ class WAcrobotSlaveBase(Fmi2Slave):
         return [f"{n} = {v}" for n, v in zip(names, values) if not math.isfinite(v)]
 
     # -- FMU state: registered variables plus hidden state ------------------------------------
-    _STATE_EXTRAS = ("_initialized", "_time", "_input_faults", STATE_MARKER)
+    # The state machine's flags and the time travel with the state, as in the native layer: a
+    # state saved in initialisation mode restores into initialisation mode, and so on.
+    _BOOKKEEPING = ("_initialized", "_in_initialization", "_terminated", "_time")
+    _STATE_EXTRAS = _BOOKKEEPING + ("_input_faults", STATE_MARKER)
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
-        for name in self.hidden_state + ("_initialized", "_time"):
+        for name in self.hidden_state + self._BOOKKEEPING:
             value = getattr(self, name)
             state[name] = list(value) if isinstance(value, tuple) else value
         state["_input_faults"] = dict(self._input_faults)
@@ -533,9 +536,11 @@ class WAcrobotSlaveBase(Fmi2Slave):
                 self._fail(f"{self.instance_name}: fmi2SetFMUstate: {name} = {value!r} is not a "
                            f"valid {kind} value")
         time = state["_time"]
-        if not isinstance(state["_initialized"], bool) or not isinstance(
+        flags = [state[name] for name in ("_initialized", "_in_initialization", "_terminated")]
+        if not all(isinstance(flag, bool) for flag in flags) or not isinstance(
                 state["_input_faults"], dict) or isinstance(time, bool) or not isinstance(
-                time, (int, float)) or not math.isfinite(time):
+                time, (int, float)) or not math.isfinite(time) or (
+                state["_in_initialization"] and (state["_initialized"] or state["_terminated"])):
             self._fail(f"{self.instance_name}: fmi2SetFMUstate: malformed bookkeeping entries")
         for name in self.hidden_state:
             self._check_hidden_state(name, state[name])
@@ -552,13 +557,14 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._check_state(state)
         state = dict(state)
         state.pop(STATE_MARKER)
-        hidden = {name: state.pop(name) for name in self.hidden_state + ("_initialized", "_time")
+        hidden = {name: state.pop(name) for name in self.hidden_state + self._BOOKKEEPING
                   if name in state}
         faults = state.pop("_input_faults", {})
         super()._set_fmu_state(state)
         for name, value in hidden.items():
             setattr(self, name, tuple(value) if isinstance(value, list) else value)
         self._input_faults = dict(faults)
+        self._initial_outputs_stale = True
 
     # -- to implement --------------------------------------------------------------------------
     def initialize(self):
