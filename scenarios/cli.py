@@ -98,10 +98,14 @@ def main(argv=None) -> int:
 
     try:
         parser = build_parser()
+        args = parser.parse_args(argv)
     except PackagingError as exc:
         print(f"wacrobot: packaging error: {exc}", file=sys.stderr)
         return 1
-    args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        # Ctrl-C while the command modules (numpy, scipy, matplotlib ...) are still loading.
+        print("wacrobot: interrupted", file=sys.stderr)
+        return 130
     args.started = STARTED if argv is None else time.perf_counter()
     if not getattr(args, "func", None):
         parser.print_help()

@@ -293,3 +293,15 @@ def test_compare_modes_stops_between_blocks_on_ctrl_c(tmp_path, fmu_paths):
         compare_modes([task], fmu_paths, tmp_path / "modes", figures=False,
                       interrupt=CtrlCPressed())
     assert list((tmp_path / "modes").iterdir()) == []
+
+
+def test_ctrl_c_while_the_commands_load_is_one_line_and_exit_130(monkeypatch, capsys):
+    import scenarios.cli as cli
+
+    def interrupted():
+        raise KeyboardInterrupt      # as when Ctrl-C lands while numpy/scipy still import
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["run", "wheels"]) == 130
+    err = capsys.readouterr().err
+    assert err == "wacrobot: interrupted\n"

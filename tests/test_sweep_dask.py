@@ -193,3 +193,26 @@ def test_a_run_that_always_kills_its_worker_is_worker_lost(cluster, reference, t
     assert rows[1]["plant.m3"] == expected[1]["plant.m3"] and rows[1]["max_x_error"] == ""
     for i in (0, 2, 3):                 # the sweep went on: the other rows are the usual ones
         assert rows[i] == expected[i]
+
+
+def test_ctrl_c_while_the_local_cluster_starts_stops_the_sweep_and_closes_it(monkeypatch,
+                                                                             tmp_path):
+    # A LocalCluster interrupted half-built cannot be closed (distributed's atexit hook then
+    # prints an AssertionError traceback); the driver holds Ctrl-C until it exists.
+    import scenarios.sweep.driver as driver
+
+    started = []
+    real_local_cluster = driver.local_cluster
+
+    def interrupted_local_cluster(n_workers=None, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)       # Ctrl-C arrives while the cluster starts
+        cluster = real_local_cluster(n_workers, **kwargs)
+        started.append(cluster)
+        return cluster
+
+    monkeypatch.setattr(driver, "local_cluster", interrupted_local_cluster)
+    outcome = run_sweep(sweep(samples=1), tmp_path, engine="inprocess", workers=1,
+                        progress=False)
+    assert outcome.interrupted and outcome.ran == 0
+    assert len(started) == 1 and started[0].status.name == "closed"
+    assert read_rows(tmp_path / "samples.csv")[1] == []

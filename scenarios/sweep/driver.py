@@ -219,8 +219,15 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
     try:
         if client is None:
             if scheduler is None:
-                own_cluster = local_cluster(workers)
-                own_client = client = Client(own_cluster)
+                # A LocalCluster interrupted half-built cannot be closed (distributed's atexit
+                # hook then fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and
+                # then stops the sweep, closing the cluster in the `finally` below.
+                from ..run_output import InterruptFlag
+                with InterruptFlag() as starting:
+                    own_cluster = local_cluster(workers)
+                    own_client = client = Client(own_cluster)
+                if starting.requested:
+                    raise KeyboardInterrupt
             else:
                 own_client = client = Client(scheduler, timeout="30s")
         if engine != "inprocess":
