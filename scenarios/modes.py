@@ -115,7 +115,7 @@ def modes_figure(runs, path) -> Path:
                  "with pre-actuation and feed-forward)")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    fig.savefig(path, format="png")   # the path may be a staged temporary name
     return path
 
 
@@ -125,37 +125,48 @@ def compare_modes(scenarios, fmu_paths, out=DEFAULT_OUT, coupling=None, figures=
 
     ``interrupt`` (a :class:`scenarios.run_output.InterruptFlag`) stops the current run between
     blocks of steps when set (never inside an FMU call, which pythonfmu turns into fmi2Fatal);
-    then KeyboardInterrupt is raised and the summaries are not rewritten.
+    then KeyboardInterrupt is raised.
+
+    The folder is held with :class:`scenarios.run_output.OutputLock` and every file is staged:
+    the figures and both summaries replace the previous ones together at the end, so a failed
+    or interrupted comparison leaves the previous one whole (never new figures beside an old
+    summary).
+
+    Raises
+    ------
+    scenarios.run_output.OutputError
+        ``out`` is not a writable folder, or another command is using it.
     """
     from .dynamic import prepare
+    from .run_output import OutputLock, StagedFiles, prepare_output_folder
     from .runner import RunInterrupted, run_scenario_fmu
 
     def stop_when_asked(done):
         if interrupt is not None and interrupt.requested:
             raise RunInterrupted("master", "Ctrl-C", None, "interrupted by the user")
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_folder(out)
     rows = []
-    for base in scenarios:
-        runs = {}
-        for mode in MODE_NAMES:
-            s, _ = prepare(base.with_overrides(mode=mode, coupling=coupling))
-            run = run_scenario_fmu(s, fmu_paths, progress=stop_when_asked)
-            if isinstance(run.error, RunInterrupted):
-                raise KeyboardInterrupt
-            if not run.ok:
-                raise RuntimeError(f"{s.name} ({mode}) failed: {run.error}")
-            runs[mode] = (s, run)
-            rows.append(mode_row(s, run))
-        if figures:
-            modes_figure(runs, out / f"{base.name}_modes.png")
-    if interrupt is not None and interrupt.requested:   # pressed while drawing
-        raise KeyboardInterrupt
-    table = format_modes_table(rows)
-    (out / "summary.md").write_text(table + "\n", encoding="utf-8")
-    (out / "summary.json").write_text(json.dumps({"rows": rows}, indent=2) + "\n",
-                                      encoding="utf-8")
+    with OutputLock(out, command="wacrobot compare-modes"), StagedFiles(out) as staged:
+        for base in scenarios:
+            runs = {}
+            for mode in MODE_NAMES:
+                s, _ = prepare(base.with_overrides(mode=mode, coupling=coupling))
+                run = run_scenario_fmu(s, fmu_paths, progress=stop_when_asked)
+                if isinstance(run.error, RunInterrupted):
+                    raise KeyboardInterrupt
+                if not run.ok:
+                    raise RuntimeError(f"{s.name} ({mode}) failed: {run.error}")
+                runs[mode] = (s, run)
+                rows.append(mode_row(s, run))
+            if figures:
+                modes_figure(runs, staged.file(out / f"{base.name}_modes.png"))
+        if interrupt is not None and interrupt.requested:   # pressed while drawing
+            raise KeyboardInterrupt
+        table = format_modes_table(rows)
+        staged.file(out / "summary.md").write_text(table + "\n", encoding="utf-8")
+        staged.file(out / "summary.json").write_text(json.dumps({"rows": rows}, indent=2) + "\n",
+                                                     encoding="utf-8")
     return rows
 
 
@@ -211,6 +222,9 @@ def _cli(args) -> int:
         with InterruptFlag() as interrupt:
             rows = compare_modes(scenarios, fmu_paths, args.out, args.coupling,
                                  figures=not args.no_figures, interrupt=interrupt)
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except RuntimeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -292,7 +292,38 @@ def test_compare_modes_stops_between_blocks_on_ctrl_c(tmp_path, fmu_paths):
     with pytest.raises(KeyboardInterrupt):
         compare_modes([task], fmu_paths, tmp_path / "modes", figures=False,
                       interrupt=CtrlCPressed())
-    assert list((tmp_path / "modes").iterdir()) == []
+    assert [p.name for p in (tmp_path / "modes").iterdir()] == [".wacrobot.lock"]
+
+
+def test_a_failed_compare_modes_keeps_the_previous_comparison_whole(tmp_path, fmu_paths):
+    """compare-modes wrote each figure as it went: a task failing after the first left new
+    figures beside the previous summary. Now everything is staged and replaced together."""
+    from scenarios.modes import compare_modes
+    from scenarios.spec import load_scenario
+
+    task = load_scenario(_write(tmp_path / "task.toml", SHORT))
+    out = tmp_path / "modes"
+    compare_modes([task], fmu_paths, out)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == [".wacrobot.lock", "summary.json", "summary.md", "task_modes.png"]
+    before = {n: (out / n).read_bytes() for n in names if n != ".wacrobot.lock"}
+    too_fast = load_scenario(_write(tmp_path / "fast.toml", TOO_FAST))
+    with pytest.raises(RuntimeError, match="failed"):
+        compare_modes([task, too_fast], fmu_paths, out)
+    assert sorted(p.name for p in out.iterdir()) == names          # no temporary file left
+    assert {n: (out / n).read_bytes() for n in before} == before    # byte for byte
+
+
+def test_compare_modes_refuses_a_folder_in_use(tmp_path, fmu_paths):
+    from scenarios.modes import compare_modes
+    from scenarios.run_output import OutputError, OutputLock
+    from scenarios.spec import load_scenario
+
+    task = load_scenario(_write(tmp_path / "task.toml", SHORT))
+    (tmp_path / "modes").mkdir()
+    with OutputLock(tmp_path / "modes", command="wacrobot run"):
+        with pytest.raises(OutputError, match="in use by another wacrobot run"):
+            compare_modes([task], fmu_paths, tmp_path / "modes", figures=False)
 
 
 def test_ctrl_c_while_the_commands_load_is_one_line_and_exit_130(monkeypatch, capsys):
