@@ -123,7 +123,8 @@ def time_suite() -> float:
     wall = time.perf_counter() - t0
     if done.returncode != 0:
         print(done.stdout[-3000:], file=sys.stderr)
-        raise SystemExit("the test suite failed")
+        print(done.stderr[-3000:], file=sys.stderr)
+        raise SystemExit(f"the test suite failed (exit code {done.returncode})")
     return wall
 
 

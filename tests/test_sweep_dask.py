@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,17 @@ from scenarios.sweep.spec import sweep_from_dict
 from scenarios.sweep.table import read_rows
 
 distributed = pytest.importorskip("distributed")   # a runtime dependency: present in CI
+
+
+def ctrl_c():
+    """Ctrl-C as the terminal sends it, delivered to the main thread now.
+
+    ``os.kill(os.getpid(), SIGINT)`` is process-directed: the kernel may hand it to one of
+    Dask's or tqdm's threads, and the main thread then runs the Python handler only at a later
+    instruction, possibly inside a finaliser that swallows the KeyboardInterrupt (seen in the
+    full suite: a sweep that ran to its end).
+    """
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def _register_this_module_by_value():
@@ -205,7 +217,7 @@ def test_ctrl_c_while_the_local_cluster_starts_stops_the_sweep_and_closes_it(mon
     real_local_cluster = driver.local_cluster
 
     def interrupted_local_cluster(n_workers=None, **kwargs):
-        os.kill(os.getpid(), signal.SIGINT)       # Ctrl-C arrives while the cluster starts
+        ctrl_c()                       # Ctrl-C arrives while the cluster starts
         cluster = real_local_cluster(n_workers, **kwargs)
         started.append(cluster)
         return cluster

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 import subprocess
 import sys
 import textwrap
@@ -35,6 +36,17 @@ stop_time = 0.5
 "step" = {{ values = [0.002, 0.004] }}
 """
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def ctrl_c():
+    """Ctrl-C as the terminal sends it, delivered to the main thread now.
+
+    ``os.kill(os.getpid(), SIGINT)`` is process-directed: the kernel may hand it to one of
+    Dask's or tqdm's threads, and the main thread then runs the Python handler only at a later
+    instruction, possibly inside a finaliser that swallows the KeyboardInterrupt (seen in the
+    full suite: a sweep that ran to its end).
+    """
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def sweep_file(folder, samples=2, seed=3, name="tiny.toml"):
@@ -437,7 +449,7 @@ def test_ctrl_c_exits_130_releases_the_lock_and_sums_up_the_rows_present(tmp_pat
     def record_then_interrupt(table, row, outcome, on_row):
         original(table, row, outcome, on_row)
         if outcome.ran == 1:
-            os.kill(os.getpid(), signal.SIGINT)
+            ctrl_c()
 
     monkeypatch.setattr(driver, "_record", record_then_interrupt)
     code, _, err = cli(sweep_cli(file, out), capsys)
