@@ -5,9 +5,28 @@ into a temporary folder, so tests never depend on a stale ``build/fmu`` of the w
 """
 from __future__ import annotations
 
+import signal
+import threading
 from pathlib import Path
 
 import pytest
+
+
+@pytest.fixture
+def ctrl_c():
+    """A function that presses Ctrl-C on this test process, with Python's handler in place.
+
+    Python's own handler is installed for the test (and the previous one put back after): a
+    process started in the background by a non-interactive shell (``cmd &``, some CI runners)
+    inherits SIGINT *ignored*, and Python then leaves it ignored, so a self-sent Ctrl-C would
+    do nothing. The signal goes to the main thread (``pthread_kill``), as a terminal's reaches
+    the foreground process, and not to whichever of Dask's or tqdm's threads the kernel picks
+    for a process-directed ``kill``.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    main = threading.main_thread().ident
+    yield lambda: signal.pthread_kill(main, signal.SIGINT)
+    signal.signal(signal.SIGINT, previous)
 
 
 @pytest.fixture(scope="session")

@@ -476,10 +476,8 @@ def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, fmu_dir, capsys)
         assert changed(before, snapshot(tmp_path)) == []
 
 
-def test_ctrl_c_marks_the_scenario_interrupted_and_stops(tmp_path, fmu_dir, capsys):
+def test_ctrl_c_marks_the_scenario_interrupted_and_stops(tmp_path, fmu_dir, capsys, ctrl_c):
     """A real SIGINT in the middle of a run: exit 130, the rows it had, no later scenario."""
-    import os
-    import signal
     import threading
     import time
 
@@ -491,7 +489,7 @@ def test_ctrl_c_marks_the_scenario_interrupted_and_stops(tmp_path, fmu_dir, caps
         while time.monotonic() < deadline:
             staged = list(out.glob(".wheels.partial-*/result.csv"))
             if staged and staged[0].stat().st_size > 50_000:   # a few blocks of rows
-                os.kill(os.getpid(), signal.SIGINT)
+                ctrl_c()
                 sent.set()
                 return
             time.sleep(0.01)

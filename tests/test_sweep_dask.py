@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 from pathlib import Path
 
 import pytest
@@ -16,17 +15,6 @@ from scenarios.sweep.spec import sweep_from_dict
 from scenarios.sweep.table import read_rows
 
 distributed = pytest.importorskip("distributed")   # a runtime dependency: present in CI
-
-
-def ctrl_c():
-    """Ctrl-C as the terminal sends it, delivered to the main thread now.
-
-    ``os.kill(os.getpid(), SIGINT)`` is process-directed: the kernel may hand it to one of
-    Dask's or tqdm's threads, and the main thread then runs the Python handler only at a later
-    instruction, possibly inside a finaliser that swallows the KeyboardInterrupt (seen in the
-    full suite: a sweep that ran to its end).
-    """
-    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def _register_this_module_by_value():
@@ -208,7 +196,7 @@ def test_a_run_that_always_kills_its_worker_is_worker_lost(cluster, reference, t
 
 
 def test_ctrl_c_while_the_local_cluster_starts_stops_the_sweep_and_closes_it(monkeypatch,
-                                                                             tmp_path):
+                                                                             tmp_path, ctrl_c):
     # A LocalCluster interrupted half-built cannot be closed (distributed's atexit hook then
     # prints an AssertionError traceback); the driver holds Ctrl-C until it exists.
     import scenarios.sweep.driver as driver

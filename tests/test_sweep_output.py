@@ -8,8 +8,6 @@ only the Ctrl-C test runs a (two-sample, in-process) sweep on a one-worker Dask 
 from __future__ import annotations
 
 import os
-import signal
-import threading
 import subprocess
 import sys
 import textwrap
@@ -36,17 +34,6 @@ stop_time = 0.5
 "step" = {{ values = [0.002, 0.004] }}
 """
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def ctrl_c():
-    """Ctrl-C as the terminal sends it, delivered to the main thread now.
-
-    ``os.kill(os.getpid(), SIGINT)`` is process-directed: the kernel may hand it to one of
-    Dask's or tqdm's threads, and the main thread then runs the Python handler only at a later
-    instruction, possibly inside a finaliser that swallows the KeyboardInterrupt (seen in the
-    full suite: a sweep that ran to its end).
-    """
-    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
 
 
 def sweep_file(folder, samples=2, seed=3, name="tiny.toml"):
@@ -438,7 +425,7 @@ def test_a_failing_summary_keeps_the_previous_one_and_says_so(tmp_path, capsys, 
 # -- Ctrl-C ------------------------------------------------------------------------------------
 def test_ctrl_c_exits_130_releases_the_lock_and_sums_up_the_rows_present(tmp_path, capsys,
                                                                           monkeypatch,
-                                                                          no_figures):
+                                                                          no_figures, ctrl_c):
     """A real SIGINT in the driver after the first finished run (of 4, one worker)."""
     from scenarios.sweep import driver
 
