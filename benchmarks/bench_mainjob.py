@@ -186,8 +186,9 @@ def update(parallel, serial, animation_s, build_s, suite_s, where, out):
         "The first command installs the project, builds the three FMUs into `build/fmu/`, runs "
         "the paper's five scenarios through them and writes results, metrics, figures, "
         "animations and a page to open in a browser (`results/index.html`) to `results/`: "
-        f"`wacrobot build` took {build_s:.0f} s and `wacrobot run --all` {serial['command']:.0f} s "
-        f"({serial['simulations']:.1f} s of it the five simulations) on {where} (the pip "
+        f"`wacrobot build` took {build_s:.0f} s and `wacrobot run --all` (its default drawing "
+        f"workers) {parallel['command']:.0f} s ({parallel['simulations']:.1f} s of it the five "
+        f"simulations) on {where} (the pip "
         "install not counted). The second installs the test extras and runs the test suite "
         f"({suite}`.ci/run` runs exactly this command).")
     text = _replace_block(text, "quickstart", textwrap.fill(quick, width=96))
