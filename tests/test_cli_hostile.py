@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.test_integrity import _write, changed, snapshot
+from tests.test_integrity import _write, check_refused_command, cli
 
 #: Quasi-static, 0.5 s, a small first-arm move: valid except for the key a case adds.
 SHORT = """tracked_arm = 1
@@ -178,32 +178,15 @@ def _copied(tmp, fmu_dir):
     return copy
 
 
-def _cli(argv, capsys):
-    from scenarios.cli import main
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:   # argparse's usage errors
-        code = exc.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_hostile_input_is_one_line_and_changes_nothing(case, tmp_path, fmu_dir, capsys,
                                                        monkeypatch):
     name, setup, expected, fragment = case
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)   # anything written relative to the cwd would show up here
-    argv = setup(work, fmu_dir)
-    before = snapshot(tmp_path)
-    code, out, err = _cli(argv, capsys)
-    assert code == expected, (out, err)
-    assert fragment in err, err
-    assert "Traceback" not in err + out
-    assert len(err.strip().splitlines()) == 1, err
+    err = check_refused_command(setup, expected, fragment, (), tmp_path, fmu_dir, capsys,
+                                monkeypatch)
     assert len(err) < 600, err
-    assert changed(before, snapshot(tmp_path)) == []
 
 
 def test_process_limit_follows_the_cores(monkeypatch):
@@ -242,7 +225,7 @@ def test_stability_of_a_diverging_task_is_one_line(tmp_path, capsys, monkeypatch
     from scenarios import stability
 
     monkeypatch.setattr(stability, "path_linear_step_limit", lambda s, coupling: 0.004)
-    code, out, err = _cli(["stability", _write(tmp_path / "fast.toml", TOO_FAST), "--coupling",
+    code, out, err = cli(["stability", _write(tmp_path / "fast.toml", TOO_FAST), "--coupling",
                            "jacobi"], capsys)
     assert code == 1, (out, err)
     assert err.strip() == "error: scenario fast: fast/jacobi is not stable at h = 0.001 s"

@@ -258,10 +258,36 @@ def changed(before, after):
 
 
 def cli(argv, capsys):
+    """``wacrobot ARGV`` in this process: (exit code, stdout, stderr)."""
     from scenarios.cli import main
-    code = main([str(a) for a in argv])
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:   # argparse's usage errors
+        code = exc.code
     captured = capsys.readouterr()
     return code, captured.out, captured.err
+
+
+def check_refused_command(setup, expected, fragment, may_change, tmp_path, fmu_dir, capsys,
+                          monkeypatch) -> str:
+    """One command mistake: exit ``expected``, one stderr line holding ``fragment``, no
+    traceback, nothing on disk under ``tmp_path`` changed but ``may_change``; return stderr.
+
+    ``setup(work, fmu_dir)`` prepares the case in ``tmp_path/work`` (the working directory, so
+    anything written relative to it shows up) and returns the command's arguments.
+    """
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    argv = setup(work, fmu_dir)
+    before = snapshot(tmp_path)
+    code, out, err = cli(argv, capsys)
+    assert code == expected, (out, err)
+    assert fragment in err, err
+    assert "Traceback" not in err + out
+    assert len(err.strip().splitlines()) == 1, err
+    assert changed(before, snapshot(tmp_path)) == sorted(may_change)
+    return err
 
 
 def _write(path, text):
@@ -406,17 +432,8 @@ def _bytes(path, data):
 def test_command_mistake_is_one_line_with_exit_code(case, tmp_path, fmu_dir, capsys,
                                                     monkeypatch):
     name, setup, expected, fragment, may_change = case
-    work = tmp_path / "work"
-    work.mkdir()
-    monkeypatch.chdir(work)   # anything written relative to the cwd would show up here
-    argv = setup(work, fmu_dir)
-    before = snapshot(tmp_path)
-    code, out, err = cli(argv, capsys)
-    assert code == expected, (out, err)
-    assert fragment in err, err
-    assert "Traceback" not in err + out
-    assert len(err.strip().splitlines()) == 1, err
-    assert changed(before, snapshot(tmp_path)) == sorted(may_change)
+    check_refused_command(setup, expected, fragment, may_change, tmp_path, fmu_dir, capsys,
+                          monkeypatch)
     assert not (tmp_path.parent / "escaped").exists()
 
 
