@@ -10,17 +10,9 @@ from __future__ import annotations
 
 import pytest
 
-from tests.test_integrity import _write, check_refused_command, cli
+# SHORT: quasi-static, 0.5 s, a small first-arm move, valid except for the key a case adds
+from tests.test_integrity import SHORT, _write, check_refused_command, cli
 
-#: Quasi-static, 0.5 s, a small first-arm move: valid except for the key a case adds.
-SHORT = """tracked_arm = 1
-stop_time = 0.5
-[arm]
-start = 0.0
-end = 0.2
-duration = 0.4
-blend = 0.1
-"""
 #: The first arm to 1.4 rad in 0.1 s: the loop diverges at any step (quasi-static).
 TOO_FAST = """tracked_arm = 1
 stop_time = 0.3
