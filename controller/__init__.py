@@ -10,13 +10,15 @@ from .schedule import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, M
                        survey_manifold, weight_matrix)
 from .law import CONTROLLER_PARAMETER_NAMES, NO_LIMIT, ControlOutput, TrackingController
 
-#: Controller modes: the FMU's Integer ``mode`` value -> name (scenario key ``[controller] mode``).
-MODES = {1: "quasi-static", 2: "dynamic"}
+from .modes import (CONTROLLER_MODES, DEFAULT_MODE, MODE_VALUES, MODES, ControllerMode,
+                    invalid_mode_message, mode_named, mode_valued)
 
 __all__ = [
     "LSPB", "ManifoldReference", "Reference", "TRACKED_ARMS", "check_tracked_arm",
     "GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS", "MAX_POINTS",
     "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
     "survey_manifold", "ControlOutput", "TrackingController", "NO_LIMIT",
-    "CONTROLLER_PARAMETER_NAMES", "MODES", "single_blas_thread", "blas_limit_problem",
+    "CONTROLLER_PARAMETER_NAMES", "MODES", "MODE_VALUES", "DEFAULT_MODE", "CONTROLLER_MODES",
+    "ControllerMode", "mode_named", "mode_valued", "invalid_mode_message", "single_blas_thread",
+    "blas_limit_problem",
 ]

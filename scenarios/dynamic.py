@@ -20,6 +20,7 @@ import numpy as np
 from .spec import ScenarioError
 
 from controller import NO_LIMIT
+from controller.modes import DYNAMIC
 from controller.planner import PLAN_COLUMNS, PLAN_UNITS, PlanError, plan_motion
 
 __all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
@@ -61,7 +62,7 @@ def scenario_plan(scenario):
 def prepare(scenario):
     """``(scenario, plan)`` ready to run: for the dynamic mode the scenario starts at the plan's
     start (whole steps before it); for the quasi-static mode ``(scenario, None)``."""
-    if scenario.mode != "dynamic":
+    if scenario.mode != DYNAMIC.name:
         return scenario, None
     plan = scenario_plan(scenario)
     start = scenario.start_time

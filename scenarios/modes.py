@@ -21,12 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.modes import DYNAMIC, QUASI_STATIC, TRACKING_MODES
+
 __all__ = ["compare_modes", "mode_row", "format_modes_table", "modes_figure", "DEFAULT_OUT"]
 
 DEFAULT_OUT = Path("results") / "modes"
-MODE_NAMES = ("quasi-static", "dynamic")
-_STYLE = {"quasi-static": dict(color="tab:red", linewidth=1.2),
-          "dynamic": dict(color="tab:blue", linewidth=1.2)}
+#: The modes compared: those that track the LSPB tasks (controller/modes.py).
+MODE_NAMES = TRACKING_MODES
+_STYLE = {QUASI_STATIC.name: dict(color="tab:red", linewidth=1.2),
+          DYNAMIC.name: dict(color="tab:blue", linewidth=1.2)}
 
 
 def mode_row(scenario, run) -> dict:
@@ -55,7 +58,7 @@ def mode_row(scenario, run) -> dict:
             "untracked_excursion": float(np.max(np.abs(untracked - manifold))),
             "peak_tau1": metrics["peak_torque"]["tau1"],
             "peak_tau2": metrics["peak_torque"]["tau2"],
-            "lead": scenario_plan(scenario).lead if scenario.mode == "dynamic" else 0.0,
+            "lead": scenario_plan(scenario).lead if scenario.mode == DYNAMIC.name else 0.0,
             "run_start": float(run.data[0, 0]), "coupling": run.coupling, "step": run.step_size}
 
 
@@ -77,7 +80,7 @@ def format_modes_table(rows) -> str:
               "peak tau1 | peak tau2 |", "|---|---|---|---|---|"]
     for name, modes in by_name.items():
         if set(modes) == set(MODE_NAMES):
-            q, d = modes["quasi-static"], modes["dynamic"]
+            q, d = modes[QUASI_STATIC.name], modes[DYNAMIC.name]
             ratios.append(f"| `{name}` | {d['max_x_error'] / q['max_x_error']:.2g} | "
                           f"{d['max_arm_error'] / q['max_arm_error']:.2g} | "
                           f"{d['peak_tau1'] / q['peak_tau1']:.2g} | "
@@ -204,7 +207,7 @@ def _cli(args) -> int:
 
         scenarios = [load_scenario(n) for n in names]
         for s in scenarios:
-            prepare(s.with_overrides(mode="dynamic"))
+            prepare(s.with_overrides(mode=DYNAMIC.name))
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

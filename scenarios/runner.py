@@ -25,6 +25,8 @@ from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
 from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
                          prepare_run_folder, write_text_atomic)
 from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
+from controller.modes import mode_named
+
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
 __all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
@@ -97,7 +99,7 @@ def known_step_limit(scenario, coupling):
 
 def result_columns(scenario) -> tuple:
     """Columns the run records: :data:`RESULT_COLUMNS`, plus the plan in the dynamic mode."""
-    return RESULT_COLUMNS + (PLAN_COLUMNS if scenario.mode == "dynamic" else ())
+    return RESULT_COLUMNS + (PLAN_COLUMNS if mode_named(scenario.mode).plays_plan else ())
 
 
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:

@@ -49,6 +49,7 @@ from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEq
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
 from .engine.master import COUPLINGS
+from controller.modes import DEFAULT_MODE as _DEFAULT_MODE, MODE_VALUES
 
 __all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
@@ -75,9 +76,10 @@ _PLANT_KEYS = set(MODEL_KEYS) | {"max_substep"}
 _CONTROLLER_KEYS = set(MODEL_KEYS) | {f"Q{i}" for i in range(1, 7)} | {
     "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
 _INTEGER_CONTROLLER_KEYS = {"schedule_points"}
-#: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``.
-MODES = {"quasi-static": 1, "dynamic": 2}
-DEFAULT_MODE = "quasi-static"
+#: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``
+#: (the enumeration is :data:`controller.modes.CONTROLLER_MODES`).
+MODES = MODE_VALUES
+DEFAULT_MODE = _DEFAULT_MODE.name
 #: Keys of ``[controller]`` that are scenario settings, not FMU variables.
 _CONTROLLER_SETTINGS = {"mode", "lead"}
 

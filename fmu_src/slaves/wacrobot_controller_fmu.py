@@ -16,8 +16,9 @@ from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
-                            DEFAULT_SCHEDULE, MODES, NO_LIMIT, TrackingController,
+                            DEFAULT_SCHEDULE, NO_LIMIT, TrackingController,
                             blas_limit_problem)
+    from controller.modes import DEFAULT_MODE, DYNAMIC, controller_mode_description, mode_valued
     from plant import STATE_NAMES, STATE_UNITS
     from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
     from plant import __version__ as PLANT_VERSION
@@ -137,11 +138,8 @@ class WAcrobotController(WAcrobotSlaveBase):
             start=False)
         for name, unit, desc in PLAN_INPUTS:
             self.declare(name, "input", unit, desc)
-        self.declare_integer(
-            "mode", "parameter", "Control law: 1 = quasi-static (the paper's: u = u_eq(sigma) - "
-            "K(sigma)(x - x_ref), references from the equilibrium manifold), 2 = dynamic "
-            "(u = u_ff - K(sigma)(x - x_plan) with the inputs *_plan, tau1_ff, tau2_ff; "
-            "theta2_ref and theta3_abs_ref then output the planned angles)", start=1)
+        self.declare_integer("mode", "parameter", controller_mode_description(),
+                             start=DEFAULT_MODE.value)
         self._controller = None
         self._controller_key = None
         self._blas_problem_logged = False
@@ -165,9 +163,7 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     # -- FMI -----------------------------------------------------------------------------------
     def initialize(self):
-        if isinstance(self.mode, bool) or self.mode not in MODES:
-            raise ValueError(f"mode = {self.mode!r} is invalid: use 1 (quasi-static) or 2 "
-                             "(dynamic)")
+        mode_valued(self.mode)   # ValueError naming the valid modes
         if self._controller_key != self._parameter_key():
             self._build_controller()
 
@@ -196,7 +192,7 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     def _update_outputs(self):
         state = (self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3)
-        if self.mode == 2:
+        if self.mode == DYNAMIC.value:
             outputs = self._controller.compute_dynamic(
                 state, (self.theta1_plan, self.theta2_plan, self.theta3_plan, self.omega1_plan,
                         self.omega2_plan, self.omega3_plan), self.tau1_ff, self.tau2_ff,

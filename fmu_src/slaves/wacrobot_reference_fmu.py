@@ -27,6 +27,8 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
+    from controller.modes import (DEFAULT_MODE, mode_valued,
+                                  reference_mode_description)
     from controller.trajectory import LSPB
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
@@ -119,10 +121,8 @@ class WAcrobotReference(WAcrobotSlaveBase):
         # Declared after every older variable so that their value references stay.
         for name, unit, desc in PLAN_OUTPUTS:
             self.declare(name, "output", unit, desc)
-        self.declare_integer(
-            "mode", "parameter", "1 = quasi-static (LSPB outputs only, plan outputs 0), 2 = "
-            f"dynamic (also play the plan table resources/{PLAN_FILE} written by wacrobot)",
-            start=1)
+        self.declare_integer("mode", "parameter", reference_mode_description(PLAN_FILE),
+                             start=DEFAULT_MODE.value)
         self._start_time = 0.0
         self._profiles = {}
         self._plan = None
@@ -137,15 +137,13 @@ class WAcrobotReference(WAcrobotSlaveBase):
             except ValueError as exc:
                 raise ValueError(f"{prefix} trajectory ({', '.join(names)}): {exc}") from None
         self._profiles = profiles
-        if isinstance(self.mode, bool) or self.mode not in (1, 2):
-            raise ValueError(f"mode = {self.mode!r} is invalid: use 1 (quasi-static) or 2 "
-                             "(dynamic)")
-        if self.mode == 1:
+        mode = mode_valued(self.mode)   # ValueError naming the valid modes
+        if not mode.plays_plan:
             self._plan = None
         elif self._plan is None:   # the table is a resource of this FMU: read it once
             path = os.path.join(self.resources or "", PLAN_FILE)
             if not os.path.isfile(path):
-                raise ValueError(f"mode = 2 needs the plan table {PLAN_FILE} in the FMU's "
+                raise ValueError(f"mode = {mode.value} needs the plan table {PLAN_FILE} in the FMU's "
                                  f"resources folder ({path}); wacrobot export-ssp writes it")
             self._plan = read_plan_table(path)
             self._cursor = 0

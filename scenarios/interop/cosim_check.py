@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.modes import MODE_VALUES
+
 __all__ = ["run_libcosim", "compare_with_master", "cosim_check", "CosimCheckReport",
            "SIGNALS", "DEFAULT_TOLERANCE", "LibcosimError"]
 
@@ -291,7 +293,7 @@ def register(subparsers):
                    help="use this exported .ssp (default: export the scenario to a temporary one)")
     p.add_argument("--fmu-dir", help="export the FMUs in this folder (default: pythonfmu FMUs "
                                      "freshly built in a temporary folder)")
-    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
+    p.add_argument("--mode", choices=tuple(MODE_VALUES), default=None,
                    help="controller mode (default: the scenario's)")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
                    help="dynamic mode: pre-actuation time [s] (default: the planner's)")

@@ -34,6 +34,7 @@ from pathlib import Path
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, register_namespace, tostring
 
+from controller.modes import MODE_VALUES, mode_named
 from plant import STATE_NAMES
 
 __all__ = ["NAMESPACES", "INSTANCES", "DEFAULT_OUT", "system_structure", "ssd_text",
@@ -84,8 +85,9 @@ def reference_start_values(scenario) -> dict:
         values.update({f"{prefix}_start": profile.start, f"{prefix}_end": profile.end,
                        f"{prefix}_t0": profile.t0, f"{prefix}_duration": profile.duration,
                        f"{prefix}_blend": profile.blend})
-    if scenario.mode == "dynamic":
-        values["mode"] = 2
+    mode = mode_named(scenario.mode)
+    if mode.plays_plan:
+        values["mode"] = mode.value
     return values
 
 
@@ -311,7 +313,7 @@ def register(subparsers):
     p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
     p.add_argument("--fmu-dir", help="use the FMUs in this folder (default: pythonfmu FMUs "
                                      "freshly built in a temporary folder)")
-    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
+    p.add_argument("--mode", choices=tuple(MODE_VALUES), default=None,
                    help="controller mode (default: the scenario's); dynamic embeds the plan")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
                    help="dynamic mode: pre-actuation time [s] (default: the planner's)")

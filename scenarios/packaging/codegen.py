@@ -319,6 +319,10 @@ def variables_header(model_identifier: str) -> str:
         macro = "VR_der_" + state
         lines.append(f"#define {macro} {vr}   /* {name}: native only */")
         rows.append(f"    {{{_c_string(name)}, WAC_REAL, WAC_LOCAL, WAC_CONTINUOUS, 0.0}},")
+    if any(var.name == "mode" for var in slave.vars.values()):
+        from controller.modes import c_mode_constants
+        lines += ["", "/* Controller modes (controller/modes.py): the Integer parameter mode. */"]
+        lines += c_mode_constants()
     lines += ["", f"#define WAC_N_VARIABLES {len(rows)}", "",
               "#ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */",
               "static const WacVariable wac_variables[WAC_N_VARIABLES] = {"] + rows + [

@@ -59,8 +59,8 @@ static wac_ctrl *controller(WacInstance *inst, char *msg, size_t size)
     wac_ctrl_params p;
 #ifdef VR_mode
     int mode = wac_int(inst)[VR_mode];   /* checked first, as the pythonfmu controller does */
-    if (mode != 1 && mode != 2) {
-        snprintf(msg, size, "mode = %d is invalid: use 1 (quasi-static) or 2 (dynamic)", mode);
+    if (!WAC_MODE_VALID(mode)) {
+        snprintf(msg, size, "mode = %d is invalid: use " WAC_MODE_CHOICES, mode);
         return NULL;
     }
 #endif
@@ -84,7 +84,7 @@ static int update_outputs(WacInstance *inst, const wac_ctrl *ctrl, char *msg, si
     for (int i = 0; i < 6; ++i) x[i] = r[STATE_VR[i]];
     for (int i = 0; i < 4; ++i) refs[i] = r[REFERENCE_VR[i]];
 #ifdef VR_mode
-    if (wac_int(inst)[VR_mode] == 2) {
+    if (wac_int(inst)[VR_mode] == WAC_MODE_DYNAMIC) {
         double plan[6], u_ff[2] = {r[VR_tau1_ff], r[VR_tau2_ff]};
         for (int i = 0; i < 6; ++i) plan[i] = r[PLAN_VR[i]];
         if (wac_ctrl_output_dynamic(ctrl, x, plan, u_ff, refs[2], out, msg, size) != WAC_CTRL_OK)

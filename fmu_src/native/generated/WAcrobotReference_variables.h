@@ -31,6 +31,13 @@
 #define VR_tau2_ff 21
 #define VR_mode 22
 
+/* Controller modes (controller/modes.py): the Integer parameter mode. */
+#define WAC_MODE_QUASI_STATIC 1
+#define WAC_MODE_DYNAMIC 2
+#define WAC_MODE_VALID(m) ((m) >= WAC_MODE_QUASI_STATIC && (m) <= WAC_MODE_DYNAMIC)
+#define WAC_MODE_PLAYS_PLAN(m) ((m) == WAC_MODE_DYNAMIC)
+#define WAC_MODE_CHOICES "1 (quasi-static) or 2 (dynamic)"
+
 #define WAC_N_VARIABLES 23
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */

@@ -51,14 +51,15 @@ static void free_plan(WacInstance *inst)
 }
 
 /* fmu_src.slaves.wacrobot_reference_fmu.read_plan_table; returns NULL and a message. */
-static Plan *read_plan(const char *path, char *msg, size_t n_msg)
+static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
 {
     static const char *header = "time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,"
                                 "omega2_plan,omega3_plan,tau1_ff,tau2_ff";
     FILE *f = fopen(path, "r");
     if (!f) {
-        snprintf(msg, n_msg, "mode = 2 needs the plan table %s in the FMU's resources folder "
-                 "(%s): %s; wacrobot export-ssp writes it", PLAN_FILE, path, strerror(errno));
+        snprintf(msg, n_msg, "mode = %d needs the plan table %s in the FMU's resources folder "
+                 "(%s): %s; wacrobot export-ssp writes it", mode, PLAN_FILE, path,
+                 strerror(errno));
         return NULL;
     }
     Plan *plan = calloc(1, sizeof *plan);
@@ -255,18 +256,18 @@ static WacStatus build(WacInstance *inst, int report)
         }
     }
     const int mode = wac_int(inst)[VR_mode];
-    if (mode != 1 && mode != 2) {
+    if (!WAC_MODE_VALID(mode)) {
         if (report)
-            wac_log(inst, WAC_ERROR, "%s: invalid parameters: mode = %d is invalid: use 1 "
-                    "(quasi-static) or 2 (dynamic)", wac_instance_name(inst), mode);
+            wac_log(inst, WAC_ERROR, "%s: invalid parameters: mode = %d is invalid: use "
+                    WAC_MODE_CHOICES, wac_instance_name(inst), mode);
         return WAC_ERROR;
     }
     d->mode = mode;
     free_plan(inst);
-    if (mode == 2) {
+    if (WAC_MODE_PLAYS_PLAN(mode)) {
         char path[4096], msg[4600];
         snprintf(path, sizeof path, "%s/%s", wac_resource_dir(inst), PLAN_FILE);
-        Plan *plan = read_plan(path, msg, sizeof msg);
+        Plan *plan = read_plan(path, mode, msg, sizeof msg);
         if (!plan) {
             if (report)
                 wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst),
