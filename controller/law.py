@@ -3,7 +3,9 @@
 Two modes share the gains: ``quasi-static`` (the paper's, :meth:`TrackingController.compute`:
 references and feed-forward from the equilibrium manifold) and ``dynamic``
 (:meth:`TrackingController.compute_dynamic`: u = u_ff - K(sigma) (x - x_plan) along a plan of
-:mod:`controller.planner`).
+:mod:`controller.planner`). The ``swing-up`` mode (:meth:`TrackingController.compute_swingup`)
+tracks a plan of :mod:`controller.swingup` with its own time-varying gains and catches with the
+upright gain.
 
 ``TrackingController.output`` is the per-step hot path of the controller FMU: everything that
 does not depend on the inputs (the LQR family, the interpolation slopes, the manifold
@@ -19,6 +21,7 @@ from plant import WAcrobotParameters
 
 from .reference import ManifoldReference
 from .schedule import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, GainSchedule
+from .swingup import catch_update, wrap_angle
 
 __all__ = ["ControlOutput", "TrackingController", "NO_LIMIT", "CONTROLLER_PARAMETER_NAMES"]
 
@@ -235,6 +238,52 @@ class TrackingController:
         if self._saturate:
             tau1, tau2 = self._limited(tau1, tau2)
         return tau1, tau2, plan_state[1], plan_state[1] + plan_state[2], tau2_eq
+
+    def compute_swingup(self, state, plan_row, x_ref, caught) -> tuple:
+        """The swing-up mode (:mod:`controller.swingup`) as a plain 6-tuple.
+
+        Tracking (not caught): u = u_ff - K(t) (x - x_plan) with the plan's time-varying gain.
+        Caught: the upright LQR, :meth:`compute` at the upright and the wheel reference, on the
+        state with theta2 and theta3 wrapped to [-pi, pi). The latch is updated first, from
+        ``state``, with the hysteresis of :func:`controller.swingup.catch_update`.
+
+        Parameters
+        ----------
+        state : sequence of 6 float
+            Measured state.
+        plan_row : sequence of 20 float
+            Planned state (6), feed-forward torques (2) and gain K (12, row-major), one row of
+            :meth:`controller.swingup.SwingUpPlan.table`.
+        x_ref : float
+            Wheel-centre position [m] the catch holds.
+        caught : bool
+            The latch before this sample.
+
+        Returns
+        -------
+        (tau1, tau2, theta2_ref, theta3_abs_ref, tau2_eq, caught) : the torques (clipped to the
+        limits), the planned arm angles (when caught, the upright they are held at), the
+        upright's holding torque (0) and the latch after this sample.
+        """
+        caught = catch_update(caught, state, x_ref, self.params.l1)
+        if caught:
+            t1, t2, t3, w1, w2, w3 = state
+            e2, e3 = wrap_angle(t2), wrap_angle(t3)
+            tau1, tau2, _, _, tau2_eq = self.compute((t1, e2, e3, w1, w2, w3), x_ref, 0.0, 0.0,
+                                                     0.0)
+            # The references are the upright the arms are held at (a multiple of 2 pi).
+            return tau1, tau2, t2 - e2, t2 - e2 + t3 - e3, tau2_eq, True
+        t1, t2, t3, w1, w2, w3 = state
+        p0, p1, p2, p3, p4, p5, tau1, tau2 = plan_row[:8]
+        e = (t1 - p0, t2 - p1, t3 - p2, w1 - p3, w2 - p4, w3 - p5)
+        k = plan_row[8:]
+        tau1 -= (k[0] * e[0] + k[1] * e[1] + k[2] * e[2] + k[3] * e[3] + k[4] * e[4]
+                 + k[5] * e[5])
+        tau2 -= (k[6] * e[0] + k[7] * e[1] + k[8] * e[2] + k[9] * e[3] + k[10] * e[4]
+                 + k[11] * e[5])
+        if self._saturate:
+            tau1, tau2 = self._limited(tau1, tau2)
+        return tau1, tau2, p1, p1 + p2, 0.0, False
 
     def reference_state(self, x_ref, v_ref, arm_ref, arm_rate_ref):
         """The full reference (see :meth:`controller.ManifoldReference.ref`)."""

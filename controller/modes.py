@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ControllerMode", "CONTROLLER_MODES", "QUASI_STATIC", "DYNAMIC", "MODES",
+__all__ = ["ControllerMode", "CONTROLLER_MODES", "QUASI_STATIC", "DYNAMIC", "SWING_UP", "MODES",
            "MODE_VALUES", "DEFAULT_MODE", "TRACKING_MODES", "mode_named", "mode_valued",
            "mode_choices", "invalid_mode_message", "controller_mode_description",
            "reference_mode_description", "c_mode_constants"]
@@ -66,8 +66,19 @@ DYNAMIC = ControllerMode(
     source="also play the plan table resources/{plan_file} written by wacrobot",
     plays_plan=True)
 
+#: From the pendent equilibrium to the upright: a plan with its time-varying LQR gains, then the
+#: upright LQR (controller/swingup.py).
+SWING_UP = ControllerMode(
+    3, "swing-up",
+    law="u = u_ff - K(t)(x - x_plan) with the inputs *_plan, tau1_ff, tau2_ff and the plan's "
+        "time-varying gains K1_theta1 .. K2_omega3; once caught (output caught, with "
+        "hysteresis) the upright LQR at x_ref, angles wrapped",
+    source="also play the swing-up plan table resources/{plan_file}, gains included, written "
+           "by wacrobot",
+    plays_plan=True, tracks_lspb=False)
+
 #: Every mode, in value order (values 1, 2, ... without gaps).
-CONTROLLER_MODES = (QUASI_STATIC, DYNAMIC)
+CONTROLLER_MODES = (QUASI_STATIC, DYNAMIC, SWING_UP)
 #: FMU value -> name.
 MODES = {m.value: m.name for m in CONTROLLER_MODES}
 #: Name -> FMU value.

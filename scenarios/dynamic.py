@@ -20,11 +20,11 @@ import numpy as np
 from .spec import ScenarioError
 
 from controller import NO_LIMIT
-from controller.modes import DYNAMIC
+from controller.modes import DYNAMIC, SWING_UP
 from controller.planner import PLAN_COLUMNS, PLAN_UNITS, PlanError, plan_motion
 
 __all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
-           "plan_metrics"]
+           "plan_metrics", "plan_input_columns", "output_columns"]
 
 _cache: dict = {}
 
@@ -59,9 +59,30 @@ def scenario_plan(scenario):
     return _cache[key]
 
 
+def plan_input_columns(scenario) -> tuple:
+    """The plan columns the run feeds the controller (and records): the dynamic mode's plan,
+    the swing-up's plan and gains, none in the quasi-static mode."""
+    if scenario.mode == SWING_UP.name:
+        from .swingup import GAIN_COLUMNS
+        return PLAN_COLUMNS + GAIN_COLUMNS
+    return PLAN_COLUMNS if scenario.mode == DYNAMIC.name else ()
+
+
+def output_columns(scenario) -> tuple:
+    """Controller outputs of the mode recorded after the plan columns (swing-up: ``caught``)."""
+    if scenario.mode == SWING_UP.name:
+        from .swingup import OUTPUT_COLUMNS
+        return OUTPUT_COLUMNS
+    return ()
+
+
 def prepare(scenario):
     """``(scenario, plan)`` ready to run: for the dynamic mode the scenario starts at the plan's
-    start (whole steps before it); for the quasi-static mode ``(scenario, None)``."""
+    start (whole steps before it); the swing-up plan starts at the scenario's start; for the
+    quasi-static mode ``(scenario, None)``."""
+    if scenario.mode == SWING_UP.name:
+        from .swingup import scenario_swingup_plan
+        return scenario, scenario_swingup_plan(scenario)
     if scenario.mode != DYNAMIC.name:
         return scenario, None
     plan = scenario_plan(scenario)
@@ -74,12 +95,19 @@ def prepare(scenario):
 
 
 def plan_table(scenario, plan) -> np.ndarray:
-    """The plan inputs (:data:`PLAN_COLUMNS`) at every communication point of ``scenario``."""
+    """The plan inputs (:func:`plan_input_columns`) at every communication point of
+    ``scenario``."""
     return plan.table(scenario.times())
 
 
 def plan_metrics(scenario, plan, original_start) -> dict:
-    """What metrics.json says about the dynamic mode: lead, run interval, plan figures."""
+    """What metrics.json says about the plan: for the dynamic mode lead, run interval, plan
+    figures; for the swing-up the plan's duration, peak torques and rates."""
+    if scenario.mode == SWING_UP.name:
+        summary = plan.summary()
+        summary["note"] = (f"swing-up plan: {plan.t_begin:.6g} s to {plan.t_end:.6g} s on the "
+                           "design model, then the upright")
+        return summary
     summary = plan.summary(scenario.times())
     summary.update(run_start=scenario.start_time, scenario_start=original_start,
                    note=(f"dynamic mode: the run starts {original_start - scenario.start_time:.6g}"

@@ -82,7 +82,7 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         ``error`` is a message when the state became non-finite or diverged; ``data`` keeps
         the rows up to that point.
     """
-    from .dynamic import PLAN_COLUMNS, plan_table, prepare
+    from .dynamic import PLAN_COLUMNS, output_columns, plan_input_columns, plan_table, prepare
 
     s, plan = prepare(scenario.with_overrides(step=step, coupling=coupling, stop_time=stop_time))
     h, t0, n = s.step, s.start_time, s.n_steps
@@ -98,10 +98,26 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
                       for k in ("x_ref", "v_ref", "arm_ref", "arm_rate_ref"))
     jacobi = s.coupling == "jacobi"
     if plan is None:
-        columns, extra = COLUMNS, [()] * (n + 1)
+        columns = COLUMNS
 
         def law(y, k):
             return compute(y, xr[k], vr[k], ar[k], wr[k])
+
+        def tail(k, out):
+            return ()
+    elif output_columns(s):   # the swing-up, on the plan table the FMU run sets as inputs
+        columns = COLUMNS + plan_input_columns(s) + output_columns(s)
+        table = [tuple(row) for row in plan_table(s, plan).tolist()]
+        compute_swingup = ctrl.compute_swingup
+        latch = [False]   # the controller's caught output, held between samples
+
+        def law(y, k):
+            out = compute_swingup(y, table[k], xr[k], latch[0])
+            latch[0] = out[5]
+            return out
+
+        def tail(k, out):
+            return (*table[k], float(out[5]))
     else:   # the dynamic mode, on the plan table the FMU run sets as inputs
         columns = COLUMNS + PLAN_COLUMNS
         extra = [tuple(row) for row in plan_table(s, plan).tolist()]
@@ -110,6 +126,9 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         def law(y, k):
             p = extra[k]
             return compute_dynamic(y, p[:6], p[6], p[7], ar[k])
+
+        def tail(k, out):
+            return extra[k]
 
     rows = np.full((n + 1, len(columns)), np.nan)
     y = tuple(float(v) for v in s.initial_state)
@@ -126,7 +145,7 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         else:   # last row: the held values of the last step
             out, applied = last_out, last_applied
         rows[k] = (t, l1 * y[0], *y, y[1] + y[2], energy(*y), xr[k], vr[k], ar[k], wr[k],
-                   out[2], out[3], applied[0], applied[1], out[4], *extra[k])
+                   out[2], out[3], applied[0], applied[1], out[4], *tail(k, out))
         if k == n:
             break
         y_next = advance(derivatives, y, applied[0], applied[1], h, max_substep)

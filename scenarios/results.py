@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
+
 __all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
            "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result"]
 
@@ -53,7 +55,8 @@ UNITS = {"time": "s", "x": "m", "theta1": "rad", "theta2": "rad", "theta3": "rad
          "tau2_eq": "N.m", "theta1_plan": "rad", "theta2_plan": "rad", "theta3_plan": "rad",
          "omega1_plan": "rad/s", "omega2_plan": "rad/s", "omega3_plan": "rad/s",
          "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
-         "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s"}
+         "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s",
+         "caught": "1", **dict(zip(GAIN_COLUMNS, GAIN_UNITS))}
 
 
 def reference_rates(scenario, columns, data) -> dict:

@@ -24,9 +24,8 @@ from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
                       write_metrics)
 from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
                          prepare_run_folder, write_text_atomic)
-from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
-from controller.modes import mode_named
-
+from .dynamic import (PLAN_COLUMNS, output_columns, plan_input_columns, plan_metrics, plan_table,
+                      prepare)
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
 __all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
@@ -98,8 +97,9 @@ def known_step_limit(scenario, coupling):
 
 
 def result_columns(scenario) -> tuple:
-    """Columns the run records: :data:`RESULT_COLUMNS`, plus the plan in the dynamic mode."""
-    return RESULT_COLUMNS + (PLAN_COLUMNS if mode_named(scenario.mode).plays_plan else ())
+    """Columns the run records: :data:`RESULT_COLUMNS`, plus the plan in the dynamic mode (and
+    its gains and the ``caught`` output in the swing-up mode)."""
+    return RESULT_COLUMNS + plan_input_columns(scenario) + output_columns(scenario)
 
 
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
@@ -115,7 +115,7 @@ def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
             FMUSpec("plant", str(fmu_paths[PLANT]), scenario.plant_start_values())]
     columns = result_columns(scenario)
     record = [(col, RECORD.get(col, f"controller.{col}")) for col in columns[1:]]
-    external = REFERENCE_INPUTS + columns[len(RESULT_COLUMNS):]
+    external = REFERENCE_INPUTS + plan_input_columns(scenario)
     return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external], record,
                   step_size=step, start_time=scenario.start_time, stop_time=scenario.stop_time,
                   coupling=coupling, stable_step_limit=known_step_limit(scenario, coupling))
@@ -229,6 +229,9 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
         metrics["mode"] = s.mode
         if plan_info is not None:
             metrics["plan"] = plan_info
+        if output_columns(s) and len(result.data):   # the swing-up: catch, settle, success
+            from .swingup import swingup_metrics
+            metrics["swing_up"] = swingup_metrics(s, result.columns, result.data)
         metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
         metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
         write_metrics(staged.file("metrics.json"), metrics)

@@ -110,10 +110,14 @@ def test_model_description_units_descriptions_integers(controller_fmu):
     with zipfile.ZipFile(controller_fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     variables = {v.get("name"): v for v in root.iter("ScalarVariable")}
-    for name in INPUTS + PLAN_INPUTS:
+    from controller.swingup import GAIN_COLUMNS
+
+    for name in INPUTS + PLAN_INPUTS + GAIN_COLUMNS:
         assert variables[name].get("causality") == "input"
-    for name in OUTPUTS:
+    for name in OUTPUTS + ("caught",):
         assert variables[name].get("causality") == "output"
+    assert variables["K1_theta2"].find("Real").get("unit") == "N.m/rad"
+    assert variables["K2_omega3"].find("Real").get("unit") == "N.m.s/rad"
     for name in INTEGERS:
         assert variables[name].find("Integer") is not None
         assert variables[name].get("causality") == "parameter"
@@ -131,7 +135,7 @@ def test_model_description_units_descriptions_integers(controller_fmu):
     index = {v.get("name"): i + 1 for i, v in enumerate(root.iter("ScalarVariable"))}
     outputs = {int(u.get("index")): u for u in root.find("ModelStructure/Outputs")}
     tau1_deps = set(map(int, outputs[index["tau1"]].get("dependencies").split()))
-    assert tau1_deps == {index[n] for n in INPUTS + PLAN_INPUTS}
+    assert tau1_deps == {index[n] for n in INPUTS + PLAN_INPUTS + GAIN_COLUMNS}
 
 
 def test_fmpy_validate_reports_no_problems(controller_fmu):

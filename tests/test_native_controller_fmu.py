@@ -183,7 +183,7 @@ def test_dynamic_mode_equals_pythonfmu_step_by_step(native_controller, python_co
 
 
 BAD = [
-    (dict(mode=3), "mode = 3"),
+    (dict(mode=4), "mode = 4"),
     (dict(tracked_arm=3), "tracked_arm"),
     (dict(schedule_points=0), "schedule_points"),
     (dict(schedule_points=1, schedule_min=0.1, schedule_max=0.2), "schedule_points = 1"),

@@ -349,7 +349,8 @@ def test_reference_source_matches_lspb_and_the_pythonfmu_reference(native_fmu_di
 @pytest.mark.parametrize("start, words", [
     (dict(wheel_blend=6.0), ("wheel trajectory", "blend", "half the duration")),
     (dict(arm_duration=-1.0), ("arm trajectory", "duration", "positive")),
-    (dict(mode=3), ("mode = 3",)),
+    (dict(mode=4), ("mode = 4",)),
+    (dict(mode=3), ("mode = 3 needs the plan table", "plan.csv")),
     (dict(mode=2), ("plan table", "plan.csv")),
 ])
 def test_reference_source_refuses_bad_parameters(native_fmu_dir, tmp_path, start, words):

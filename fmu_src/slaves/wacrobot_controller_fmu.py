@@ -18,14 +18,16 @@ try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
                             DEFAULT_SCHEDULE, NO_LIMIT, TrackingController,
                             blas_limit_problem)
-    from controller.modes import DEFAULT_MODE, DYNAMIC, controller_mode_description, mode_valued
+    from controller.modes import (DEFAULT_MODE, DYNAMIC, SWING_UP, controller_mode_description,
+                                  mode_valued)
+    from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
     from plant import STATE_NAMES, STATE_UNITS
     from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
     PLANT_VERSION = "unknown"
-    STATE_NAMES = STATE_UNITS = ()   # never used: the instance refuses to start
+    STATE_NAMES = STATE_UNITS = GAIN_COLUMNS = GAIN_UNITS = ()   # never used: refused start
 
 _STATE_DESCRIPTIONS = (
     "Measured wheel rotation angle (plant output theta1)",
@@ -55,8 +57,13 @@ PLAN_INPUTS = (
     ("tau1_ff", "N.m", "Feed-forward wheel torque of the plan (dynamic mode)"),
     ("tau2_ff", "N.m", "Feed-forward elbow torque of the plan (dynamic mode)"),
 )
+#: Inputs of the swing-up mode (mode = 3) besides PLAN_INPUTS: the plan's time-varying LQR gain
+#: (controller.swingup; the reference source plays it). Declared after every older variable.
+GAIN_INPUTS = tuple(
+    (name, unit, f"Swing-up plan: time-varying LQR gain from {name[3:]} to tau{name[1]} "
+                 "(swing-up mode)") for name, unit in zip(GAIN_COLUMNS, GAIN_UNITS))
 INPUT_NAMES = STATE_NAMES + tuple(r[0] for r in REFERENCE_INPUTS) + tuple(
-    r[0] for r in PLAN_INPUTS)
+    r[0] for r in PLAN_INPUTS) + tuple(r[0] for r in GAIN_INPUTS)
 OUTPUTS = (
     ("tau1", "N.m", "Wheel torque command, u_eq - K (x - x_ref) (mode 1) or "
                     "tau1_ff - K (x - x_plan) (mode 2), held over the step"),
@@ -69,6 +76,8 @@ OUTPUTS = (
     ("tau2_eq", "N.m", "Feed-forward elbow torque holding the arms at the reference angles"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+#: The inputs of one swing-up plan row (controller.swingup.SwingUpPlan.row), in row order.
+_SWINGUP_ROW = tuple(r[0] for r in PLAN_INPUTS) + tuple(r[0] for r in GAIN_INPUTS)
 
 
 class NonFiniteCommand(ArithmeticError):
@@ -87,7 +96,8 @@ class WAcrobotController(WAcrobotSlaveBase):
     output_dependencies = {"tau1": INPUT_NAMES, "tau2": INPUT_NAMES,
                            "theta2_ref": ("arm_ref", "theta2_plan"),
                            "theta3_abs_ref": ("arm_ref", "theta2_plan", "theta3_plan"),
-                           "tau2_eq": ("arm_ref",)}
+                           "tau2_eq": ("arm_ref",),
+                           "caught": STATE_NAMES + ("x_ref",)}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -140,6 +150,12 @@ class WAcrobotController(WAcrobotSlaveBase):
             self.declare(name, "input", unit, desc)
         self.declare_integer("mode", "parameter", controller_mode_description(),
                              start=DEFAULT_MODE.value)
+        for name, unit, desc in GAIN_INPUTS:
+            self.declare(name, "input", unit, desc)
+        self.declare("caught", "output", "1",
+                     "Swing-up mode: 1 while the upright LQR holds the robot (caught; engaged and "
+                     "released with hysteresis), 0 while the plan is tracked; 0 in the other "
+                     "modes")
         self._controller = None
         self._controller_key = None
         self._blas_problem_logged = False
@@ -192,6 +208,14 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     def _update_outputs(self):
         state = (self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3)
+        if self.mode == SWING_UP.value:
+            *outputs, caught = self._controller.compute_swingup(
+                state, tuple(getattr(self, n) for n in _SWINGUP_ROW), self.x_ref,
+                self.caught > 0.5)
+            self._check_finite(outputs)
+            (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
+            self.caught = 1.0 if caught else 0.0
+            return
         if self.mode == DYNAMIC.value:
             outputs = self._controller.compute_dynamic(
                 state, (self.theta1_plan, self.theta2_plan, self.theta3_plan, self.omega1_plan,
@@ -200,6 +224,10 @@ class WAcrobotController(WAcrobotSlaveBase):
         else:
             outputs = self._controller.compute(
                 state, self.x_ref, self.v_ref, self.arm_ref, self.arm_rate_ref)
+        self._check_finite(outputs)
+        (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
+
+    def _check_finite(self, outputs):
         if not all(map(math.isfinite, outputs)):
             # Finite but huge inputs (1e306) overflow the gain product: refuse, keep the outputs.
             raise NonFiniteCommand(
@@ -208,7 +236,6 @@ class WAcrobotController(WAcrobotSlaveBase):
                                                   if not math.isfinite(v))
                 + " from the inputs " + ", ".join(f"{n} = {getattr(self, n)}"
                                                   for n in INPUT_NAMES))
-        (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)

@@ -27,13 +27,15 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
-    from controller.modes import (DEFAULT_MODE, mode_valued,
+    from controller.modes import (DEFAULT_MODE, SWING_UP, mode_valued,
                                   reference_mode_description)
+    from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
     from controller.trajectory import LSPB
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
     PLANT_VERSION = "unknown"
+    GAIN_COLUMNS = GAIN_UNITS = ()   # never used: the instance refuses to start
 
 #: (prefix, unit of the position, what it is, default start, default end).
 TRAJECTORIES = (
@@ -58,18 +60,24 @@ PLAN_OUTPUTS = (
     ("tau2_ff", "N.m", "Feed-forward elbow torque of the plan (mode 2; 0 in mode 1)"),
 )
 PLAN_NAMES = tuple(p[0] for p in PLAN_OUTPUTS)
+#: Gain outputs of the swing-up mode (the controller's gain inputs), after the plan columns.
+GAIN_OUTPUTS = tuple(
+    (name, unit, f"Time-varying LQR gain from {name[3:]} to tau{name[1]} of the swing-up plan "
+                 "(mode 3; 0 otherwise)") for name, unit in zip(GAIN_COLUMNS, GAIN_UNITS))
+GAIN_NAMES = tuple(p[0] for p in GAIN_OUTPUTS)
 #: The plan table the dynamic mode plays, relative to the FMU's resources folder.
 PLAN_FILE = "plan.csv"
 
 
-def read_plan_table(path):
-    """(times, rows) of a plan table; ValueError naming the file and line if malformed."""
+def read_plan_table(path, names=None):
+    """(times, rows) of a plan table with columns ``time`` and ``names`` (default
+    :data:`PLAN_NAMES`); ValueError naming the file and line if malformed."""
     with open(path, encoding="ascii") as f:
         lines = [line.strip() for line in f if line.strip()]
     if not lines:
         raise ValueError(f"plan table {path} is empty")
     header = [h.strip().strip('"') for h in lines[0].split(",")]
-    expected = ["time", *PLAN_NAMES]
+    expected = ["time", *(PLAN_NAMES if names is None else names)]
     if header != expected:
         raise ValueError(f"plan table {path}: header must be {','.join(expected)}, got "
                          f"{','.join(header)}")
@@ -123,9 +131,12 @@ class WAcrobotReference(WAcrobotSlaveBase):
             self.declare(name, "output", unit, desc)
         self.declare_integer("mode", "parameter", reference_mode_description(PLAN_FILE),
                              start=DEFAULT_MODE.value)
+        for name, unit, desc in GAIN_OUTPUTS:
+            self.declare(name, "output", unit, desc)
         self._start_time = 0.0
         self._profiles = {}
         self._plan = None
+        self._plan_names = PLAN_NAMES
         self._cursor = 0
 
     def _build(self):
@@ -140,12 +151,14 @@ class WAcrobotReference(WAcrobotSlaveBase):
         mode = mode_valued(self.mode)   # ValueError naming the valid modes
         if not mode.plays_plan:
             self._plan = None
-        elif self._plan is None:   # the table is a resource of this FMU: read it once
+        elif self._plan is None or self._plan_names != PLAN_NAMES + (
+                GAIN_NAMES if mode is SWING_UP else ()):   # a resource of this FMU: read once
             path = os.path.join(self.resources or "", PLAN_FILE)
             if not os.path.isfile(path):
                 raise ValueError(f"mode = {mode.value} needs the plan table {PLAN_FILE} in the FMU's "
                                  f"resources folder ({path}); wacrobot export-ssp writes it")
-            self._plan = read_plan_table(path)
+            self._plan_names = PLAN_NAMES + (GAIN_NAMES if mode is SWING_UP else ())
+            self._plan = read_plan_table(path, self._plan_names)
             self._cursor = 0
 
     def _publish(self, t):
@@ -155,7 +168,7 @@ class WAcrobotReference(WAcrobotSlaveBase):
             setattr(self, position, p)
             setattr(self, velocity, v)
         if self._plan is not None:
-            for name, value in zip(PLAN_NAMES, self._plan_row(t)):
+            for name, value in zip(self._plan_names, self._plan_row(t)):
                 setattr(self, name, value)
 
     def _plan_row(self, t):

@@ -65,10 +65,15 @@ def _q(prefix, tag):
     return f"{{{NAMESPACES[prefix]}}}{tag}"
 
 
-def connections():
-    """``(start element, start connector, end element, end connector)`` of the closed loop."""
+def connections(scenario=None):
+    """``(start element, start connector, end element, end connector)`` of the closed loop (of
+    ``scenario``: the swing-up mode also connects the plan's gains)."""
+    from scenarios.dynamic import PLAN_COLUMNS, plan_input_columns
+
+    plan = PLAN_NAMES + tuple(n for n in (plan_input_columns(scenario) if scenario else ())
+                              if n not in PLAN_COLUMNS)
     conns = [("plant", n, "controller", n) for n in STATE_NAMES]
-    conns += [("reference", n, "controller", n) for n in REFERENCE_NAMES + PLAN_NAMES]
+    conns += [("reference", n, "controller", n) for n in REFERENCE_NAMES + plan]
     conns += [("controller", n, "plant", n) for n in ("tau1", "tau2")]
     return conns
 
@@ -133,7 +138,7 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
         sources = {name: f"resources/{Path(path).name}" for name, path in fmu_paths.items()}
     starts = component_start_values(scenario)
     used_connectors = {}
-    for a, ac, b, bc in connections():
+    for a, ac, b, bc in connections(scenario):
         used_connectors.setdefault(a, set()).add(ac)
         used_connectors.setdefault(b, set()).add(bc)
 
@@ -189,7 +194,7 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
                 else:
                     SubElement(p, _q("ssv", "String"), {"value": str(value)})
     conns = SubElement(system, _q("ssd", "Connections"))
-    for a, ac, b, bc in connections():
+    for a, ac, b, bc in connections(scenario):
         SubElement(conns, _q("ssd", "Connection"), {
             "startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
 
@@ -239,7 +244,7 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     """
     from scenarios.spec import load_scenario
 
-    from scenarios.dynamic import plan_table, prepare
+    from scenarios.dynamic import plan_input_columns, plan_table, prepare
 
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
@@ -264,7 +269,8 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
             check_fmu(paths[name], model)   # ValueError naming the broken FMU
         if plan is not None:
             paths["reference"] = _with_plan(paths["reference"], Path(tmp) / "planned",
-                                            scenario.times(), plan_table(scenario, plan))
+                                            scenario.times(), plan_table(scenario, plan),
+                                            plan_input_columns(scenario))
         root = system_structure(scenario, paths)
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -284,8 +290,9 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     return out
 
 
-def _with_plan(fmu, folder: Path, times, table) -> Path:
-    """A copy of the reference FMU ``fmu`` in ``folder`` with the plan table as a resource."""
+def _with_plan(fmu, folder: Path, times, table, names=PLAN_NAMES) -> Path:
+    """A copy of the reference FMU ``fmu`` in ``folder`` with the plan table (columns
+    ``names``) as a resource."""
     import io
 
     import numpy as np
@@ -293,7 +300,7 @@ def _with_plan(fmu, folder: Path, times, table) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / Path(fmu).name
     text = io.StringIO()
-    text.write(",".join(("time",) + PLAN_NAMES) + "\n")
+    text.write(",".join(("time",) + tuple(names)) + "\n")
     # repr precision: the FMU plays exactly the values the fmpy master sets.
     np.savetxt(text, np.column_stack([times, table]), delimiter=",", fmt="%.17g")
     with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:

@@ -323,6 +323,12 @@ def variables_header(model_identifier: str) -> str:
         from controller.modes import c_mode_constants
         lines += ["", "/* Controller modes (controller/modes.py): the Integer parameter mode. */"]
         lines += c_mode_constants()
+    if any(var.name == "caught" for var in slave.vars.values()):
+        from controller.swingup import CATCH_ENTER, CATCH_LEAVE
+        lines += ["", "/* Swing-up catch hysteresis (controller/swingup.py): (angle [rad], rate "
+                  "[rad/s], wheel position [m]). */",
+                  "#define WAC_SWINGUP_CATCH_ENTER {" + ", ".join(map(repr, CATCH_ENTER)) + "}",
+                  "#define WAC_SWINGUP_CATCH_LEAVE {" + ", ".join(map(repr, CATCH_LEAVE)) + "}"]
     lines += ["", f"#define WAC_N_VARIABLES {len(rows)}", "",
               "#ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */",
               "static const WacVariable wac_variables[WAC_N_VARIABLES] = {"] + rows + [

@@ -535,6 +535,69 @@ wac_ctrl_status wac_ctrl_output(const wac_ctrl *ctrl, const double x[6], const d
     return finish(ctrl, -ke[0], ref[2] - ke[1], ref, IN, inputs, 10, out, msg, size);
 }
 
+double wac_wrap_angle(double x)
+{
+    /* Python's float %: fmod (exact), then the divisor's sign; the same two roundings. */
+    const double two_pi = 2.0 * 3.141592653589793;
+    double m = fmod(x + 3.141592653589793, two_pi);
+    if (m != 0.0 && m < 0.0) m += two_pi;
+    return m - 3.141592653589793;
+}
+
+static int catch_latch(int caught, const double x[6], double x_ref, double l1,
+                       const double enter[3], const double leave[3])
+{
+    double angle = py_max(fabs(wac_wrap_angle(x[1])), fabs(wac_wrap_angle(x[2])));
+    double rate = py_max(py_max(fabs(x[4]), fabs(x[5])), fabs(x[3]) * l1);
+    double position = fabs(l1 * x[0] - x_ref);
+    if (caught)
+        return !(angle > leave[0] || rate > leave[1] || position > leave[2]);
+    return angle < enter[0] && rate < enter[1] && position < enter[2];
+}
+
+wac_ctrl_status wac_ctrl_output_swingup(const wac_ctrl *ctrl, const double x[6],
+                                        const double row[20], double x_ref,
+                                        const double enter[3], const double leave[3],
+                                        int *caught, double out[5], char *msg, size_t size)
+{
+    static const char *const IN[27] = {
+        "theta1", "theta2", "theta3", "omega1", "omega2", "omega3", "x_ref", "theta1_plan",
+        "theta2_plan", "theta3_plan", "omega1_plan", "omega2_plan", "omega3_plan", "tau1_ff",
+        "tau2_ff", "K1_theta1", "K1_theta2", "K1_theta3", "K1_omega1", "K1_omega2",
+        "K1_omega3", "K2_theta1", "K2_theta2", "K2_theta3", "K2_omega1", "K2_omega2",
+        "K2_omega3"};
+    const double l1 = ctrl->params.design[3];
+    int latch = catch_latch(*caught, x, x_ref, l1, enter, leave);
+    wac_ctrl_status st;
+    if (latch) {
+        double e2 = wac_wrap_angle(x[1]), e3 = wac_wrap_angle(x[2]);
+        const double xw[6] = {x[0], e2, e3, x[3], x[4], x[5]};
+        const double refs[4] = {x_ref, 0.0, 0.0, 0.0};
+        double res[5];
+        st = wac_ctrl_output(ctrl, xw, refs, res, msg, size);
+        if (st != WAC_CTRL_OK) return st;
+        res[2] = x[1] - e2;
+        res[3] = x[1] - e2 + x[2] - e3;
+        memcpy(out, res, sizeof res);
+    } else {
+        double e[6], inputs[27];
+        for (int k = 0; k < 6; ++k) e[k] = x[k] - row[k];
+        const double *k1 = row + 8, *k2 = row + 14;
+        double tau1 = row[6] - (k1[0] * e[0] + k1[1] * e[1] + k1[2] * e[2] + k1[3] * e[3]
+                                + k1[4] * e[4] + k1[5] * e[5]);
+        double tau2 = row[7] - (k2[0] * e[0] + k2[1] * e[1] + k2[2] * e[2] + k2[3] * e[3]
+                                + k2[4] * e[4] + k2[5] * e[5]);
+        memcpy(inputs, x, 6 * sizeof(double));
+        inputs[6] = x_ref;
+        memcpy(inputs + 7, row, 20 * sizeof(double));
+        const double planned[3] = {row[1], row[1] + row[2], 0.0};
+        st = finish(ctrl, tau1, tau2, planned, IN, inputs, 27, out, msg, size);
+        if (st != WAC_CTRL_OK) return st;
+    }
+    *caught = latch;
+    return WAC_CTRL_OK;
+}
+
 wac_ctrl_status wac_ctrl_output_dynamic(const wac_ctrl *ctrl, const double x[6],
                                         const double plan[6], const double u_ff[2],
                                         double arm_ref, double out[5], char *msg, size_t size)

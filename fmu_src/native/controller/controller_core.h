@@ -112,6 +112,21 @@ wac_ctrl_status wac_ctrl_output_dynamic(const wac_ctrl *ctrl, const double x[6],
                                         const double plan[6], const double u_ff[2],
                                         double arm_ref, double out[5], char *msg, size_t size);
 
+/* The swing-up mode (controller.TrackingController.compute_swingup). row[20] is one plan row:
+ * planned state (6), feed-forward torques (2), time-varying gain K (12, row-major). *caught is
+ * the latch: updated first from x with the hysteresis enter[3] / leave[3] = (angle [rad], rate
+ * [rad/s], wheel position [m]) of controller.swingup.catch_update; then caught: the upright LQR
+ * (wac_ctrl_output at x_ref on the state with theta2, theta3 wrapped to [-pi, pi)); out[2..3]
+ * the upright held; otherwise u = u_ff - K (x - x_plan), out[2..3] the planned angles, out[4]
+ * = 0. Same saturation and refusals as wac_ctrl_output (the latch is kept on a refusal). */
+wac_ctrl_status wac_ctrl_output_swingup(const wac_ctrl *ctrl, const double x[6],
+                                        const double row[20], double x_ref,
+                                        const double enter[3], const double leave[3],
+                                        int *caught, double out[5], char *msg, size_t size);
+
+/* x wrapped to [-pi, pi) as Python's (x + pi) % (2 pi) - pi rounds it. */
+double wac_wrap_angle(double x);
+
 /* K(sigma) (2x6, row-major), interpolated and clamped exactly as the law uses it. */
 void wac_ctrl_gain(const wac_ctrl *ctrl, double sigma, double K[12]);
 

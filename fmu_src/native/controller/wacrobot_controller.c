@@ -8,7 +8,9 @@
  *
  * The dynamic mode (Integer parameter mode = 2: u = u_ff - K(sigma)(x - x_plan) with the
  * inputs *_plan, tau1_ff, tau2_ff) is compiled in when the variable table has those variables
- * (the table is generated from the pythonfmu controller's declarations).
+ * (the table is generated from the pythonfmu controller's declarations). The swing-up mode
+ * (mode = 3, wac_ctrl_output_swingup) likewise when it has the gain inputs and the output
+ * caught, the catch latch (a Real output, so the FMU state carries it).
  */
 #include <stdio.h>
 #include <string.h>
@@ -30,6 +32,16 @@ static const unsigned OUTPUT_VR[5] = {
 static const unsigned PLAN_VR[6] = {
     VR_theta1_plan, VR_theta2_plan, VR_theta3_plan, VR_omega1_plan, VR_omega2_plan,
     VR_omega3_plan};
+#endif
+#ifdef VR_caught
+/* One swing-up plan row (controller.swingup.SwingUpPlan.row): plan, feed-forward, gain. */
+static const unsigned SWINGUP_ROW_VR[20] = {
+    VR_theta1_plan, VR_theta2_plan, VR_theta3_plan, VR_omega1_plan, VR_omega2_plan,
+    VR_omega3_plan, VR_tau1_ff, VR_tau2_ff, VR_K1_theta1, VR_K1_theta2, VR_K1_theta3,
+    VR_K1_omega1, VR_K1_omega2, VR_K1_omega3, VR_K2_theta1, VR_K2_theta2, VR_K2_theta3,
+    VR_K2_omega1, VR_K2_omega2, VR_K2_omega3};
+static const double CATCH_ENTER[3] = WAC_SWINGUP_CATCH_ENTER;
+static const double CATCH_LEAVE[3] = WAC_SWINGUP_CATCH_LEAVE;
 #endif
 
 /* The FMU's parameter values as the core's parameter set. */
@@ -83,6 +95,19 @@ static int update_outputs(WacInstance *inst, const wac_ctrl *ctrl, char *msg, si
     double x[6], refs[4], out[5];
     for (int i = 0; i < 6; ++i) x[i] = r[STATE_VR[i]];
     for (int i = 0; i < 4; ++i) refs[i] = r[REFERENCE_VR[i]];
+#ifdef VR_caught
+    if (wac_int(inst)[VR_mode] == WAC_MODE_SWING_UP) {
+        double row[20];
+        int caught = r[VR_caught] > 0.5;
+        for (int i = 0; i < 20; ++i) row[i] = r[SWINGUP_ROW_VR[i]];
+        if (wac_ctrl_output_swingup(ctrl, x, row, refs[0], CATCH_ENTER, CATCH_LEAVE, &caught,
+                                    out, msg, size) != WAC_CTRL_OK)
+            return -1;
+        for (int i = 0; i < 5; ++i) r[OUTPUT_VR[i]] = out[i];
+        r[VR_caught] = caught ? 1.0 : 0.0;
+        return 0;
+    }
+#endif
 #ifdef VR_mode
     if (wac_int(inst)[VR_mode] == WAC_MODE_DYNAMIC) {
         double plan[6], u_ff[2] = {r[VR_tau1_ff], r[VR_tau2_ff]};

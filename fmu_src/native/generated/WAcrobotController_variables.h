@@ -58,15 +58,33 @@
 #define VR_tau1_ff 48
 #define VR_tau2_ff 49
 #define VR_mode 50
+#define VR_K1_theta1 51
+#define VR_K1_theta2 52
+#define VR_K1_theta3 53
+#define VR_K1_omega1 54
+#define VR_K1_omega2 55
+#define VR_K1_omega3 56
+#define VR_K2_theta1 57
+#define VR_K2_theta2 58
+#define VR_K2_theta3 59
+#define VR_K2_omega1 60
+#define VR_K2_omega2 61
+#define VR_K2_omega3 62
+#define VR_caught 63
 
 /* Controller modes (controller/modes.py): the Integer parameter mode. */
 #define WAC_MODE_QUASI_STATIC 1
 #define WAC_MODE_DYNAMIC 2
-#define WAC_MODE_VALID(m) ((m) >= WAC_MODE_QUASI_STATIC && (m) <= WAC_MODE_DYNAMIC)
-#define WAC_MODE_PLAYS_PLAN(m) ((m) == WAC_MODE_DYNAMIC)
-#define WAC_MODE_CHOICES "1 (quasi-static) or 2 (dynamic)"
+#define WAC_MODE_SWING_UP 3
+#define WAC_MODE_VALID(m) ((m) >= WAC_MODE_QUASI_STATIC && (m) <= WAC_MODE_SWING_UP)
+#define WAC_MODE_PLAYS_PLAN(m) ((m) == WAC_MODE_DYNAMIC || (m) == WAC_MODE_SWING_UP)
+#define WAC_MODE_CHOICES "1 (quasi-static), 2 (dynamic) or 3 (swing-up)"
 
-#define WAC_N_VARIABLES 51
+/* Swing-up catch hysteresis (controller/swingup.py): (angle [rad], rate [rad/s], wheel position [m]). */
+#define WAC_SWINGUP_CATCH_ENTER {0.1, 1.0, 0.1}
+#define WAC_SWINGUP_CATCH_LEAVE {0.3, 3.0, 0.3}
+
+#define WAC_N_VARIABLES 64
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */
 static const WacVariable wac_variables[WAC_N_VARIABLES] = {
@@ -121,6 +139,19 @@ static const WacVariable wac_variables[WAC_N_VARIABLES] = {
     {"tau1_ff", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
     {"tau2_ff", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
     {"mode", WAC_INTEGER, WAC_PARAMETER, WAC_FIXED, 1.0},
+    {"K1_theta1", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_theta2", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_theta3", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_omega1", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_omega2", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_omega3", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_theta1", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_theta2", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_theta3", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_omega1", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_omega2", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_omega3", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
+    {"caught", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
 };
 #endif
 

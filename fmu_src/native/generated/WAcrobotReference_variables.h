@@ -30,15 +30,28 @@
 #define VR_tau1_ff 20
 #define VR_tau2_ff 21
 #define VR_mode 22
+#define VR_K1_theta1 23
+#define VR_K1_theta2 24
+#define VR_K1_theta3 25
+#define VR_K1_omega1 26
+#define VR_K1_omega2 27
+#define VR_K1_omega3 28
+#define VR_K2_theta1 29
+#define VR_K2_theta2 30
+#define VR_K2_theta3 31
+#define VR_K2_omega1 32
+#define VR_K2_omega2 33
+#define VR_K2_omega3 34
 
 /* Controller modes (controller/modes.py): the Integer parameter mode. */
 #define WAC_MODE_QUASI_STATIC 1
 #define WAC_MODE_DYNAMIC 2
-#define WAC_MODE_VALID(m) ((m) >= WAC_MODE_QUASI_STATIC && (m) <= WAC_MODE_DYNAMIC)
-#define WAC_MODE_PLAYS_PLAN(m) ((m) == WAC_MODE_DYNAMIC)
-#define WAC_MODE_CHOICES "1 (quasi-static) or 2 (dynamic)"
+#define WAC_MODE_SWING_UP 3
+#define WAC_MODE_VALID(m) ((m) >= WAC_MODE_QUASI_STATIC && (m) <= WAC_MODE_SWING_UP)
+#define WAC_MODE_PLAYS_PLAN(m) ((m) == WAC_MODE_DYNAMIC || (m) == WAC_MODE_SWING_UP)
+#define WAC_MODE_CHOICES "1 (quasi-static), 2 (dynamic) or 3 (swing-up)"
 
-#define WAC_N_VARIABLES 23
+#define WAC_N_VARIABLES 35
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */
 static const WacVariable wac_variables[WAC_N_VARIABLES] = {
@@ -65,6 +78,18 @@ static const WacVariable wac_variables[WAC_N_VARIABLES] = {
     {"tau1_ff", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
     {"tau2_ff", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
     {"mode", WAC_INTEGER, WAC_PARAMETER, WAC_FIXED, 1.0},
+    {"K1_theta1", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_theta2", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_theta3", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_omega1", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_omega2", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K1_omega3", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_theta1", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_theta2", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_theta3", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_omega1", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_omega2", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"K2_omega3", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
 };
 #endif
 

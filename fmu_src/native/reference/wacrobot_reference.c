@@ -4,8 +4,9 @@
  * same validation messages) with the timing of fmu_src/slaves/wacrobot_reference_fmu.py: the
  * outputs hold r(t_start) from initialisation mode on and r(t + h) after doStep(t, h).
  * Mode 2 (dynamic) also plays the plan table resources/plan.csv (header
- * time,theta1_plan,...,tau2_ff; linear interpolation, end rows held); in mode 1 the plan
- * outputs are 0. The table is a cache (not part of the FMU state): it is read again from the
+ * time,theta1_plan,...,tau2_ff; linear interpolation, end rows held), mode 3 (swing-up) the
+ * same with the gain columns K1_theta1,...,K2_omega3 after them; otherwise the plan outputs are
+ * 0. The table is a cache (not part of the FMU state): it is read again from the
  * resources folder when a state is restored into a fresh instance.
  */
 #include <errno.h>
@@ -22,22 +23,28 @@ typedef struct {
     double start, end, t0, duration, blend, velocity, acceleration;
 } Lspb;
 
-#define N_PLAN 8
+/* Plan outputs: the planned state and feed-forward torques (8), and in the swing-up mode the
+ * time-varying gain (12 more), in table column order. */
+#define N_PLAN_STATE 8
+#define N_PLAN 20
 #define PLAN_FILE "plan.csv"
 static const unsigned PLAN_VR[N_PLAN] = {
     VR_theta1_plan, VR_theta2_plan, VR_theta3_plan, VR_omega1_plan, VR_omega2_plan,
-    VR_omega3_plan, VR_tau1_ff, VR_tau2_ff};
+    VR_omega3_plan, VR_tau1_ff, VR_tau2_ff, VR_K1_theta1, VR_K1_theta2, VR_K1_theta3,
+    VR_K1_omega1, VR_K1_omega2, VR_K1_omega3, VR_K2_theta1, VR_K2_theta2, VR_K2_theta3,
+    VR_K2_omega1, VR_K2_omega2, VR_K2_omega3};
 
 typedef struct {
     Lspb profile[2];   /* wheel, arm */
     int mode;          /* the mode the cache was built for */
 } ReferenceData;
 
-/* The plan table (cache): n rows of time + N_PLAN values. */
+/* The plan table (cache): n rows of time + width values (8, or 20 in the swing-up mode). */
 typedef struct {
     size_t n;
     size_t cursor;
-    double *rows;      /* n * (1 + N_PLAN) */
+    int width;
+    double *rows;      /* n * (1 + width) */
 } Plan;
 
 static void free_plan(WacInstance *inst)
@@ -53,8 +60,13 @@ static void free_plan(WacInstance *inst)
 /* fmu_src.slaves.wacrobot_reference_fmu.read_plan_table; returns NULL and a message. */
 static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
 {
-    static const char *header = "time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,"
-                                "omega2_plan,omega3_plan,tau1_ff,tau2_ff";
+    const int width = mode == WAC_MODE_SWING_UP ? N_PLAN : N_PLAN_STATE;
+    const char *header = width == N_PLAN
+        ? "time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,omega2_plan,omega3_plan,"
+          "tau1_ff,tau2_ff,K1_theta1,K1_theta2,K1_theta3,K1_omega1,K1_omega2,K1_omega3,"
+          "K2_theta1,K2_theta2,K2_theta3,K2_omega1,K2_omega2,K2_omega3"
+        : "time,theta1_plan,theta2_plan,theta3_plan,omega1_plan,omega2_plan,omega3_plan,"
+          "tau1_ff,tau2_ff";
     FILE *f = fopen(path, "r");
     if (!f) {
         snprintf(msg, n_msg, "mode = %d needs the plan table %s in the FMU's resources folder "
@@ -63,6 +75,7 @@ static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
         return NULL;
     }
     Plan *plan = calloc(1, sizeof *plan);
+    if (plan) plan->width = width;
     size_t capacity = 0, line_no = 0;
     char line[4096];
     int have_header = 0, ok = plan != NULL;
@@ -89,7 +102,7 @@ static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
         }
         if (plan->n == capacity) {
             capacity = capacity ? 2 * capacity : 1024;
-            double *grown = realloc(plan->rows, capacity * (1 + N_PLAN) * sizeof(double));
+            double *grown = realloc(plan->rows, capacity * (1 + width) * sizeof(double));
             if (!grown) {
                 snprintf(msg, n_msg, "plan table %s: out of memory", path);
                 ok = 0;
@@ -97,10 +110,10 @@ static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
             }
             plan->rows = grown;
         }
-        double *row = plan->rows + plan->n * (1 + N_PLAN);
+        double *row = plan->rows + plan->n * (1 + width);
         char *p = line, *end;
         int count = 0;
-        while (count <= N_PLAN) {
+        while (count <= width) {
             row[count] = strtod(p, &end);
             if (end == p || !isfinite(row[count]))
                 break;
@@ -113,11 +126,11 @@ static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
             else
                 break;
         }
-        if (count != 1 + N_PLAN || *p != '\0') {
+        if (count != 1 + width || *p != '\0') {
             snprintf(msg, n_msg, "plan table %s line %lu: needs %d finite numbers", path,
-                     (unsigned long)line_no, 1 + N_PLAN);
+                     (unsigned long)line_no, 1 + width);
             ok = 0;
-        } else if (plan->n && !(row[0] > row[-(1 + N_PLAN)])) {
+        } else if (plan->n && !(row[0] > row[-(1 + width)])) {
             snprintf(msg, n_msg, "plan table %s line %lu: times must increase", path,
                      (unsigned long)line_no);
             ok = 0;
@@ -141,14 +154,15 @@ static Plan *read_plan(const char *path, int mode, char *msg, size_t n_msg)
 /* WAcrobotReference._plan_row: the plan outputs at t. */
 static void plan_row(Plan *plan, double t, double out[N_PLAN])
 {
-    const size_t w = 1 + N_PLAN;
+    const int n_out = plan->width;
+    const size_t w = 1 + (size_t)n_out;
     const double *rows = plan->rows;
     if (t <= rows[0]) {
-        memcpy(out, rows + 1, N_PLAN * sizeof(double));
+        memcpy(out, rows + 1, n_out * sizeof(double));
         return;
     }
     if (t >= rows[(plan->n - 1) * w]) {
-        memcpy(out, rows + (plan->n - 1) * w + 1, N_PLAN * sizeof(double));
+        memcpy(out, rows + (plan->n - 1) * w + 1, n_out * sizeof(double));
         return;
     }
     size_t k = plan->cursor < plan->n && rows[plan->cursor * w] <= t ? plan->cursor : 0;
@@ -157,11 +171,11 @@ static void plan_row(Plan *plan, double t, double out[N_PLAN])
     plan->cursor = k;
     const double *a = rows + k * w, *b = rows + (k + 1) * w;
     if (a[0] == t) {
-        memcpy(out, a + 1, N_PLAN * sizeof(double));
+        memcpy(out, a + 1, n_out * sizeof(double));
         return;
     }
     const double f = (t - a[0]) / (b[0] - a[0]);
-    for (int i = 0; i < N_PLAN; i++)
+    for (int i = 0; i < n_out; i++)
         out[i] = a[1 + i] + f * (b[1 + i] - a[1 + i]);
 }
 
