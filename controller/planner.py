@@ -45,7 +45,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_bvp
 
 from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
                    equilibrium_second_arm, linearize_equilibrium)
@@ -441,6 +440,8 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
         slope = ((_rest_internal(tracked_arm, s + ds, params) - _rest_internal(
             tracked_arm, s, params)) / ds) if ds else 0.0
         guess[2 * i + 1] = slope * sd
+    from scipy.integrate import solve_bvp   # only the dynamic mode plans: not at import
+
     try:
         sol = solve_bvp(fun, bc, tau, guess, fun_jac=fun_jac, tol=tol, max_nodes=5000)
     except PlanError:

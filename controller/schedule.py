@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
 from plant import (InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters,
@@ -140,6 +139,10 @@ def design_lqr(model: WAcrobotModel, tracked_arm: int, sigma: float, Q, R):
     if not margin > STABILISABILITY_TOL:
         raise ValueError(f"the linearisation at {name} = {sigma:.6g} rad is not stabilisable "
                          f"(PBH margin {margin:.3g} <= {STABILISABILITY_TOL:g})")
+    # python-control (with scipy.signal, ~1 s to import) only where a design needs it: a run
+    # with the native FMUs designs in C and never imports it.
+    import control
+
     try:
         K, _, poles = control.lqr(A, B, Q, R)
     except Exception as exc:   # python-control/slycot raise several types

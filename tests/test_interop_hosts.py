@@ -136,7 +136,7 @@ _SABOTAGED_HOST = textwrap.dedent("""
 
 @pytest.mark.parametrize("model, missing", [("WAcrobotPlant", "numpy"),
                                              ("WAcrobotController", "control"),
-                                             ("WAcrobotReference", "scipy")])
+                                             ("WAcrobotReference", "numpy")])
 def test_missing_dependency_is_named_in_the_log(fmu_dir, model, missing):
     run = subprocess.run([sys.executable, "-c", _SABOTAGED_HOST, str(fmu_dir / f"{model}.fmu"),
                           missing], capture_output=True, text=True, timeout=120)

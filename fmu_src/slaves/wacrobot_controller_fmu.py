@@ -15,6 +15,9 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
+    # The gain design (at initialisation) needs python-control, which `controller` imports
+    # only when a design runs: import it here so that a host without it is told at once.
+    import control  # noqa: F401
     from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
                             DEFAULT_SCHEDULE, MODES, NO_LIMIT, TrackingController,
                             blas_limit_problem)
