@@ -29,13 +29,13 @@ keeps every row it produced; the failure itself is stated in ``metrics.json`` (`
 """
 from __future__ import annotations
 
-import io
 import json
 import math
-from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
+
+from .csvtext import decimal_times, format_rows
 
 __all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
            "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result"]
@@ -96,24 +96,18 @@ def time_texts(start, step, first, count) -> list:
 
     Row k is at t_k = start + k step, formatted from the integer k in decimal arithmetic on the
     step as written (``repr``), so that the file says ``0.003``, never
-    ``0.0030000000000000001``: exact, and the shortest such text.
+    ``0.0030000000000000001``: exact, and the shortest such text
+    (:func:`scenarios.csvtext.decimal_times`).
     """
-    start_d, step_d = Decimal(repr(float(start))), Decimal(repr(float(step)))
-    digits = max(0, -start_d.as_tuple().exponent, -step_d.as_tuple().exponent)
-    scale = 10 ** digits
-    start_i, step_i = int(start_d * scale), int(step_d * scale)
-    texts = []
-    for k in range(first, first + count):
-        value = start_i + k * step_i
-        sign, value = ("-", -value) if value < 0 else ("", value)
-        whole, frac = divmod(value, scale)
-        frac_text = f"{frac:0{digits}d}".rstrip("0") if digits else ""
-        texts.append(f"{sign}{whole}.{frac_text}" if frac_text else f"{sign}{whole}")
-    return texts
+    return decimal_times(start, step, first, count)
 
 
 class ResultWriter:
     """Writes ``result.csv`` block by block (the master's ``sink``), flushing every block.
+
+    Each block is formatted at once (:func:`scenarios.csvtext.format_rows`: the bytes of
+    ``numpy.savetxt(fmt="%.17g")``, each value formatted once per run of equal values in its
+    column), not row by row.
 
     Parameters
     ----------
@@ -134,6 +128,7 @@ class ResultWriter:
         names = self.columns + list(ERROR_COLUMNS)
         self._file.write(",".join(f'"{n}"' for n in names) + "\n")
         self._file.flush()
+        self._previous = None       # the last block's last row, for format_rows
 
     def write(self, rows):
         rows = np.asarray(rows, float)
@@ -143,14 +138,13 @@ class ResultWriter:
         times = time_texts(self.scenario.start_time, self.scenario.step, self.rows, len(rows))
         on_grid = self.columns[0] == "time" and np.allclose(
             np.array(times, float), rows[:, 0], rtol=0.0, atol=1e-9 * self.scenario.step)
+        # 17 significant digits: the CSV round-trips the doubles exactly.
         if not on_grid:         # not the regular grid of communication points: write as is
-            np.savetxt(self._file, full, delimiter=",", fmt="%.17g")
+            text, self._previous = format_rows(full, previous=self._previous)
         else:
-            # repr precision: the CSV round-trips the doubles exactly.
-            text = io.StringIO()
-            np.savetxt(text, full[:, 1:], delimiter=",", fmt="%.17g")
-            self._file.write("".join(f"{t},{line}\n" for t, line in
-                                     zip(times, text.getvalue().splitlines())))
+            text, self._previous = format_rows(full[:, 1:], first=times,
+                                               previous=self._previous)
+        self._file.write(text)
         self._file.flush()
         self.rows += len(rows)
 

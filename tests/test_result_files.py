@@ -115,3 +115,78 @@ def test_velocity_panels_show_the_arm_rate_references(short_run):
         inner = slice(5, -5)
         assert np.allclose(ref.get_ydata()[inner], rate[inner], atol=2e-3), label
         assert np.ptp(ref.get_ydata()) > 0.05
+
+
+def _time_texts_row_by_row(start, step, first, count):
+    """The time texts as the writer before block formatting computed them (Decimal per row)."""
+    from decimal import Decimal
+
+    start_d, step_d = Decimal(repr(float(start))), Decimal(repr(float(step)))
+    digits = max(0, -start_d.as_tuple().exponent, -step_d.as_tuple().exponent)
+    scale = 10 ** digits
+    start_i, step_i = int(start_d * scale), int(step_d * scale)
+    texts = []
+    for k in range(first, first + count):
+        value = start_i + k * step_i
+        sign, value = ("-", -value) if value < 0 else ("", value)
+        whole, frac = divmod(value, scale)
+        frac_text = f"{frac:0{digits}d}".rstrip("0") if digits else ""
+        texts.append(f"{sign}{whole}.{frac_text}" if frac_text else f"{sign}{whole}")
+    return texts
+
+
+@pytest.mark.parametrize("start, step, first, count", [
+    (0.0, 0.001, 0, 3000), (0.0, 0.001, 119000, 1001), (0.5, 0.0025, 7, 500),
+    (-0.2, 0.1, 0, 40), (0.0, 1.0, 0, 20), (1.25, 3e-7, 0, 50), (0.0, 1e-8, 5, 20)])
+def test_time_texts_equal_decimal_arithmetic_per_row(start, step, first, count):
+    assert time_texts(start, step, first, count) == _time_texts_row_by_row(start, step, first,
+                                                                           count)
+
+
+def _awkward_block(rng, n=1500, m=9):
+    """Doubles of every magnitude, signed zeros, NaN, infinities, subnormals, columns that stay
+    constant for a while (the writer reuses their text) and alternate -0.0 / 0.0."""
+    block = rng.standard_normal((n, m)) * 10.0 ** rng.integers(-320, 300, (n, m))
+    block[:, 1] = np.repeat(rng.standard_normal(n // 100 + 1), 100)[:n]
+    block[:, 2] = np.where(np.arange(n) % 3 == 0, -0.0, 0.0)
+    block[:, 3] = 0.1 * np.arange(n) // 7
+    block[:5, 4] = [np.nan, np.inf, -np.inf, 5e-324, -2.2250738585072014e-308]
+    block[200:900, 5] = 1.0 / 3.0
+    return block
+
+
+def test_block_formatter_writes_the_bytes_of_savetxt():
+    from scenarios.csvtext import format_rows, savetxt_rows
+
+    rng = np.random.default_rng(25)
+    block = _awkward_block(rng)
+    expected = savetxt_rows(block)
+    assert format_rows(block)[0] == expected
+    # In blocks (the writer's case), each continuing from the previous block's last row.
+    pieces, state = [], None
+    for lo in range(0, len(block), 333):
+        text, state = format_rows(block[lo:lo + 333], previous=state)
+        pieces.append(text)
+    assert "".join(pieces) == expected
+    assert "-0," in expected and ",0," in expected and "nan" in expected   # the cases occur
+
+
+def test_result_csv_is_byte_identical_to_the_row_by_row_writer(short_run, tmp_path):
+    """The file the block writer makes equals the one the savetxt writer made on the same rows
+    (header, exact times, 17-digit values, error columns), written in uneven blocks."""
+    from scenarios.csvtext import savetxt_rows
+
+    scenario, run = short_run
+    path = tmp_path / "result.csv"
+    cuts = [0, 1, 1000, 1234, 3000, len(run.data)]
+    with ResultWriter(path, scenario) as writer:
+        for lo, hi in zip(cuts, cuts[1:]):
+            writer.write(run.data[lo:hi])
+    names = list(RESULT_COLUMNS) + list(ERROR_COLUMNS)
+    expected = [",".join(f'"{n}"' for n in names) + "\n"]
+    for lo, hi in zip(cuts, cuts[1:]):
+        rows = run.data[lo:hi]
+        full = np.hstack([rows, error_columns(scenario, run.columns, rows)])
+        times = _time_texts_row_by_row(scenario.start_time, scenario.step, lo, hi - lo)
+        expected.append(savetxt_rows(full[:, 1:], first=times))
+    assert path.read_bytes() == "".join(expected).encode("ascii")
