@@ -119,6 +119,15 @@ def modes_figure(runs, path) -> Path:
     return path
 
 
+def modes_rules(scenarios):
+    """What ``compare-modes`` writes in its folder (:class:`scenarios.run_output.FolderRules`):
+    both summaries and one figure per scenario; a folder another command made is refused."""
+    from .run_output import FolderRules
+
+    return FolderRules("wacrobot compare-modes", names=("summary.md", "summary.json") + tuple(
+        f"{s.name}_modes.png" for s in scenarios))
+
+
 def compare_modes(scenarios, fmu_paths, out=DEFAULT_OUT, coupling=None, figures=True,
                   interrupt=None) -> list:
     """Run every scenario in both modes; write the figures and summaries; return the rows.
@@ -145,9 +154,10 @@ def compare_modes(scenarios, fmu_paths, out=DEFAULT_OUT, coupling=None, figures=
         if interrupt is not None and interrupt.requested:
             raise RunInterrupted("master", "Ctrl-C", None, "interrupted by the user")
 
-    out = prepare_output_folder(out)
+    rules = modes_rules(scenarios)
+    out = prepare_output_folder(out, rules)
     rows = []
-    with OutputLock(out, command="wacrobot compare-modes"), StagedFiles(out) as staged:
+    with OutputLock(out, command=rules.command, rules=rules), StagedFiles(out) as staged:
         for base in scenarios:
             runs = {}
             for mode in MODE_NAMES:
@@ -209,8 +219,9 @@ def _cli(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from .limits import check_fmu
-    from .run_output import OutputError
+    from .run_output import OutputError, check_out_argument
     try:
+        modes_rules(scenarios).check(check_out_argument(args.out))   # before any build or run
         fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR)
         for name, path in fmu_paths.items():
             check_fmu(path, name)

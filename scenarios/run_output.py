@@ -13,6 +13,14 @@ Guarantees (docs/scenarios.md, "What is on disk"):
   previous complete folder or the new complete one, never a mix, and no figure of an earlier
   run survives beside newer data. A run killed outright (SIGKILL, power loss) leaves the old
   folder untouched and a ``.NAME.partial-PID`` folder that the next run into OUT removes.
+* **Only a command's own earlier result is replaced** (:class:`FolderRules`, one rule for every
+  command that writes a folder: ``run``, ``compare-modes``, ``sweep``, ``make-reference``,
+  ``export-cross-check``). Each of them writes a marker file ``.wacrobot-folder`` naming itself
+  into the folder it fills (``run`` also into each scenario folder, which it replaces whole). A
+  name the command would write that already exists is replaced only when the marker proves it is
+  that command's earlier result; a folder made by another command, or a file or folder the user
+  put there (``OUT/Documents`` for a scenario named ``Documents``), is refused before anything is
+  written, exit 2, nothing touched.
 * **Nothing outside OUT.** Scenario names are one path component of safe characters
   (:func:`check_name`, also applied when a scenario file is read) and every path a run writes
   is resolved and proven to be inside OUT (:func:`inside`).
@@ -23,6 +31,7 @@ Guarantees (docs/scenarios.md, "What is on disk"):
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -32,16 +41,28 @@ from pathlib import Path
 __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
            "check_name", "inside", "prepare_output_folder", "prepare_run_folder",
            "write_text_atomic", "run_result_marks", "NAME_PATTERN", "EXIT_INTERRUPTED",
-           "SWEEP_STATE_FILE"]
+           "SWEEP_STATE_FILE", "MARKER_NAME", "RESERVED_NAMES", "FolderRules", "folder_owner",
+           "check_out_argument", "RUN_FILES"]
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, the shell's convention).
 EXIT_INTERRUPTED = 130
-#: A scenario name: one path component of letters, digits, '.', '_' and '-', starting with a
-#: letter or digit (so never '.', '..' or a hidden file), at most 64 characters.
-NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+#: A scenario name: one path component of letters, digits, '_' and '-', starting with a letter
+#: or digit (so never '.', '..' or a hidden file), at most 64 characters; a '.' only between two
+#: digits ("theta-0.5"), so a name never looks like a file ("index.html", "summary.json").
+NAME_PATTERN = re.compile(r"(?=.{1,64}$)[A-Za-z0-9](?:[A-Za-z0-9_-]|(?<=[0-9])\.(?=[0-9]))*")
 LOCK_NAME = ".wacrobot.lock"
 #: The state file that ``wacrobot sweep`` writes first in its folder (scenarios/sweep/output.py).
 SWEEP_STATE_FILE = "sweep.json"
+#: The marker that proves which command made a folder (see :class:`FolderRules`).
+MARKER_NAME = ".wacrobot-folder"
+#: The files ``wacrobot run`` writes beside its scenario folders.
+RUN_FILES = ("summary.md", "summary.json", "index.html")
+#: Names that are never a scenario folder: every file a command writes beside scenario folders,
+#: and the device names Windows reserves in every folder (compared without case).
+RESERVED_NAMES = frozenset(
+    n.lower() for n in RUN_FILES + ("samples.csv", SWEEP_STATE_FILE, "CON", "PRN", "AUX", "NUL",
+                                    "CONIN$", "CONOUT$")
+    + tuple(f"{d}{i}" for d in ("COM", "LPT") for i in range(10)))
 
 
 class OutputError(Exception):
@@ -52,9 +73,122 @@ def check_name(name: str) -> str:
     """Return ``name`` if it is a safe scenario folder name, else raise ValueError saying why."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         raise ValueError(
-            f"{name!r} is not a valid scenario name: use 1-64 letters, digits, '.', '_' or '-', "
-            "starting with a letter or digit (the name is the folder the results go to)")
+            f"{name!r} is not a valid scenario name: use 1-64 letters, digits, '_' or '-' (a '.' "
+            "only between digits), starting with a letter or digit (the name is the folder the "
+            "results go to)")
+    if name.lower() in RESERVED_NAMES:
+        raise ValueError(f"{name!r} is not a valid scenario name: it is reserved (a result file "
+                         "or a Windows device name); choose another")
     return name
+
+
+def check_out_argument(out, option="--out") -> Path:
+    """``out`` as a path, refusing an empty one (``--out ''`` is not "the current folder")."""
+    if out is None or not str(out).strip():
+        raise OutputError(f"{option} {str(out)!r}: an empty name is not a folder; give a folder "
+                          "(for the current folder, '.')")
+    return Path(out)
+
+
+def folder_owner(folder):
+    """The command whose marker ``folder`` holds (``"wacrobot run"`` ...), else None.
+
+    A folder a sweep made before markers existed is recognised by its ``sweep.json``.
+    """
+    folder = Path(folder)
+    marker = folder / MARKER_NAME
+    if marker.is_file() and not marker.is_symlink():
+        try:
+            data = json.loads(marker.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            data = None
+        if isinstance(data, dict) and isinstance(data.get("command"), str):
+            return data["command"]
+        return "an unreadable marker"
+    if (folder / SWEEP_STATE_FILE).is_file():
+        return "wacrobot sweep"
+    return None
+
+
+def _lexists(path: Path) -> bool:
+    return os.path.lexists(path)
+
+
+class FolderRules:
+    """What a command may replace in its output folder: only its own earlier result.
+
+    One rule for every command that writes a folder. The command names the files it writes
+    in the folder (``names``) and the sub-folders it replaces whole (``folders``):
+
+    * a folder whose marker names another command is refused;
+    * a folder without a marker is used only if none of ``names`` exists in it (it is then
+      adopted: the marker is written); an existing name there is the user's, never replaced;
+    * each of ``folders`` that exists must be a real folder holding this command's marker.
+
+    Refusals are :class:`OutputError` (exit 2) raised before anything is written.
+
+    Parameters
+    ----------
+    command : str
+        ``"wacrobot run"``, ``"wacrobot sweep"`` ...: what the marker says.
+    names : iterable of str
+        Files (or anything) the command writes directly in the folder.
+    folders : iterable of str
+        Sub-folders the command replaces whole (each carries its own marker).
+    """
+
+    def __init__(self, command, names=(), folders=()):
+        self.command = command
+        self.names = tuple(names)
+        self.folders = tuple(folders)
+
+    def check(self, folder):
+        """Raise :class:`OutputError` if the command may not write ``folder`` (reads only)."""
+        folder = Path(folder)
+        if not _lexists(folder):
+            return
+        if not folder.is_dir():
+            raise OutputError(f"output folder {folder}: a file of that name exists")
+        owner = folder_owner(folder)
+        if owner is not None and owner != self.command:
+            raise OutputError(f"output folder {folder} holds the results of {owner} "
+                              f"({MARKER_NAME}), not of {self.command}: nothing replaced; give "
+                              "another --out")
+        if owner is None:
+            present = [n for n in self.names if _lexists(folder / n)]
+            if present:
+                raise OutputError(f"{folder / present[0]} exists and was not written by "
+                                  f"{self.command} (no {MARKER_NAME} in {folder}): nothing "
+                                  "replaced; move it away or give another --out")
+        for name in self.folders:
+            check_own_folder(folder / name, self.command)
+
+    def mark(self, folder):
+        """Write the marker into ``folder`` (once the lock is held and :meth:`check` passed)."""
+        if folder_owner(folder) != self.command or not (Path(folder) / MARKER_NAME).is_file():
+            write_marker(folder, self.command)
+
+
+def write_marker(folder, command):
+    """Write ``folder/.wacrobot-folder`` naming ``command`` (atomically)."""
+    write_text_atomic(Path(folder) / MARKER_NAME,
+                      json.dumps({"command": command, "format": 1}) + "\n")
+
+
+def check_own_folder(path, command):
+    """Refuse (:class:`OutputError`) unless ``path`` is absent or a real folder whose marker
+    names ``command``: only then may ``command`` replace it whole."""
+    path = Path(path)
+    if not _lexists(path):
+        return
+    if path.is_symlink() or not path.is_dir():
+        raise OutputError(f"{path} exists and is not a folder {command} wrote: nothing "
+                          "replaced; move it away or choose another name or --out")
+    owner = folder_owner(path)
+    if owner != command:
+        why = f"no {MARKER_NAME}" if owner is None else f"it holds results of {owner}"
+        raise OutputError(f"{path} exists and is not an earlier result of {command} ({why}): "
+                          "nothing replaced; move it away or choose another name or --out")
 
 
 def inside(root, path) -> Path:
@@ -65,9 +199,15 @@ def inside(root, path) -> Path:
     return path_r
 
 
-def prepare_output_folder(out) -> Path:
-    """Create ``out`` (and parents) and prove it is a writable folder; return it resolved."""
-    out = Path(out)
+def prepare_output_folder(out, rules=None) -> Path:
+    """Create ``out`` (and parents) and prove it is a writable folder; return it resolved.
+
+    With ``rules`` (a :class:`FolderRules`), ``out`` is first proven usable by that command:
+    a refused folder is not created or touched.
+    """
+    out = check_out_argument(out)
+    if rules is not None:
+        rules.check(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
@@ -95,13 +235,20 @@ def _temporary_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
 
 
-def prepare_run_folder(out) -> Path:
-    """:func:`prepare_output_folder` for ``wacrobot run``, which refuses a sweep's folder (its
-    ``summary.md`` would replace the sweep's)."""
-    if (Path(out) / SWEEP_STATE_FILE).is_file():
+def run_rules(names=()) -> "FolderRules":
+    """The :class:`FolderRules` of ``wacrobot run`` writing the scenarios ``names``."""
+    return FolderRules("wacrobot run", names=RUN_FILES, folders=names)
+
+
+def prepare_run_folder(out, names=(), rules=None) -> Path:
+    """:func:`prepare_output_folder` for ``wacrobot run`` writing the scenarios ``names``: it
+    refuses a sweep's folder (its ``summary.md`` would replace the sweep's), any folder another
+    command made, and a scenario folder that is not an earlier run's (:class:`FolderRules`)."""
+    out = check_out_argument(out)
+    if (out / SWEEP_STATE_FILE).is_file():
         raise OutputError(f"output folder {out} holds a wacrobot sweep ({SWEEP_STATE_FILE}), "
                           "not run results: give another --out")
-    return prepare_output_folder(out)
+    return prepare_output_folder(out, rules or run_rules(names))
 
 
 def write_text_atomic(path, text: str):
@@ -186,10 +333,17 @@ class OutputLock:
         command and its process id.
     """
 
-    def __init__(self, out, command="wacrobot run", check=None):
+    def __init__(self, out, command="wacrobot run", check=None, rules=None):
         self.out = Path(out)
         self.path = self.out / LOCK_NAME
         self.command = " ".join(str(command).split())
+        self.rules = rules
+        if rules is not None:
+            def check_all(folder, first=check):
+                rules.check(folder)
+                if first is not None:
+                    first(folder)
+            check = check_all
         self.check = check
         self._fd = None
 
@@ -222,6 +376,8 @@ class OutputLock:
         os.pwrite(fd, f"{os.getpid()} {self.command}\n".encode("utf-8"), 0)
         self._fd = fd
         _remove_leftovers(self.out)
+        if self.rules is not None:
+            self.rules.mark(self.out)
         return self
 
     def __exit__(self, *exc):
@@ -279,23 +435,45 @@ class StagedFolder:
         The (prepared, locked) output folder.
     name : str
         The scenario name (checked with :func:`check_name`).
+    command : str
+        The command whose marker the folder carries: an existing ``OUT/NAME`` is replaced only
+        if it carries the same (:func:`check_own_folder`, checked here and again at commit).
     """
 
-    def __init__(self, out, name):
+    def __init__(self, out, name, command="wacrobot run"):
         self.out = Path(out)
+        self.command = command
         check_name(name)
         self.final = inside(self.out, self.out / name)
+        check_own_folder(self.final, command)
         self.path = inside(self.out, self.out / f".{name}.partial-{os.getpid()}")
         if self.path.exists():
             shutil.rmtree(self.path)
         self.path.mkdir(parents=True)
+        write_marker(self.path, command)
+
+    def discard(self):
+        """Remove the staging folder (a scenario that ends without a commit)."""
+        shutil.rmtree(self.path, ignore_errors=True)
 
     def file(self, name) -> Path:
         """Path of a file of this scenario (inside the staging folder)."""
         return inside(self.path, self.path / name)
 
     def commit(self) -> Path:
-        """Replace the scenario folder by the staged one; return the final path."""
+        """Replace the scenario folder by the staged one; return the final path.
+
+        Raises
+        ------
+        OutputError
+            ``OUT/NAME`` appeared meanwhile and is not this command's (the staging folder is
+            removed, ``OUT/NAME`` kept).
+        """
+        try:
+            check_own_folder(self.final, self.command)
+        except OutputError:
+            self.discard()
+            raise
         old = None
         if self.final.exists() or self.final.is_symlink():
             old = self.final.with_name(f".{self.final.name}.old-{os.getpid()}")

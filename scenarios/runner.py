@@ -23,7 +23,7 @@ from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
 from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
                       write_metrics)
 from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_run_folder, write_text_atomic)
+                         prepare_run_folder, run_rules, write_text_atomic)
 from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
@@ -343,7 +343,8 @@ def main_run(args) -> int:
     try:
         for name, path in fmu_paths.items():
             check_fmu(path, name, native=getattr(args, "native", False))
-        out = prepare_run_folder(args.out)
+        rules = run_rules([s.name for s in scenarios])
+        out = prepare_run_folder(args.out, rules=rules)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -353,7 +354,7 @@ def main_run(args) -> int:
     draw = not (args.no_figures and args.no_animation)
     jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
     try:
-        with OutputLock(out), InterruptFlag() as interrupt, \
+        with OutputLock(out, rules=rules), InterruptFlag() as interrupt, \
                 Renderer(progress, jobs) as renderer:    # workers start before any FMU does
             for number, s in enumerate(scenarios, start=1):
                 if interrupt.requested:

@@ -267,7 +267,8 @@ def test_compare_modes_stops_between_blocks_on_ctrl_c(tmp_path, fmu_paths):
     with pytest.raises(KeyboardInterrupt):
         compare_modes([task], fmu_paths, tmp_path / "modes", figures=False,
                       interrupt=CtrlCPressed())
-    assert [p.name for p in (tmp_path / "modes").iterdir()] == [".wacrobot.lock"]
+    assert sorted(p.name for p in (tmp_path / "modes").iterdir()) == [".wacrobot-folder",
+                                                                      ".wacrobot.lock"]
 
 
 def test_a_failed_compare_modes_keeps_the_previous_comparison_whole(tmp_path, fmu_paths):
@@ -280,7 +281,8 @@ def test_a_failed_compare_modes_keeps_the_previous_comparison_whole(tmp_path, fm
     out = tmp_path / "modes"
     compare_modes([task], fmu_paths, out)
     names = sorted(p.name for p in out.iterdir())
-    assert names == [".wacrobot.lock", "summary.json", "summary.md", "task_modes.png"]
+    assert names == [".wacrobot-folder", ".wacrobot.lock", "summary.json", "summary.md",
+                     "task_modes.png"]
     before = {n: (out / n).read_bytes() for n in names if n != ".wacrobot.lock"}
     too_fast = load_scenario(_write(tmp_path / "fast.toml", TOO_FAST))
     with pytest.raises(RuntimeError, match="failed"):

@@ -473,9 +473,11 @@ def test_a_rerun_replaces_the_scenario_folder_whole(tmp_path, fmu_dir, capsys):
     second = json.loads((folder / "metrics.json").read_text())
     assert second["status"] == "failed" and "non-finite" in second["message"]
     assert second["rows"] == _csv_rows(folder / "result.csv") == 10   # t = 0 .. 0.45 s
-    assert sorted(p.name for p in folder.iterdir()) == ["metrics.json", "result.csv", "run.log"]
-    assert sorted(p.name for p in out.iterdir()) == [".wacrobot.lock", "index.html", "short",
-                                                     "summary.json", "summary.md"]
+    assert sorted(p.name for p in folder.iterdir()) == [".wacrobot-folder", "metrics.json",
+                                                        "result.csv", "run.log"]
+    assert sorted(p.name for p in out.iterdir()) == [".wacrobot-folder", ".wacrobot.lock",
+                                                     "index.html", "short", "summary.json",
+                                                     "summary.md"]
     from fmpy.util import read_csv
     assert len(read_csv(str(folder / "result.csv"))) == 10
 

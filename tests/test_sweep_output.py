@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.run_output import OutputLock
+from scenarios.run_output import OutputLock, write_marker
 from scenarios.sweep.output import sweep_state as _state, write_state
 from scenarios.sweep.spec import METRICS, load_sweep
 from scenarios.sweep.table import SampleTable, columns_for, read_rows
@@ -53,6 +53,7 @@ def sweep_folder(out, sweep, samples, engine="inprocess"):
     """A folder as ``wacrobot sweep`` leaves it after running ``samples`` (ids)."""
     out.mkdir(parents=True, exist_ok=True)
     (out / ".wacrobot.lock").write_text("4242 wacrobot sweep\n")    # the last sweep's
+    write_marker(out, "wacrobot sweep")
     write_state(out, _state(sweep, engine))
     with SampleTable(out / "samples.csv", columns_for(sweep.keys)) as table:
         for sample in samples:
@@ -389,7 +390,7 @@ def test_the_summary_and_figures_are_replaced_together(tmp_path, monkeypatch):
     assert all(now[n] != previous[n] for n in names)
     assert "4 of 4 runs in the table" in (out / "summary.md").read_text()
     assert "pass_fail_map.png" not in now          # one grid axis: no map
-    assert sorted(now) == sorted([".wacrobot.lock", "sweep.json", "samples.csv", *names])
+    assert sorted(now) == sorted([".wacrobot-folder", ".wacrobot.lock", "sweep.json", "samples.csv", *names])
 
 
 def test_a_failing_summary_keeps_the_previous_one_and_says_so(tmp_path, capsys, monkeypatch):

@@ -309,7 +309,7 @@ def test_cross_check_export_has_the_layout_and_passes_fmpys_validator(cross_chec
     for folder in folders:
         assert sorted(p.name for p in folder.iterdir()) == sorted([
             "WAcrobotPlant.fmu", "WAcrobotPlant_in.csv", "WAcrobotPlant_ref.csv",
-            "WAcrobotPlant_ref.opt", "ReadMe.md"])
+            "WAcrobotPlant_ref.opt", "ReadMe.md", ".wacrobot-folder"])
         # The experiment the FMU's defaults define: 5 s, fmpy's runner step (1 ms doubled to
         # 1000 steps at most: 8 ms).
         opt = dict(line.split(",") for line in (folder / "WAcrobotPlant_ref.opt").read_text().split())

@@ -38,7 +38,8 @@ def main_sweep(args) -> int:
                           f"({exc}); give e.g. tcp://10.0.0.5:8786")
     if args.fmu_dir and Path(args.fmu_dir).exists() and not Path(args.fmu_dir).is_dir():
         return _error(f"--fmu-dir {args.fmu_dir}: a file, not a folder")
-    out = Path(args.out) if args.out else Path("results") / f"sweep-{Path(args.file).stem}"
+    out = (args.out if args.out is not None
+           else Path("results") / f"sweep-{Path(args.file).stem}")
     try:
         # Refused at once, before anything is written, if the folder is held or does not fit.
         with sweep_output(out, check=lambda folder: check_folder(
@@ -47,7 +48,7 @@ def main_sweep(args) -> int:
     except (SweepStateError, OutputError) as exc:
         return _error(exc)
     except KeyboardInterrupt:
-        print(f"wacrobot sweep: interrupted; {out / 'samples.csv'} holds the finished runs "
+        print(f"wacrobot sweep: interrupted; {Path(out) / 'samples.csv'} holds the finished runs "
               "(rerun with --resume)", file=sys.stderr)
         return EXIT_INTERRUPTED
 

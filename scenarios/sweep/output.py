@@ -25,8 +25,8 @@ import json
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..run_output import (SWEEP_STATE_FILE, OutputLock, inside, prepare_output_folder,
-                          run_result_marks, write_text_atomic)
+from ..run_output import (SWEEP_STATE_FILE, FolderRules, OutputLock, check_out_argument, inside,
+                          prepare_output_folder, run_result_marks, write_text_atomic)
 from .spec import Sweep
 from .table import TableError, columns_for, format_value, read_rows
 from .worker import STATUSES
@@ -42,6 +42,8 @@ SUMMARY_FILE = "summary.md"
 FIGURE_FILES = ("error_histograms.png", "error_vs_keys.png", "pass_fail_map.png")
 #: The names a sweep writes in its folder (besides the lock and its temporary files).
 SWEEP_FILES = (SAMPLES_FILE, STATE_FILE, SUMMARY_FILE) + FIGURE_FILES
+#: The rule every folder-writing command follows (:class:`~scenarios.run_output.FolderRules`).
+SWEEP_RULES = FolderRules("wacrobot sweep", names=SWEEP_FILES)
 
 
 class SweepStateError(RuntimeError):
@@ -60,7 +62,7 @@ def open_sweep_folder(out) -> Path:
         ``out`` cannot be created or written, or one of the sweep's file names is a link to
         a place outside ``out``.
     """
-    path = Path(out)
+    path = check_out_argument(out)
     if path.exists() and not path.is_dir():
         raise SweepStateError(f"--out {path} is a file, not a folder: give a folder for the "
                               "sweep")
@@ -74,7 +76,7 @@ def open_sweep_folder(out) -> Path:
         if found:
             raise SweepStateError(f"--out {path} holds {', '.join(found)} but no {STATE_FILE}: "
                                   "not a folder a sweep made; give another --out")
-    folder = prepare_output_folder(path)
+    folder = prepare_output_folder(path, SWEEP_RULES)
     for name in SWEEP_FILES:     # a link out of OUT, or a folder in a file's place
         target = inside(folder, folder / name)
         if target.exists() and not target.is_file():
@@ -101,7 +103,7 @@ def sweep_output(out, check=None):
         the folder (the message names it and its process id).
     """
     folder = open_sweep_folder(out)
-    with OutputLock(folder, command="wacrobot sweep", check=check):
+    with OutputLock(folder, command="wacrobot sweep", check=check, rules=SWEEP_RULES):
         yield folder
 
 

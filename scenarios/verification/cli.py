@@ -130,13 +130,32 @@ def _cli_make_reference(args) -> int:
     from .cases import CaseError
     from .make_reference import ReferenceUnavailable, make_reference
 
+    from ..run_output import FolderRules, OutputError, OutputLock, prepare_output_folder
+    from .cases import _read_json, load_case
+    from .make_reference import prepare_case
+
     for definition in args.definitions:
         if not Path(definition).is_file():
             return _error(f"case definition not found: {definition}")
     try:
+        written = {}         # case name -> the definition that writes it
         for definition in args.definitions:
-            make_reference(definition, args.out, echo=sys.stdout)
-    except (CaseError, ReferenceUnavailable, OSError) as exc:
+            name = load_case(definition, require_window=False).name
+            try:            # every value checked before the folder is created or claimed
+                prepare_case(_read_json(Path(definition)))
+            except CaseError as exc:
+                raise CaseError(f"{definition}: {exc}") from None
+            if name in written:
+                return _error(f"{definition}: case {name!r} is also defined by "
+                              f"{written[name]}: both would write {name}.json and {name}.csv")
+            written[name] = definition
+        rules = FolderRules("wacrobot make-reference",
+                            names=[f"{n}{ext}" for n in written for ext in (".json", ".csv")])
+        out = prepare_output_folder(args.out, rules)
+        with OutputLock(out, command=rules.command, rules=rules):
+            for definition in args.definitions:
+                make_reference(definition, out, echo=sys.stdout)
+    except (CaseError, ReferenceUnavailable, OutputError, OSError) as exc:
         return _error(exc)
     except RuntimeError as exc:
         return _error(exc)

@@ -228,7 +228,7 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
     if unknown:
         raise ValueError(f"unknown FMI type(s) {sorted(unknown)}; known: cs, me")
     out_dir = Path(out_dir)
-    exported = []
+    exported, pending = [], []
     references = {}
     for fmu in fmus:
         fmu = Path(fmu)
@@ -267,15 +267,32 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         tool_name, version = _tool(md, tool, tool_version)
         for fmi_type in wanted:
             folder = out_dir / "fmus" / "2.0" / fmi_type / platform / tool_name / version / model
-            folder.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(fmu, folder / f"{model}.fmu")
-            write_trace(folder / f"{model}_ref.csv", reference, columns=SIGNALS)
-            write_held_inputs(folder / f"{model}_in.csv", reference)
-            (folder / f"{model}_ref.opt").write_text(
-                f"StartTime,0.0\nStopTime,{case.stop_time!r}\nStepSize,{case.step!r}\n"
-                f"RelTol,{REL_TOL!r}\n", encoding="utf-8")
-            (folder / "ReadMe.md").write_text(_readme(model, fmi_type, case, md, tool_name,
-                                                      version), encoding="utf-8")
-            exported.append(ExportedModel(fmu, fmi_type, folder))
+            pending.append((fmu, fmi_type, folder, model, case, md, tool_name, version,
+                            reference))
+    # Only a model folder this command wrote earlier (its marker proves it) is replaced; all are
+    # checked before the first is written, so a refusal leaves DIR as it was.
+    from ..run_output import check_own_folder, write_marker
+    folders = [item[2] for item in pending]
+    for folder in folders:
+        if folders.count(folder) > 1:
+            raise ValueError(f"two FMUs would be exported to {folder}: give one FMU per "
+                             "model, tool and version")
+        check_own_folder(folder, EXPORT_COMMAND)
+    for fmu, fmi_type, folder, model, case, md, tool_name, version, reference in pending:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_marker(folder, EXPORT_COMMAND)
+        shutil.copyfile(fmu, folder / f"{model}.fmu")
+        write_trace(folder / f"{model}_ref.csv", reference, columns=SIGNALS)
+        write_held_inputs(folder / f"{model}_in.csv", reference)
+        (folder / f"{model}_ref.opt").write_text(
+            f"StartTime,0.0\nStopTime,{case.stop_time!r}\nStepSize,{case.step!r}\n"
+            f"RelTol,{REL_TOL!r}\n", encoding="utf-8")
+        (folder / "ReadMe.md").write_text(_readme(model, fmi_type, case, md, tool_name,
+                                                  version), encoding="utf-8")
+        exported.append(ExportedModel(fmu, fmi_type, folder))
     return exported
+
+
+#: The command the marker of an exported model folder names.
+EXPORT_COMMAND = "wacrobot export-cross-check"
 

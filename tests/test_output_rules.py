@@ -1,0 +1,159 @@
+"""One rule for every command that writes a folder (scenarios/run_output.py, FolderRules).
+
+A command replaces only what a marker it wrote proves to be its own earlier result; a user's
+file or folder, a folder of another command, or a name that collides with a result file is
+refused before anything is written: exit 2, one line, nothing on disk changed. Each case below
+is an instance of one of the classes of issue 21 (data loss through an output name, names that
+collide with result files, commands writing into each other's folders).
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from scenarios.run_output import MARKER_NAME, check_name, write_marker
+from tests.test_integrity import SHORT, _write, check_refused_command, cli
+
+
+def _scenario(tmp, name, filename="case.toml"):
+    return _write(tmp / filename, f'name = "{name}"\n' + SHORT)
+
+
+def _user_folder(tmp, name, inside="out"):
+    """A folder of the user's, with a file in it, at ``tmp/inside/name``."""
+    base = tmp / inside if inside else tmp
+    _write(base / name / "thesis.txt", "years of work")
+    return base
+
+
+def _made_by(tmp, command, name="out", files=("summary.md", "summary.json")):
+    """``tmp/name`` as ``command`` leaves it (its marker and some of its files)."""
+    folder = tmp / name
+    folder.mkdir(parents=True, exist_ok=True)
+    write_marker(folder, command)
+    for file in files:
+        _write(folder / file, f"{file} of {command}")
+    return folder
+
+
+def _legacy_sweep(tmp):
+    folder = tmp / "out"
+    _write(folder / "sweep.json", json.dumps({"fingerprint": "x", "engine": "inprocess"}))
+    _write(folder / "summary.md", "a sweep's summary")
+    return folder
+
+
+def _run(scenario, out):
+    return ["run", scenario, "--out", out, "--quiet", "--no-figures", "--no-animation"]
+
+
+def _case(tmp, name, filename):
+    return _write(tmp / filename, json.dumps({"name": name, "step": 0.01, "stop_time": 0.1}))
+
+
+#: (id, setup(tmp, fmu_dir) -> argv, exit code, stderr fragment)
+CASES = [
+    # class 1: a scenario named like a folder in --out replaced it (the thesis was gone)
+    ("run-scenario-named-like-a-user-folder",
+     lambda t, f: _run(_scenario(t, "Documents"), _user_folder(t, "Documents")) + [
+         "--fmu-dir", f], 2, "is not an earlier result of wacrobot run (no .wacrobot-folder)"),
+    ("run-out-dot-scenario-named-build",
+     lambda t, f: _run(_scenario(t, "build"), _user_folder(t, "build", inside="")) + [
+         "--fmu-dir", f], 2, "build exists and is not an earlier result of wacrobot run"),
+    ("run-scenario-named-like-a-user-file",
+     lambda t, f: _run(_scenario(t, "notes"), _write(t / "out" / "notes", "x").parent) + [
+         "--fmu-dir", f], 2, "is not a folder wacrobot run wrote"),
+    ("run-scenario-named-like-another-commands-folder",
+     lambda t, f: _run(_scenario(t, "short"), _made_by(t / "out", "wacrobot compare-modes",
+                                                     "short").parent) + ["--fmu-dir", f], 2,
+     "it holds results of wacrobot compare-modes"),
+    ("run-into-a-folder-with-a-users-summary",
+     lambda t, f: _run(_scenario(t, "short"), _write(t / "out" / "summary.md", "mine").parent)
+     + ["--fmu-dir", f], 2, "summary.md exists and was not written by wacrobot run"),
+    # class 2: names that collide with the result files (or any file-like name)
+    ("scenario-named-index-html",
+     lambda t, f: _run(_scenario(t, "index.html"), t / "out") + ["--fmu-dir", f], 2,
+     "'index.html' is not a valid scenario name"),
+    ("scenario-named-summary-json",
+     lambda t, f: _run(_scenario(t, "summary.json"), t / "out") + ["--fmu-dir", f], 2,
+     "'summary.json' is not a valid scenario name"),
+    ("scenario-named-like-a-file",
+     lambda t, f: _run(_scenario(t, "notes.txt"), t / "out") + ["--fmu-dir", f], 2,
+     "is not a valid scenario name"),
+    ("scenario-named-a-windows-device",
+     lambda t, f: _run(_scenario(t, "nul"), t / "out") + ["--fmu-dir", f], 2, "reserved"),
+    # class 3: commands writing into each other's folders
+    ("compare-modes-into-a-run-folder",
+     lambda t, f: ["compare-modes", _scenario(t, "short"), "--out", _made_by(t, "wacrobot run"),
+                   "--fmu-dir", f, "--no-figures"], 2,
+     "holds the results of wacrobot run (.wacrobot-folder), not of wacrobot compare-modes"),
+    ("compare-modes-into-a-sweep-folder",
+     lambda t, f: ["compare-modes", _scenario(t, "short"), "--out", _legacy_sweep(t),
+                   "--fmu-dir", f, "--no-figures"], 2, "holds the results of wacrobot sweep"),
+    ("compare-modes-into-a-users-folder",
+     lambda t, f: ["compare-modes", _scenario(t, "short"), "--out",
+                   _write(t / "out" / "summary.json", "{}").parent, "--fmu-dir", f], 2,
+     "summary.json exists and was not written by wacrobot compare-modes"),
+    ("run-into-a-compare-modes-folder",
+     lambda t, f: _run(_scenario(t, "short"), _made_by(t, "wacrobot compare-modes"))
+     + ["--fmu-dir", f], 2, "holds the results of wacrobot compare-modes"),
+    ("sweep-into-a-compare-modes-folder",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--engine", "inprocess", "--out",
+                   _made_by(t, "wacrobot compare-modes", files=("other.png",)), "--quiet"], 2,
+     "holds the results of wacrobot compare-modes"),
+    ("make-reference-into-a-run-folder",
+     lambda t, f: ["make-reference", _case(t, "c", "c.json"), "-o", _made_by(t, "wacrobot run")],
+     2, "holds the results of wacrobot run"),
+    ("make-reference-over-its-own-definition",
+     lambda t, f: ["make-reference", _case(t, "c", "c.json"), "-o", t], 2,
+     "c.json exists and was not written by wacrobot make-reference"),
+    ("make-reference-two-cases-one-name",
+     lambda t, f: ["make-reference", _case(t, "c", "a.json"), _case(t, "c", "b.json"), "-o",
+                   t / "out"], 2, "case 'c' is also defined by"),
+    # --out '' was the current folder
+    ("run-out-empty", lambda t, f: _run("wheels", "") + ["--fmu-dir", f], 2, "an empty name"),
+    ("compare-modes-out-empty",
+     lambda t, f: ["compare-modes", "wheels", "--out", "", "--fmu-dir", f], 2, "an empty name"),
+    ("sweep-out-empty",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--engine", "inprocess", "--out", "",
+                   "--quiet"], 2, "an empty name"),
+    ("make-reference-out-empty",
+     lambda t, f: ["make-reference", _case(t, "c", "c.json"), "-o", ""], 2, "an empty name"),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_a_folder_that_is_not_the_commands_own_is_refused(case, tmp_path, fmu_dir, capsys,
+                                                           monkeypatch):
+    name, setup, expected, fragment = case
+    check_refused_command(setup, expected, fragment, (), tmp_path, fmu_dir, capsys, monkeypatch)
+    assert not list(tmp_path.rglob(".*.partial-*"))
+
+
+def test_a_run_replaces_its_own_scenario_folder_and_adopts_a_fresh_folder(tmp_path, fmu_dir,
+                                                                          capsys):
+    """The rule lets the ordinary cases through: a folder the user made for the results (with
+    other things in it) is adopted, and a second run replaces its own scenario folder."""
+    out = tmp_path / "out"
+    _write(out / "notes.txt", "the user's")
+    scenario = _scenario(tmp_path, "short")
+    for _ in range(2):
+        code, _, err = cli(_run(scenario, out) + ["--fmu-dir", fmu_dir], capsys)
+        assert code == 0, err
+    assert json.loads((out / MARKER_NAME).read_text())["command"] == "wacrobot run"
+    assert json.loads((out / "short" / MARKER_NAME).read_text())["command"] == "wacrobot run"
+    assert (out / "notes.txt").read_text() == "the user's"
+
+
+@pytest.mark.parametrize("name", ["wheels", "second-arm", "theta-0.5", "run_2", "A1"])
+def test_plain_names_are_scenario_names(name):
+    assert check_name(name) == name
+
+
+@pytest.mark.parametrize("name", ["index.html", "Summary.MD", "samples.csv", "sweep.json", "a.b",
+                                  "1.", ".hidden", "..", "a/b", "CON", "lpt1", "", "x" * 65,
+                                  "é", "a b"])
+def test_names_that_are_not_plain_folder_names_are_refused(name):
+    with pytest.raises(ValueError, match="not a valid scenario name"):
+        check_name(name)
