@@ -42,7 +42,9 @@ module only poses the inversion.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_bvp
@@ -236,8 +238,8 @@ class MotionPlan:
     post: float
     zero_rate: float
     boundary_residual: float = 0.0
-    _spline: object = field(default=None, repr=False)
-    _inversion: object = field(default=None, repr=False)
+    _spline: Callable | None = field(default=None, repr=False)
+    _inversion: Any = field(default=None, repr=False)   # the _Inversion, always given
 
     @property
     def untracked_name(self) -> str:

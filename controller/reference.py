@@ -52,10 +52,10 @@ class Reference(NamedTuple):
     """
 
     state: tuple
-    theta2_ref: float
-    theta3_abs_ref: float
-    tau2_eq: float
-    sigma: float
+    theta2_ref: float | np.ndarray
+    theta3_abs_ref: float | np.ndarray
+    tau2_eq: float | np.ndarray
+    sigma: float | np.ndarray
 
 
 def check_tracked_arm(tracked_arm) -> int:

@@ -254,7 +254,7 @@ class GainSchedule:
         # float tuples, so the per-step evaluation is a few multiply-adds on floats.
         flat = [tuple(float(v) for v in k.ravel()) for k in self.gains]
         if len(flat) == 1:
-            self._base, self._delta = flat, [(0.0,) * 12]
+            self._base, self._delta = flat, [(0.0,) * len(flat[0])]
             self._inv_spacing, self._intervals = 0.0, 1
         else:
             self._base = flat[:-1]

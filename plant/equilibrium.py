@@ -47,11 +47,11 @@ class Equilibrium:
     tau2 : elbow torque that holds the arms [N.m]
     """
 
-    theta2: float
-    theta3: float
-    theta3_abs: float
-    tau1: float
-    tau2: float
+    theta2: float | np.ndarray
+    theta3: float | np.ndarray
+    theta3_abs: float | np.ndarray
+    tau1: float | np.ndarray
+    tau2: float | np.ndarray
 
     def state(self, theta1: float = 0.0) -> tuple:
         """Full state (theta1, theta2, theta3, 0, 0, 0) at the wheel angle ``theta1``."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 __all__ = ["WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS",
            "PARAMETER_NAMES", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS"]
@@ -107,6 +107,13 @@ class _ParametersMethods:
     """Validation and helpers of :class:`WAcrobotParameters` (its fields come from the table)."""
 
     __slots__ = ()
+    wheel_reaction: bool
+
+    if TYPE_CHECKING:
+        # The fields are made from PARAMETERS below; for the type checker every one is a float.
+        def __init__(self, **values: float | bool) -> None: ...
+
+        def __getattr__(self, name: str) -> float: ...
 
     def __post_init__(self):
         checked: dict = {}
@@ -151,7 +158,7 @@ class _ParametersMethods:
             raise ParameterError(
                 f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(PARAMETER_NAMES)}"
                 ", wheel_reaction")
-        return dataclasses.replace(self, **changes)
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
     def as_dict(self) -> dict:
         """The physical parameters (not the actuation option) as a name -> value dict."""
@@ -178,9 +185,12 @@ def _docstring() -> str:
     return "\n".join(lines)
 
 
-WAcrobotParameters = dataclasses.make_dataclass(
-    "WAcrobotParameters",
-    [(p.name, float, p.default) for p in PARAMETERS] + [("wheel_reaction", bool, False)],
-    bases=(_ParametersMethods,), frozen=True)
-WAcrobotParameters.__module__ = __name__   # for pickling and the docs
-WAcrobotParameters.__doc__ = _docstring()
+if TYPE_CHECKING:
+    WAcrobotParameters = _ParametersMethods
+else:
+    WAcrobotParameters = dataclasses.make_dataclass(
+        "WAcrobotParameters",
+        [(p.name, float, p.default) for p in PARAMETERS] + [("wheel_reaction", bool, False)],
+        bases=(_ParametersMethods,), frozen=True)
+    WAcrobotParameters.__module__ = __name__   # for pickling and the docs
+    WAcrobotParameters.__doc__ = _docstring()
