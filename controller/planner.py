@@ -54,6 +54,7 @@ from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
 
 from .reference import TRACKED_ARMS, check_tracked_arm
 from .trajectory import LSPB
+from plant.errors import WAcrobotError
 
 __all__ = ["MotionPlan", "PlanError", "plan_motion", "zero_dynamics_rate", "transmission_zeros",
            "default_lead", "LEAD_TIME_CONSTANTS", "PLAN_COLUMNS", "PLAN_UNITS"]
@@ -70,7 +71,7 @@ PLAN_COLUMNS = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "ome
 PLAN_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "N.m", "N.m")
 
 
-class PlanError(ValueError):
+class PlanError(WAcrobotError, ValueError):
     """No dynamically feasible plan for the task; the message says why."""
 
 

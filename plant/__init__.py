@@ -2,6 +2,7 @@
 
 Physics lives here and only here; the FMU adapters, the controller and the tests call it.
 """
+from .errors import InputFileError, WAcrobotError, WAcrobotWarning
 from .params import (PARAMETER_DEFAULTS, PARAMETER_DESCRIPTIONS, PARAMETER_NAMES, PARAMETER_UNITS,
                      PARAMETERS, ParameterError, ParameterSpec, WAcrobotParameters)
 from .dynamics import STATE_NAMES, STATE_UNITS, WAcrobotModel
@@ -17,7 +18,7 @@ from .linearize import linearize_equilibrium
 __version__ = "0.1.0"
 
 __all__ = [
-    "WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS", "PARAMETER_NAMES",
+    "WAcrobotError", "WAcrobotWarning", "InputFileError", "WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS", "PARAMETER_NAMES",
     "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS", "WAcrobotModel",
     "STATE_NAMES", "STATE_UNITS", "Equilibrium", "InfeasibleEquilibrium", "gravity_moments",
     "infeasible", "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",

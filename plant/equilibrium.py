@@ -24,13 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import WAcrobotParameters
+from .errors import WAcrobotError
 
 __all__ = ["Equilibrium", "InfeasibleEquilibrium", "gravity_moments", "infeasible", "parameter_C", "first_arm_limit",
            "second_arm_limit", "equilibrium_first_arm", "equilibrium_second_arm",
            "first_arm_slope", "second_arm_slope"]
 
 
-class InfeasibleEquilibrium(ValueError):
+class InfeasibleEquilibrium(WAcrobotError, ValueError):
     """No equilibrium exists for the requested angle; the message gives the feasible range."""
 
 

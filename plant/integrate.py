@@ -8,6 +8,7 @@ agree to rounding.
 from __future__ import annotations
 
 import math
+from .errors import WAcrobotError
 
 __all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT",
            "MAX_SUBSTEPS", "TooManySubsteps"]
@@ -28,7 +29,7 @@ MAX_SUBSTEP_LIMIT = 1e-2
 MAX_SUBSTEPS = 100_000
 
 
-class TooManySubsteps(ValueError):
+class TooManySubsteps(WAcrobotError, ValueError):
     """A communication step needs more than :data:`MAX_SUBSTEPS` substeps."""
 
 

@@ -11,12 +11,13 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, NamedTuple
+from .errors import WAcrobotError
 
 __all__ = ["WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS",
            "PARAMETER_NAMES", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS"]
 
 
-class ParameterError(ValueError):
+class ParameterError(WAcrobotError, ValueError):
     """A physical parameter is out of its valid range; the message names it and its value."""
 
 

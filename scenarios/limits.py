@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from plant.errors import WAcrobotError
 
 __all__ = ["RunEstimate", "RunTooLarge", "estimate", "check_run_size", "check_fmu", "check_ssp",
            "check_process_count", "usable_cores", "MAX_STEPS", "PROCESSES_PER_CORE",
@@ -33,7 +34,7 @@ CSV_BYTES_PER_VALUE = 23
 PROCESSES_PER_CORE = 4
 
 
-class RunTooLarge(ValueError):
+class RunTooLarge(WAcrobotError, ValueError):
     """A run refused before it started; the message has the numbers and the override."""
 
 

@@ -28,6 +28,7 @@ import re
 import shutil
 import signal
 from pathlib import Path
+from plant.errors import WAcrobotError
 
 __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
            "check_name", "inside", "prepare_output_folder", "prepare_run_folder",
@@ -44,7 +45,7 @@ LOCK_NAME = ".wacrobot.lock"
 SWEEP_STATE_FILE = "sweep.json"
 
 
-class OutputError(Exception):
+class OutputError(WAcrobotError):
     """The output folder cannot be used (the message is one line for the user)."""
 
 

@@ -48,6 +48,8 @@ from .run_output import check_name
 from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
+from plant.errors import InputFileError
+
 from .engine.master import COUPLINGS
 from controller.modes import DEFAULT_MODE as _DEFAULT_MODE, MODE_VALUES
 
@@ -84,13 +86,10 @@ DEFAULT_MODE = _DEFAULT_MODE.name
 _CONTROLLER_SETTINGS = {"mode", "lead"}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputFileError):
     """An invalid scenario: the message names the file, the key and the reason."""
 
-    def __init__(self, source, key, reason):
-        self.source, self.key, self.reason = str(source), key, reason
-        where = f"key '{key}'" if key else "file"
-        super().__init__(f"scenario {self.source}: {where}: {reason}")
+    kind = "scenario"
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .provenance import bundled_code_problems, import_problem
 from .variables import DescribedBoolean, DescribedInteger, UnitReal, complete_model_description
+from plant.errors import WAcrobotError
 
 __all__ = ["WAcrobotSlaveBase", "IllegalCall"]
 
@@ -46,7 +47,7 @@ STATE_MARKER = "_wacrobot_fmu_state"
 STATE_REFUSED = "_wacrobot_refused_state"
 
 
-class IllegalCall(ValueError):
+class IllegalCall(WAcrobotError, ValueError):
     """A call FMI 2.0 forbids in the instance's current state (becomes fmi2Fatal)."""
 
 #: The slave methods pythonfmu's binary calls after construction.

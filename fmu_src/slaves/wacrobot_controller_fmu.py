@@ -13,6 +13,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
+from plant.errors import WAcrobotError
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
@@ -71,7 +72,7 @@ OUTPUTS = (
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
 
 
-class NonFiniteCommand(ArithmeticError):
+class NonFiniteCommand(WAcrobotError, ArithmeticError):
     """The control law gave a NaN or infinite output (inputs so large that the product overflows)."""
 
 

@@ -60,6 +60,7 @@ import numpy as np
 
 from .fmu_log import STATUS_LABELS as _STATUS
 from .fmu_log import FmuLog, LogRecord
+from plant.errors import WAcrobotError, WAcrobotWarning
 
 __all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
            "NonFiniteOutputError", "RunResult", "LogRecord", "StepLimitWarning", "load_fmu",
@@ -102,11 +103,11 @@ class FMUSpec:
     start_values: dict = field(default_factory=dict)
 
 
-class StepLimitWarning(UserWarning):
+class StepLimitWarning(WAcrobotWarning):
     """The requested communication step exceeds the known stability limit of the coupling."""
 
 
-class MasterError(RuntimeError):
+class MasterError(WAcrobotError, RuntimeError):
     """A run stopped: which FMU, which call, at what time, and what the FMU said."""
 
     def __init__(self, instance, call, time, reason, messages=()):

@@ -15,11 +15,12 @@ from types import SimpleNamespace
 
 from .fmu_log import FmuLog
 from .master import load_fmu, release_instance
+from plant.errors import WAcrobotError
 
 __all__ = ["FmuStepper", "FmuContractError"]
 
 
-class FmuContractError(ValueError):
+class FmuContractError(WAcrobotError, ValueError):
     """The FMU does not declare the variables the caller needs (wrong FMU for the job)."""
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.modes import MODE_VALUES
+from plant.errors import WAcrobotError
 
 __all__ = ["run_libcosim", "compare_with_master", "cosim_check", "CosimCheckReport",
            "SIGNALS", "DEFAULT_TOLERANCE", "LibcosimError"]
@@ -68,7 +69,7 @@ SIGNALS = {
 }
 
 
-class LibcosimError(RuntimeError):
+class LibcosimError(WAcrobotError, RuntimeError):
     """libcosim could not load or run the system."""
 
 

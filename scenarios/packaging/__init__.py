@@ -4,11 +4,12 @@ Nothing here goes inside an FMU; what an FMU contains lives in ``fmu_src``.
 """
 
 from pathlib import Path
+from plant.errors import WAcrobotError
 
 __all__ = ["PackagingError", "stale_fmus"]
 
 
-class PackagingError(RuntimeError):
+class PackagingError(WAcrobotError, RuntimeError):
     """A file the installation must contain is missing (a slave script, a command module).
 
     Never a user's mistake and never skipped: a broken installation fails loudly, naming the

@@ -14,6 +14,7 @@ import zipfile
 from pathlib import Path
 
 from . import stale_fmus
+from plant.errors import WAcrobotError
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
@@ -28,7 +29,7 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden"
           "-Wextra")
 
 
-class CompilerMissing(RuntimeError):
+class CompilerMissing(WAcrobotError, RuntimeError):
     """No C compiler: the message says what to install."""
 
 
@@ -121,7 +122,7 @@ NATIVE_MODELS = {
 _EXTRA_UNITS = {"rad/s2": {"rad": "1", "s": "-2"}}
 
 
-class NativeModelMissing(RuntimeError):
+class NativeModelMissing(WAcrobotError, RuntimeError):
     """A native model's C sources are not there (yet)."""
 
 

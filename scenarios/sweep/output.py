@@ -30,6 +30,7 @@ from ..run_output import (SWEEP_STATE_FILE, OutputLock, inside, prepare_output_f
 from .spec import Sweep
 from .table import TableError, columns_for, format_value, read_rows
 from .worker import STATUSES
+from plant.errors import WAcrobotError
 
 __all__ = ["SweepStateError", "SAMPLES_FILE", "STATE_FILE", "SUMMARY_FILE", "FIGURE_FILES",
            "SWEEP_FILES", "open_sweep_folder", "sweep_output", "check_folder", "sweep_state",
@@ -44,7 +45,7 @@ FIGURE_FILES = ("error_histograms.png", "error_vs_keys.png", "pass_fail_map.png"
 SWEEP_FILES = (SAMPLES_FILE, STATE_FILE, SUMMARY_FILE) + FIGURE_FILES
 
 
-class SweepStateError(RuntimeError):
+class SweepStateError(WAcrobotError, RuntimeError):
     """The output folder does not fit the request (the message is one line for the user)."""
 
 

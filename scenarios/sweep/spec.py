@@ -49,6 +49,8 @@ from pathlib import Path
 
 import numpy as np
 
+from plant.errors import InputFileError
+
 from ..spec import ScenarioError, Scenario, scenario_from_dict, scenario_path
 
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
@@ -81,13 +83,10 @@ _VARIABLE_TOP_KEYS = ("step", "stop_time", "coupling")
 _FIXED_TOP_KEYS = ("name", "description", "tracked_arm", "start_time")
 
 
-class SweepError(ValueError):
+class SweepError(InputFileError):
     """An invalid sweep file: the message names the file, the key and the reason."""
 
-    def __init__(self, source, key, reason):
-        self.source, self.key, self.reason = str(source), key, reason
-        where = f"key '{key}'" if key else "file"
-        super().__init__(f"sweep {self.source}: {where}: {reason}")
+    kind = "sweep"
 
 
 @dataclass(frozen=True)

@@ -20,11 +20,12 @@ from pathlib import Path
 
 from ..run_output import StagedFiles
 from .spec import METRICS
+from plant.errors import WAcrobotError
 
 __all__ = ["columns_for", "SampleTable", "read_rows", "sort_table", "format_value", "TableError"]
 
 
-class TableError(ValueError):
+class TableError(WAcrobotError, ValueError):
     """A ``samples.csv`` line that no sweep writes (the message names the line)."""
 
 

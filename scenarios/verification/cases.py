@@ -40,6 +40,7 @@ import numpy as np
 # Imported here, before any FMU runs: a pythonfmu instance prepends its (temporary) resources
 # folder to sys.path, and a first import after that would pick the FMU's bundled copy.
 import plant
+from plant.errors import WAcrobotError
 
 __all__ = ["SIGNALS", "INPUTS", "STATE_NAMES", "INITIAL_NAMES", "PHYSICAL_PARAMETERS",
            "CASE_PARAMETERS", "REFERENCE_DIR", "CaseError", "TorqueLaw", "Case", "load_case",
@@ -65,7 +66,7 @@ _KNOWN_KEYS = {"name", "description", "initial", "tau1", "tau2", "step", "stop_t
                "equations"}
 
 
-class CaseError(ValueError):
+class CaseError(WAcrobotError, ValueError):
     """A case definition is malformed; the message names the file and the field."""
 
 

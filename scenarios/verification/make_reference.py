@@ -33,6 +33,7 @@ import numpy as np
 from .cases import (INPUTS, PHYSICAL_PARAMETERS, SIGNALS, Case, CaseError,
                     load_case, time_grid)
 from .traces import write_trace
+from plant.errors import WAcrobotError
 
 __all__ = ["TABLE2", "TOLERANCES", "RTOL", "ATOL", "ReferenceUnavailable", "lagrangian_model",
            "reference_trace", "rk4_trace", "choose_window", "rk4_margin", "make_reference",
@@ -57,7 +58,7 @@ TOLERANCES = dict(theta1=1e-6, theta2=1e-6, theta3=1e-6, omega1=1e-5, omega2=1e-
 EQUATIONS = "scenarios/verification/lagrangian.py (sympy, from the energies)"
 
 
-class ReferenceUnavailable(RuntimeError):
+class ReferenceUnavailable(WAcrobotError, RuntimeError):
     """sympy (the independent derivation) is not installed."""
 
 

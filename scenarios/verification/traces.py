@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from .cases import INPUTS, SIGNALS
+from plant.errors import WAcrobotError
 
 __all__ = ["TraceError", "read_trace", "write_trace"]
 
 
-class TraceError(ValueError):
+class TraceError(WAcrobotError, ValueError):
     """A trace file is malformed; the message names the file and the line."""
 
 

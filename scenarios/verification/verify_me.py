@@ -17,11 +17,12 @@ from .cases import INPUTS, SIGNALS, find_reference_dir, load_cases
 from .compare import CaseResult, Verification, compare
 from .plants import simulate
 from .traces import read_trace
+from plant.errors import WAcrobotError
 
 __all__ = ["MePlant", "DEFAULT_RTOL", "run_case_me", "verify_fmu_me", "NoModelExchange"]
 
 
-class NoModelExchange(ValueError):
+class NoModelExchange(WAcrobotError, ValueError):
     """The FMU has no Model Exchange interface."""
 
 #: CVode relative tolerance (absolute tolerance: the same times the unit nominals).
