@@ -131,7 +131,7 @@ def fmi_header_dir() -> Path:
     return Path(fmpy.__file__).resolve().parent / "c-code"
 
 
-def model_sources(name: str, model_files=None) -> list:
+def model_sources(name: str, model_files=None, fmi_version: int = 2) -> list:
     """The C sources and headers of model ``name`` that go into its FMU (flat names).
 
     Parameters
@@ -141,6 +141,9 @@ def model_sources(name: str, model_files=None) -> list:
     model_files : list of path, optional
         Other model sources for the same interface instead of ``fmu_src/native/<model>/``
         (the benchmark's do-nothing models of the same shape).
+    fmi_version : {2, 3}
+        Which FMI shim (``fmu_src/native/fmi/fmi<version>/``) goes beside the version-neutral
+        core (``fmu_src/native/fmi/``); the model sources are the same for both.
 
     Raises
     ------
@@ -149,13 +152,15 @@ def model_sources(name: str, model_files=None) -> list:
     """
     from . import codegen
     folders, _ = NATIVE_MODELS[name]
-    files = sorted(p for p in (NATIVE_SRC / "fmi").glob("*.[ch]") if p.is_file())
+    layer = NATIVE_SRC / "fmi"
+    files = sorted(p for p in layer.glob("*.[ch]") if p.is_file())
+    files += sorted(p for p in (layer / f"fmi{fmi_version}").glob("*.[ch]") if p.is_file())
     if model_files is None:
         for folder in folders[1:]:
             files += sorted(p for p in (NATIVE_SRC / folder).glob("*.[ch]") if p.is_file())
     else:
         files += [Path(p) for p in model_files]
-    model_files = [p for p in files if p.parent.name != "fmi" or p.parent.parent != NATIVE_SRC]
+    model_files = [p for p in files if layer not in p.parents]
     if not any("const WacModel wac_model" in p.read_text(encoding="utf-8")
                for p in model_files):
         raise NativeModelMissing(

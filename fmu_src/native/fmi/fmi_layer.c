@@ -1,15 +1,20 @@
-/* The shared FMI 2.0 layer of the native WAcrobot FMUs (Model Exchange and Co-Simulation).
+/* The shared, version-neutral FMI layer of the native WAcrobot FMUs: the instance core.
  *
- * One model (model_api.h) becomes an FMU here. The layer owns:
- *  - the state machine: ALLOWED[] says in which states each call is legal; a call in any other
- *    state returns fmi2Error with a message naming the call and the state, and changes nothing;
+ * One model (model_api.h) becomes an FMU here and through one thin shim per FMI version
+ * (fmi2/fmi2_functions.c, fmi3/fmi3_functions.c; wac_layer.h is the interface between them).
+ * The core owns:
+ *  - the instance and its state machine state (a shim's table says which call is allowed in
+ *    which state; wac_allowed() checks it, logs a refusal naming the call and the state, and
+ *    the call then changes nothing);
  *  - the values (indexed by value reference), validated on every set;
  *  - logging: every warning/error goes to the host's logger whether or not debug logging is on
- *    (fmi2SetDebugLogging only adds the informational messages);
+ *    (SetDebugLogging only adds the informational messages);
  *  - the FMU state: one serialisation format (magic, version, GUID, sizes, then the values, the
  *    layer state and the model's data block) used by get/set and serialize/deserialize, so a
- *    restored state is validated the same way whichever path it came through.
- * Written in the spirit of modelica/Reference-FMUs (state masks per call), not copied from it.
+ *    restored state is validated the same way whichever path it came through;
+ *  - Co-Simulation stepping (time keeping, the step checks) and the Model Exchange state calls.
+ * Written in the spirit of modelica/Reference-FMUs (cosimulation.c and state masks per call),
+ * not copied from it.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -18,95 +23,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2Functions.h"
 #include "model_api.h"
-
-/* -- the state machine ---------------------------------------------------------------------- */
-typedef enum {
-    ST_INSTANTIATED = 1 << 0,
-    ST_INITIALIZATION = 1 << 1,
-    ST_STEP_COMPLETE = 1 << 2,     /* CS: slave initialised, ready for doStep */
-    ST_EVENT = 1 << 3,             /* ME event mode */
-    ST_CONTINUOUS = 1 << 4,        /* ME continuous-time mode */
-    ST_TERMINATED = 1 << 5,
-    ST_ERROR = 1 << 6              /* after a failed initialisation: reset, free, get, set state */
-} LayerState;
-
-#define ST_ANY (ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE | ST_EVENT | \
-                ST_CONTINUOUS | ST_TERMINATED | ST_ERROR)
-#define ST_RUNNING (ST_STEP_COMPLETE | ST_EVENT | ST_CONTINUOUS)
-#define ST_READABLE (ST_INITIALIZATION | ST_RUNNING | ST_TERMINATED | ST_ERROR)
-
-typedef enum {
-    F_SetDebugLogging, F_SetupExperiment, F_EnterInitializationMode, F_ExitInitializationMode,
-    F_Terminate, F_Reset, F_GetReal, F_GetInteger, F_GetBoolean, F_GetString, F_SetReal,
-    F_SetInteger, F_SetBoolean, F_SetString, F_GetFMUstate, F_SetFMUstate, F_FreeFMUstate,
-    F_SerializedFMUstateSize, F_SerializeFMUstate, F_DeSerializeFMUstate,
-    F_GetDirectionalDerivative,
-    /* CS */
-    F_SetRealInputDerivatives, F_GetRealOutputDerivatives, F_DoStep, F_CancelStep, F_GetStatus,
-    /* ME */
-    F_EnterEventMode, F_NewDiscreteStates, F_EnterContinuousTimeMode, F_CompletedIntegratorStep,
-    F_SetTime, F_SetContinuousStates, F_GetDerivatives, F_GetEventIndicators,
-    F_GetContinuousStates, F_GetNominalsOfContinuousStates,
-    F_COUNT
-} Call;
-
-typedef struct {
-    const char *name;
-    unsigned states;       /* LayerState mask where the call is allowed */
-    int interface;         /* 0 = both, 1 = CS only, 2 = ME only */
-} CallRule;
-
-/* Which call is allowed in which state (FMI 2.0 standard, sections 3.2.3 and 4.2.4). */
-static const CallRule ALLOWED[F_COUNT] = {
-    [F_SetDebugLogging] = {"fmi2SetDebugLogging", ST_ANY, 0},
-    [F_SetupExperiment] = {"fmi2SetupExperiment", ST_INSTANTIATED, 0},
-    [F_EnterInitializationMode] = {"fmi2EnterInitializationMode", ST_INSTANTIATED, 0},
-    [F_ExitInitializationMode] = {"fmi2ExitInitializationMode", ST_INITIALIZATION, 0},
-    [F_Terminate] = {"fmi2Terminate", ST_RUNNING, 0},
-    [F_Reset] = {"fmi2Reset", ST_ANY, 0},
-    [F_GetReal] = {"fmi2GetReal", ST_READABLE, 0},
-    [F_GetInteger] = {"fmi2GetInteger", ST_READABLE, 0},
-    [F_GetBoolean] = {"fmi2GetBoolean", ST_READABLE, 0},
-    [F_GetString] = {"fmi2GetString", ST_READABLE, 0},
-    [F_SetReal] = {"fmi2SetReal", ST_INSTANTIATED | ST_INITIALIZATION | ST_RUNNING, 0},
-    [F_SetInteger] = {"fmi2SetInteger", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE |
-                      ST_EVENT, 0},
-    [F_SetBoolean] = {"fmi2SetBoolean", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE |
-                      ST_EVENT, 0},
-    [F_SetString] = {"fmi2SetString", ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE |
-                     ST_EVENT, 0},
-    [F_GetFMUstate] = {"fmi2GetFMUstate", ST_ANY, 0},
-    [F_SetFMUstate] = {"fmi2SetFMUstate", ST_ANY, 0},
-    [F_FreeFMUstate] = {"fmi2FreeFMUstate", ST_ANY, 0},
-    [F_SerializedFMUstateSize] = {"fmi2SerializedFMUstateSize", ST_ANY, 0},
-    [F_SerializeFMUstate] = {"fmi2SerializeFMUstate", ST_ANY, 0},
-    [F_DeSerializeFMUstate] = {"fmi2DeSerializeFMUstate", ST_ANY, 0},
-    [F_GetDirectionalDerivative] = {"fmi2GetDirectionalDerivative", ST_READABLE, 0},
-    [F_SetRealInputDerivatives] = {"fmi2SetRealInputDerivatives",
-                                   ST_INSTANTIATED | ST_INITIALIZATION | ST_STEP_COMPLETE, 1},
-    [F_GetRealOutputDerivatives] = {"fmi2GetRealOutputDerivatives",
-                                    ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, 1},
-    [F_DoStep] = {"fmi2DoStep", ST_STEP_COMPLETE, 1},
-    [F_CancelStep] = {"fmi2CancelStep", ST_STEP_COMPLETE, 1},
-    [F_GetStatus] = {"fmi2GetStatus", ST_STEP_COMPLETE | ST_TERMINATED | ST_ERROR, 1},
-    [F_EnterEventMode] = {"fmi2EnterEventMode", ST_EVENT | ST_CONTINUOUS, 2},
-    [F_NewDiscreteStates] = {"fmi2NewDiscreteStates", ST_EVENT, 2},
-    [F_EnterContinuousTimeMode] = {"fmi2EnterContinuousTimeMode", ST_EVENT, 2},
-    [F_CompletedIntegratorStep] = {"fmi2CompletedIntegratorStep", ST_CONTINUOUS, 2},
-    [F_SetTime] = {"fmi2SetTime", ST_EVENT | ST_CONTINUOUS, 2},
-    [F_SetContinuousStates] = {"fmi2SetContinuousStates", ST_CONTINUOUS, 2},
-    [F_GetDerivatives] = {"fmi2GetDerivatives", ST_INITIALIZATION | ST_EVENT | ST_CONTINUOUS |
-                          ST_TERMINATED | ST_ERROR, 2},
-    [F_GetEventIndicators] = {"fmi2GetEventIndicators", ST_INITIALIZATION | ST_EVENT |
-                              ST_CONTINUOUS | ST_TERMINATED | ST_ERROR, 2},
-    [F_GetContinuousStates] = {"fmi2GetContinuousStates", ST_INITIALIZATION | ST_EVENT |
-                               ST_CONTINUOUS | ST_TERMINATED | ST_ERROR, 2},
-    [F_GetNominalsOfContinuousStates] = {"fmi2GetNominalsOfContinuousStates",
-                                         ST_INSTANTIATED | ST_EVENT | ST_CONTINUOUS |
-                                         ST_TERMINATED | ST_ERROR, 2},
-};
+#include "wac_layer.h"
 
 static const char *state_name(unsigned state)
 {
@@ -127,24 +45,26 @@ static const char *state_name(unsigned state)
 #define STATE_MAGIC 0x57414353u      /* 'WACS': a serialised FMU state */
 #define STATE_VERSION 1u
 #define GUID_FIELD 64
-#define MAX_INPUT_FAULTS 8
 
 struct WacInstance {
     uint32_t magic;
-    fmi2CallbackFunctions callbacks;
+    const WacApi *api;            /* the FMI version this instance was made by */
+    void (*logger)(void);         /* the host's logger, of the api's signature */
+    void *environment;            /* the host's component / instance environment */
     char *name;
-    char *resource_dir;           /* decoded path of fmuResourceLocation ("" if none) */
-    fmi2Type type;
+    char *resource_dir;           /* file-system path of the resources folder ("" if none) */
+    WacInterface type;
     int logging_on;
     unsigned state;
     double time;
     double start_time;
-    int stop_time_defined;        /* fmi2SetupExperiment: a doStep past stop_time is an error */
+    int stop_time_defined;        /* SetupExperiment: a doStep past stop_time is an error */
     double stop_time;
     int initialized;
     int outputs_stale;            /* initialisation mode: outputs need initial_outputs() */
     int me_dirty;                 /* ME: outputs need update_outputs() */
     int input_fault;              /* vr + 1 of a refused (non-finite) input, 0 = none */
+    const char *call;             /* the FMI call a model callback runs in (wac_call_name) */
     double *real;
     int *integer;
     void *data;
@@ -176,6 +96,13 @@ const char *wac_instance_name(const WacInstance *inst) { return inst->name; }
 double wac_start_time(const WacInstance *inst) { return inst->start_time; }
 int wac_is_initialized(const WacInstance *inst) { return inst->initialized; }
 const char *wac_resource_dir(const WacInstance *inst) { return inst->resource_dir; }
+const char *wac_call_name(const WacInstance *inst) { return inst->call ? inst->call : "?"; }
+
+/* -- shim-side accessors --------------------------------------------------------------------- */
+int wac_is_instance(const WacInstance *inst) { return inst && inst->magic == INSTANCE_MAGIC; }
+WacInterface wac_interface(const WacInstance *inst) { return inst->type; }
+unsigned wac_state(const WacInstance *inst) { return inst->state; }
+double wac_time(const WacInstance *inst) { return inst->time; }
 
 static int hex_digit(char c)
 {
@@ -185,8 +112,7 @@ static int hex_digit(char c)
     return -1;
 }
 
-/* file:///a/b%20c/ or file:/a/b/ or file://localhost/a/ -> /a/b c (malloc'd; "" otherwise). */
-static char *resource_path(const char *uri)
+char *wac_resource_path_from_uri(const char *uri)
 {
     const char *p = NULL;
     if (uri && strncmp(uri, "file://localhost/", 17) == 0)
@@ -214,52 +140,36 @@ static char *resource_path(const char *uri)
     return out;
 }
 
-static fmi2Status to_fmi(WacStatus s)
+/* A plain path (FMI 3.0 resourcePath), without trailing separators (malloc'd; "" if NULL). */
+static char *plain_path(const char *path)
 {
-    switch (s) {
-    case WAC_OK: return fmi2OK;
-    case WAC_WARNING: return fmi2Warning;
-    case WAC_DISCARD: return fmi2Discard;
-    default: return fmi2Error;
-    }
+    size_t n = path ? strlen(path) : 0;
+    char *out = malloc(n + 1);
+    if (!out)
+        return NULL;
+    if (n)
+        memcpy(out, path, n);
+    while (n > 1 && (out[n - 1] == '/' || out[n - 1] == '\\'))
+        n--;
+    out[n] = '\0';
+    return out;
 }
 
-static void vlog(WacInstance *inst, fmi2Status status, const char *format, va_list args)
+static void vlog(WacInstance *inst, WacStatus status, const char *format, va_list args)
 {
-    char text[1024], escaped[2048];
+    char text[1024];
     static const char *categories[] = {"logAll", "logStatusWarning", "logStatusDiscard",
                                        "logStatusError", "logStatusFatal", "logAll"};
-    if (!inst || !inst->callbacks.logger)
+    if (!inst || !inst->logger || !inst->api)
         return;
-    if (status == fmi2OK && !inst->logging_on)
+    if (status == WAC_OK && !inst->logging_on)
         return;   /* errors and warnings always reach the host */
     vsnprintf(text, sizeof text, format, args);
-    /* The host's logger treats the message as a printf format: double every '%'. */
-    size_t j = 0;
-    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
-        if (text[i] == '%')
-            escaped[j++] = '%';
-        escaped[j++] = text[i];
-    }
-    escaped[j] = '\0';
-    inst->callbacks.logger(inst->callbacks.componentEnvironment, inst->name, status,
-                           categories[status <= fmi2Pending ? status : 0], escaped);
+    inst->api->emit(inst->logger, inst->environment, inst->name, (int)status,
+                    categories[(unsigned)status <= 5u ? (unsigned)status : 0u], text);
 }
 
 void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)
-{
-    va_list args;
-    va_start(args, format);
-    vlog(inst, to_fmi(status), format, args);
-    va_end(args);
-}
-
-static void layer_log(WacInstance *inst, fmi2Status status, const char *format, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 3, 4)))
-#endif
-    ;
-static void layer_log(WacInstance *inst, fmi2Status status, const char *format, ...)
 {
     va_list args;
     va_start(args, format);
@@ -267,46 +177,66 @@ static void layer_log(WacInstance *inst, fmi2Status status, const char *format, 
     va_end(args);
 }
 
-/* A valid instance pointer of ours, allowed to make `call` now? Logs and returns 0 if not. */
-static int allowed(WacInstance *inst, Call call)
+void wac_layer_log(WacInstance *inst, WacStatus status, const char *format, ...)
 {
-    const CallRule *rule = &ALLOWED[call];
+    va_list args;
+    va_start(args, format);
+    vlog(inst, status, format, args);
+    va_end(args);
+}
+
+#define layer_log wac_layer_log
+
+int wac_allowed(WacInstance *inst, const WacCallRule *rule)
+{
     if (!inst || inst->magic != INSTANCE_MAGIC)
         return 0;
-    if (rule->interface == 1 && inst->type != fmi2CoSimulation) {
-        layer_log(inst, fmi2Error, "%s: a Co-Simulation call on a Model Exchange instance",
+    if (rule->interface == WAC_CO_SIMULATION && inst->type != WAC_CO_SIMULATION) {
+        layer_log(inst, WAC_ERROR, "%s: a Co-Simulation call on a Model Exchange instance",
                   rule->name);
         return 0;
     }
-    if (rule->interface == 2 && inst->type != fmi2ModelExchange) {
-        layer_log(inst, fmi2Error, "%s: a Model Exchange call on a Co-Simulation instance",
+    if (rule->interface == WAC_MODEL_EXCHANGE && inst->type != WAC_MODEL_EXCHANGE) {
+        layer_log(inst, WAC_ERROR, "%s: a Model Exchange call on a Co-Simulation instance",
                   rule->name);
         return 0;
     }
     if (!(rule->states & inst->state)) {
-        layer_log(inst, fmi2Error, "%s is not allowed in state %s", rule->name,
+        layer_log(inst, WAC_ERROR, "%s is not allowed in state %s", rule->name,
                   state_name(inst->state));
         return 0;
     }
     return 1;
 }
 
-static int check_vrs(WacInstance *inst, const char *call, const fmi2ValueReference vr[],
-                     size_t nvr, WacType type)
+static int is_time(const WacInstance *inst, unsigned vr)
+{
+    return vr == inst->api->time_vr;
+}
+
+static int check_vrs(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
+                     WacType type)
 {
     static const char *type_names[] = {"Real", "Integer", "Boolean"};
     if (nvr > 0 && !vr) {
-        layer_log(inst, fmi2Error, "%s: value-reference array is NULL", call);
+        layer_log(inst, WAC_ERROR, "%s: value-reference array is NULL", call);
         return 0;
     }
     for (size_t i = 0; i < nvr; i++) {
+        if (is_time(inst, vr[i])) {
+            if (type != WAC_REAL) {
+                layer_log(inst, WAC_ERROR, "%s: time is not a %s", call, type_names[type]);
+                return 0;
+            }
+            continue;
+        }
         if (vr[i] >= wac_model.n_variables) {
-            layer_log(inst, fmi2Error, "%s: unknown value reference %u (the model has %u "
+            layer_log(inst, WAC_ERROR, "%s: unknown value reference %u (the model has %u "
                       "variables)", call, (unsigned)vr[i], wac_model.n_variables);
             return 0;
         }
         if (wac_model.variables[vr[i]].type != type) {
-            layer_log(inst, fmi2Error, "%s: %s is not a %s", call,
+            layer_log(inst, WAC_ERROR, "%s: %s is not a %s", call,
                       wac_model.variables[vr[i]].name, type_names[type]);
             return 0;
         }
@@ -315,22 +245,27 @@ static int check_vrs(WacInstance *inst, const char *call, const fmi2ValueReferen
 }
 
 /* May the host set variable `vr` now? Logs and returns 0 if not. */
-static int settable(WacInstance *inst, const char *call, fmi2ValueReference vr)
+static int settable(WacInstance *inst, const char *call, unsigned vr)
 {
+    if (is_time(inst, vr)) {
+        layer_log(inst, WAC_ERROR, "%s: time is the independent variable and cannot be set "
+                  "(it advances with the steps; Model Exchange: SetTime)", call);
+        return 0;
+    }
     const WacVariable *var = &wac_model.variables[vr];
     if (var->causality == WAC_OUTPUT || var->causality == WAC_LOCAL) {
-        layer_log(inst, fmi2Error, "%s: %s is an %s and cannot be set", call, var->name,
+        layer_log(inst, WAC_ERROR, "%s: %s is an %s and cannot be set", call, var->name,
                   var->causality == WAC_OUTPUT ? "output" : "internal variable");
         return 0;
     }
     if (var->causality == WAC_PARAMETER && var->variability == WAC_FIXED &&
         !(inst->state & (ST_INSTANTIATED | ST_INITIALIZATION))) {
-        layer_log(inst, fmi2Error, "%s: %s is a fixed parameter and cannot change after "
+        layer_log(inst, WAC_ERROR, "%s: %s is a fixed parameter and cannot change after "
                   "initialisation", call, var->name);
         return 0;
     }
     if (inst->state == ST_CONTINUOUS && var->causality != WAC_INPUT) {
-        layer_log(inst, fmi2Error, "%s: only inputs may be set in continuous-time mode (%s)",
+        layer_log(inst, WAC_ERROR, "%s: only inputs may be set in continuous-time mode (%s)",
                   call, var->name);
         return 0;
     }
@@ -361,47 +296,45 @@ static void reset_values(WacInstance *inst)
     inst->input_fault = 0;
 }
 
-/* -- inquire, instantiate, free -------------------------------------------------------------- */
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
-
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation,
-                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
-                              fmi2Boolean loggingOn)
+/* -- instantiate, free ----------------------------------------------------------------------- */
+WacInstance *wac_instantiate(const WacApi *api, void (*logger)(void), void *environment,
+                             const char *call, const char *instance_name, WacInterface type,
+                             const char *token, const char *resource_dir, int logging_on)
 {
-    (void)visible;
     WacInstance probe;   /* logs through the host's logger before anything is allocated */
     memset(&probe, 0, sizeof probe);
-    if (functions)
-        probe.callbacks = *functions;
-    probe.name = (char *)(instanceName ? instanceName : "?");
-    if (!instanceName || !instanceName[0]) {
-        layer_log(&probe, fmi2Error, "fmi2Instantiate: missing instance name");
+    probe.api = api;
+    probe.logger = logger;
+    probe.environment = environment;
+    probe.name = (char *)(instance_name ? instance_name : "?");
+    if (!instance_name || !instance_name[0]) {
+        layer_log(&probe, WAC_ERROR, "%s: missing instance name", call);
         return NULL;
     }
-    if (!fmuGUID || strcmp(fmuGUID, wac_model.guid) != 0) {
-        layer_log(&probe, fmi2Error, "fmi2Instantiate: GUID %s does not match this binary's "
-                  "%s (model description and binary of different builds)",
-                  fmuGUID ? fmuGUID : "(null)", wac_model.guid);
+    if (!token || strcmp(token, wac_model.guid) != 0) {
+        layer_log(&probe, WAC_ERROR, "%s: GUID %s does not match this binary's "
+                  "%s (model description and binary of different builds)", call,
+                  token ? token : "(null)", wac_model.guid);
         return NULL;
     }
-    if ((fmuType == fmi2CoSimulation && !wac_model.has_cs) ||
-        (fmuType == fmi2ModelExchange && !wac_model.has_me) ||
-        (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange)) {
-        layer_log(&probe, fmi2Error, "fmi2Instantiate: %s does not support %s",
+    if ((type == WAC_CO_SIMULATION && !wac_model.has_cs) ||
+        (type == WAC_MODEL_EXCHANGE && !wac_model.has_me) ||
+        (type != WAC_CO_SIMULATION && type != WAC_MODEL_EXCHANGE)) {
+        layer_log(&probe, WAC_ERROR, "%s: %s does not support %s", call,
                   wac_model.model_identifier,
-                  fmuType == fmi2ModelExchange ? "Model Exchange" : "this interface type");
+                  type == WAC_MODEL_EXCHANGE ? "Model Exchange" : "this interface type");
         return NULL;
     }
     WacInstance *inst = calloc(1, sizeof *inst);
     if (!inst) {
-        layer_log(&probe, fmi2Error, "fmi2Instantiate: out of memory");
+        layer_log(&probe, WAC_ERROR, "%s: out of memory", call);
         return NULL;
     }
-    inst->callbacks = probe.callbacks;
-    inst->name = malloc(strlen(instanceName) + 1);
-    inst->resource_dir = resource_path(fmuResourceLocation);
+    inst->api = api;
+    inst->logger = logger;
+    inst->environment = environment;
+    inst->name = malloc(strlen(instance_name) + 1);
+    inst->resource_dir = plain_path(resource_dir);
     inst->real = calloc(wac_model.n_variables ? wac_model.n_variables : 1, sizeof(double));
     inst->integer = calloc(wac_model.n_variables ? wac_model.n_variables : 1, sizeof(int));
     inst->data = calloc(wac_model.data_size ? wac_model.data_size : 1, 1);
@@ -412,20 +345,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(inst->integer);
         free(inst->data);
         free(inst);
-        layer_log(&probe, fmi2Error, "fmi2Instantiate: out of memory");
+        layer_log(&probe, WAC_ERROR, "%s: out of memory", call);
         return NULL;
     }
-    strcpy(inst->name, instanceName);
+    strcpy(inst->name, instance_name);
     inst->magic = INSTANCE_MAGIC;
-    inst->type = fmuType;
-    inst->logging_on = loggingOn ? 1 : 0;
+    inst->type = type;
+    inst->logging_on = logging_on ? 1 : 0;
     reset_values(inst);
     return inst;
 }
 
-void fmi2FreeInstance(fmi2Component c)
+void wac_free_instance(WacInstance *inst)
 {
-    WacInstance *inst = c;
     if (!inst || inst->magic != INSTANCE_MAGIC)
         return;
     if (inst->cache && wac_model.free_cache)
@@ -443,116 +375,97 @@ void fmi2FreeInstance(fmi2Component c)
 static const char *const LOG_CATEGORIES[] = {"logStatusWarning", "logStatusDiscard",
                                              "logStatusError", "logStatusFatal", "logAll"};
 
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[])
+WacStatus wac_set_debug_logging(WacInstance *inst, const char *call, int logging_on,
+                                size_t n_categories, const char *const categories[])
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetDebugLogging))
-        return fmi2Error;
-    /* FMI 2.0 (2.1.5): the categories are those of <LogCategories>; refuse any other name
-     * (as the Reference FMUs do) instead of silently switching everything. */
-    if (nCategories > 0 && !categories) {
-        layer_log(inst, fmi2Error, "fmi2SetDebugLogging: %lu categories but a NULL array",
-                  (unsigned long)nCategories);
-        return fmi2Error;
+    /* The categories are those of <LogCategories> (FMI 2.0 2.1.5, FMI 3.0 2.3.1); refuse any
+     * other name (as the Reference FMUs do) instead of silently switching everything. */
+    if (n_categories > 0 && !categories) {
+        layer_log(inst, WAC_ERROR, "%s: %lu categories but a NULL array", call,
+                  (unsigned long)n_categories);
+        return WAC_ERROR;
     }
-    for (size_t i = 0; i < nCategories; i++) {
+    for (size_t i = 0; i < n_categories; i++) {
         size_t k = 0;
         while (k < sizeof LOG_CATEGORIES / sizeof *LOG_CATEGORIES &&
                (!categories[i] || strcmp(categories[i], LOG_CATEGORIES[k]) != 0))
             k++;
         if (k == sizeof LOG_CATEGORIES / sizeof *LOG_CATEGORIES) {
-            layer_log(inst, fmi2Error, "fmi2SetDebugLogging: unknown log category \"%s\" (the "
+            layer_log(inst, WAC_ERROR, "%s: unknown log category \"%s\" (the "
                       "model description declares logStatusWarning, logStatusDiscard, "
-                      "logStatusError, logStatusFatal, logAll); logging unchanged",
+                      "logStatusError, logStatusFatal, logAll); logging unchanged", call,
                       categories[i] ? categories[i] : "(null)");
-            return fmi2Error;
+            return WAC_ERROR;
         }
     }
     /* Errors and warnings always reach the logger; the flag only adds the informational
      * messages, which belong to logAll. */
-    inst->logging_on = loggingOn ? 1 : 0;
-    return fmi2OK;
+    inst->logging_on = logging_on ? 1 : 0;
+    return WAC_OK;
 }
 
 /* -- initialisation, termination, reset ------------------------------------------------------ */
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+WacStatus wac_setup_experiment(WacInstance *inst, const char *call, double start_time,
+                               int stop_time_defined, double stop_time)
 {
-    (void)toleranceDefined;
-    (void)tolerance;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetupExperiment))
-        return fmi2Error;
-    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
-        layer_log(inst, fmi2Error, "fmi2SetupExperiment: start time %g s / stop time %g s "
-                  "refused (finite, stop >= start)", startTime, stopTime);
-        return fmi2Error;
+    if (!isfinite(start_time) || (stop_time_defined && !(stop_time >= start_time))) {
+        layer_log(inst, WAC_ERROR, "%s: start time %g s / stop time %g s "
+                  "refused (finite, stop >= start)", call, start_time, stop_time);
+        return WAC_ERROR;
     }
-    inst->start_time = inst->time = startTime;
-    inst->stop_time_defined = stopTimeDefined ? 1 : 0;
-    inst->stop_time = stopTimeDefined ? stopTime : 0.0;
-    return fmi2OK;
+    inst->start_time = inst->time = start_time;
+    inst->stop_time_defined = stop_time_defined ? 1 : 0;
+    inst->stop_time = stop_time_defined ? stop_time : 0.0;
+    return WAC_OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+WacStatus wac_enter_initialization_mode(WacInstance *inst)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_EnterInitializationMode))
-        return fmi2Error;
     inst->state = ST_INITIALIZATION;
     inst->outputs_stale = 1;
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+WacStatus wac_exit_initialization_mode(WacInstance *inst)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_ExitInitializationMode))
-        return fmi2Error;
     for (unsigned i = 0; i < wac_model.n_variables; i++) {
         if (wac_model.variables[i].type == WAC_REAL && !isfinite(inst->real[i])) {
-            layer_log(inst, fmi2Error, "%s: invalid parameters: %s = %g is not finite",
+            layer_log(inst, WAC_ERROR, "%s: invalid parameters: %s = %g is not finite",
                       inst->name, wac_model.variables[i].name, inst->real[i]);
             inst->state = ST_ERROR;
-            return fmi2Error;
+            return WAC_ERROR;
         }
     }
     if (inst->input_fault) {
-        layer_log(inst, fmi2Error, "%s: initialisation refused: input %s was set to a "
+        layer_log(inst, WAC_ERROR, "%s: initialisation refused: input %s was set to a "
                   "non-finite value (refused) and has not been set again",
                   inst->name, wac_model.variables[inst->input_fault - 1].name);
         inst->state = ST_ERROR;
-        return fmi2Error;
+        return WAC_ERROR;
     }
+    inst->call = inst->api->exit_initialization;
     WacStatus s = wac_model.initialize(inst);
     if (s >= WAC_DISCARD) {
         inst->state = ST_ERROR;
-        return fmi2Error;
+        return WAC_ERROR;
     }
     inst->initialized = 1;
     inst->me_dirty = 1;
     inst->time = inst->start_time;
-    inst->state = inst->type == fmi2CoSimulation ? ST_STEP_COMPLETE : ST_EVENT;
-    return to_fmi(s);
+    inst->state = inst->type == WAC_CO_SIMULATION ? ST_STEP_COMPLETE : ST_EVENT;
+    return s;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c)
+WacStatus wac_terminate(WacInstance *inst)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_Terminate))
-        return fmi2Error;
     inst->state = ST_TERMINATED;
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2Reset(fmi2Component c)
+WacStatus wac_reset(WacInstance *inst)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_Reset))
-        return fmi2Error;
     reset_values(inst);
-    return fmi2OK;
+    return WAC_OK;
 }
 
 /* -- get and set ------------------------------------------------------------------------------- */
@@ -562,91 +475,73 @@ static void refresh_outputs(WacInstance *inst)
         if (inst->outputs_stale && wac_model.initial_outputs) {
             inst->outputs_stale = 0;
             if (wac_model.initial_outputs(inst) != WAC_OK)
-                layer_log(inst, fmi2Warning, "initial outputs not available yet (parameters "
-                          "being set?); the verdict comes at fmi2ExitInitializationMode");
+                layer_log(inst, WAC_WARNING, "initial outputs not available yet (parameters "
+                          "being set?); the verdict comes at %s",
+                          inst->api->exit_initialization);
         }
-    } else if (inst->type == fmi2ModelExchange && inst->initialized && inst->me_dirty &&
+    } else if (inst->type == WAC_MODEL_EXCHANGE && inst->initialized && inst->me_dirty &&
                wac_model.update_outputs) {
         inst->me_dirty = 0;
         wac_model.update_outputs(inst);
     }
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[])
+WacStatus wac_get_reals(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
+                        double value[])
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetReal) || !check_vrs(inst, "fmi2GetReal", vr, nvr, WAC_REAL))
-        return fmi2Error;
+    if (!check_vrs(inst, call, vr, nvr, WAC_REAL))
+        return WAC_ERROR;
     if (nvr && !value)
-        return fmi2Error;
+        return WAC_ERROR;
     refresh_outputs(inst);
     for (size_t i = 0; i < nvr; i++)
-        value[i] = inst->real[vr[i]];
-    return fmi2OK;
+        value[i] = is_time(inst, vr[i]) ? inst->time : inst->real[vr[i]];
+    return WAC_OK;
 }
 
-static fmi2Status get_ints(WacInstance *inst, Call call, const fmi2ValueReference vr[],
-                           size_t nvr, int value[], WacType type)
+WacStatus wac_get_ints(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
+                       int value[], WacType type)
 {
-    if (!allowed(inst, call) || !check_vrs(inst, ALLOWED[call].name, vr, nvr, type))
-        return fmi2Error;
+    if (!check_vrs(inst, call, vr, nvr, type))
+        return WAC_ERROR;
     if (nvr && !value)
-        return fmi2Error;
+        return WAC_ERROR;
     for (size_t i = 0; i < nvr; i++)
         value[i] = inst->integer[vr[i]];
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
+WacStatus wac_no_variables_of_type(WacInstance *inst, const char *call, size_t nvr,
+                                   const char *type_name)
 {
-    return get_ints(c, F_GetInteger, vr, nvr, value, WAC_INTEGER);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    return get_ints(c, F_GetBoolean, vr, nvr, value, WAC_BOOLEAN);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    (void)vr;
-    (void)value;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetString))
-        return fmi2Error;
     if (nvr) {
-        layer_log(inst, fmi2Error, "fmi2GetString: %s has no String variables",
-                  wac_model.model_identifier);
-        return fmi2Error;
+        layer_log(inst, WAC_ERROR, "%s: %s has no %s variables", call,
+                  wac_model.model_identifier, type_name);
+        return WAC_ERROR;
     }
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
+WacStatus wac_set_reals(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
+                        const double value[])
 {
-    WacInstance *inst = c;
-    fmi2Status status = fmi2OK;
-    if (!allowed(inst, F_SetReal) || !check_vrs(inst, "fmi2SetReal", vr, nvr, WAC_REAL))
-        return fmi2Error;
+    WacStatus status = WAC_OK;
+    if (!check_vrs(inst, call, vr, nvr, WAC_REAL))
+        return WAC_ERROR;
     if (nvr && !value)
-        return fmi2Error;
+        return WAC_ERROR;
     for (size_t i = 0; i < nvr; i++) {
-        const WacVariable *var = &wac_model.variables[vr[i]];
-        if (!settable(inst, "fmi2SetReal", vr[i])) {
-            status = fmi2Error;
+        if (!settable(inst, call, vr[i])) {
+            status = WAC_ERROR;
             continue;
         }
+        const WacVariable *var = &wac_model.variables[vr[i]];
         if (!isfinite(value[i])) {
-            layer_log(inst, fmi2Error, "%s = %g is not finite; value refused, kept %.17g",
+            layer_log(inst, WAC_ERROR, "%s = %g is not finite; value refused, kept %.17g",
                       var->name, value[i], inst->real[vr[i]]);
             if (var->causality == WAC_INPUT)
                 inst->input_fault = (int)vr[i] + 1;   /* the next doStep is refused */
-            status = fmi2Error;
+            status = WAC_ERROR;
             continue;
         }
         if (inst->input_fault == (int)vr[i] + 1)
@@ -658,17 +553,17 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     return status;
 }
 
-static fmi2Status set_ints(WacInstance *inst, Call call, const fmi2ValueReference vr[],
-                           size_t nvr, const int value[], WacType type)
+WacStatus wac_set_ints(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
+                       const int value[], WacType type)
 {
-    fmi2Status status = fmi2OK;
-    if (!allowed(inst, call) || !check_vrs(inst, ALLOWED[call].name, vr, nvr, type))
-        return fmi2Error;
+    WacStatus status = WAC_OK;
+    if (!check_vrs(inst, call, vr, nvr, type))
+        return WAC_ERROR;
     if (nvr && !value)
-        return fmi2Error;
+        return WAC_ERROR;
     for (size_t i = 0; i < nvr; i++) {
-        if (!settable(inst, ALLOWED[call].name, vr[i])) {
-            status = fmi2Error;
+        if (!settable(inst, call, vr[i])) {
+            status = WAC_ERROR;
             continue;
         }
         inst->integer[vr[i]] = type == WAC_BOOLEAN ? (value[i] != 0) : value[i];
@@ -676,34 +571,6 @@ static fmi2Status set_ints(WacInstance *inst, Call call, const fmi2ValueReferenc
     inst->outputs_stale = 1;
     inst->me_dirty = 1;
     return status;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    return set_ints(c, F_SetInteger, vr, nvr, value, WAC_INTEGER);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    return set_ints(c, F_SetBoolean, vr, nvr, value, WAC_BOOLEAN);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    (void)vr;
-    (void)value;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetString))
-        return fmi2Error;
-    if (nvr) {
-        layer_log(inst, fmi2Error, "fmi2SetString: %s has no String variables",
-                  wac_model.model_identifier);
-        return fmi2Error;
-    }
-    return fmi2OK;
 }
 
 /* -- FMU state --------------------------------------------------------------------------------- */
@@ -740,24 +607,24 @@ static int valid_state(WacInstance *inst, const char *call, const unsigned char 
 {
     StateHeader h;
     if (!in || size < sizeof h) {
-        layer_log(inst, fmi2Error, "%s: FMU state of %lu bytes refused: too short (%lu "
+        layer_log(inst, WAC_ERROR, "%s: FMU state of %lu bytes refused: too short (%lu "
                   "expected)", call, (unsigned long)size, (unsigned long)state_size());
         return 0;
     }
     memcpy(&h, in, sizeof h);
     if (h.magic != STATE_MAGIC || h.version != STATE_VERSION) {
-        layer_log(inst, fmi2Error, "%s: not a %s FMU state (bad magic or version)", call,
+        layer_log(inst, WAC_ERROR, "%s: not a %s FMU state (bad magic or version)", call,
                   wac_model.model_identifier);
         return 0;
     }
     if (strncmp(h.guid, wac_model.guid, GUID_FIELD) != 0) {
-        layer_log(inst, fmi2Error, "%s: FMU state of another model (GUID %.64s, this is %s)",
+        layer_log(inst, WAC_ERROR, "%s: FMU state of another model (GUID %.64s, this is %s)",
                   call, h.guid, wac_model.guid);
         return 0;
     }
     if (h.total_size != size || size != state_size() || h.n_variables != wac_model.n_variables
         || h.data_size != wac_model.data_size) {
-        layer_log(inst, fmi2Error, "%s: FMU state size %lu does not match this model's %lu",
+        layer_log(inst, WAC_ERROR, "%s: FMU state size %lu does not match this model's %lu",
                   call, (unsigned long)size, (unsigned long)state_size());
         return 0;
     }
@@ -771,7 +638,7 @@ static int valid_state(WacInstance *inst, const char *call, const unsigned char 
             const WacVariable *var = &wac_model.variables[i];
             if ((var->type == WAC_REAL && !isfinite(v)) ||
                 (var->type == WAC_BOOLEAN && k != 0 && k != 1)) {
-                layer_log(inst, fmi2Error, "%s: FMU state refused: %s holds an invalid value",
+                layer_log(inst, WAC_ERROR, "%s: FMU state refused: %s holds an invalid value",
                           call, var->name);
                 return 0;
             }
@@ -781,14 +648,14 @@ static int valid_state(WacInstance *inst, const char *call, const unsigned char 
         (h.input_fault > 0 && wac_model.variables[h.input_fault - 1].causality != WAC_INPUT) ||
         (h.initialized != 0 && h.initialized != 1) || !isfinite(h.time) ||
         !isfinite(h.start_time) || h.reserved != 0) {
-        layer_log(inst, fmi2Error, "%s: FMU state refused: malformed bookkeeping", call);
+        layer_log(inst, WAC_ERROR, "%s: FMU state refused: malformed bookkeeping", call);
         return 0;
     }
     /* Running or terminated means initialised; before initialisation it cannot be. A state
      * claiming otherwise would step a model whose data block was never set up. */
     if (((h.state & (ST_RUNNING | ST_TERMINATED)) && !h.initialized) ||
         ((h.state & (ST_INSTANTIATED | ST_INITIALIZATION)) && h.initialized)) {
-        layer_log(inst, fmi2Error, "%s: FMU state refused: machine state %s with initialised "
+        layer_log(inst, WAC_ERROR, "%s: FMU state refused: machine state %s with initialised "
                   "= %d is inconsistent", call, state_name(h.state), (int)h.initialized);
         return 0;
     }
@@ -796,23 +663,23 @@ static int valid_state(WacInstance *inst, const char *call, const unsigned char 
     case ST_INSTANTIATED: case ST_INITIALIZATION: case ST_TERMINATED: case ST_ERROR:
         break;
     case ST_STEP_COMPLETE:
-        if (inst->type != fmi2CoSimulation)
+        if (inst->type != WAC_CO_SIMULATION)
             goto wrong_type;
         break;
     case ST_EVENT: case ST_CONTINUOUS:
-        if (inst->type != fmi2ModelExchange)
+        if (inst->type != WAC_MODEL_EXCHANGE)
             goto wrong_type;
         break;
     default:
-        layer_log(inst, fmi2Error, "%s: FMU state holds an unknown machine state %u", call,
+        layer_log(inst, WAC_ERROR, "%s: FMU state holds an unknown machine state %u", call,
                   (unsigned)h.state);
         return 0;
     }
     return 1;
 wrong_type:
-    layer_log(inst, fmi2Error, "%s: FMU state of a %s instance given to a %s instance", call,
-              inst->type == fmi2CoSimulation ? "Model Exchange" : "Co-Simulation",
-              inst->type == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
+    layer_log(inst, WAC_ERROR, "%s: FMU state of a %s instance given to a %s instance", call,
+              inst->type == WAC_CO_SIMULATION ? "Model Exchange" : "Co-Simulation",
+              inst->type == WAC_CO_SIMULATION ? "Co-Simulation" : "Model Exchange");
     return 0;
 }
 
@@ -843,200 +710,160 @@ static void apply_state(WacInstance *inst, const unsigned char *in)
 
 /* Restore a validated state. If the model refuses it (restored(): invalid parameters, an
  * inconsistent data block), the instance gets its previous state back: a refused
- * fmi2SetFMUstate changes nothing, as documented. */
-static fmi2Status restore(WacInstance *inst, const unsigned char *in)
+ * SetFMUstate changes nothing, as documented. */
+static WacStatus restore(WacInstance *inst, const char *call, const unsigned char *in)
 {
     unsigned char *previous = NULL;
     if (wac_model.restored) {
         previous = malloc(state_size());
         if (!previous) {
-            layer_log(inst, fmi2Error, "fmi2SetFMUstate: out of memory");
-            return fmi2Error;
+            layer_log(inst, WAC_ERROR, "%s: out of memory", call);
+            return WAC_ERROR;
         }
         serialize(inst, previous);
     }
     apply_state(inst, in);
+    inst->call = call;
     if (wac_model.restored && wac_model.restored(inst) >= WAC_DISCARD) {
         apply_state(inst, previous);
         if (wac_model.restored(inst) >= WAC_DISCARD)   /* cannot happen: it was accepted */
             inst->state = ST_ERROR;
         free(previous);
-        return fmi2Error;
+        return WAC_ERROR;
     }
     free(previous);
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+WacStatus wac_get_fmu_state(WacInstance *inst, const char *call, void **state)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetFMUstate))
-        return fmi2Error;
-    if (!FMUstate) {
-        layer_log(inst, fmi2Error, "fmi2GetFMUstate: NULL state pointer");
-        return fmi2Error;
+    if (!state) {
+        layer_log(inst, WAC_ERROR, "%s: NULL state pointer", call);
+        return WAC_ERROR;
     }
-    unsigned char *blob = *FMUstate;
-    if (blob && !valid_state(inst, "fmi2GetFMUstate (reusing a state)", blob, state_size()))
-        return fmi2Error;
+    unsigned char *blob = *state;
+    if (blob) {
+        char what[96];
+        snprintf(what, sizeof what, "%s (reusing a state)", call);
+        if (!valid_state(inst, what, blob, state_size()))
+            return WAC_ERROR;
+    }
     if (!blob) {
         blob = malloc(state_size());
         if (!blob) {
-            layer_log(inst, fmi2Error, "fmi2GetFMUstate: out of memory");
-            return fmi2Error;
+            layer_log(inst, WAC_ERROR, "%s: out of memory", call);
+            return WAC_ERROR;
         }
     }
     serialize(inst, blob);
-    *FMUstate = blob;
-    return fmi2OK;
+    *state = blob;
+    return WAC_OK;
 }
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+WacStatus wac_set_fmu_state(WacInstance *inst, const char *call, const void *state)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetFMUstate))
-        return fmi2Error;
-    if (!valid_state(inst, "fmi2SetFMUstate", FMUstate, state_size()))
-        return fmi2Error;
-    return restore(inst, FMUstate);
+    if (!valid_state(inst, call, state, state_size()))
+        return WAC_ERROR;
+    return restore(inst, call, state);
 }
 
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+WacStatus wac_free_fmu_state(WacInstance *inst, const char *call, void **state)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_FreeFMUstate))
-        return fmi2Error;
-    if (FMUstate && *FMUstate) {
-        if (!valid_state(inst, "fmi2FreeFMUstate", *FMUstate, state_size()))
-            return fmi2Error;
+    if (state && *state) {
+        if (!valid_state(inst, call, *state, state_size()))
+            return WAC_ERROR;
         /* Wipe the magic: a host that keeps using the freed pointer (undefined behaviour)
          * most likely meets "not a ... FMU state" instead of a state that looks valid. */
-        memset(*FMUstate, 0, sizeof(StateHeader));
-        free(*FMUstate);
-        *FMUstate = NULL;
+        memset(*state, 0, sizeof(StateHeader));
+        free(*state);
+        *state = NULL;
     }
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+WacStatus wac_serialized_fmu_state_size(WacInstance *inst, const char *call, const void *state,
+                                        size_t *size)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SerializedFMUstateSize))
-        return fmi2Error;
-    if (!size || !valid_state(inst, "fmi2SerializedFMUstateSize", FMUstate, state_size()))
-        return fmi2Error;
+    if (!size || !valid_state(inst, call, state, state_size()))
+        return WAC_ERROR;
     *size = state_size();
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
-                                 size_t size)
+WacStatus wac_serialize_fmu_state(WacInstance *inst, const char *call, const void *state,
+                                  unsigned char out[], size_t size)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SerializeFMUstate))
-        return fmi2Error;
-    if (!valid_state(inst, "fmi2SerializeFMUstate", FMUstate, state_size()))
-        return fmi2Error;
-    if (!serializedState || size < state_size()) {
-        layer_log(inst, fmi2Error, "fmi2SerializeFMUstate: buffer of %lu bytes, %lu needed",
+    if (!valid_state(inst, call, state, state_size()))
+        return WAC_ERROR;
+    if (!out || size < state_size()) {
+        layer_log(inst, WAC_ERROR, "%s: buffer of %lu bytes, %lu needed", call,
                   (unsigned long)size, (unsigned long)state_size());
-        return fmi2Error;
+        return WAC_ERROR;
     }
-    memcpy(serializedState, FMUstate, state_size());
-    return fmi2OK;
+    memcpy(out, state, state_size());
+    return WAC_OK;
 }
 
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate)
+WacStatus wac_deserialize_fmu_state(WacInstance *inst, const char *call,
+                                    const unsigned char in[], size_t size, void **state)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_DeSerializeFMUstate))
-        return fmi2Error;
-    if (!FMUstate || !valid_state(inst, "fmi2DeSerializeFMUstate",
-                                  (const unsigned char *)serializedState, size))
-        return fmi2Error;
+    if (!state || !valid_state(inst, call, in, size))
+        return WAC_ERROR;
     unsigned char *blob = malloc(state_size());
     if (!blob) {
-        layer_log(inst, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
-        return fmi2Error;
+        layer_log(inst, WAC_ERROR, "%s: out of memory", call);
+        return WAC_ERROR;
     }
-    memcpy(blob, serializedState, state_size());
-    *FMUstate = blob;
-    return fmi2OK;
+    memcpy(blob, in, state_size());
+    *state = blob;
+    return WAC_OK;
 }
 
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
-                                        size_t nKnown, const fmi2Real dvKnown[],
-                                        fmi2Real dvUnknown[])
+WacStatus wac_directional_derivative(WacInstance *inst, const char *call,
+                                     const unsigned vr_unknown[], size_t n_unknown,
+                                     const unsigned vr_known[], size_t n_known,
+                                     const double dv_known[], double dv_unknown[])
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetDirectionalDerivative))
-        return fmi2Error;
-    if (!wac_model.directional_derivative || inst->type != fmi2ModelExchange) {
-        layer_log(inst, fmi2Error, "fmi2GetDirectionalDerivative: not provided by %s for %s",
+    if (!wac_model.directional_derivative || inst->type != WAC_MODEL_EXCHANGE) {
+        layer_log(inst, WAC_ERROR, "%s: not provided by %s for %s", call,
                   wac_model.model_identifier,
-                  inst->type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation");
-        return fmi2Error;
+                  inst->type == WAC_MODEL_EXCHANGE ? "Model Exchange" : "Co-Simulation");
+        return WAC_ERROR;
     }
-    if (!check_vrs(inst, "fmi2GetDirectionalDerivative", vUnknown_ref, nUnknown, WAC_REAL) ||
-        !check_vrs(inst, "fmi2GetDirectionalDerivative", vKnown_ref, nKnown, WAC_REAL))
-        return fmi2Error;
-    if ((nKnown && !dvKnown) || (nUnknown && !dvUnknown))
-        return fmi2Error;
-    if (!inst->initialized) {
-        /* The model's parameters live in its data block only after initialisation: computing
-         * here would return NaN with fmi2OK. */
-        layer_log(inst, fmi2Error, "fmi2GetDirectionalDerivative: parameters not validated yet "
-                  "(call fmi2ExitInitializationMode first)");
-        return fmi2Error;
-    }
-    for (size_t i = 0; i < nKnown; i++) {
-        if (!isfinite(dvKnown[i])) {
-            layer_log(inst, fmi2Error, "fmi2GetDirectionalDerivative: seed %g of %s is not "
-                      "finite", dvKnown[i], wac_model.variables[vKnown_ref[i]].name);
-            return fmi2Error;
+    for (size_t i = 0; i < n_unknown + n_known; i++) {
+        const unsigned vr = i < n_unknown ? (vr_unknown ? vr_unknown[i] : 0)
+                                          : (vr_known ? vr_known[i - n_unknown] : 0);
+        if (is_time(inst, vr)) {
+            layer_log(inst, WAC_ERROR, "%s: time is neither a known nor an unknown here (the "
+                      "model is time-invariant)", call);
+            return WAC_ERROR;
         }
     }
-    return to_fmi(wac_model.directional_derivative(inst, vUnknown_ref, nUnknown, vKnown_ref,
-                                                   nKnown, dvKnown, dvUnknown));
+    if (!check_vrs(inst, call, vr_unknown, n_unknown, WAC_REAL) ||
+        !check_vrs(inst, call, vr_known, n_known, WAC_REAL))
+        return WAC_ERROR;
+    if ((n_known && !dv_known) || (n_unknown && !dv_unknown))
+        return WAC_ERROR;
+    if (!inst->initialized) {
+        /* The model's parameters live in its data block only after initialisation: computing
+         * here would return NaN with status OK. */
+        layer_log(inst, WAC_ERROR, "%s: parameters not validated yet (call %s first)", call,
+                  inst->api->exit_initialization);
+        return WAC_ERROR;
+    }
+    for (size_t i = 0; i < n_known; i++) {
+        if (!isfinite(dv_known[i])) {
+            layer_log(inst, WAC_ERROR, "%s: seed %g of %s is not finite", call, dv_known[i],
+                      wac_model.variables[vr_known[i]].name);
+            return WAC_ERROR;
+        }
+    }
+    inst->call = call;
+    return wac_model.directional_derivative(inst, vr_unknown, n_unknown, vr_known, n_known,
+                                            dv_known, dv_unknown);
 }
 
 /* -- Co-Simulation ---------------------------------------------------------------------------- */
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[])
-{
-    (void)vr;
-    (void)order;
-    (void)value;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetRealInputDerivatives))
-        return fmi2Error;
-    if (nvr) {
-        layer_log(inst, fmi2Error, "fmi2SetRealInputDerivatives: %s holds its inputs constant "
-                  "over a step (canInterpolateInputs = false)", wac_model.model_identifier);
-        return fmi2Error;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[])
-{
-    (void)vr;
-    (void)order;
-    (void)value;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetRealOutputDerivatives))
-        return fmi2Error;
-    if (nvr) {
-        layer_log(inst, fmi2Error, "fmi2GetRealOutputDerivatives: not provided "
-                  "(maxOutputDerivativeOrder = 0)");
-        return fmi2Error;
-    }
-    return fmi2OK;
-}
-
 /* Equal communication times up to rounding (relative 1e-9, absolute 1e-9 s near 0): a master
  * that computes t = t0 + k h and an FMU that adds the steps differ by a few ulps only. */
 static int same_time(double a, double b)
@@ -1050,256 +877,141 @@ static int same_time(double a, double b)
  * substeps, well under a second), so a typo in the host cannot hang it. */
 #define MAX_COMMUNICATION_STEP 3600.0
 
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
-                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+WacStatus wac_do_step(WacInstance *inst, const char *call, double t, double h)
 {
-    (void)noSetFMUStatePriorToCurrentPoint;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_DoStep))
-        return fmi2Error;
-    if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize)) {
-        layer_log(inst, fmi2Error, "fmi2DoStep: communication step %g s refused: it must be "
-                  "positive and finite", communicationStepSize);
-        return fmi2Discard;
+    if (!(h > 0.0) || !isfinite(h)) {
+        layer_log(inst, WAC_ERROR, "%s: communication step %g s refused: it must be "
+                  "positive and finite", call, h);
+        return WAC_DISCARD;
     }
-    if (communicationStepSize > MAX_COMMUNICATION_STEP) {
-        layer_log(inst, fmi2Error, "fmi2DoStep: communication step %g s refused: longer than "
-                  "%g s", communicationStepSize, MAX_COMMUNICATION_STEP);
-        return fmi2Discard;
+    if (h > MAX_COMMUNICATION_STEP) {
+        layer_log(inst, WAC_ERROR, "%s: communication step %g s refused: longer than "
+                  "%g s", call, h, MAX_COMMUNICATION_STEP);
+        return WAC_DISCARD;
     }
-    if (!isfinite(currentCommunicationPoint)) {
-        layer_log(inst, fmi2Error, "fmi2DoStep: communication point %g s is not finite",
-                  currentCommunicationPoint);
-        return fmi2Discard;
+    if (!isfinite(t)) {
+        layer_log(inst, WAC_ERROR, "%s: communication point %g s is not finite", call, t);
+        return WAC_DISCARD;
     }
-    /* FMI 2.0 (4.2.2): the first step starts at startTime, every later one where the last
-     * ended; going back needs fmi2SetFMUstate. A gap or overlap would silently shift a
-     * time-dependent model (the reference source) against the others: refuse it, as the
-     * Reference FMUs do, and change nothing (the host may retry from the right point). */
-    if (!same_time(currentCommunicationPoint, inst->time)) {
-        layer_log(inst, fmi2Error, "fmi2DoStep: communication point %.17g s is not the FMU's "
+    /* FMI 2.0 (4.2.2), FMI 3.0 (4.2.1): the first step starts at startTime, every later one
+     * where the last ended; going back needs SetFMUstate. A gap or overlap would silently
+     * shift a time-dependent model (the reference source) against the others: refuse it, as
+     * the Reference FMUs do, and change nothing (the host may retry from the right point). */
+    if (!same_time(t, inst->time)) {
+        layer_log(inst, WAC_ERROR, "%s: communication point %.17g s is not the FMU's "
                   "time %.17g s (the start time or the end of the last step): gaps, overlaps "
-                  "and going back (without fmi2SetFMUstate) are refused",
-                  currentCommunicationPoint, inst->time);
-        return fmi2Error;
+                  "and going back (without %s) are refused", call, t, inst->time,
+                  inst->api->set_fmu_state);
+        return WAC_ERROR;
     }
-    if (inst->stop_time_defined &&
-        currentCommunicationPoint + communicationStepSize > inst->stop_time &&
-        !same_time(currentCommunicationPoint + communicationStepSize, inst->stop_time)) {
-        layer_log(inst, fmi2Error, "fmi2DoStep: the step from %.17g s by %g s ends past the stop "
-                  "time %.17g s given to fmi2SetupExperiment; step refused",
-                  currentCommunicationPoint, communicationStepSize, inst->stop_time);
-        return fmi2Error;
+    if (inst->stop_time_defined && t + h > inst->stop_time && !same_time(t + h, inst->stop_time)) {
+        layer_log(inst, WAC_ERROR, "%s: the step from %.17g s by %g s ends past the stop "
+                  "time %.17g s given to %s; step refused", call, t, h, inst->stop_time,
+                  inst->api->setup_experiment);
+        return WAC_ERROR;
     }
     if (inst->input_fault) {
-        layer_log(inst, fmi2Error, "step refused: input %s was set to a non-finite value "
+        layer_log(inst, WAC_ERROR, "step refused: input %s was set to a non-finite value "
                   "(refused; the step would use a stale input); set it again",
                   wac_model.variables[inst->input_fault - 1].name);
-        return fmi2Discard;
+        return WAC_DISCARD;
     }
-    WacStatus s = wac_model.do_step(inst, currentCommunicationPoint, communicationStepSize);
+    inst->call = call;
+    WacStatus s = wac_model.do_step(inst, t, h);
     if (s <= WAC_WARNING)
-        inst->time = currentCommunicationPoint + communicationStepSize;
-    return to_fmi(s);
-}
-
-fmi2Status fmi2CancelStep(fmi2Component c)
-{
-    WacInstance *inst = c;
-    if (!allowed(inst, F_CancelStep))
-        return fmi2Error;
-    layer_log(inst, fmi2Error, "fmi2CancelStep: doStep is synchronous here; nothing to cancel");
-    return fmi2Error;
-}
-
-static fmi2Status no_status(fmi2Component c, const char *what)
-{
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetStatus))
-        return fmi2Error;
-    layer_log(inst, fmi2Discard, "%s: no asynchronous step, no status to report", what);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s;
-    (void)value;
-    return no_status(c, "fmi2GetStatus");
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
-{
-    WacInstance *inst = c;
-    if (s == fmi2LastSuccessfulTime && value && allowed(inst, F_GetStatus)) {
-        *value = inst->time;
-        return fmi2OK;
-    }
-    return no_status(c, "fmi2GetRealStatus");
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)s;
-    (void)value;
-    return no_status(c, "fmi2GetIntegerStatus");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    WacInstance *inst = c;
-    if (s == fmi2Terminated && value && allowed(inst, F_GetStatus)) {
-        *value = fmi2False;
-        return fmi2OK;
-    }
-    return no_status(c, "fmi2GetBooleanStatus");
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)s;
-    (void)value;
-    return no_status(c, "fmi2GetStringStatus");
+        inst->time = t + h;
+    return s;
 }
 
 /* -- Model Exchange ---------------------------------------------------------------------------- */
-fmi2Status fmi2EnterEventMode(fmi2Component c)
+WacStatus wac_enter_event_mode(WacInstance *inst)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_EnterEventMode))
-        return fmi2Error;
     inst->state = ST_EVENT;
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+WacStatus wac_enter_continuous_time_mode(WacInstance *inst)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_NewDiscreteStates))
-        return fmi2Error;
-    if (info) {
-        info->newDiscreteStatesNeeded = fmi2False;
-        info->terminateSimulation = fmi2False;
-        info->nominalsOfContinuousStatesChanged = fmi2False;
-        info->valuesOfContinuousStatesChanged = fmi2False;
-        info->nextEventTimeDefined = fmi2False;
-        info->nextEventTime = 0.0;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
-{
-    WacInstance *inst = c;
-    if (!allowed(inst, F_EnterContinuousTimeMode))
-        return fmi2Error;
     inst->state = ST_CONTINUOUS;
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+WacStatus wac_set_time(WacInstance *inst, const char *call, double time)
 {
-    (void)noSetFMUStatePriorToCurrentPoint;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_CompletedIntegratorStep))
-        return fmi2Error;
-    if (enterEventMode)
-        *enterEventMode = fmi2False;
-    if (terminateSimulation)
-        *terminateSimulation = fmi2False;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetTime))
-        return fmi2Error;
     if (!isfinite(time)) {
-        layer_log(inst, fmi2Error, "fmi2SetTime: time %g s is not finite", time);
-        return fmi2Error;
+        layer_log(inst, WAC_ERROR, "%s: time %g s is not finite", call, time);
+        return WAC_ERROR;
     }
     inst->time = time;
     inst->me_dirty = 1;
-    return fmi2OK;
+    return WAC_OK;
 }
 
 static int check_state_count(WacInstance *inst, const char *call, size_t n, const void *array)
 {
     if (n != wac_model.n_states || (n && !array)) {
-        layer_log(inst, fmi2Error, "%s: %lu states given, the model has %u", call,
+        layer_log(inst, WAC_ERROR, "%s: %lu states given, the model has %u", call,
                   (unsigned long)n, wac_model.n_states);
         return 0;
     }
     return 1;
 }
 
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+WacStatus wac_set_continuous_states(WacInstance *inst, const char *call, const double x[],
+                                    size_t nx)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_SetContinuousStates) ||
-        !check_state_count(inst, "fmi2SetContinuousStates", nx, x))
-        return fmi2Error;
+    if (!check_state_count(inst, call, nx, x))
+        return WAC_ERROR;
     for (size_t i = 0; i < nx; i++) {
         if (!isfinite(x[i])) {
-            layer_log(inst, fmi2Error, "fmi2SetContinuousStates: state %lu = %g is not "
-                      "finite; states refused", (unsigned long)i, x[i]);
-            return fmi2Error;
+            layer_log(inst, WAC_ERROR, "%s: state %lu = %g is not finite; states refused",
+                      call, (unsigned long)i, x[i]);
+            return WAC_ERROR;
         }
     }
     wac_model.set_states(inst, x);
     inst->me_dirty = 1;
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+WacStatus wac_get_derivatives(WacInstance *inst, const char *call, double dx[], size_t nx)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetDerivatives) ||
-        !check_state_count(inst, "fmi2GetDerivatives", nx, derivatives))
-        return fmi2Error;
+    if (!check_state_count(inst, call, nx, dx))
+        return WAC_ERROR;
     if (!inst->initialized) {
-        layer_log(inst, fmi2Error, "fmi2GetDerivatives: parameters not validated yet (call "
-                  "fmi2ExitInitializationMode first)");
-        return fmi2Error;
+        layer_log(inst, WAC_ERROR, "%s: parameters not validated yet (call %s first)", call,
+                  inst->api->exit_initialization);
+        return WAC_ERROR;
     }
-    return to_fmi(wac_model.derivatives(inst, inst->time, derivatives));
+    inst->call = call;
+    return wac_model.derivatives(inst, inst->time, dx);
 }
 
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+WacStatus wac_get_event_indicators(WacInstance *inst, const char *call, size_t ni)
 {
-    (void)eventIndicators;
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetEventIndicators))
-        return fmi2Error;
     if (ni != wac_model.n_event_indicators) {
-        layer_log(inst, fmi2Error, "fmi2GetEventIndicators: %lu indicators asked, the model "
-                  "has %u", (unsigned long)ni, wac_model.n_event_indicators);
-        return fmi2Error;
+        layer_log(inst, WAC_ERROR, "%s: %lu indicators asked, the model has %u", call,
+                  (unsigned long)ni, wac_model.n_event_indicators);
+        return WAC_ERROR;
     }
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+WacStatus wac_get_continuous_states(WacInstance *inst, const char *call, double x[], size_t nx)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetContinuousStates) ||
-        !check_state_count(inst, "fmi2GetContinuousStates", nx, x))
-        return fmi2Error;
+    if (!check_state_count(inst, call, nx, x))
+        return WAC_ERROR;
     if (!inst->initialized && inst->state == ST_INITIALIZATION && wac_model.initial_outputs)
         refresh_outputs(inst);   /* initial states follow the *_start parameters */
     wac_model.get_states(inst, x);
-    return fmi2OK;
+    return WAC_OK;
 }
 
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+WacStatus wac_get_nominals(WacInstance *inst, const char *call, double nominals[], size_t nx)
 {
-    WacInstance *inst = c;
-    if (!allowed(inst, F_GetNominalsOfContinuousStates) ||
-        !check_state_count(inst, "fmi2GetNominalsOfContinuousStates", nx, x_nominal))
-        return fmi2Error;
+    if (!check_state_count(inst, call, nx, nominals))
+        return WAC_ERROR;
     for (size_t i = 0; i < nx; i++)
-        x_nominal[i] = 1.0;
-    return fmi2OK;
+        nominals[i] = 1.0;
+    return WAC_OK;
 }

@@ -1,8 +1,10 @@
-/* What a model implements to become a native FMI 2.0 FMU (ME and/or CS) with fmi_layer.c.
+/* What a model implements to become a native FMI 2.0 and FMI 3.0 FMU (ME and/or CS).
  *
- * The shared layer (fmi_layer.c) owns everything FMI: the state machine (one table of which call
- * is allowed in which state), instance memory, logging, get/set with validation, FMU state
- * get/set/serialize, the CS/ME entry points. A model supplies one `const WacModel wac_model`
+ * The shared layer owns everything FMI: the version-neutral core (fmi_layer.c: instance
+ * memory, logging, get/set with validation, FMU state get/set/serialize, stepping) and one thin
+ * shim per FMI version (fmi2/fmi2_functions.c, fmi3/fmi3_functions.c: the exported API and that
+ * version's table of which call is allowed in which state). The same model source builds both
+ * versions; it never sees an FMI type. A model supplies one `const WacModel wac_model`
  * and keeps its variables in the instance's value arrays, indexed by value reference:
  *
  *   wac_real(inst)[vr]   every Real (parameters, inputs, outputs, locals)
@@ -12,6 +14,8 @@
  * `<ModelIdentifier>_variables.h` (scenarios/packaging/codegen.py writes it from the pythonfmu
  * slave's declarations, so both flavours have the same interface), e.g. VR_tau1.
  *
+ * Names below are FMI 2.0's; FMI 3.0's are the same calls (SetFloat64, SetInt32, ...;
+ * fmi3EnterInitializationMode carries the start time).
  * What the layer guarantees before calling the model:
  *  - setReal/setInteger/setBoolean: finite Reals only; never on outputs (or locals); never on
  *    fixed parameters after initialisation; Booleans stored as 0/1. Refusals are fmi2Error with
@@ -59,9 +63,13 @@ void *wac_data(WacInstance *inst);          /* the model's data block (data_size
 void **wac_cache(WacInstance *inst);        /* the model's unsaved cache pointer (NULL at first) */
 const char *wac_instance_name(const WacInstance *inst);
 double wac_start_time(const WacInstance *inst);   /* from fmi2SetupExperiment (0 by default) */
+/* The FMI call a model callback runs in ("fmi2GetDirectionalDerivative",
+ * "fmi3GetDirectionalDerivative", ...): for messages, so that they name the host's call. */
+const char *wac_call_name(const WacInstance *inst);
 int wac_is_initialized(const WacInstance *inst);   /* after a successful initialize() */
-/* The FMU's resources folder as a file-system path (from fmuResourceLocation, a file: URI),
- * without a trailing slash; "" if the host gave none or not a file: URI. */
+/* The FMU's resources folder as a file-system path (FMI 2.0: from fmuResourceLocation, a file:
+ * URI; FMI 3.0: resourcePath), without a trailing slash; "" if the host gave none (FMI 2.0: or
+ * not a file: URI). */
 const char *wac_resource_dir(const WacInstance *inst);
 /* printf-style; reaches the host's logger for every status (no debug flag needed). */
 void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)

@@ -272,8 +272,8 @@ static WacStatus directional_derivative(WacInstance *inst, const unsigned vr_unk
     for (size_t k = 0; k < n_known; k++) {
         const int j = known_index(vr_known[k]);
         if (j < 0) {
-            wac_log(inst, WAC_ERROR, "fmi2GetDirectionalDerivative: %s is not a known (states "
-                    "theta1..omega3 and inputs tau1, tau2 are)", wac_variables[vr_known[k]].name);
+            wac_log(inst, WAC_ERROR, "%s: %s is not a known (states theta1..omega3 and inputs "
+                    "tau1, tau2 are)", wac_call_name(inst), wac_variables[vr_known[k]].name);
             return WAC_ERROR;
         }
         seed[j] += dv_known[k];
@@ -307,8 +307,8 @@ static WacStatus directional_derivative(WacInstance *inst, const unsigned vr_unk
             found = 1;
         }
         if (!found) {
-            wac_log(inst, WAC_ERROR, "fmi2GetDirectionalDerivative: %s is not an unknown "
-                    "(outputs and derivatives are)", wac_variables[vr].name);
+            wac_log(inst, WAC_ERROR, "%s: %s is not an unknown (outputs and derivatives are)",
+                    wac_call_name(inst), wac_variables[vr].name);
             return WAC_ERROR;
         }
         dv_unknown[k] = v;
