@@ -17,8 +17,8 @@ from . import stale_fmus
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
-           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus",
-           "native_fmu_folder"]
+           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native",
+           "ensure_native_fmus", "native_fmu_folder"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
@@ -342,7 +342,7 @@ def cli_build_native(out=None) -> int:
         return 1
     for name, path in built.items():
         print(f"built {name} (native): {path}")
-    for name, why in missing.items():
+    for why in missing.values():
         print(f"not built: {why}", file=sys.stderr)
     return 1 if missing else 0
 
