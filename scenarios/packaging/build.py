@@ -166,13 +166,22 @@ def register(subparsers):
                    help="build the native C FMUs (default folder build/fmu-native)")
     p.add_argument("--out", default=None,
                    help=f"output folder (default: {DEFAULT_OUT}, or build/fmu-native with --native)")
+    p.add_argument("--platforms", default=None, metavar="LIST",
+                   help="with --native: the binaries every FMU carries, comma separated, of "
+                        "linux64, win64 (FMI 3.0: x86_64-linux, x86_64-windows); default: "
+                        "linux64, and win64 when the mingw-w64 cross compiler is installed")
     p.set_defaults(func=_cli_build)
 
 
 def _cli_build(args) -> int:
     if args.native:
         from .native import cli_build_native
-        return cli_build_native(args.out)
+        return cli_build_native(args.out, args.platforms)
+    if args.platforms is not None:
+        import sys
+        print("error: --platforms chooses the binaries of the native FMUs: use it with --native "
+              "(the pythonfmu FMUs carry the binaries pythonfmu ships)", file=sys.stderr)
+        return 2
     for name, path in build_fmus(args.out or DEFAULT_OUT).items():
         print(f"built {name}: {path}")
     return 0

@@ -5,7 +5,6 @@ Nothing here goes inside an FMU; the C sources that do live in ``fmu_src/native/
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import subprocess
 import uuid
@@ -14,6 +13,9 @@ import zipfile
 from pathlib import Path
 
 from . import stale_fmus
+from .platforms import (PLATFORMS, CompilerMissing, binary_folder, check_windows_dll,
+                        resolve_platforms)
+from .platforms import find_compiler as _find_compiler
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
@@ -22,37 +24,28 @@ __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
-#: Flags of every native build: C99, optimised but IEEE-exact (no -ffast-math, no FMA
-#: contraction), so that the C arithmetic rounds like Python's floats.
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall",
-          "-Wextra")
+#: Flags of every native build, on every platform: C99, optimised but IEEE-exact (no
+#: -ffast-math, no FMA contraction), so that the C arithmetic rounds like Python's floats. Each
+#: platform adds its own (``platforms.PLATFORMS``: -fPIC on Linux, a static libgcc on Windows).
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
 
 
-class CompilerMissing(RuntimeError):
-    """No C compiler: the message says what to install."""
-
-
-def find_compiler() -> str:
-    """Path of the C compiler (``$CC``, else ``cc``/``gcc``/``clang`` on PATH).
+def find_compiler(platform: str = "linux64") -> str:
+    """Path of the C compiler of ``platform`` (``$CC``, else ``cc``/``gcc``/``clang`` on PATH
+    for ``linux64``; ``$CC_WIN64``, else ``x86_64-w64-mingw32-gcc`` for ``win64``).
 
     Raises
     ------
     CompilerMissing
         With one line naming what to install.
     """
-    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
-    for name in candidates:
-        path = shutil.which(name)
-        if path:
-            return path
-    raise CompilerMissing(
-        "no C compiler found (tried " + ", ".join(candidates) + "): the native FMUs need one; "
-        "install gcc (Debian/Ubuntu: apt-get install gcc) or set CC")
+    return _find_compiler(platform)
 
 
 def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache_dir=None,
-                           extra_flags=()):
-    """Compile C ``sources`` into the shared library ``out_file`` (libc and libm only).
+                           extra_flags=(), platform="linux64"):
+    """Compile C ``sources`` into the shared library ``out_file`` of ``platform`` (libc and
+    libm only; on Windows KERNEL32 and msvcrt only).
 
     Only symbols marked for export (the FMI API) are visible; ``extra_flags`` (e.g.
     ``("-fvisibility=default",)`` for a test library of the equations) come last and win.
@@ -71,11 +64,11 @@ def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache
     RuntimeError
         If compilation fails (the compiler's message included).
     """
-    compiler = find_compiler()
+    compiler = find_compiler(platform)
     sources = [Path(s) for s in sources]
     out_file = Path(out_file)
-    args = (list(CFLAGS) + [f"-I{d}" for d in include_dirs] + [f"-D{d}" for d in defines]
-            + list(extra_flags))
+    args = (list(CFLAGS) + list(PLATFORMS[platform].flags)
+            + [f"-I{d}" for d in include_dirs] + [f"-D{d}" for d in defines] + list(extra_flags))
     cached = None
     if cache_dir is not None:
         digest = hashlib.sha256()
@@ -258,10 +251,13 @@ def _xml_bytes(root: ET.Element) -> bytes:
 
 
 def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
-                     model_files=None) -> Path:
+                     model_files=None, platforms=None) -> Path:
     """Build the native FMU ``name`` into ``out_dir``/``name``.fmu; return its path.
 
     ``model_files``: other model sources of the same interface (see :func:`model_sources`).
+    ``platforms``: the binaries it carries (names of :data:`platforms.PLATFORMS`); default:
+    Linux, and Windows when the mingw-w64 cross compiler is installed. Each Windows DLL is
+    checked (:func:`platforms.check_windows_dll`) before it goes in.
 
     Raises
     ------
@@ -271,6 +267,7 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
 
     if name not in NATIVE_MODELS:
         raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_MODELS)}")
+    targets, _ = resolve_platforms(platforms)
     sources = model_sources(name, model_files)
     headers = [fmi_header_dir() / h for h in FMI_HEADERS]
     draft = _xml_bytes(model_description(name, sources))
@@ -289,9 +286,14 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
             "/* GENERATED by scenarios/packaging/native.py: the GUID of this build's "
             "modelDescription.xml */\n#define WAC_GUID \"" + guid + "\"\n", encoding="utf-8")
         (stage / "modelDescription.xml").write_bytes(md)
-        binary = stage / "binaries" / "linux64" / f"{name}.so"
-        compile_shared_library(sorted(src_dir.glob("*.c")), binary, include_dirs=[src_dir],
-                               cache_dir=cache_dir)
+        fmi_version = "2.0"
+        for platform in targets:
+            binary = (stage / "binaries" / binary_folder(platform, fmi_version)
+                      / f"{name}{PLATFORMS[platform].suffix}")
+            compile_shared_library(sorted(src_dir.glob("*.c")), binary, include_dirs=[src_dir],
+                                   cache_dir=cache_dir, platform=platform)
+            if platform == "win64":
+                check_windows_dll(binary, fmi_version)
         tmp_fmu = out_dir / f".{name}.fmu.part"
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(stage.rglob("*")):
@@ -301,8 +303,9 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
     return target
 
 
-def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
-    """Build every native FMU whose model exists.
+def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None, platforms=None):
+    """Build every native FMU whose model exists, with the binaries of ``platforms`` (default:
+    see :func:`build_native_fmu`).
 
     Returns
     -------
@@ -314,7 +317,8 @@ def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
     built, missing = {}, {}
     for name in (names or NATIVE_MODELS):
         try:
-            built[name] = build_native_fmu(name, out_dir, cache_dir=cache_dir)
+            built[name] = build_native_fmu(name, out_dir, cache_dir=cache_dir,
+                                           platforms=platforms)
         except NativeModelMissing as exc:
             if names is not None:
                 raise
@@ -322,13 +326,20 @@ def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
     return built, missing
 
 
-def cli_build_native(out=None) -> int:
-    """``wacrobot build --native``: one line per FMU; exit 2 without a compiler."""
+def cli_build_native(out=None, platforms=None, cache_dir=None) -> int:
+    """``wacrobot build --native [--platforms linux64,win64]``: one line per FMU; exit 2
+    without a compiler for a platform asked for (the line names the package to install).
+    ``cache_dir``: see :func:`compile_shared_library` (the tests' build cache)."""
     import sys
     out = Path(out) if out else DEFAULT_NATIVE_OUT
     try:
-        built, missing = build_native_fmus(out)
-    except CompilerMissing as exc:
+        targets, skipped = resolve_platforms(platforms)
+        if skipped:
+            print(f"note: the FMUs carry {', '.join(targets)} binaries only: no compiler for "
+                  + "; ".join(f"{p} (install {PLATFORMS[p].package})" for p in skipped),
+                  file=sys.stderr)
+        built, missing = build_native_fmus(out, platforms=targets, cache_dir=cache_dir)
+    except (CompilerMissing, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except RuntimeError as exc:

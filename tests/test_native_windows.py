@@ -1,0 +1,136 @@
+"""The Windows DLLs of the native FMUs (mingw-w64 cross build): in every FMU, self-contained
+(imports Windows system DLLs only) and exporting exactly the FMI API of the FMU's version.
+
+The DLLs' PE tables are read here by a small reader of the PE format written for this test
+(independent of the objdump parsing the build itself checks with)."""
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+from scenarios.packaging.native import NATIVE_MODELS
+from scenarios.packaging.platforms import (PLATFORMS, available_platforms, binary_folder,
+                                           fmi_function_names)
+
+NAMES = tuple(NATIVE_MODELS)
+MINGW = PLATFORMS["win64"].package
+
+needs_mingw = pytest.mark.skipif(
+    "win64" not in available_platforms(("win64",)),
+    reason=f"no mingw-w64 cross compiler: install {MINGW} (Debian/Ubuntu: apt-get install "
+           f"{MINGW}) to build and test the Windows DLLs")
+
+
+def pe_tables(data: bytes) -> tuple:
+    """(imported DLL names, exported names) of a PE32+ image, from its data directories."""
+    pe = struct.unpack_from("<I", data, 0x3C)[0]
+    assert data[pe:pe + 4] == b"PE\0\0"
+    n_sections, = struct.unpack_from("<H", data, pe + 6)
+    opt_size, = struct.unpack_from("<H", data, pe + 20)
+    opt = pe + 24
+    assert struct.unpack_from("<H", data, opt)[0] == 0x20B, "not PE32+ (64-bit)"
+    export_rva, _, import_rva, _ = struct.unpack_from("<IIII", data, opt + 112)
+    sections = [struct.unpack_from("<IIII", data, opt + opt_size + 40 * k + 8)
+                for k in range(n_sections)]          # VirtualSize, VirtualAddress, raw size, raw ptr
+
+    def offset(rva):
+        for vsize, vaddr, rsize, rptr in sections:
+            if vaddr <= rva < vaddr + max(vsize, rsize):
+                return rva - vaddr + rptr
+        raise AssertionError(f"RVA {rva:#x} in no section")
+
+    def c_string(rva):
+        start = offset(rva)
+        return data[start:data.index(b"\0", start)].decode("ascii")
+
+    imports = []
+    if import_rva:
+        at = offset(import_rva)
+        while any(struct.unpack_from("<5I", data, at)):
+            imports.append(c_string(struct.unpack_from("<I", data, at + 12)[0]))
+            at += 20
+    exports = []
+    if export_rva:
+        at = offset(export_rva)
+        n_names, = struct.unpack_from("<I", data, at + 24)
+        names_rva, = struct.unpack_from("<I", data, at + 32)
+        exports = [c_string(struct.unpack_from("<I", data, offset(names_rva) + 4 * k)[0])
+                   for k in range(n_names)]
+    return imports, exports
+
+
+@needs_mingw
+@pytest.mark.parametrize("name", NAMES)
+def test_dll_is_self_contained_and_exports_exactly_the_fmi_api(native_fmu_dir, name):
+    fmu = native_fmu_dir / f"{name}.fmu"
+    with zipfile.ZipFile(fmu) as zf:
+        binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
+        dll = f"binaries/{binary_folder('win64')}/{name}.dll"
+        assert binaries == {f"binaries/linux64/{name}.so", dll}, binaries
+        imports, exports = pe_tables(zf.read(dll))
+    # Only what every Windows has: no libgcc_s_seh-1.dll, libwinpthread-1.dll, ...
+    assert {d.lower() for d in imports} == {"kernel32.dll", "msvcrt.dll"}, imports
+    # Every function the standard's fmi2Functions.h declares (44), and none of ours.
+    expected = fmi_function_names("2.0")
+    assert len(expected) == 44
+    assert sorted(exports) == sorted(expected)
+
+
+def _cli(args, env=None):
+    import os
+    return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], capture_output=True,
+                          text=True, env={**os.environ, **(env or {})}, timeout=300)
+
+
+def test_asked_platform_without_its_compiler_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "out"
+    proc = _cli(["build", "--native", "--platforms", "linux64,win64", "--out", str(out)],
+                env={"CC_WIN64": "no-such-mingw-gcc"})
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert f"apt-get install {MINGW}" in proc.stderr and "win64" in proc.stderr
+    assert not out.exists()          # refused before anything was built
+
+
+def test_unknown_platform_and_platforms_without_native_are_refused(tmp_path):
+    proc = _cli(["build", "--native", "--platforms", "linux64,darwin64", "--out",
+                 str(tmp_path / "o")])
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "darwin64" in proc.stderr and "linux64, win64" in proc.stderr
+    proc = _cli(["build", "--platforms", "win64", "--out", str(tmp_path / "p")])
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--native" in proc.stderr
+    assert not (tmp_path / "o").exists() and not (tmp_path / "p").exists()
+
+
+def test_without_the_cross_compiler_the_build_says_once_it_is_linux_only(
+        tmp_path, monkeypatch, capsys, request):
+    from scenarios.packaging.native import cli_build_native
+    monkeypatch.setenv("CC_WIN64", "no-such-mingw-gcc")
+    cache = request.config.cache.mkdir("wacrobot-native") if request.config.cache else None
+    assert cli_build_native(tmp_path, cache_dir=cache) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "linux64 binaries only" in err and MINGW in err, err
+    for name in NAMES:
+        with zipfile.ZipFile(tmp_path / f"{name}.fmu") as zf:
+            assert [n for n in zf.namelist() if n.startswith("binaries/")] == [
+                f"binaries/linux64/{name}.so"]
+
+
+@needs_mingw
+def test_asked_platforms_are_exactly_what_the_fmus_carry(tmp_path, request):
+    from scenarios.packaging.native import build_native_fmu
+    cache = request.config.cache.mkdir("wacrobot-native") if request.config.cache else None
+    fmu = build_native_fmu("WAcrobotReference", tmp_path, cache_dir=cache, platforms=("win64",))
+    with zipfile.ZipFile(fmu) as zf:
+        assert [n for n in zf.namelist() if n.startswith("binaries/")] == [
+            "binaries/win64/WAcrobotReference.dll"]
+
+
+def test_fmi3_folders_are_the_standards_names():
+    assert [binary_folder(p, "3.0") for p in ("linux64", "win64")] == ["x86_64-linux",
+                                                                        "x86_64-windows"]
+    assert [binary_folder(p, "2.0") for p in ("linux64", "win64")] == ["linux64", "win64"]
