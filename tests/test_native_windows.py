@@ -13,8 +13,12 @@ import zipfile
 import pytest
 
 from scenarios.packaging.native import NATIVE_MODELS
-from scenarios.packaging.platforms import (PLATFORMS, available_platforms, binary_folder,
-                                           fmi_function_names)
+from scenarios.packaging.platforms import (
+    PLATFORMS,
+    available_platforms,
+    binary_folder,
+    fmi_function_names,
+)
 
 NAMES = tuple(NATIVE_MODELS)
 MINGW = PLATFORMS["win64"].package
@@ -34,8 +38,9 @@ def pe_tables(data: bytes) -> tuple:
     opt = pe + 24
     assert struct.unpack_from("<H", data, opt)[0] == 0x20B, "not PE32+ (64-bit)"
     export_rva, _, import_rva, _ = struct.unpack_from("<IIII", data, opt + 112)
+    # Each: VirtualSize, VirtualAddress, SizeOfRawData, PointerToRawData.
     sections = [struct.unpack_from("<IIII", data, opt + opt_size + 40 * k + 8)
-                for k in range(n_sections)]          # VirtualSize, VirtualAddress, raw size, raw ptr
+                for k in range(n_sections)]
 
     def offset(rva):
         for vsize, vaddr, rsize, rptr in sections:

@@ -13,8 +13,13 @@ import zipfile
 from pathlib import Path
 
 from . import stale_fmus
-from .platforms import (PLATFORMS, CompilerMissing, binary_folder, check_windows_dll,
-                        resolve_platforms)
+from .platforms import (
+    PLATFORMS,
+    CompilerMissing,
+    binary_folder,
+    check_windows_dll,
+    resolve_platforms,
+)
 from .platforms import find_compiler as _find_compiler
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "CompilerMissing", "parse_platforms",
-           "find_compiler", "available_platforms", "resolve_platforms", "binary_folder", "dll_imports_exports",
-           "check_windows_dll", "fmi_function_names", "WINDOWS_SYSTEM_DLLS"]
+           "find_compiler", "available_platforms", "resolve_platforms", "binary_folder",
+           "dll_imports_exports", "check_windows_dll", "fmi_function_names",
+           "WINDOWS_SYSTEM_DLLS"]
 
 
 class CompilerMissing(RuntimeError):
