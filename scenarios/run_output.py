@@ -37,6 +37,7 @@ import re
 import shutil
 import signal
 from pathlib import Path
+from plant.errors import WAcrobotError
 
 __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
            "check_name", "inside", "prepare_output_folder", "prepare_run_folder",
@@ -65,7 +66,7 @@ RESERVED_NAMES = frozenset(
     + tuple(f"{d}{i}" for d in ("COM", "LPT") for i in range(10)))
 
 
-class OutputError(Exception):
+class OutputError(WAcrobotError):
     """The output folder cannot be used (the message is one line for the user)."""
 
 
