@@ -37,6 +37,7 @@ import re
 import shutil
 import signal
 from pathlib import Path
+
 from plant.errors import WAcrobotError
 
 __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
@@ -236,7 +237,7 @@ def _temporary_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.tmp-{os.getpid()}")
 
 
-def run_rules(names=()) -> "FolderRules":
+def run_rules(names=()) -> FolderRules:
     """The :class:`FolderRules` of ``wacrobot run`` writing the scenarios ``names``."""
     return FolderRules("wacrobot run", names=RUN_FILES, folders=names)
 
@@ -374,7 +375,7 @@ class OutputLock:
                 os.close(fd)
                 raise
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {self.command}\n".encode("utf-8"), 0)
+        os.pwrite(fd, f"{os.getpid()} {self.command}\n".encode(), 0)
         self._fd = fd
         _remove_leftovers(self.out)
         if self.rules is not None:

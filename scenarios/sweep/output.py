@@ -25,12 +25,21 @@ import json
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..run_output import (SWEEP_STATE_FILE, FolderRules, OutputLock, check_out_argument, inside,
-                          prepare_output_folder, run_result_marks, write_text_atomic)
+from plant.errors import WAcrobotError
+
+from ..run_output import (
+    SWEEP_STATE_FILE,
+    FolderRules,
+    OutputLock,
+    check_out_argument,
+    inside,
+    prepare_output_folder,
+    run_result_marks,
+    write_text_atomic,
+)
 from .spec import Sweep
 from .table import TableError, columns_for, format_value, read_rows
 from .worker import STATUSES
-from plant.errors import WAcrobotError
 
 __all__ = ["SweepStateError", "SAMPLES_FILE", "STATE_FILE", "SUMMARY_FILE", "FIGURE_FILES",
            "SWEEP_FILES", "open_sweep_folder", "sweep_output", "check_folder", "sweep_state",

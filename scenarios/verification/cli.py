@@ -127,12 +127,9 @@ def _cli_verify(args) -> int:
 
 
 def _cli_make_reference(args) -> int:
-    from .cases import CaseError
-    from .make_reference import ReferenceUnavailable, make_reference
-
     from ..run_output import FolderRules, OutputError, OutputLock, prepare_output_folder
-    from .cases import _read_json, load_case
-    from .make_reference import prepare_case
+    from .cases import CaseError, _read_json, load_case
+    from .make_reference import ReferenceUnavailable, make_reference, prepare_case
 
     for definition in args.definitions:
         if not Path(definition).is_file():

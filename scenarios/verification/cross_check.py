@@ -218,8 +218,9 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         A missing or unreadable FMU, not a plant FMU, no binary for the platform, or an
         experiment that does not divide into whole steps.
     """
-    import fmpy
     import zipfile
+
+    import fmpy
 
     from .make_reference import lagrangian_model, prepare_case, reference_trace
 
