@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "scenarios.manifold",
     "scenarios.interop.ssp",
     "scenarios.interop.cosim_check",
+    "scenarios.packaging.closed_loop",
     "scenarios.stability",
     "scenarios.sweep.cli",
 )

@@ -27,7 +27,7 @@ from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLoc
 from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
-__all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
+__all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu", "run_and_save", "main_run",
            "PLANT", "CONTROLLER", "DEFAULT_OUT", "DEFAULT_FMU_DIR"]
 
 PLANT, CONTROLLER = "WAcrobotPlant", "WAcrobotController"
@@ -100,6 +100,12 @@ def result_columns(scenario) -> tuple:
     return RESULT_COLUMNS + (PLAN_COLUMNS if scenario.mode == "dynamic" else ())
 
 
+def recorded_signals(scenario) -> list:
+    """``(column, "instance.variable")`` of every recorded column after ``time``: what the
+    master records and what the closed-loop FMU outputs (one home for both)."""
+    return [(col, RECORD.get(col, f"controller.{col}")) for col in result_columns(scenario)[1:]]
+
+
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     """The :class:`Master` of ``scenario``: controller then plant (the Gauss-Seidel order).
 
@@ -112,9 +118,9 @@ def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     fmus = [FMUSpec("controller", str(fmu_paths[CONTROLLER]), scenario.controller_start_values()),
             FMUSpec("plant", str(fmu_paths[PLANT]), scenario.plant_start_values())]
     columns = result_columns(scenario)
-    record = [(col, RECORD.get(col, f"controller.{col}")) for col in columns[1:]]
     external = REFERENCE_INPUTS + columns[len(RESULT_COLUMNS):]
-    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external], record,
+    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external],
+                  recorded_signals(scenario),
                   step_size=step, start_time=scenario.start_time, stop_time=scenario.stop_time,
                   coupling=coupling, stable_step_limit=known_step_limit(scenario, coupling))
 

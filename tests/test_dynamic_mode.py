@@ -319,12 +319,12 @@ def test_reference_fmu_plays_a_plan_table_interpolating_and_across_fmu_states(
     from fmpy.fmi2 import FMU2Slave
 
     from scenarios.engine.fmu_log import FmuLog
-    from scenarios.interop.ssp import PLAN_NAMES, _with_plan
+    from scenarios.interop.ssp import PLAN_NAMES, reference_with_plan
 
     fmus = request.getfixturevalue("fmu_dir" if flavour == "pythonfmu" else "native_fmu_dir")
     times = np.array([0.0, 0.1, 0.3])
     table = np.array([np.arange(8) + 1.0, 10.0 * (np.arange(8) + 1.0), -np.arange(8) - 1.0])
-    path = _with_plan(fmus / "WAcrobotReference.fmu", tmp_path, times, table)
+    path = reference_with_plan(fmus / "WAcrobotReference.fmu", tmp_path, times, table)
     md = read_model_description(str(path))
     var = {v.name: v.valueReference for v in md.modelVariables}
     log = FmuLog()

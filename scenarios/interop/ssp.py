@@ -37,7 +37,8 @@ from xml.etree.ElementTree import Element, SubElement, register_namespace, tostr
 from plant import STATE_NAMES
 
 __all__ = ["NAMESPACES", "INSTANCES", "DEFAULT_OUT", "system_structure", "ssd_text",
-           "export_ssp", "reference_start_values", "component_start_values", "connections"]
+           "export_ssp", "reference_start_values", "reference_with_plan",
+           "component_start_values", "connections"]
 
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -261,7 +262,7 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         for name, model in INSTANCES.items():
             check_fmu(paths[name], model)   # ValueError naming the broken FMU
         if plan is not None:
-            paths["reference"] = _with_plan(paths["reference"], Path(tmp) / "planned",
+            paths["reference"] = reference_with_plan(paths["reference"], Path(tmp) / "planned",
                                             scenario.times(), plan_table(scenario, plan))
         root = system_structure(scenario, paths)
         try:
@@ -282,7 +283,7 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     return out
 
 
-def _with_plan(fmu, folder: Path, times, table) -> Path:
+def reference_with_plan(fmu, folder: Path, times, table) -> Path:
     """A copy of the reference FMU ``fmu`` in ``folder`` with the plan table as a resource."""
     import io
 

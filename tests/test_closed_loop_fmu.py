@@ -1,0 +1,279 @@
+"""``wacrobot export-closed-loop``: the native reference, controller and plant in one FMU (FMPy's
+container). It validates, equals our master's Jacobi run, takes its parameters, runs in a plain
+C host with no Python, and the container's measured traps stay guarded."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plant import STATE_NAMES
+
+#: Equality with the master's Jacobi run (the issue's bound; measured ~1e-13).
+TOLERANCE = 1e-9
+
+
+def _simulate(fmu, **kwargs):
+    from fmpy import read_model_description, simulate_fmu
+
+    step = float(read_model_description(str(fmu)).defaultExperiment.stepSize)
+    return simulate_fmu(str(fmu), output_interval=kwargs.pop("output_interval", step), **kwargs)
+
+
+def _export_and_run(scenario, native_fmu_dir, folder):
+    """(closed-loop FMU, its fmpy result, the master's Jacobi run) of ``scenario``."""
+    from scenarios.packaging.closed_loop import export_closed_loop
+    from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
+
+    fmu = export_closed_loop(scenario, folder / f"{scenario.name}.fmu", native_fmu_dir)
+    master = run_scenario_fmu(scenario, {PLANT: native_fmu_dir / f"{PLANT}.fmu",
+                                         CONTROLLER: native_fmu_dir / f"{CONTROLLER}.fmu"},
+                              coupling="jacobi")
+    assert master.ok, master.error
+    return fmu, _simulate(fmu), master
+
+
+@pytest.fixture(scope="module")
+def wheels(native_fmu_dir, tmp_path_factory):
+    """(scenario, closed-loop FMU, its fmpy result, the master's Jacobi run) of
+    `wheels-and-arm`: every signal moves (wheels, tracked arm, calculated second arm)."""
+    from scenarios.spec import load_scenario
+
+    scenario = load_scenario("wheels-and-arm")
+    return (scenario, *_export_and_run(scenario, native_fmu_dir,
+                                       tmp_path_factory.mktemp("cl")))
+
+
+def _max_differences(result, master):
+    """Largest |closed loop - master| per recorded column, rows aligned as libcosim's samples
+    (:func:`scenarios.interop.cosim_check.compare_with_master`): the container is Jacobi like
+    libcosim, reading every output after the step. The plant's and reference's values are at
+    t_k in both; the torques are the plant's inputs (the master's last row holds those of the
+    last step); the controller's calculated references and tau2_eq in row k + 1 are those it
+    computed from the inputs at t_k (the master's row k). The plan is sampled like the states."""
+    from scenarios.interop.cosim_check import compare_with_master
+
+    samples = {name: np.asarray(result[name]) for name in result.dtype.names}
+    diffs = compare_with_master(samples, master.columns, master.data)
+    for name in set(master.columns) - set(diffs) - {"time"}:
+        diffs[name] = float(np.max(np.abs(samples[name] - master.column(name))))
+    return diffs
+
+
+def test_closed_loop_fmu_validates(wheels):
+    from fmpy.validation import validate_fmu
+
+    _, fmu, _, _ = wheels
+    assert validate_fmu(str(fmu)) == []
+
+
+def test_closed_loop_equals_master_jacobi_in_every_signal(wheels):
+    from scenarios.runner import result_columns
+
+    scenario, _, result, master = wheels
+    assert set(result_columns(scenario)) <= set(result.dtype.names)
+    assert np.array_equal(result["time"], master.column("time"))
+    diffs = _max_differences(result, master)
+    assert set(diffs) == set(result_columns(scenario)[1:])
+    assert max(diffs.values()) <= TOLERANCE, diffs
+    # Not trivially equal: the wheels moved 1.6 m, the arm 0.8 rad, the torques were not zero.
+    assert result["x"][-1] == pytest.approx(1.6, abs=1e-3)
+    assert result["theta2"][-1] == pytest.approx(0.8, abs=1e-3)
+    assert np.ptp(result["theta3_abs_ref"]) > 0.1 and np.max(np.abs(result["tau1"])) > 1e-3
+
+
+def test_dynamic_mode_carries_its_plan(native_fmu_dir, tmp_path):
+    """The dynamic mode's plan travels in the reference part: the closed loop starts at the
+    plan's start (pre-actuation) and equals the master's Jacobi run, plan columns included."""
+    from fmpy import read_model_description
+
+    from scenarios.dynamic import PLAN_COLUMNS, prepare
+    from scenarios.spec import load_scenario
+
+    scenario = load_scenario("wheels-and-arm").with_overrides(mode="dynamic")
+    fmu, result, master = _export_and_run(scenario, native_fmu_dir, tmp_path)
+    start = prepare(scenario)[0].start_time
+    assert start < 0 and result["time"][0] == start
+    diffs = _max_differences(result, master)
+    assert set(PLAN_COLUMNS) <= set(diffs)
+    assert max(diffs.values()) <= TOLERANCE, diffs
+    assert np.ptp(result["tau1_ff"]) > 1e-3
+    md = read_model_description(str(fmu))
+    variables = {v.name: v for v in md.modelVariables}
+    assert int(variables["mode"].start) == 2 and variables["mode"].variability == "constant"
+    # What the plan was computed from is a constant; the plant's parameters stay tunable.
+    assert variables["wheel_end"].variability == "constant"
+    assert variables["plant.m1"].causality == "parameter"
+
+
+def test_interface_has_units_descriptions_and_the_scenario_values(wheels):
+    from fmpy import read_model_description
+
+    from scenarios.interop.ssp import component_start_values
+
+    scenario, fmu, _, _ = wheels
+    md = read_model_description(str(fmu))
+    variables = {v.name: v for v in md.modelVariables}
+    assert [v.name for v in md.modelVariables][0] == "time"
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real" and v.name != "time":
+            assert v.unit, v.name
+    starts = component_start_values(scenario)
+    for name, value in starts["reference"].items():
+        assert float(variables[name].start) == pytest.approx(value, abs=0), name
+    assert int(variables["tracked_arm"].start) == scenario.tracked_arm
+    for n, value in zip(STATE_NAMES, scenario.initial_state):
+        assert float(variables[f"{n}_start"].start) == float(value)
+    assert {"plant.m1", "controller.m1", "controller.Q1", "plant.wheel_reaction"} <= set(variables)
+    assert float(md.defaultExperiment.stepSize) == scenario.step
+    assert float(md.defaultExperiment.stopTime) == scenario.stop_time
+
+
+def test_a_parameter_set_on_the_closed_loop_takes_effect(wheels):
+    """wheel_end = 0.8 m instead of 1.6 m: the wheels stop at 0.8 m (the container hands the
+    parameter to the reference part, the controller tracks it)."""
+    _, fmu, _, _ = wheels
+    result = _simulate(fmu, start_values={"wheel_end": 0.8})
+    assert result["x_ref"][-1] == pytest.approx(0.8, abs=1e-12)
+    assert result["x"][-1] == pytest.approx(0.8, abs=1e-3)
+
+
+from test_native_c_host import host  # noqa: E402,F401  (the compiled C host fixture)
+
+
+def test_c_host_runs_the_closed_loop_without_python(wheels, host, tmp_path):
+    """The plain C host of the native tests loads the one FMU (the container, and through it the
+    three native parts) with an empty environment, and ends where fmpy's run ends."""
+    from fmpy import extract, read_model_description
+
+    _, fmu, result, _ = wheels
+    md = read_model_description(str(fmu))
+    unzip = Path(extract(str(fmu), unzipdir=str(tmp_path / "cl")))
+    so = unzip / "binaries" / "linux64" / "container_fmu.so"
+    by_name = {v.name: v for v in md.modelVariables}
+    lines = [f"fmu {so} container_fmu {md.guid} {(unzip / 'resources').as_uri()}/"]
+    lines += [f"record 0 {by_name[n].valueReference} {n}" for n in STATE_NAMES + ("x",)]
+    lines.append(f"experiment {md.defaultExperiment.startTime} {md.defaultExperiment.stopTime} "
+                 f"{md.defaultExperiment.stepSize}")
+    config = tmp_path / "closed_loop.cfg"
+    config.write_text("\n".join(lines) + "\n")
+    proc = subprocess.run([str(host), str(config)], capture_output=True, text=True, timeout=120,
+                          env={})
+    assert proc.returncode == 0, proc.stderr
+    got = {k: float(v) for k, v in (line.split() for line in proc.stdout.splitlines())}
+    assert got.pop("libpython_mapped") == 0
+    for n in STATE_NAMES + ("x",):
+        assert got[n] == pytest.approx(result[n][-1], abs=TOLERANCE), n
+
+
+# -- the container's traps (docs/importing.md, scenarios/packaging/closed_loop.py) --------------
+def _container_files(fmu):
+    with zipfile.ZipFile(fmu) as z:
+        return json.loads(z.read("resources/container.json")), z.namelist()
+
+
+def test_container_configuration_avoids_the_measured_traps(wheels, tmp_path):
+    from fmpy import extract, read_model_description
+
+    _, fmu, _, _ = wheels
+    config, names = _container_files(fmu)
+    # FMI 3.0 type names, also between FMI 2.0 parts ("Real" fails to instantiate).
+    assert {c["variableType"] for c in config["connections"]} <= {"Float64", "Int32", "Boolean"}
+    assert {v["variableType"] for v in config["variables"]} <= {"Float64", "Int32", "Boolean"}
+    # parallelDoStep=True aborts the host process (fmpy 0.3.32).
+    assert config["parallelDoStep"] is False
+    # The container gives its variable i the value reference i + 1 (0 is time): the model
+    # description must map the same name to the same part variable, or values come out of the
+    # wrong part variable silently.
+    md = read_model_description(str(fmu))
+    assert md.modelVariables[0].name == "time" and md.modelVariables[0].valueReference == 0
+    unzip = Path(extract(str(fmu), unzipdir=str(tmp_path / "u")))
+    part_names = [{v.valueReference: v.name for v in read_model_description(
+        str(unzip / "resources" / c["path"] / "modelDescription.xml")).modelVariables}
+        for c in config["components"]]
+    assert len(config["variables"]) == len(md.modelVariables) - 1
+    for v in md.modelVariables[1:]:
+        entry = config["variables"][v.valueReference - 1]
+        for component, vr in entry["mappings"]:
+            assert part_names[component][vr] == v.name.split(".")[-1], v.name
+    assert "Container.zip" not in names   # fmpy archives its own empty zip; we drop it
+
+
+def test_communication_step_must_be_a_whole_multiple_of_the_internal_step(wheels):
+    """1.5 internal steps per communication step: the container's doStep returns an error."""
+    from fmpy.fmi1 import FMICallException
+
+    _, fmu, _, _ = wheels
+    with pytest.raises(FMICallException, match="fmi2DoStep failed"):
+        _simulate(fmu, output_interval=1.5e-3, stop_time=0.01)
+
+
+def test_two_internal_steps_per_communication_step_give_every_other_row(wheels):
+    _, fmu, result, _ = wheels
+    coarse = _simulate(fmu, output_interval=2e-3, stop_time=1.0)
+    assert np.allclose(coarse["theta2"], result["theta2"][:1001:2], atol=0, rtol=0)
+
+
+def test_fmpy_is_the_proven_version_and_pyproject_pins_it():
+    import tomllib
+
+    import fmpy
+
+    from scenarios.packaging.closed_loop import PROVEN_FMPY
+
+    assert fmpy.__version__ in PROVEN_FMPY
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    deps = tomllib.loads(pyproject.read_text(encoding="utf-8"))["project"]["dependencies"]
+    assert [d for d in deps if d.startswith("fmpy")] == [f"fmpy=={v}" for v in PROVEN_FMPY]
+
+
+# -- the command ----------------------------------------------------------------------------------
+def test_pythonfmu_parts_are_refused_in_one_line(fmu_dir, tmp_path, capsys):
+    from scenarios.cli import main
+
+    parts = tmp_path / "pythonfmu"
+    parts.mkdir()
+    for model in ("WAcrobotPlant", "WAcrobotController", "WAcrobotReference"):
+        shutil.copy(fmu_dir / f"{model}.fmu", parts / f"{model}.fmu")   # newer than the sources
+    out = tmp_path / "out" / "loop.fmu"
+    code = main(["export-closed-loop", "wheels", "--fmu-dir", str(parts), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "hosts without Python" in err[0] and "PythonFMU" in err[0], err
+    assert not out.exists()
+
+
+def test_export_keeps_the_other_files_of_the_output_folder(native_fmu_dir, tmp_path, capsys):
+    """create_container_fmu empties its work folder: the user's folder must never be it."""
+    from scenarios.cli import main
+
+    keep = tmp_path / "notes.txt"
+    keep.write_text("mine")
+    code = main(["export-closed-loop", "arm", "--fmu-dir", str(native_fmu_dir), "--out",
+                 str(tmp_path / "arm.fmu")])
+    assert code == 0, capsys.readouterr().err
+    assert keep.read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.fmu", "notes.txt"]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--out", "{tmp}"], "is a folder"),
+    (["--step", "0.0007"], "step"),
+    (["--fmi-version", "4"], "invalid choice"),
+])
+def test_bad_input_is_one_line_and_exit_2(native_fmu_dir, tmp_path, capsys, args, words):
+    from scenarios.cli import main
+
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    try:
+        code = main(["export-closed-loop", "wheels", "--fmu-dir", str(native_fmu_dir), *args])
+    except SystemExit as exc:   # argparse's own usage errors
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and words in err[0], err
