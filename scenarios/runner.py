@@ -29,7 +29,8 @@ from controller.modes import mode_named
 
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
-__all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu", "run_and_save", "main_run",
+__all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
+           "run_and_save", "main_run",
            "PLANT", "CONTROLLER", "DEFAULT_OUT", "DEFAULT_FMU_DIR"]
 
 PLANT, CONTROLLER = "WAcrobotPlant", "WAcrobotController"

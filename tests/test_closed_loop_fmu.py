@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_native_c_host as native_c_host
 
 from plant import STATE_NAMES
 
@@ -144,10 +145,11 @@ def test_a_parameter_set_on_the_closed_loop_takes_effect(wheels):
     assert result["x"][-1] == pytest.approx(0.8, abs=1e-3)
 
 
-from test_native_c_host import host  # noqa: E402,F401  (the compiled C host fixture)
+#: The plain C host of the native tests, compiled once per module.
+c_host = native_c_host.host
 
 
-def test_c_host_runs_the_closed_loop_without_python(wheels, host, tmp_path):
+def test_c_host_runs_the_closed_loop_without_python(wheels, c_host, tmp_path):
     """The plain C host of the native tests loads the one FMU (the container, and through it the
     three native parts) with an empty environment, and ends where fmpy's run ends."""
     from fmpy import extract, read_model_description
@@ -163,7 +165,7 @@ def test_c_host_runs_the_closed_loop_without_python(wheels, host, tmp_path):
                  f"{md.defaultExperiment.stepSize}")
     config = tmp_path / "closed_loop.cfg"
     config.write_text("\n".join(lines) + "\n")
-    proc = subprocess.run([str(host), str(config)], capture_output=True, text=True, timeout=120,
+    proc = subprocess.run([str(c_host), str(config)], capture_output=True, text=True, timeout=120,
                           env={})
     assert proc.returncode == 0, proc.stderr
     got = {k: float(v) for k, v in (line.split() for line in proc.stdout.splitlines())}

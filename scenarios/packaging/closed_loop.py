@@ -181,8 +181,13 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
     """
     from fmpy import read_model_description
     from fmpy.container_fmu.config import Component, Configuration, Connection
-    from fmpy.model_description import (CoSimulation, DefaultExperiment, ModelDescription,
-                                        ModelVariable, Unknown)
+    from fmpy.model_description import (
+        CoSimulation,
+        DefaultExperiment,
+        ModelDescription,
+        ModelVariable,
+        Unknown,
+    )
 
     from scenarios.interop.ssp import connections
 
