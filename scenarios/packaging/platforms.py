@@ -13,13 +13,15 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 __all__ = ["Platform", "PLATFORMS", "DEFAULT_PLATFORMS", "CompilerMissing", "parse_platforms",
            "find_compiler", "available_platforms", "resolve_platforms", "binary_folder",
            "dll_imports_exports", "check_windows_dll", "fmi_function_names",
            "WINDOWS_SYSTEM_DLLS"]
 
 
-class CompilerMissing(RuntimeError):
+class CompilerMissing(WAcrobotError, RuntimeError):
     """No C compiler for a platform: the message says what to install."""
 
 
