@@ -50,6 +50,8 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 __all__ = ["DEFAULT_OUT", "PROVEN_FMPY", "FMI_VERSIONS", "ClosedLoopError", "Signal",
            "interface", "container_configuration", "export_closed_loop", "register"]
 
@@ -65,7 +67,7 @@ _TASK_PARAMETERS = {"controller": ("tracked_arm",)}
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 
 
-class ClosedLoopError(ValueError):
+class ClosedLoopError(WAcrobotError, ValueError):
     """The closed loop cannot be exported (bad input: a pythonfmu part, a bad step ...)."""
 
 
