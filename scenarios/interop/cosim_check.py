@@ -34,6 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.modes import MODE_VALUES
+from plant.errors import WAcrobotError
+
 __all__ = ["run_libcosim", "compare_with_master", "cosim_check", "CosimCheckReport",
            "SIGNALS", "DEFAULT_TOLERANCE", "LibcosimError"]
 
@@ -66,7 +69,7 @@ SIGNALS = {
 }
 
 
-class LibcosimError(RuntimeError):
+class LibcosimError(WAcrobotError, RuntimeError):
     """libcosim could not load or run the system."""
 
 
@@ -291,7 +294,7 @@ def register(subparsers):
                    help="use this exported .ssp (default: export the scenario to a temporary one)")
     p.add_argument("--fmu-dir", help="export the FMUs in this folder (default: pythonfmu FMUs "
                                      "freshly built in a temporary folder)")
-    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
+    p.add_argument("--mode", choices=tuple(MODE_VALUES), default=None,
                    help="controller mode (default: the scenario's)")
     p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
                    help="dynamic mode: pre-actuation time [s] (default: the planner's)")
