@@ -89,7 +89,8 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args(argv)
     print(f"load average before: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print("| rows | file [MB] | savetxt [s] | block writer [s] | savetxt / block | bytes identical |")
+    print("| rows | file [MB] | savetxt [s] | block writer [s] | savetxt / block "
+          "| bytes identical |")
     print("|---|---|---|---|---|---|")
     for r in measure(args.rounds):
         print(f"| {r['case']}: {r['rows']} | {r['megabytes']:.1f} | {r['savetxt']:.3f} | "

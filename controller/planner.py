@@ -443,7 +443,7 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
         slope = ((_rest_internal(tracked_arm, s + ds, params) - _rest_internal(
             tracked_arm, s, params)) / ds) if ds else 0.0
         guess[2 * i + 1] = slope * sd
-    from scipy.integrate import solve_bvp   # only the dynamic mode plans: not at import
+    from scipy.integrate import solve_bvp  # only the dynamic mode plans: not at import
 
     try:
         sol = solve_bvp(fun, bc, tau, guess, fun_jac=fun_jac, tol=tol, max_nodes=5000)

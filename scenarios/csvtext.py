@@ -22,6 +22,8 @@ import numpy as np
 
 __all__ = ["format_rows", "decimal_times", "savetxt_rows"]
 
+#: How every value is written (savetxt's ``fmt``): 17 significant digits round-trip a double.
+VALUE_FORMAT = "%.17g"
 #: Largest 10^digits for which :func:`decimal_times` tabulates the fractional parts.
 _MAX_TABLE = 10 ** 6
 
@@ -73,7 +75,7 @@ def format_rows(block, first=None, previous=None) -> tuple[str, object]:
         np.logical_and(changed[:-1], ~changed[1:], out=starts[:-1])
         start_values = a[starts].tolist()
         texts = np.array((list(previous[1]) if carried else [""] * m)
-                         + ["%.17g" % v for v in start_values], dtype=object)
+                         + [VALUE_FORMAT % v for v in start_values], dtype=object)
         # Index into `texts` of the run each cell belongs to (-1: none, the cell is fresh).
         start_rank = np.cumsum(starts.ravel()).reshape(n, m) - 1 + m
         owner = np.where(starts, start_rank, -1)
@@ -90,14 +92,14 @@ def format_rows(block, first=None, previous=None) -> tuple[str, object]:
     formats = {}
     for key, row in zip(keys, fresh):
         if key not in formats:
-            formats[key] = ",".join(["%.17g" if c else "%s" for c in row.tolist()])
+            formats[key] = ",".join([VALUE_FORMAT if c else "%s" for c in row.tolist()])
     rows = cells.tolist()
     if first is None:
         lines = [formats[k] % tuple(r) for k, r in zip(keys, rows)]
     else:
         lines = [f"{t},{formats[k] % tuple(r)}" for t, k, r in zip(first, keys, rows)]
     last = rows[-1]
-    last_texts = [v if isinstance(v, str) else "%.17g" % v for v in last]
+    last_texts = [v if isinstance(v, str) else VALUE_FORMAT % v for v in last]
     return "\n".join(lines) + "\n", (bits[-1].copy(), last_texts)
 
 
