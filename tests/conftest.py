@@ -1,7 +1,8 @@
 """Shared pytest fixtures.
 
-``fmu_dir`` builds every FMU registered in :data:`scenarios.packaging.build.FMU_SCRIPTS` once per test session
-into a temporary folder, so tests never depend on a stale ``build/fmu`` of the work tree.
+``fmu_dir`` builds every FMU registered in :data:`scenarios.packaging.build.FMU_SCRIPTS` once
+per test session into a temporary folder, so tests never depend on a stale ``build/fmu`` of the
+work tree.
 """
 from __future__ import annotations
 
@@ -58,7 +59,8 @@ def plant_unzip_dir(plant_fmu, tmp_path_factory) -> Path:
 @pytest.fixture
 def open_plant(plant_fmu, plant_unzip_dir):
     """Factory ``open_plant(initial, parameters=None, log=None)``: an initialised
-    :class:`scenarios.verification.plants.FmuPlant` with logging on; all are closed after the test."""
+    :class:`scenarios.verification.plants.FmuPlant` with logging on; all are closed after the
+    test."""
     from scenarios.engine.fmu_log import FmuLog
     from scenarios.verification.plants import FmuPlant
 
@@ -84,6 +86,19 @@ def native_fmu_dir(tmp_path_factory, request) -> Path:
     out = tmp_path_factory.mktemp("fmu_native")
     cache = getattr(request.config, "cache", None)   # None with -p no:cacheprovider
     build_native_fmus(out, cache_dir=cache.mkdir("wacrobot-native") if cache else None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def native_fmi3_fmu_dir(tmp_path_factory, request) -> Path:
+    """Folder holding the three native FMUs built as FMI 3.0 FMUs (same model sources, the
+    FMI 3.0 shim; compiled once, binaries cached like ``native_fmu_dir``'s)."""
+    from scenarios.packaging.native import build_native_fmus
+
+    out = tmp_path_factory.mktemp("fmu_native_fmi3")
+    cache = getattr(request.config, "cache", None)
+    build_native_fmus(out, cache_dir=cache.mkdir("wacrobot-native") if cache else None,
+                      fmi_version=3)
     return out
 
 

@@ -58,8 +58,12 @@ class FmuLog:
 
     def __init__(self, echo=None):
         from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         self.records: list = []
         self.echo = echo
@@ -70,11 +74,25 @@ class FmuLog:
         _KEEP_ALIVE.append(callbacks)
         self.callbacks = callbacks
 
+    def fmi3_callback(self, instance: str):
+        """An ``fmi3LogMessageCallback`` that records into this log as ``instance`` (FMI 3.0's
+        logger has no instance-name argument). Pass it as ``logMessage`` at instantiation."""
+        from fmpy.fmi3 import fmi3LogMessageCallback
+
+        def log(env, status, category, message):
+            self._record(instance, status, category, _text(message))
+
+        callback = fmi3LogMessageCallback(log)
+        _KEEP_ALIVE.append(callback)
+        return callback
+
     def _log(self, env, instance_name, status, category, message):
+        # FMI 2.0 messages are format strings: a literal '%' arrives as '%%'.
+        self._record(_text(instance_name), status, category, _text(message).replace("%%", "%"))
+
+    def _record(self, instance, status, category, text):
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
-        # pythonfmu's messages are format strings: a literal '%' arrives as '%%'.
-        text = _text(message).replace("%%", "%")
-        record = LogRecord(_text(instance_name), label, _text(category), text)
+        record = LogRecord(instance, label, _text(category), text)
         self.records.append(record)
         if self.echo is not None and status >= 1:
             print(f"[{label.upper()}] {record.instance}: {text}", file=self.echo)

@@ -21,7 +21,6 @@ from pathlib import Path
 from pythonfmu import FmuBuilder
 
 import plant
-
 from fmu_src.runtime.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE, build_fingerprint
 
 from . import PackagingError
@@ -34,7 +33,8 @@ DEFAULT_OUT = Path("build") / "fmu"
 #: model identifier -> (slave script, packages bundled beside it).
 FMU_SCRIPTS = {
     "WAcrobotPlant": (SLAVES / "wacrobot_plant_fmu.py", ("plant", "fmu_src")),
-    "WAcrobotController": (SLAVES / "wacrobot_controller_fmu.py", ("plant", "controller", "fmu_src")),
+    "WAcrobotController": (SLAVES / "wacrobot_controller_fmu.py",
+                           ("plant", "controller", "fmu_src")),
     "WAcrobotReference": (SLAVES / "wacrobot_reference_fmu.py", ("controller", "plant", "fmu_src")),
 }
 
@@ -140,7 +140,8 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
         if unknown:
             raise ValueError(f"unknown FMU(s) {sorted(unknown)}; known: {sorted(FMU_SCRIPTS)}")
     wanted = [n for n in FMU_SCRIPTS if names is None or n in names]
-    missing = [f"{n} ({FMU_SCRIPTS[n][0]})" for n in wanted if not Path(FMU_SCRIPTS[n][0]).is_file()]
+    missing = [f"{n} ({FMU_SCRIPTS[n][0]})" for n in wanted
+               if not Path(FMU_SCRIPTS[n][0]).is_file()]
     if missing:
         raise PackagingError("slave script missing for " + ", ".join(missing)
                              + ": the installation is incomplete")
@@ -161,22 +162,33 @@ def register(subparsers):
         description="Build the three FMI 2.0 FMUs, WAcrobotPlant.fmu, WAcrobotController.fmu "
                     "and WAcrobotReference.fmu (the reference source of the SSP export): with "
                     "pythonfmu (default), or as native C FMUs (--native: ME + CS plant, no "
-                    "Python needed by the host; needs a C compiler).")
+                    "Python needed by the host; needs a C compiler; --fmi-version 3 builds them "
+                    "as FMI 3.0 FMUs).")
     p.add_argument("--native", action="store_true",
-                   help="build the native C FMUs (default folder build/fmu-native)")
+                   help="build the native C FMUs (default folder build/fmu-native, FMI 3.0: "
+                        "build/fmu-native-fmi3)")
     p.add_argument("--out", default=None,
-                   help=f"output folder (default: {DEFAULT_OUT}, or build/fmu-native with --native)")
+                   help=f"output folder (default: {DEFAULT_OUT}, or build/fmu-native with "
+                        "--native)")
     p.add_argument("--platforms", default=None, metavar="LIST",
                    help="with --native: the binaries every FMU carries, comma separated, of "
                         "linux64, win64 (FMI 3.0: x86_64-linux, x86_64-windows); default: "
                         "linux64, and win64 when the mingw-w64 cross compiler is installed")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="with --native: the FMI version of the FMUs (default 2; 3 builds into "
+                        "build/fmu-native-fmi3)")
     p.set_defaults(func=_cli_build)
 
 
 def _cli_build(args) -> int:
     if args.native:
         from .native import cli_build_native
-        return cli_build_native(args.out, args.platforms)
+        return cli_build_native(args.out, args.platforms, fmi_version=args.fmi_version or 2)
+    if args.fmi_version not in (None, 2):
+        import sys
+        print("error: --fmi-version 3 is for the native FMUs: use it with --native (the "
+              "pythonfmu FMUs are FMI 2.0 only)", file=sys.stderr)
+        return 2
     if args.platforms is not None:
         import sys
         print("error: --platforms chooses the binaries of the native FMUs: use it with --native "

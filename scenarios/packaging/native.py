@@ -25,7 +25,7 @@ from .platforms import find_compiler as _find_compiler
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
            "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native",
-           "ensure_native_fmus", "native_fmu_folder"]
+           "ensure_native_fmus", "native_fmu_folder", "FMI_VERSIONS", "DEFAULT_NATIVE_OUTS"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
@@ -103,9 +103,20 @@ def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache
 # -- packaging -----------------------------------------------------------------------------------
 DEFAULT_NATIVE_OUT = Path("build") / "fmu-native"
 
-#: The FMI 2.0 headers compiled against (shipped in each FMU's sources/ so that the FMU compiles
-#: anywhere): fmpy's copy of the Modelica Association's standard headers (BSD-2-Clause).
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: The FMI versions the native FMUs are built for (``--fmi-version``); 2 is the default.
+FMI_VERSIONS = (2, 3)
+
+#: Default output folder of each FMI version.
+DEFAULT_NATIVE_OUTS = {2: DEFAULT_NATIVE_OUT, 3: Path("build") / "fmu-native-fmi3"}
+
+#: The FMI headers compiled against, per version (shipped in each FMU's sources/ so that the FMU
+#: compiles anywhere): fmpy's copy of the Modelica Association's standard headers
+#: (BSD-2-Clause).
+FMI_HEADERS_OF = {
+    2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+    3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+}
+FMI_HEADERS = FMI_HEADERS_OF[2]
 
 #: model identifier -> (source folders under fmu_src/native, Model Exchange too?). Every .c and
 #: .h of a folder goes into the FMU; the generated equations only where the model uses them.
@@ -260,30 +271,57 @@ def _xml_bytes(root: ET.Element) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
-                     model_files=None, platforms=None) -> Path:
+def _check_fmi_version(fmi_version) -> int:
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi_version!r} is not built; known: "
+                         f"{', '.join(map(str, FMI_VERSIONS))}")
+    return int(fmi_version)
+
+
+def _descriptions(name: str, sources, fmi_version: int) -> tuple:
+    """(modelDescription.xml bytes, GUID / instantiation token, extra files under sources/).
+
+    The token hashes the sources and the description, so that a binary and a description of
+    different builds refuse each other at instantiation."""
+    from .descriptions import build_description, fmi3_model_description
+    draft = model_description(name, sources)
+    if fmi_version == 3:
+        draft = fmi3_model_description(draft, "{draft}", NATIVE_MODELS[name][1])
+    guid = _guid(name, sources, _xml_bytes(draft))
+    fmi2 = model_description(name, sources, guid)
+    if fmi_version == 2:
+        return _xml_bytes(fmi2), guid, {}
+    c_files = [p.name for p in sources if p.suffix == ".c"]
+    return (_xml_bytes(fmi3_model_description(fmi2, guid, NATIVE_MODELS[name][1])), guid,
+            {"buildDescription.xml": _xml_bytes(build_description(name, c_files))})
+
+
+def build_native_fmu(name: str, out_dir=None, cache_dir=None, model_files=None,
+                     platforms=None, fmi_version: int = 2) -> Path:
     """Build the native FMU ``name`` into ``out_dir``/``name``.fmu; return its path.
 
     ``model_files``: other model sources of the same interface (see :func:`model_sources`).
     ``platforms``: the binaries it carries (names of :data:`platforms.PLATFORMS`); default:
     Linux, and Windows when the mingw-w64 cross compiler is installed. Each Windows DLL is
     checked (:func:`platforms.check_windows_dll`) before it goes in.
+    ``fmi_version``: 2 (default; ``out_dir`` defaults to ``build/fmu-native``) or 3
+    (``build/fmu-native-fmi3``): the same model sources with the FMI 3.0 shim, an FMI 3.0
+    model description and ``sources/buildDescription.xml``.
 
     Raises
     ------
-    NativeModelMissing, CompilerMissing, RuntimeError
+    NativeModelMissing, CompilerMissing, RuntimeError, ValueError
     """
     import tempfile
 
     if name not in NATIVE_MODELS:
         raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_MODELS)}")
+    fmi_version = _check_fmi_version(fmi_version)
     targets, _ = resolve_platforms(platforms)
-    sources = model_sources(name, model_files)
-    headers = [fmi_header_dir() / h for h in FMI_HEADERS]
-    draft = _xml_bytes(model_description(name, sources))
-    guid = _guid(name, sources, draft)
-    md = _xml_bytes(model_description(name, sources, guid))
-    out_dir = Path(out_dir)
+    sources = model_sources(name, model_files, fmi_version)
+    headers = [fmi_header_dir() / h for h in FMI_HEADERS_OF[fmi_version]]
+    md, guid, extra_sources = _descriptions(name, sources, fmi_version)
+    out_dir = Path(out_dir) if out_dir is not None else DEFAULT_NATIVE_OUTS[fmi_version]
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix=f"wacrobot_native_{name}_") as tmp:
@@ -295,15 +333,17 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
         (src_dir / "wacrobot_guid.h").write_text(
             "/* GENERATED by scenarios/packaging/native.py: the GUID of this build's "
             "modelDescription.xml */\n#define WAC_GUID \"" + guid + "\"\n", encoding="utf-8")
+        for file_name, data in extra_sources.items():
+            (src_dir / file_name).write_bytes(data)
         (stage / "modelDescription.xml").write_bytes(md)
-        fmi_version = "2.0"
+        version_text = f"{fmi_version}.0"
         for platform in targets:
-            binary = (stage / "binaries" / binary_folder(platform, fmi_version)
+            binary = (stage / "binaries" / binary_folder(platform, version_text)
                       / f"{name}{PLATFORMS[platform].suffix}")
             compile_shared_library(sorted(src_dir.glob("*.c")), binary, include_dirs=[src_dir],
                                    cache_dir=cache_dir, platform=platform)
             if platform == "win64":
-                check_windows_dll(binary, fmi_version)
+                check_windows_dll(binary, version_text)
         tmp_fmu = out_dir / f".{name}.fmu.part"
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(stage.rglob("*")):
@@ -313,9 +353,10 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
     return target
 
 
-def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None, platforms=None):
+def build_native_fmus(out_dir=None, names=None, cache_dir=None, platforms=None,
+                      fmi_version: int = 2):
     """Build every native FMU whose model exists, with the binaries of ``platforms`` (default:
-    see :func:`build_native_fmu`).
+    see :func:`build_native_fmu`), for FMI ``fmi_version`` (2 or 3).
 
     Returns
     -------
@@ -328,7 +369,7 @@ def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None, pl
     for name in (names or NATIVE_MODELS):
         try:
             built[name] = build_native_fmu(name, out_dir, cache_dir=cache_dir,
-                                           platforms=platforms)
+                                           platforms=platforms, fmi_version=fmi_version)
         except NativeModelMissing as exc:
             if names is not None:
                 raise
@@ -336,19 +377,25 @@ def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None, pl
     return built, missing
 
 
-def cli_build_native(out=None, platforms=None, cache_dir=None) -> int:
-    """``wacrobot build --native [--platforms linux64,win64]``: one line per FMU; exit 2
-    without a compiler for a platform asked for (the line names the package to install).
-    ``cache_dir``: see :func:`compile_shared_library` (the tests' build cache)."""
+def cli_build_native(out=None, platforms=None, cache_dir=None, fmi_version: int = 2) -> int:
+    """``wacrobot build --native [--platforms linux64,win64] [--fmi-version 2|3]``: one line per
+    FMU; exit 2 without a compiler for a platform asked for (the line names the package to
+    install). ``cache_dir``: see :func:`compile_shared_library` (the tests' build cache)."""
     import sys
-    out = Path(out) if out else DEFAULT_NATIVE_OUT
+    try:
+        fmi_version = _check_fmi_version(fmi_version)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(out) if out else DEFAULT_NATIVE_OUTS[fmi_version]
     try:
         targets, skipped = resolve_platforms(platforms)
         if skipped:
             print(f"note: the FMUs carry {', '.join(targets)} binaries only: no compiler for "
                   + "; ".join(f"{p} (install {PLATFORMS[p].package})" for p in skipped),
                   file=sys.stderr)
-        built, missing = build_native_fmus(out, platforms=targets, cache_dir=cache_dir)
+        built, missing = build_native_fmus(out, platforms=targets, cache_dir=cache_dir,
+                                           fmi_version=fmi_version)
     except (CompilerMissing, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -357,7 +404,7 @@ def cli_build_native(out=None, platforms=None, cache_dir=None) -> int:
         print(str(exc), file=sys.stderr)
         return 1
     for name, path in built.items():
-        print(f"built {name} (native): {path}")
+        print(f"built {name} (native, FMI {fmi_version}.0): {path}")
     for why in missing.values():
         print(f"not built: {why}", file=sys.stderr)
     return 1 if missing else 0
@@ -372,9 +419,10 @@ def _newest_native_source() -> float:
     return max(p.stat().st_mtime for p in files)
 
 
-def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
-                       quiet=False) -> dict:
-    """Paths of the native FMUs in ``fmu_dir``, (re)built first if missing or stale.
+def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
+                       fmi_version: int = 2) -> dict:
+    """Paths of the native FMUs of FMI ``fmi_version`` in ``fmu_dir`` (default: that version's
+    :data:`DEFAULT_NATIVE_OUTS` folder), (re)built first if missing or stale.
 
     Raises
     ------
@@ -383,23 +431,27 @@ def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
     CompilerMissing
         If a build is needed and there is no C compiler.
     """
-    fmu_dir = Path(fmu_dir)
+    fmi_version = _check_fmi_version(fmi_version)
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_NATIVE_OUTS[fmi_version]
     newest = _newest_native_source()
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         from scenarios.run_output import prepare_output_folder
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
-            print(f"building native {', '.join(stale)} into {fmu_dir} ...", flush=True)
+            print(f"building native {', '.join(stale)} (FMI {fmi_version}.0) into {fmu_dir} ...",
+                  flush=True)
         for name in stale:
-            build_native_fmu(name, fmu_dir)
+            build_native_fmu(name, fmu_dir, fmi_version=fmi_version)
     return {n: fmu_dir / f"{n}.fmu" for n in names}
 
 
-def native_fmu_folder(fmu_dir=None, quiet=True) -> Path:
-    """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else
-    :data:`DEFAULT_NATIVE_OUT` with the three FMUs (re)built there if missing or stale."""
+def native_fmu_folder(fmu_dir=None, quiet=True, fmi_version: int = 2) -> Path:
+    """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else the
+    default folder of ``fmi_version`` (:data:`DEFAULT_NATIVE_OUTS`) with the three FMUs
+    (re)built there if missing or stale."""
     if fmu_dir is not None:
         return Path(fmu_dir)
-    ensure_native_fmus(DEFAULT_NATIVE_OUT, quiet=quiet)
-    return DEFAULT_NATIVE_OUT
+    fmi_version = _check_fmi_version(fmi_version)
+    ensure_native_fmus(None, quiet=quiet, fmi_version=fmi_version)
+    return DEFAULT_NATIVE_OUTS[fmi_version]

@@ -211,7 +211,7 @@ int wac_allowed(WacInstance *inst, const WacCallRule *rule)
 
 static int is_time(const WacInstance *inst, unsigned vr)
 {
-    return vr == inst->api->time_vr;
+    return inst->api->has_time_variable && vr == wac_model.n_variables;
 }
 
 static int check_vrs(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,

@@ -55,12 +55,11 @@ typedef struct {
     const char *exit_initialization;   /* "fmi2ExitInitializationMode" */
     const char *setup_experiment;      /* where the stop time came from */
     const char *set_fmu_state;         /* "fmi2SetFMUstate" */
-    /* Value reference of the independent variable `time` (FMI 3.0: readable as a Float64,
-     * never settable); WAC_NO_TIME_VR when the version has none (FMI 2.0). */
-    unsigned time_vr;
+    /* 1 if the version has the independent variable `time` as a variable (FMI 3.0): its value
+     * reference is wac_model.n_variables (after the model's), it reads as a Float64 and is
+     * never settable. 0 for FMI 2.0. */
+    int has_time_variable;
 } WacApi;
-
-#define WAC_NO_TIME_VR 0xFFFFFFFFu
 
 /* -- instances ------------------------------------------------------------------------------- */
 /* Validates the name, the GUID / instantiation token and the interface (logging why not

@@ -106,7 +106,7 @@ static const WacApi API = {
     .exit_initialization = "fmi2ExitInitializationMode",
     .setup_experiment = "fmi2SetupExperiment",
     .set_fmu_state = "fmi2SetFMUstate",
-    .time_vr = WAC_NO_TIME_VR,
+    .has_time_variable = 0,
 };
 
 /* -- inquire, instantiate, free -------------------------------------------------------------- */
