@@ -23,13 +23,14 @@ from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
 from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
                       write_metrics)
 from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_run_folder, write_text_atomic)
+                         prepare_run_folder, run_rules, write_text_atomic)
 from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from controller.modes import mode_named
 
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
-__all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
+__all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
+           "run_and_save", "main_run",
            "PLANT", "CONTROLLER", "DEFAULT_OUT", "DEFAULT_FMU_DIR"]
 
 PLANT, CONTROLLER = "WAcrobotPlant", "WAcrobotController"
@@ -102,6 +103,12 @@ def result_columns(scenario) -> tuple:
     return RESULT_COLUMNS + (PLAN_COLUMNS if mode_named(scenario.mode).plays_plan else ())
 
 
+def recorded_signals(scenario) -> list:
+    """``(column, "instance.variable")`` of every recorded column after ``time``: what the
+    master records and what the closed-loop FMU outputs (one home for both)."""
+    return [(col, RECORD.get(col, f"controller.{col}")) for col in result_columns(scenario)[1:]]
+
+
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     """The :class:`Master` of ``scenario``: controller then plant (the Gauss-Seidel order).
 
@@ -114,9 +121,9 @@ def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     fmus = [FMUSpec("controller", str(fmu_paths[CONTROLLER]), scenario.controller_start_values()),
             FMUSpec("plant", str(fmu_paths[PLANT]), scenario.plant_start_values())]
     columns = result_columns(scenario)
-    record = [(col, RECORD.get(col, f"controller.{col}")) for col in columns[1:]]
     external = REFERENCE_INPUTS + columns[len(RESULT_COLUMNS):]
-    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external], record,
+    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external],
+                  recorded_signals(scenario),
                   step_size=step, start_time=scenario.start_time, stop_time=scenario.stop_time,
                   coupling=coupling, stable_step_limit=known_step_limit(scenario, coupling))
 
@@ -345,7 +352,8 @@ def main_run(args) -> int:
     try:
         for name, path in fmu_paths.items():
             check_fmu(path, name, native=getattr(args, "native", False))
-        out = prepare_run_folder(args.out)
+        rules = run_rules([s.name for s in scenarios])
+        out = prepare_run_folder(args.out, rules=rules)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -355,7 +363,7 @@ def main_run(args) -> int:
     draw = not (args.no_figures and args.no_animation)
     jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
     try:
-        with OutputLock(out), InterruptFlag() as interrupt, \
+        with OutputLock(out, rules=rules), InterruptFlag() as interrupt, \
                 Renderer(progress, jobs) as renderer:    # workers start before any FMU does
             for number, s in enumerate(scenarios, start=1):
                 if interrupt.requested:

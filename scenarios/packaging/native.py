@@ -12,6 +12,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from . import stale_fmus
 from .platforms import (
     PLATFORMS,
@@ -130,7 +132,7 @@ NATIVE_MODELS = {
 _EXTRA_UNITS = {"rad/s2": {"rad": "1", "s": "-2"}}
 
 
-class NativeModelMissing(RuntimeError):
+class NativeModelMissing(WAcrobotError, RuntimeError):
     """A native model's C sources are not there (yet)."""
 
 
