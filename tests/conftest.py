@@ -117,3 +117,65 @@ def fmu_runs(fmu_paths):
             runs[name, coupling] = (scenario, run_scenario_fmu(scenario, fmu_paths,
                                                                coupling=coupling))
     return runs
+
+
+class Wine:
+    """Runs Windows programs under ``wine64`` in one prefix (see the ``wine`` fixture)."""
+
+    def __init__(self, loader: str, server: str, prefix: Path):
+        import os
+        self.loader, self.server, self.prefix = loader, server, prefix
+        # No debug channels; no Mono/Gecko installer when the prefix is created; no display.
+        self.env = {**os.environ, "WINEPREFIX": str(prefix), "WINEDEBUG": "-all",
+                    "WINEDLLOVERRIDES": "mscoree,mshtml=d"}
+        self.env.pop("DISPLAY", None)
+
+    def run(self, exe, *args, timeout=120, cwd=None):
+        """``exe args`` under Wine: a CompletedProcess with text stdout/stderr."""
+        import subprocess
+        return subprocess.run([self.loader, str(exe), *map(str, args)], capture_output=True,
+                              text=True, env=self.env, timeout=timeout, cwd=cwd)
+
+
+def _wine_programs():
+    """(wine64 loader, wineserver) on this machine, or None. Debian's wine64 package puts the
+    loader in /usr/lib/wine (the ``wine`` on PATH is a wrapper that looks for wine32 first)."""
+    import os
+    import shutil
+    for loader in (os.environ.get("WINE"), shutil.which("wine64"), "/usr/lib/wine/wine64",
+                   shutil.which("wine")):
+        if loader and os.access(loader, os.X_OK):
+            folder = Path(loader).parent
+            server = next((str(p) for p in (folder / "wineserver64", folder / "wineserver")
+                           if p.is_file()), shutil.which("wineserver"))
+            if server:
+                return loader, server
+    return None
+
+
+@pytest.fixture(scope="session")
+def wine(request, tmp_path_factory):
+    """A :class:`Wine` whose prefix is ready and whose wineserver runs for the whole session.
+
+    The prefix (~700 MB, ~10 s to create) lives in pytest's cache folder, so it is made once
+    per machine and clone (a temporary folder with ``-p no:cacheprovider``). The session
+    starts one persistent wineserver and Wine's services with output to /dev/null: a service
+    started by a captured run would hold that run's pipes open after it ends. The server is
+    stopped at the end of the session. Skipped, naming the package, without Wine.
+    """
+    import subprocess
+    programs = _wine_programs()
+    if programs is None:
+        pytest.skip("Wine is not installed: install wine64 (Debian/Ubuntu: apt-get install "
+                    "wine64) to run the Windows binaries")
+    cache = getattr(request.config, "cache", None)
+    prefix = cache.mkdir("wacrobot-wine-prefix") if cache else tmp_path_factory.mktemp("wine")
+    runner = Wine(*programs, prefix)
+    quiet = dict(stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                 stderr=subprocess.DEVNULL, env=runner.env)
+    subprocess.run([runner.server, "-p"], timeout=60, **quiet)   # fails if one runs: fine
+    boot = subprocess.run([runner.loader, "wineboot", "--init"], timeout=600, **quiet)
+    if boot.returncode != 0:
+        pytest.fail(f"wineboot in {prefix} failed (exit {boot.returncode})")
+    yield runner
+    subprocess.run([runner.server, "-k"], timeout=60, **quiet)

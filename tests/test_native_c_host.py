@@ -7,11 +7,10 @@ import shutil
 import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from plant import STATE_NAMES
-from scenarios.packaging.native import compile_shared_library, find_compiler, fmi_header_dir
+from scenarios.packaging.native import find_compiler, fmi_header_dir
 
 HOST_SOURCE = Path(__file__).parent / "c_host" / "wacrobot_host.c"
 ORDER = ("controller", "plant", "reference")   # Gauss-Seidel order; see write_config
@@ -28,8 +27,27 @@ def host(tmp_path_factory) -> Path:
     return exe
 
 
-def write_config(path, fmu_dir, scenario, unzip_root, stop_time=None) -> dict:
-    """The host's configuration for ``scenario`` with the FMUs of ``fmu_dir``.
+def host_path(path, platform="linux64") -> str:
+    """``path`` as the host of ``platform`` names it (under Wine, drive Z: is the root /)."""
+    path = Path(path).resolve()
+    return str(path) if platform == "linux64" else "Z:" + str(path).replace("/", "\\")
+
+
+def host_uri(path, platform="linux64") -> str:
+    """The file URI of folder ``path`` for the host of ``platform`` (Windows:
+    ``file:///Z:/...``, the form a Windows FMU expects), with a trailing slash."""
+    path = Path(path).resolve()
+    if platform == "linux64":
+        return path.as_uri() + "/"
+    from pathlib import PureWindowsPath
+    return PureWindowsPath(host_path(path, platform)).as_uri() + "/"
+
+
+def write_config(path, fmu_dir, scenario, unzip_root, stop_time=None, platform="linux64",
+                 trajectory=None) -> dict:
+    """The host's configuration for ``scenario`` with the FMUs of ``fmu_dir``, their binaries
+    of ``platform`` (``linux64``: the .so files; ``win64``: the DLLs, paths for Wine); with
+    ``trajectory``, the host writes the recorded values at every communication point there.
 
     Order: controller, plant, reference. The reference source's outputs after doStep(t, h)
     are r(t + h), so stepping it last hands the controller r(t_k) at step k, exactly what our
@@ -38,14 +56,17 @@ def write_config(path, fmu_dir, scenario, unzip_root, stop_time=None) -> dict:
     from fmpy import extract, read_model_description
 
     from scenarios.interop.ssp import component_start_values, connections
+    from scenarios.packaging.platforms import PLATFORMS, binary_folder
     index = {name: i for i, name in enumerate(ORDER)}
     mds, lines = {}, []
     for name in ORDER:
         fmu = Path(fmu_dir) / f"{MODELS[name]}.fmu"
         md = mds[name] = read_model_description(str(fmu))
         unzip = Path(extract(str(fmu), unzipdir=str(unzip_root / name)))
-        so = unzip / "binaries" / "linux64" / f"{MODELS[name]}.so"
-        lines.append(f"fmu {so} {MODELS[name]} {md.guid} {(unzip / 'resources').as_uri()}/")
+        binary = (unzip / "binaries" / binary_folder(platform, md.fmiVersion)
+                  / f"{MODELS[name]}{PLATFORMS[platform].suffix}")
+        lines.append(f"fmu {host_path(binary, platform)} {MODELS[name]} {md.guid} "
+                     f"{host_uri(unzip / 'resources', platform)}")
     by_name = {n: {v.name: v for v in mds[n].modelVariables} for n in ORDER}
     for name, values in component_start_values(scenario).items():
         for var, value in values.items():
@@ -61,6 +82,8 @@ def write_config(path, fmu_dir, scenario, unzip_root, stop_time=None) -> dict:
         lines.append(f"record {index['controller']} {by_name['controller'][n].valueReference} {n}")
     stop = scenario.stop_time if stop_time is None else stop_time
     lines.append(f"experiment {scenario.start_time!r} {stop!r} {scenario.step!r}")
+    if trajectory is not None:
+        lines.append(f"trajectory {host_path(trajectory, platform)}")
     Path(path).write_text("\n".join(lines) + "\n")
     return mds
 
@@ -131,4 +154,4 @@ def test_pythonfmu_plant_fails_in_the_c_host(host, fmu_dir, tmp_path):
                       f"{md.guid} {(unzip / 'resources').as_uri()}/\nexperiment 0 0.01 0.001\n")
     proc = subprocess.run([str(host), str(config)], capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
-    assert "dlopen failed" in proc.stderr and "undefined symbol" in proc.stderr, proc.stderr
+    assert "loading" in proc.stderr and "undefined symbol" in proc.stderr, proc.stderr
