@@ -12,6 +12,8 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from . import stale_fmus
 from .platforms import (
     PLATFORMS,
@@ -24,8 +26,8 @@ from .platforms import find_compiler as _find_compiler
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
-           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus",
-           "native_fmu_folder"]
+           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native",
+           "ensure_native_fmus", "native_fmu_folder"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
@@ -119,7 +121,7 @@ NATIVE_MODELS = {
 _EXTRA_UNITS = {"rad/s2": {"rad": "1", "s": "-2"}}
 
 
-class NativeModelMissing(RuntimeError):
+class NativeModelMissing(WAcrobotError, RuntimeError):
     """A native model's C sources are not there (yet)."""
 
 
@@ -129,7 +131,7 @@ def fmi_header_dir() -> Path:
     return Path(fmpy.__file__).resolve().parent / "c-code"
 
 
-def model_sources(name: str, model_files=None) -> list:
+def model_sources(name: str, model_files=None, fmi_version: int = 2) -> list:
     """The C sources and headers of model ``name`` that go into its FMU (flat names).
 
     Parameters
@@ -139,6 +141,9 @@ def model_sources(name: str, model_files=None) -> list:
     model_files : list of path, optional
         Other model sources for the same interface instead of ``fmu_src/native/<model>/``
         (the benchmark's do-nothing models of the same shape).
+    fmi_version : {2, 3}
+        Which FMI shim (``fmu_src/native/fmi/fmi<version>/``) goes beside the version-neutral
+        core (``fmu_src/native/fmi/``); the model sources are the same for both.
 
     Raises
     ------
@@ -147,13 +152,15 @@ def model_sources(name: str, model_files=None) -> list:
     """
     from . import codegen
     folders, _ = NATIVE_MODELS[name]
-    files = sorted(p for p in (NATIVE_SRC / "fmi").glob("*.[ch]") if p.is_file())
+    layer = NATIVE_SRC / "fmi"
+    files = sorted(p for p in layer.glob("*.[ch]") if p.is_file())
+    files += sorted(p for p in (layer / f"fmi{fmi_version}").glob("*.[ch]") if p.is_file())
     if model_files is None:
         for folder in folders[1:]:
             files += sorted(p for p in (NATIVE_SRC / folder).glob("*.[ch]") if p.is_file())
     else:
         files += [Path(p) for p in model_files]
-    model_files = [p for p in files if p.parent.name != "fmi" or p.parent.parent != NATIVE_SRC]
+    model_files = [p for p in files if layer not in p.parents]
     if not any("const WacModel wac_model" in p.read_text(encoding="utf-8")
                for p in model_files):
         raise NativeModelMissing(
@@ -353,7 +360,7 @@ def cli_build_native(out=None, platforms=None, cache_dir=None) -> int:
         return 1
     for name, path in built.items():
         print(f"built {name} (native): {path}")
-    for name, why in missing.items():
+    for why in missing.values():
         print(f"not built: {why}", file=sys.stderr)
     return 1 if missing else 0
 
