@@ -279,3 +279,80 @@ def test_bad_input_is_one_line_and_exit_2(native_fmu_dir, tmp_path, capsys, args
         code = exc.code
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and words in err[0], err
+
+
+def test_importing_doc_closed_loop_table_is_up_to_date(wheels, fmu_dir):
+    """docs/importing.md's interface table of the closed-loop FMU is generated from it."""
+    from scenarios.packaging.doc_tables import CLOSED_LOOP_SCENARIO, update_doc
+
+    scenario, fmu, _, _ = wheels
+    assert scenario.name == CLOSED_LOOP_SCENARIO
+    assert update_doc(fmu_dir, check=True, closed_loop=fmu) == [], \
+        "stale variable tables in docs/importing.md: run `python -m scenarios.packaging.doc_tables`"
+
+
+# -- the traps themselves, measured on a container built against our rules ----------------------
+#: Builds a `wheels` container (native parts in sys.argv[1]) with one rule broken (sys.argv[2])
+#: and runs 10 steps in fmpy; in a subprocess because a broken rule can abort the process.
+_TRAP_SCRIPT = r"""
+import sys, tempfile
+from pathlib import Path
+from fmpy import simulate_fmu
+from fmpy.container_fmu.cli import create_container_fmu
+from scenarios.packaging.closed_loop import container_configuration
+from scenarios.spec import load_scenario
+
+parts = {p: Path(sys.argv[1]) / f"WAcrobot{p.capitalize()}.fmu"
+         for p in ("plant", "controller", "reference")}
+config, _ = container_configuration(load_scenario("wheels"), parts)
+if sys.argv[2] == "parallel":
+    config.parallelDoStep = True
+elif sys.argv[2] == "fmi2-types":
+    for wire in config.connections:
+        for v in wire.startConnectors + wire.endConnectors:
+            v.type = "Real"
+elif sys.argv[2] == "order":   # the model description lists x and theta1 the other way round
+    variables = config.modelDescription.modelVariables
+    i, j = [k for k, v in enumerate(variables) if v.name in ("x", "theta1")]
+    variables[i], variables[j] = variables[j], variables[i]
+work = Path(tempfile.mkdtemp())
+create_container_fmu(config, work, work.parent / (work.name + ".fmu"))
+result = simulate_fmu(str(work.parent / (work.name + ".fmu")), output_interval=1e-3,
+                      stop_time=0.01, start_values={"wheel_t0": -5.0})
+print("x", result["x"][-1], "theta1", result["theta1"][-1])
+"""
+
+
+def _broken_rule(native_fmu_dir, rule):
+    import os
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    return subprocess.run([sys.executable, "-c", _TRAP_SCRIPT, str(native_fmu_dir), rule],
+                          capture_output=True, text=True, timeout=120, env=env)
+
+
+def test_trap_parallel_do_step_aborts_the_host_process(native_fmu_dir):
+    proc = _broken_rule(native_fmu_dir, "parallel")
+    assert proc.returncode < 0 or proc.returncode == 134, proc.stdout   # SIGABRT
+    assert "panicked" in proc.stderr and "x " not in proc.stdout
+
+
+def test_trap_fmi2_type_names_in_connections_fail_to_instantiate(native_fmu_dir):
+    """The container reads "Real" as an unknown variant of its type enumeration (logged only
+    with debug logging) and returns no instance."""
+    proc = _broken_rule(native_fmu_dir, "fmi2-types")
+    assert proc.returncode != 0 and "x " not in proc.stdout
+    assert "Failed to instantiate" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_trap_variable_order_swaps_outputs_silently(native_fmu_dir):
+    """Listed out of the container's order, `x` reads the plant's theta1 and vice versa, and
+    nothing fails (theta1 = x / l1 with l1 = 0.05 m: "x" comes out 20 times too large).
+    wheel_t0 = -5 s: the wheels are already moving in these 10 steps."""
+    right, swapped = (_broken_rule(native_fmu_dir, rule) for rule in ("none", "order"))
+    assert right.returncode == 0 and swapped.returncode == 0, swapped.stderr[-2000:]
+    _, x, _, theta1 = right.stdout.split()
+    _, x_swapped, _, theta1_swapped = swapped.stdout.split()
+    assert abs(float(x)) > 1e-3 and float(theta1) == pytest.approx(float(x) / 0.05, rel=1e-12)
+    assert (float(x_swapped), float(theta1_swapped)) == (float(theta1), float(x))

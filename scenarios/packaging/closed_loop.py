@@ -214,7 +214,7 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
         return _FMI3_TYPES.get(t, t) if three else t
 
     time = ModelVariable(name="time", type=type_name("Real"), causality="independent",
-                         variability="continuous", description="Simulation time")
+                         variability="continuous", unit="s", description="Simulation time")
     model_variables, mappings = [time], {}
     for s in signals:
         if s.causality == "output":
@@ -233,7 +233,7 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
     for md in descriptions.values():
         for unit in md.unitDefinitions:
             units.setdefault(unit.name, unit)
-    used = {s.unit for s in signals if s.unit}
+    used = {s.unit for s in signals if s.unit} | {"s"}
     digest = hashlib.sha256(f"{fmi_version} {step!r}".encode())
     for p in sorted(descriptions):
         digest.update(descriptions[p].guid.encode())

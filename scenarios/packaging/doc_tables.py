@@ -1,9 +1,11 @@
 """Variable tables of ``docs/importing.md``, generated from the FMUs' model descriptions.
 
-``python -m scenarios.packaging.doc_tables`` builds the FMUs into a temporary folder (or reads ``--fmu-dir``)
-and rewrites every block between ``<!-- BEGIN variables MODEL -->`` and
-``<!-- END variables MODEL -->`` of the document; ``--check`` only reports whether the document
-is up to date (a test runs that check, so the tables cannot drift from the FMUs).
+``python -m scenarios.packaging.doc_tables`` builds the FMUs into a temporary folder (or reads
+``--fmu-dir``) and rewrites every block between ``<!-- BEGIN variables MODEL -->`` and
+``<!-- END variables MODEL -->`` of the document (the block ``WAcrobotClosedLoop``: the
+interface of ``wacrobot export-closed-loop``'s FMU, made from freshly built native FMUs);
+``--check`` only reports whether the document is up to date (tests run that check, so the
+tables cannot drift from the FMUs).
 Build tooling only: not bundled into the FMUs.
 """
 from __future__ import annotations
@@ -14,7 +16,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["DOC", "variable_table", "generated_blocks", "update_doc"]
+__all__ = ["DOC", "CLOSED_LOOP_BLOCK", "CLOSED_LOOP_SCENARIO", "variable_table",
+           "generated_blocks", "update_doc"]
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "importing.md"
 _BLOCK = re.compile(r"(<!-- BEGIN variables (\w+) -->\n)(.*?)(<!-- END variables \2 -->)", re.S)
@@ -54,8 +57,18 @@ def generated_blocks(fmu_dir) -> dict:
     return {p.stem: variable_table(p) for p in sorted(Path(fmu_dir).glob("*.fmu"))}
 
 
-def update_doc(fmu_dir, doc=DOC, check=False) -> list:
+#: The block of the closed-loop FMU's interface (``wacrobot export-closed-loop``), shown for
+#: this scenario.
+CLOSED_LOOP_BLOCK = "WAcrobotClosedLoop"
+CLOSED_LOOP_SCENARIO = "wheels-and-arm"
+
+
+def update_doc(fmu_dir, doc=DOC, check=False, closed_loop=None) -> list:
     """Rewrite (or with ``check`` only compare) the generated blocks of ``doc``.
+
+    ``closed_loop``: the closed-loop FMU of :data:`CLOSED_LOOP_SCENARIO` for the block
+    :data:`CLOSED_LOOP_BLOCK`; without it that block is left as it is (it needs the native
+    FMUs; ``tests/test_closed_loop_fmu.py`` checks it).
 
     Returns the model identifiers whose block was (or would be) changed. A block naming a model
     without an FMU in ``fmu_dir`` is an error.
@@ -63,10 +76,14 @@ def update_doc(fmu_dir, doc=DOC, check=False) -> list:
     doc = Path(doc)
     text = doc.read_text(encoding="utf-8")
     tables = generated_blocks(fmu_dir)
+    if closed_loop is not None:
+        tables[CLOSED_LOOP_BLOCK] = variable_table(closed_loop)
     changed = []
 
     def replace(match):
         model = match.group(2)
+        if model == CLOSED_LOOP_BLOCK and closed_loop is None:
+            return match.group(0)
         if model not in tables:
             raise ValueError(f"{doc}: block for {model} but no {model}.fmu in {fmu_dir}")
         if match.group(3) != tables[model]:
@@ -94,7 +111,11 @@ def main(argv=None) -> int:
 
             build_fmus(tmp)
             fmu_dir = tmp
-        changed = update_doc(fmu_dir, args.doc, check=args.check)
+        from scenarios.packaging.closed_loop import export_closed_loop
+
+        closed_loop = export_closed_loop(CLOSED_LOOP_SCENARIO, Path(tmp) / "closed-loop.fmu",
+                                         Path(tmp) / "native")
+        changed = update_doc(fmu_dir, args.doc, check=args.check, closed_loop=closed_loop)
     if args.check:
         if changed:
             print(f"{args.doc}: stale variable tables for {', '.join(changed)}; run "
