@@ -67,6 +67,8 @@ class FmuLog:
 
         self.records: list = []
         self.echo = echo
+        #: A ctypes integer counting the records, for the master's C loop (None: not counted).
+        self.counter = None
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -94,6 +96,8 @@ class FmuLog:
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
         record = LogRecord(instance, label, _text(category), text)
         self.records.append(record)
+        if self.counter is not None:
+            self.counter.value += 1
         if self.echo is not None and status >= 1:
             print(f"[{label.upper()}] {record.instance}: {text}", file=self.echo)
 

@@ -43,7 +43,10 @@ ctypes prototypes bound once per instance that take plain integer addresses (fmp
 bindings convert pointer objects on every call, about a third of a microsecond each); the
 per-step record is one copy of the buffer into a block that becomes rows every ``chunk`` steps.
 Per step and FMU the master thus adds about 2 us to the FMU's own work (see
-``benchmarks/bench_native.py``: the native plumbing floor).
+``benchmarks/bench_native.py``: the native plumbing floor). Where a C compiler is available the
+blocks of steps run in C instead (:mod:`scenarios.engine.step_loop`: the same calls and copies
+in the same order, bit-identical rows, back in Python after each block and at the first status
+other than fmi2OK), which removes that Python cost per step.
 """
 from __future__ import annotations
 
@@ -386,9 +389,12 @@ class _Instance:
         self.f_enter = dll.fmi2EnterInitializationMode
         self.f_exit = dll.fmi2ExitInitializationMode
         self.c_arg = ctypes.c_void_p(self.c)
-        self.f_set = _FMI_CALL(_address(dll.fmi2SetReal))
-        self.f_get = _FMI_CALL(_address(dll.fmi2GetReal))
-        self.f_step = _FMI_CALL(_address(dll.fmi2DoStep))
+        # The hot loop's C functions, by address (the C loop of step_loop calls the same).
+        self.addresses = {"set": _address(dll.fmi2SetReal), "get": _address(dll.fmi2GetReal),
+                          "step": _address(dll.fmi2DoStep)}
+        self.f_set = _FMI_CALL(self.addresses["set"])
+        self.f_get = _FMI_CALL(self.addresses["get"])
+        self.f_step = _FMI_CALL(self.addresses["step"])
         self.f_term = dll.fmi2Terminate
         self.f_free = dll.fmi2FreeInstance
 
@@ -637,11 +643,15 @@ class _Run:
         history[0] = values
         k = start = 0
         filled = 0   # rows[:filled] are final
+        c_block = self._c_loop(history, jacobi)   # None: this Python loop (see step_loop)
         self.t_loop = _time.perf_counter()
         try:
             for start in range(0, n, chunk):
                 stop = min(start + chunk, n)
-                for k in range(start, stop):
+                if c_block is not None:
+                    c_block(start, stop)
+                    k = stop - 1
+                for k in range(start, stop if c_block is None else start):
                     t = t0 + k * h
                     t_arg.value = t
                     since = len(records)
@@ -709,6 +719,7 @@ class _Run:
             self.t_loop_end = _time.perf_counter()
         except MasterError as exc:
             self.t_loop_end = _time.perf_counter()
+            k = getattr(exc, "failed_step", k)   # the C loop's step (its k is not this one)
             # Rows 0..k-1 are complete; row k was not finished (unless the error comes from the
             # progress callback, between steps, and says how many rows are complete).
             if filled < k:
@@ -717,6 +728,102 @@ class _Run:
                 exc.rows_done = k
             raise
         return n
+
+    def _c_loop(self, history, jacobi):
+        """``block(start, stop)`` stepping in C (:mod:`scenarios.engine.step_loop`), or None
+        where the Python loop runs (no compiler, disabled, or an instance it cannot drive)."""
+        from . import step_loop
+
+        if not step_loop.available():
+            return None
+        lib = step_loop.load_library()
+        instances, values, log = self.instances, self.values, self.log
+        base, size = values.ctypes.data, values.itemsize
+
+        def offset(view, origin=base):
+            return (view.ctypes.data - origin) // size if view.size else 0
+
+        units = (step_loop.Unit * len(instances))()
+        keep = [units]
+        for unit, inst in zip(units, instances):
+            conn = np.array([(offset(d), offset(s_), d.size) for d, s_ in inst.connection_runs],
+                            dtype=np.int_).reshape(-1, 3)
+            ext_origin = inst.ext_block.ctypes.data
+            ext = np.array([(offset(d), offset(b[0], ext_origin) if b.size else 0, d.size)
+                            for d, b in inst.ext_runs], dtype=np.int_).reshape(-1, 3)
+            keep += [conn, ext]
+            unit.component = inst.c
+            unit.set_real = inst.addresses["set"]
+            unit.do_step = inst.addresses["step"]
+            unit.get_real = inst.addresses["get"]
+            unit.in_vr, unit.n_in = ctypes.addressof(inst.in_vr), inst.n_in
+            unit.in_offset = offset(inst.in_view)
+            unit.out_vr, unit.n_out = ctypes.addressof(inst.out_vr), inst.n_out
+            unit.out_offset = offset(inst.out_view)
+            unit.connections, unit.n_connections = conn.ctypes.data, len(conn)
+            unit.externals, unit.n_externals = ext.ctypes.data, len(ext)
+            unit.ext_block = ext_origin
+            unit.ext_columns = inst.ext_block.shape[1]
+        where = (ctypes.c_long * 5)()
+        count = ctypes.c_long(0)
+        log.counter = count
+        master = self.master
+        t0, h, row = master.start_time, master.step_size, history.strides[0]
+        loop = lib.wacrobot_step_loop
+        n_units, n_values = len(instances), values.size
+
+        def block(start, stop):
+            k = start
+            while k < stop:
+                count.value = len(log.records)
+                if not loop(units, n_units, int(jacobi), base, n_values,
+                            history.ctypes.data + (k - start) * row, t0, h, k, stop,
+                            ctypes.byref(count), where):
+                    return
+                k = self._finish_step(int(where[0]), where, start, history, jacobi) + 1
+
+        block.keep_alive = keep     # the structures and arrays the C side points into
+        return block
+
+    def _finish_step(self, k, where, start, history, jacobi) -> int:
+        """After the C loop stopped inside step ``k``: report what it met as the Python loop
+        does (raises for discard, error, fatal or a non-finite output), and after a warning do
+        the rest of step ``k`` here. Returns ``k``."""
+        from .step_loop import CALL_NAMES
+
+        master, values = self.master, self.values
+        t = master.start_time + k * master.step_size
+        t_after = t + master.step_size
+        unit, call, status, since = int(where[1]), int(where[2]), int(where[3]), int(where[4])
+        inst = self.instances[unit]
+        try:
+            if call == 4:
+                self.non_finite(inst, t_after)
+            else:
+                self.check(inst, CALL_NAMES[call], status, t_after if call == 3 else t, since)
+                if call == 3 and not all(math.isfinite(v) for v in inst.out_memory):
+                    self.non_finite(inst, t_after)
+            # The rest of the step, in the order of the Python loop.
+            ops = ([(i, op) for i in range(len(self.instances)) for op in (1, 2, 3)]
+                   if not jacobi else
+                   [(i, op) for op in (1, 2, 3) for i in range(len(self.instances))])
+            for i, op in ops[ops.index((unit, min(call, 3))) + 1:]:
+                other = self.instances[i]
+                if op == 1:
+                    self.gather_inputs(other, values, k)
+                    self.set_inputs(other, t, since)
+                elif op == 2:
+                    status = other.f_step(other.c_arg, ctypes.c_double(t),
+                                          ctypes.c_double(master.step_size), ctypes.c_int(1))
+                    if status:
+                        self.check(other, "fmi2DoStep", status, t, since)
+                else:
+                    self.get_outputs(other, t_after, since)
+        except MasterError as exc:
+            exc.failed_step = k
+            raise
+        history[k - start + 1] = values
+        return k
 
     def fill_rows(self, history, start, stop):
         """Rows ``start..stop-1`` from the buffer copies of their block (see :meth:`step_all`)."""
