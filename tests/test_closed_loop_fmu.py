@@ -174,6 +174,69 @@ def test_c_host_runs_the_closed_loop_without_python(wheels, c_host, tmp_path):
         assert got[n] == pytest.approx(result[n][-1], abs=TOLERANCE), n
 
 
+def test_libcosim_loads_and_runs_the_closed_loop(wheels):
+    """libcosim (libcosimpy) takes the one FMU as its only slave and ends 2 s where fmpy's run
+    is at 2 s. (Its FMI Library logs "Start attribute is required" for the `time` variable,
+    which the FMI 2.0 standard forbids a start; it loads and runs regardless.)"""
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    _, fmu, result, _ = wheels
+    log_output_level(CosimLogLevel.WARNING)
+    vr = {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
+    execution = CosimExecution.from_step_size(step_size=1_000_000)   # ns
+    slave = execution.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(fmu),
+                                                                   instance_name="robot"))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    assert execution.simulate_until(target_time=2_000_000_000)
+    names = STATE_NAMES + ("x", "x_ref", "theta3_abs_ref", "tau1")
+    values = observer.last_real_values(slave_index=slave,
+                                       variable_references=[vr[n] for n in names])
+    row = int(np.flatnonzero(result["time"] == 2.0)[0])
+    for name, value in zip(names, values):
+        assert value == pytest.approx(result[name][row], abs=TOLERANCE), name
+    assert result["x"][row] > 0.1
+
+
+def test_fmi3_variant_equals_the_fmi2_variant(wheels, native_fmu_dir, tmp_path):
+    """The FMI 3.0 closed loop validates and gives the FMI 2.0 one's run bit for bit, a
+    parameter set on it included (FMI 3.0 names its types Float64, Int32)."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from scenarios.packaging.closed_loop import export_closed_loop
+
+    scenario, fmu2, _, _ = wheels
+    fmu3 = export_closed_loop(scenario, tmp_path / "fmi3.fmu", native_fmu_dir, fmi_version=3)
+    md = read_model_description(str(fmu3))
+    assert md.fmiVersion == "3.0" and validate_fmu(str(fmu3)) == []
+    assert {v.type for v in md.modelVariables} == {"Float64", "Int32", "Boolean"}
+    changed = {"wheel_end": 1.0, "tracked_arm": 1, "plant.wheel_reaction": False}
+    run2, run3 = (_simulate(f, start_values=changed, stop_time=3.0) for f in (fmu2, fmu3))
+    assert run2.dtype.names == run3.dtype.names
+    for name in run2.dtype.names:
+        assert np.array_equal(run2[name], run3[name]), name
+    assert np.ptp(run3["x_ref"]) > 0.1
+
+
+def test_closed_loop_carries_every_binary_of_its_parts(wheels, native_fmu_dir):
+    """The container's own binaries (from fmpy) and, inside each part, every binary the native
+    part FMU has (its win64 DLL when mingw-w64 built one)."""
+    _, fmu, _, _ = wheels
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+    assert {"binaries/linux64/container_fmu.so", "binaries/win64/container_fmu.dll"} <= names
+    for model in ("WAcrobotPlant", "WAcrobotController", "WAcrobotReference"):
+        with zipfile.ZipFile(native_fmu_dir / f"{model}.fmu") as part:
+            binaries = [n for n in part.namelist() if n.startswith("binaries/")
+                        and not n.endswith("/")]
+        assert binaries and {f"resources/{model}/{n}" for n in binaries} <= names, model
+
+
 # -- the container's traps (docs/importing.md, scenarios/packaging/closed_loop.py) --------------
 def _container_files(fmu):
     with zipfile.ZipFile(fmu) as z:

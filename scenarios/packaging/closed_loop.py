@@ -65,6 +65,8 @@ MODEL_NAME = "WAcrobotClosedLoop"
 _TASK_PARAMETERS = {"controller": ("tracked_arm",)}
 #: FMI 2.0 type -> FMI 3.0 type (the container's configuration speaks FMI 3.0 only).
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+#: FMI 3.0 type -> FMI 2.0 type (a Signal's type is the FMI 2.0 name, whatever the parts are).
+_FMI2_TYPES = {"Float64": "Real", "Int32": "Integer"}
 
 
 class ClosedLoopError(WAcrobotError, ValueError):
@@ -115,7 +117,8 @@ def interface(scenario, descriptions) -> list:
         part, name = key.split(".", 1)
         v = variables[part][name]
         signals.append(Signal(column, "output", ((part, name),), unit=v.unit,
-                              description=v.description or column, type=v.type))
+                              description=v.description or column,
+                              type=_FMI2_TYPES.get(v.type, v.type)))
     starts = component_start_values(scenario)
     dynamic = scenario.mode == "dynamic"
     modes = [(part, "mode") for part in ("controller", "reference")
@@ -142,7 +145,8 @@ def interface(scenario, descriptions) -> list:
             description += (" (a constant of this export: the embedded plan was computed from "
                             "it; export again to change it)")
         signals.append(Signal(name, "local" if fixed else "parameter", ((part, v.name),),
-                              start=start, unit=v.unit, description=description, type=v.type))
+                              start=start, unit=v.unit, description=description,
+                              type=_FMI2_TYPES.get(v.type, v.type)))
     if modes:
         value = starts[modes[0][0]]["mode"]
         signals.append(Signal("mode", "local", tuple(modes), start=value, type="Integer",
@@ -305,6 +309,8 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         ``WAcrobotReference`` FMUs, built there if missing or older than their sources (as
         ``wacrobot run --native`` does; default ``build/fmu-native``).
     fmi_version : {"2", "3"}
+        FMI version of the closed-loop FMU. Its parts are the FMI 2.0 native FMUs either way
+        (the container nests FMI 2.0 and 3.0 parts alike).
     step : float, optional
         Fixed internal step [s] (default the scenario's); the scenario's run interval must be
         a whole number of it.
@@ -323,8 +329,6 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     fmi_version = str(fmi_version)
     if fmi_version not in FMI_VERSIONS:
         raise ClosedLoopError(f"--fmi-version {fmi_version}: use 2 or 3")
-    if fmi_version == "3":
-        raise ClosedLoopError("--fmi-version 3: the native FMUs are FMI 2.0 only in this build")
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
     try:
