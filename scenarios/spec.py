@@ -35,6 +35,7 @@ Every error is a :class:`ScenarioError` naming the file, the key and the reason.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import tomllib
@@ -155,6 +156,10 @@ class Scenario:
     #: (None: the planner's default from the zero dynamics).
     mode: str = DEFAULT_MODE
     lead: float | None = None
+    #: The scenario table as read (TOML keys and tables, before validation; None for a Scenario
+    #: built field by field): :meth:`with_overrides` merges ``plant``, ``controller`` and
+    #: ``initial`` into it and validates the whole again, as a file holding them would be.
+    table: dict | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         # Built once; LSPB objects are immutable in use.
@@ -222,8 +227,45 @@ class Scenario:
         return not self.plant_parameters and not self.controller_parameters
 
     def with_overrides(self, step=None, coupling=None, stop_time=None, mode=None,
-                       lead=None) -> "Scenario":
-        """A copy with a different step, coupling, stop time, mode or lead (validated again)."""
+                       lead=None, plant=None, controller=None, initial=None) -> "Scenario":
+        """A copy with some settings changed, validated again.
+
+        Parameters
+        ----------
+        step, stop_time : float, optional
+            Communication step and stop time [s] (the file's ``step`` and ``stop_time``).
+        coupling : {"gauss-seidel", "jacobi"}, optional
+        mode : {"quasi-static", "dynamic"}, optional
+            Controller mode (the file's ``[controller] mode``).
+        lead : float, optional
+            Dynamic mode's pre-actuation time [s] (``[controller] lead``).
+        plant, controller, initial : dict, optional
+            Keys merged into the file's ``[plant]``, ``[controller]`` and ``[initial]`` tables
+            (FMU variable names, state names). The result is the scenario a file holding the
+            merged tables gives: the same checks, and the starting equilibrium computed again
+            for the plant's new parameters. Needs :attr:`table` (every loaded scenario has it).
+
+        Returns
+        -------
+        Scenario
+            ``self`` unchanged when nothing is given.
+
+        Raises
+        ------
+        ScenarioError
+            The one-line message a file with these values gets, naming the key (for example
+            ``plant.m3``).
+
+        Examples
+        --------
+        >>> from scenarios import load_scenario
+        >>> wheels = load_scenario("wheels")
+        >>> heavier = wheels.with_overrides(plant={"m3": 0.75}, stop_time=4.0)
+        >>> heavier.plant_parameters, heavier.stop_time, heavier.n_steps
+        ({'m3': 0.75}, 4.0, 4000)
+        >>> wheels.plant_parameters        # the original is unchanged
+        {}
+        """
         changes = {}
         if mode is not None:
             changes["mode"] = _mode(self.source, "controller.mode", mode)
@@ -235,9 +277,49 @@ class Scenario:
             changes["stop_time"] = _number(self.source, "stop_time", stop_time)
         if coupling is not None:
             changes["coupling"] = _coupling(self.source, "coupling", coupling)
+        tables = {k: v for k, v in (("plant", plant), ("controller", controller),
+                                    ("initial", initial)) if v is not None}
+        if tables:
+            return self._with_tables(changes, tables)
+        if not changes:
+            return self
         new = dataclasses.replace(self, **changes)
+        if new.table is not None:
+            object.__setattr__(new, "table", _table_with_settings(new.table, changes))
         _check_timing(new)
         return new
+
+    def _with_tables(self, changes, tables) -> "Scenario":
+        """:meth:`with_overrides` of ``[plant]``/``[controller]``/``[initial]`` keys: the
+        merged table validated again by :func:`scenario_from_dict`."""
+        if self.table is None:
+            raise ScenarioError(self.source, None, "built field by field, without its file's "
+                                "table: plant, controller and initial overrides need a scenario "
+                                "from load_scenario or scenario_from_dict")
+        data = _table_with_settings(self.table, changes)
+        for section, values in tables.items():
+            if not isinstance(values, dict):
+                raise ScenarioError(self.source, section,
+                                    f"must be a dict of key = value, got {_shown(values)}")
+            merged = data.get(section, {})
+            merged = dict(merged) if isinstance(merged, dict) else {}
+            merged.update(values)
+            data[section] = merged
+        return scenario_from_dict(data, source=self.source, default_name=self.name)
+
+
+def _table_with_settings(table, changes) -> dict:
+    """A copy of a scenario table with the :meth:`Scenario.with_overrides` settings written in
+    (``mode`` and ``lead`` go to ``[controller]``)."""
+    data = copy.deepcopy(table)
+    for key, value in changes.items():
+        if key in _CONTROLLER_SETTINGS:
+            controller = data.get("controller", {})
+            data["controller"] = {**(controller if isinstance(controller, dict) else {}),
+                                  key: value}
+        else:
+            data[key] = value
+    return data
 
 
 # -- loading ------------------------------------------------------------------------------------
@@ -379,7 +461,8 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                         initial_state=tuple(state[n] for n in STATE_NAMES), step=step,
                         start_time=start_time, stop_time=stop_time, coupling=coupling,
                         plant_parameters=plant_parameters,
-                        controller_parameters=controller_parameters, mode=mode, lead=lead)
+                        controller_parameters=controller_parameters, mode=mode, lead=lead,
+                        table=copy.deepcopy(data))
     _check_timing(scenario)
     return scenario
 

@@ -55,7 +55,7 @@ def scenario_content_key(scenario) -> tuple:
 
     key = []
     for f in dataclasses.fields(scenario):
-        if f.name in _NOT_CONTENT:
+        if f.name in _NOT_CONTENT or not f.compare:   # compare=False: the table as read
             continue
         value = getattr(scenario, f.name)
         key.append((f.name, tuple(sorted(value.items())) if isinstance(value, dict) else value))
