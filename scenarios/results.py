@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
-           "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result"]
+           "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result",
+           "result_array"]
 
 #: Columns recorded from the FMUs (and by the in-process loop), in file order.
 RESULT_COLUMNS = ("time", "x", "theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
@@ -163,6 +164,39 @@ class ResultWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def result_array(scenario, columns, rows) -> np.ndarray:
+    """The rows of a run as ``result.csv`` holds them, as a numpy structured array.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario as run (for the error columns and the time grid).
+    columns : sequence of str
+        Names of the columns of ``rows`` (``time`` first, as the master records them).
+    rows : array_like, shape (n, len(columns))
+
+    Returns
+    -------
+    numpy.ndarray
+        One float64 field per ``result.csv`` column, in file order (``columns``, then
+        :data:`ERROR_COLUMNS`); the values are those the file holds: the errors computed as
+        :class:`ResultWriter` computes them, and ``time`` the decimal t_k it writes (on the grid
+        of communication points; a row off the grid keeps its recorded time).
+    """
+    rows = np.asarray(rows, float).reshape(-1, len(columns))
+    full = np.hstack([rows, error_columns(scenario, columns, rows)]) if len(rows) else \
+        np.zeros((0, len(columns) + len(ERROR_COLUMNS)))
+    names = list(columns) + list(ERROR_COLUMNS)
+    if len(rows) and names[0] == "time":
+        times = np.array(time_texts(scenario.start_time, scenario.step, 0, len(rows)), float)
+        if np.allclose(times, rows[:, 0], rtol=0.0, atol=1e-9 * scenario.step):
+            full[:, 0] = times
+    out = np.empty(len(full), dtype=[(n, np.float64) for n in names])
+    for i, name in enumerate(names):
+        out[name] = full[:, i]
+    return out
 
 
 def read_result(path):

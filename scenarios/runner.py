@@ -212,23 +212,10 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
         for warning in w:
             print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
         plan_info = None if plan is None else plan_metrics(s, plan, original_start)
-        _write_log(staged.file("run.log"), s, result, plan_info)
-        if result.ok:
-            status, message = "ok", None
-        else:
-            status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
-            message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
-                       f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
-                       f"keeps the {len(result.data)} rows produced: {result.error}")
-        metrics = compute_metrics(s, result.columns, result.data, result.wall_time,
-                                  status=status, message=message, coupling=result.coupling,
-                                  step=result.step_size)
+        log = log_lines(s, result, plan_info)
+        staged.file("run.log").write_text("\n".join(log) + "\n", encoding="utf-8")
+        metrics = run_metrics(s, result, fmu_paths, plan_info)
         metrics["rows"] = writer.rows
-        metrics["mode"] = s.mode
-        if plan_info is not None:
-            metrics["plan"] = plan_info
-        metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
-        metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
         write_metrics(staged.file("metrics.json"), metrics)
         stage.note(f"{result.steps} steps in {result.wall_time:.2f} s of simulation "
                    f"({metrics['real_time_factor']:.1f}x real time)")
@@ -237,7 +224,7 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
             stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
                        f"{e[s.arm_name]['max']:.4g} rad")
     if rows_out is not None:
-        rows_out.update(scenario=s, columns=result.columns, data=result.data)
+        rows_out.update(scenario=s, columns=result.columns, data=result.data, log=log)
     if len(result.data) > 1 and not stopped():
         if figures:
             from .figures import FIGURE_NAMES, scenario_figures
@@ -260,7 +247,32 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
     return metrics
 
 
-def _write_log(path, scenario, result, plan_info=None):
+def run_metrics(scenario, result, fmu_paths, plan_info=None) -> dict:
+    """What ``metrics.json`` holds after the simulation of ``scenario`` (as run: prepared)
+    gave ``result`` (a :class:`scenarios.engine.master.RunResult`); figures, animation and
+    stage times are added when they are made."""
+    if result.ok:
+        status, message = "ok", None
+    else:
+        status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
+        message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
+                   f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
+                   f"keeps the {len(result.data)} rows produced: {result.error}")
+    metrics = compute_metrics(scenario, result.columns, result.data, result.wall_time,
+                              status=status, message=message, coupling=result.coupling,
+                              step=result.step_size)
+    metrics["rows"] = len(result.data)
+    metrics["mode"] = scenario.mode
+    if plan_info is not None:
+        metrics["plan"] = plan_info
+    metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
+    metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
+    return metrics
+
+
+def log_lines(scenario, result, plan_info=None) -> list:
+    """The lines of ``run.log``: the settings, the start values applied, every FMU message
+    and the failure, if any."""
     lines = [f"scenario {scenario.name} ({scenario.source})",
              f"controller mode {scenario.mode}",
              f"coupling {result.coupling}, step {result.step_size:g} s, "
@@ -273,7 +285,7 @@ def _write_log(path, scenario, result, plan_info=None):
     lines += [str(r) for r in result.log]
     if result.error is not None:
         lines.append(f"FAILED: {result.error}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return lines
 
 
 # -- the command ----------------------------------------------------------------------------------
@@ -347,67 +359,103 @@ def main_run(args) -> int:
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    rows, failed, interrupted = [], 0, False
-    from .render import Renderer
+    failed = 0
+
+    def report(s, metrics, held):
+        nonlocal failed
+        if metrics["status"] == "interrupted":
+            print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
+                  file=sys.stderr)
+        elif metrics["status"] != "ok":
+            failed += 1
+            print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
+        else:
+            progress.heading(f"  -> {out / s.name}")
 
     draw = not (args.no_figures and args.no_animation)
     jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
     try:
-        with OutputLock(out), InterruptFlag() as interrupt, \
-                Renderer(progress, jobs) as renderer:    # workers start before any FMU does
-            for number, s in enumerate(scenarios, start=1):
-                if interrupt.requested:
-                    break
-                progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
-                held = {}
-                metrics = run_and_save(s, out, fmu_paths,
-                                       figures=not args.no_figures and not jobs,
-                                       animation=not args.no_animation and not jobs,
-                                       progress=progress, interrupt=interrupt, rows_out=held)
-                if (jobs and metrics["status"] != "interrupted"
-                        and len(held.get("data", ())) > 1):
-                    folder = out / s.name
-                    renderer.submit(held["scenario"], held["columns"], held["data"], folder,
-                                    metrics, figures=not args.no_figures,
-                                    animation=not args.no_animation,
-                                    write=lambda m, f=folder: write_metrics(f / "metrics.json",
-                                                                            m))
-                renderer.poll()
-                rows.append(metrics)
-                if metrics["status"] == "interrupted":
-                    print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
-                          file=sys.stderr)
-                elif metrics["status"] != "ok":
-                    failed += 1
-                    print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-                else:
-                    progress.heading(f"  -> {out / s.name}")
-            if not interrupt.requested:
-                renderer.finish()
-            interrupted = interrupt.requested
-            table = metrics_table(rows)
-            write_text_atomic(out / "summary.md", table + "\n")
-            totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
-            write_text_atomic(out / "summary.json", json.dumps(_json_safe(
-                {"scenarios": rows, "interrupted": interrupted,
-                 "total_wall_time": totals["waited"], "stage_seconds": totals["stages"],
-                 "worker_stage_seconds": totals["background"], "jobs": jobs}),
-                indent=2, allow_nan=False) + "\n")
-            from .report import write_index
-            page = write_index(out, rows, table,
-                               _run_settings(args, rows, fmu_paths, totals, jobs))
-            progress.heading(f"results page: {page}")
+        batch = write_runs(scenarios, out, fmu_paths, progress, jobs=jobs,
+                           figures=not args.no_figures, animation=not args.no_animation,
+                           on_result=report)
     except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("wacrobot run: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    print(table)
-    if interrupted:
+    print(batch.table)
+    if batch.interrupted:
         print("wacrobot run: interrupted; later scenarios were not run", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 1 if failed else 0
+
+
+class RunBatch:
+    """What :func:`write_runs` did: the metrics of each scenario run (``rows``), the
+    ``summary.md`` table, whether Ctrl-C stopped it, and the page ``index.html``."""
+
+    def __init__(self, rows, table, interrupted, page):
+        self.rows, self.table, self.interrupted, self.page = rows, table, interrupted, page
+
+
+def write_runs(scenarios, out, fmu_paths, progress, jobs=0, figures=True, animation=True,
+               on_result=None) -> RunBatch:
+    """Run ``scenarios`` one by one into the prepared folder ``out``, as ``wacrobot run`` does.
+
+    Holds ``out`` (:class:`OutputLock`) meanwhile; writes each scenario's folder
+    (:func:`run_and_save`), then ``summary.md``, ``summary.json`` and ``index.html``.
+    ``jobs`` worker processes draw the figures and animations while the next scenario
+    simulates (0: drawn in this process). ``on_result(scenario, metrics, held)`` is called
+    after each simulation (``held``: the scenario as run, its ``columns``, ``data`` and
+    ``log`` lines). Ctrl-C stops between scenarios (``interrupted``); a second one raises
+    KeyboardInterrupt.
+
+    Raises
+    ------
+    OutputError
+        ``out`` is held by another command or cannot be written.
+    """
+    from .render import Renderer
+
+    jobs = jobs if (figures or animation) else 0
+    rows = []
+    with OutputLock(out), InterruptFlag() as interrupt, \
+            Renderer(progress, jobs) as renderer:    # workers start before any FMU does
+        for number, s in enumerate(scenarios, start=1):
+            if interrupt.requested:
+                break
+            progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
+            held = {}
+            metrics = run_and_save(s, out, fmu_paths, figures=figures and not jobs,
+                                   animation=animation and not jobs, progress=progress,
+                                   interrupt=interrupt, rows_out=held)
+            if (jobs and metrics["status"] != "interrupted"
+                    and len(held.get("data", ())) > 1):
+                folder = out / s.name
+                renderer.submit(held["scenario"], held["columns"], held["data"], folder,
+                                metrics, figures=figures, animation=animation,
+                                write=lambda m, f=folder: write_metrics(f / "metrics.json", m))
+            renderer.poll()
+            rows.append(metrics)
+            if on_result is not None:
+                on_result(s, metrics, held)
+        if not interrupt.requested:
+            renderer.finish()
+        interrupted = interrupt.requested
+        table = metrics_table(rows)
+        write_text_atomic(out / "summary.md", table + "\n")
+        totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
+        write_text_atomic(out / "summary.json", json.dumps(_json_safe(
+            {"scenarios": rows, "interrupted": interrupted,
+             "total_wall_time": totals["waited"], "stage_seconds": totals["stages"],
+             "worker_stage_seconds": totals["background"], "jobs": jobs}),
+            indent=2, allow_nan=False) + "\n")
+        from .report import write_index
+        page = write_index(out, rows, table, _run_settings(rows, fmu_paths, totals, jobs,
+                                                           figures, animation))
+        progress.heading(f"results page: {page}")
+    return RunBatch(rows, table, interrupted, page)
 
 
 def default_jobs() -> int:
@@ -422,7 +470,7 @@ def default_jobs() -> int:
     return max(1, min(2, cores or 1))
 
 
-def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
+def _run_settings(rows, fmu_paths, totals, jobs, figures, animation) -> dict:
     """What the results page states about the run (label -> text)."""
     import platform
     from datetime import datetime, timezone
@@ -439,8 +487,8 @@ def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
         "coupling": distinct("coupling"),
         "communication step [s]": distinct("step", lambda v: f"{v:g}"),
         "simulated time per scenario [s]": distinct("simulated_time", lambda v: f"{v:g}"),
-        "figures": "no" if args.no_figures else "yes",
-        "animations": "no" if args.no_animation else "yes",
+        "figures": "yes" if figures else "no",
+        "animations": "yes" if animation else "no",
         "FMUs": ", ".join(str(p) for p in fmu_paths.values()),
         "waited [s]": f"{totals['waited']:.1f} ({stages}; other {totals['other']:.1f} s)",
         "drawn by": (f"{jobs} worker processes, while the next scenario simulated ("

@@ -98,10 +98,12 @@ def _severity(row, limits):
     return (order.get(row["status"], 4), max(ratios) if ratios else 0.0)
 
 
-def write_summary(sweep: Sweep, out, worst=8) -> Path:
+def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
     """Write ``out/summary.md`` (and the figures) from ``out/samples.csv``; return its path.
 
     All or nothing: on an exception the previous ``summary.md`` and figures are unchanged.
+    ``figures=False`` writes the text alone (for a folder that is thrown away after reading
+    it, as :func:`scenarios.run_sweep` does without ``out``).
     """
     out = Path(out).resolve()
     rows = load_table(inside(out, out / SAMPLES_FILE))
@@ -174,7 +176,7 @@ def write_summary(sweep: Sweep, out, worst=8) -> Path:
     lines.append("")
     path = out / SUMMARY_FILE
     with StagedFiles(out) as staged:
-        figures = summary_figures(sweep, rows, out, staged)
+        figures = summary_figures(sweep, rows, out, staged) if figures else []
         if figures:
             lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
         staged.file(path).write_text("\n".join(lines), encoding="utf-8")
