@@ -1,0 +1,622 @@
+"""The Python API: run a scenario or a sweep from Python and get the results back.
+
+The functions here are what ``wacrobot run`` and ``wacrobot sweep`` do, as calls that return
+their results instead of only writing files, in the manner of ``fmpy.simulate_fmu``:
+
+* :func:`load_scenario`: a shipped name, a ``.toml`` path or a :class:`~scenarios.spec.Scenario`
+  -> the validated :class:`~scenarios.spec.Scenario` (change it with
+  :meth:`~scenarios.spec.Scenario.with_overrides`);
+* :func:`run_scenario`: one closed-loop run through the plant and controller FMUs -> a
+  :class:`RunResult` whose :attr:`RunResult.data` is ``result.csv`` as a numpy structured array;
+* :func:`run_sweep`: a robustness sweep on Dask -> a :class:`SweepResult` whose
+  :attr:`SweepResult.table` is ``samples.csv`` as a structured array.
+
+Nothing is written unless ``out`` is given; then exactly what the command writes for it (the
+same folder rules, lock and files). The FMUs are built if missing or older than the sources,
+as the commands do, but not into the working folder: without ``fmu_dir`` they go to a cache
+folder of the user (:func:`fmu_cache_dir`), while the commands use ``build/fmu`` and
+``build/fmu-native`` under the working folder.
+
+Bad input raises the error the command reports, with the same one-line message (the command
+prints ``error: <message>``): :class:`~scenarios.spec.ScenarioError` (scenario files, keys and
+overrides), :class:`~scenarios.limits.RunTooLarge`, :class:`~scenarios.run_output.OutputError`
+(an output or FMU folder that cannot be used; the command prefixes ``--fmu-dir:`` to the
+latter), :class:`~scenarios.sweep.spec.SweepError` and ``ValueError`` for an argument that
+has no file equivalent (``fmi_version``, ``workers``, ``scheduler``, ``engine``).
+
+This module imports only the standard library at import time: ``import scenarios`` stays
+light, and the simulation stack is loaded by the first call.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = [
+    "CACHE_ENV",
+    "RunResult",
+    "SweepResult",
+    "fmu_cache_dir",
+    "load_scenario",
+    "load_sweep",
+    "run_scenario",
+    "run_sweep",
+]
+
+#: Environment variable naming the cache folder of the FMUs the API builds (default:
+#: ``$XDG_CACHE_HOME/wacrobot``, else ``~/.cache/wacrobot``).
+CACHE_ENV = "WACROBOT_CACHE_DIR"
+#: FMI versions the scenario FMUs are built for.
+FMI_VERSIONS = (2,)
+
+
+# -- results --------------------------------------------------------------------------------------
+@dataclass(frozen=True, repr=False)
+class RunResult:
+    """The result of :func:`run_scenario`: what ``wacrobot run`` writes for one scenario.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as run (overrides applied; in the dynamic mode it starts at the plan's
+        start, before the scenario's own ``start_time``).
+    data : numpy.ndarray
+        ``result.csv`` as a structured array: one float64 field per column, ``time`` first,
+        the values the file holds to the last digit. ``pandas.DataFrame(result.data)`` and
+        ``fmpy.util.plot_result(result.data)`` take it as it is.
+    metrics : dict
+        What ``metrics.json`` holds: ``status``, ``tracking_error``, ``peak_torque``,
+        ``column_units``, ``wall_time`` ...
+    log : list of str
+        The lines of ``run.log``: settings, start values, every FMU message, the failure.
+    folder : pathlib.Path or None
+        The scenario's folder when ``out`` was given, else None.
+    """
+
+    scenario: object
+    data: object
+    metrics: dict
+    log: list
+    folder: Path | None = None
+
+    @property
+    def status(self) -> str:
+        """``"ok"``, ``"failed"`` (an FMU or the master stopped the run; :attr:`data` keeps
+        the rows produced) or ``"interrupted"`` (Ctrl-C)."""
+        return self.metrics["status"]
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def message(self) -> str | None:
+        """Why the run is not ``ok`` (None if it is)."""
+        return self.metrics.get("message")
+
+    @property
+    def columns(self) -> tuple:
+        """Column names of :attr:`data`, in ``result.csv`` order."""
+        return self.data.dtype.names
+
+    @property
+    def units(self) -> dict:
+        """Column -> unit (``"m"``, ``"rad"``, ``"N.m"`` ...), as ``metrics.json`` states."""
+        return dict(self.metrics["column_units"])
+
+    def __repr__(self):
+        where = f", folder={str(self.folder)!r}" if self.folder is not None else ""
+        return (f"RunResult(scenario={self.scenario.name!r}, status={self.status!r}, "
+                f"rows={len(self.data)}, columns={len(self.columns)}{where})")
+
+
+@dataclass(frozen=True, repr=False)
+class SweepResult:
+    """The result of :func:`run_sweep`: what ``wacrobot sweep`` writes.
+
+    Attributes
+    ----------
+    sweep : Sweep
+        The sweep as run (``samples`` applied).
+    table : numpy.ndarray
+        ``samples.csv`` as a structured array sorted by sample id: ``sample`` (int64),
+        ``status`` (str), one field per varied key (float64, or bool for a Boolean key), the
+        metrics (float64, NaN where a run has none) and ``message`` (str).
+    summary : str
+        The text of ``summary.md``: counts, failure rate, percentiles, worst runs.
+    counts : dict
+        Status -> runs of this call (not those kept by ``resume``).
+    ran, skipped : int
+        Runs made by this call, and runs already in the table (``resume``).
+    wall_time : float
+        Seconds of the runs.
+    interrupted : bool
+        Ctrl-C stopped the sweep; :attr:`table` holds the runs that finished.
+    folder : pathlib.Path or None
+        The sweep's folder when ``out`` was given, else None.
+    """
+
+    sweep: object
+    table: object
+    summary: str
+    counts: dict = field(default_factory=dict)
+    ran: int = 0
+    skipped: int = 0
+    wall_time: float = 0.0
+    interrupted: bool = False
+    folder: Path | None = None
+
+    @property
+    def complete(self) -> bool:
+        """Every sample of the sweep is in :attr:`table`."""
+        return len(self.table) >= self.sweep.size
+
+    def __repr__(self):
+        counts = ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items()))
+        where = f", folder={str(self.folder)!r}" if self.folder is not None else ""
+        return (f"SweepResult(runs={len(self.table)} of {self.sweep.size}, "
+                f"counts={{{counts}}}{where})")
+
+
+# -- scenarios ------------------------------------------------------------------------------------
+def load_scenario(scenario):
+    """The validated scenario: a shipped name, a path to a ``.toml`` file, or a Scenario.
+
+    Parameters
+    ----------
+    scenario : str, path-like or Scenario
+        ``"wheels"``, ``"arm"`` ... (``scenarios.spec.scenario_names()``), a scenario file
+        (``docs/scenarios.md`` lists its keys), or a Scenario (returned as it is).
+
+    Returns
+    -------
+    Scenario
+        Change it with :meth:`~scenarios.spec.Scenario.with_overrides` (step, coupling, stop
+        time, mode, lead, and keys of the ``[plant]``, ``[controller]`` and ``[initial]``
+        tables).
+
+    Raises
+    ------
+    ScenarioError
+        An unknown name, a missing or invalid file, naming the key and the reason (the message
+        ``wacrobot run`` prints after ``error:``).
+
+    Examples
+    --------
+    >>> import scenarios
+    >>> wheels = scenarios.load_scenario("wheels")
+    >>> wheels.name, wheels.tracked_arm, wheels.step, wheels.stop_time
+    ('wheels', 1, 0.001, 12.0)
+    >>> wheels.wheel.start, wheels.wheel.end
+    (0.0, 1.5)
+    >>> wheels.with_overrides(plant={"m3": 0.75}).plant_parameters
+    {'m3': 0.75}
+    >>> scenarios.load_scenario("no-such-scenario")
+    Traceback (most recent call last):
+    ...
+    scenarios.spec.ScenarioError: scenario no-such-scenario: file: unknown scenario; ...
+    """
+    from .spec import Scenario
+    from .spec import load_scenario as load
+
+    if isinstance(scenario, Scenario):
+        return scenario
+    if not isinstance(scenario, (str, os.PathLike)):
+        from .spec import ScenarioError
+        raise ScenarioError(repr(scenario), None, "not a scenario: give a shipped name, a path "
+                            "to a .toml file or a Scenario")
+    return load(scenario)
+
+
+def _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
+              allow_large):
+    """The scenario of :func:`run_scenario` with its overrides, checked as ``wacrobot run``
+    checks it before any run (a dynamic task needs a feasible plan; the size limit)."""
+    from .dynamic import prepare
+    from .limits import check_run_size
+
+    s = load_scenario(scenario).with_overrides(
+        step=step, coupling=coupling, stop_time=stop_time, mode=mode, lead=lead, plant=plant,
+        controller=controller, initial=initial)
+    prepare(s)
+    check_run_size(s, allow_large=allow_large)
+    return s
+
+
+# -- FMUs -----------------------------------------------------------------------------------------
+def fmu_cache_dir(native=False) -> Path:
+    """Folder where the API builds the FMUs when no ``fmu_dir`` is given.
+
+    ``$WACROBOT_CACHE_DIR`` (:data:`CACHE_ENV`), else ``$XDG_CACHE_HOME/wacrobot``, else
+    ``~/.cache/wacrobot``; below it one folder per version and checkout of the project (two
+    checkouts never share FMUs built from different sources), then ``pythonfmu`` or
+    ``native``. An FMU there is rebuilt when a source file is newer, as in ``build/fmu``.
+
+    Examples
+    --------
+    >>> from scenarios import fmu_cache_dir
+    >>> fmu_cache_dir(native=True).name
+    'native'
+    """
+    import plant
+
+    root = os.environ.get(CACHE_ENV)
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = Path(xdg) / "wacrobot" if xdg else Path.home() / ".cache" / "wacrobot"
+    checkout = Path(plant.__file__).resolve().parents[1]
+    key = hashlib.sha256(str(checkout).encode("utf-8")).hexdigest()[:12]
+    return Path(root) / f"fmu-{plant.__version__}-{key}" / ("native" if native else "pythonfmu")
+
+
+def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
+    """The plant and controller FMUs in ``fmu_dir`` (default :func:`fmu_cache_dir`), built
+    first if missing or stale, and checked as the commands check them."""
+    from .limits import check_fmu
+    from .runner import CONTROLLER, PLANT, ensure_fmus
+
+    if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
+                         + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
+                         + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
+    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native)
+    if native:
+        from .packaging.native import ensure_native_fmus
+        paths = ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet)
+    else:
+        paths = ensure_fmus(folder, quiet=quiet)
+    for name, path in paths.items():
+        check_fmu(path, name, native=native)
+    return paths
+
+
+# -- one scenario ---------------------------------------------------------------------------------
+def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None, step=None,
+                 coupling=None, stop_time=None, plant=None, controller=None, initial=None,
+                 fmu_dir=None, out=None, figures=True, animation=True, progress=False,
+                 allow_large_run=False) -> RunResult:
+    """Run a scenario through the plant and controller FMUs and return its result.
+
+    The run of ``wacrobot run SCENARIO [options]``, from Python. The keyword arguments have
+    the names and meanings of the command's options and of the scenario file's keys.
+
+    Parameters
+    ----------
+    scenario : str, path-like or Scenario
+        A shipped name (``"wheels"``), a path to a ``.toml`` file or a Scenario
+        (:func:`load_scenario`).
+    native : bool
+        Use the native C FMUs (``--native``, built with the C compiler) instead of the
+        pythonfmu ones: the same results (``tests/test_native_scenarios.py``), about 6 times
+        less time per step (``docs/performance.md``).
+    fmi_version : int
+        FMI version of the FMUs: 2 (FMI 2.0, the only one built so far).
+    mode : {"quasi-static", "dynamic"}, optional
+        Controller mode (``--mode``, ``[controller] mode``); default: the scenario's.
+    lead : float, optional
+        Dynamic mode: pre-actuation time [s] (``--lead``, ``[controller] lead``).
+    step : float, optional
+        Communication step [s] (``--step``, ``step``); default: the scenario's, 1 ms.
+    coupling : {"gauss-seidel", "jacobi"}, optional
+        Coupling scheme (``--coupling``, ``coupling``).
+    stop_time : float, optional
+        Stop time [s] (``stop_time``); default: the scenario's.
+    plant, controller, initial : dict, optional
+        Keys merged into the scenario's ``[plant]``, ``[controller]`` and ``[initial]`` tables,
+        e.g. ``plant={"m3": 0.75}``: the result is that of a file holding the merged tables
+        (same validation, starting equilibrium computed for the new plant).
+    fmu_dir : path-like, optional
+        Folder of the FMUs (``--fmu-dir``), built there if missing or older than the sources.
+        Default: :func:`fmu_cache_dir` (not ``build/fmu`` in the working folder, which is the
+        command's default).
+    out : path-like, optional
+        Output folder (``--out``): if given, writes what ``wacrobot run SCENARIO --out OUT``
+        writes (``OUT/<name>/`` with ``result.csv``, ``metrics.json``, ``run.log``, figures
+        and animation; ``OUT/summary.md``, ``summary.json``, ``index.html``), under the same
+        lock and folder rules. Default: nothing is written.
+    figures, animation : bool
+        With ``out``: draw the PNG figures / the GIF and snapshot (``--no-figures``,
+        ``--no-animation`` when False). Ignored without ``out``.
+    progress : bool
+        Print the command's stage lines and bars (default: silent).
+    allow_large_run : bool
+        Run a scenario above the size limit of 1e6 steps (``--allow-large-run``).
+
+    Returns
+    -------
+    RunResult
+        ``.data`` (``result.csv`` as a structured array), ``.metrics`` (``metrics.json``),
+        ``.status``, ``.log`` (``run.log`` lines). A run that an FMU or the master stops is
+        returned, not raised: ``status == "failed"``, ``message`` says why and ``data`` keeps
+        the rows produced, as the command keeps them.
+
+    Raises
+    ------
+    ScenarioError
+        Invalid scenario or override (the message names the key, e.g. ``plant.m3``).
+    RunTooLarge
+        More than 1e6 steps without ``allow_large_run``.
+    OutputError
+        ``out`` or ``fmu_dir`` cannot be used (a file, not writable, held by another command).
+    ValueError
+        ``fmi_version`` is not one the FMUs are built for.
+
+    See Also
+    --------
+    load_scenario, run_sweep
+
+    Examples
+    --------
+    >>> import scenarios
+    >>> result = scenarios.run_scenario("wheels", native=True, stop_time=2.0)
+    >>> result.status, len(result.data), result.data.dtype.names[:3]
+    ('ok', 2001, ('time', 'x', 'theta1'))
+    >>> float(result.data["time"][-1]), result.units["x"], result.units["tau1"]
+    (2.0, 'm', 'N.m')
+    >>> round(result.metrics["tracking_error"]["x"]["max"], 4)    # [m]
+    0.0091
+
+    A heavier second arm, as ``[plant] m3 = 0.75`` in the file:
+
+    >>> heavier = scenarios.run_scenario("wheels", native=True, stop_time=2.0,
+    ...                                  plant={"m3": 0.75})
+    >>> bool(heavier.data["tau2"][-1] != result.data["tau2"][-1])
+    True
+    >>> scenarios.run_scenario("wheels", plant={"m3": -1.0})
+    Traceback (most recent call last):
+    ...
+    scenarios.spec.ScenarioError: scenario ...wheels.toml: key 'plant': parameter m3 = -1.0 kg must be positive
+    """
+    s = _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
+                  allow_large_run)
+    fmu_paths = _fmu_paths(native, fmi_version, fmu_dir, quiet=not progress)
+    if out is not None:
+        return _run_into_folder(s, out, fmu_paths, figures, animation, progress)
+    return _run_in_memory(s, fmu_paths, progress)
+
+
+def _run_in_memory(s, fmu_paths, progress) -> RunResult:
+    """The simulation of :func:`run_and_save` without its files."""
+    from .dynamic import plan_metrics, prepare
+    from .progress import RunProgress
+    from .results import result_array
+    from .runner import log_lines, run_metrics, run_scenario_fmu
+
+    original_start = s.start_time
+    s, plan = prepare(s)
+    stage_seconds = {}
+    with RunProgress(quiet=not progress).stage("simulate", s.name, total=s.n_steps,
+                                               unit="step", times=stage_seconds) as stage:
+        result = run_scenario_fmu(s, fmu_paths, progress=stage.update)
+    plan_info = None if plan is None else plan_metrics(s, plan, original_start)
+    metrics = run_metrics(s, result, fmu_paths, plan_info)
+    metrics["stage_seconds"] = stage_seconds
+    return RunResult(s, result_array(s, result.columns, result.data), metrics,
+                     log_lines(s, result, plan_info))
+
+
+def _run_into_folder(s, out, fmu_paths, figures, animation, progress) -> RunResult:
+    """``wacrobot run`` of one scenario into ``out`` (drawing in this process)."""
+    from .progress import RunProgress
+    from .results import result_array
+    from .run_output import prepare_run_folder
+    from .runner import write_runs
+
+    folder = prepare_run_folder(out)
+    held = {}
+    batch = write_runs([s], folder, fmu_paths, RunProgress(quiet=not progress), jobs=0,
+                       figures=figures, animation=animation,
+                       on_result=lambda scenario, metrics, rows: held.update(rows))
+    if not batch.rows:      # Ctrl-C before the run started
+        raise KeyboardInterrupt
+    run = held.get("scenario", s)
+    data = result_array(run, held.get("columns", ()), held.get("data", ()))
+    return RunResult(run, data, batch.rows[0], held.get("log", []), folder / s.name)
+
+
+# -- sweeps ---------------------------------------------------------------------------------------
+def load_sweep(sweep, samples=None):
+    """The validated sweep: a shipped name (``"mismatch"``), a path to a ``.toml`` file, the
+    table of a sweep file as a dict, or a Sweep; ``samples`` replaces its number of Monte Carlo
+    draws (``--samples``).
+
+    Raises
+    ------
+    SweepError
+        Naming the file (``<dict>`` for a dict), the key and the reason.
+
+    Examples
+    --------
+    >>> import scenarios
+    >>> scenarios.load_sweep("mismatch").size     # 200 draws x 3 steps x 2 couplings
+    1200
+    >>> sweep = scenarios.load_sweep({
+    ...     "scenario": "wheels",
+    ...     "set": {"stop_time": 2.0},
+    ...     "vary": {"plant.m3": {"values": [0.5, 0.75]}}})
+    >>> sweep.scenario_name, sweep.size, sweep.keys
+    ('wheels', 2, ('plant.m3',))
+    >>> sweep.values(1)
+    {'plant.m3': 0.75}
+    """
+    from .sweep.cli import _sweep_path
+    from .sweep.spec import Sweep, SweepError, sweep_from_dict
+    from .sweep.spec import load_sweep as load
+
+    if isinstance(sweep, dict):
+        sweep = sweep_from_dict(sweep)
+    elif not isinstance(sweep, Sweep):
+        if not isinstance(sweep, (str, os.PathLike)):
+            raise SweepError(repr(sweep), None, "not a sweep: give a shipped name, a path to a "
+                             ".toml file, a dict or a Sweep")
+        sweep = load(_sweep_path(sweep))
+    return sweep.with_draws(samples) if samples is not None else sweep
+
+
+def _check_cluster(workers, scheduler):
+    """``--workers`` / ``--scheduler`` as ``wacrobot sweep`` checks them (ValueError)."""
+    from .limits import check_process_count
+
+    if workers is not None and scheduler is not None:
+        raise ValueError("give workers or scheduler, not both")
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
+        try:
+            check_process_count("--workers", workers)
+        except ValueError as exc:
+            raise ValueError(f"{exc}; a larger cluster is reached with --scheduler") from None
+    if scheduler is not None:
+        from .sweep.cli import _check_scheduler_address
+        try:
+            _check_scheduler_address(scheduler)
+        except ValueError as exc:
+            raise ValueError(f"--scheduler {scheduler!r} is not a Dask scheduler address "
+                             f"({exc}); give e.g. tcp://10.0.0.5:8786") from None
+
+
+def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None, resume=False,
+              fmu_dir=None, out=None, progress=False) -> SweepResult:
+    """Run a robustness sweep on Dask and return its table and summary.
+
+    The sweep of ``wacrobot sweep FILE [options]``, from Python, with its guarantees: every
+    input checked before anything is written, the output folder locked, rows written as runs
+    finish, a run whose worker dies retried once, Ctrl-C keeping the finished runs.
+
+    Parameters
+    ----------
+    sweep : str, path-like, dict or Sweep
+        A shipped sweep name (``"mismatch"``), a sweep file, a sweep file's table as a dict
+        or a Sweep (:func:`load_sweep`).
+    engine : {"fmu", "native", "inprocess"}
+        ``fmu``: the pythonfmu FMUs; ``native``: the native C FMUs; ``inprocess``: plant/ and
+        controller/ called directly (``--engine``).
+    workers : int, optional
+        Local cluster of this many single-threaded worker processes (``--workers``; default:
+        one per core).
+    scheduler : str, optional
+        Address of a running Dask scheduler, e.g. ``"tcp://10.0.0.5:8786"`` (``--scheduler``).
+    samples : int, optional
+        Monte Carlo draws instead of the file's ``samples`` (``--samples``).
+    resume : bool
+        With ``out``: keep the rows of ``out/samples.csv`` and run only the missing ones.
+    fmu_dir : path-like, optional
+        Folder of the FMUs, built there if missing or stale (default: :func:`fmu_cache_dir`).
+    out : path-like, optional
+        Output folder: if given, writes what ``wacrobot sweep FILE --out OUT`` writes
+        (``samples.csv``, ``sweep.json``, ``summary.md`` and the figures). Default: the sweep
+        runs in a temporary folder that is removed before returning (the working folder is
+        not touched); the table and the summary text (without the figures) are returned.
+    progress : bool
+        A progress bar over the sweep on stderr.
+
+    Returns
+    -------
+    SweepResult
+        ``.table`` (``samples.csv`` as a structured array), ``.summary`` (``summary.md``),
+        ``.counts``, ``.interrupted`` ...
+
+    Raises
+    ------
+    SweepError
+        Invalid sweep file or ``samples``.
+    SweepStateError, OutputError
+        ``out`` holds another sweep's table, or is held by another command, or cannot be
+        written; nothing in it has changed then.
+    ValueError
+        Invalid ``engine``, ``workers`` or ``scheduler``.
+    OSError, TimeoutError
+        The scheduler cannot be reached.
+
+    Examples
+    --------
+    A grid of two second-arm masses on the native FMUs, in a local cluster of one worker:
+
+    >>> import scenarios
+    >>> result = scenarios.run_sweep({
+    ...     "scenario": "wheels",
+    ...     "set": {"stop_time": 2.0},
+    ...     "vary": {"plant.m3": {"values": [0.5, 0.75]}}}, engine="native", workers=1)
+    >>> result.counts
+    {'ok': 2}
+    >>> result.table.dtype.names[:3], len(result.table)
+    (('sample', 'status', 'plant.m3'), 2)
+    >>> result.table["plant.m3"].tolist(), result.table["status"].tolist()
+    ([0.5, 0.75], ['ok', 'ok'])
+    >>> print(result.summary.splitlines()[2])
+    2 of 2 runs in the table (1 draws x 2 grid points, seed 0); status: ok 2, ...
+    """
+    import tempfile
+
+    from .run_output import OutputError
+    from .sweep.output import check_folder, sweep_output
+    from .sweep.spec import ENGINES
+
+    sweep = load_sweep(sweep, samples)
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
+    _check_cluster(workers, scheduler)
+    if fmu_dir is not None and Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
+        raise OutputError(f"--fmu-dir {fmu_dir}: a file, not a folder")
+    fmu_paths = None if engine == "inprocess" else _fmu_paths(
+        engine == "native", 2, fmu_dir, quiet=not progress)
+    if out is None:
+        with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
+            result = _sweep_into(sweep, Path(scratch) / "sweep", engine, fmu_paths, workers,
+                                 scheduler, False, progress, figures=False)
+        return _replace(result, folder=None)
+    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
+                                                             resume)) as folder:
+        return _sweep_into(sweep, folder, engine, fmu_paths, workers, scheduler, resume,
+                           progress)
+
+
+def _replace(result, **changes):
+    import dataclasses
+
+    return dataclasses.replace(result, **changes)
+
+
+def _sweep_into(sweep, folder, engine, fmu_paths, workers, scheduler, resume, progress,
+                figures=True):
+    """The sweep and its summary in ``folder`` (held by the caller or new)."""
+    from .sweep.driver import run_sweep as drive
+    from .sweep.output import SAMPLES_FILE
+    from .sweep.summary import write_summary
+
+    outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
+                    scheduler=scheduler, resume=resume, progress=progress, lock=False)
+    summary = write_summary(sweep, folder, figures=figures)
+    return SweepResult(sweep, sample_array(folder / SAMPLES_FILE),
+                       Path(summary).read_text(encoding="utf-8"), dict(outcome.counts),
+                       outcome.ran, outcome.skipped, outcome.wall_time, outcome.interrupted,
+                       Path(folder))
+
+
+def sample_array(path):
+    """``samples.csv`` as a numpy structured array (see :attr:`SweepResult.table`)."""
+    import numpy as np
+
+    from .sweep.summary import load_table
+    from .sweep.table import read_rows
+
+    columns, _ = read_rows(path)
+    rows = load_table(path)
+    fields = []
+    for name in columns:
+        values = [r[name] for r in rows]
+        if name == "sample":
+            fields.append((name, np.int64))
+        elif name in ("status", "message") or any(isinstance(v, str) for v in values):
+            width = max([len(str(v)) for v in values] + [1])
+            fields.append((name, f"U{width}"))
+        elif values and all(isinstance(v, bool) for v in values):
+            fields.append((name, np.bool_))
+        else:
+            fields.append((name, np.float64))
+    table = np.empty(len(rows), dtype=fields)
+    for name in columns:
+        table[name] = [r[name] for r in rows]
+    return table
