@@ -42,7 +42,9 @@ module only poses the inversion.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_bvp
@@ -52,6 +54,7 @@ from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
 
 from .reference import TRACKED_ARMS, check_tracked_arm
 from .trajectory import LSPB
+from plant.errors import WAcrobotError
 
 __all__ = ["MotionPlan", "PlanError", "plan_motion", "zero_dynamics_rate", "transmission_zeros",
            "default_lead", "LEAD_TIME_CONSTANTS", "PLAN_COLUMNS", "PLAN_UNITS"]
@@ -68,7 +71,7 @@ PLAN_COLUMNS = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "ome
 PLAN_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "N.m", "N.m")
 
 
-class PlanError(ValueError):
+class PlanError(WAcrobotError, ValueError):
     """No dynamically feasible plan for the task; the message says why."""
 
 
@@ -236,8 +239,8 @@ class MotionPlan:
     post: float
     zero_rate: float
     boundary_residual: float = 0.0
-    _spline: object = field(default=None, repr=False)
-    _inversion: object = field(default=None, repr=False)
+    _spline: Callable | None = field(default=None, repr=False)
+    _inversion: Any = field(default=None, repr=False)   # the _Inversion, always given
 
     @property
     def untracked_name(self) -> str:

@@ -24,13 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import WAcrobotParameters
+from .errors import WAcrobotError
 
 __all__ = ["Equilibrium", "InfeasibleEquilibrium", "gravity_moments", "infeasible", "parameter_C", "first_arm_limit",
            "second_arm_limit", "equilibrium_first_arm", "equilibrium_second_arm",
            "first_arm_slope", "second_arm_slope"]
 
 
-class InfeasibleEquilibrium(ValueError):
+class InfeasibleEquilibrium(WAcrobotError, ValueError):
     """No equilibrium exists for the requested angle; the message gives the feasible range."""
 
 
@@ -47,11 +48,11 @@ class Equilibrium:
     tau2 : elbow torque that holds the arms [N.m]
     """
 
-    theta2: float
-    theta3: float
-    theta3_abs: float
-    tau1: float
-    tau2: float
+    theta2: float | np.ndarray
+    theta3: float | np.ndarray
+    theta3_abs: float | np.ndarray
+    tau1: float | np.ndarray
+    tau2: float | np.ndarray
 
     def state(self, theta1: float = 0.0) -> tuple:
         """Full state (theta1, theta2, theta3, 0, 0, 0) at the wheel angle ``theta1``."""

@@ -12,6 +12,7 @@ The API (:mod:`scenarios.api`) is importable from here::
 __all__ = [
     "RunResult",
     "SweepResult",
+    "ArgumentError",
     "fmu_cache_dir",
     "load_scenario",
     "load_sweep",

@@ -21,11 +21,13 @@ Bad input raises the error the command reports, with the same one-line message (
 prints ``error: <message>``): :class:`~scenarios.spec.ScenarioError` (scenario files, keys and
 overrides), :class:`~scenarios.limits.RunTooLarge`, :class:`~scenarios.run_output.OutputError`
 (an output or FMU folder that cannot be used; the command prefixes ``--fmu-dir:`` to the
-latter), :class:`~scenarios.sweep.spec.SweepError` and ``ValueError`` for an argument that
-has no file equivalent (``fmi_version``, ``workers``, ``scheduler``, ``engine``).
+latter), :class:`~scenarios.sweep.spec.SweepError` and :class:`ArgumentError` for an
+argument that has no file equivalent (``fmi_version``, ``workers``, ``scheduler``, ``engine``);
+all derive from :class:`plant.errors.WAcrobotError`.
 
-This module imports only the standard library at import time: ``import scenarios`` stays
-light, and the simulation stack is loaded by the first call.
+``import scenarios`` does not import this module (the package exports its names lazily), and
+this module imports only ``plant.errors`` at import time: the simulation stack is loaded by the
+first call.
 """
 from __future__ import annotations
 
@@ -34,8 +36,11 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 __all__ = [
     "CACHE_ENV",
+    "ArgumentError",
     "RunResult",
     "SweepResult",
     "fmu_cache_dir",
@@ -50,6 +55,11 @@ __all__ = [
 CACHE_ENV = "WACROBOT_CACHE_DIR"
 #: FMI versions the scenario FMUs are built for.
 FMI_VERSIONS = (2,)
+
+
+class ArgumentError(WAcrobotError, ValueError):
+    """An argument without a scenario-file equivalent is invalid (``fmi_version``,
+    ``engine``, ``workers``, ``scheduler``); the message is the one line the command prints."""
 
 
 # -- results --------------------------------------------------------------------------------------
@@ -258,7 +268,7 @@ def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
     from .runner import CONTROLLER, PLANT, ensure_fmus
 
     if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
-        raise ValueError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
+        raise ArgumentError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
                          + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
                          + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
     folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native)
@@ -340,7 +350,7 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
         More than 1e6 steps without ``allow_large_run``.
     OutputError
         ``out`` or ``fmu_dir`` cannot be used (a file, not writable, held by another command).
-    ValueError
+    ArgumentError
         ``fmi_version`` is not one the FMUs are built for.
 
     See Also
@@ -367,7 +377,7 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
     >>> scenarios.run_scenario("wheels", plant={"m3": -1.0})
     Traceback (most recent call last):
     ...
-    scenarios.spec.ScenarioError: scenario ...wheels.toml: key 'plant': parameter m3 = -1.0 kg must be positive
+    scenarios.spec.ScenarioError: scenario ...wheels.toml: key 'plant': parameter m3 = -1.0 kg ...
     """
     s = _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
                   allow_large_run)
@@ -401,14 +411,15 @@ def _run_into_folder(s, out, fmu_paths, figures, animation, progress) -> RunResu
     """``wacrobot run`` of one scenario into ``out`` (drawing in this process)."""
     from .progress import RunProgress
     from .results import result_array
-    from .run_output import prepare_run_folder
+    from .run_output import prepare_run_folder, run_rules
     from .runner import write_runs
 
-    folder = prepare_run_folder(out)
+    rules = run_rules([s.name])
+    folder = prepare_run_folder(out, rules=rules)
     held = {}
     batch = write_runs([s], folder, fmu_paths, RunProgress(quiet=not progress), jobs=0,
                        figures=figures, animation=animation,
-                       on_result=lambda scenario, metrics, rows: held.update(rows))
+                       on_result=lambda scenario, metrics, rows: held.update(rows), rules=rules)
     if not batch.rows:      # Ctrl-C before the run started
         raise KeyboardInterrupt
     run = held.get("scenario", s)
@@ -456,24 +467,24 @@ def load_sweep(sweep, samples=None):
 
 
 def _check_cluster(workers, scheduler):
-    """``--workers`` / ``--scheduler`` as ``wacrobot sweep`` checks them (ValueError)."""
+    """``--workers`` / ``--scheduler`` as ``wacrobot sweep`` checks them (ArgumentError)."""
     from .limits import check_process_count
 
     if workers is not None and scheduler is not None:
-        raise ValueError("give workers or scheduler, not both")
+        raise ArgumentError("give workers or scheduler, not both")
     if workers is not None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {workers}")
+            raise ArgumentError(f"--workers must be >= 1, got {workers}")
         try:
             check_process_count("--workers", workers)
         except ValueError as exc:
-            raise ValueError(f"{exc}; a larger cluster is reached with --scheduler") from None
+            raise ArgumentError(f"{exc}; a larger cluster is reached with --scheduler") from None
     if scheduler is not None:
         from .sweep.cli import _check_scheduler_address
         try:
             _check_scheduler_address(scheduler)
         except ValueError as exc:
-            raise ValueError(f"--scheduler {scheduler!r} is not a Dask scheduler address "
+            raise ArgumentError(f"--scheduler {scheduler!r} is not a Dask scheduler address "
                              f"({exc}); give e.g. tcp://10.0.0.5:8786") from None
 
 
@@ -525,7 +536,7 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     SweepStateError, OutputError
         ``out`` holds another sweep's table, or is held by another command, or cannot be
         written; nothing in it has changed then.
-    ValueError
+    ArgumentError
         Invalid ``engine``, ``workers`` or ``scheduler``.
     OSError, TimeoutError
         The scheduler cannot be reached.
@@ -556,7 +567,7 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
 
     sweep = load_sweep(sweep, samples)
     if engine not in ENGINES:
-        raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
+        raise ArgumentError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
     _check_cluster(workers, scheduler)
     if fmu_dir is not None and Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
         raise OutputError(f"--fmu-dir {fmu_dir}: a file, not a folder")

@@ -49,7 +49,10 @@ from .run_output import check_name
 from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
 
+from plant.errors import InputFileError
+
 from .engine.master import COUPLINGS
+from controller.modes import DEFAULT_MODE as _DEFAULT_MODE, MODE_VALUES
 
 __all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
@@ -76,20 +79,18 @@ _PLANT_KEYS = set(MODEL_KEYS) | {"max_substep"}
 _CONTROLLER_KEYS = set(MODEL_KEYS) | {f"Q{i}" for i in range(1, 7)} | {
     "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
 _INTEGER_CONTROLLER_KEYS = {"schedule_points"}
-#: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``.
-MODES = {"quasi-static": 1, "dynamic": 2}
-DEFAULT_MODE = "quasi-static"
+#: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``
+#: (the enumeration is :data:`controller.modes.CONTROLLER_MODES`).
+MODES = MODE_VALUES
+DEFAULT_MODE = _DEFAULT_MODE.name
 #: Keys of ``[controller]`` that are scenario settings, not FMU variables.
 _CONTROLLER_SETTINGS = {"mode", "lead"}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputFileError):
     """An invalid scenario: the message names the file, the key and the reason."""
 
-    def __init__(self, source, key, reason):
-        self.source, self.key, self.reason = str(source), key, reason
-        where = f"key '{key}'" if key else "file"
-        super().__init__(f"scenario {self.source}: {where}: {reason}")
+    kind = "scenario"
 
 
 @dataclass(frozen=True)
@@ -227,7 +228,7 @@ class Scenario:
         return not self.plant_parameters and not self.controller_parameters
 
     def with_overrides(self, step=None, coupling=None, stop_time=None, mode=None,
-                       lead=None, plant=None, controller=None, initial=None) -> "Scenario":
+                       lead=None, plant=None, controller=None, initial=None) -> Scenario:
         """A copy with some settings changed, validated again.
 
         Parameters
@@ -289,7 +290,7 @@ class Scenario:
         _check_timing(new)
         return new
 
-    def _with_tables(self, changes, tables) -> "Scenario":
+    def _with_tables(self, changes, tables) -> Scenario:
         """:meth:`with_overrides` of ``[plant]``/``[controller]``/``[initial]`` keys: the
         merged table validated again by :func:`scenario_from_dict`."""
         if self.table is None:

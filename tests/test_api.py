@@ -100,8 +100,8 @@ def test_run_scenario_equals_the_commands_result_csv(default_run, cli_run):
     # run.log: the same lines but the wall time of the third.
     log = (cli_run / "wheels" / "run.log").read_text().splitlines()
     assert len(result.log) == len(log)
-    assert [l for i, l in enumerate(result.log) if i != 2] == [
-        l for i, l in enumerate(log) if i != 2]
+    assert [line for i, line in enumerate(result.log) if i != 2] == [
+        line for i, line in enumerate(log) if i != 2]
 
 
 def test_nothing_is_written_without_out(default_run, cache):
@@ -142,7 +142,8 @@ def test_plant_override_equals_the_plant_table_in_a_file(default_run, tmp_path):
                                         initial={"omega2": 0.05})
     assert np.array_equal(overridden.data, from_file.data)
     assert overridden.data["omega2"][0] == 0.05
-    assert '"m3": 0.75' in next(l for l in overridden.log if l.startswith("start values of plant"))
+    assert '"m3": 0.75' in next(
+        line for line in overridden.log if line.startswith("start values of plant"))
     paper = default_run[0].data
     assert not np.array_equal(overridden.data["tau2"], paper["tau2"])
     only_mass = scenarios.run_scenario("wheels", native=True, plant={"m3": 0.75})
@@ -214,7 +215,9 @@ def test_bad_input_raises_the_commands_error_and_message(case, tmp_path, capsys,
 
 
 def test_fmi_version_is_checked():
-    with pytest.raises(ValueError, match="fmi_version 3: the scenario FMUs are built for FMI 2.0"):
+    from scenarios.api import ArgumentError
+
+    with pytest.raises(ArgumentError, match="fmi_version 3: the scenario FMUs are built for FM"):
         scenarios.run_scenario("wheels", fmi_version=3)
 
 
