@@ -202,19 +202,22 @@ def test_libcosim_loads_and_runs_the_closed_loop(wheels):
     assert result["x"][row] > 0.1
 
 
-def test_fmi3_variant_equals_the_fmi2_variant(wheels, native_fmu_dir, tmp_path):
-    """The FMI 3.0 closed loop validates and gives the FMI 2.0 one's run bit for bit, a
-    parameter set on it included (FMI 3.0 names its types Float64, Int32)."""
+def test_fmi3_variant_equals_the_fmi2_variant(wheels, native_fmi3_fmu_dir, tmp_path):
+    """The FMI 3.0 closed loop (FMI 3.0 container of the FMI 3.0 native parts) validates and
+    gives the FMI 2.0 one's run bit for bit, parameters set on it included."""
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
     from scenarios.packaging.closed_loop import export_closed_loop
 
     scenario, fmu2, _, _ = wheels
-    fmu3 = export_closed_loop(scenario, tmp_path / "fmi3.fmu", native_fmu_dir, fmi_version=3)
+    fmu3 = export_closed_loop(scenario, tmp_path / "fmi3.fmu", native_fmi3_fmu_dir,
+                              fmi_version=3)
     md = read_model_description(str(fmu3))
     assert md.fmiVersion == "3.0" and validate_fmu(str(fmu3)) == []
     assert {v.type for v in md.modelVariables} == {"Float64", "Int32", "Boolean"}
+    config, _ = _container_files(fmu3)
+    assert {c["fmiMajorVersion"] for c in config["components"]} == {"3"}
     changed = {"wheel_end": 1.0, "tracked_arm": 1, "plant.wheel_reaction": False}
     run2, run3 = (_simulate(f, start_values=changed, stop_time=3.0) for f in (fmu2, fmu3))
     assert run2.dtype.names == run3.dtype.names

@@ -306,11 +306,11 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         renamed, so a failed export leaves no half file.
     fmu_dir : path, optional
         Folder of the native ``WAcrobotPlant``, ``WAcrobotController`` and
-        ``WAcrobotReference`` FMUs, built there if missing or older than their sources (as
-        ``wacrobot run --native`` does; default ``build/fmu-native``).
+        ``WAcrobotReference`` FMUs of that FMI version, built there if missing or older than
+        their sources (as ``wacrobot run --native`` does; default ``build/fmu-native``, for FMI
+        3.0 ``build/fmu-native-fmi3``).
     fmi_version : {"2", "3"}
-        FMI version of the closed-loop FMU. Its parts are the FMI 2.0 native FMUs either way
-        (the container nests FMI 2.0 and 3.0 parts alike).
+        FMI version of the closed-loop FMU and of its native parts.
     step : float, optional
         Fixed internal step [s] (default the scenario's); the scenario's run interval must be
         a whole number of it.
@@ -323,7 +323,7 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     """
     from scenarios.dynamic import plan_table, prepare
     from scenarios.interop.ssp import INSTANCES, reference_with_plan
-    from scenarios.packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
+    from scenarios.packaging.native import ensure_native_fmus
     from scenarios.spec import ScenarioError, load_scenario
 
     fmi_version = str(fmi_version)
@@ -341,7 +341,7 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         raise ClosedLoopError(f"output {out} is a folder: give the .fmu file to write "
                               f"(e.g. {out / (scenario.name + '.fmu')})")
     models = tuple(INSTANCES.values())
-    paths = ensure_native_fmus(fmu_dir or DEFAULT_NATIVE_OUT, names=models, quiet=quiet)
+    paths = ensure_native_fmus(fmu_dir, names=models, quiet=quiet, fmi_version=int(fmi_version))
     parts = {part: paths[model] for part, model in INSTANCES.items()}
     for part, model in INSTANCES.items():
         _check_part(parts[part], model)
@@ -397,9 +397,11 @@ def register(subparsers):
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
     p.add_argument("--out", "-o", help="output .fmu (default: build/closed-loop/<scenario>.fmu)")
     p.add_argument("--fmu-dir", help="folder of the native FMUs, built there if missing or "
-                                     "stale (default: build/fmu-native)")
+                                     "stale (default: build/fmu-native, or "
+                                     "build/fmu-native-fmi3 with --fmi-version 3)")
     p.add_argument("--fmi-version", choices=FMI_VERSIONS, default="2",
-                   help="FMI version of the closed-loop FMU (default: %(default)s)")
+                   help="FMI version of the closed-loop FMU and its native parts "
+                        "(default: %(default)s)")
     p.add_argument("--step", type=float, default=None,
                    help="fixed internal step [s] (default: the scenario's, 1 ms); a host's "
                         "communication step must be a whole multiple of it")
