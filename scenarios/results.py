@@ -29,16 +29,17 @@ keeps every row it produced; the failure itself is stated in ``metrics.json`` (`
 """
 from __future__ import annotations
 
-import io
 import json
 import math
-from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
+from .csvtext import decimal_times, format_rows
+
 __all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
-           "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result"]
+           "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result",
+           "result_array"]
 
 #: Columns recorded from the FMUs (and by the in-process loop), in file order.
 RESULT_COLUMNS = ("time", "x", "theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
@@ -96,24 +97,18 @@ def time_texts(start, step, first, count) -> list:
 
     Row k is at t_k = start + k step, formatted from the integer k in decimal arithmetic on the
     step as written (``repr``), so that the file says ``0.003``, never
-    ``0.0030000000000000001``: exact, and the shortest such text.
+    ``0.0030000000000000001``: exact, and the shortest such text
+    (:func:`scenarios.csvtext.decimal_times`).
     """
-    start_d, step_d = Decimal(repr(float(start))), Decimal(repr(float(step)))
-    digits = max(0, -start_d.as_tuple().exponent, -step_d.as_tuple().exponent)
-    scale = 10 ** digits
-    start_i, step_i = int(start_d * scale), int(step_d * scale)
-    texts = []
-    for k in range(first, first + count):
-        value = start_i + k * step_i
-        sign, value = ("-", -value) if value < 0 else ("", value)
-        whole, frac = divmod(value, scale)
-        frac_text = f"{frac:0{digits}d}".rstrip("0") if digits else ""
-        texts.append(f"{sign}{whole}.{frac_text}" if frac_text else f"{sign}{whole}")
-    return texts
+    return decimal_times(start, step, first, count)
 
 
 class ResultWriter:
     """Writes ``result.csv`` block by block (the master's ``sink``), flushing every block.
+
+    Each block is formatted at once (:func:`scenarios.csvtext.format_rows`: the bytes of
+    ``numpy.savetxt(fmt="%.17g")``, each value formatted once per run of equal values in its
+    column), not row by row.
 
     Parameters
     ----------
@@ -134,6 +129,7 @@ class ResultWriter:
         names = self.columns + list(ERROR_COLUMNS)
         self._file.write(",".join(f'"{n}"' for n in names) + "\n")
         self._file.flush()
+        self._previous = None       # the last block's last row, for format_rows
 
     def write(self, rows):
         rows = np.asarray(rows, float)
@@ -143,14 +139,13 @@ class ResultWriter:
         times = time_texts(self.scenario.start_time, self.scenario.step, self.rows, len(rows))
         on_grid = self.columns[0] == "time" and np.allclose(
             np.array(times, float), rows[:, 0], rtol=0.0, atol=1e-9 * self.scenario.step)
+        # 17 significant digits: the CSV round-trips the doubles exactly.
         if not on_grid:         # not the regular grid of communication points: write as is
-            np.savetxt(self._file, full, delimiter=",", fmt="%.17g")
+            text, self._previous = format_rows(full, previous=self._previous)
         else:
-            # repr precision: the CSV round-trips the doubles exactly.
-            text = io.StringIO()
-            np.savetxt(text, full[:, 1:], delimiter=",", fmt="%.17g")
-            self._file.write("".join(f"{t},{line}\n" for t, line in
-                                     zip(times, text.getvalue().splitlines())))
+            text, self._previous = format_rows(full[:, 1:], first=times,
+                                               previous=self._previous)
+        self._file.write(text)
         self._file.flush()
         self.rows += len(rows)
 
@@ -163,6 +158,39 @@ class ResultWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def result_array(scenario, columns, rows) -> np.ndarray:
+    """The rows of a run as ``result.csv`` holds them, as a numpy structured array.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario as run (for the error columns and the time grid).
+    columns : sequence of str
+        Names of the columns of ``rows`` (``time`` first, as the master records them).
+    rows : array_like, shape (n, len(columns))
+
+    Returns
+    -------
+    numpy.ndarray
+        One float64 field per ``result.csv`` column, in file order (``columns``, then
+        :data:`ERROR_COLUMNS`); the values are those the file holds: the errors computed as
+        :class:`ResultWriter` computes them, and ``time`` the decimal t_k it writes (on the grid
+        of communication points; a row off the grid keeps its recorded time).
+    """
+    rows = np.asarray(rows, float).reshape(-1, len(columns))
+    full = np.hstack([rows, error_columns(scenario, columns, rows)]) if len(rows) else \
+        np.zeros((0, len(columns) + len(ERROR_COLUMNS)))
+    names = list(columns) + list(ERROR_COLUMNS)
+    if len(rows) and names[0] == "time":
+        times = np.array(time_texts(scenario.start_time, scenario.step, 0, len(rows)), float)
+        if np.allclose(times, rows[:, 0], rtol=0.0, atol=1e-9 * scenario.step):
+            full[:, 0] = times
+    out = np.empty(len(full), dtype=[(n, np.float64) for n in names])
+    for i, name in enumerate(names):
+        out[name] = full[:, i]
+    return out
 
 
 def read_result(path):

@@ -174,6 +174,69 @@ def test_c_host_runs_the_closed_loop_without_python(wheels, c_host, tmp_path):
         assert got[n] == pytest.approx(result[n][-1], abs=TOLERANCE), n
 
 
+def test_libcosim_loads_and_runs_the_closed_loop(wheels):
+    """libcosim (libcosimpy) takes the one FMU as its only slave and ends 2 s where fmpy's run
+    is at 2 s. (Its FMI Library logs "Start attribute is required" for the `time` variable,
+    which the FMI 2.0 standard forbids a start; it loads and runs regardless.)"""
+    from fmpy import read_model_description
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    _, fmu, result, _ = wheels
+    log_output_level(CosimLogLevel.WARNING)
+    vr = {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
+    execution = CosimExecution.from_step_size(step_size=1_000_000)   # ns
+    slave = execution.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(fmu),
+                                                                   instance_name="robot"))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    assert execution.simulate_until(target_time=2_000_000_000)
+    names = STATE_NAMES + ("x", "x_ref", "theta3_abs_ref", "tau1")
+    values = observer.last_real_values(slave_index=slave,
+                                       variable_references=[vr[n] for n in names])
+    row = int(np.flatnonzero(result["time"] == 2.0)[0])
+    for name, value in zip(names, values):
+        assert value == pytest.approx(result[name][row], abs=TOLERANCE), name
+    assert result["x"][row] > 0.1
+
+
+def test_fmi3_variant_equals_the_fmi2_variant(wheels, native_fmu_dir, tmp_path):
+    """The FMI 3.0 closed loop validates and gives the FMI 2.0 one's run bit for bit, a
+    parameter set on it included (FMI 3.0 names its types Float64, Int32)."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from scenarios.packaging.closed_loop import export_closed_loop
+
+    scenario, fmu2, _, _ = wheels
+    fmu3 = export_closed_loop(scenario, tmp_path / "fmi3.fmu", native_fmu_dir, fmi_version=3)
+    md = read_model_description(str(fmu3))
+    assert md.fmiVersion == "3.0" and validate_fmu(str(fmu3)) == []
+    assert {v.type for v in md.modelVariables} == {"Float64", "Int32", "Boolean"}
+    changed = {"wheel_end": 1.0, "tracked_arm": 1, "plant.wheel_reaction": False}
+    run2, run3 = (_simulate(f, start_values=changed, stop_time=3.0) for f in (fmu2, fmu3))
+    assert run2.dtype.names == run3.dtype.names
+    for name in run2.dtype.names:
+        assert np.array_equal(run2[name], run3[name]), name
+    assert np.ptp(run3["x_ref"]) > 0.1
+
+
+def test_closed_loop_carries_every_binary_of_its_parts(wheels, native_fmu_dir):
+    """The container's own binaries (from fmpy) and, inside each part, every binary the native
+    part FMU has (its win64 DLL when mingw-w64 built one)."""
+    _, fmu, _, _ = wheels
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+    assert {"binaries/linux64/container_fmu.so", "binaries/win64/container_fmu.dll"} <= names
+    for model in ("WAcrobotPlant", "WAcrobotController", "WAcrobotReference"):
+        with zipfile.ZipFile(native_fmu_dir / f"{model}.fmu") as part:
+            binaries = [n for n in part.namelist() if n.startswith("binaries/")
+                        and not n.endswith("/")]
+        assert binaries and {f"resources/{model}/{n}" for n in binaries} <= names, model
+
+
 # -- the container's traps (docs/importing.md, scenarios/packaging/closed_loop.py) --------------
 def _container_files(fmu):
     with zipfile.ZipFile(fmu) as z:
@@ -279,3 +342,80 @@ def test_bad_input_is_one_line_and_exit_2(native_fmu_dir, tmp_path, capsys, args
         code = exc.code
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and words in err[0], err
+
+
+def test_importing_doc_closed_loop_table_is_up_to_date(wheels, fmu_dir):
+    """docs/importing.md's interface table of the closed-loop FMU is generated from it."""
+    from scenarios.packaging.doc_tables import CLOSED_LOOP_SCENARIO, update_doc
+
+    scenario, fmu, _, _ = wheels
+    assert scenario.name == CLOSED_LOOP_SCENARIO
+    assert update_doc(fmu_dir, check=True, closed_loop=fmu) == [], \
+        "stale variable tables in docs/importing.md: run `python -m scenarios.packaging.doc_tables`"
+
+
+# -- the traps themselves, measured on a container built against our rules ----------------------
+#: Builds a `wheels` container (native parts in sys.argv[1]) with one rule broken (sys.argv[2])
+#: and runs 10 steps in fmpy; in a subprocess because a broken rule can abort the process.
+_TRAP_SCRIPT = r"""
+import sys, tempfile
+from pathlib import Path
+from fmpy import simulate_fmu
+from fmpy.container_fmu.cli import create_container_fmu
+from scenarios.packaging.closed_loop import container_configuration
+from scenarios.spec import load_scenario
+
+parts = {p: Path(sys.argv[1]) / f"WAcrobot{p.capitalize()}.fmu"
+         for p in ("plant", "controller", "reference")}
+config, _ = container_configuration(load_scenario("wheels"), parts)
+if sys.argv[2] == "parallel":
+    config.parallelDoStep = True
+elif sys.argv[2] == "fmi2-types":
+    for wire in config.connections:
+        for v in wire.startConnectors + wire.endConnectors:
+            v.type = "Real"
+elif sys.argv[2] == "order":   # the model description lists x and theta1 the other way round
+    variables = config.modelDescription.modelVariables
+    i, j = [k for k, v in enumerate(variables) if v.name in ("x", "theta1")]
+    variables[i], variables[j] = variables[j], variables[i]
+work = Path(tempfile.mkdtemp())
+create_container_fmu(config, work, work.parent / (work.name + ".fmu"))
+result = simulate_fmu(str(work.parent / (work.name + ".fmu")), output_interval=1e-3,
+                      stop_time=0.01, start_values={"wheel_t0": -5.0})
+print("x", result["x"][-1], "theta1", result["theta1"][-1])
+"""
+
+
+def _broken_rule(native_fmu_dir, rule):
+    import os
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    return subprocess.run([sys.executable, "-c", _TRAP_SCRIPT, str(native_fmu_dir), rule],
+                          capture_output=True, text=True, timeout=120, env=env)
+
+
+def test_trap_parallel_do_step_aborts_the_host_process(native_fmu_dir):
+    proc = _broken_rule(native_fmu_dir, "parallel")
+    assert proc.returncode < 0 or proc.returncode == 134, proc.stdout   # SIGABRT
+    assert "panicked" in proc.stderr and "x " not in proc.stdout
+
+
+def test_trap_fmi2_type_names_in_connections_fail_to_instantiate(native_fmu_dir):
+    """The container reads "Real" as an unknown variant of its type enumeration (logged only
+    with debug logging) and returns no instance."""
+    proc = _broken_rule(native_fmu_dir, "fmi2-types")
+    assert proc.returncode != 0 and "x " not in proc.stdout
+    assert "Failed to instantiate" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_trap_variable_order_swaps_outputs_silently(native_fmu_dir):
+    """Listed out of the container's order, `x` reads the plant's theta1 and vice versa, and
+    nothing fails (theta1 = x / l1 with l1 = 0.05 m: "x" comes out 20 times too large).
+    wheel_t0 = -5 s: the wheels are already moving in these 10 steps."""
+    right, swapped = (_broken_rule(native_fmu_dir, rule) for rule in ("none", "order"))
+    assert right.returncode == 0 and swapped.returncode == 0, swapped.stderr[-2000:]
+    _, x, _, theta1 = right.stdout.split()
+    _, x_swapped, _, theta1_swapped = swapped.stdout.split()
+    assert abs(float(x)) > 1e-3 and float(theta1) == pytest.approx(float(x) / 0.05, rel=1e-12)
+    assert (float(x_swapped), float(theta1_swapped)) == (float(theta1), float(x))
