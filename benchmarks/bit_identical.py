@@ -12,11 +12,12 @@ freshly built FMUs (``DIR/fmu``, ``DIR/fmu-native``) so that a stale cached FMU 
 change; ``--mode dynamic`` adds the dynamic-mode runs. ``compare`` compares every
 ``result.csv`` under the first folder with the same relative path under the second, byte for
 byte, prints the first differing line of each differing file and exits 1 on any difference or
-missing file (0 when all are identical).
+missing file (0 when all are identical); ``--size`` adds the largest difference of the numbers.
 """
 from __future__ import annotations
 
 import argparse
+import io
 import subprocess
 import sys
 from pathlib import Path
@@ -52,7 +53,23 @@ def first_difference(a: bytes, b: bytes) -> str:
     return f"line {min(len(la), len(lb)) + 1}: one file ends ({len(la)} vs {len(lb)} lines)"
 
 
-def compare(before: Path, after: Path) -> int:
+def largest_difference(a: bytes, b: bytes) -> str:
+    """Largest absolute difference over the numeric cells of two CSV files of the same shape."""
+    import numpy as np
+
+    arrays = [np.genfromtxt(io.BytesIO(x), delimiter=",", skip_header=1) for x in (a, b)]
+    if arrays[0].shape != arrays[1].shape:
+        return f"shapes {arrays[0].shape} vs {arrays[1].shape}"
+    diff = np.abs(arrays[0] - arrays[1])
+    # Relative to each column's largest magnitude (a cell near zero says nothing).
+    scale = np.maximum(np.nanmax(np.abs(arrays[0]), axis=0), 1e-300)
+    row, col = np.unravel_index(np.nanargmax(diff), diff.shape)
+    header = a.splitlines()[0].decode().split(",")
+    return (f"max |difference| {diff[row, col]:.3g} (column {header[col]}, row {row + 1}; "
+            f"largest relative to its column {np.nanmax(diff / scale):.3g})")
+
+
+def compare(before: Path, after: Path, report_size: bool = False) -> int:
     """Compare every result.csv under ``before`` with its twin under ``after``; 0 if all equal."""
     files = sorted(p.relative_to(before) for p in before.rglob("result.csv"))
     if not files:
@@ -67,7 +84,8 @@ def compare(before: Path, after: Path) -> int:
             continue
         a, b = (before / rel).read_bytes(), twin.read_bytes()
         if a != b:
-            print(f"DIFFERS  {rel}  {first_difference(a, b)}")
+            size = f"\n         {largest_difference(a, b)}" if report_size else ""
+            print(f"DIFFERS  {rel}  {first_difference(a, b)}{size}")
             bad += 1
     print(f"{len(files) - bad} of {len(files)} result.csv byte-identical")
     return 1 if bad else 0
@@ -83,10 +101,12 @@ def main(argv=None) -> int:
     cmp_ = sub.add_parser("compare", help="compare two folders' result.csv byte for byte")
     cmp_.add_argument("before", type=Path)
     cmp_.add_argument("after", type=Path)
+    cmp_.add_argument("--size", action="store_true",
+                      help="for a differing file, also the largest difference of its numbers")
     args = parser.parse_args(argv)
     if args.command == "run":
         return run_matrix(args.out, args.mode or ["quasi-static"])
-    return compare(args.before, args.after)
+    return compare(args.before, args.after, args.size)
 
 
 if __name__ == "__main__":

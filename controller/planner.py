@@ -294,7 +294,7 @@ class MotionPlan:
         out = np.empty((len(t), 6))
         for k in range(len(t)):
             state = [cols[n][k] for n in PLAN_COLUMNS[:6]]
-            f = model.derivatives(*state, cols["tau1_ff"][k], cols["tau2_ff"][k])
+            f = model.state_derivative(state, (cols["tau1_ff"][k], cols["tau2_ff"][k]))
             own = [(ahead[n][k] - behind[n][k]) / (2 * h) for n in PLAN_COLUMNS[:6]]
             out[k] = np.subtract(f, own)
         return out

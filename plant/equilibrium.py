@@ -23,12 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import WAcrobotParameters
+from .backend import NUMPY, MathBackend
 from .errors import WAcrobotError
+from .params import WAcrobotParameters
 
-__all__ = ["Equilibrium", "InfeasibleEquilibrium", "gravity_moments", "infeasible", "parameter_C", "first_arm_limit",
-           "second_arm_limit", "equilibrium_first_arm", "equilibrium_second_arm",
-           "first_arm_slope", "second_arm_slope"]
+__all__ = ["Equilibrium", "InfeasibleEquilibrium", "gravity_moments", "infeasible", "parameter_C",
+           "first_arm_limit", "second_arm_limit", "equilibrium_first_arm", "equilibrium_second_arm",
+           "first_arm_slope", "second_arm_slope", "manifold_point"]
 
 
 class InfeasibleEquilibrium(WAcrobotError, ValueError):
@@ -113,6 +114,30 @@ def _check(name, value, limit, c):
         raise infeasible(name, worst, limit, c)
 
 
+def manifold_point(branch: str, angle, params: WAcrobotParameters | None = None,
+                   m: MathBackend = NUMPY):
+    """The manifold's equations, written once: (ratio, theta2, theta3_abs, tau2) at ``angle``.
+
+    ``branch`` ``"first_arm"``: the arm held at theta2 = ``angle`` (eqs. 13-14);
+    ``"second_arm"``: the second arm held at theta3_abs = ``angle`` (eqs. 17-18). ``ratio`` is
+    the sine the arcsin inverts; an equilibrium exists where |ratio| <= 1. Nothing is checked
+    (see :func:`equilibrium_first_arm`); ``m`` is the math backend (:mod:`plant.backend`), so
+    ``codegen`` evaluates the same equations on sympy symbols.
+    """
+    p = _default(params)
+    c = parameter_C(p)
+    arm1, arm2 = gravity_moments(p)
+    if branch == "first_arm":
+        ratio = -c * m.sin(angle)
+        theta3_abs = m.arcsin(m.clip(ratio, -1.0, 1.0))
+        return ratio, angle, theta3_abs, arm1 * p.g * m.sin(angle)
+    if branch == "second_arm":
+        ratio = -m.sin(angle) / c
+        theta2 = m.arcsin(m.clip(ratio, -1.0, 1.0))
+        return ratio, theta2, angle, -arm2 * p.g * m.sin(angle)
+    raise ValueError(f"branch must be 'first_arm' or 'second_arm', got {branch!r}")
+
+
 def equilibrium_first_arm(theta2, params: WAcrobotParameters | None = None) -> Equilibrium:
     """Equilibrium that holds the first arm at ``theta2`` (eqs. 13-14).
 
@@ -123,11 +148,8 @@ def equilibrium_first_arm(theta2, params: WAcrobotParameters | None = None) -> E
         states the range.
     """
     p = _default(params)
-    c = parameter_C(p)
-    _check("theta2", theta2, first_arm_limit(p), c)
-    ratio = -c * np.sin(theta2)
-    theta3_abs = np.arcsin(np.clip(ratio, -1.0, 1.0))
-    tau2 = gravity_moments(p)[0] * p.g * np.sin(theta2)
+    _check("theta2", theta2, first_arm_limit(p), parameter_C(p))
+    _, theta2, theta3_abs, tau2 = manifold_point("first_arm", theta2, p)
     return _equilibrium(theta2, theta3_abs, tau2)
 
 
@@ -141,11 +163,8 @@ def equilibrium_second_arm(theta3_abs, params: WAcrobotParameters | None = None)
         C = 0.796: |theta3_abs| <= 0.921 rad).
     """
     p = _default(params)
-    c = parameter_C(p)
-    _check("theta3_abs", theta3_abs, second_arm_limit(p), c)
-    ratio = -np.sin(theta3_abs) / c
-    theta2 = np.arcsin(np.clip(ratio, -1.0, 1.0))
-    tau2 = -gravity_moments(p)[1] * p.g * np.sin(theta3_abs)
+    _check("theta3_abs", theta3_abs, second_arm_limit(p), parameter_C(p))
+    _, theta2, theta3_abs, tau2 = manifold_point("second_arm", theta3_abs, p)
     return _equilibrium(theta2, theta3_abs, tau2)
 
 
@@ -153,19 +172,22 @@ def _equilibrium(theta2, theta3_abs, tau2):
     if np.ndim(theta2) == 0 and np.ndim(theta3_abs) == 0:
         theta2, theta3_abs, tau2 = float(theta2), float(theta3_abs), float(tau2)
         return Equilibrium(theta2, theta3_abs - theta2, theta3_abs, 0.0, tau2)
-    theta2, theta3_abs = np.broadcast_arrays(np.asarray(theta2, float), np.asarray(theta3_abs, float))
-    return Equilibrium(theta2, theta3_abs - theta2, theta3_abs, np.zeros_like(theta2), np.asarray(tau2))
+    theta2, theta3_abs = np.broadcast_arrays(np.asarray(theta2, float),
+                                             np.asarray(theta3_abs, float))
+    return Equilibrium(theta2, theta3_abs - theta2, theta3_abs, np.zeros_like(theta2),
+                       np.asarray(tau2))
 
 
-def first_arm_slope(theta2, params: WAcrobotParameters | None = None):
+def first_arm_slope(theta2, params: WAcrobotParameters | None = None, m: MathBackend = NUMPY):
     """d theta3_abs / d theta2 along the first-arm branch, for the chain rule on references."""
     c = parameter_C(params)
-    s = c * np.sin(theta2)
-    return -c * np.cos(theta2) / np.sqrt(np.maximum(1.0 - s * s, 1e-300))
+    s = c * m.sin(theta2)
+    return -c * m.cos(theta2) / m.sqrt(m.maximum(1.0 - s * s, 1e-300))
 
 
-def second_arm_slope(theta3_abs, params: WAcrobotParameters | None = None):
+def second_arm_slope(theta3_abs, params: WAcrobotParameters | None = None,
+                     m: MathBackend = NUMPY):
     """d theta2 / d theta3_abs along the second-arm branch."""
     c = parameter_C(params)
-    s = np.sin(theta3_abs) / c
-    return -np.cos(theta3_abs) / c / np.sqrt(np.maximum(1.0 - s * s, 1e-300))
+    s = m.sin(theta3_abs) / c
+    return -m.cos(theta3_abs) / c / m.sqrt(m.maximum(1.0 - s * s, 1e-300))

@@ -8,6 +8,7 @@ agree to rounding.
 from __future__ import annotations
 
 import math
+
 from .errors import WAcrobotError
 
 __all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT",

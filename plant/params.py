@@ -11,6 +11,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, NamedTuple
+
 from .errors import WAcrobotError
 
 __all__ = ["WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS",
@@ -124,7 +125,7 @@ class _ParametersMethods:
         object.__setattr__(self, "wheel_reaction", bool(self.wheel_reaction))
 
     @classmethod
-    def from_values(cls, values) -> "WAcrobotParameters":
+    def from_values(cls, values) -> WAcrobotParameters:
         """The model of a set of FMU variable values: the one builder for both FMUs and scenarios.
 
         Parameters
@@ -146,7 +147,7 @@ class _ParametersMethods:
                        if hasattr(values, n)}
         return cls(**present)
 
-    def replace(self, **changes) -> "WAcrobotParameters":
+    def replace(self, **changes) -> WAcrobotParameters:
         """A copy with some values changed (validated again).
 
         Raises

@@ -6,9 +6,15 @@ import math
 import numpy as np
 import pytest
 
-from plant import (ParameterError, WAcrobotModel, WAcrobotParameters, advance,
-                   equilibrium_first_arm, equilibrium_second_arm, linearize_equilibrium)
-
+from plant import (
+    ParameterError,
+    WAcrobotModel,
+    WAcrobotParameters,
+    advance,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    linearize_equilibrium,
+)
 from scenarios.verification.lagrangian import LagrangianModel, derive
 
 RNG_SEED = 20240607
@@ -59,16 +65,31 @@ def test_matrices_match_the_lagrangian_derivation(symbolic, wheel_reaction):
 
 
 @pytest.mark.parametrize("wheel_reaction", [False, True])
-def test_fast_derivatives_equal_the_term_path(wheel_reaction):
-    """The inlined hot path computes what the term methods (checked above) define."""
+def test_fast_derivatives_solve_the_accessor_matrices(wheel_reaction):
+    """The hot path's cofactor solve gives M^-1 (S tau - H - G) of the accessors above."""
     rng = np.random.default_rng(RNG_SEED)
     for trial in range(5):
         model = WAcrobotModel(random_parameters(rng).replace(wheel_reaction=wheel_reaction))
         for _ in range(200):
             args = rng.uniform(-6, 6, 8)
-            np.testing.assert_allclose(model.derivatives(*args),
-                                       model.derivatives_from_terms(*args),
+            q, dq, tau = args[:3], args[3:6], args[6:]
+            forces = (model.input_matrix() @ tau - model.coriolis_vector(q, dq)
+                      - model.gravity_vector(q))
+            expected = np.linalg.solve(model.mass_matrix(q), forces)
+            np.testing.assert_allclose(model.derivatives(*args), [*dq, *expected],
                                        rtol=1e-11, atol=1e-11)
+
+
+def test_gravity_jacobian_is_the_derivative_of_gravity():
+    """The dual-number Jacobian against central differences of G (an independent path)."""
+    rng = np.random.default_rng(RNG_SEED + 7)
+    model = WAcrobotModel(random_parameters(rng))
+    h = 1e-6
+    for q in rng.uniform(-3, 3, (20, 3)):
+        numeric = np.column_stack([
+            (model.gravity_vector(q + h * e) - model.gravity_vector(q - h * e)) / (2 * h)
+            for e in np.eye(3)])
+        np.testing.assert_allclose(model.gravity_jacobian(q), numeric, rtol=1e-7, atol=1e-8)
 
 
 def test_derivation_contains_the_second_arm_inertia_in_M23(symbolic):
@@ -98,10 +119,8 @@ def test_derivation_contains_the_second_arm_inertia_in_M23(symbolic):
 class PrintedPaperModel(WAcrobotModel):
     """The model as printed (eq. 8 M23 without I3): kept only to document the slip."""
 
-    derivatives = WAcrobotModel.derivatives_from_terms
-
-    def _mass_terms(self, t2, t3):
-        m11, m12, m13, m22, m23, m33 = super()._mass_terms(t2, t3)
+    def _mass_terms(self, m, t2, t3):
+        m11, m12, m13, m22, m23, m33 = super()._mass_terms(m, t2, t3)
         return m11, m12, m13, m22, m23 - self.params.I3, m33
 
 

@@ -10,13 +10,20 @@ import numpy as np
 import pytest
 
 from plant import WAcrobotModel
+from plant.backend import NUMPY
 from scenarios.cli import main as wacrobot
-from scenarios.verification.cases import (INPUTS, REFERENCE_DIR, SIGNALS, find_reference_dir,
-                                          load_cases)
+from scenarios.verification.cases import (
+    INPUTS,
+    REFERENCE_DIR,
+    SIGNALS,
+    find_reference_dir,
+    load_cases,
+)
 from scenarios.verification.compare import compare, verify_fmu
 from scenarios.verification.plants import ModelPlant, simulate
 from scenarios.verification.reports import format_table
 from scenarios.verification.traces import read_trace
+
 CASES = load_cases(REFERENCE_DIR)
 ISSUE_CASES = {"free_fall_small_tilt", "sine_near_upright", "swing_from_hanging",
                "constant_torques"}
@@ -87,53 +94,49 @@ def test_correct_model_in_process_passes_with_margin():
     assert max(r.max_error / r.tolerance for r in rows) < 0.1
 
 
-class TermModel(WAcrobotModel):
-    """The plant with ``derivatives`` routed through the term methods the subclasses alter."""
-
-    derivatives = WAcrobotModel.derivatives_from_terms
-
-
-def test_term_model_passes_too():
-    assert all(r.passed for r in _in_process_rows(TermModel()))
-
-
-class PrintedM23(TermModel):
+class PrintedM23(WAcrobotModel):
     """Paper eq. 8 as printed: M23 without I3."""
 
-    def _mass_terms(self, t2, t3):
-        m11, m12, m13, m22, m23, m33 = super()._mass_terms(t2, t3)
+    def _mass_terms(self, m, t2, t3):
+        m11, m12, m13, m22, m23, m33 = super()._mass_terms(m, t2, t3)
         return m11, m12, m13, m22, m23 - self.params.I3, m33
 
 
-class FlippedCentrifugalH3(TermModel):
-    """Sign error in H3 = m3 l2 lc3 sin(theta3) theta2'^2."""
+class FlippedCentrifugalH3(WAcrobotModel):
+    """Sign error in H3 = m3 l2 lc3 sin(theta3) theta2'^2 (r3 = tau2 - H3 - G3 gets +2 H3)."""
 
-    def _bias_terms(self, t2, t3, w2, w3):
-        (h1, h2, h3), gravity = super()._bias_terms(t2, t3, w2, w3)
-        return (h1, h2, -h3), gravity
+    def _forces(self, m, t2, t3, w2, w3, tau1, tau2):
+        r1, r2, r3 = super()._forces(m, t2, t3, w2, w3, tau1, tau2)
+        p = self.params
+        return r1, r2, r3 + 2 * p.m3 * p.l2 * p.lc3 * m.sin(t3) * w2 * w2
+
+    def derivatives(self, *state_and_inputs, m=NUMPY):
+        # This model diverges; numpy's sin(inf) is NaN (a failed trace) where math.sin raises.
+        with np.errstate(all="ignore"):
+            return super().derivatives(*state_and_inputs, m=NUMPY)
 
 
-class FlippedElbowTorque(TermModel):
+class FlippedElbowTorque(WAcrobotModel):
     """tau2 applied with the wrong sign."""
 
-    def _generalized_forces(self, tau1, tau2):
-        q1, q2, q3 = super()._generalized_forces(tau1, tau2)
-        return q1, q2, -q3
+    def _forces(self, m, t2, t3, w2, w3, tau1, tau2):
+        return super()._forces(m, t2, t3, w2, w3, tau1, -tau2)
 
 
-class MissingWheelInertia(TermModel):
+class MissingWheelInertia(WAcrobotModel):
     """M11 without I1 (wheel spin forgotten)."""
 
-    def _mass_terms(self, t2, t3):
-        m11, *rest = super()._mass_terms(t2, t3)
+    def _mass_terms(self, m, t2, t3):
+        m11, *rest = super()._mass_terms(m, t2, t3)
         return (m11 - self.params.I1, *rest)
 
 
-class WheelReactionOn(TermModel):
+class WheelReactionOn(WAcrobotModel):
     """The physically complete actuation where the references use the paper's."""
 
-    def _generalized_forces(self, tau1, tau2):
-        return tau1, -tau1, tau2
+    def _forces(self, m, t2, t3, w2, w3, tau1, tau2):
+        r1, r2, r3 = super()._forces(m, t2, t3, w2, w3, tau1, tau2)
+        return r1, r2 - tau1, r3
 
 
 @pytest.mark.parametrize("altered", [PrintedM23, FlippedCentrifugalH3, FlippedElbowTorque,

@@ -177,11 +177,8 @@ def test_junit_failure_message_names_signal_time_error_and_tolerance():
     from plant import WAcrobotModel
 
     class FlippedElbowTorque(WAcrobotModel):
-        derivatives = WAcrobotModel.derivatives_from_terms
-
-        def _generalized_forces(self, tau1, tau2):
-            q1, q2, q3 = super()._generalized_forces(tau1, tau2)
-            return q1, q2, -q3
+        def _forces(self, m, t2, t3, w2, w3, tau1, tau2):
+            return super()._forces(m, t2, t3, w2, w3, tau1, -tau2)
 
     case = load_case(REFERENCE_DIR / "sine_near_upright.json")
     reference = read_trace(REFERENCE_DIR / case.csv_name)

@@ -1,11 +1,11 @@
 """Generate the native FMUs' C equations from ``plant/`` (physics written once).
 
 The plant's own Python functions are evaluated on sympy symbols: :class:`plant.WAcrobotModel`
-is built from a namespace of symbolic parameters (its ``__init__`` is plain arithmetic), and the
-module-level ``cos``/``sin`` of :mod:`plant.dynamics` (``np`` of :mod:`plant.equilibrium`) are
-swapped for sympy's while the expressions are traced. So the C code is a transcription of
-exactly the functions the Python FMUs run, not a second derivation; the Jacobians are sympy
-derivatives of those expressions. sympy's C99 printer writes them, after common-subexpression
+is built from a namespace of symbolic parameters (its ``__init__`` is plain arithmetic), and its
+equations and those of :mod:`plant.equilibrium` are called with :data:`SYMBOLIC`, the sympy
+math backend (:mod:`plant.backend`). So the C code is a transcription of exactly the terms the
+Python FMUs evaluate, not a second derivation; the Jacobians are sympy derivatives of those
+expressions. sympy's C99 printer writes them, after common-subexpression
 elimination, into ``fmu_src/native/generated/wacrobot_equations.{c,h}`` (committed; a test
 regenerates them and fails on any difference, another compares them with ``plant`` at random
 states).
@@ -17,19 +17,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 from types import SimpleNamespace
-from unittest import mock
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.precedence import PRECEDENCE
 
-import plant.dynamics
 import plant.equilibrium
 import plant.integrate
 from plant import PARAMETER_NAMES, STATE_NAMES, WAcrobotModel
+from plant.backend import MathBackend
 
 __all__ = ["OUT_DIR", "generate", "write", "main"]
 
@@ -44,22 +42,9 @@ _ARG = sp.Symbol("arg", real=True)
 #: Printed as a call of the static helper of the same name (clip to [-1, 1], as np.clip does).
 _CLIP = sp.Function("wac_clip")
 
-_NUMPY_SHIM = SimpleNamespace(sin=sp.sin, cos=sp.cos, arcsin=sp.asin, sqrt=sp.sqrt,
-                              maximum=sp.Max, clip=lambda v, lo, hi: _CLIP(v))
-
-
-@contextmanager
-def _symbolic_plant():
-    """Patch the plant modules' math so that their functions accept sympy expressions."""
-    with mock.patch.object(plant.dynamics, "cos", sp.cos), \
-            mock.patch.object(plant.dynamics, "sin", sp.sin), \
-            mock.patch.object(plant.equilibrium, "np", _NUMPY_SHIM), \
-            mock.patch.object(plant.equilibrium, "_check", lambda *a: None), \
-            mock.patch.object(plant.equilibrium, "first_arm_limit", lambda p: None), \
-            mock.patch.object(plant.equilibrium, "second_arm_limit", lambda p: None), \
-            mock.patch.object(plant.equilibrium, "_equilibrium",
-                              lambda t2, t3a, tau2: (t2, t3a - t2, t3a, sp.Integer(0), tau2)):
-        yield
+#: sympy's functions for the plant's equations (``clip`` as the C helper ``wac_clip``).
+SYMBOLIC = MathBackend(sin=sp.sin, cos=sp.cos, arcsin=sp.asin, sqrt=sp.sqrt, maximum=sp.Max,
+                       clip=lambda v, lo, hi: _CLIP(v))
 
 
 def _model(wheel_reaction: bool) -> WAcrobotModel:
@@ -70,31 +55,30 @@ def _model(wheel_reaction: bool) -> WAcrobotModel:
 def _expressions():
     """name -> list of sympy expressions of every generated function."""
     out = {}
-    with _symbolic_plant():
-        for reaction in (False, True):
-            model = _model(reaction)
-            xdot = list(model.derivatives(*_X, *_U))
-            z = sp.Matrix(xdot)
-            out[f"derivatives_{int(reaction)}"] = xdot
-            out[f"jac_A_{int(reaction)}"] = list(z.jacobian(sp.Matrix(_X)))
-            out[f"jac_B_{int(reaction)}"] = list(z.jacobian(sp.Matrix(_U)))
-        model = _model(False)
-        _, gravity = model._bias_terms(_X[1], _X[2], 0, 0)
-        gravity = [sp.sympify(g) for g in gravity]
-        out["gravity"] = gravity
-        out["gravity_jacobian"] = list(sp.Matrix(gravity).jacobian(sp.Matrix(_X[:3])))
-        out["energy"] = [model.energy(*_X)]
-        out["energy_gradient"] = [sp.diff(out["energy"][0], v) for v in _X]
-        pns = model.params
-        out["parameter_C"] = [plant.equilibrium.parameter_C(pns)]
-        out["first_arm"] = list(plant.equilibrium.equilibrium_first_arm(_ARG, pns))
-        out["second_arm"] = list(plant.equilibrium.equilibrium_second_arm(_ARG, pns))
-        out["first_arm_slope"] = [plant.equilibrium.first_arm_slope(_ARG, pns)]
-        out["second_arm_slope"] = [plant.equilibrium.second_arm_slope(_ARG, pns)]
-        # The feasibility ratio the plant's _check tests (|ratio| <= 1 + 1e-15).
-        c = plant.equilibrium.parameter_C(pns)
-        out["first_arm_ratio"] = [-c * sp.sin(_ARG)]
-        out["second_arm_ratio"] = [-sp.sin(_ARG) / c]
+    for reaction in (False, True):
+        model = _model(reaction)
+        xdot = list(model.derivatives(*_X, *_U, m=SYMBOLIC))
+        z = sp.Matrix(xdot)
+        out[f"derivatives_{int(reaction)}"] = xdot
+        out[f"jac_A_{int(reaction)}"] = list(z.jacobian(sp.Matrix(_X)))
+        out[f"jac_B_{int(reaction)}"] = list(z.jacobian(sp.Matrix(_U)))
+    model = _model(False)
+    gravity = [sp.sympify(g) for g in model.gravity(_X[1], _X[2], SYMBOLIC)]
+    out["gravity"] = gravity
+    out["gravity_jacobian"] = list(sp.Matrix(gravity).jacobian(sp.Matrix(_X[:3])))
+    out["energy"] = [model.energy(*_X, m=SYMBOLIC)]
+    out["energy_gradient"] = [sp.diff(out["energy"][0], v) for v in _X]
+    pns = model.params
+    out["parameter_C"] = [plant.equilibrium.parameter_C(pns)]
+    for branch in ("first_arm", "second_arm"):
+        # The feasibility ratio (|ratio| <= 1 + 1e-15) and the equilibrium, as plant has them.
+        ratio, theta2, theta3_abs, tau2 = plant.equilibrium.manifold_point(
+            branch, _ARG, pns, SYMBOLIC)
+        out[f"{branch}_ratio"] = [ratio]
+        # The fields of plant.Equilibrium (tau1 is 0 on the manifold).
+        out[branch] = [theta2, theta3_abs - theta2, theta3_abs, sp.Integer(0), tau2]
+    out["first_arm_slope"] = [plant.equilibrium.first_arm_slope(_ARG, pns, SYMBOLIC)]
+    out["second_arm_slope"] = [plant.equilibrium.second_arm_slope(_ARG, pns, SYMBOLIC)]
     return out
 
 
@@ -116,19 +100,39 @@ class _Printer(C99CodePrinter):
 _PRINTER = _Printer({"user_functions": {"wac_clip": "wac_clip"}})
 
 
+def _array(name):
+    """Target of :func:`_body`: the elements of the C array ``name``."""
+    return name + "[{i}] = {value};"
+
+
+#: Targets of :func:`_body` for a single value: the function's return value, or a local.
+_RETURN = "return {value};"
+
+
+def _pointer(name):
+    """Target of :func:`_body`: the double that the C pointer ``name`` points to."""
+    return "*" + name + " = {value};"
+
+
+def _local(name):
+    """Target of :func:`_body`: a new ``const double`` local of the function."""
+    return "const double " + name + " = {value};"
+
+
 def _body(groups, indent="    "):
-    """C statements computing ``groups`` = [(target name, [expressions])] with shared cse."""
+    """C statements computing ``groups`` = [(target, [expressions])] with shared cse.
+
+    A target is a statement template with ``{value}`` (and ``{i}``, the expression's index):
+    :func:`_array`, :func:`_pointer`, :func:`_local` or :data:`_RETURN` (last).
+    """
     flat = [e for _, exprs in groups for e in exprs]
     temps, reduced = sp.cse(flat, symbols=sp.numbered_symbols("t_"), order="canonical")
     lines = [f"{indent}const double {_PRINTER.doprint(s)} = {_PRINTER.doprint(v)};"
              for s, v in temps]
-    k = 0
+    values = iter(reduced)
     for target, exprs in groups:
         for i in range(len(exprs)):
-            value = _PRINTER.doprint(reduced[k])
-            k += 1
-            lines.append(f"{indent}{target}[{i}] = {value};" if target[0] != "*"
-                         else f"{indent}{target} = {value};")
+            lines.append(indent + target.format(i=i, value=_PRINTER.doprint(next(values))))
     return lines
 
 
@@ -157,7 +161,7 @@ def _reaction_function(signature, name, targets, unpacks, doc, exprs):
     for reaction, opener in ((1, None), (0, "    } else {")):
         if opener:
             lines.append(opener)
-        groups = [(t, exprs[f"{n}_{reaction}"]) for t, n in zip(targets, name)]
+        groups = [(_array(t), exprs[f"{n}_{reaction}"]) for t, n in zip(targets, name)]
         body = _body(groups, indent="        ")
         for names, array in unpacks:
             used = set(_used(body, [str(n) for n in names]))
@@ -281,15 +285,14 @@ NATIVE_EXTRA_VARIABLES = {
 def slave_instance(model_identifier: str):
     """An instance of the pythonfmu slave (its declarations: names, kinds, units, starts).
 
-    The foreign-host check is skipped: the instance is only read, never run.
+    Without ``resources`` (not inside an FMU) the foreign-host check has nothing to compare;
+    the instance is only read, never run.
     """
     import importlib
 
-    from fmu_src.runtime.base import WAcrobotSlaveBase
     module, cls = SLAVES[model_identifier]
-    with mock.patch.object(WAcrobotSlaveBase, "_refuse_foreign_host"):
-        return getattr(importlib.import_module(module), cls)(instance_name=model_identifier,
-                                                             resources=None)
+    return getattr(importlib.import_module(module), cls)(instance_name=model_identifier,
+                                                         resources=None)
 
 
 def _c_string(text: str) -> str:
@@ -361,22 +364,21 @@ def _equations() -> dict:
         exprs)
     pq = [(_P, "p"), (_X[:3], "q")]
     lines += _function("void wac_gravity(const double p[12], const double q[3], double G[3])",
-                       [("G", exprs["gravity"])], pq, "G of plant.WAcrobotModel._bias_terms")
+                       [(_array("G"), exprs["gravity"])], pq, "plant.WAcrobotModel.gravity")
     lines += _function("void wac_gravity_jacobian(const double p[12], const double q[3], "
-                       "double dG[9])", [("dG", exprs["gravity_jacobian"])], pq,
+                       "double dG[9])", [(_array("dG"), exprs["gravity_jacobian"])], pq,
                        "sympy jacobian of G")
     lines += _function("double wac_energy(const double p[12], const double x[6])",
-                       [("*result", exprs["energy"])], [(_P, "p"), (_X, "x")],
+                       [(_RETURN, exprs["energy"])], [(_P, "p"), (_X, "x")],
                        "plant.WAcrobotModel.energy")
-    lines = _fix_return(lines)
     lines += _function("void wac_energy_gradient(const double p[12], const double x[6], "
-                       "double dE[6])", [("dE", exprs["energy_gradient"])],
+                       "double dE[6])", [(_array("dE"), exprs["energy_gradient"])],
                        [(_P, "p"), (_X, "x")], "sympy gradient of plant.WAcrobotModel.energy")
     for name, doc in (("parameter_C", "plant.parameter_C"),):
         lines += _scalar("double wac_parameter_C(const double p[12])", exprs[name], [(_P, "p")],
                          doc)
     first, second = sp.fraction(exprs["parameter_C"][0])
-    body = _body([("*first", [first]), ("*second", [second])])
+    body = _body([(_pointer("first"), [first]), (_pointer("second"), [second])])
     used = set(_used(body, [str(n) for n in _P]))
     lines += ["/* numerator and denominator of plant.parameter_C */",
               "void wac_manifold_moments(const double p[12], double *first, double *second)",
@@ -390,8 +392,7 @@ def _equations() -> dict:
         arg = sp.Symbol(argname, real=True)
         ratio = exprs[f"{branch}_ratio"][0].subs(_ARG, arg)
         eq = [e.subs(_ARG, arg) for e in exprs[branch]]
-        body = _body([("*const double ratio", [ratio]), ("eq_out", eq)])
-        body = [b.replace("*const double ratio =", "const double ratio =") for b in body]
+        body = _body([(_local("ratio"), [ratio]), (_array("eq_out"), eq)])
         used = set(_used(body, [str(n) for n in _P]))
         pre = [f"    const double {n} = p[{i}];" for i, n in enumerate(map(str, _P)) if n in used]
         # The equilibrium is written only when feasible: compute into a local first.
@@ -407,12 +408,8 @@ def _equations() -> dict:
     return {HEADER_NAME: header, SOURCE_NAME: "".join(src).rstrip("\n") + "\n"}
 
 
-def _fix_return(lines):
-    return [ln.replace("    *result = ", "    return ") for ln in lines]
-
-
 def _scalar(signature, exprs, unpacks, doc):
-    return _fix_return(_function(signature, [("*result", exprs)], unpacks, doc))
+    return _function(signature, [(_RETURN, exprs)], unpacks, doc)
 
 
 def write(out_dir=OUT_DIR) -> list:

@@ -454,7 +454,7 @@ void wac_jacobians(const double p[12], int wheel_reaction, const double x[6],
     }
 }
 
-/* G of plant.WAcrobotModel._bias_terms */
+/* plant.WAcrobotModel.gravity */
 void wac_gravity(const double p[12], const double q[3], double G[3])
 {
     const double p_m2 = p[1];
@@ -466,8 +466,8 @@ void wac_gravity(const double p[12], const double q[3], double G[3])
     const double theta2 = q[1];
     const double theta3 = q[2];
     const double t_0 = p_g*p_lc3*p_m3*sin(theta2 + theta3);
-    G[0] = 0.0;
-    G[1] = p_g*(-p_l2*p_m3 - p_lc2*p_m2)*sin(theta2) - t_0;
+    G[0] = 0;
+    G[1] = -p_g*(p_l2*p_m3 + p_lc2*p_m2)*sin(theta2) - t_0;
     G[2] = -t_0;
 }
 
@@ -488,7 +488,7 @@ void wac_gravity_jacobian(const double p[12], const double q[3], double dG[9])
     dG[1] = 0;
     dG[2] = 0;
     dG[3] = 0;
-    dG[4] = p_g*(-p_l2*p_m3 - p_lc2*p_m2)*cos(theta2) - t_0;
+    dG[4] = -p_g*(p_l2*p_m3 + p_lc2*p_m2)*cos(theta2) - t_0;
     dG[5] = t_1;
     dG[6] = 0;
     dG[7] = t_1;
@@ -522,7 +522,7 @@ double wac_energy(const double p[12], const double x[6])
     const double t_5 = p_l2*p_m3;
     const double t_6 = p_lc3*t_5*cos(theta3);
     const double t_7 = (p_lc2*p_m2 + t_5)*cos(theta2);
-    return 0.5*(omega1*omega1)*(p_I1 + (p_l1*p_l1)*t_0) + omega1*omega2*(p_l1*t_7 + t_2) + omega1*omega3*t_2 + 0.5*(omega2*omega2)*(p_I2 + p_I3 + (p_lc2*p_lc2)*p_m2 + p_m3*((p_l2*p_l2) + t_3) + 2.0*t_6) + omega2*omega3*(t_4 + t_6) + 0.5*(omega3*omega3)*t_4 + p_g*p_l1*t_0 + p_g*(t_1 + t_7);
+    return 0.5*(omega1*omega1)*(p_I1 + (p_l1*p_l1)*t_0) + omega1*omega2*(p_l1*t_7 + t_2) + omega1*omega3*t_2 + 0.5*(omega2*omega2)*(p_I2 + p_I3 + (p_lc2*p_lc2)*p_m2 + p_m3*((p_l2*p_l2) + t_3) + 2*t_6) + omega2*omega3*(t_4 + t_6) + 0.5*(omega3*omega3)*t_4 + p_g*p_l1*t_0 + p_g*(t_1 + t_7);
 }
 
 /* sympy gradient of plant.WAcrobotModel.energy */
@@ -565,7 +565,7 @@ void wac_energy_gradient(const double p[12], const double x[6], double dE[6])
     dE[1] = p_g*(-t_2 - t_7) - t_4 + t_8*(-p_l1*t_7 - t_3);
     dE[2] = -1.0*(omega2*omega2)*t_10 - omega2*omega3*t_10 - p_g*t_2 - t_3*t_8 - t_4;
     dE[3] = 1.0*omega1*(p_I1 + (p_l1*p_l1)*(p_m1 + p_m2 + p_m3)) + omega2*t_12 + omega3*t_11;
-    dE[4] = omega1*t_12 + 1.0*omega2*(p_I2 + p_I3 + (p_lc2*p_lc2)*p_m2 + p_m3*((p_l2*p_l2) + t_14) + 2.0*t_13) + omega3*t_16;
+    dE[4] = omega1*t_12 + 1.0*omega2*(p_I2 + p_I3 + (p_lc2*p_lc2)*p_m2 + p_m3*((p_l2*p_l2) + t_14) + 2*t_13) + omega3*t_16;
     dE[5] = omega1*t_11 + omega2*t_16 + 1.0*omega3*t_15;
 }
 
