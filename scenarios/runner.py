@@ -139,14 +139,17 @@ def reference_table(scenario, step=None) -> np.ndarray:
 
 
 def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, progress=None,
-                     chunk=1000):
+                     chunk=1000, keep_instances=False):
     """Run ``scenario`` through the FMUs; returns the :class:`scenarios.engine.master.RunResult`.
 
     In the dynamic mode the run starts at the plan's start (see :func:`scenarios.dynamic.prepare`).
+    ``keep_instances``: reuse reset FMU instances between runs in this process (a sweep; see
+    :meth:`scenarios.engine.master.Master.run`).
     """
     s, _ = prepare(scenario.with_overrides(step=step, coupling=coupling))
     master = scenario_master(s, fmu_paths)
-    return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk)
+    return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk,
+                      keep_instances=keep_instances)
 
 
 # -- one scenario to its folder -----------------------------------------------------------------

@@ -10,6 +10,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 #: Top-level packages a native ``run --no-figures --no-animation`` has no use for: the
 #: controller design (python-control, which pulls in scipy.signal), drawing, sweeps, symbolic
 #: code generation. Each costs from 0.1 s to over 1 s to import.
@@ -57,3 +59,60 @@ def test_cli_help_imports_no_heavy_module(tmp_path):
     assert done.returncode == 0, done.stderr
     modules = json.loads(done.stdout)
     assert [m for m in HEAVY if m in modules] == []
+
+
+def _small_sweep():
+    from scenarios.sweep.spec import sweep_from_dict
+
+    # Plant and controller values both vary (the controller redesigns for every draw), over
+    # two steps and both couplings; one draw falls (a large m3 with a coarse step diverges).
+    return sweep_from_dict({
+        "scenario": "wheels-and-arm", "samples": 3, "seed": 7,
+        "set": {"stop_time": 2.0, "wheel.duration": 1.5, "wheel.blend": 0.5,
+                "arm.duration": 1.5, "arm.blend": 0.5},
+        "vary": {"plant.m3": {"distribution": "uniform", "low": 0.8, "high": 1.2,
+                              "relative": True},
+                 "controller.Q2": {"distribution": "uniform", "low": 50.0, "high": 150.0},
+                 "step": {"values": [0.001, 0.0125]},
+                 "coupling": {"values": ["gauss-seidel", "jacobi"]}}}, source="small.toml")
+
+
+@pytest.mark.parametrize("engine, folder", [("native", "native_fmu_dir"), ("fmu", "fmu_dir")])
+def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, request,
+                                                              monkeypatch, tmp_path):
+    """samples.csv of a sweep whose worker keeps reset FMU instances and steps in C equals,
+    byte for byte, the table of the same sweep run as before: fresh instances for every run,
+    the Python loop."""
+    import warnings
+
+    from scenarios.engine import master, step_loop
+    from scenarios.sweep.driver import run_serial
+
+    fmu_dir = request.getfixturevalue(folder)
+    paths = {n: fmu_dir / f"{n}.fmu" for n in ("WAcrobotPlant", "WAcrobotController")}
+    instantiations = []
+    original = master._Instance.__init__
+
+    def counting(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        instantiations.append(self.reused)
+
+    monkeypatch.setattr(master._Instance, "__init__", counting)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # the coarse step is above the known limit
+        monkeypatch.setattr(master, "_MAX_IDLE", 0)              # nothing kept: as before
+        monkeypatch.setenv(step_loop.DISABLE_VARIABLE, "1")
+        before = run_serial(_small_sweep(), tmp_path / "before", engine=engine,
+                            fmu_paths=paths)
+        assert not any(instantiations)
+        instantiations.clear()
+        monkeypatch.setattr(master, "_MAX_IDLE", 2)
+        monkeypatch.delenv(step_loop.DISABLE_VARIABLE)
+        now = run_serial(_small_sweep(), tmp_path / "now", engine=engine, fmu_paths=paths)
+    table = (tmp_path / "now" / "samples.csv").read_bytes()
+    assert table == (tmp_path / "before" / "samples.csv").read_bytes()
+    assert before.counts == now.counts and now.counts.get("ok", 0) >= 6
+    assert now.counts.get("diverged", 0) >= 1           # a failed run does not poison the pool
+    # Only the first run and the runs after a failure instantiate (a failed run's instances
+    # are released, never kept).
+    assert sum(instantiations) >= len(instantiations) - 2 * (1 + now.counts["diverged"])

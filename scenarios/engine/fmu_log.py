@@ -69,6 +69,9 @@ class FmuLog:
         self.echo = echo
         #: A ctypes integer counting the records, for the master's C loop (None: not counted).
         self.counter = None
+        #: Another FmuLog that receives this one's messages (an instance kept between runs
+        #: logs through the callbacks it was created with, into the current run's log).
+        self.forward = None
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -95,10 +98,11 @@ class FmuLog:
     def _record(self, instance, status, category, text):
         label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
         record = LogRecord(instance, label, _text(category), text)
-        self.records.append(record)
-        if self.counter is not None:
-            self.counter.value += 1
-        if self.echo is not None and status >= 1:
+        log = self.forward or self
+        log.records.append(record)
+        if log.counter is not None:
+            log.counter.value += 1
+        if log.echo is not None and status >= 1:
             print(f"[{label.upper()}] {record.instance}: {text}", file=self.echo)
 
     def note(self, instance: str, message: str, status: str = "ok"):

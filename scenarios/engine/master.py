@@ -72,6 +72,11 @@ __all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
 COUPLINGS = ("gauss-seidel", "jacobi")
 
 _loaded: dict = {}
+#: Instances kept between runs by ``Master.run(keep_instances=True)``, reset (fmi2Reset) and
+#: ready for fmi2SetupExperiment: (extraction folder, instance name) -> [(FMU2Slave, FmuLog)],
+#: the log being the one whose callbacks the instance was created with.
+_idle: dict = {}
+_MAX_IDLE = 2
 
 
 def load_fmu(path):
@@ -330,7 +335,7 @@ class _Layout:
 class _Instance:
     """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
 
-    def __init__(self, model: _Model, ports: dict, values, ext, index, logger_callbacks):
+    def __init__(self, model: _Model, ports: dict, values, ext, index, log, idle=None):
         from fmpy.fmi2 import FMU2Slave
 
         self.model = model
@@ -339,10 +344,18 @@ class _Instance:
         self.variables = model.variables
         self.feedthrough = model.feedthrough
         self.inputs, self.outputs = model.inputs, model.outputs
-        self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=model.unzip_dir,
-                             modelIdentifier=model.md.coSimulation.modelIdentifier,
-                             instanceName=model.name)
-        self.callbacks = logger_callbacks
+        # A kept instance (reset after an earlier run) or a new one; `log` is where the
+        # instance's logger callbacks record (for a kept one, its own log forwards here).
+        if idle is not None:
+            self.fmu, self.log = idle
+            self.log.forward = log
+        else:
+            self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=model.unzip_dir,
+                                 modelIdentifier=model.md.coSimulation.modelIdentifier,
+                                 instanceName=model.name)
+            self.log = log
+        self.reused = idle is not None
+        self.callbacks = log.callbacks
         self.instantiated = False
         self.fatal = False
         for key, value in ports.items():
@@ -484,7 +497,8 @@ class Master:
         self.external_inputs = self._wiring.external_inputs
         self.record = self._wiring.record
 
-    def run(self, external_values, progress=None, sink=None, chunk=1000) -> RunResult:
+    def run(self, external_values, progress=None, sink=None, chunk=1000,
+            keep_instances=False) -> RunResult:
         """Initialise, step to ``stop_time`` and shut down; never raises for a failed run.
 
         Parameters
@@ -499,6 +513,10 @@ class Master:
         chunk : int
             Steps per block of rows (default 1000): the rows reach ``sink`` and ``progress`` is
             called once per block.
+        keep_instances : bool
+            After a run that succeeded, keep the FMU instances (terminated and reset) for the
+            next run of the same FMUs in this process, and start from kept ones if there are
+            (a sweep's many runs); the results are those of fresh instances.
 
         Returns
         -------
@@ -519,17 +537,18 @@ class Master:
         if external_values.shape != expected:
             raise ValueError(f"external_values has shape {external_values.shape}, "
                              f"expected {expected}")
-        return _Run(self, external_values, progress, sink, chunk).execute()
+        return _Run(self, external_values, progress, sink, chunk, keep_instances).execute()
 
 
 class _Run:
     """The state of one :meth:`Master.run`: instances, value buffer, rows, log and timings."""
 
-    def __init__(self, master: Master, ext, progress, sink, chunk):
+    def __init__(self, master: Master, ext, progress, sink, chunk, keep=False):
         self.master = master
         self.layout = master._layout
         self.ext = ext
         self.progress, self.sink, self.chunk = progress, sink, chunk
+        self.keep = keep
         self.log = FmuLog()    # see scenarios.engine.fmu_log for why not fmpy's logger proxy
         self.values = self.layout.initial_values.copy()
         columns = ["time"] + [col for col, _ in master.record]
@@ -552,9 +571,10 @@ class _Run:
         t_wall = _time.perf_counter()
         try:
             for name, model in master._models.items():
+                idle = _idle.get((model.unzip_dir, name))
                 self.instances.append(_Instance(model, self.layout.ports[name], self.values,
-                                                self.ext, self.layout.index,
-                                                self.log.callbacks))
+                                                self.ext, self.layout.index, self.log,
+                                                idle.pop() if self.keep and idle else None))
             self.instantiate()
             self.initialise()
             done = self.step_all()
@@ -562,7 +582,7 @@ class _Run:
             error = exc
             done = getattr(exc, "rows_done", 0)
         finally:
-            self.shutdown()
+            self.shutdown(keep=self.keep and error is None)
         wall = _time.perf_counter() - t_wall
         n_rows = done + 1 if error is None else done
         data = self.rows[:n_rows]
@@ -581,7 +601,8 @@ class _Run:
         for inst in self.instances:
             since = len(self.log.records)
             try:
-                inst.fmu.instantiate(callbacks=inst.callbacks, loggingOn=True)
+                if not inst.reused:     # a kept instance is instantiated (and reset) already
+                    inst.fmu.instantiate(callbacks=inst.callbacks, loggingOn=True)
             except Exception as exc:
                 raise MasterError(inst.name, "fmi2Instantiate", t0, str(exc),
                                   self.messages(inst.name, since)) from None
@@ -834,12 +855,21 @@ class _Run:
         block[:, layout.pre_cols] = history[:m][:, layout.pre_idx]
         block[:, layout.post_cols] = history[1:m + 1][:, layout.post_idx]
 
-    def shutdown(self):
-        """Terminate and free every instance (see :func:`release_instance` for the rule)."""
+    def shutdown(self, keep=False):
+        """Terminate and free every instance (see :func:`release_instance` for the rule).
+
+        With ``keep`` (a run that succeeded, ``Master.run(keep_instances=True)``) an instance
+        whose fmi2Terminate and fmi2Reset return ok or warning is kept for the next run of the
+        same FMU in this process instead (:data:`_idle`), as FMPy's parameter-variation example
+        does: no library load, no fmi2Instantiate per run.
+        """
         for inst in self.instances:
-            if inst.instantiated:
-                release_instance(inst, lambda call, status, name=inst.name: self.note(
-                    name, f"{call} returned {_STATUS[min(status, 5)]}", "error"))
+            if not inst.instantiated:
+                continue
+            if keep and not inst.fatal and _park(inst):
+                continue
+            release_instance(inst, lambda call, status, name=inst.name: self.note(
+                name, f"{call} returned {_STATUS[min(status, 5)]}", "error"))
 
     # -- FMI calls with status checks --------------------------------------------------------
     def messages(self, instance, since):
@@ -909,6 +939,46 @@ class _Run:
             raise NonFiniteOutputError(inst.name, "fmi2GetReal", t,
                                        "non-finite output: " + ", ".join(bad),
                                        self.messages(inst.name, 0))
+
+
+def _park(inst) -> bool:
+    """Terminate and reset ``inst`` and keep it in :data:`_idle`; False (nothing kept, the
+    caller releases it) if a call fails or enough instances of it are kept already."""
+    key = (inst.model.unzip_dir, inst.name)
+    idle = _idle.setdefault(key, [])
+    if len(idle) >= _MAX_IDLE:
+        return False
+    status = inst.f_term(inst.c)
+    if status > 1:      # release_instance reports it and frees, without a second terminate
+        inst.f_term = lambda c, status=status: status
+        return False
+    reset = inst.fmu.dll.fmi2Reset
+    reset.restype = ctypes.c_int
+    if reset(ctypes.c_void_p(inst.c)) > 1:
+        inst.f_term = lambda c: 0    # terminated already; release_instance only frees it
+        return False
+    inst.instantiated = False
+    if not _idle_cleanup:
+        _idle_cleanup.append(atexit.register(_free_idle))
+    idle.append((inst.fmu, inst.log))
+    inst.log.forward = None
+    return True
+
+
+_idle_cleanup: list = []
+
+
+def _free_idle():
+    """At exit: free the kept instances (reset, so terminate is not needed) and their libraries,
+    before the extraction folders are removed."""
+    for idle in _idle.values():
+        while idle:
+            fmu, _ = idle.pop()
+            try:
+                fmu.freeInstance()
+                fmu.freeLibrary()
+            except Exception:   # pragma: no cover - exit path, nothing to report to
+                pass
 
 
 def release_instance(inst, on_error=None):

@@ -162,7 +162,8 @@ def _run_fmu(scenario):
         raise RuntimeError("no FMUs on this worker (FmuBytesPlugin not registered)")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")        # step-limit warnings: the sweep measures that
-        result = run_scenario_fmu(scenario, _FMU_PATHS)
+        # The worker keeps its FMU instances between runs (reset, not re-instantiated).
+        result = run_scenario_fmu(scenario, _FMU_PATHS, keep_instances=True)
     if result.error is None:
         return result.columns, result.data, None, False
     text = str(result.error)
