@@ -202,6 +202,49 @@ def test_libcosim_loads_and_runs_the_closed_loop(wheels):
     assert result["x"][row] > 0.1
 
 
+def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wine, tmp_path):
+    """The container's win64 DLL (from fmpy) and the parts' win64 DLLs, driven by the C host
+    cross-compiled with mingw-w64 under Wine, end where the Linux run ends (msvcrt's libm may
+    differ from glibc's in the last bits). Two Wine-only needs, both outside the FMU: the
+    stand-in bcryptprimitives.dll beside the host (tests/c_host/bcryptprimitives_standin.c)
+    and a Windows file URI (file:///Z:/...) for the container's resources."""
+    from fmpy import extract, read_model_description
+
+    from scenarios.packaging.native import fmi_header_dir
+    from scenarios.packaging.platforms import CompilerMissing, find_compiler
+
+    try:
+        compiler = find_compiler("win64")
+    except CompilerMissing as exc:
+        pytest.skip(str(exc))
+    _, fmu, result, _ = wheels
+    c_host = Path(__file__).parent / "c_host"
+    exe = tmp_path / "wacrobot_host.exe"
+    subprocess.run([compiler, "-std=c99", "-O2", f"-I{fmi_header_dir()}",
+                    str(c_host / "wacrobot_host.c"), "-o", str(exe), "-static"],
+                   check=True, capture_output=True, text=True)
+    subprocess.run([compiler, "-shared", "-O2", str(c_host / "bcryptprimitives_standin.c"),
+                    "-o", str(tmp_path / "bcryptprimitives.dll"), "-ladvapi32"],
+                   check=True, capture_output=True, text=True)
+    md = read_model_description(str(fmu))
+    unzip = Path(extract(str(fmu), unzipdir=str(tmp_path / "cl")))
+    by_name = {v.name: v for v in md.modelVariables}
+    dll = native_c_host.host_path(unzip / "binaries" / "win64" / "container_fmu.dll", "win64")
+    lines = [f"fmu {dll} container_fmu {md.guid} "
+             f"{native_c_host.host_uri(unzip / 'resources', 'win64')}"]
+    lines += [f"record 0 {by_name[n].valueReference} {n}" for n in STATE_NAMES + ("x",)]
+    lines.append(f"experiment {md.defaultExperiment.startTime} {md.defaultExperiment.stopTime} "
+                 f"{md.defaultExperiment.stepSize}")
+    config = tmp_path / "closed_loop.cfg"
+    config.write_text("\n".join(lines) + "\n")
+    proc = wine.run(exe, native_c_host.host_path(config, "win64"), timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = {k: float(v) for k, v in (line.split() for line in proc.stdout.splitlines())}
+    for n in STATE_NAMES + ("x",):
+        assert got[n] == pytest.approx(result[n][-1], abs=TOLERANCE), n
+    assert got["x"] == pytest.approx(1.6, abs=1e-3)
+
+
 def test_fmi3_variant_equals_the_fmi2_variant(wheels, native_fmi3_fmu_dir, tmp_path):
     """The FMI 3.0 closed loop (FMI 3.0 container of the FMI 3.0 native parts) validates and
     gives the FMI 2.0 one's run bit for bit, parameters set on it included."""
