@@ -37,9 +37,17 @@ from pythonfmu.enums import Fmi2Status
 
 from .provenance import bundled_code_problems, import_problem
 from .variables import DescribedBoolean, DescribedInteger, UnitReal, complete_model_description
-from plant.errors import WAcrobotError
 
-__all__ = ["WAcrobotSlaveBase", "IllegalCall"]
+try:
+    from plant.errors import WAcrobotError
+except ImportError:
+    # Importing plant.errors runs plant/__init__, which needs numpy. A host without numpy must
+    # still load this shim so that the slave reports the missing module at instantiation
+    # (provenance.import_problem) instead of pythonfmu's bare findClass failure.
+    class WAcrobotError(Exception):  # type: ignore[no-redef]
+        """Stand-in root while plant cannot be imported (the instance then refuses to start)."""
+
+__all__ = ["WAcrobotSlaveBase", "IllegalCall", "WAcrobotError"]
 
 #: Marks a serialised FMU state as one of this project's (value: the slave class name).
 STATE_MARKER = "_wacrobot_fmu_state"

@@ -11,9 +11,8 @@ import math
 from pythonfmu import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from fmu_src.runtime.base import WAcrobotSlaveBase
+from fmu_src.runtime.base import WAcrobotError, WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
-from plant.errors import WAcrobotError
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
     # The gain design (at initialisation) needs python-control, which `controller` imports
