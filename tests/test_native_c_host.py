@@ -45,9 +45,10 @@ def host_uri(path, platform="linux64") -> str:
 
 def write_config(path, fmu_dir, scenario, unzip_root, stop_time=None, platform="linux64",
                  trajectory=None) -> dict:
-    """The host's configuration for ``scenario`` with the FMUs of ``fmu_dir``, their binaries
-    of ``platform`` (``linux64``: the .so files; ``win64``: the DLLs, paths for Wine); with
-    ``trajectory``, the host writes the recorded values at every communication point there.
+    """The host's configuration for ``scenario`` with the FMUs of ``fmu_dir`` (FMI 2.0 or
+    3.0), their binaries of ``platform`` (``linux64``: the .so files; ``win64``: the DLLs, paths
+    for Wine); with ``trajectory``, the host writes the recorded values at every communication
+    point there.
 
     Order: controller, plant, reference. The reference source's outputs after doStep(t, h)
     are r(t + h), so stepping it last hands the controller r(t_k) at step k, exactly what our
@@ -65,13 +66,20 @@ def write_config(path, fmu_dir, scenario, unzip_root, stop_time=None, platform="
         unzip = Path(extract(str(fmu), unzipdir=str(unzip_root / name)))
         binary = (unzip / "binaries" / binary_folder(platform, md.fmiVersion)
                   / f"{MODELS[name]}{PLATFORMS[platform].suffix}")
-        lines.append(f"fmu {host_path(binary, platform)} {MODELS[name]} {md.guid} "
-                     f"{host_uri(unzip / 'resources', platform)}")
+        if md.fmiVersion.startswith("3"):   # FMI 3.0: the resource folder as a path
+            resources = host_path(unzip / "resources", platform)
+            resources += "/" if platform == "linux64" else "\\"
+            lines.append(f"fmu3 {host_path(binary, platform)} {MODELS[name]} {md.guid} "
+                         f"{resources}")
+        else:
+            lines.append(f"fmu {host_path(binary, platform)} {MODELS[name]} {md.guid} "
+                         f"{host_uri(unzip / 'resources', platform)}")
     by_name = {n: {v.name: v for v in mds[n].modelVariables} for n in ORDER}
     for name, values in component_start_values(scenario).items():
         for var, value in values.items():
             v = by_name[name][var]
-            kind = {"Real": "R", "Integer": "I", "Boolean": "B", "Enumeration": "I"}[v.type]
+            kind = {"Real": "R", "Float64": "R", "Integer": "I", "Int32": "I",
+                    "Enumeration": "I", "Boolean": "B"}[v.type]
             lines.append(f"start {index[name]} {kind} {v.valueReference} {float(value)!r}")
     for src, out, dst, inp in connections():
         lines.append(f"connect {index[src]} {by_name[src][out].valueReference} "

@@ -68,20 +68,29 @@ def pe_tables(data: bytes) -> tuple:
     return imports, exports
 
 
+#: FMI version -> (session fixture of its native FMUs, Linux and Windows binary folders,
+#: how many functions the standard's fmiXFunctions.h declares).
+VERSIONS = {2: ("native_fmu_dir", "linux64", "win64", 44),
+            3: ("native_fmi3_fmu_dir", "x86_64-linux", "x86_64-windows", 75)}
+
+
 @needs_mingw
+@pytest.mark.parametrize("version", sorted(VERSIONS), ids=lambda v: f"fmi{v}")
 @pytest.mark.parametrize("name", NAMES)
-def test_dll_is_self_contained_and_exports_exactly_the_fmi_api(native_fmu_dir, name):
-    fmu = native_fmu_dir / f"{name}.fmu"
+def test_dll_is_self_contained_and_exports_exactly_the_fmi_api(request, name, version):
+    fixture, linux, windows, n_functions = VERSIONS[version]
+    fmu = request.getfixturevalue(fixture) / f"{name}.fmu"
+    assert binary_folder("win64", f"{version}.0") == windows
     with zipfile.ZipFile(fmu) as zf:
         binaries = {n for n in zf.namelist() if n.startswith("binaries/")}
-        dll = f"binaries/{binary_folder('win64')}/{name}.dll"
-        assert binaries == {f"binaries/linux64/{name}.so", dll}, binaries
+        dll = f"binaries/{windows}/{name}.dll"
+        assert binaries == {f"binaries/{linux}/{name}.so", dll}, binaries
         imports, exports = pe_tables(zf.read(dll))
     # Only what every Windows has: no libgcc_s_seh-1.dll, libwinpthread-1.dll, ...
     assert {d.lower() for d in imports} == {"kernel32.dll", "msvcrt.dll"}, imports
-    # Every function the standard's fmi2Functions.h declares (44), and none of ours.
-    expected = fmi_function_names("2.0")
-    assert len(expected) == 44
+    # Every function the standard's header declares, and none of ours.
+    expected = fmi_function_names(f"{version}.0")
+    assert len(expected) == n_functions
     assert sorted(exports) == sorted(expected)
 
 

@@ -38,14 +38,20 @@ def hosts(tmp_path_factory):
             "linux64": _compile("linux64", folder / "wacrobot_host")}
 
 
-@pytest.fixture(scope="module")
-def windows_fmus(native_fmu_dir):
+#: FMI version -> the session fixture of its native FMUs, and where their DLLs are.
+VERSIONS = {2: ("native_fmu_dir", "win64"), 3: ("native_fmi3_fmu_dir", "x86_64-windows")}
+
+
+def _windows_fmus(request, version):
     import zipfile
+    fixture, folder = VERSIONS[version]
+    fmu_dir = request.getfixturevalue(fixture)
     for name in MODELS.values():
-        with zipfile.ZipFile(native_fmu_dir / f"{name}.fmu") as zf:
-            if f"binaries/win64/{name}.dll" not in zf.namelist():
-                pytest.fail(f"{name}.fmu has no win64 DLL although mingw-w64 is installed")
-    return native_fmu_dir
+        with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as zf:
+            if f"binaries/{folder}/{name}.dll" not in zf.namelist():
+                pytest.fail(f"{name}.fmu (FMI {version}.0) has no {folder} DLL although "
+                            "mingw-w64 is installed")
+    return fmu_dir
 
 
 def _run(platform, hosts, wine, config, *args):
@@ -55,26 +61,28 @@ def _run(platform, hosts, wine, config, *args):
                           text=True, timeout=120)
 
 
-@pytest.fixture(scope="module")
-def loops(hosts, wine, windows_fmus, tmp_path_factory):
-    """platform -> (host stdout, trajectory array with a time column first, header)."""
+@pytest.fixture(scope="module", params=sorted(VERSIONS), ids=lambda v: f"fmi{v}")
+def loops(request, hosts, wine, tmp_path_factory):
+    """(FMI version, platform -> (host stdout, trajectory array with time first, header))."""
     from scenarios.spec import load_scenario
+    version = request.param
+    fmu_dir = _windows_fmus(request, version)
     scenario = load_scenario(SCENARIO)
     out = {}
     for platform in ("linux64", "win64"):
-        work = tmp_path_factory.mktemp(f"loop_{platform}")
+        work = tmp_path_factory.mktemp(f"loop_fmi{version}_{platform}")
         config, trajectory = work / "loop.cfg", work / "trajectory.csv"
-        write_config(config, windows_fmus, scenario, work, platform=platform,
-                     trajectory=trajectory)
+        write_config(config, fmu_dir, scenario, work, platform=platform, trajectory=trajectory)
         proc = _run(platform, hosts, wine, config)
         assert proc.returncode == 0, (platform, proc.stderr[-2000:])
         header = trajectory.read_text().splitlines()[0].split(",")
         out[platform] = (proc.stdout, np.loadtxt(trajectory, delimiter=",", skiprows=1), header)
-    return out
+    return version, out
 
 
 def test_windows_host_under_wine_equals_the_linux_host_to_1e_9(loops):
-    (_, linux, header), (stdout, windows, win_header) = loops["linux64"], loops["win64"]
+    _, runs = loops
+    (_, linux, header), (stdout, windows, win_header) = runs["linux64"], runs["win64"]
     assert header == win_header == ["time", *STATE_NAMES, "tau1", "tau2"]
     assert windows.shape == linux.shape == (12001, 9)          # 0 .. 12 s at 1 ms
     np.testing.assert_array_equal(windows[:, 0], linux[:, 0])  # the same communication points
@@ -88,20 +96,35 @@ def test_windows_host_under_wine_equals_the_linux_host_to_1e_9(loops):
     assert "libpython_mapped 0" in stdout
 
 
+#: What docs/importing.md states for the native FMUs (0 OK, 2 Discard, 3 Error; instances: 1
+#: made, 0 not): a call out of order is an error, a step h <= 0 a discard, NULL callbacks are
+#: survived (the FMU then logs nowhere). FMI 3.0 has no fmi3SetupExperiment (the host's
+#: "setup" is a no-op there).
+MISUSE_STATUSES = {
+    "instantiate_wrong_guid": "0", "instantiate_without_callbacks": "1", "instantiate": "1",
+    "do_step_before_initialization": "3", "exit_initialization_before_enter": "3",
+    "setup": "0", "enter_initialization": "0", "enter_initialization_twice": "3",
+    "get_real_unknown_reference": "3", "exit_initialization": "0",
+    "setup_after_initialization": "3", "do_step": "0", "do_step_negative_step": "2",
+    "terminate": "0", "do_step_after_terminate": "3", "terminate_twice": "3"}
+
+
+@pytest.mark.parametrize("version", sorted(VERSIONS), ids=lambda v: f"fmi{v}")
 @pytest.mark.parametrize("role", ORDER)
-def test_misuse_gets_the_same_statuses_on_windows_and_linux(hosts, wine, windows_fmus, tmp_path,
-                                                            role):
+def test_misuse_gets_the_same_statuses_on_windows_and_linux(request, hosts, wine, tmp_path,
+                                                            role, version):
     from scenarios.spec import load_scenario
+    fmu_dir = _windows_fmus(request, version)
     results = {}
     for platform in ("linux64", "win64"):
         config = tmp_path / f"{platform}.cfg"
-        write_config(config, windows_fmus, load_scenario(SCENARIO), tmp_path / platform,
+        write_config(config, fmu_dir, load_scenario(SCENARIO), tmp_path / platform,
                      platform=platform)
         # The misuse drives the first FMU of the configuration: put the one of this role first.
         lines = config.read_text().splitlines()
-        fmu_lines = [line for line in lines if line.startswith("fmu ")]
+        fmu_lines = [line for line in lines if line.startswith("fmu")]
         wanted = next(line for line in fmu_lines if f" {MODELS[role]} " in line)
-        config.write_text(wanted + "\n" + "\n".join(x for x in lines if not x.startswith("fmu "))
+        config.write_text(wanted + "\n" + "\n".join(x for x in lines if not x.startswith("fmu"))
                           + "\n")
         proc = _run(platform, hosts, wine, config, "--misuse")
         assert proc.returncode == 0, (platform, proc.stderr[-2000:])
@@ -109,16 +132,10 @@ def test_misuse_gets_the_same_statuses_on_windows_and_linux(hosts, wine, windows
                              proc.stderr)
     statuses, log = results["win64"]
     assert statuses == results["linux64"][0]
-    # And they are the statuses docs/importing.md states for the native FMUs (0 OK, 2 Discard,
-    # 3 Error; instances: 1 made, 0 not): a call out of order is an error, a step h <= 0 a
-    # discard, NULL callbacks are survived (the FMU then logs nowhere).
-    assert statuses == {
-        "instantiate_wrong_guid": "0", "instantiate_without_callbacks": "1", "instantiate": "1",
-        "do_step_before_initialization": "3", "exit_initialization_before_enter": "3",
-        "setup": "0", "enter_initialization": "0", "enter_initialization_twice": "3",
-        "get_real_unknown_reference": "3", "exit_initialization": "0",
-        "setup_after_initialization": "3", "do_step": "0", "do_step_negative_step": "2",
-        "terminate": "0", "do_step_after_terminate": "3", "terminate_twice": "3"}
+    expected = dict(MISUSE_STATUSES)
+    if version == 3:
+        del expected["setup_after_initialization"]
+    assert statuses == expected
     # The same log messages, word for word (the DLL formats them with the same code).
     assert log == results["linux64"][1]
-    assert "GUID" in log
+    assert "{00000000-0000-0000-0000-000000000000}" in log    # the refused GUID / token named

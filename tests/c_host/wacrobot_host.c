@@ -1,15 +1,18 @@
-/* A minimal FMI 2.0 co-simulation host in C, as any non-Python importer is: it loads the
+/* A minimal FMI 2.0 / 3.0 co-simulation host in C, as any non-Python importer is: it loads the
  * FMUs' binaries (dlopen on Linux, LoadLibrary on Windows: the same source is cross-compiled
  * with mingw-w64 and run under Wine), sets start values, closes the loop with a fixed-step
  * Gauss-Seidel scheme (the FMUs in file order; before each doStep, the connections into that
  * FMU are applied), prints the recorded values at the end and frees everything. Exit code 0
- * only if every call returned fmi2OK (or fmi2Warning).
+ * only if every call returned OK (or Warning).
+ *
+ * FMI 2.0 and FMI 3.0 FMUs (co-simulation) alike, in one loop.
  *
  * Usage: wacrobot_host CONFIG           close the loop
  *        wacrobot_host --misuse CONFIG  call the first FMU out of order and with a wrong GUID;
  *                                       print "<label> <status>" per call (exit 0)
  * CONFIG lines (whitespace separated; no spaces inside a path):
- *   fmu <binary path> <model identifier> <guid> <resource uri>
+ *   fmu <binary path> <model identifier> <guid> <resource uri>           (FMI 2.0)
+ *   fmu3 <binary path> <model identifier> <token> <resource folder path/> (FMI 3.0)
  *   start <fmu index> <R|I|B> <value reference> <value>
  *   connect <from fmu> <from vr> <to fmu> <to vr>          (Reals)
  *   record <fmu index> <value reference> <label>
@@ -39,25 +42,38 @@ typedef void *Library;
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi3Functions.h"
 
 #define MAX_FMUS 8
 #define MAX_ITEMS 256
 
+/* One loaded FMU of either FMI version; the fmu_* functions below hide the difference. */
 typedef struct {
+    int version;                     /* 2 or 3 */
     Library lib;
-    char model[128], guid[128], uri[1024];
-    fmi2Component c;
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *free_instance;
-    fmi2SetupExperimentTYPE *setup;
-    fmi2EnterInitializationModeTYPE *enter_init;
-    fmi2ExitInitializationModeTYPE *exit_init;
-    fmi2TerminateTYPE *terminate;
-    fmi2SetRealTYPE *set_real;
-    fmi2GetRealTYPE *get_real;
-    fmi2SetIntegerTYPE *set_integer;
-    fmi2SetBooleanTYPE *set_boolean;
-    fmi2DoStepTYPE *do_step;
+    char model[128], guid[128], location[1024];   /* location: FMI 2.0 URI, FMI 3.0 path */
+    void *c;
+    fmi2InstantiateTYPE *instantiate2;
+    fmi2FreeInstanceTYPE *free2;
+    fmi2SetupExperimentTYPE *setup2;
+    fmi2EnterInitializationModeTYPE *enter_init2;
+    fmi2ExitInitializationModeTYPE *exit_init2;
+    fmi2TerminateTYPE *terminate2;
+    fmi2SetRealTYPE *set_real2;
+    fmi2GetRealTYPE *get_real2;
+    fmi2SetIntegerTYPE *set_integer2;
+    fmi2SetBooleanTYPE *set_boolean2;
+    fmi2DoStepTYPE *do_step2;
+    fmi3InstantiateCoSimulationTYPE *instantiate3;
+    fmi3FreeInstanceTYPE *free3;
+    fmi3EnterInitializationModeTYPE *enter_init3;
+    fmi3ExitInitializationModeTYPE *exit_init3;
+    fmi3TerminateTYPE *terminate3;
+    fmi3SetFloat64TYPE *set_float64;
+    fmi3GetFloat64TYPE *get_float64;
+    fmi3SetInt32TYPE *set_int32;
+    fmi3SetBooleanTYPE *set_boolean3;
+    fmi3DoStepTYPE *do_step3;
 } Fmu;
 
 typedef struct { int fmu; char type; unsigned vr; double value; } Start;
@@ -76,6 +92,15 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     va_end(args);
 }
 
+/* FMI 3.0 passes the instance environment, not the name: ours is the model identifier. */
+static void logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
+                    fmi3String message)
+{
+    fprintf(stderr, "[%d] %s (%s): %s\n", (int)status, (const char *)env, category, message);
+}
+
+static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+
 static void *symbol(Fmu *f, const char *name)
 {
     void *s = LIBRARY_SYMBOL(f->lib, name);
@@ -84,6 +109,114 @@ static void *symbol(Fmu *f, const char *name)
         exit(3);
     }
     return s;
+}
+
+static void bind_functions(Fmu *f)
+{
+    if (f->version == 2) {
+        f->instantiate2 = symbol(f, "fmi2Instantiate");
+        f->free2 = symbol(f, "fmi2FreeInstance");
+        f->setup2 = symbol(f, "fmi2SetupExperiment");
+        f->enter_init2 = symbol(f, "fmi2EnterInitializationMode");
+        f->exit_init2 = symbol(f, "fmi2ExitInitializationMode");
+        f->terminate2 = symbol(f, "fmi2Terminate");
+        f->set_real2 = symbol(f, "fmi2SetReal");
+        f->get_real2 = symbol(f, "fmi2GetReal");
+        f->set_integer2 = symbol(f, "fmi2SetInteger");
+        f->set_boolean2 = symbol(f, "fmi2SetBoolean");
+        f->do_step2 = symbol(f, "fmi2DoStep");
+    } else {
+        f->instantiate3 = symbol(f, "fmi3InstantiateCoSimulation");
+        f->free3 = symbol(f, "fmi3FreeInstance");
+        f->enter_init3 = symbol(f, "fmi3EnterInitializationMode");
+        f->exit_init3 = symbol(f, "fmi3ExitInitializationMode");
+        f->terminate3 = symbol(f, "fmi3Terminate");
+        f->set_float64 = symbol(f, "fmi3SetFloat64");
+        f->get_float64 = symbol(f, "fmi3GetFloat64");
+        f->set_int32 = symbol(f, "fmi3SetInt32");
+        f->set_boolean3 = symbol(f, "fmi3SetBoolean");
+        f->do_step3 = symbol(f, "fmi3DoStep");
+    }
+}
+
+/* A co-simulation instance with the GUID / instantiation token ``token``, logging to stderr
+ * (or, ``with_logger`` 0, with NULL callbacks / a NULL logMessage). */
+static void *fmu_instantiate(Fmu *f, const char *token, int with_logger)
+{
+    if (f->version == 2)
+        return f->instantiate2(f->model, fmi2CoSimulation, token, f->location,
+                               with_logger ? &callbacks : NULL, fmi2False, fmi2False);
+    return f->instantiate3(f->model, token, f->location, fmi3False, fmi3False, fmi3False,
+                           fmi3False, NULL, 0, f->model, with_logger ? logger3 : NULL, NULL);
+}
+
+static void fmu_free(Fmu *f, void *c)
+{
+    if (f->version == 2)
+        f->free2(c);
+    else
+        f->free3(c);
+}
+
+/* FMI 2.0: fmi2SetupExperiment; FMI 3.0 has none (the experiment comes with Enter...). */
+static int fmu_setup(Fmu *f, void *c, double t0, double t_stop)
+{
+    return f->version == 2 ? (int)f->setup2(c, fmi2False, 0.0, t0, fmi2True, t_stop) : 0;
+}
+
+static int fmu_enter_init(Fmu *f, void *c, double t0, double t_stop)
+{
+    return f->version == 2 ? (int)f->enter_init2(c)
+                           : (int)f->enter_init3(c, fmi3False, 0.0, t0, fmi3True, t_stop);
+}
+
+static int fmu_exit_init(Fmu *f, void *c)
+{
+    return f->version == 2 ? (int)f->exit_init2(c) : (int)f->exit_init3(c);
+}
+
+static int fmu_terminate(Fmu *f, void *c)
+{
+    return f->version == 2 ? (int)f->terminate2(c) : (int)f->terminate3(c);
+}
+
+static int fmu_set_real(Fmu *f, void *c, unsigned vr, double v)
+{
+    const fmi2ValueReference r = vr;
+    return f->version == 2 ? (int)f->set_real2(c, &r, 1, &v)
+                           : (int)f->set_float64(c, &r, 1, &v, 1);
+}
+
+static int fmu_get_real(Fmu *f, void *c, unsigned vr, double *v)
+{
+    const fmi2ValueReference r = vr;
+    return f->version == 2 ? (int)f->get_real2(c, &r, 1, v)
+                           : (int)f->get_float64(c, &r, 1, v, 1);
+}
+
+static int fmu_set_integer(Fmu *f, void *c, unsigned vr, int v)
+{
+    const fmi2ValueReference r = vr;
+    const fmi3Int32 v3 = v;
+    return f->version == 2 ? (int)f->set_integer2(c, &r, 1, &v)
+                           : (int)f->set_int32(c, &r, 1, &v3, 1);
+}
+
+static int fmu_set_boolean(Fmu *f, void *c, unsigned vr, int v)
+{
+    const fmi2ValueReference r = vr;
+    const fmi3Boolean v3 = v != 0;
+    return f->version == 2 ? (int)f->set_boolean2(c, &r, 1, &v)
+                           : (int)f->set_boolean3(c, &r, 1, &v3, 1);
+}
+
+static int fmu_do_step(Fmu *f, void *c, double t, double h)
+{
+    if (f->version == 2)
+        return (int)f->do_step2(c, t, h, fmi2True);
+    fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
+    fmi3Float64 last = t;
+    return (int)f->do_step3(c, t, h, fmi3True, &event, &terminate, &early, &last);
 }
 
 static const char *load_error(void)
@@ -125,52 +258,49 @@ static int python_mapped(void)
     return python;
 }
 
-static int check(fmi2Status s, const char *what, const Fmu *f)
+/* Statuses are compared as ints: OK 0, Warning 1, Discard 2, Error 3, Fatal 4 in both. */
+static int check(int s, const char *what, const Fmu *f)
 {
-    if (s > fmi2Warning) {
-        fprintf(stderr, "host: %s of %s returned status %d\n", what, f->model, (int)s);
+    if (s > 1) {
+        fprintf(stderr, "host: %s of %s returned status %d\n", what, f->model, s);
         return 0;
     }
     return 1;
 }
 
-/* Out-of-order calls and a wrong GUID on the first FMU: one "<label> <status>" line each (an
- * instance that is not created prints 0, a created one 1). Every result goes to stdout; the
- * FMU's log messages to stderr. */
+/* Out-of-order calls and a wrong GUID / token on the first FMU: one "<label> <status>" line
+ * each (an instance that is not created prints 0, a created one 1). Every result goes to
+ * stdout; the FMU's log messages to stderr. */
 static int misuse(Fmu *f, double t0, double t_stop, double h)
 {
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
-    fmi2Component bad = f->instantiate(f->model, fmi2CoSimulation,
-                                       "{00000000-0000-0000-0000-000000000000}", f->uri,
-                                       &callbacks, fmi2False, fmi2False);
+    void *bad = fmu_instantiate(f, "{00000000-0000-0000-0000-000000000000}", 1);
     printf("instantiate_wrong_guid %d\n", bad != NULL);
     if (bad)
-        f->free_instance(bad);
-    bad = f->instantiate(f->model, fmi2CoSimulation, f->guid, f->uri, NULL, fmi2False,
-                         fmi2False);
+        fmu_free(f, bad);
+    bad = fmu_instantiate(f, f->guid, 0);
     printf("instantiate_without_callbacks %d\n", bad != NULL);
-    fmi2Component c = f->instantiate(f->model, fmi2CoSimulation, f->guid, f->uri, &callbacks,
-                                     fmi2False, fmi2False);
+    if (bad)
+        fmu_free(f, bad);
+    void *c = fmu_instantiate(f, f->guid, 1);
     printf("instantiate %d\n", c != NULL);
     if (!c)
         return 1;
     double v = 0.0;
-    const fmi2ValueReference unknown_vr = 99999;
-    printf("do_step_before_initialization %d\n", (int)f->do_step(c, t0, h, fmi2True));
-    printf("exit_initialization_before_enter %d\n", (int)f->exit_init(c));
-    printf("setup %d\n", (int)f->setup(c, fmi2False, 0.0, t0, fmi2True, t_stop));
-    printf("enter_initialization %d\n", (int)f->enter_init(c));
-    printf("enter_initialization_twice %d\n", (int)f->enter_init(c));
-    printf("get_real_unknown_reference %d\n", (int)f->get_real(c, &unknown_vr, 1, &v));
-    printf("exit_initialization %d\n", (int)f->exit_init(c));
-    printf("setup_after_initialization %d\n",
-           (int)f->setup(c, fmi2False, 0.0, t0, fmi2True, t_stop));
-    printf("do_step %d\n", (int)f->do_step(c, t0, h, fmi2True));
-    printf("do_step_negative_step %d\n", (int)f->do_step(c, t0 + h, -h, fmi2True));
-    printf("terminate %d\n", (int)f->terminate(c));
-    printf("do_step_after_terminate %d\n", (int)f->do_step(c, t0 + h, h, fmi2True));
-    printf("terminate_twice %d\n", (int)f->terminate(c));
-    f->free_instance(c);
+    printf("do_step_before_initialization %d\n", fmu_do_step(f, c, t0, h));
+    printf("exit_initialization_before_enter %d\n", fmu_exit_init(f, c));
+    printf("setup %d\n", fmu_setup(f, c, t0, t_stop));
+    printf("enter_initialization %d\n", fmu_enter_init(f, c, t0, t_stop));
+    printf("enter_initialization_twice %d\n", fmu_enter_init(f, c, t0, t_stop));
+    printf("get_real_unknown_reference %d\n", fmu_get_real(f, c, 99999, &v));
+    printf("exit_initialization %d\n", fmu_exit_init(f, c));
+    if (f->version == 2)
+        printf("setup_after_initialization %d\n", fmu_setup(f, c, t0, t_stop));
+    printf("do_step %d\n", fmu_do_step(f, c, t0, h));
+    printf("do_step_negative_step %d\n", fmu_do_step(f, c, t0 + h, -h));
+    printf("terminate %d\n", fmu_terminate(f, c));
+    printf("do_step_after_terminate %d\n", fmu_do_step(f, c, t0 + h, h));
+    printf("terminate_twice %d\n", fmu_terminate(f, c));
+    fmu_free(f, c);
     return 0;
 }
 
@@ -196,28 +326,19 @@ int main(int argc, char **argv)
     while (fgets(line, sizeof line, cfg)) {
         if (sscanf(line, "%31s", kind) != 1)
             continue;
-        if (!strcmp(kind, "fmu") && n_fmus < MAX_FMUS) {
+        if ((!strcmp(kind, "fmu") || !strcmp(kind, "fmu3")) && n_fmus < MAX_FMUS) {
             Fmu *f = &fmus[n_fmus++];
             char path[1024];
-            if (sscanf(line, "fmu %1023s %127s %127s %1023s", path, f->model, f->guid,
-                       f->uri) != 4)
+            f->version = kind[3] == '3' ? 3 : 2;
+            if (sscanf(line, "%*s %1023s %127s %127s %1023s", path, f->model, f->guid,
+                       f->location) != 4)
                 return 2;
             f->lib = LIBRARY_OPEN(path);
             if (!f->lib) {
                 fprintf(stderr, "host: loading %s failed: %s\n", path, load_error());
                 return 4;
             }
-            f->instantiate = symbol(f, "fmi2Instantiate");
-            f->free_instance = symbol(f, "fmi2FreeInstance");
-            f->setup = symbol(f, "fmi2SetupExperiment");
-            f->enter_init = symbol(f, "fmi2EnterInitializationMode");
-            f->exit_init = symbol(f, "fmi2ExitInitializationMode");
-            f->terminate = symbol(f, "fmi2Terminate");
-            f->set_real = symbol(f, "fmi2SetReal");
-            f->get_real = symbol(f, "fmi2GetReal");
-            f->set_integer = symbol(f, "fmi2SetInteger");
-            f->set_boolean = symbol(f, "fmi2SetBoolean");
-            f->do_step = symbol(f, "fmi2DoStep");
+            bind_functions(f);
         } else if (!strcmp(kind, "start") && n_starts < MAX_ITEMS) {
             Start *s = &starts[n_starts++];
             if (sscanf(line, "start %d %c %u %lf", &s->fmu, &s->type, &s->vr, &s->value) != 4)
@@ -249,34 +370,27 @@ int main(int argc, char **argv)
         return rc;
     }
 
-    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     for (int i = 0; i < n_fmus && ok; i++) {
         Fmu *f = &fmus[i];
-        f->c = f->instantiate(f->model, fmi2CoSimulation, f->guid, f->uri, &callbacks,
-                              fmi2False, fmi2False);
+        f->c = fmu_instantiate(f, f->guid, 1);
         if (!f->c) {
-            fprintf(stderr, "host: fmi2Instantiate of %s failed\n", f->model);
+            fprintf(stderr, "host: instantiating %s failed\n", f->model);
             ok = 0;
             break;
         }
-        ok = check(f->setup(f->c, fmi2False, 0.0, t0, fmi2True, t_stop), "setup", f)
-             && check(f->enter_init(f->c), "enterInitializationMode", f);
+        ok = check(fmu_setup(f, f->c, t0, t_stop), "setup", f)
+             && check(fmu_enter_init(f, f->c, t0, t_stop), "enterInitializationMode", f);
     }
     for (int k = 0; k < n_starts && ok; k++) {
         Start *s = &starts[k];
         Fmu *f = &fmus[s->fmu];
-        fmi2Status st;
-        if (s->type == 'R') {
-            st = f->set_real(f->c, &s->vr, 1, &s->value);
-        } else {
-            const int v = (int)s->value;
-            st = s->type == 'I' ? f->set_integer(f->c, &s->vr, 1, &v)
-                                : f->set_boolean(f->c, &s->vr, 1, &v);
-        }
+        const int st = s->type == 'R' ? fmu_set_real(f, f->c, s->vr, s->value)
+                       : s->type == 'I' ? fmu_set_integer(f, f->c, s->vr, (int)s->value)
+                                        : fmu_set_boolean(f, f->c, s->vr, (int)s->value);
         ok = check(st, "start value", f);
     }
     for (int i = 0; i < n_fmus && ok; i++)
-        ok = check(fmus[i].exit_init(fmus[i].c), "exitInitializationMode", &fmus[i]);
+        ok = check(fmu_exit_init(&fmus[i], fmus[i].c), "exitInitializationMode", &fmus[i]);
 
     FILE *csv = NULL;
     if (ok && trajectory[0]) {
@@ -297,9 +411,9 @@ int main(int argc, char **argv)
         if (csv) {   /* the communication point t, before the step from it */
             fprintf(csv, "%.17g", t);
             for (int k = 0; k < n_records && ok; k++) {
-                double v;
+                double v = 0.0;
                 Fmu *f = &fmus[records[k].fmu];
-                ok = check(f->get_real(f->c, &records[k].vr, 1, &v), "getReal", f);
+                ok = check(fmu_get_real(f, f->c, records[k].vr, &v), "getReal", f);
                 fprintf(csv, ",%.17g", v);
             }
             fputc('\n', csv);
@@ -310,22 +424,22 @@ int main(int argc, char **argv)
             for (int k = 0; k < n_conns && ok; k++) {
                 if (conns[k].to != i)
                     continue;
-                double v;
+                double v = 0.0;
                 Fmu *src = &fmus[conns[k].from];
-                ok = check(src->get_real(src->c, &conns[k].from_vr, 1, &v), "getReal", src)
-                     && check(fmus[i].set_real(fmus[i].c, &conns[k].to_vr, 1, &v), "setReal",
+                ok = check(fmu_get_real(src, src->c, conns[k].from_vr, &v), "getReal", src)
+                     && check(fmu_set_real(&fmus[i], fmus[i].c, conns[k].to_vr, v), "setReal",
                               &fmus[i]);
             }
             if (ok)
-                ok = check(fmus[i].do_step(fmus[i].c, t, h, fmi2True), "doStep", &fmus[i]);
+                ok = check(fmu_do_step(&fmus[i], fmus[i].c, t, h), "doStep", &fmus[i]);
         }
     }
     if (csv && fclose(csv) != 0)
         ok = 0;
     for (int k = 0; k < n_records && ok; k++) {
-        double v;
+        double v = 0.0;
         Fmu *f = &fmus[records[k].fmu];
-        ok = check(f->get_real(f->c, &records[k].vr, 1, &v), "getReal", f);
+        ok = check(fmu_get_real(f, f->c, records[k].vr, &v), "getReal", f);
         if (ok)
             printf("%s %.17g\n", records[k].label, v);
     }
@@ -333,8 +447,8 @@ int main(int argc, char **argv)
     for (int i = 0; i < n_fmus; i++) {
         if (fmus[i].c) {
             if (ok)
-                check(fmus[i].terminate(fmus[i].c), "terminate", &fmus[i]);
-            fmus[i].free_instance(fmus[i].c);
+                check(fmu_terminate(&fmus[i], fmus[i].c), "terminate", &fmus[i]);
+            fmu_free(&fmus[i], fmus[i].c);
         }
         if (fmus[i].lib)
             LIBRARY_CLOSE(fmus[i].lib);
