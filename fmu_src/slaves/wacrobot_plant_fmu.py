@@ -102,7 +102,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
                            "step refused, last good state kept")
             return False
         self._x = x
-        self._publish()
+        self._publish(energy)      # computed once: the check above needed it already
         return True
 
     # -- FMU state ---------------------------------------------------------------------------
@@ -113,9 +113,9 @@ class WAcrobotPlant(WAcrobotSlaveBase):
             self._model = WAcrobotModel(self._parameters())
         self._publish()
 
-    def _publish(self):
+    def _publish(self, energy=None):
         x = self._x
         self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3 = x
         self.theta3_abs = x[1] + x[2]
         self.x = self._model.params.l1 * x[0]
-        self.energy = self._model.energy(*x)
+        self.energy = self._model.energy(*x) if energy is None else energy
