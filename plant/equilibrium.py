@@ -97,9 +97,10 @@ def second_arm_limit(params: WAcrobotParameters | None = None) -> float:
 
 def infeasible(name: str, value: float, limit: float, c: float) -> InfeasibleEquilibrium:
     """The error for a tracked angle ``name`` = ``value`` outside ``|name| <= limit`` (C = c)."""
+    digits = 6 if f"{abs(value):.6g}" != f"{limit:.6g}" else 17   # near the limit: every digit
     return InfeasibleEquilibrium(
-        f"no equilibrium for {name} = {value:.6g} rad: with C = {c:.6g} the feasible range is "
-        f"|{name}| <= {limit:.6g} rad ({math.degrees(limit):.4g} deg)")
+        f"no equilibrium for {name} = {value:.{digits}g} rad: with C = {c:.6g} the feasible range "
+        f"is |{name}| <= {limit:.{digits}g} rad ({math.degrees(limit):.4g} deg)")
 
 
 def _check(name, value, limit, c):

@@ -94,11 +94,79 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: ``wacrobot --debug COMMAND ...`` (or ``--debug`` anywhere before ``--``, or the environment
+#: variable ``WACROBOT_DEBUG=1``): an unexpected error also prints its traceback.
+DEBUG_FLAG = "--debug"
+#: Exit code of an unexpected error (a bug): the failure is ours, not the input's.
+EXIT_INTERNAL = 1
+
+
+def _take_debug_flag(argv: list) -> bool:
+    """Remove every ``--debug`` before a ``--`` from ``argv``; True if there was one."""
+    import os
+
+    end = argv.index("--") if "--" in argv else len(argv)
+    found = DEBUG_FLAG in argv[:end]
+    argv[:end] = [a for a in argv[:end] if a != DEBUG_FLAG]
+    return found or os.environ.get("WACROBOT_DEBUG", "") not in ("", "0")
+
+
+def _inputs(args) -> str:
+    """The files the command was given (its existing path arguments), for an error line."""
+    from pathlib import Path
+
+    found = []
+    for key, value in vars(args).items():
+        if key in ("func", "command", "started") or value is None:
+            continue
+        for item in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(item, (str, Path)) and str(item) and Path(str(item)).exists() \
+                    and str(item) not in found:
+                found.append(str(item))
+    if not found:
+        return ""
+    shown = ", ".join(found[:3]) + (f" and {len(found) - 3} more" if len(found) > 3 else "")
+    return f" (input: {shown})"
+
+
+def one_line(text, limit=300) -> str:
+    """``text`` on one line (newlines folded), at most ``limit`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _unexpected(command, args, exc, debug) -> int:
+    """An exception no command handled: one line naming the command and input, exit 1."""
+    if debug:
+        import traceback
+        traceback.print_exception(exc)
+    where = _inputs(args) if args is not None else ""
+    hint = "" if debug else f"; {DEBUG_FLAG} shows the traceback"
+    print(f"wacrobot {command}: unexpected error{where}: {type(exc).__name__}: "
+          f"{one_line(exc)} (a bug in wacrobot, please report it{hint})", file=sys.stderr)
+    return EXIT_INTERNAL
+
+
 def main(argv=None) -> int:
+    """Run ``wacrobot ARGV``; return the exit code.
+
+    Whatever happens, the user sees at most one line on stderr for an error, never a traceback:
+    a command's own refusals keep their exit code (2 for bad input); an OSError the command did
+    not foresee is exit 2; any other exception that still escapes a command is one line naming
+    the command, its input and the exception, exit 1 (``--debug`` adds the traceback);
+    Ctrl-C is exit 130.
+    """
     from scenarios.packaging import PackagingError
 
+    from_command_line = argv is None
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = _take_debug_flag(argv)
+    command, args = (argv[0] if argv else "wacrobot"), None
     try:
         parser = build_parser()
+        parser.add_argument(DEBUG_FLAG, action="store_true",
+                            help="on an unexpected error, also print its traceback (also "
+                                 "accepted after the command; or set WACROBOT_DEBUG=1)")
         args = parser.parse_args(argv)
     except PackagingError as exc:
         print(f"wacrobot: packaging error: {exc}", file=sys.stderr)
@@ -107,21 +175,36 @@ def main(argv=None) -> int:
         # Ctrl-C while the command modules (numpy, scipy, matplotlib ...) are still loading.
         print("wacrobot: interrupted", file=sys.stderr)
         return 130
-    args.started = STARTED if argv is None else time.perf_counter()
+    except Exception as exc:            # a broken installation: a dependency fails to import
+        return _unexpected(command, None, exc, debug)
+    args.started = STARTED if from_command_line else time.perf_counter()
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    command = args.command
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         # Ctrl-C outside a run's own handling (while loading, building, plotting).
-        print(f"wacrobot {args.command}: interrupted", file=sys.stderr)
+        print(f"wacrobot {command}: interrupted", file=sys.stderr)
         return 130
     except OSError as exc:
         # A file-system problem the command did not foresee: still one line, not a traceback.
+        if debug:
+            import traceback
+            traceback.print_exception(exc)
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        print(f"wacrobot {args.command}: error:{where}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"wacrobot {command}: error:{where}: {one_line(exc.strerror or exc)}",
+              file=sys.stderr)
         return 2
+    except RecursionError as exc:
+        return _unexpected(command, args, exc, debug)
+    except MemoryError as exc:
+        print(f"wacrobot {command}: out of memory{_inputs(args)}: {one_line(exc) or 'no detail'}",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+    except Exception as exc:
+        return _unexpected(command, args, exc, debug)
 
 
 if __name__ == "__main__":

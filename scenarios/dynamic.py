@@ -22,6 +22,7 @@ from .spec import ScenarioError
 from controller import NO_LIMIT
 from controller.modes import DYNAMIC
 from controller.planner import PLAN_COLUMNS, PLAN_UNITS, PlanError, plan_motion
+from plant import InfeasibleEquilibrium
 
 __all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
            "plan_metrics"]
@@ -53,7 +54,9 @@ def scenario_plan(scenario):
             _cache[key] = plan_motion(scenario.wheel.lspb(), scenario.arm.lspb(), params,
                                       scenario.tracked_arm, lead=scenario.lead,
                                       tau_max=_limits(scenario))
-        except PlanError as exc:
+        except (PlanError, InfeasibleEquilibrium) as exc:
+            # The plan's own path (pre-actuation, overshoot of the untracked arm) may leave the
+            # manifold even when both ends are on it: refused at load like any other bad task.
             raise ScenarioError(scenario.source, "controller.mode",
                                 f"dynamic mode refused: {exc}") from None
     return _cache[key]

@@ -320,6 +320,14 @@ def main_run(args) -> int:
         scenarios = [load_scenario(n) for n in names]
         scenarios = [s.with_overrides(step=args.step, coupling=args.coupling, mode=args.mode,
                                       lead=args.lead) for s in scenarios]
+        if args.lead is not None:
+            ignoring = [s for s in scenarios if not mode_named(s.mode).plays_plan]
+            if ignoring:
+                raise ScenarioError(ignoring[0].source, "controller.lead",
+                                    f"--lead {args.lead:g} s is the pre-actuation of a planned "
+                                    f"motion, but {ignoring[0].name} runs in mode "
+                                    f"{ignoring[0].mode}, which plays no plan: add --mode "
+                                    "dynamic or drop --lead")
         for s in scenarios:   # a dynamic task without a feasible plan is refused before any run
             prepare(s)
         seen = {}

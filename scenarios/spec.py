@@ -36,8 +36,8 @@ Every error is a :class:`ScenarioError` naming the file, the key and the reason.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -47,6 +47,7 @@ import numpy as np
 from .run_output import check_name
 from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
                    ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
+from plant.equilibrium import first_arm_limit, infeasible, parameter_C, second_arm_limit
 
 from plant.errors import InputFileError
 
@@ -276,18 +277,32 @@ def load_scenario(name_or_path) -> Scenario:
         equilibrium manifold.
     """
     path = scenario_path(name_or_path)
+    return scenario_from_dict(read_scenario_table(path), source=path, default_name=path.stem)
+
+
+def read_scenario_table(path) -> dict:
+    """The parsed TOML of scenario file ``path``, its size, encoding, nesting and integers
+    checked (:mod:`scenarios.input_files`); else :class:`ScenarioError` naming the file."""
+    from .input_files import InputContentError, load_toml
+
     try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(path, None, f"not a UTF-8 text file (byte {exc.start}: "
-                            f"{exc.reason}); scenario files are UTF-8 TOML") from None
+        return load_toml(path, "scenario")
+    except InputContentError as exc:
+        raise ScenarioError(path, exc.key, exc.reason) from None
     except OSError as exc:
-        raise ScenarioError(path, None, f"cannot be read: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, None, f"not valid TOML: {exc}") from None
-    return scenario_from_dict(data, source=path, default_name=path.stem)
+        raise ScenarioError(path, None, f"cannot be read: {exc.strerror or exc}") from None
+
+
+@functools.lru_cache(maxsize=256)
+def _design_gains(controller_items: tuple, tracked_arm: int):
+    """Design the controller of these parameters once (ValueError if the LQR design fails)."""
+    import warnings
+
+    from controller import TrackingController
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # scipy's casts of a failing design
+        TrackingController.from_parameters({**dict(controller_items), "tracked_arm": tracked_arm})
 
 
 def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> Scenario:
@@ -340,6 +355,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
         from controller import TrackingController
         TrackingController.check_parameters({**controller_parameters,
                                              "tracked_arm": int(tracked_arm)})
+        if controller_parameters:
+            # The gains themselves, designed as the controller FMU will (a weight of 1e308 or
+            # 1e-300, a design model without gravity: the Riccati equation has no solution):
+            # refused here, not as an fmi2Fatal at the FMU's start. Cached per parameter set.
+            _design_gains(tuple(sorted(controller_parameters.items())), int(tracked_arm))
     except ValueError as exc:   # ParameterError is one
         raise ScenarioError(source, "controller", str(exc)) from None
 
@@ -351,10 +371,18 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
     # computes its references there) and the plant (the starting equilibrium). An LSPB is
     # monotonic between its end values, so checking both ends covers the whole path.
     branch = equilibrium_first_arm if tracked_arm == 1 else equilibrium_second_arm
+    limit_of = first_arm_limit if tracked_arm == 1 else second_arm_limit
     for which, params in (("controller design model", design_p), ("plant", plant_p)):
         for end in ("start", "end"):
             try:
-                branch(getattr(arm, end), params)
+                # At load the limit is exact: the 1e-12 slack of the runtime check only absorbs
+                # rounding inside the run, and a file one ulp beyond the limit would pass here
+                # and be refused by the controller mid-run.
+                value, limit = getattr(arm, end), limit_of(params)
+                if not abs(value) <= limit:
+                    raise infeasible("theta2" if tracked_arm == 1 else "theta3_abs", value,
+                                     limit, parameter_C(params))
+                branch(value, params)
             except InfeasibleEquilibrium as exc:
                 raise ScenarioError(source, f"arm.{end}",
                                     f"infeasible trajectory for the {which}: {exc}") from None
@@ -507,8 +535,12 @@ def _check_timing(s: Scenario):
     # time (start_time = 1e15 has a 0.125 s ulp and would lose a 1 ms step silently).
     resolution = 1000.0 * math.ulp(max(abs(s.start_time), abs(s.stop_time)))
     if s.step < resolution:
-        raise ScenarioError(s.source, "start_time" if 2 * abs(s.start_time) >= abs(s.stop_time)
-                            else "stop_time", f"times near {max(abs(s.start_time), abs(s.stop_time)):g} s "
+        # The step is at fault when it is too fine even for a run starting at 0 s.
+        own = s.step < 1000.0 * math.ulp(s.stop_time - s.start_time)
+        largest = max(abs(s.start_time), abs(s.stop_time))
+        raise ScenarioError(s.source, "step" if own else "start_time"
+                            if 2 * abs(s.start_time) >= abs(s.stop_time)
+                            else "stop_time", f"times near {largest:g} s "
                             f"resolve only {resolution / 1000.0:g} s: the step {s.step:g} s "
                             f"would be lost in rounding (it must be >= {resolution:g} s)")
     n = (s.stop_time - s.start_time) / s.step

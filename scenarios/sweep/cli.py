@@ -36,6 +36,10 @@ def main_sweep(args) -> int:
         except ValueError as exc:
             return _error(f"--scheduler {args.scheduler!r} is not a Dask scheduler address "
                           f"({exc}); give e.g. tcp://10.0.0.5:8786")
+        try:
+            _check_scheduler_reachable(args.scheduler)
+        except ValueError as exc:
+            return _error(f"--scheduler {args.scheduler}: {exc}")
     if args.fmu_dir and Path(args.fmu_dir).exists() and not Path(args.fmu_dir).is_dir():
         return _error(f"--fmu-dir {args.fmu_dir}: a file, not a folder")
     out = (args.out if args.out is not None
@@ -128,10 +132,35 @@ def _check_scheduler_address(address):
     from distributed.comm.registry import backends
 
     scheme, location = parse_address(address)
+    if scheme == "inproc":
+        raise ValueError("an inproc:// scheduler lives inside one process and cannot be reached "
+                         "from this command; a `dask scheduler` has a tcp:// address")
     if scheme not in backends:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(sorted(backends))}")
     if scheme in ("tcp", "tls", "ws", "wss"):
         parse_host_port(location)
+
+
+#: Seconds to wait for a scheduler's port to accept a connection before refusing the address.
+SCHEDULER_CONNECT_TIMEOUT = 10.0
+
+
+def _check_scheduler_reachable(address):
+    """Raise ValueError unless the scheduler's host accepts a TCP connection on its port: an
+    unreachable scheduler is refused before the output folder is created."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme not in ("tcp", "tls", "ws", "wss"):
+        return
+    host, port = parse_host_port(location)
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_CONNECT_TIMEOUT).close()
+    except OSError as exc:
+        raise ValueError(f"cannot reach {host}:{port} ({exc.strerror or exc}); is the "
+                         "scheduler running?") from None
 
 
 def _sweep_path(text) -> Path:

@@ -42,7 +42,6 @@ import itertools
 import json
 import math
 import reprlib
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +50,7 @@ import numpy as np
 
 from plant.errors import InputFileError
 
-from ..spec import ScenarioError, Scenario, scenario_from_dict, scenario_path
+from ..spec import ScenarioError, Scenario, read_scenario_table, scenario_from_dict, scenario_path
 
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
            "DISTRIBUTIONS", "ENGINES"]
@@ -272,10 +271,14 @@ def load_sweep(path) -> Sweep:
     path = Path(path)
     if not path.is_file():
         raise SweepError(path, None, "no such file")
+    from ..input_files import InputContentError, load_toml
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(path, None, f"not valid TOML: {exc}") from None
+        data = load_toml(path, "sweep")
+    except InputContentError as exc:
+        raise SweepError(path, exc.key, exc.reason) from None
+    except OSError as exc:
+        raise SweepError(path, None, f"cannot be read: {exc.strerror or exc}") from None
     return sweep_from_dict(data, source=path, base_dir=path.parent)
 
 
@@ -355,11 +358,10 @@ def _scenario_table(source, name, base_dir):
             candidate = relative
     try:
         path = scenario_path(candidate if candidate.suffix == ".toml" else name)
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = read_scenario_table(path)
     except ScenarioError as exc:
-        raise SweepError(source, "scenario", exc.reason) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(source, "scenario", f"{name}: not valid TOML: {exc}") from None
+        where = f"scenario: {exc.key}" if exc.key else "scenario"
+        raise SweepError(source, where, f"{name}: {exc.reason}") from None
     return data, path.stem
 
 

@@ -84,9 +84,17 @@ def read_rows(path, strict=False) -> tuple:
     path = Path(path)
     if not path.is_file():
         return [], []
-    text = path.read_text(encoding="utf-8")
-    if text and not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):      # cut off mid-write (maybe mid-character)
+        data = data[:data.rfind(b"\n") + 1]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if strict:
+            line = data.count(b"\n", 0, exc.start) + 1
+            raise TableError(f"line {line} is not UTF-8 text (byte {exc.start}: "
+                             f"{exc.reason})") from None
+        text = data.decode("utf-8", "replace")   # the damaged line is skipped below
     reader = csv.reader(io.StringIO(text))
     columns = next(reader, [])
     if strict and columns and "sample" not in columns:

@@ -70,13 +70,29 @@ class CaseError(WAcrobotError, ValueError):
     """A case definition is malformed; the message names the file and the field."""
 
 
-def _number(value, what) -> float:
+def _number(value, what, limit=None, unit="") -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CaseError(f"{what} must be a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise CaseError(f"{what}: the integer is too large for a float") from None
     if not math.isfinite(value):
         raise CaseError(f"{what} must be finite, got {value}")
+    if limit is not None and abs(value) > limit:
+        raise CaseError(f"{what} = {value:g}{unit} is beyond +-{limit:g}{unit}, the range a "
+                        "reference case accepts")
     return value
+
+
+#: A case has at most this many communication steps (1,000,000 rows, ~100 MB of trace).
+MAX_CASE_STEPS = 1_000_000
+#: Torque law terms [N.m], frequency [Hz], initial angle [rad] and rate [rad/s] accepted: far
+#: beyond the robot's (tens of N.m, a few Hz) yet small enough that no sum, product or sine of
+#: them in the integration overflows to inf.
+TORQUE_LIMIT, FREQUENCY_LIMIT, ANGLE_LIMIT, RATE_LIMIT = 1e6, 1e4, 1e3, 1e4
+_TORQUE_TERMS = {"offset": (TORQUE_LIMIT, " N.m"), "amplitude": (TORQUE_LIMIT, " N.m"),
+                 "frequency": (FREQUENCY_LIMIT, " Hz"), "phase": (ANGLE_LIMIT, " rad")}
 
 
 @dataclass(frozen=True)
@@ -106,7 +122,7 @@ class TorqueLaw:
         if unknown:
             raise CaseError(f"{what} has unknown keys {sorted(unknown)} (known: offset, "
                             "amplitude, frequency, phase)")
-        return cls(**{k: _number(v, f"{what}.{k}") for k, v in d.items()})
+        return cls(**{k: _number(v, f"{what}.{k}", *_TORQUE_TERMS[k]) for k, v in d.items()})
 
 
 @dataclass(frozen=True)
@@ -210,12 +226,22 @@ class Case:
         if bad:
             raise CaseError(f"initial has unknown names {sorted(bad)} (known: "
                             f"{', '.join(INITIAL_NAMES)})")
-        initial = {n: _number(given.get(n, 0.0), f"initial.{n}") for n in INITIAL_NAMES}
+        initial = {n: _number(given.get(n, 0.0), f"initial.{n}",
+                              *((RATE_LIMIT, " rad/s") if n.startswith("omega")
+                                else (ANGLE_LIMIT, " rad"))) for n in INITIAL_NAMES}
         step = _number(d["step"], "step")
         stop = _number(d["stop_time"], "stop_time")
         if not step > 0.0:
             raise CaseError(f"step = {step} s must be positive")
         n = stop / step
+        if math.isfinite(n) and n > MAX_CASE_STEPS:
+            shown = f"{n:,.0f}" if n < 1e15 else f"{n:.3g}"
+            raise CaseError(f"stop_time / step = {stop:g} s / {step:g} s = {shown} steps: a "
+                            f"reference case has at most {MAX_CASE_STEPS:,} steps (each a row "
+                            "of the trace, integrated twice)")
+        if not math.isfinite(n):
+            raise CaseError(f"stop_time / step = {stop:g} s / {step:g} s is not a number of "
+                            "steps (the step is too small)")
         if not n >= 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
             raise CaseError(f"stop_time = {stop} s is not a whole number (>= 1) of steps of "
                             f"{step} s")
@@ -260,12 +286,14 @@ class Case:
 
 
 def _read_json(path: Path):
+    from ..input_files import InputContentError, load_json
+
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return load_json(path, "case")
     except OSError as exc:
         raise CaseError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CaseError(f"{path}: not valid JSON: {exc}") from None
+    except InputContentError as exc:
+        raise CaseError(f"{path}: {exc}") from None
 
 
 def load_case(path, require_window=True) -> Case:

@@ -17,7 +17,7 @@ from ..engine.fmu_log import FmuLog
 from ..engine.stepper import FmuContractError
 from .cases import INPUTS, Case, find_reference_dir, load_cases
 from .plants import FmuPlant, check_host_can_run, simulate
-from .traces import read_trace
+from .traces import read_reference
 
 __all__ = ["ComparisonRow", "CaseResult", "Verification", "compare", "run_case", "verify_fmu"]
 
@@ -127,7 +127,7 @@ def run_case(fmu_path, case: Case, reference_dir, echo=None, unzip_dir=None) -> 
     """
     from fmpy.fmi1 import FMICallException
 
-    reference = read_trace(Path(reference_dir) / case.csv_name)
+    reference = read_reference(case, reference_dir)
     log = FmuLog(echo=echo)
     t0 = _time.perf_counter()
     try:
@@ -172,7 +172,7 @@ def verify_fmu(fmu_path, reference_dir=None, cases=None, echo=None) -> Verificat
     reference_dir = find_reference_dir(reference_dir)
     selected = load_cases(reference_dir, cases)
     for case in selected:             # a bad trace is bad input: found before anything runs
-        read_trace(reference_dir / case.csv_name)
+        read_reference(case, reference_dir)
     check_host_can_run(fmu_path)
     results = [run_case(fmu_path, case, reference_dir, echo=echo) for case in selected]
     return Verification(fmu_path, reference_dir, results)

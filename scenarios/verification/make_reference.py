@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import (INPUTS, PHYSICAL_PARAMETERS, SIGNALS, Case, CaseError,
+from .cases import (INPUTS, _read_json, PHYSICAL_PARAMETERS, SIGNALS, Case, CaseError,
                     load_case, time_grid)
 from .traces import write_trace
 from plant.errors import WAcrobotError
@@ -232,7 +232,7 @@ def make_reference(definition, out_dir, echo=None) -> Case:
     if not isinstance(definition, dict):
         path = Path(definition)
         load_case(path, require_window=False)           # the error names the file
-        definition = json.loads(path.read_text(encoding="utf-8"))
+        definition = _read_json(path)
     case, cap = prepare_case(definition)
     max_substep = _max_substep(case)
     model = lagrangian_model(case)

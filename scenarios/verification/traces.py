@@ -10,10 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import INPUTS, SIGNALS
 from plant.errors import WAcrobotError
 
-__all__ = ["TraceError", "read_trace", "write_trace"]
+from .cases import INPUTS, SIGNALS
+
+__all__ = ["TraceError", "read_trace", "read_reference", "write_trace"]
 
 
 class TraceError(WAcrobotError, ValueError):
@@ -49,23 +50,85 @@ def read_trace(path) -> dict:
     Raises
     ------
     TraceError
-        No header, first column not ``time``, a short row or a non-number.
+        Too large, not UTF-8 text, no header, first column not ``time``, a short row, a
+        non-number, a non-finite value, or times out of order (naming file and line).
+    OSError
+        The file cannot be read.
     """
+    import io
+
+    from ..input_files import InputContentError, read_text
+
     path = Path(path)
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
+    try:
+        text = read_text(path, "trace", max_bytes=MAX_TRACE_BYTES)
+    except InputContentError as exc:
+        raise TraceError(f"{path}: {exc}") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
         names = next(reader, None)
         if not names or names[0] != "time":
             raise TraceError(f"{path}: first column must be \"time\", got {(names or [''])[:1]}")
-        data = []
-        for line, row in enumerate(reader, start=2):
+        if len(set(names)) != len(names):
+            raise TraceError(f"{path}:1: a column is named twice")
+        data, last = [], None
+        for row in reader:
+            line = reader.line_num
             if not row:
                 continue
             if len(row) != len(names):
                 raise TraceError(f"{path}:{line}: {len(row)} values for {len(names)} columns")
             try:
-                data.append([float(v) for v in row])
+                values = [float(v) for v in row]
             except ValueError:
-                raise TraceError(f"{path}:{line}: not a number in {row}") from None
+                raise TraceError(f"{path}:{line}: not a number in {row[:8]}") from None
+            bad = [n for n, v in zip(names, values) if not np.isfinite(v)]
+            if bad:
+                value = values[names.index(bad[0])]
+                raise TraceError(f"{path}:{line}: non-finite {bad[0]} = {value}: a reference "
+                                 "holds finite values only")
+            if last is not None and not values[0] >= last:   # equal: a held input's step
+                raise TraceError(f"{path}:{line}: time {values[0]!r} is before the row before "
+                                 f"({last!r}): the rows are not sorted by time")
+            last = values[0]
+            data.append(values)
+    except csv.Error as exc:
+        raise TraceError(f"{path}:{reader.line_num}: not CSV: {exc}") from None
     data = np.array(data, float).reshape(-1, len(names))
     return {n: data[:, i] for i, n in enumerate(names)}
+
+
+#: A reference trace of 1,000,000 rows x 10 columns is about 200 MB; larger is no reference.
+MAX_TRACE_BYTES = 512 * 1024 * 1024
+
+
+def read_reference(case, reference_dir) -> dict:
+    """The trace of ``case`` in ``reference_dir``, proven to cover the case's window.
+
+    Raises
+    ------
+    TraceError
+        :func:`read_trace`'s reasons, a toleranced signal missing, or rows that are not the
+        communication points ``k * step`` from 0 to ``window_end`` (a trace cut short, or of
+        another step), naming the file and the first row at fault.
+    """
+    path = Path(reference_dir) / case.csv_name
+    trace = read_trace(path)
+    missing = [s for s in case.tolerances if s not in trace]
+    if missing:
+        raise TraceError(f"{path}: no column {missing[0]!r}, which case {case.name} compares")
+    t = trace["time"]
+    n = int(round(case.window_end / case.step)) + 1
+    grid = np.arange(n) * case.step
+    have = int(np.sum(t <= case.window_end + 1e-9))
+    if have < n:
+        end = f"{t[-1]:g} s" if len(t) else "no row"
+        raise TraceError(f"{path}: covers {have} of the {n} communication points of the window "
+                         f"[0, {case.window_end:g}] s that {case.name}.json declares (last time "
+                         f"{end}): the trace is cut short or not this case's")
+    off = np.flatnonzero(np.abs(t[:n] - grid) > 1e-9 * max(1.0, case.window_end))
+    if off.size:
+        k = int(off[0])
+        raise TraceError(f"{path}:{k + 2}: time {float(t[k])!r} is not the communication point "
+                         f"{float(grid[k])!r} (step {case.step:g} s of {case.name}.json)")
+    return trace

@@ -16,7 +16,7 @@ from ..engine.fmu_log import FmuLog
 from .cases import INPUTS, SIGNALS, find_reference_dir, load_cases
 from .compare import CaseResult, Verification, compare
 from .plants import simulate
-from .traces import read_trace
+from .traces import read_reference
 from plant.errors import WAcrobotError
 
 __all__ = ["MePlant", "DEFAULT_RTOL", "run_case_me", "verify_fmu_me", "NoModelExchange"]
@@ -128,7 +128,7 @@ class MePlant:
 
 def run_case_me(fmu_path, case, reference_dir, rtol=DEFAULT_RTOL, echo=None) -> CaseResult:
     """Run ``case`` through the Model Exchange interface up to its window and compare."""
-    reference = read_trace(Path(reference_dir) / case.csv_name)
+    reference = read_reference(case, reference_dir)
     log = FmuLog(echo=echo)
     t0 = _time.perf_counter()
     try:
@@ -167,6 +167,6 @@ def verify_fmu_me(fmu_path, reference_dir=None, cases=None, echo=None,
     reference_dir = find_reference_dir(reference_dir)
     selected = load_cases(reference_dir, cases)
     for case in selected:
-        read_trace(reference_dir / case.csv_name)
+        read_reference(case, reference_dir)
     results = [run_case_me(fmu_path, case, reference_dir, rtol, echo=echo) for case in selected]
     return Verification(fmu_path, reference_dir, results)

@@ -1,0 +1,262 @@
+"""Hostile files and values, issue 21 classes 4 and 5: every loader checks before use.
+
+Each row is another instance of a class the audit found (a traceback on a hostile file, a run
+that passed the load check and failed later, a reference that passed without covering its
+window): it must be one line on stderr with exit 2, nothing on disk changed. The checks are in
+scenarios/input_files.py (size, encoding, nesting, integers), the loaders, and the reference
+reader (scenarios/verification/traces.py, read_reference).
+"""
+from __future__ import annotations
+
+import math
+import shutil
+
+import pytest
+
+from tests.test_integrity import SHORT, _write, check_refused_command, cli
+
+REFERENCE = None
+
+
+def _bytes(path, data):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return path
+
+
+def _run(path_of):
+    return lambda t, f: ["run", path_of(t), "--out", t / "out", "--fmu-dir", f, "--quiet",
+                         "--no-figures", "--no-animation"]
+
+
+def _scenario(text):
+    return lambda t: _write(t / "case.toml", text)
+
+
+def _text_or_bytes(path, content):
+    return _bytes(path, content) if isinstance(content, bytes) else _write(path, content)
+
+
+def _sweep(text, scenario_bytes=None):
+    def setup(t, f):
+        if scenario_bytes is not None:
+            _bytes(t / "named.toml", scenario_bytes)
+        return ["sweep", _text_or_bytes(t / "sw.toml", text), "--engine", "inprocess", "--out",
+                t / "sw", "--quiet"]
+    return setup
+
+
+def _case(text):
+    return lambda t, f: ["make-reference", _text_or_bytes(t / "c.json", text), "-o", t / "ref"]
+
+
+def _arm(end, mode, tracked_arm=1):
+    return _scenario(f'tracked_arm = {tracked_arm}\nstop_time = 1.5\n[controller]\nmode = '
+                     f'"{mode}"\n[arm]\nstart = 0.0\nend = {end!r}\nduration = 1.0\n'
+                     'blend = 0.3\n')
+
+
+def _references(edit):
+    """A copy of the shipped references with ``edit(csv_lines) -> lines`` applied to one."""
+    def setup(t, f):
+        from scenarios.verification.cases import REFERENCE_DIR
+        ref = t / "ref"
+        shutil.copytree(REFERENCE_DIR, ref)
+        path = ref / "constant_torques.csv"
+        lines = path.read_text().splitlines()
+        path.write_text("\n".join(edit(lines)) + "\n")
+        return ["verify-plant", f / "WAcrobotPlant.fmu", "--reference-dir", ref, "--case",
+                "constant_torques"]
+    return setup
+
+
+def _swap_rows(lines):
+    lines[10], lines[11] = lines[11], lines[10]
+    return lines
+
+
+def _nan_row(lines):
+    cells = lines[20].split(",")
+    cells[1] = "nan"
+    lines[20] = ",".join(cells)
+    return lines
+
+
+def _shift_time(lines):
+    cells = lines[5].split(",")
+    cells[0] = "0.0100001"
+    lines[5] = ",".join(cells)
+    return lines
+
+
+DEEP_TOML = "tracked_arm = 1\nx = " + "[" * 2000 + "]" * 2000 + "\n"
+LIMIT = math.pi / 2
+
+#: (id, setup(tmp, fmu_dir) -> argv, exit code, stderr fragment)
+CASES = [
+    # nesting: RecursionError inside the parser
+    ("scenario-nested-2000-deep", _run(_scenario(DEEP_TOML)), 2, "nested too deeply"),
+    ("scenario-nested-40-tables",
+     _run(_scenario("tracked_arm = 1\n" + "[" + ".".join(["a"] * 40) + "]\nb = 1\n")), 2,
+     "nested more than 32 levels deep"),
+    ("sweep-nested-deep", _sweep('scenario = "wheels"\nx = ' + "[" * 3000 + "]" * 3000 + "\n"),
+     2, "nested too deeply"),
+    ("case-nested-deep", _case('{"name": "c", "x": ' + "[" * 5000 + "]" * 5000 + "}"), 2,
+     "nested too deeply"),
+    # integers no float holds: OverflowError where the value was used
+    ("stop-time-10-339", _run(_scenario(f"tracked_arm = 1\nstop_time = {10 ** 339}\n")), 2,
+     "key 'stop_time': the integer of 340 digits is beyond the 64-bit range"),
+    ("plant-parameter-10-400",
+     _run(_scenario(f"tracked_arm = 1\n[plant]\nm1 = {10 ** 400}\n")), 2, "key 'plant.m1'"),
+    ("controller-weight-10-30-integer",
+     _run(_scenario(f"tracked_arm = 1\n[controller]\nQ1 = {10 ** 30}\n")), 2, "controller.Q1"),
+    ("sweep-value-10-340",
+     _sweep(f'scenario = "wheels"\n[vary]\n"plant.m1" = {{ values = [{10 ** 340}] }}\n'), 2,
+     "beyond the 64-bit range"),
+    ("case-integer-10-400", _case('{"name": "c", "step": 0.01, "stop_time": 1' + "0" * 400
+                                  + "}"), 2, "c.json"),
+    ("case-float-1e400", _case('{"name": "c", "step": 0.01, "stop_time": 1e400}'), 2,
+     "beyond the range of a float"),
+    ("case-nan-literal", _case('{"name": "c", "step": NaN, "stop_time": 1}'), 2,
+     "NaN is not a number JSON allows"),
+    # encodings
+    ("sweep-latin-1", _sweep('scenario = "wheels"\ndescription = "caf\u00e9"\n'.encode(
+        "latin-1")), 2, "not a UTF-8 text file (byte 38"),
+    ("sweep-names-a-latin-1-scenario",
+     _sweep('scenario = "named.toml"\n[vary]\n"step" = { values = [0.001] }\n',
+            scenario_bytes="tracked_arm = 1\ndescription = 'caf\u00e9'\n".encode("latin-1")),
+     2, "key 'scenario': named.toml: not a UTF-8 text file"),
+    ("scenario-utf-16-with-bom",
+     _run(lambda t: _bytes(t / "u.toml", "tracked_arm = 1\n".encode("utf-16"))), 2,
+     "it is UTF-16 (byte order mark ff fe)"),
+    ("case-latin-1", _case('{"name": "caf\u00e9"}'.encode("latin-1")), 2,
+     "c.json: not a UTF-8 text file"),
+    ("scenario-nul-bytes", _run(lambda t: _bytes(t / "n.toml", b"tracked_arm = 1\n\x00\n")), 2,
+     "NUL byte"),
+    # sizes that were allocations (745 GiB for stop_time = 1e9)
+    ("make-reference-stop-time-1e9",
+     _case('{"name": "c", "step": 0.01, "stop_time": 1e9}'), 2,
+     "100,000,000,000 steps: a reference case has at most 1,000,000 steps"),
+    ("make-reference-step-1e-300", _case('{"name": "c", "step": 1e-300, "stop_time": 1}'), 2,
+     "1e+300 steps"),
+    ("make-reference-offset-1e308",
+     _case('{"name": "c", "step": 0.01, "stop_time": 1, "tau1": {"offset": 1e308}}'), 2,
+     "tau1.offset = 1e+308 N.m is beyond +-1e+06 N.m"),
+    ("make-reference-rate-1e300",
+     _case('{"name": "c", "step": 0.01, "stop_time": 1, "initial": {"omega2_start": 1e300}}'),
+     2, "initial.omega2_start"),
+    # the load check and the run agree at the manifold's limit (one ulp either side)
+    ("dynamic-at-the-limit", _run(_arm(LIMIT, "dynamic")), 2, "dynamic mode refused"),
+    ("dynamic-one-ulp-below", _run(_arm(math.nextafter(LIMIT, 0), "dynamic")), 2,
+     "dynamic mode refused"),
+    ("quasi-static-one-ulp-above", _run(_arm(math.nextafter(LIMIT, 4), "quasi-static")), 2,
+     "key 'arm.end': infeasible trajectory"),
+    ("quasi-static-1e-12-above", _run(_arm(LIMIT + 1e-12, "quasi-static")), 2,
+     "the feasible range is |theta2| <= 1.5707963267948966 rad"),
+    # controller values that passed the load check and failed as fmi2Fatal
+    ("controller-Q-1e308", _run(_scenario("tracked_arm = 1\n[controller]\nQ1 = 1e308\n")), 2,
+     "key 'controller': LQR design failed"),
+    ("controller-R-1e-300", _run(_scenario("tracked_arm = 1\n[controller]\nR1 = 1e-300\n")), 2,
+     "key 'controller': LQR design failed"),
+    ("design-without-gravity",
+     _run(_scenario("tracked_arm = 1\n[controller]\ng = 0.0\n")), 2, "not stabilisable"),
+    ("stability-without-gravity",
+     lambda t, f: ["stability", _write(t / "g.toml", "tracked_arm = 1\n[controller]\ng = 0.0\n"
+                                       "[plant]\ng = 0.0\n")], 2, "not stabilisable"),
+    # options whose refusal named the wrong key, or that were silently ignored
+    ("step-1e-300-blames-the-step",
+     lambda t, f: ["run", "wheels", "--step", "1e-300", "--out", t / "out", "--fmu-dir", f], 2,
+     "key 'step': times near 12 s"),
+    ("lead-in-the-quasi-static-mode",
+     lambda t, f: ["run", "wheels", "--lead", "0.5", "--out", t / "out", "--fmu-dir", f], 2,
+     "which plays no plan: add --mode dynamic"),
+    ("scheduler-inproc",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "inproc://x",
+                   "--engine", "inprocess", "--out", t / "sw", "--quiet"], 2,
+     "inproc:// scheduler lives inside one process"),
+    ("scheduler-unreachable",
+     lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "tcp://127.0.0.1:9",
+                   "--engine", "inprocess", "--out", t / "sw", "--quiet"], 2, "cannot reach"),
+    # references that do not cover their window, or hold non-finite or unsorted rows (class 4)
+    ("reference-cut-to-half", _references(lambda lines: lines[: len(lines) // 2]), 2,
+     "constant_torques.csv: covers 800 of the 1601 communication points of the window [0, 4] s"),
+    ("reference-unsorted-rows", _references(_swap_rows), 2,
+     "constant_torques.csv:12: time"),
+    ("reference-non-finite-row", _references(_nan_row), 2,
+     "constant_torques.csv:21: non-finite"),
+    ("reference-of-another-grid", _references(_shift_time), 2,
+     "constant_torques.csv:6: time 0.0100001 is not the communication point 0.01"),
+    ("reference-latin-1-byte", lambda t, f: _latin_reference(t, f), 2,
+     "constant_torques.csv: not a UTF-8 text file"),
+]
+
+
+
+def _latin_reference(t, f):
+    argv = _references(lambda lines: lines)(t, f)
+    path = t / "ref" / "constant_torques.csv"
+    path.write_bytes(path.read_bytes() + b"\xff\xfe\n")
+    return argv
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_a_hostile_file_is_one_line_and_changes_nothing(case, tmp_path, fmu_dir, capsys,
+                                                        monkeypatch):
+    name, setup, expected, fragment = case
+    check_refused_command(setup, expected, fragment, (), tmp_path, fmu_dir, capsys, monkeypatch)
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    from scenarios.spec import load_scenario
+
+    path = _bytes(tmp_path / "bom.toml", b"\xef\xbb\xbf" + SHORT.encode())
+    assert load_scenario(path).stop_time == 0.5
+
+
+def test_the_limit_itself_runs_in_the_quasi_static_mode(tmp_path):
+    """At the manifold's limit the load check passes in the paper's mode (the run at the limit
+    is tested end to end in the audit; here the load only, cheap)."""
+    from scenarios.spec import load_scenario
+
+    s = load_scenario(_arm(LIMIT, "quasi-static")(tmp_path))
+    assert s.arm.end == LIMIT
+
+
+def test_a_damaged_sweep_table_is_refused_on_resume(tmp_path, capsys):
+    """``ff fe`` appended to samples.csv (a UnicodeDecodeError traceback): the cut-off last line
+    is dropped as after a hard kill; inside the table it is a damaged line, exit 2."""
+    out = tmp_path / "sw"
+    argv = ["sweep", "mismatch", "--samples", "1", "--engine", "inprocess", "--out", out,
+            "--quiet", "--workers", "1"]
+    code, _, err = cli(argv, capsys)
+    assert code in (0, 1), err
+    table = out / "samples.csv"
+    data = table.read_bytes()
+    table.write_bytes(data + b"\xff\xfe")        # no newline: a cut-off line, dropped
+    code, _, err = cli(argv + ["--resume"], capsys)
+    assert code in (0, 1) and "Traceback" not in err, err
+    table.write_bytes(data + b"\xff\xfe\n")      # a whole damaged line
+    code, _, err = cli(argv + ["--resume"], capsys)
+    assert code == 2, err
+    assert "is not UTF-8 text" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_an_unexpected_error_is_one_line_naming_the_command_and_input(tmp_path, capsys,
+                                                                      monkeypatch):
+    """Whatever still escapes a command: one line, exit 1, the input named; --debug (anywhere
+    before --) adds the traceback."""
+    import scenarios.stability as stability
+
+    def broken(args):
+        raise ZeroDivisionError("a bug\nover two lines")
+
+    monkeypatch.setattr(stability, "_cli_stability", broken)
+    scenario = _write(tmp_path / "s.toml", SHORT)
+    code, out, err = cli(["stability", scenario], capsys)
+    assert code == 1
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"wacrobot stability: unexpected error (input: {scenario}): "
+                          "ZeroDivisionError: a bug over two lines"), err
+    code, out, err = cli(["stability", scenario, "--debug"], capsys)
+    assert code == 1 and "Traceback (most recent call last)" in err
+    assert err.strip().splitlines()[-1].startswith("wacrobot stability: unexpected error")
