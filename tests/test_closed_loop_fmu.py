@@ -344,6 +344,19 @@ def test_fmpy_is_the_proven_version_and_pyproject_pins_it():
     assert [d for d in deps if d.startswith("fmpy")] == [f"fmpy=={v}" for v in PROVEN_FMPY]
 
 
+def test_an_unproven_fmpy_is_named_in_a_warning(monkeypatch, capsys):
+    import fmpy
+
+    from scenarios.packaging.closed_loop import _check_fmpy
+
+    _check_fmpy()
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(fmpy, "__version__", "0.4.0")
+    _check_fmpy()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fmpy 0.4.0" in err[0] and "0.3.32" in err[0], err
+
+
 # -- the command ----------------------------------------------------------------------------------
 def test_pythonfmu_parts_are_refused_in_one_line(fmu_dir, tmp_path, capsys):
     from scenarios.cli import main
@@ -373,14 +386,33 @@ def test_export_keeps_the_other_files_of_the_output_folder(native_fmu_dir, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.fmu", "notes.txt"]
 
 
+def test_an_existing_file_is_replaced_only_if_it_is_an_earlier_closed_loop(
+        native_fmu_dir, tmp_path, capsys):
+    from scenarios.cli import main
+
+    mine = tmp_path / "thesis.fmu"
+    mine.write_text("years of work")
+    args = ["export-closed-loop", "arm", "--fmu-dir", str(native_fmu_dir), "--out"]
+    assert main(args + [str(mine)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not overwritten" in err[0], err
+    assert mine.read_text() == "years of work"
+    ours = tmp_path / "arm.fmu"
+    assert main(args + [str(ours)]) == 0 and main(args + [str(ours)]) == 0   # replaced
+    assert zipfile.is_zipfile(ours)
+
+
 @pytest.mark.parametrize("args, words", [
     (["--out", "{tmp}"], "is a folder"),
+    (["--out", ""], "empty name"),
+    (["--out", "{tmp}/plain/x.fmu"], "is a file, not a folder"),
     (["--step", "0.0007"], "step"),
     (["--fmi-version", "4"], "invalid choice"),
 ])
 def test_bad_input_is_one_line_and_exit_2(native_fmu_dir, tmp_path, capsys, args, words):
     from scenarios.cli import main
 
+    (tmp_path / "plain").write_text("a file where a folder is expected")
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     try:
         code = main(["export-closed-loop", "wheels", "--fmu-dir", str(native_fmu_dir), *args])

@@ -126,11 +126,18 @@ def interface(scenario, descriptions) -> list:
     parameters = [(part, v) for part in ("reference", "controller", "plant")
                   for v in descriptions[part].modelVariables
                   if v.causality == "parameter" and v.name != "mode"]
-    # Grouped for the reader: the task, the start state, then the plant, then the controller.
-    group = {"reference": 0, "controller": 3, "plant": 2}
-    parameters.sort(key=lambda pv: (0 if pv[0] == "reference" or pv[1].name == "tracked_arm"
-                                    else 1 if _is_task_parameter(*pv[0:1], pv[1].name)
-                                    else group[pv[0]]))
+
+    def reading_order(part_variable):
+        """The task (trajectories, tracked arm), the start state, the plant, the controller
+        (a stable sort keeps each part's own order within a group)."""
+        part, v = part_variable
+        if part == "reference" or v.name in _TASK_PARAMETERS.get(part, ()):
+            return 0
+        if _is_task_parameter(part, v.name):
+            return 1
+        return 2 if part == "plant" else 3
+
+    parameters.sort(key=reading_order)
     for part, v in parameters:
         task = _is_task_parameter(part, v.name)
         name = v.name if task else f"{part}.{v.name}"
@@ -336,10 +343,10 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     except ScenarioError as exc:
         raise ClosedLoopError(f"--step {step}: {exc}") from None
     scenario, plan = prepare(scenario)
+    if out is not None and not str(out).strip():
+        raise ClosedLoopError("--out '': an empty name is not a file; give the .fmu to write")
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.fmu"
-    if out.is_dir():
-        raise ClosedLoopError(f"output {out} is a folder: give the .fmu file to write "
-                              f"(e.g. {out / (scenario.name + '.fmu')})")
+    _check_replaceable(out, scenario.name)
     models = tuple(INSTANCES.values())
     paths = ensure_native_fmus(fmu_dir, names=models, quiet=quiet, fmi_version=int(fmi_version))
     parts = {part: paths[model] for part, model in INSTANCES.items()}
@@ -368,6 +375,29 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     return out
 
 
+def _check_replaceable(out: Path, name: str) -> None:
+    """Refuse an output that is a folder, or a file other than an earlier closed-loop FMU of
+    this command (a user's file is never overwritten)."""
+    import os
+
+    if out.is_dir():
+        raise ClosedLoopError(f"output {out} is a folder: give the .fmu file to write "
+                              f"(e.g. {out / (name + '.fmu')})")
+    if not os.path.lexists(out):
+        return
+    tool = ""
+    if out.is_file() and not out.is_symlink():
+        try:
+            from fmpy import read_model_description
+            tool = read_model_description(str(out), validate=False).generationTool or ""
+        except Exception:   # not an FMU at all: fmpy raises many kinds
+            tool = ""
+    if not tool.startswith("wacrobot export-closed-loop"):
+        raise ClosedLoopError(f"output {out} exists and is not a closed-loop FMU written by "
+                              "wacrobot export-closed-loop: not overwritten; remove it or give "
+                              "another --out")
+
+
 def _repack(container, target) -> None:
     """Copy the container FMU without the empty ``Container.zip`` that ``create_container_fmu``
     archives into itself (it zips its work folder while writing the archive there)."""
@@ -380,11 +410,12 @@ def _repack(container, target) -> None:
                 fmu.writestr(item, source.read(item.filename))
 
 
-def _check_fmpy(stream=sys.stderr) -> None:
+def _check_fmpy() -> None:
+    """One warning line on stderr when fmpy is not a version the container was proven with."""
     version = _fmpy_version()
     if version not in PROVEN_FMPY:
         print(f"warning: fmpy {version}: the closed-loop export is proven with fmpy "
-              f"{', '.join(PROVEN_FMPY)} (docs/importing.md); check the result", file=stream)
+              f"{', '.join(PROVEN_FMPY)} (docs/importing.md); check the result", file=sys.stderr)
 
 
 def register(subparsers):
@@ -425,6 +456,10 @@ def _cli_export(args) -> int:
     except (ScenarioError, ClosedLoopError, OutputError, CompilerMissing) as exc:
         print(f"export-closed-loop: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:   # a native build that failed (the compiler's message)
+        print(f"export-closed-loop: could not build the native FMUs: "
+              f"{str(exc).splitlines()[0]}", file=sys.stderr)
+        return 1
     except OSError as exc:
         print(f"export-closed-loop: cannot write {args.out or 'the FMU'}: "
               f"{exc.strerror or exc}", file=sys.stderr)
