@@ -289,20 +289,27 @@ def _model_folders(root):
     return sorted(p.parent for p in (root / "fmus").rglob("*.fmu"))
 
 
+def _native_platforms():
+    """The platform folders the native plant gets: linux64, and win64 when mingw-w64 built
+    its DLL. (The pythonfmu plant always gets both: pythonfmu 0.7 ships its linux64 and win64
+    wrappers in every FMU.)"""
+    from scenarios.packaging.platforms import available_platforms
+    return ("linux64", "win64") if "win64" in available_platforms(("win64",)) else ("linux64",)
+
+
 def test_cross_check_export_has_the_layout_and_passes_fmpys_validator(cross_check_export):
-    from fmpy import platform
     from fmpy.cross_check.validate_vendor_repo import validate_repo
 
     from scenarios.verification.cross_check import DEFAULT_TAU1, DEFAULT_TAU2
 
     base = cross_check_export / "fmus" / "2.0"
     folders = _model_folders(cross_check_export)
-    assert [f.relative_to(base).as_posix() for f in folders] == sorted([
-        f"cs/{platform}/PythonFMU/0.7.0/WAcrobotPlant",
-        f"cs/{platform}/wacrobot/0.1.0/WAcrobotPlant",
-        f"me/{platform}/wacrobot/0.1.0/WAcrobotPlant"])
+    expected = [f"cs/{p}/PythonFMU/0.7.0/WAcrobotPlant" for p in ("linux64", "win64")]
+    expected += [f"{kind}/{p}/wacrobot/0.1.0/WAcrobotPlant" for p in _native_platforms()
+                 for kind in ("cs", "me")]
+    assert [f.relative_to(base).as_posix() for f in folders] == sorted(expected)
     fmu_count, result_count, problems = validate_repo(str(cross_check_export))
-    assert (fmu_count, problems) == (3, [])
+    assert (fmu_count, problems) == (len(expected), [])
     for folder in folders:
         assert sorted(p.name for p in folder.iterdir()) == sorted([
             "WAcrobotPlant.fmu", "WAcrobotPlant_in.csv", "WAcrobotPlant_ref.csv",
@@ -326,17 +333,38 @@ def test_cross_check_export_has_the_layout_and_passes_fmpys_validator(cross_chec
     # Same defaults, same experiment: one reference for all three.
     refs = {(f / "WAcrobotPlant_ref.csv").read_bytes() for f in folders}
     assert len(refs) == 1
+    # The win64 folders hold the same files as the linux64 ones (one FMU with both binaries).
+    for folder in folders:
+        twin = Path(str(folder).replace("/linux64/", "/win64/"))
+        if twin != folder and twin.is_dir():
+            for name in ("WAcrobotPlant.fmu", "WAcrobotPlant_in.csv", "WAcrobotPlant_ref.opt"):
+                assert (twin / name).read_bytes() == (folder / name).read_bytes()
+
+
+def test_cross_check_export_platform_option(native_fmu_dir, tmp_path, capsys):
+    native = str(native_fmu_dir / "WAcrobotPlant.fmu")
+    assert wacrobot(["export-cross-check", str(tmp_path / "a"), "--fmu", native,
+                     "--type", "cs", "--platform", "linux64"]) == 0
+    assert [f.relative_to(tmp_path / "a").parts[3] for f in _model_folders(tmp_path / "a")] == [
+        "linux64"]
+    # A platform the FMU has no binary for: one line, nothing written.
+    assert wacrobot(["export-cross-check", str(tmp_path / "b"), "--fmu", native,
+                     "--platform", "darwin64"]) == 2
+    assert "no darwin64 binary" in _one_line_error(capsys)
+    assert not (tmp_path / "b" / "fmus").exists()
 
 
 def test_fmpy_cross_check_runner_puts_every_result_inside_the_tube(cross_check_export, tmp_path):
+    # This machine's folders (the win64 ones hold the same FMUs: see the layout test).
     done = subprocess.run([sys.executable, "-m", "fmpy.cross_check", "--simulate",
-                           "--fmus_dir", str(cross_check_export),
+                           "--include", "/linux64/", "--fmus_dir", str(cross_check_export),
                            "--report", str(tmp_path / "report.html")],
                           cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     html = (tmp_path / "report.html").read_text()
     rows = re.findall(r"<tr><td>([^<]*)</td>(.*?)</tr>", html, re.S)
-    assert sorted(Path(r[0]) for r in rows) == _model_folders(cross_check_export)
+    assert sorted(Path(r[0]) for r in rows) == [
+        f for f in _model_folders(cross_check_export) if "linux64" in f.parts]
     for folder, cells in rows:
         labels = re.findall(r'class="label (label-\w+)"[^>]*>([^<]*)<', cells)
         # model description, options, input, reference, documentation (n/a), simulation, result

@@ -70,7 +70,8 @@ def register(subparsers):
     p = subparsers.add_parser(
         "export-cross-check", help="write plant FMUs in the FMI cross-check layout",
         description="Write plant FMU(s) as fmus/2.0/<cs|me>/<platform>/<tool>/<version>/<Model>/ "
-                    "with <Model>.fmu, _in.csv, _ref.csv, _ref.opt and ReadMe.md below DIR, for "
+                    "(one folder per platform the FMU has a binary for) with <Model>.fmu, "
+                    "_in.csv, _ref.csv, _ref.opt and ReadMe.md below DIR, for "
                     "an experiment the FMU's own defaults and the input file define; check it "
                     "with `python -m fmpy.cross_check --simulate --fmus_dir DIR`. Needs sympy. "
                     "Exit code 2 for bad input.")
@@ -79,6 +80,11 @@ def register(subparsers):
                    help=f"plant FMU to export (repeatable; default: {DEFAULT_FMU})")
     p.add_argument("--type", action="append", dest="types", choices=("cs", "me"),
                    help="FMI type(s) to export where the FMU has them (default: both)")
+    p.add_argument("--platform", action="append", dest="platforms",
+                   choices=("linux64", "win64", "darwin64"),
+                   help="platform folder(s) to write, each needing the FMU's binary for it "
+                        "(repeatable; default: every platform the FMU carries a binary for, "
+                        "e.g. linux64 and win64 for a native FMU built with mingw-w64)")
     p.add_argument("--tool", help="tool folder name (default: from generationTool)")
     p.add_argument("--tool-version", help="tool version folder (default: from generationTool)")
     p.add_argument("--step-size", type=float, default=None, metavar="S",
@@ -174,7 +180,7 @@ def _cli_export(args) -> int:
             args.out, fmus, fmi_types=tuple(args.types or FMI_TYPES), tool=args.tool,
             tool_version=args.tool_version,
             step_size=args.step_size,
-            stop_time=args.stop_time)
+            stop_time=args.stop_time, platforms=args.platforms)
     except (FileNotFoundError, FmuContractError, CaseError, ReferenceUnavailable, ValueError,
             RuntimeError, OSError) as exc:
         return _error(exc)

@@ -2,7 +2,7 @@
 
 For every plant FMU given and every FMI type it supports (``cs``, ``me``), this writes::
 
-    DIR/fmus/2.0/<cs|me>/<platform>/<tool>/<tool version>/<Model>/
+    DIR/fmus/2.0/<cs|me>/<platform>/<tool>/<tool version>/<Model>/   (each platform of the FMU)
         <Model>.fmu        the FMU as given
         <Model>_in.csv     the torques tau1, tau2 at every communication point
         <Model>_ref.csv    the plant outputs, integrated with the independent reference model
@@ -49,6 +49,9 @@ MAX_SAMPLES = 1000
 #: it stays inside; 1e-10 leaves a margin.
 REL_TOL = 1e-10
 FMI_TYPES = ("cs", "me")
+#: The binary platforms of the cross-check layout (FMI 2.0 folder names) an FMU can be exported
+#: for: each one the FMU carries a binary for gets its own folder.
+CROSS_CHECK_PLATFORMS = ("linux64", "win64", "darwin64")
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
 
 
@@ -183,9 +186,15 @@ every communication point with the torques of that point held over the step.
 """
 
 
+def _has_binary(names, identifier: str, platform: str) -> bool:
+    """Does an FMU with the archive members ``names`` carry ``identifier``'s binary for
+    ``platform``?"""
+    return any(n.startswith(f"binaries/{platform}/{identifier}.") for n in names)
+
+
 def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_version=None,
                        step_size=None, stop_time=None, tau1=DEFAULT_TAU1,
-                       tau2=DEFAULT_TAU2, platform=None) -> list:
+                       tau2=DEFAULT_TAU2, platform=None, platforms=None) -> list:
     """Write ``fmus`` in the cross-check layout below ``out_dir``; return what was exported.
 
     Parameters
@@ -205,8 +214,12 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         Default: the FMU's DefaultExperiment stop time, else 5 s.
     tau1, tau2 : TorqueLaw
         The input torques.
+    platforms : sequence of str, optional
+        The platform folders to write (of :data:`CROSS_CHECK_PLATFORMS`), each needing the
+        FMU's binary for it. Default: every one the FMU carries a binary for (a native FMU
+        built with mingw-w64: ``linux64`` and ``win64``), the same files in each.
     platform : str, optional
-        Default: this machine's (``fmpy.platform``, e.g. ``linux64``).
+        One platform (the older form of ``platforms``).
 
     Returns
     -------
@@ -224,10 +237,14 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
 
     from .make_reference import lagrangian_model, prepare_case, reference_trace
 
-    platform = platform or fmpy.platform
     unknown = set(fmi_types) - set(FMI_TYPES)
     if unknown:
         raise ValueError(f"unknown FMI type(s) {sorted(unknown)}; known: cs, me")
+    requested = tuple(platforms or ()) + ((platform,) if platform else ())
+    unknown = set(requested) - set(CROSS_CHECK_PLATFORMS)
+    if unknown:
+        raise ValueError(f"unknown platform(s) {sorted(unknown)}; known: "
+                         f"{', '.join(CROSS_CHECK_PLATFORMS)}")
     out_dir = Path(out_dir)
     exported, pending = [], []
     references = {}
@@ -255,18 +272,24 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         if not wanted:
             raise FmuContractError(f"{fmu.name} offers none of the FMI types "
                                    f"{', '.join(fmi_types)}")
+        targets = requested or tuple(
+            p for p in CROSS_CHECK_PLATFORMS
+            if all(_has_binary(names, interfaces[t].modelIdentifier, p) for t in wanted))
+        if not targets:   # no binary at all: name this machine's platform
+            targets = (fmpy.platform,)
         for fmi_type in wanted:
-            identifier = interfaces[fmi_type].modelIdentifier
-            if not any(n.startswith(f"binaries/{platform}/{identifier}.") for n in names):
-                raise FmuContractError(f"{fmu.name} has no {platform} binary for "
-                                       f"{identifier} ({fmi_type})")
+            for platform in targets:
+                if not _has_binary(names, interfaces[fmi_type].modelIdentifier, platform):
+                    raise FmuContractError(
+                        f"{fmu.name} has no {platform} binary for "
+                        f"{interfaces[fmi_type].modelIdentifier} ({fmi_type})")
         # FMUs with the same defaults share the experiment: integrate it once.
         key = json.dumps(dict(definition, name=""), sort_keys=True)
         if key not in references:
             references[key] = reference_trace(lagrangian_model(case), case)
         reference = references[key]
         tool_name, version = _tool(md, tool, tool_version)
-        for fmi_type in wanted:
+        for fmi_type, platform in ((t, p) for t in wanted for p in targets):
             folder = out_dir / "fmus" / "2.0" / fmi_type / platform / tool_name / version / model
             pending.append((fmu, fmi_type, folder, model, case, md, tool_name, version,
                             reference))
