@@ -475,3 +475,43 @@ def test_ctrl_c_while_the_summary_is_drawn_keeps_the_previous_one(tmp_path, caps
     assert after == before
     with OutputLock(out):
         pass
+
+
+# -- the fingerprint covers everything a run is given (issue 21, class 4) --------------------------
+def test_everything_a_run_is_given_is_in_the_fingerprint(tmp_path):
+    """The worker's task is Sweep.run_settings() plus the sample's own keys; changing any
+    setting (derived from the code, not a list of names here) changes the fingerprint."""
+    import dataclasses
+
+    from scenarios.sweep.driver import TASK_OWN_KEYS, _task
+    from scenarios.sweep.spec import sweep_fingerprint
+
+    sweep = load_sweep(sweep_file(tmp_path))
+    task = _task(sweep, 0, "inprocess")
+    assert set(task) - set(TASK_OWN_KEYS) == set(sweep.run_settings())
+    vary = {a.key: {"values": list(a.values)} if a.is_grid else dict(a.parameters)
+            for a in sweep.axes}
+    base = sweep_fingerprint(sweep, vary)
+    for key, value in sweep.run_settings().items():
+        other = ({**value, "stop_time": 123.0} if isinstance(value, dict)
+                 else value + 0.1 if isinstance(value, float) else f"{value}-renamed")
+        changed_sweep = dataclasses.replace(sweep, **{key: other})
+        assert sweep_fingerprint(changed_sweep, vary) != base, key
+
+
+def test_resume_after_adding_fall_angle_is_refused(tmp_path):
+    """The audit's instance: fall_angle added to the sweep file, then --resume: rows judged by
+    two criteria in one table. Now the fingerprint differs and the resume is refused."""
+    from scenarios.sweep.output import SweepStateError, check_folder
+
+    file = sweep_file(tmp_path)
+    sweep = load_sweep(file)
+    out = sweep_folder(tmp_path / "out", sweep, [0])
+    before = snapshot(tmp_path / "out")
+    file.write_text("fall_angle = 0.5\n" + file.read_text(encoding="utf-8"), encoding="utf-8")
+    changed = load_sweep(file)
+    assert changed.fall_angle == 0.5 and changed.keys == sweep.keys
+    with pytest.raises(SweepStateError, match="made by a different sweep \\(fingerprint"):
+        check_folder(changed, out, "inprocess", resume=True)
+    assert check_folder(sweep, out, "inprocess", resume=True)      # the same file still resumes
+    assert snapshot(tmp_path / "out") == before

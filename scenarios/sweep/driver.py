@@ -102,10 +102,15 @@ def _locked(sweep, out, engine, resume, lock):
     return sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine, resume))
 
 
+#: What a task holds besides :meth:`Sweep.run_settings` (which the fingerprint covers): the
+#: sample's id and values (checked row by row on --resume), the file (for messages) and the
+#: engine (in sweep.json, checked on --resume).
+TASK_OWN_KEYS = ("sample", "values", "source", "engine")
+
+
 def _task(sweep: Sweep, sample: int, engine: str) -> dict:
-    return {"sample": sample, "values": sweep.values(sample), "scenario_data": sweep.scenario_data,
-            "scenario_name": sweep.scenario_name, "source": sweep.source, "engine": engine,
-            "fall_angle": sweep.fall_angle}
+    return {**sweep.run_settings(), "sample": sample, "values": sweep.values(sample),
+            "source": sweep.source, "engine": engine}
 
 
 def _lost_row(task, reason) -> dict:

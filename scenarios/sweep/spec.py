@@ -151,8 +151,9 @@ class Sweep:
     fall_angle : float
         A run whose arm (theta2 or theta3_abs) leaves +-fall_angle [rad] has diverged.
     fingerprint : str
-        Hash of the scenario, the varied keys and the seed (not the number of draws): a table
-        with the same fingerprint holds the same runs under the same sample ids.
+        Hash of what every run is given (:meth:`run_settings`: the scenario, ``fall_angle``),
+        the varied keys and the seed (not the number of draws): a table with the same
+        fingerprint holds the same runs, judged alike, under the same sample ids.
     """
 
     source: str
@@ -165,6 +166,14 @@ class Sweep:
     limits: dict
     fall_angle: float
     fingerprint: str
+
+    def run_settings(self) -> dict:
+        """What every run of the sweep is given besides its sample id and values (the worker's
+        task is this plus those): everything that decides a row's values and verdict, so all
+        of it is in :attr:`fingerprint` (:func:`sweep_fingerprint`) and a table is never
+        resumed under other settings (rows judged by two criteria in one table)."""
+        return {"scenario_data": self.scenario_data, "scenario_name": self.scenario_name,
+                "fall_angle": self.fall_angle}
 
     def with_draws(self, draws: int) -> "Sweep":
         """The same sweep with another number of draws: the first draws are the same runs
@@ -265,6 +274,14 @@ def base_value(scenario: Scenario, dotted: str):
     return None
 
 
+def sweep_fingerprint(sweep: Sweep, vary: dict) -> str:
+    """Hash of everything a run is given (:meth:`Sweep.run_settings`), the varied keys as the
+    file gives them and the seed; not the number of draws (a table may be extended)."""
+    return hashlib.sha256(json.dumps(
+        {"run": sweep.run_settings(), "vary": vary, "seed": sweep.seed},
+        sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+
 # -- loading --------------------------------------------------------------------------------------
 def load_sweep(path) -> Sweep:
     """Read and validate a sweep file (see the module docstring). Raises :class:`SweepError`."""
@@ -329,12 +346,10 @@ def sweep_from_dict(data: dict, source="<dict>", base_dir=None) -> Sweep:
         if limits[key] < 0.0:
             raise SweepError(source, f"limits.{key}", f"must be >= 0, got {value}")
 
-    fingerprint = hashlib.sha256(json.dumps(
-        {"scenario": scenario_data, "vary": vary, "seed": seed},
-        sort_keys=True, default=str).encode()).hexdigest()[:16]
     sweep = Sweep(source=str(source), description=description, scenario_data=scenario_data,
                   scenario_name=scenario_name, axes=axes, draws=draws, seed=seed, limits=limits,
-                  fall_angle=fall_angle, fingerprint=fingerprint)
+                  fall_angle=fall_angle, fingerprint="")
+    sweep = dataclasses.replace(sweep, fingerprint=sweep_fingerprint(sweep, vary))
     _check_size(sweep)   # before checking every grid point: there may be 1e12 of them
     _check_values(sweep)
     return sweep
