@@ -268,6 +268,22 @@ def cli(argv, capsys):
     return code, captured.out, captured.err
 
 
+def cli_capture(argv):
+    """``wacrobot ARGV`` in this process, output captured without pytest's capsys (for
+    hypothesis, which refuses function-scoped fixtures): (exit code, stdout, stderr)."""
+    import contextlib
+    import io
+
+    from scenarios.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in argv])
+        except SystemExit as exc:   # argparse's usage errors
+            code = exc.code
+    return code, out.getvalue(), err.getvalue()
+
+
 def check_refused_command(setup, expected, fragment, may_change, tmp_path, fmu_dir, capsys,
                           monkeypatch) -> str:
     """One command mistake: exit ``expected``, one stderr line holding ``fragment``, no

@@ -390,7 +390,8 @@ def test_the_summary_and_figures_are_replaced_together(tmp_path, monkeypatch):
     assert all(now[n] != previous[n] for n in names)
     assert "4 of 4 runs in the table" in (out / "summary.md").read_text()
     assert "pass_fail_map.png" not in now          # one grid axis: no map
-    assert sorted(now) == sorted([".wacrobot-folder", ".wacrobot.lock", "sweep.json", "samples.csv", *names])
+    assert sorted(now) == sorted([".wacrobot-folder", ".wacrobot.lock", "sweep.json",
+                                  "samples.csv", *names])
 
 
 def test_a_failing_summary_keeps_the_previous_one_and_says_so(tmp_path, capsys, monkeypatch):
