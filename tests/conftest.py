@@ -153,12 +153,14 @@ class Wine:
 
 
 def _wine_programs():
-    """(wine64 loader, wineserver) on this machine, or None. Debian's wine64 package puts the
-    loader in /usr/lib/wine (the ``wine`` on PATH is a wrapper that looks for wine32 first)."""
+    """(wine64 loader, wineserver) on this machine, or None: ``$WINE`` if set, else wine64
+    on PATH or where Debian's wine64 package puts it, /usr/lib/wine (the ``wine`` on PATH is a
+    wrapper that looks for wine32 first)."""
     import os
     import shutil
-    for loader in (os.environ.get("WINE"), shutil.which("wine64"), "/usr/lib/wine/wine64",
-                   shutil.which("wine")):
+    candidates = ((os.environ["WINE"],) if os.environ.get("WINE") else
+                  (shutil.which("wine64"), "/usr/lib/wine/wine64", shutil.which("wine")))
+    for loader in candidates:
         if loader and os.access(loader, os.X_OK):
             folder = Path(loader).parent
             server = next((str(p) for p in (folder / "wineserver64", folder / "wineserver")

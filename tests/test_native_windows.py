@@ -124,7 +124,8 @@ def test_without_the_cross_compiler_the_build_says_once_it_is_linux_only(
         tmp_path, monkeypatch, capsys, request):
     from scenarios.packaging.native import cli_build_native
     monkeypatch.setenv("CC_WIN64", "no-such-mingw-gcc")
-    cache = request.config.cache.mkdir("wacrobot-native") if request.config.cache else None
+    cache = getattr(request.config, "cache", None)
+    cache = cache.mkdir("wacrobot-native") if cache else None
     assert cli_build_native(tmp_path, cache_dir=cache) == 0
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "linux64 binaries only" in err and MINGW in err, err
@@ -137,7 +138,8 @@ def test_without_the_cross_compiler_the_build_says_once_it_is_linux_only(
 @needs_mingw
 def test_asked_platforms_are_exactly_what_the_fmus_carry(tmp_path, request):
     from scenarios.packaging.native import build_native_fmu
-    cache = request.config.cache.mkdir("wacrobot-native") if request.config.cache else None
+    cache = getattr(request.config, "cache", None)
+    cache = cache.mkdir("wacrobot-native") if cache else None
     fmu = build_native_fmu("WAcrobotReference", tmp_path, cache_dir=cache, platforms=("win64",))
     with zipfile.ZipFile(fmu) as zf:
         assert [n for n in zf.namelist() if n.startswith("binaries/")] == [
