@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+
 from plant.errors import WAcrobotError
 
 __all__ = ["RunEstimate", "RunTooLarge", "estimate", "check_run_size", "check_fmu", "check_ssp",
@@ -149,11 +150,13 @@ def check_process_count(option, count) -> int:
     return count
 
 
-def check_fmu(path, model_name, required=(), native=False):
+def check_fmu(path, model_name, required=(), native=False, fmi_version=None):
     """Prove that ``path`` is a readable co-simulation FMU of ``model_name`` before use.
 
     ``native=True`` also requires a native C FMU, not one made by pythonfmu (``--native`` must
-    not run the Python FMUs of a folder under the native name).
+    not run the Python FMUs of a folder under the native name). ``fmi_version`` (2 or 3), if
+    given, requires that FMI version (``--fmi-version 3`` must not run FMI 2.0 FMUs of a folder
+    given with ``--fmu-dir``, nor the reverse).
 
     Raises
     ------
@@ -188,6 +191,10 @@ def check_fmu(path, model_name, required=(), native=False):
     if native and tool.startswith("PythonFMU"):
         raise ValueError(f"FMU {path}: made by {tool}, not a native C FMU (build those with "
                          "`wacrobot build --native`)")
+    if fmi_version is not None and not str(md.fmiVersion).startswith(str(fmi_version)):
+        raise ValueError(f"FMU {path}: is an FMI {md.fmiVersion} FMU, --fmi-version "
+                         f"{fmi_version} asks for FMI {fmi_version}.0 (build those with "
+                         f"`wacrobot build --native --fmi-version {fmi_version}`)")
     names = {v.name for v in md.modelVariables}
     missing = [n for n in required if n not in names]
     if missing:

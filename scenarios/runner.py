@@ -14,19 +14,27 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from datetime import UTC
 from pathlib import Path
 
 import numpy as np
 
-from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
-from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
-from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
-                      write_metrics)
-from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_run_folder, run_rules, write_text_atomic)
-from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from controller.modes import mode_named
 
+from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
+from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
+from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
+from .results import RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics, write_metrics
+from .run_output import (
+    EXIT_INTERRUPTED,
+    InterruptFlag,
+    OutputError,
+    OutputLock,
+    StagedFolder,
+    prepare_run_folder,
+    run_rules,
+    write_text_atomic,
+)
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
 __all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
@@ -336,11 +344,16 @@ def main_run(args) -> int:
     from .progress import RunProgress
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
+    fmi_version = getattr(args, "fmi_version", None)
+    if fmi_version is not None and not getattr(args, "native", False):
+        print("error: --fmi-version chooses the FMI version of the native FMUs: use it with "
+              "--native (the pythonfmu FMUs are FMI 2.0 only)", file=sys.stderr)
+        return 2
     try:
         if getattr(args, "native", False):
-            from scenarios.packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
-            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
-                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
+            from scenarios.packaging.native import ensure_native_fmus
+            fmu_paths = ensure_native_fmus(args.fmu_dir, names=(PLANT, CONTROLLER),
+                                           quiet=args.quiet, fmi_version=fmi_version or 2)
         else:
             fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
     except OutputError as exc:
@@ -351,7 +364,8 @@ def main_run(args) -> int:
         return 1
     try:
         for name, path in fmu_paths.items():
-            check_fmu(path, name, native=getattr(args, "native", False))
+            check_fmu(path, name, native=getattr(args, "native", False),
+                      fmi_version=fmi_version)
         rules = run_rules([s.name for s in scenarios])
         out = prepare_run_folder(args.out, rules=rules)
     except (ValueError, OutputError) as exc:
@@ -435,7 +449,7 @@ def default_jobs() -> int:
 def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
     """What the results page states about the run (label -> text)."""
     import platform
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     from .cli import package_version
 
@@ -456,7 +470,7 @@ def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
         "drawn by": (f"{jobs} worker processes, while the next scenario simulated ("
                      + ", ".join(f"{k} {v:.1f} s" for k, v in totals["background"].items())
                      + ")") if jobs else "this process, after each simulation",
-        "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "finished (UTC)": datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S"),
         "software": f"wacrobot {package_version()}, Python {platform.python_version()}, "
                     f"{platform.system()} {platform.machine()}",
     }
@@ -500,9 +514,13 @@ def register(subparsers):
                         "start (default: chosen by the planner from the zero dynamics)")
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
-                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native)")
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native, "
+                        "build/fmu-native-fmi3 with --native --fmi-version 3)")
     p.add_argument("--native", action="store_true",
                    help="use the native C FMUs (wacrobot build --native) instead of pythonfmu's")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="with --native: the FMI version of the native FMUs (default 2; 3 uses "
+                        "build/fmu-native-fmi3, built there if missing or stale)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",

@@ -1,6 +1,9 @@
-"""A generic fixed-step FMI 2.0 co-simulation master on fmpy.
+"""A generic fixed-step FMI 2.0 / FMI 3.0 co-simulation master on fmpy.
 
-The master knows FMUs, variable names and connections, nothing about the WAcrobot. It
+The master knows FMUs, variable names and connections, nothing about the WAcrobot. It learns
+each FMU's FMI version from its model description: the differences (names, types, argument
+lists, where the start time goes) are in one binding object per version
+(:mod:`scenarios.engine.fmi_binding`), and FMUs of both versions can be mixed in one system. It
 
 * extracts and reads each FMU once per process (:func:`load_fmu`, cached by file and mtime);
 * instantiates every FMU with logging on and a logger that records each message with its
@@ -58,9 +61,11 @@ from pathlib import Path
 
 import numpy as np
 
+from plant.errors import WAcrobotError, WAcrobotWarning
+
+from .fmi_binding import binding_for
 from .fmu_log import STATUS_LABELS as _STATUS
 from .fmu_log import FmuLog, LogRecord
-from plant.errors import WAcrobotError, WAcrobotWarning
 
 __all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
            "NonFiniteOutputError", "RunResult", "LogRecord", "StepLimitWarning", "load_fmu",
@@ -134,7 +139,9 @@ class FMIStatusError(MasterError):
     def __init__(self, instance, call, time, status, messages=()):
         self.status = status
         label = _STATUS[status] if 0 <= status < len(_STATUS) else f"illegal status {status}"
-        super().__init__(instance, call, time, f"returned fmi2{label.capitalize()}", messages)
+        prefix = str(call)[:4] if str(call).startswith(("fmi2", "fmi3")) else "fmi2"
+        super().__init__(instance, call, time, f"returned {prefix}{label.capitalize()}",
+                         messages)
 
     @property
     def fatal(self) -> bool:
@@ -197,6 +204,7 @@ class _Model:
         self.spec = spec
         self.name = spec.name
         self.md, self.unzip_dir = load_fmu(spec.path)
+        self.binding = binding_for(self.md)   # FMI 2.0 or 3.0: the only version seam
         self.variables = {v.name: v for v in self.md.modelVariables}
         # Direct feedthrough: some output depends on inputs (missing dependencies = all).
         self.feedthrough = any(u.dependencies is None or len(u.dependencies) > 0
@@ -235,7 +243,7 @@ class _Wiring:
                                                                                      "approx"):
                     raise WiringError(model.name, f"start value '{name}' ({v.causality}, "
                                                   "calculated) cannot be set")
-                if v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+                if v.type not in model.binding.START_TYPES:
                     raise WiringError(model.name, f"start value '{name}' has unsupported type "
                                                   f"{v.type}")
 
@@ -252,7 +260,7 @@ class _Wiring:
 
     def _expect(self, key, role, causalities):
         v = self._variable(*key, role)
-        if v.causality not in causalities or v.type != "Real":
+        if v.causality not in causalities or v.type != self.models[key[0]].binding.REAL:
             raise WiringError(key[0], f"{role} {key[0]}.{key[1]} is a {v.type} {v.causality}, "
                                       f"not a Real {' or '.join(causalities)}")
 
@@ -267,8 +275,9 @@ class _Wiring:
 class _Layout:
     """Where every travelling value lives in the one flat buffer, and what moves where.
 
-    Each FMU's Real inputs then outputs occupy one contiguous slice (handed to fmi2SetReal /
-    fmi2GetReal as a pointer). Only the inputs the master drives or records and the outputs
+    Each FMU's Real (FMI 3.0: Float64) inputs then outputs occupy one contiguous slice (handed
+    to fmi2SetReal / fmi2GetReal or fmi3SetFloat64 / fmi3GetFloat64 as a pointer). Only the
+    inputs the master drives or records and the outputs
     someone uses travel. Per instance: the connection copies (source index -> destination
     index), the external-input columns and their indices. Per row: the columns read before the
     step (outputs of FMUs without feedthrough) and after it (everything else).
@@ -280,10 +289,10 @@ class _Layout:
         used = {s for s, _ in wiring.connections} | {key for _, key in wiring.record}
         for m in models.values():
             m.inputs = [v.name for v in m.md.modelVariables
-                        if v.causality == "input" and v.type == "Real"
+                        if v.causality == "input" and v.type == m.binding.REAL
                         and ((m.name, v.name) in driven or (m.name, v.name) in used)]
             m.outputs = [v.name for v in m.md.modelVariables
-                         if v.causality == "output" and v.type == "Real"
+                         if v.causality == "output" and v.type == m.binding.REAL
                          and (m.name, v.name) in used]
         self.index = {}
         for m in models.values():
@@ -327,19 +336,15 @@ class _Layout:
 class _Instance:
     """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
 
-    def __init__(self, model: _Model, ports: dict, values, ext, index, logger_callbacks):
-        from fmpy.fmi2 import FMU2Slave
-
+    def __init__(self, model: _Model, ports: dict, values, ext, index):
         self.model = model
         self.spec = model.spec
         self.name = model.name
+        self.binding = model.binding
         self.variables = model.variables
         self.feedthrough = model.feedthrough
         self.inputs, self.outputs = model.inputs, model.outputs
-        self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=model.unzip_dir,
-                             modelIdentifier=model.md.coSimulation.modelIdentifier,
-                             instanceName=model.name)
-        self.callbacks = logger_callbacks
+        self.fmu = self.binding.slave(model.md, model.unzip_dir, model.name)
         self.instantiated = False
         self.fatal = False
         for key, value in ports.items():
@@ -358,11 +363,11 @@ class _Instance:
         # Summing a memoryview is the cheapest finiteness test on a few doubles (~0.15 us
         # against ~0.7 us for ndarray.sum).
         self.out_memory = memoryview(self.out_view)
-        self.in_vr = (ctypes.c_uint * self.n_in)(
+        self.in_vr = (ctypes.c_uint32 * self.n_in)(
             *[self.variables[v].valueReference for v in self.inputs])
-        self.out_vr = (ctypes.c_uint * self.n_out)(
+        self.out_vr = (ctypes.c_uint32 * self.n_out)(
             *[self.variables[v].valueReference for v in self.outputs])
-        # The hot loop's arguments as ready ctypes objects (see _FMI_CALL).
+        # The hot loop's arguments as ready ctypes objects (see fmi_binding.FMI_CALL).
         self.in_vr_arg = ctypes.c_void_p(ctypes.addressof(self.in_vr))
         self.n_in_arg = ctypes.c_size_t(self.n_in)
         self.in_arg = ctypes.c_void_p(self.in_view.ctypes.data)
@@ -378,31 +383,22 @@ class _Instance:
         self.ext_runs = [(values[d:d + n], self.ext_block[:, s:s + n])
                          for d, s, n in _runs(self.ext_idx, np.arange(self.ext_idx.size))]
 
-    def bind(self):
-        """Look the FMI functions up once (after instantiation) for the hot loop."""
-        dll = self.fmu.dll
+    def bind(self, t_arg, h_arg):
+        """Look the FMI functions up once (after instantiation) and build the hot loop's
+        argument tuples (``t_arg``, ``h_arg``: the loop's c_double time and step, updated in
+        place); the binding knows the version's argument lists."""
+        dll, binding = self.fmu.dll, self.binding
         self.c = self.fmu.component
-        self.f_setup = dll.fmi2SetupExperiment
-        self.f_enter = dll.fmi2EnterInitializationMode
-        self.f_exit = dll.fmi2ExitInitializationMode
         self.c_arg = ctypes.c_void_p(self.c)
-        self.f_set = _FMI_CALL(_address(dll.fmi2SetReal))
-        self.f_get = _FMI_CALL(_address(dll.fmi2GetReal))
-        self.f_step = _FMI_CALL(_address(dll.fmi2DoStep))
-        self.f_term = dll.fmi2Terminate
-        self.f_free = dll.fmi2FreeInstance
-
-
-# The hot loop's FMI functions: fmi2Status result, no declared argument types, so every argument
-# is passed as a ready ctypes object of the C type (c_void_p, c_size_t, c_double, c_int) with no
-# conversion per call (fmpy's bindings convert on each call: ~0.2 us of the ~0.6 us a call costs).
-#   fmi2SetReal / fmi2GetReal(component, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[])
-#   fmi2DoStep(component, currentCommunicationPoint, communicationStepSize, noSetFMUStatePrior)
-_FMI_CALL = ctypes.CFUNCTYPE(ctypes.c_int)
-
-
-def _address(function) -> int:
-    return ctypes.cast(function, ctypes.c_void_p).value
+        self.f_set, self.f_get, self.f_step = binding.hot_functions(dll)
+        self.set_args = binding.values_args(self.c_arg, self.in_vr_arg, self.n_in_arg,
+                                            self.in_arg)
+        self.get_args = binding.values_args(self.c_arg, self.out_vr_arg, self.n_out_arg,
+                                            self.out_arg)
+        self.step_args = binding.step_args(self.c_arg, t_arg, h_arg)
+        self.f_exit = getattr(dll, binding.EXIT)
+        self.f_term = getattr(dll, binding.TERMINATE)
+        self.f_free = getattr(dll, binding.FREE)
 
 
 def _runs(dst_idx, src_idx) -> list:
@@ -530,6 +526,8 @@ class _Run:
         self.columns = columns
         self.rows = np.full((master.n_steps + 1, len(columns)), np.nan)
         self.instances: list = []
+        # The hot loop's time and step, passed by every instance's step arguments.
+        self.t_arg, self.h_arg = ctypes.c_double(), ctypes.c_double(master.step_size)
         self.rows_written = 0
         self.t_loop = self.t_loop_end = None
 
@@ -547,8 +545,7 @@ class _Run:
         try:
             for name, model in master._models.items():
                 self.instances.append(_Instance(model, self.layout.ports[name], self.values,
-                                                self.ext, self.layout.index,
-                                                self.log.callbacks))
+                                                self.ext, self.layout.index))
             self.instantiate()
             self.initialise()
             done = self.step_all()
@@ -574,21 +571,25 @@ class _Run:
         t0, stop = self.master.start_time, self.master.stop_time
         for inst in self.instances:
             since = len(self.log.records)
+            binding = inst.binding
             try:
-                inst.fmu.instantiate(callbacks=inst.callbacks, loggingOn=True)
+                binding.instantiate(inst.fmu, self.log, inst.name)
             except Exception as exc:
-                raise MasterError(inst.name, "fmi2Instantiate", t0, str(exc),
+                raise MasterError(inst.name, binding.INSTANTIATE, t0, str(exc),
                                   self.messages(inst.name, since)) from None
             inst.instantiated = True
-            inst.bind()
-            self.check(inst, "fmi2SetupExperiment",
-                       inst.f_setup(inst.c, 0, 0.0, t0, 1, stop), t0, since)
+            inst.bind(self.t_arg, self.h_arg)
+            dll = inst.fmu.dll
+            status = binding.setup(dll, inst.c, t0, stop)
+            if status is not None:
+                self.check(inst, binding.SETUP, status, t0, since)
             for name, value in inst.spec.start_values.items():
                 self.set_start(inst, name, value, t0)
             if inst.spec.start_values:
                 self.note(inst.name, "start values: " + ", ".join(
                     f"{k}={v!r}" for k, v in inst.spec.start_values.items()))
-            self.check(inst, "fmi2EnterInitializationMode", inst.f_enter(inst.c), t0, since)
+            self.check(inst, binding.ENTER, binding.enter_initialization(dll, inst.c, t0, stop),
+                       t0, since)
 
     def initialise(self):
         """Exit initialisation with the initial outputs propagated to the connected inputs."""
@@ -600,7 +601,7 @@ class _Run:
             since = len(self.log.records)
             self.gather_inputs(inst, values, 0, available=ready)
             self.set_inputs(inst, t0, since)
-            self.check(inst, "fmi2ExitInitializationMode", inst.f_exit(inst.c), t0, since)
+            self.check(inst, inst.binding.EXIT, inst.f_exit(inst.c), t0, since)
             self.get_outputs(inst, t0, since)
             ready.add(inst.name)
         for inst in self.instances:   # propagate initial outputs to every connected input
@@ -611,7 +612,7 @@ class _Run:
     def step_all(self) -> int:
         """Step from t0 to t_N filling the rows; return the number of steps (see module doc).
 
-        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, fmi2DoStep and
+        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, the step and
         :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
         a fifth of the ctypes call itself. After each step the whole buffer is copied into
         ``history`` (row j + 1 = after the j-th step of the block, row 0 = before its first);
@@ -624,15 +625,17 @@ class _Run:
         records, check, non_finite = self.log.records, self.check, self.non_finite
         jacobi = master.coupling == "jacobi"
         # What each instance's calls need, unpacked once (attribute lookups cost per step).
-        inputs_plan = [(inst, inst.c_arg, inst.connection_runs, inst.ext_runs, inst.f_set,
-                        inst.n_in, inst.in_vr_arg, inst.n_in_arg, inst.in_arg)
-                       for inst in instances]
-        step_plan = [(inst, inst.c_arg, inst.f_step) for inst in instances]
-        outputs_plan = [(inst, inst.c_arg, inst.f_get, inst.n_out, inst.out_vr_arg,
-                         inst.n_out_arg, inst.out_arg,
-                         inst.out_memory) for inst in instances]
-        plan = [a + b[2:] + c[2:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
-        t_arg, h_arg, no_prior_state = ctypes.c_double(), ctypes.c_double(h), ctypes.c_int(1)
+        # The argument tuples come from the instance's FMI binding (FMI 2.0 or 3.0).
+        inputs_plan = [(inst, inst.connection_runs, inst.ext_runs, inst.f_set, inst.n_in,
+                        inst.set_args) for inst in instances]
+        step_plan = [(inst, inst.f_step, inst.step_args) for inst in instances]
+        outputs_plan = [(inst, inst.f_get, inst.n_out, inst.get_args, inst.out_memory)
+                        for inst in instances]
+        plan = [a + b[1:] + c[1:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
+        # Instances whose version can ask the master to stop after a step (FMI 3.0's
+        # terminateSimulation): looked at once per block of rows, not per step.
+        stoppers = [inst for inst in instances if inst.binding.version[0] == "3"]
+        t_arg = self.t_arg
         history = np.empty((min(chunk, n) + 1, layout.size))
         history[0] = values
         k = start = 0
@@ -646,47 +649,45 @@ class _Run:
                     t_arg.value = t
                     since = len(records)
                     if jacobi:
-                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, n_in_arg,
-                             in_p) in inputs_plan:
+                        for inst, conn, ext_runs, f_set, n_in, set_args in inputs_plan:
                             for dst, src in conn:
                                 dst[...] = src
                             for dst, block in ext_runs:
                                 dst[...] = block[k]
                             if n_in:
-                                status = f_set(c, in_vr, n_in_arg, in_p)
+                                status = f_set(*set_args)
                                 if status:
-                                    check(inst, "fmi2SetReal", status, t, since)
-                        for inst, c, f_step in step_plan:
-                            status = f_step(c, t_arg, h_arg, no_prior_state)
+                                    check(inst, inst.binding.SET_REAL, status, t, since)
+                        for inst, f_step, step_args in step_plan:
+                            status = f_step(*step_args)
                             if status:
-                                check(inst, "fmi2DoStep", status, t, since)
-                        for (inst, c, f_get, n_out, out_vr, n_out_arg, out_p,
-                             out_memory) in outputs_plan:
+                                check(inst, inst.binding.DO_STEP, status, t, since)
+                        for inst, f_get, n_out, get_args, out_memory in outputs_plan:
                             if n_out:
-                                status = f_get(c, out_vr, n_out_arg, out_p)
+                                status = f_get(*get_args)
                                 if status:
-                                    check(inst, "fmi2GetReal", status, t + h, since)
+                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
                                 total = sum(out_memory)
                                 if total - total != 0.0:   # NaN or inf (or an overflowing sum)
                                     non_finite(inst, t + h)
                     else:
-                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, n_in_arg, in_p,
-                             f_step, f_get, n_out, out_vr, n_out_arg, out_p, out_memory) in plan:
+                        for (inst, conn, ext_runs, f_set, n_in, set_args, f_step, step_args,
+                             f_get, n_out, get_args, out_memory) in plan:
                             for dst, src in conn:
                                 dst[...] = src
                             for dst, block in ext_runs:
                                 dst[...] = block[k]
                             if n_in:
-                                status = f_set(c, in_vr, n_in_arg, in_p)
+                                status = f_set(*set_args)
                                 if status:
-                                    check(inst, "fmi2SetReal", status, t, since)
-                            status = f_step(c, t_arg, h_arg, no_prior_state)
+                                    check(inst, inst.binding.SET_REAL, status, t, since)
+                            status = f_step(*step_args)
                             if status:
-                                check(inst, "fmi2DoStep", status, t, since)
+                                check(inst, inst.binding.DO_STEP, status, t, since)
                             if n_out:
-                                status = f_get(c, out_vr, n_out_arg, out_p)
+                                status = f_get(*get_args)
                                 if status:
-                                    check(inst, "fmi2GetReal", status, t + h, since)
+                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
                                 total = sum(out_memory)
                                 if total - total != 0.0:
                                     non_finite(inst, t + h)
@@ -694,6 +695,12 @@ class _Run:
                 self.fill_rows(history, start, stop)
                 filled = stop
                 history[0] = history[stop - start]
+                for inst in stoppers:
+                    if inst.binding.terminate_requested(inst.step_args):
+                        raise MasterError(inst.name, inst.binding.DO_STEP, t0 + stop * h,
+                                          "the FMU asked to terminate the simulation "
+                                          "(terminateSimulation); stopped at the end of this "
+                                          "block of steps", self.messages(inst.name, 0))
                 if progress is not None:
                     progress(stop)
                 if sink is not None:
@@ -748,22 +755,13 @@ class _Run:
             raise FMIStatusError(inst.name, call, t, status,
                                  self.messages(inst.name, since if since is not None else 0))
         if status == 1:
-            self.note(inst.name, f"{call} at t = {t:.6g} s returned fmi2Warning", "warning")
+            self.note(inst.name, f"{call} at t = {t:.6g} s returned "
+                                 f"{inst.binding.status_name(1)}", "warning")
 
     def set_start(self, inst, name, value, t):
         v = inst.variables[name]      # existence, causality and type checked by _Wiring
-        vr = (ctypes.c_uint * 1)(v.valueReference)
         since = len(self.log.records)
-        dll = inst.fmu.dll
-        if v.type == "Real":
-            status = dll.fmi2SetReal(inst.c, vr, 1, (ctypes.c_double * 1)(float(value)))
-            call = "fmi2SetReal"
-        elif v.type in ("Integer", "Enumeration"):
-            status = dll.fmi2SetInteger(inst.c, vr, 1, (ctypes.c_int * 1)(int(value)))
-            call = "fmi2SetInteger"
-        else:
-            status = dll.fmi2SetBoolean(inst.c, vr, 1, (ctypes.c_int * 1)(int(bool(value))))
-            call = "fmi2SetBoolean"
+        call, status = inst.binding.set_start(inst.fmu.dll, inst.c, v, value)
         self.check(inst, f"{call}({name}={value!r})", status, t, since)
 
     @staticmethod
@@ -781,15 +779,15 @@ class _Run:
 
     def set_inputs(self, inst, t, since=None):
         if inst.n_in:
-            status = inst.f_set(inst.c_arg, inst.in_vr_arg, inst.n_in_arg, inst.in_arg)
+            status = inst.f_set(*inst.set_args)
             if status:
-                self.check(inst, "fmi2SetReal", status, t, since)
+                self.check(inst, inst.binding.SET_REAL, status, t, since)
 
     def get_outputs(self, inst, t, since=None):
         if inst.n_out:
-            status = inst.f_get(inst.c_arg, inst.out_vr_arg, inst.n_out_arg, inst.out_arg)
+            status = inst.f_get(*inst.get_args)
             if status:
-                self.check(inst, "fmi2GetReal", status, t, since)
+                self.check(inst, inst.binding.GET_REAL, status, t, since)
             total = sum(inst.out_memory)
             if total - total != 0.0:   # NaN or inf somewhere (or a sum that overflowed)
                 self.non_finite(inst, t)
@@ -799,7 +797,7 @@ class _Run:
         bad = [f"{name} = {val}" for name, val in zip(inst.outputs, inst.out_view)
                if not math.isfinite(val)]
         if bad:
-            raise NonFiniteOutputError(inst.name, "fmi2GetReal", t,
+            raise NonFiniteOutputError(inst.name, inst.binding.GET_REAL, t,
                                        "non-finite output: " + ", ".join(bad),
                                        self.messages(inst.name, 0))
 
@@ -827,7 +825,8 @@ def release_instance(inst, on_error=None):
     try:
         status = inst.f_term(inst.c)
         if status > 1 and on_error is not None:
-            on_error("fmi2Terminate", status)
+            binding = getattr(inst, "binding", None)
+            on_error(binding.TERMINATE if binding is not None else "fmi2Terminate", status)
     finally:
         inst.f_free(inst.c)
         inst.instantiated = False

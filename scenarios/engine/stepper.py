@@ -13,9 +13,11 @@ from __future__ import annotations
 from pathlib import Path
 from types import SimpleNamespace
 
+from plant.errors import WAcrobotError
+
+from .fmi_binding import binding_for
 from .fmu_log import FmuLog
 from .master import load_fmu, release_instance
-from plant.errors import WAcrobotError
 
 __all__ = ["FmuStepper", "FmuContractError"]
 
@@ -26,6 +28,9 @@ class FmuContractError(WAcrobotError, ValueError):
 
 class FmuStepper:
     """An instantiated, initialised co-simulation FMU with named Real inputs and outputs.
+
+    FMI 2.0 or FMI 3.0 (Float64 inputs and outputs), as its model description says
+    (:func:`scenarios.engine.fmi_binding.binding_for`).
 
     Parameters
     ----------
@@ -40,7 +45,7 @@ class FmuStepper:
         Receives the FMU's messages (a new one by default); logging is always on.
     instance_name : str
     start_time : float
-        Passed to ``fmi2SetupExperiment``.
+        Passed to ``fmi2SetupExperiment`` (FMI 3.0: ``fmi3EnterInitializationMode``).
     unzip_dir : path, optional
         An already extracted copy of the FMU (e.g. shared by many instances); by default the
         process-wide extraction of :func:`load_fmu` is used.
@@ -65,7 +70,6 @@ class FmuStepper:
     def __init__(self, fmu_path, inputs, outputs, start_values=None, log=None,
                  instance_name="fmu", start_time=0.0, unzip_dir=None):
         from fmpy import read_model_description
-        from fmpy.fmi2 import FMU2Slave
 
         self.fmu_path = Path(fmu_path)
         if not self.fmu_path.is_file():
@@ -82,26 +86,27 @@ class FmuStepper:
         if md.coSimulation is None:
             raise FmuContractError(f"{self.fmu_path.name} is not a co-simulation FMU")
         self.model_description = md
+        try:
+            self.binding = binding_for(md)   # FMI 2.0 or 3.0, from the model description
+        except ValueError as exc:
+            raise FmuContractError(f"{self.fmu_path.name}: {exc}") from None
         self.variables = {v.name: v for v in md.modelVariables}
         self.vr = {name: v.valueReference for name, v in self.variables.items()}
         self.input_names, self.output_names = tuple(inputs), tuple(outputs)
         start_values = dict(start_values or {})
         self._check_contract(start_values)
         self.log = FmuLog() if log is None else log
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip_dir),
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
+        self.fmu = self.binding.slave(md, unzip_dir, instance_name)
         self._in_vrs = [self.vr[n] for n in self.input_names]
         self._out_vrs = [self.vr[n] for n in self.output_names]
         self._fatal = False
         self._instantiated = False
-        self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=True)
+        self.binding.instantiate(self.fmu, self.log, instance_name)
         self._instantiated = True
         try:
-            self.fmu.setupExperiment(startTime=start_time)
-            self.fmu.enterInitializationMode()
+            self.binding.enter_initialization_mode(self.fmu, start_time)
             for name, value in start_values.items():
-                self._set_start(name, value)
+                self.binding.set_value(self.fmu, self.variables[name], value)
             self.fmu.exitInitializationMode()
         except Exception as exc:
             self._fatal = getattr(exc, "status", 4) >= 4
@@ -114,7 +119,7 @@ class FmuStepper:
             missing = [n for n in names if n not in self.variables]
             wrong = [n for n in names if n in self.variables
                      and (self.variables[n].causality != causality
-                          or self.variables[n].type != "Real")]
+                          or self.variables[n].type != self.binding.REAL)]
             if missing:
                 problems.append(f"no {causality}s {', '.join(missing)}")
             if wrong:
@@ -126,31 +131,19 @@ class FmuStepper:
             raise FmuContractError(f"{self.fmu_path.name} ({self.model_description.modelName}) "
                                    "does not fit: " + "; ".join(problems))
 
-    def _set_start(self, name, value):
-        kind = self.variables[name].type
-        vr = [self.vr[name]]
-        if kind == "Real":
-            self.fmu.setReal(vr, [float(value)])
-        elif kind in ("Integer", "Enumeration"):
-            self.fmu.setInteger(vr, [int(value)])
-        elif kind == "Boolean":
-            self.fmu.setBoolean(vr, [bool(value)])
-        else:
-            self.fmu.setString(vr, [str(value)])
-
     def get(self) -> list:
         """The outputs, in the order given at construction."""
-        return self.fmu.getReal(self._out_vrs)
+        return self.binding.get_reals(self.fmu, self._out_vrs)
 
     def step(self, t, h, values):
         """Set the inputs to ``values`` (held over the step) and step from ``t`` by ``h``."""
         from fmpy.fmi1 import FMICallException
 
-        self.fmu.setReal(self._in_vrs, [float(v) for v in values])
+        self.binding.set_reals(self.fmu, self._in_vrs, [float(v) for v in values])
         try:
             self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
         except FMICallException as exc:
-            self._fatal = exc.status >= 4     # fmi2Fatal
+            self._fatal = exc.status >= 4     # fmi2Fatal / fmi3Fatal
             raise
 
     def close(self):
@@ -160,8 +153,9 @@ class FmuStepper:
             return
         fmu = self.fmu
         handle = SimpleNamespace(instantiated=True, fatal=self._fatal, c=fmu.component,
-                                 f_term=fmu.dll.fmi2Terminate, f_free=fmu.dll.fmi2FreeInstance,
-                                 fmu=fmu)
+                                 f_term=getattr(fmu.dll, self.binding.TERMINATE),
+                                 f_free=getattr(fmu.dll, self.binding.FREE), fmu=fmu,
+                                 binding=self.binding)
         self._instantiated = False
         release_instance(handle, on_error=lambda call, status: self.log.note(
             fmu.instanceName, f"{call} returned status {status}", "error"))

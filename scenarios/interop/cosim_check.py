@@ -1,7 +1,7 @@
 """``wacrobot cosim-check``: the same scenario in libcosim (from the SSP file) and in our master.
 
-The scenario is exported with :func:`scenarios.interop.ssp.export_ssp`, run in libcosim (Open Simulation
-Platform, ``libcosimpy``; times are integer nanoseconds, the step comes from the SSD's
+The scenario is exported with :func:`scenarios.interop.ssp.export_ssp`, run in libcosim (Open
+Simulation Platform, ``libcosimpy``; times are integer nanoseconds, the step comes from the SSD's
 ``osp:FixedStepAlgorithm`` annotation) and, with the very FMUs inside the archive, in our fmpy
 master in Jacobi mode at the same step. Every signal must agree to the tolerance (1e-9 by
 default); the command prints the largest difference per signal and exits non-zero on failure.
@@ -139,7 +139,7 @@ def run_libcosim(ssp_path, stop_time: float, step: float, start_time: float = 0.
             for name, i in index.items()}
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 2)
     execution.add_observer(observer)
-    for column, (component, variable, _, _) in SIGNALS.items():
+    for component, variable, _, _ in SIGNALS.values():
         if component not in index or variable not in refs[component]:
             raise LibcosimError(f"the system has no {component}.{variable}")
         observer.start_time_series(index[component], refs[component][variable],
@@ -231,6 +231,20 @@ def _extract_fmus(ssp_path, folder: Path) -> dict:
     return paths
 
 
+#: Why cosim-check has no FMI 3.0 variant (measured with libcosimpy 0.0.6: its SSP loader
+#: answers "Unsupported feature: Unsupported FMI version for FMU ...").
+FMI3_UNSUPPORTED = ("libcosim (libcosimpy 0.0.6) cannot load FMI 3.0 FMUs (it answers "
+                    "'Unsupported FMI version'); cosim-check the FMI 2.0 build instead "
+                    "(--native without --fmi-version)")
+
+
+def _refuse_fmi3(fmu_paths: dict) -> None:
+    from fmpy import read_model_description
+    for path in fmu_paths.values():
+        if str(read_model_description(str(path)).fmiVersion).startswith("3"):
+            raise LibcosimError(f"{Path(path).name} is an FMI 3.0 FMU: {FMI3_UNSUPPORTED}")
+
+
 def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
                 tolerance=DEFAULT_TOLERANCE) -> CosimCheckReport:
     """Run ``scenario`` in libcosim and in the fmpy master (Jacobi) and compare.
@@ -246,9 +260,9 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
     fmu_dir : path, optional
         FMUs to export (default: build them fresh).
     """
+    from scenarios.interop.ssp import export_ssp
     from scenarios.runner import run_scenario_fmu
     from scenarios.spec import load_scenario
-    from scenarios.interop.ssp import export_ssp
 
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
@@ -264,6 +278,7 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
             from scenarios.limits import check_ssp
             check_ssp(ssp, list(INSTANCES.values()))   # ValueError naming what is broken
         fmu_paths = _extract_fmus(ssp, tmp)
+        _refuse_fmi3(fmu_paths)
         t_wall = _time.perf_counter()
         samples = run_libcosim(ssp, s.stop_time, s.step, s.start_time)
         libcosim_wall = _time.perf_counter() - t_wall
@@ -301,6 +316,9 @@ def register(subparsers):
     p.add_argument("--native", action="store_true",
                    help="check the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="FMI version of the native FMUs (default 2; 3 is refused: libcosim "
+                        "loads FMI 2.0 only)")
     p.add_argument("--tolerance", type=non_negative_number, default=DEFAULT_TOLERANCE,
                    help="largest allowed difference [the signal's unit: rad, rad/s, m or "
                         "N.m] (default: %(default)g)")
@@ -310,6 +328,9 @@ def register(subparsers):
 def _cli_check(args) -> int:
     from scenarios.spec import ScenarioError, load_scenario
 
+    if getattr(args, "fmi_version", None) == 3:
+        print(f"cosim-check: {FMI3_UNSUPPORTED}", file=sys.stderr)
+        return 2
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
         fmu_dir = args.fmu_dir

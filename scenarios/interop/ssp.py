@@ -118,6 +118,12 @@ def _units_used(descriptions) -> dict:
     return units
 
 
+#: fmpy's variable type -> SSP 1.0 connector / parameter type (FMI 3.0's Float64 and Int32 are
+#: SSP's Real and Integer).
+_SSP_TYPE = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
+             "Boolean": "Boolean"}
+
+
 def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> Element:
     """The ``ssd:SystemStructureDescription`` element of ``scenario``'s closed loop.
 
@@ -157,8 +163,9 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
                 continue
             connector = SubElement(connectors, _q("ssd", "Connector"),
                                    {"name": v.name, "kind": v.causality})
-            attrib = {"unit": v.unit} if v.type == "Real" and v.unit else {}
-            SubElement(connector, _q("ssc", v.type), attrib)
+            kind = _SSP_TYPE.get(v.type, v.type)
+            attrib = {"unit": v.unit} if kind == "Real" and v.unit else {}
+            SubElement(connector, _q("ssc", kind), attrib)
         values = starts[name]
         if values:
             unknown = sorted(set(values) - set(variables))
@@ -174,18 +181,19 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
             for var_name, value in values.items():
                 v = variables[var_name]
                 p = SubElement(params, _q("ssv", "Parameter"), {"name": var_name})
-                if v.type == "Real":
+                kind = _SSP_TYPE.get(v.type, v.type)
+                if kind == "Real":
                     if not math.isfinite(float(value)):
                         raise ValueError(f"{name}.{var_name} = {value} is not finite")
                     attrib = {"value": _number(value)}
                     if v.unit:
                         attrib["unit"] = v.unit
                     SubElement(p, _q("ssv", "Real"), attrib)
-                elif v.type == "Integer":
+                elif kind == "Integer":
                     if int(value) != value:
                         raise ValueError(f"{name}.{var_name} = {value} must be an integer")
                     SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
-                elif v.type == "Boolean":
+                elif kind == "Boolean":
                     SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
                 else:
                     SubElement(p, _q("ssv", "String"), {"value": str(value)})
@@ -238,9 +246,8 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         Folder with ``WAcrobotPlant.fmu``, ``WAcrobotController.fmu`` and
         ``WAcrobotReference.fmu``; by default they are built fresh (``wacrobot build``).
     """
-    from scenarios.spec import load_scenario
-
     from scenarios.dynamic import plan_table, prepare
+    from scenarios.spec import load_scenario
 
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)

@@ -36,6 +36,9 @@ def main_sweep(args) -> int:
         except ValueError as exc:
             return _error(f"--scheduler {args.scheduler!r} is not a Dask scheduler address "
                           f"({exc}); give e.g. tcp://10.0.0.5:8786")
+    if getattr(args, "fmi_version", None) is not None and args.engine != "native":
+        return _error("--fmi-version chooses the FMI version of the native FMUs: use it with "
+                      "--engine native (the pythonfmu FMUs are FMI 2.0 only)")
     if args.fmu_dir and Path(args.fmu_dir).exists() and not Path(args.fmu_dir).is_dir():
         return _error(f"--fmu-dir {args.fmu_dir}: a file, not a folder")
     out = (args.out if args.out is not None
@@ -74,11 +77,17 @@ def _sweep_in(sweep, out, args) -> int:
         if args.engine == "fmu":
             fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
         elif args.engine == "native":
-            from ..packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
-            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
-                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
+            from ..limits import check_fmu
+            from ..packaging.native import ensure_native_fmus
+            version = getattr(args, "fmi_version", None)
+            fmu_paths = ensure_native_fmus(args.fmu_dir, names=(PLANT, CONTROLLER),
+                                           quiet=args.quiet, fmi_version=version or 2)
+            for name, path in fmu_paths.items():
+                check_fmu(path, name, native=True, fmi_version=version)
     except OutputError as exc:   # --fmu-dir cannot be created or written
         return _error(f"--fmu-dir: {exc}")
+    except ValueError as exc:    # an FMU of the wrong FMI version or kind (check_fmu)
+        return _error(exc)
     except Exception as exc:
         print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
         return 1
@@ -174,8 +183,12 @@ def register(subparsers):
                    help="fmu: the pythonfmu plant and controller FMUs (default); native: the "
                         "native C FMUs (wacrobot build --native); inprocess: plant/ and "
                         "controller/ called directly")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="with --engine native: the FMI version of the native FMUs (default 2; "
+                        "3 uses build/fmu-native-fmi3)")
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
-                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --engine native)")
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --engine native, "
+                        "build/fmu-native-fmi3 with --fmi-version 3)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main_sweep)
