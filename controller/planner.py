@@ -47,7 +47,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_bvp
 
 from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
                    equilibrium_second_arm, linearize_equilibrium)
@@ -294,7 +293,7 @@ class MotionPlan:
         out = np.empty((len(t), 6))
         for k in range(len(t)):
             state = [cols[n][k] for n in PLAN_COLUMNS[:6]]
-            f = model.derivatives(*state, cols["tau1_ff"][k], cols["tau2_ff"][k])
+            f = model.state_derivative(state, (cols["tau1_ff"][k], cols["tau2_ff"][k]))
             own = [(ahead[n][k] - behind[n][k]) / (2 * h) for n in PLAN_COLUMNS[:6]]
             out[k] = np.subtract(f, own)
         return out
@@ -444,6 +443,8 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
         slope = ((_rest_internal(tracked_arm, s + ds, params) - _rest_internal(
             tracked_arm, s, params)) / ds) if ds else 0.0
         guess[2 * i + 1] = slope * sd
+    from scipy.integrate import solve_bvp  # only the dynamic mode plans: not at import
+
     try:
         sol = solve_bvp(fun, bc, tau, guess, fun_jac=fun_jac, tol=tol, max_nodes=5000)
     except PlanError:

@@ -63,10 +63,11 @@ class FmiBinding:
     def enter_initialization(self, dll, c, start_time, stop_time) -> int:
         raise NotImplementedError
 
-    def hot_functions(self, dll) -> tuple:
-        """``(set_real, get_real, do_step)`` as :data:`FMI_CALL` prototypes."""
-        return tuple(FMI_CALL(address_of(getattr(dll, name)))
-                     for name in (self.SET_REAL, self.GET_REAL, self.DO_STEP))
+    def hot_addresses(self, dll) -> dict:
+        """The C addresses of the hot loop's calls: ``{"set", "get", "step"}`` -> int (for
+        :data:`FMI_CALL` prototypes and the C loop of :mod:`scenarios.engine.step_loop`)."""
+        return {key: address_of(getattr(dll, name)) for key, name in
+                (("set", self.SET_REAL), ("get", self.GET_REAL), ("step", self.DO_STEP))}
 
     def values_args(self, c, vr_arg, n_arg, values_arg) -> tuple:
         """The argument tuple of a set/get of ``n`` Reals (``vr_arg``, ``values_arg``: c_void_p
