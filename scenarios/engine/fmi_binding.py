@@ -34,7 +34,8 @@ class FmiBinding:
     #: ``fmiVersion`` prefix of the model descriptions this binding drives.
     version = ""
     #: Call names, as messages and errors name them.
-    INSTANTIATE = SET_REAL = GET_REAL = DO_STEP = SETUP = ENTER = EXIT = TERMINATE = FREE = ""
+    INSTANTIATE = SET_REAL = GET_REAL = DO_STEP = SETUP = ENTER = EXIT = TERMINATE = ""
+    FREE = RESET = ""
     #: fmpy's type name of a Real (FMI 2.0) / Float64 (FMI 3.0) variable.
     REAL = ""
     #: Variable types a start value may have.
@@ -112,7 +113,7 @@ class Fmi2Binding(FmiBinding):
                                                 "fmi2DoStep")
     SETUP, ENTER, EXIT, TERMINATE = ("fmi2SetupExperiment", "fmi2EnterInitializationMode",
                                      "fmi2ExitInitializationMode", "fmi2Terminate")
-    FREE = "fmi2FreeInstance"
+    FREE, RESET = "fmi2FreeInstance", "fmi2Reset"
     REAL = "Real"
     START_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
@@ -181,7 +182,7 @@ class Fmi3Binding(FmiBinding):
     SETUP, ENTER, EXIT, TERMINATE = ("fmi3EnterInitializationMode",
                                      "fmi3EnterInitializationMode",
                                      "fmi3ExitInitializationMode", "fmi3Terminate")
-    FREE = "fmi3FreeInstance"
+    FREE, RESET = "fmi3FreeInstance", "fmi3Reset"
     REAL = "Float64"
     START_TYPES = ("Float64", "Int32", "Enumeration", "Boolean")
 
