@@ -8,7 +8,10 @@ from .reference import TRACKED_ARMS, ManifoldReference, Reference, check_tracked
 from .schedule import (DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, DEFAULT_SCHEDULE, MAX_POINTS,
                        STABILISABILITY_TOL, GainSchedule, design_lqr, stabilisability_margin,
                        survey_manifold, weight_matrix)
-from .law import CONTROLLER_PARAMETER_NAMES, NO_LIMIT, ControlOutput, TrackingController
+from .parameters import (CONTROLLER_PARAMETER_DEFAULTS, CONTROLLER_PARAMETER_NAMES,
+                         CONTROLLER_PARAMETERS, INTEGER_CONTROLLER_PARAMETERS, NO_LIMIT,
+                         ControllerParameterSpec)
+from .law import ControlOutput, TrackingController
 
 from .modes import (CONTROLLER_MODES, DEFAULT_MODE, MODE_VALUES, MODES, ControllerMode,
                     invalid_mode_message, mode_named, mode_valued)
@@ -18,7 +21,8 @@ __all__ = [
     "GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS", "MAX_POINTS",
     "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
     "survey_manifold", "ControlOutput", "TrackingController", "NO_LIMIT",
-    "CONTROLLER_PARAMETER_NAMES", "MODES", "MODE_VALUES", "DEFAULT_MODE", "CONTROLLER_MODES",
+    "CONTROLLER_PARAMETER_NAMES", "CONTROLLER_PARAMETERS", "CONTROLLER_PARAMETER_DEFAULTS",
+    "INTEGER_CONTROLLER_PARAMETERS", "ControllerParameterSpec", "MODES", "MODE_VALUES", "DEFAULT_MODE", "CONTROLLER_MODES",
     "ControllerMode", "mode_named", "mode_valued", "invalid_mode_message", "single_blas_thread",
     "blas_limit_problem",
 ]

@@ -18,19 +18,11 @@ from typing import NamedTuple
 from plant import WAcrobotParameters
 
 from .reference import ManifoldReference
-from .schedule import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R, GainSchedule
+from .parameters import CONTROLLER_PARAMETER_DEFAULTS, CONTROLLER_PARAMETER_NAMES, NO_LIMIT
+from .schedule import DEFAULT_Q, DEFAULT_R, GainSchedule
 
-__all__ = ["ControlOutput", "TrackingController", "NO_LIMIT", "CONTROLLER_PARAMETER_NAMES"]
+__all__ = ["ControlOutput", "TrackingController"]
 
-#: A torque limit at or above this value [N.m] means no limit (an FMU parameter cannot be inf).
-NO_LIMIT = 1e9
-
-#: The controller's parameters by their FMU variable names (see
-#: :meth:`TrackingController.from_parameters`), besides the design model's physical parameters
-#: and ``wheel_reaction``.
-CONTROLLER_PARAMETER_NAMES = ("tracked_arm", *(f"Q{i}" for i in range(1, 7)), "R1", "R2",
-                              "schedule_min", "schedule_max", "schedule_points", "tau1_max",
-                              "tau2_max")
 
 
 class ControlOutput(NamedTuple):
@@ -144,17 +136,21 @@ class TrackingController:
     @staticmethod
     def _arguments(values) -> dict:
         """The constructor's keyword arguments for a set of controller-FMU parameter values."""
-        get = _getter(values)
-        lo, hi = get("schedule_min", 0.0), get("schedule_max", 0.0)
-        n = get("schedule_points", DEFAULT_POINTS)
+        read = _getter(values)
+
+        def get(name):
+            return read(name, CONTROLLER_PARAMETER_DEFAULTS[name])
+
+        lo, hi = get("schedule_min"), get("schedule_max")
+        n = get("schedule_points")
         if lo == 0.0 and hi == 0.0 and n > 1:
             lo = hi = None   # the tracked arm's default range
         tau1_max, tau2_max = (math.inf if v >= NO_LIMIT else v for v in
-                              (get("tau1_max", NO_LIMIT), get("tau2_max", NO_LIMIT)))
+                              (get("tau1_max"), get("tau2_max")))
         return dict(params=WAcrobotParameters.from_values(values),
-                    tracked_arm=get("tracked_arm", 1),
-                    Q=[get(f"Q{i}", DEFAULT_Q[i - 1]) for i in range(1, 7)],
-                    R=[get(f"R{i}", DEFAULT_R[i - 1]) for i in range(1, 3)],
+                    tracked_arm=get("tracked_arm"),
+                    Q=[get(f"Q{i}") for i in range(1, 7)],
+                    R=[get(f"R{i}") for i in range(1, 3)],
                     schedule_min=lo, schedule_max=hi, schedule_points=n,
                     tau1_max=tau1_max, tau2_max=tau2_max)
 

@@ -23,6 +23,7 @@ from .integrate import (
     MAX_SUBSTEPS,
     TooManySubsteps,
     advance,
+    check_max_substep,
     rk4_step,
     substep_count,
 )
@@ -49,5 +50,5 @@ __all__ = [
     "infeasible", "parameter_C", "first_arm_limit", "second_arm_limit", "equilibrium_first_arm",
     "equilibrium_second_arm", "first_arm_slope", "second_arm_slope", "advance", "rk4_step",
     "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT", "MAX_SUBSTEPS", "TooManySubsteps",
-    "linearize_equilibrium",
+    "check_max_substep", "linearize_equilibrium",
 ]

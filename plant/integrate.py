@@ -12,7 +12,7 @@ import math
 from .errors import WAcrobotError
 
 __all__ = ["rk4_step", "advance", "substep_count", "DEFAULT_MAX_SUBSTEP", "MAX_SUBSTEP_LIMIT",
-           "MAX_SUBSTEPS", "TooManySubsteps"]
+           "MAX_SUBSTEPS", "TooManySubsteps", "MAX_SUBSTEP_RULE", "check_max_substep"]
 
 #: Longest RK4 substep [s]. At 1 ms the local error on the fastest open-loop mode
 #: (~17 1/s) is ~(0.017)^5/120 ~ 1e-11 relative: far below every tolerance used here.
@@ -32,6 +32,31 @@ MAX_SUBSTEPS = 100_000
 
 class TooManySubsteps(WAcrobotError, ValueError):
     """A communication step needs more than :data:`MAX_SUBSTEPS` substeps."""
+
+
+#: The rule on the plant's ``max_substep`` parameter, as its error message (``{value}`` is the
+#: refused value): the plant slave and scenario files apply it through
+#: :func:`check_max_substep`, and ``codegen`` writes the native plant's check and message
+#: from :data:`MAX_SUBSTEP_LIMIT` and this text.
+MAX_SUBSTEP_RULE = ("max_substep = {value} s is out of range: it must satisfy "
+                    "0 < max_substep <= {limit:g} s (RK4 accuracy on the ~17 1/s open-loop mode)")
+
+
+def check_max_substep(value) -> float:
+    """``value`` as a float if 0 < value <= :data:`MAX_SUBSTEP_LIMIT` [s].
+
+    Raises
+    ------
+    plant.ParameterError
+        Otherwise (also for NaN), with :data:`MAX_SUBSTEP_RULE` as the message.
+    """
+    from .params import ParameterError
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"max_substep must be a number, got {value!r}")
+    if not 0.0 < value <= MAX_SUBSTEP_LIMIT:
+        raise ParameterError(MAX_SUBSTEP_RULE.format(value=value, limit=MAX_SUBSTEP_LIMIT))
+    return float(value)
 
 
 def substep_count(step: float, max_substep: float) -> int:

@@ -22,6 +22,13 @@ class ParameterError(WAcrobotError, ValueError):
     """A physical parameter is out of its valid range; the message names it and its value."""
 
 
+#: The messages of :meth:`ParameterSpec.check`, written once: ``codegen`` turns them into the
+#: printf formats of the native FMUs' checks (``{value}`` and ``{limit}`` become numbers).
+NOT_FINITE_MESSAGE = "parameter {name} = {value} is not finite"
+BOUND_MESSAGE = "parameter {name} = {value} {unit} must be {bound}"
+AT_MOST_MESSAGE = "parameter {name} = {value} {unit} must not exceed {other} = {limit} {unit}"
+
+
 class ParameterSpec(NamedTuple):
     """One physical parameter: the single source of its name, unit, default and bounds.
 
@@ -55,15 +62,20 @@ class ParameterSpec(NamedTuple):
             raise ParameterError(f"parameter {self.name} must be a number, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
-            raise ParameterError(f"parameter {self.name} = {value} is not finite")
-        if self.zero_allowed and value < 0.0:
-            raise ParameterError(f"parameter {self.name} = {value} {self.unit} must be >= 0")
-        if not self.zero_allowed and value <= 0.0:
-            raise ParameterError(f"parameter {self.name} = {value} {self.unit} must be positive")
+            raise ParameterError(NOT_FINITE_MESSAGE.format(name=self.name, value=value))
+        if value < 0.0 or (value == 0.0 and not self.zero_allowed):
+            raise ParameterError(BOUND_MESSAGE.format(name=self.name, value=value, unit=self.unit,
+                                                      bound=self.lower_bound))
         if self.at_most is not None and value > values[self.at_most]:
-            raise ParameterError(f"parameter {self.name} = {value} {self.unit} must not exceed "
-                                 f"{self.at_most} = {values[self.at_most]} {self.unit}")
+            raise ParameterError(AT_MOST_MESSAGE.format(
+                name=self.name, value=value, unit=self.unit, other=self.at_most,
+                limit=values[self.at_most]))
         return value
+
+    @property
+    def lower_bound(self) -> str:
+        """The lower bound in words, as the messages say it: ``">= 0"`` or ``"positive"``."""
+        return ">= 0" if self.zero_allowed else "positive"
 
     @property
     def bounds(self) -> str:

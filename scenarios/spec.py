@@ -46,13 +46,15 @@ from pathlib import Path
 import numpy as np
 
 from .run_output import check_name
-from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
-                   ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
+from plant import (PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
+                   ParameterError, WAcrobotParameters, check_max_substep, equilibrium_first_arm,
+                   equilibrium_second_arm)
 
 from plant.errors import InputFileError
 
 from .engine.master import COUPLINGS
 from controller.modes import DEFAULT_MODE as _DEFAULT_MODE, MODE_VALUES
+from controller.parameters import CONTROLLER_PARAMETER_NAMES, INTEGER_CONTROLLER_PARAMETERS
 
 __all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
@@ -76,9 +78,10 @@ _BOOLEAN_KEYS = {"wheel_reaction"}
 #: Keys of both sections that select the model itself (physical parameters and actuation).
 MODEL_KEYS = frozenset(PARAMETER_NAMES) | _BOOLEAN_KEYS
 _PLANT_KEYS = set(MODEL_KEYS) | {"max_substep"}
-_CONTROLLER_KEYS = set(MODEL_KEYS) | {f"Q{i}" for i in range(1, 7)} | {
-    "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
-_INTEGER_CONTROLLER_KEYS = {"schedule_points"}
+#: The controller FMU's parameters (controller.CONTROLLER_PARAMETERS) a ``[controller]`` table
+#: may set: all but ``tracked_arm``, which is a top-level key of the scenario.
+_CONTROLLER_KEYS = set(MODEL_KEYS) | (set(CONTROLLER_PARAMETER_NAMES) - {"tracked_arm"})
+_INTEGER_CONTROLLER_KEYS = set(INTEGER_CONTROLLER_PARAMETERS) - {"tracked_arm"}
 #: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``
 #: (the enumeration is :data:`controller.modes.CONTROLLER_MODES`).
 MODES = MODE_VALUES
@@ -406,11 +409,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                                        _INTEGER_CONTROLLER_KEYS)
     mode = _mode(source, "controller.mode", settings.get("mode", DEFAULT_MODE))
     lead = _lead(source, "controller.lead", settings["lead"]) if "lead" in settings else None
-    if "max_substep" in plant_parameters and not (
-            0.0 < plant_parameters["max_substep"] <= MAX_SUBSTEP_LIMIT):
-        raise ScenarioError(source, "plant.max_substep",
-                            f"must satisfy 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s, got "
-                            f"{plant_parameters['max_substep']}")
+    if "max_substep" in plant_parameters:
+        try:
+            check_max_substep(plant_parameters["max_substep"])
+        except ParameterError as exc:
+            raise ScenarioError(source, "plant.max_substep", str(exc)) from None
     try:
         plant_p = _model_parameters(plant_parameters)
     except ParameterError as exc:

@@ -19,9 +19,8 @@ try:  # a host without numpy/scipy/control gets a clear message at instantiation
     # The gain design (at initialisation) needs python-control, which `controller` imports
     # only when a design runs: import it here so that a host without it is told at once.
     import control  # noqa: F401
-    from controller import (CONTROLLER_PARAMETER_NAMES, DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R,
-                            DEFAULT_SCHEDULE, NO_LIMIT, TrackingController,
-                            blas_limit_problem)
+    from controller import (CONTROLLER_PARAMETER_NAMES, CONTROLLER_PARAMETERS,
+                            TrackingController, blas_limit_problem)
     from controller.modes import DEFAULT_MODE, DYNAMIC, controller_mode_description, mode_valued
     from plant import STATE_NAMES, STATE_UNITS
     from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
@@ -101,39 +100,15 @@ class WAcrobotController(WAcrobotSlaveBase):
             self.declare(name, "input", unit, desc)
         for name, unit, desc in OUTPUTS:
             self.declare(name, "output", unit, desc)
-        self.declare_integer(
-            "tracked_arm", "parameter", "Tracked arm: 1 = first-arm angle theta2 (eq. 14 gives "
-            "the second arm), 2 = absolute second-arm angle theta3_abs (eq. 18 gives the first "
-            "arm)", start=1)
+        # controller.CONTROLLER_PARAMETERS, with the design model's physical parameters after
+        # tracked_arm (the declaration order is the value references).
+        tracked_arm, *weights_and_limits = CONTROLLER_PARAMETERS
+        self._declare_controller_parameter(tracked_arm)
         for p in PARAMETERS:
             self.declare(p.name, "parameter", p.unit, "Design model: "
                          + p.description[0].lower() + p.description[1:], start=p.default)
-        for i, (state, w) in enumerate(zip(STATE_NAMES, DEFAULT_Q), 1):
-            self.declare(f"Q{i}", "parameter", "1",
-                         f"LQR state weight on {state} (diagonal of Q, >= 0; SI units of "
-                         f"{state} assumed)", start=w)
-        for i, (inp, w) in enumerate(zip(("tau1", "tau2"), DEFAULT_R), 1):
-            self.declare(f"R{i}", "parameter", "1",
-                         f"LQR input weight on {inp} (diagonal of R, > 0; N.m assumed)", start=w)
-        lo1, hi1 = DEFAULT_SCHEDULE[1]
-        lo2, hi2 = DEFAULT_SCHEDULE[2]
-        auto = (f"; schedule_min = schedule_max = 0 with schedule_points > 1 (the default) "
-                f"selects the tracked arm's default range [{lo1:g}, {hi1:g}] rad (arm 1) or "
-                f"[{lo2:g}, {hi2:g}] rad (arm 2)")
-        self.declare("schedule_min", "parameter", "rad",
-                     "Lower end of the gain grid on the tracked angle" + auto, start=0.0)
-        self.declare("schedule_max", "parameter", "rad",
-                     "Upper end of the gain grid on the tracked angle" + auto, start=0.0)
-        self.declare_integer("schedule_points", "parameter",
-                             "Number of LQR design points on the uniform gain grid (1 = one "
-                             "fixed gain, needs schedule_min = schedule_max)",
-                             start=DEFAULT_POINTS)
-        self.declare("tau1_max", "parameter", "N.m",
-                     f"Wheel torque limit (saturation); {NO_LIMIT:g} or more = no limit",
-                     start=NO_LIMIT)
-        self.declare("tau2_max", "parameter", "N.m",
-                     f"Elbow torque limit (saturation); {NO_LIMIT:g} or more = no limit",
-                     start=NO_LIMIT)
+        for spec in weights_and_limits:
+            self._declare_controller_parameter(spec)
         # Declared last so that the value references of the older variables stay as they were.
         self.declare_boolean(
             "wheel_reaction", "parameter", "Design model: wheel-motor reaction (true = the first "
@@ -149,6 +124,12 @@ class WAcrobotController(WAcrobotSlaveBase):
         self._blas_problem_logged = False
 
     # -- parameters ----------------------------------------------------------------------------
+    def _declare_controller_parameter(self, spec):
+        if spec.kind == "Integer":
+            self.declare_integer(spec.name, "parameter", spec.description, start=spec.default)
+        else:
+            self.declare(spec.name, "parameter", spec.unit, spec.description, start=spec.default)
+
     def _parameter_key(self):
         return tuple(getattr(self, n) for n in
                      PARAMETER_NAMES + ("wheel_reaction",) + CONTROLLER_PARAMETER_NAMES)

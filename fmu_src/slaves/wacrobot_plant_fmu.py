@@ -11,7 +11,7 @@ from fmu_src.runtime.provenance import record_import_error
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.runtime.provenance)
     from plant import STATE_NAMES, STATE_UNITS
     from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETERS, TooManySubsteps,
-                       WAcrobotModel, WAcrobotParameters, advance)
+                       WAcrobotModel, WAcrobotParameters, advance, check_max_substep)
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -68,10 +68,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
 
     def initialize(self):
         params = self._parameters()
-        if not 0.0 < self.max_substep <= MAX_SUBSTEP_LIMIT:
-            raise ValueError(f"max_substep = {self.max_substep} s is out of range: it must "
-                             f"satisfy 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s (RK4 accuracy "
-                             "on the ~17 1/s open-loop mode)")
+        check_max_substep(self.max_substep)
         self._model = WAcrobotModel(params)
         self._x = tuple(getattr(self, f"{n}_start") for n in STATE_NAMES)
         self._publish()

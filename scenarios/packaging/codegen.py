@@ -26,14 +26,17 @@ from sympy.printing.precedence import PRECEDENCE
 
 import plant.equilibrium
 import plant.integrate
-from plant import PARAMETER_NAMES, STATE_NAMES, WAcrobotModel
+from plant import PARAMETER_NAMES, PARAMETERS, STATE_NAMES, WAcrobotModel
 from plant.backend import MathBackend
+from plant.integrate import MAX_SUBSTEP_RULE
+from plant.params import AT_MOST_MESSAGE, BOUND_MESSAGE, NOT_FINITE_MESSAGE
 
 __all__ = ["OUT_DIR", "generate", "write", "main"]
 
 OUT_DIR = Path(__file__).resolve().parents[2] / "fmu_src" / "native" / "generated"
 HEADER_NAME = "wacrobot_equations.h"
 SOURCE_NAME = "wacrobot_equations.c"
+CONTROLLER_HEADER_NAME = "wacrobot_controller_parameters.h"
 
 _P = tuple(sp.Symbol(f"p_{name}", real=True) for name in PARAMETER_NAMES)
 _X = tuple(sp.Symbol(name, real=True) for name in STATE_NAMES)
@@ -183,13 +186,23 @@ _HEADER = """{banner}#ifndef WACROBOT_EQUATIONS_H
  * u: the torques tau1, tau2 [N.m]
  * wheel_reaction: 0 = tau1 acts on the wheels only (the paper), 1 = the first arm gets -tau1. */
 
+#include <stddef.h>
+
 #define WAC_N_PARAMETERS 12
 #define WAC_N_STATES 6
 #define WAC_N_INPUTS 2
 {pindex}
+/* plant.PARAMETERS: initialisers of arrays of the names, units and defaults (Table 2). */
+{ptables}
 /* plant.integrate: longest RK4 substep accepted [s], most substeps per communication step. */
 #define WAC_MAX_SUBSTEP_LIMIT {max_substep_limit!r}
 #define WAC_MAX_SUBSTEPS {max_substeps}
+
+/* plant.ParameterSpec.check of every physical parameter, in table order, with its messages:
+ * 0 if all are valid, else -1 and the first problem in msg. */
+int wac_check_parameters(const double p[12], char *msg, size_t size);
+/* plant.check_max_substep: 0 if 0 < max_substep <= WAC_MAX_SUBSTEP_LIMIT, else -1 and msg. */
+int wac_check_max_substep(double max_substep, char *msg, size_t size);
 
 /* xdot = f(x, u) (plant.WAcrobotModel.derivatives). */
 void wac_derivatives(const double p[12], int wheel_reaction, const double x[6],
@@ -229,6 +242,8 @@ double wac_second_arm_slope(const double p[12], double theta3_abs);
 """
 
 _SOURCE_HEAD = """{banner}#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include "wacrobot_equations.h"
 
 /* np.clip(v, -1, 1) of plant/equilibrium.py */
@@ -333,9 +348,30 @@ def variables_header(model_identifier: str) -> str:
     return "\n".join(lines)
 
 
+def controller_parameters_header() -> str:
+    """``wacrobot_controller_parameters.h``: the defaults of controller.CONTROLLER_PARAMETERS
+    (weights) and of the schedule range per tracked arm, as array initialisers."""
+    from controller.parameters import CONTROLLER_PARAMETER_DEFAULTS
+    from controller.schedule import DEFAULT_SCHEDULE
+
+    q = [CONTROLLER_PARAMETER_DEFAULTS[f"Q{i}"] for i in range(1, 7)]
+    r = [CONTROLLER_PARAMETER_DEFAULTS[f"R{i}"] for i in range(1, 3)]
+    ranges = "{" + ", ".join(_c_initialiser(DEFAULT_SCHEDULE.get(arm, (0.0, 0.0)))
+                             for arm in (0, 1, 2)) + "}"
+    return "\n".join([
+        _BANNER.format(version=sp.__version__).rstrip("\n"),
+        "#ifndef WACROBOT_CONTROLLER_PARAMETERS_H", "#define WACROBOT_CONTROLLER_PARAMETERS_H", "",
+        "/* controller.CONTROLLER_PARAMETERS: defaults of Q1..Q6 and R1, R2. */",
+        f"#define WAC_CTRL_DEFAULT_Q_INIT {_c_initialiser(q)}",
+        f"#define WAC_CTRL_DEFAULT_R_INIT {_c_initialiser(r)}",
+        "/* controller.schedule.DEFAULT_SCHEDULE by tracked arm (index 0 unused). */",
+        f"#define WAC_CTRL_DEFAULT_RANGE_INIT {ranges}", "", "#endif", ""])
+
+
 def generate() -> dict:
     """Return {file name: text} of every generated file."""
     files = _equations()
+    files[CONTROLLER_HEADER_NAME] = controller_parameters_header()
     for name in SLAVES:
         files[f"{name}_variables.h"] = variables_header(name)
     return files
@@ -348,6 +384,7 @@ def _equations() -> dict:
     pindex = "".join(f"#define WAC_P_{n} {i}\n" for i, n in enumerate(PARAMETER_NAMES))
     header = _HEADER.format(banner=banner, pnames=" ".join(PARAMETER_NAMES),
                             xnames=" ".join(STATE_NAMES), pindex=pindex,
+                            ptables=_parameter_tables(),
                             max_substep_limit=plant.integrate.MAX_SUBSTEP_LIMIT,
                             max_substeps=plant.integrate.MAX_SUBSTEPS)
     src = [_SOURCE_HEAD.format(banner=banner)]
@@ -404,8 +441,60 @@ def _equations() -> dict:
                   "    for (int i = 0; i < 5; i++)",
                   "        eq[i] = eq_out[i];",
                   "    return 0;", "}", ""]
-    src.append("\n".join(lines))
+    src.append("\n".join(lines + _parameter_checks()))
     return {HEADER_NAME: header, SOURCE_NAME: "".join(src).rstrip("\n") + "\n"}
+
+
+def _c_initialiser(values) -> str:
+    return "{" + ", ".join(_c_string(v) if isinstance(v, str) else repr(float(v))
+                           for v in values) + "}"
+
+
+def _parameter_tables() -> str:
+    """``#define``s of initialisers from plant.PARAMETERS (names, units, defaults)."""
+    return "\n".join([
+        f"#define WAC_PARAMETER_NAMES_INIT {_c_initialiser(p.name for p in PARAMETERS)}",
+        f"#define WAC_PARAMETER_UNITS_INIT {_c_initialiser(p.unit for p in PARAMETERS)}",
+        f"#define WAC_PARAMETER_DEFAULTS_INIT {_c_initialiser(p.default for p in PARAMETERS)}"])
+
+
+def _printf(template: str, **fields) -> str:
+    """A C string literal of a plant message template: ``fields`` fill it (a number becomes a
+    printf conversion by passing its conversion, e.g. ``value="%.17g"``)."""
+    return _c_string(template.format(**fields))
+
+
+def _parameter_checks() -> list:
+    """C of wac_check_parameters and wac_check_max_substep, from plant's tables and messages."""
+    lines = ["static int wac_refuse(char *msg, size_t size, const char *fmt, ...)", "{",
+             "    if (msg && size) {", "        va_list ap;", "        va_start(ap, fmt);",
+             "        vsnprintf(msg, size, fmt, ap);", "        va_end(ap);", "    }",
+             "    return -1;", "}", "",
+             "/* plant.ParameterSpec.check for each of plant.PARAMETERS */",
+             "int wac_check_parameters(const double p[12], char *msg, size_t size)", "{"]
+    for spec in PARAMETERS:
+        v = f"p[WAC_P_{spec.name}]"
+        lines.append(f"    if (!isfinite({v}))")
+        lines.append(f"        return wac_refuse(msg, size, "
+                     f"{_printf(NOT_FINITE_MESSAGE, name=spec.name, value='%g')}, {v});")
+        bad = f"{v} < 0.0" if spec.zero_allowed else f"!({v} > 0.0)"
+        bound = _printf(BOUND_MESSAGE, name=spec.name, value="%.17g", unit=spec.unit,
+                        bound=spec.lower_bound)
+        lines += [f"    if ({bad})", f"        return wac_refuse(msg, size, {bound}, {v});"]
+        if spec.at_most is not None:
+            other = f"p[WAC_P_{spec.at_most}]"
+            text = _printf(AT_MOST_MESSAGE, name=spec.name, value="%.17g", unit=spec.unit,
+                           other=spec.at_most, limit="%.17g")
+            lines += [f"    if ({v} > {other})",
+                      f"        return wac_refuse(msg, size, {text}, {v}, {other});"]
+    rule = _printf(MAX_SUBSTEP_RULE, value="%g", limit=plant.integrate.MAX_SUBSTEP_LIMIT)
+    return lines + [
+        "    return 0;", "}", "",
+        "/* plant.check_max_substep */",
+        "int wac_check_max_substep(double max_substep, char *msg, size_t size)", "{",
+        "    if (!(max_substep > 0.0 && max_substep <= WAC_MAX_SUBSTEP_LIMIT))",
+        f"        return wac_refuse(msg, size, {rule}, max_substep);",
+        "    return 0;", "}", ""]
 
 
 def _scalar(signature, exprs, unpacks, doc):

@@ -182,6 +182,8 @@ def model_sources(name: str, model_files=None, fmi_version: int = 2) -> list:
     text = "".join(p.read_text(encoding="utf-8") for p in model_files)
     if "wacrobot_equations.h" in text:
         files += [generated / codegen.HEADER_NAME, generated / codegen.SOURCE_NAME]
+    if codegen.CONTROLLER_HEADER_NAME in text:
+        files.append(generated / codegen.CONTROLLER_HEADER_NAME)
     names = [p.name for p in files]
     duplicates = {n for n in names if names.count(n) > 1}
     if duplicates:

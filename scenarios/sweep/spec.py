@@ -237,7 +237,7 @@ def apply_values(data: dict, values: dict) -> dict:
 def base_value(scenario: Scenario, dotted: str):
     """The value a scenario uses for a dotted key (its file's value or the default), or None."""
     from plant import DEFAULT_MAX_SUBSTEP, STATE_NAMES
-    from controller import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R
+    from controller.parameters import CONTROLLER_PARAMETER_DEFAULTS
 
     if dotted in _NO_BASE:
         return None
@@ -256,12 +256,8 @@ def base_value(scenario: Scenario, dotted: str):
         p = scenario.controller_parameters
         if name in p:
             return p[name]
-        if name[:1] in "QR" and name[1:].isdigit():
-            table = DEFAULT_Q if name[0] == "Q" else DEFAULT_R
-            i = int(name[1:]) - 1
-            return table[i] if 0 <= i < len(table) else None
-        if name == "schedule_points":
-            return DEFAULT_POINTS
+        if name in CONTROLLER_PARAMETER_DEFAULTS:   # the controller FMU's own default
+            return CONTROLLER_PARAMETER_DEFAULTS[name]
         return getattr(scenario.design_params(), name, None)
     return None
 

@@ -22,24 +22,21 @@
 #include <string.h>
 
 #include "care.h"
+#include "wacrobot_controller_parameters.h"
 #include "wacrobot_equations.h"
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
 #endif
 
-static const char *const PARAMETER_NAMES[WAC_CTRL_NPARAM] = {
-    "m1", "m2", "m3", "l1", "l2", "l3", "lc2", "lc3", "I1", "I2", "I3", "g"};
-static const char *const PARAMETER_UNITS[WAC_CTRL_NPARAM] = {
-    "kg", "kg", "kg", "m", "m", "m", "m", "m", "kg.m2", "kg.m2", "kg.m2", "m/s2"};
-
-/* Table 2 of the paper (plant.WAcrobotParameters defaults). */
-static const double TABLE2[WAC_CTRL_NPARAM] = {
-    1.22, 0.28, 0.72, 0.05, 0.15, 0.45, 0.075, 0.225, 1.53e-3, 5.98e-4, 1.3138e-2, 9.81};
-static const double DEFAULT_Q[6] = {10.0, 100.0, 100.0, 0.0, 0.0, 0.0};
-static const double DEFAULT_R[2] = {0.1, 0.1};
-/* controller.schedule.DEFAULT_SCHEDULE per tracked arm */
-static const double DEFAULT_RANGE[3][2] = {{0.0, 0.0}, {-1.2, 1.2}, {-0.8, 0.8}};
+/* plant.PARAMETERS (names, Table 2 defaults) and controller.CONTROLLER_PARAMETERS (weights,
+ * schedule ranges), generated into wacrobot_equations.h and WAcrobotController_variables.h. */
+static const char *const PARAMETER_NAMES[WAC_CTRL_NPARAM] = WAC_PARAMETER_NAMES_INIT;
+static const double TABLE2[WAC_CTRL_NPARAM] = WAC_PARAMETER_DEFAULTS_INIT;
+static const double DEFAULT_Q[6] = WAC_CTRL_DEFAULT_Q_INIT;
+static const double DEFAULT_R[2] = WAC_CTRL_DEFAULT_R_INIT;
+/* per tracked arm (index 1, 2) */
+static const double DEFAULT_RANGE[3][2] = WAC_CTRL_DEFAULT_RANGE_INIT;
 static const char *const TRACKED_NAME[3] = {"", "theta2", "theta3_abs"};
 
 const char *wac_ctrl_parameter_name(int i)
@@ -112,29 +109,10 @@ void wac_ctrl_release(wac_ctrl *ctrl)
 
 /* ---- validation (messages as the pythonfmu controller's) ----------------------------------- */
 
+/* The design model's parameters: the generated plant.ParameterSpec checks. */
 static wac_ctrl_status check_design_model(const double *d, char *msg, size_t size)
 {
-    for (int i = 0; i < WAC_CTRL_NPARAM; ++i) {
-        double v = d[i];
-        if (!isfinite(v)) {
-            say(msg, size, "parameter %s = %g is not finite", PARAMETER_NAMES[i], v);
-            return WAC_CTRL_INVALID_PARAMETER;
-        }
-        if (i == WAC_P_g ? v < 0.0 : !(v > 0.0)) {
-            say(msg, size, "parameter %s = %.15g %s must be %s", PARAMETER_NAMES[i], v,
-                PARAMETER_UNITS[i], i == WAC_P_g ? ">= 0" : "positive");
-            return WAC_CTRL_INVALID_PARAMETER;
-        }
-    }
-    if (d[WAC_P_lc2] > d[WAC_P_l2]) {
-        say(msg, size, "parameter lc2 = %.15g m must not exceed l2 = %.15g m", d[WAC_P_lc2], d[WAC_P_l2]);
-        return WAC_CTRL_INVALID_PARAMETER;
-    }
-    if (d[WAC_P_lc3] > d[WAC_P_l3]) {
-        say(msg, size, "parameter lc3 = %.15g m must not exceed l3 = %.15g m", d[WAC_P_lc3], d[WAC_P_l3]);
-        return WAC_CTRL_INVALID_PARAMETER;
-    }
-    return WAC_CTRL_OK;
+    return wac_check_parameters(d, msg, size) == 0 ? WAC_CTRL_OK : WAC_CTRL_INVALID_PARAMETER;
 }
 
 static wac_ctrl_status torque_limit(const char *name, double value, double *limit,

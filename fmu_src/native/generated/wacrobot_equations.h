@@ -9,6 +9,8 @@
  * u: the torques tau1, tau2 [N.m]
  * wheel_reaction: 0 = tau1 acts on the wheels only (the paper), 1 = the first arm gets -tau1. */
 
+#include <stddef.h>
+
 #define WAC_N_PARAMETERS 12
 #define WAC_N_STATES 6
 #define WAC_N_INPUTS 2
@@ -25,9 +27,19 @@
 #define WAC_P_I3 10
 #define WAC_P_g 11
 
+/* plant.PARAMETERS: initialisers of arrays of the names, units and defaults (Table 2). */
+#define WAC_PARAMETER_NAMES_INIT {"m1", "m2", "m3", "l1", "l2", "l3", "lc2", "lc3", "I1", "I2", "I3", "g"}
+#define WAC_PARAMETER_UNITS_INIT {"kg", "kg", "kg", "m", "m", "m", "m", "m", "kg.m2", "kg.m2", "kg.m2", "m/s2"}
+#define WAC_PARAMETER_DEFAULTS_INIT {1.22, 0.28, 0.72, 0.05, 0.15, 0.45, 0.075, 0.225, 0.00153, 0.000598, 0.013138, 9.81}
 /* plant.integrate: longest RK4 substep accepted [s], most substeps per communication step. */
 #define WAC_MAX_SUBSTEP_LIMIT 0.01
 #define WAC_MAX_SUBSTEPS 100000
+
+/* plant.ParameterSpec.check of every physical parameter, in table order, with its messages:
+ * 0 if all are valid, else -1 and the first problem in msg. */
+int wac_check_parameters(const double p[12], char *msg, size_t size);
+/* plant.check_max_substep: 0 if 0 < max_substep <= WAC_MAX_SUBSTEP_LIMIT, else -1 and msg. */
+int wac_check_max_substep(double max_substep, char *msg, size_t size);
 
 /* xdot = f(x, u) (plant.WAcrobotModel.derivatives). */
 void wac_derivatives(const double p[12], int wheel_reaction, const double x[6],

@@ -16,12 +16,8 @@
 #include "wacrobot_equations.h"
 #include "wacrobot_guid.h"
 
-#define MAX_SUBSTEP_LIMIT WAC_MAX_SUBSTEP_LIMIT
-
 static const unsigned PARAM_VR[WAC_N_PARAMETERS] = {
     VR_m1, VR_m2, VR_m3, VR_l1, VR_l2, VR_l3, VR_lc2, VR_lc3, VR_I1, VR_I2, VR_I3, VR_g};
-static const char *const PARAM_UNIT[WAC_N_PARAMETERS] = {
-    "kg", "kg", "kg", "m", "m", "m", "m", "m", "kg.m2", "kg.m2", "kg.m2", "m/s2"};
 static const unsigned STATE_VR[WAC_N_STATES] = {
     VR_theta1, VR_theta2, VR_theta3, VR_omega1, VR_omega2, VR_omega3};
 static const unsigned START_VR[WAC_N_STATES] = {
@@ -39,31 +35,17 @@ typedef struct {
 
 static PlantData *plant(WacInstance *inst) { return (PlantData *)wac_data(inst); }
 
-/* plant.WAcrobotParameters validation: the message names the parameter (and its value). */
+/* plant.WAcrobotParameters and plant.check_max_substep: the generated checks (codegen, from
+ * plant.PARAMETERS and the plant's messages); the message names the parameter and its value. */
 static WacStatus check_parameters(WacInstance *inst, int report)
 {
     const double *r = wac_real(inst);
+    double p[WAC_N_PARAMETERS];
     char msg[256] = "";
-    for (int i = 0; i < WAC_N_PARAMETERS && !msg[0]; i++) {
-        const double v = r[PARAM_VR[i]];
-        const char *name = wac_variables[PARAM_VR[i]].name;
-        if (!isfinite(v))
-            snprintf(msg, sizeof msg, "parameter %s = %g is not finite", name, v);
-        else if (PARAM_VR[i] == VR_g ? v < 0.0 : v <= 0.0)
-            snprintf(msg, sizeof msg, "parameter %s = %.17g %s must be %s", name, v,
-                     PARAM_UNIT[i], PARAM_VR[i] == VR_g ? ">= 0" : "positive");
-    }
-    if (!msg[0] && r[VR_lc2] > r[VR_l2])
-        snprintf(msg, sizeof msg, "parameter lc2 = %.17g m must not exceed l2 = %.17g m",
-                 r[VR_lc2], r[VR_l2]);
-    if (!msg[0] && r[VR_lc3] > r[VR_l3])
-        snprintf(msg, sizeof msg, "parameter lc3 = %.17g m must not exceed l3 = %.17g m",
-                 r[VR_lc3], r[VR_l3]);
-    if (!msg[0] && !(r[VR_max_substep] > 0.0 && r[VR_max_substep] <= MAX_SUBSTEP_LIMIT))
-        snprintf(msg, sizeof msg, "max_substep = %g s is out of range: it must satisfy "
-                 "0 < max_substep <= %g s (RK4 accuracy on the ~17 1/s open-loop mode)",
-                 r[VR_max_substep], MAX_SUBSTEP_LIMIT);
-    if (!msg[0])
+    for (int i = 0; i < WAC_N_PARAMETERS; i++)
+        p[i] = r[PARAM_VR[i]];
+    if (wac_check_parameters(p, msg, sizeof msg) == 0
+            && wac_check_max_substep(r[VR_max_substep], msg, sizeof msg) == 0)
         return WAC_OK;
     if (report)
         wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst), msg);
