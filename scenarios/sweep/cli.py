@@ -141,7 +141,7 @@ def _sweep_path(text) -> Path:
     path = Path(text)
     if path.suffix == ".toml" or path.exists():
         return path
-    shipped = Path(str(resources.files("scenarios").joinpath("sweeps", f"{text}.toml")))
+    shipped = Path(str(resources.files("scenarios").joinpath("sweep_files", f"{text}.toml")))
     return shipped if shipped.is_file() else path
 
 
