@@ -42,16 +42,18 @@ module only poses the inversion.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_bvp
 
 from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
                    equilibrium_second_arm, linearize_equilibrium)
 
 from .reference import TRACKED_ARMS, check_tracked_arm
 from .trajectory import LSPB
+from plant.errors import WAcrobotError
 
 __all__ = ["MotionPlan", "PlanError", "plan_motion", "zero_dynamics_rate", "transmission_zeros",
            "default_lead", "LEAD_TIME_CONSTANTS", "PLAN_COLUMNS", "PLAN_UNITS"]
@@ -68,7 +70,7 @@ PLAN_COLUMNS = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "ome
 PLAN_UNITS = ("rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "N.m", "N.m")
 
 
-class PlanError(ValueError):
+class PlanError(WAcrobotError, ValueError):
     """No dynamically feasible plan for the task; the message says why."""
 
 
@@ -236,8 +238,8 @@ class MotionPlan:
     post: float
     zero_rate: float
     boundary_residual: float = 0.0
-    _spline: object = field(default=None, repr=False)
-    _inversion: object = field(default=None, repr=False)
+    _spline: Callable | None = field(default=None, repr=False)
+    _inversion: Any = field(default=None, repr=False)   # the _Inversion, always given
 
     @property
     def untracked_name(self) -> str:
@@ -291,7 +293,7 @@ class MotionPlan:
         out = np.empty((len(t), 6))
         for k in range(len(t)):
             state = [cols[n][k] for n in PLAN_COLUMNS[:6]]
-            f = model.derivatives(*state, cols["tau1_ff"][k], cols["tau2_ff"][k])
+            f = model.state_derivative(state, (cols["tau1_ff"][k], cols["tau2_ff"][k]))
             own = [(ahead[n][k] - behind[n][k]) / (2 * h) for n in PLAN_COLUMNS[:6]]
             out[k] = np.subtract(f, own)
         return out
@@ -441,6 +443,8 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
         slope = ((_rest_internal(tracked_arm, s + ds, params) - _rest_internal(
             tracked_arm, s, params)) / ds) if ds else 0.0
         guess[2 * i + 1] = slope * sd
+    from scipy.integrate import solve_bvp  # only the dynamic mode plans: not at import
+
     try:
         sol = solve_bvp(fun, bc, tau, guess, fun_jac=fun_jac, tol=tol, max_nodes=5000)
     except PlanError:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
 from plant import (InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters,
@@ -140,6 +139,10 @@ def design_lqr(model: WAcrobotModel, tracked_arm: int, sigma: float, Q, R):
     if not margin > STABILISABILITY_TOL:
         raise ValueError(f"the linearisation at {name} = {sigma:.6g} rad is not stabilisable "
                          f"(PBH margin {margin:.3g} <= {STABILISABILITY_TOL:g})")
+    # python-control (with scipy.signal, ~1 s to import) only where a design needs it: a run
+    # with the native FMUs designs in C and never imports it.
+    import control
+
     try:
         K, _, poles = control.lqr(A, B, Q, R)
     except Exception as exc:   # python-control/slycot raise several types
@@ -254,7 +257,7 @@ class GainSchedule:
         # float tuples, so the per-step evaluation is a few multiply-adds on floats.
         flat = [tuple(float(v) for v in k.ravel()) for k in self.gains]
         if len(flat) == 1:
-            self._base, self._delta = flat, [(0.0,) * 12]
+            self._base, self._delta = flat, [(0.0,) * len(flat[0])]
             self._inv_spacing, self._intervals = 0.0, 1
         else:
             self._base = flat[:-1]

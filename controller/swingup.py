@@ -10,7 +10,8 @@ The method (docs/controller.md, "The swing-up mode"):
    the rest; the wheel stays within ``x_max`` of its target. The cost is the torque effort plus
    a little rate and torque-change smoothing. The dynamics are ``plant``'s own functions
    (:meth:`plant.WAcrobotModel.derivatives` inside :func:`plant.integrate.rk4_step`) evaluated
-   on casadi symbols: the physics is written once.
+   on casadi symbols through a casadi :class:`plant.backend.MathBackend`: the physics is
+   written once.
 2. **Time-varying LQR** along the plan, at the communication step: the plan is replayed on
    the design model at 1 ms with the zero-order hold the plant sees (so the planned states and
    torques are exactly consistent with the sampled dynamics), linearised step by step
@@ -30,13 +31,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from unittest import mock
 
 import numpy as np
 
-import plant.dynamics
 import plant.integrate
 from plant import STATE_NAMES, WAcrobotModel, WAcrobotParameters
+from plant.backend import MathBackend
 
 __all__ = ["SwingUpPlan", "SwingUpError", "plan_swingup", "GAIN_COLUMNS", "GAIN_UNITS",
            "CATCH_ENTER", "CATCH_LEAVE", "catch_update", "wrap_angle",
@@ -165,19 +165,22 @@ def _casadi_functions(params: WAcrobotParameters, step: float, h_sub: float):
 
     key = (repr(params), step, h_sub)
     if key not in _functions:
-        with mock.patch.object(plant.dynamics, "cos", ca.cos), \
-                mock.patch.object(plant.dynamics, "sin", ca.sin):
-            model = WAcrobotModel(params)
-            x = ca.SX.sym("x", 6)
-            u = ca.SX.sym("u", 2)
+        backend = MathBackend(sin=ca.sin, cos=ca.cos, arcsin=ca.asin, sqrt=ca.sqrt,
+                              maximum=ca.fmax, clip=lambda v, lo, hi: ca.fmin(ca.fmax(v, lo), hi))
+        model = WAcrobotModel(params)
+        x = ca.SX.sym("x", 6)
+        u = ca.SX.sym("u", 2)
 
-            def rk4(h):
-                nxt = plant.integrate.rk4_step(model.derivatives, tuple(x[i] for i in range(6)),
-                                               u[0], u[1], h)
-                return ca.vertcat(*nxt)
+        def derivatives(*args):
+            return model.derivatives(*args, m=backend)
 
-            step_map = rk4(step)
-            sub_map = rk4(h_sub)
+        def rk4(h):
+            nxt = plant.integrate.rk4_step(derivatives, tuple(x[i] for i in range(6)), u[0],
+                                           u[1], h)
+            return ca.vertcat(*nxt)
+
+        step_map = rk4(step)
+        sub_map = rk4(h_sub)
         f_step = ca.Function("f_step", [x, u], [step_map])
         f_jac = ca.Function("f_jac", [x, u], [ca.jacobian(step_map, x), ca.jacobian(step_map, u)])
         f_sub = ca.Function("f_sub", [x, u], [sub_map])

@@ -10,14 +10,23 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
+
+from .errors import WAcrobotError
 
 __all__ = ["WAcrobotParameters", "ParameterError", "ParameterSpec", "PARAMETERS",
            "PARAMETER_NAMES", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "PARAMETER_DEFAULTS"]
 
 
-class ParameterError(ValueError):
+class ParameterError(WAcrobotError, ValueError):
     """A physical parameter is out of its valid range; the message names it and its value."""
+
+
+#: The messages of :meth:`ParameterSpec.check`, written once: ``codegen`` turns them into the
+#: printf formats of the native FMUs' checks (``{value}`` and ``{limit}`` become numbers).
+NOT_FINITE_MESSAGE = "parameter {name} = {value} is not finite"
+BOUND_MESSAGE = "parameter {name} = {value} {unit} must be {bound}"
+AT_MOST_MESSAGE = "parameter {name} = {value} {unit} must not exceed {other} = {limit} {unit}"
 
 
 class ParameterSpec(NamedTuple):
@@ -53,15 +62,20 @@ class ParameterSpec(NamedTuple):
             raise ParameterError(f"parameter {self.name} must be a number, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
-            raise ParameterError(f"parameter {self.name} = {value} is not finite")
-        if self.zero_allowed and value < 0.0:
-            raise ParameterError(f"parameter {self.name} = {value} {self.unit} must be >= 0")
-        if not self.zero_allowed and value <= 0.0:
-            raise ParameterError(f"parameter {self.name} = {value} {self.unit} must be positive")
+            raise ParameterError(NOT_FINITE_MESSAGE.format(name=self.name, value=value))
+        if value < 0.0 or (value == 0.0 and not self.zero_allowed):
+            raise ParameterError(BOUND_MESSAGE.format(name=self.name, value=value, unit=self.unit,
+                                                      bound=self.lower_bound))
         if self.at_most is not None and value > values[self.at_most]:
-            raise ParameterError(f"parameter {self.name} = {value} {self.unit} must not exceed "
-                                 f"{self.at_most} = {values[self.at_most]} {self.unit}")
+            raise ParameterError(AT_MOST_MESSAGE.format(
+                name=self.name, value=value, unit=self.unit, other=self.at_most,
+                limit=values[self.at_most]))
         return value
+
+    @property
+    def lower_bound(self) -> str:
+        """The lower bound in words, as the messages say it: ``">= 0"`` or ``"positive"``."""
+        return ">= 0" if self.zero_allowed else "positive"
 
     @property
     def bounds(self) -> str:
@@ -107,6 +121,13 @@ class _ParametersMethods:
     """Validation and helpers of :class:`WAcrobotParameters` (its fields come from the table)."""
 
     __slots__ = ()
+    wheel_reaction: bool
+
+    if TYPE_CHECKING:
+        # The fields are made from PARAMETERS below; for the type checker every one is a float.
+        def __init__(self, **values: float | bool) -> None: ...
+
+        def __getattr__(self, name: str) -> float: ...
 
     def __post_init__(self):
         checked: dict = {}
@@ -116,7 +137,7 @@ class _ParametersMethods:
         object.__setattr__(self, "wheel_reaction", bool(self.wheel_reaction))
 
     @classmethod
-    def from_values(cls, values) -> "WAcrobotParameters":
+    def from_values(cls, values) -> WAcrobotParameters:
         """The model of a set of FMU variable values: the one builder for both FMUs and scenarios.
 
         Parameters
@@ -138,7 +159,7 @@ class _ParametersMethods:
                        if hasattr(values, n)}
         return cls(**present)
 
-    def replace(self, **changes) -> "WAcrobotParameters":
+    def replace(self, **changes) -> WAcrobotParameters:
         """A copy with some values changed (validated again).
 
         Raises
@@ -151,7 +172,7 @@ class _ParametersMethods:
             raise ParameterError(
                 f"unknown parameter(s) {sorted(unknown)}; known: {', '.join(PARAMETER_NAMES)}"
                 ", wheel_reaction")
-        return dataclasses.replace(self, **changes)
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
     def as_dict(self) -> dict:
         """The physical parameters (not the actuation option) as a name -> value dict."""
@@ -178,9 +199,12 @@ def _docstring() -> str:
     return "\n".join(lines)
 
 
-WAcrobotParameters = dataclasses.make_dataclass(
-    "WAcrobotParameters",
-    [(p.name, float, p.default) for p in PARAMETERS] + [("wheel_reaction", bool, False)],
-    bases=(_ParametersMethods,), frozen=True)
-WAcrobotParameters.__module__ = __name__   # for pickling and the docs
-WAcrobotParameters.__doc__ = _docstring()
+if TYPE_CHECKING:
+    WAcrobotParameters = _ParametersMethods
+else:
+    WAcrobotParameters = dataclasses.make_dataclass(
+        "WAcrobotParameters",
+        [(p.name, float, p.default) for p in PARAMETERS] + [("wheel_reaction", bool, False)],
+        bases=(_ParametersMethods,), frozen=True)
+    WAcrobotParameters.__module__ = __name__   # for pickling and the docs
+    WAcrobotParameters.__doc__ = _docstring()

@@ -14,21 +14,37 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from datetime import UTC
 from pathlib import Path
 
 import numpy as np
 
+from controller.modes import mode_named
+
+from .dynamic import (
+    output_columns,
+    plan_input_columns,
+    plan_metrics,
+    plan_table,
+    prepare,
+)
 from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
 from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
-from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
-                      write_metrics)
-from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_run_folder, write_text_atomic)
-from .dynamic import (PLAN_COLUMNS, output_columns, plan_input_columns, plan_metrics, plan_table,
-                      prepare)
+from .results import RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics, write_metrics
+from .run_output import (
+    EXIT_INTERRUPTED,
+    InterruptFlag,
+    OutputError,
+    OutputLock,
+    StagedFolder,
+    prepare_run_folder,
+    run_rules,
+    write_text_atomic,
+)
 from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
 
-__all__ = ["ensure_fmus", "scenario_master", "run_scenario_fmu", "run_and_save", "main_run",
+__all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
+           "run_and_save", "main_run",
            "PLANT", "CONTROLLER", "DEFAULT_OUT", "DEFAULT_FMU_DIR"]
 
 PLANT, CONTROLLER = "WAcrobotPlant", "WAcrobotController"
@@ -102,6 +118,12 @@ def result_columns(scenario) -> tuple:
     return RESULT_COLUMNS + plan_input_columns(scenario) + output_columns(scenario)
 
 
+def recorded_signals(scenario) -> list:
+    """``(column, "instance.variable")`` of every recorded column after ``time``: what the
+    master records and what the closed-loop FMU outputs (one home for both)."""
+    return [(col, RECORD.get(col, f"controller.{col}")) for col in result_columns(scenario)[1:]]
+
+
 def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     """The :class:`Master` of ``scenario``: controller then plant (the Gauss-Seidel order).
 
@@ -113,10 +135,9 @@ def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     step = step or scenario.step
     fmus = [FMUSpec("controller", str(fmu_paths[CONTROLLER]), scenario.controller_start_values()),
             FMUSpec("plant", str(fmu_paths[PLANT]), scenario.plant_start_values())]
-    columns = result_columns(scenario)
-    record = [(col, RECORD.get(col, f"controller.{col}")) for col in columns[1:]]
     external = REFERENCE_INPUTS + plan_input_columns(scenario)
-    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external], record,
+    return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external],
+                  recorded_signals(scenario),
                   step_size=step, start_time=scenario.start_time, stop_time=scenario.stop_time,
                   coupling=coupling, stable_step_limit=known_step_limit(scenario, coupling))
 
@@ -132,14 +153,17 @@ def reference_table(scenario, step=None) -> np.ndarray:
 
 
 def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, progress=None,
-                     chunk=1000):
+                     chunk=1000, keep_instances=False):
     """Run ``scenario`` through the FMUs; returns the :class:`scenarios.engine.master.RunResult`.
 
     In the dynamic mode the run starts at the plan's start (see :func:`scenarios.dynamic.prepare`).
+    ``keep_instances``: reuse reset FMU instances between runs in this process (a sweep; see
+    :meth:`scenarios.engine.master.Master.run`).
     """
     s, _ = prepare(scenario.with_overrides(step=step, coupling=coupling))
     master = scenario_master(s, fmu_paths)
-    return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk)
+    return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk,
+                      keep_instances=keep_instances)
 
 
 # -- one scenario to its folder -----------------------------------------------------------------
@@ -214,26 +238,10 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
         for warning in w:
             print(f"warning: {s.name}: {warning.message}", file=sys.stderr)
         plan_info = None if plan is None else plan_metrics(s, plan, original_start)
-        _write_log(staged.file("run.log"), s, result, plan_info)
-        if result.ok:
-            status, message = "ok", None
-        else:
-            status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
-            message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
-                       f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
-                       f"keeps the {len(result.data)} rows produced: {result.error}")
-        metrics = compute_metrics(s, result.columns, result.data, result.wall_time,
-                                  status=status, message=message, coupling=result.coupling,
-                                  step=result.step_size)
+        log = log_lines(s, result, plan_info)
+        staged.file("run.log").write_text("\n".join(log) + "\n", encoding="utf-8")
+        metrics = run_metrics(s, result, fmu_paths, plan_info)
         metrics["rows"] = writer.rows
-        metrics["mode"] = s.mode
-        if plan_info is not None:
-            metrics["plan"] = plan_info
-        if output_columns(s) and len(result.data):   # the swing-up: catch, settle, success
-            from .swingup import swingup_metrics
-            metrics["swing_up"] = swingup_metrics(s, result.columns, result.data)
-        metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
-        metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
         write_metrics(staged.file("metrics.json"), metrics)
         stage.note(f"{result.steps} steps in {result.wall_time:.2f} s of simulation "
                    f"({metrics['real_time_factor']:.1f}x real time)")
@@ -242,7 +250,7 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
             stage.note(f"max |x err| {e['x']['max']:.4g} m, max |{s.arm_name} err| "
                        f"{e[s.arm_name]['max']:.4g} rad")
     if rows_out is not None:
-        rows_out.update(scenario=s, columns=result.columns, data=result.data)
+        rows_out.update(scenario=s, columns=result.columns, data=result.data, log=log)
     if len(result.data) > 1 and not stopped():
         if figures:
             from .figures import FIGURE_NAMES, scenario_figures
@@ -265,7 +273,35 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
     return metrics
 
 
-def _write_log(path, scenario, result, plan_info=None):
+def run_metrics(scenario, result, fmu_paths, plan_info=None) -> dict:
+    """What ``metrics.json`` holds after the simulation of ``scenario`` (as run: prepared)
+    gave ``result`` (a :class:`scenarios.engine.master.RunResult`); figures, animation and
+    stage times are added when they are made."""
+    if result.ok:
+        status, message = "ok", None
+    else:
+        status = "interrupted" if isinstance(result.error, RunInterrupted) else "failed"
+        message = (f"run {'interrupted' if status == 'interrupted' else 'stopped'} at "
+                   f"t = {result.error.time:.6g} s after {result.steps} steps; result.csv "
+                   f"keeps the {len(result.data)} rows produced: {result.error}")
+    metrics = compute_metrics(scenario, result.columns, result.data, result.wall_time,
+                              status=status, message=message, coupling=result.coupling,
+                              step=result.step_size)
+    metrics["rows"] = len(result.data)
+    metrics["mode"] = scenario.mode
+    if plan_info is not None:
+        metrics["plan"] = plan_info
+    if output_columns(scenario) and len(result.data):   # the swing-up: catch, settle, success
+        from .swingup import swingup_metrics
+        metrics["swing_up"] = swingup_metrics(scenario, result.columns, result.data)
+    metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
+    metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
+    return metrics
+
+
+def log_lines(scenario, result, plan_info=None) -> list:
+    """The lines of ``run.log``: the settings, the start values applied, every FMU message
+    and the failure, if any."""
     lines = [f"scenario {scenario.name} ({scenario.source})",
              f"controller mode {scenario.mode}",
              f"coupling {result.coupling}, step {result.step_size:g} s, "
@@ -278,7 +314,7 @@ def _write_log(path, scenario, result, plan_info=None):
     lines += [str(r) for r in result.log]
     if result.error is not None:
         lines.append(f"FAILED: {result.error}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return lines
 
 
 # -- the command ----------------------------------------------------------------------------------
@@ -316,6 +352,14 @@ def main_run(args) -> int:
         scenarios = [load_scenario(n) for n in names]
         scenarios = [s.with_overrides(step=args.step, coupling=args.coupling, mode=args.mode,
                                       lead=args.lead) for s in scenarios]
+        if args.lead is not None:
+            ignoring = [s for s in scenarios if not mode_named(s.mode).plays_plan]
+            if ignoring:
+                raise ScenarioError(ignoring[0].source, "controller.lead",
+                                    f"--lead {args.lead:g} s is the pre-actuation of a planned "
+                                    f"motion, but {ignoring[0].name} runs in mode "
+                                    f"{ignoring[0].mode}, which plays no plan: add --mode "
+                                    "dynamic or drop --lead")
         for s in scenarios:   # a dynamic task without a feasible plan is refused before any run
             prepare(s)
         seen = {}
@@ -332,11 +376,16 @@ def main_run(args) -> int:
     from .progress import RunProgress
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
+    fmi_version = getattr(args, "fmi_version", None)
+    if fmi_version is not None and not getattr(args, "native", False):
+        print("error: --fmi-version chooses the FMI version of the native FMUs: use it with "
+              "--native (the pythonfmu FMUs are FMI 2.0 only)", file=sys.stderr)
+        return 2
     try:
         if getattr(args, "native", False):
-            from scenarios.packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
-            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
-                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
+            from scenarios.packaging.native import ensure_native_fmus
+            fmu_paths = ensure_native_fmus(args.fmu_dir, names=(PLANT, CONTROLLER),
+                                           quiet=args.quiet, fmi_version=fmi_version or 2)
         else:
             fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
     except OutputError as exc:
@@ -347,72 +396,112 @@ def main_run(args) -> int:
         return 1
     try:
         for name, path in fmu_paths.items():
-            check_fmu(path, name, native=getattr(args, "native", False))
-        out = prepare_run_folder(args.out)
+            check_fmu(path, name, native=getattr(args, "native", False),
+                      fmi_version=fmi_version)
+        rules = run_rules([s.name for s in scenarios])
+        out = prepare_run_folder(args.out, rules=rules)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    rows, failed, interrupted = [], 0, False
-    from .render import Renderer
+    failed = 0
+
+    def report(s, metrics, held):
+        nonlocal failed
+        if metrics["status"] == "interrupted":
+            print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
+                  file=sys.stderr)
+        elif metrics["status"] != "ok":
+            failed += 1
+            print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
+        else:
+            progress.heading(f"  -> {out / s.name}")
 
     draw = not (args.no_figures and args.no_animation)
     jobs = (default_jobs() if args.jobs is None else args.jobs) if draw else 0
     try:
-        with OutputLock(out), InterruptFlag() as interrupt, \
-                Renderer(progress, jobs) as renderer:    # workers start before any FMU does
-            for number, s in enumerate(scenarios, start=1):
-                if interrupt.requested:
-                    break
-                progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
-                held = {}
-                metrics = run_and_save(s, out, fmu_paths,
-                                       figures=not args.no_figures and not jobs,
-                                       animation=not args.no_animation and not jobs,
-                                       progress=progress, interrupt=interrupt, rows_out=held)
-                if (jobs and metrics["status"] != "interrupted"
-                        and len(held.get("data", ())) > 1):
-                    folder = out / s.name
-                    renderer.submit(held["scenario"], held["columns"], held["data"], folder,
-                                    metrics, figures=not args.no_figures,
-                                    animation=not args.no_animation,
-                                    write=lambda m, f=folder: write_metrics(f / "metrics.json",
-                                                                            m))
-                renderer.poll()
-                rows.append(metrics)
-                if metrics["status"] == "interrupted":
-                    print(f"INTERRUPTED {s.name}: {metrics['message'].splitlines()[0]}",
-                          file=sys.stderr)
-                elif metrics["status"] != "ok":
-                    failed += 1
-                    print(f"FAILED {s.name}: {metrics['message']}", file=sys.stderr)
-                else:
-                    progress.heading(f"  -> {out / s.name}")
-            if not interrupt.requested:
-                renderer.finish()
-            interrupted = interrupt.requested
-            table = metrics_table(rows)
-            write_text_atomic(out / "summary.md", table + "\n")
-            totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
-            write_text_atomic(out / "summary.json", json.dumps(_json_safe(
-                {"scenarios": rows, "interrupted": interrupted,
-                 "total_wall_time": totals["waited"], "stage_seconds": totals["stages"],
-                 "worker_stage_seconds": totals["background"], "jobs": jobs}),
-                indent=2, allow_nan=False) + "\n")
-            from .report import write_index
-            page = write_index(out, rows, table,
-                               _run_settings(args, rows, fmu_paths, totals, jobs))
-            progress.heading(f"results page: {page}")
+        batch = write_runs(scenarios, out, fmu_paths, progress, jobs=jobs,
+                           figures=not args.no_figures, animation=not args.no_animation,
+                           on_result=report, rules=rules)
     except OutputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("wacrobot run: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    print(table)
-    if interrupted:
+    print(batch.table)
+    if batch.interrupted:
         print("wacrobot run: interrupted; later scenarios were not run", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 1 if failed else 0
+
+
+class RunBatch:
+    """What :func:`write_runs` did: the metrics of each scenario run (``rows``), the
+    ``summary.md`` table, whether Ctrl-C stopped it, and the page ``index.html``."""
+
+    def __init__(self, rows, table, interrupted, page):
+        self.rows, self.table, self.interrupted, self.page = rows, table, interrupted, page
+
+
+def write_runs(scenarios, out, fmu_paths, progress, jobs=0, figures=True, animation=True,
+               on_result=None, rules=None) -> RunBatch:
+    """Run ``scenarios`` one by one into the prepared folder ``out``, as ``wacrobot run`` does.
+
+    Holds ``out`` (:class:`OutputLock`, checking and marking it by ``rules``, default
+    :func:`run_rules` of the scenarios' names) meanwhile; writes each scenario's folder
+    (:func:`run_and_save`), then ``summary.md``, ``summary.json`` and ``index.html``.
+    ``jobs`` worker processes draw the figures and animations while the next scenario
+    simulates (0: drawn in this process). ``on_result(scenario, metrics, held)`` is called
+    after each simulation (``held``: the scenario as run, its ``columns``, ``data`` and
+    ``log`` lines). Ctrl-C stops between scenarios (``interrupted``); a second one raises
+    KeyboardInterrupt.
+
+    Raises
+    ------
+    OutputError
+        ``out`` is held by another command or cannot be written.
+    """
+    from .render import Renderer
+
+    jobs = jobs if (figures or animation) else 0
+    rows = []
+    rules = rules or run_rules([s.name for s in scenarios])
+    with OutputLock(out, rules=rules), InterruptFlag() as interrupt, \
+            Renderer(progress, jobs) as renderer:    # workers start before any FMU does
+        for number, s in enumerate(scenarios, start=1):
+            if interrupt.requested:
+                break
+            progress.heading(f"{s.name} ({number}/{len(scenarios)}): {s.description}")
+            held = {}
+            metrics = run_and_save(s, out, fmu_paths, figures=figures and not jobs,
+                                   animation=animation and not jobs, progress=progress,
+                                   interrupt=interrupt, rows_out=held)
+            if (jobs and metrics["status"] != "interrupted"
+                    and len(held.get("data", ())) > 1):
+                folder = out / s.name
+                renderer.submit(held["scenario"], held["columns"], held["data"], folder,
+                                metrics, figures=figures, animation=animation,
+                                write=lambda m, f=folder: write_metrics(f / "metrics.json", m))
+            renderer.poll()
+            rows.append(metrics)
+            if on_result is not None:
+                on_result(s, metrics, held)
+        if not interrupt.requested:
+            renderer.finish()
+        interrupted = interrupt.requested
+        table = metrics_table(rows)
+        write_text_atomic(out / "summary.md", table + "\n")
+        totals = progress.totals(f"{len(rows)} scenario{'s' if len(rows) != 1 else ''}: ")
+        write_text_atomic(out / "summary.json", json.dumps(_json_safe(
+            {"scenarios": rows, "interrupted": interrupted,
+             "total_wall_time": totals["waited"], "stage_seconds": totals["stages"],
+             "worker_stage_seconds": totals["background"], "jobs": jobs}),
+            indent=2, allow_nan=False) + "\n")
+        from .report import write_index
+        page = write_index(out, rows, table, _run_settings(rows, fmu_paths, totals, jobs,
+                                                           figures, animation))
+        progress.heading(f"results page: {page}")
+    return RunBatch(rows, table, interrupted, page)
 
 
 def default_jobs() -> int:
@@ -427,10 +516,10 @@ def default_jobs() -> int:
     return max(1, min(2, cores or 1))
 
 
-def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
+def _run_settings(rows, fmu_paths, totals, jobs, figures, animation) -> dict:
     """What the results page states about the run (label -> text)."""
     import platform
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     from .cli import package_version
 
@@ -444,14 +533,14 @@ def _run_settings(args, rows, fmu_paths, totals, jobs) -> dict:
         "coupling": distinct("coupling"),
         "communication step [s]": distinct("step", lambda v: f"{v:g}"),
         "simulated time per scenario [s]": distinct("simulated_time", lambda v: f"{v:g}"),
-        "figures": "no" if args.no_figures else "yes",
-        "animations": "no" if args.no_animation else "yes",
+        "figures": "yes" if figures else "no",
+        "animations": "yes" if animation else "no",
         "FMUs": ", ".join(str(p) for p in fmu_paths.values()),
         "waited [s]": f"{totals['waited']:.1f} ({stages}; other {totals['other']:.1f} s)",
         "drawn by": (f"{jobs} worker processes, while the next scenario simulated ("
                      + ", ".join(f"{k} {v:.1f} s" for k, v in totals["background"].items())
                      + ")") if jobs else "this process, after each simulation",
-        "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "finished (UTC)": datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S"),
         "software": f"wacrobot {package_version()}, Python {platform.python_version()}, "
                     f"{platform.system()} {platform.machine()}",
     }
@@ -495,9 +584,13 @@ def register(subparsers):
                         "start (default: chosen by the planner from the zero dynamics)")
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
-                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native)")
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native, "
+                        "build/fmu-native-fmi3 with --native --fmi-version 3)")
     p.add_argument("--native", action="store_true",
                    help="use the native C FMUs (wacrobot build --native) instead of pythonfmu's")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="with --native: the FMI version of the native FMUs (default 2; 3 uses "
+                        "build/fmu-native-fmi3, built there if missing or stale)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",

@@ -35,9 +35,10 @@ Every error is a :class:`ScenarioError` naming the file, the key and the reason.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -45,11 +46,16 @@ from pathlib import Path
 import numpy as np
 
 from .run_output import check_name
-from plant import (MAX_SUBSTEP_LIMIT, PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
-                   ParameterError, WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm)
+from plant import (PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
+                   ParameterError, WAcrobotParameters, check_max_substep, equilibrium_first_arm,
+                   equilibrium_second_arm)
+from plant.equilibrium import first_arm_limit, infeasible, parameter_C, second_arm_limit
+
+from plant.errors import InputFileError
 
 from .engine.master import COUPLINGS
 from controller.modes import DEFAULT_MODE as _DEFAULT_MODE, MODE_VALUES
+from controller.parameters import CONTROLLER_PARAMETER_NAMES, INTEGER_CONTROLLER_PARAMETERS
 
 __all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
@@ -73,9 +79,10 @@ _BOOLEAN_KEYS = {"wheel_reaction"}
 #: Keys of both sections that select the model itself (physical parameters and actuation).
 MODEL_KEYS = frozenset(PARAMETER_NAMES) | _BOOLEAN_KEYS
 _PLANT_KEYS = set(MODEL_KEYS) | {"max_substep"}
-_CONTROLLER_KEYS = set(MODEL_KEYS) | {f"Q{i}" for i in range(1, 7)} | {
-    "R1", "R2", "schedule_min", "schedule_max", "schedule_points", "tau1_max", "tau2_max"}
-_INTEGER_CONTROLLER_KEYS = {"schedule_points"}
+#: The controller FMU's parameters (controller.CONTROLLER_PARAMETERS) a ``[controller]`` table
+#: may set: all but ``tracked_arm``, which is a top-level key of the scenario.
+_CONTROLLER_KEYS = set(MODEL_KEYS) | (set(CONTROLLER_PARAMETER_NAMES) - {"tracked_arm"})
+_INTEGER_CONTROLLER_KEYS = set(INTEGER_CONTROLLER_PARAMETERS) - {"tracked_arm"}
 #: Controller modes (scenario key ``[controller] mode``) -> the controller FMU's Integer ``mode``
 #: (the enumeration is :data:`controller.modes.CONTROLLER_MODES`).
 MODES = MODE_VALUES
@@ -84,13 +91,10 @@ DEFAULT_MODE = _DEFAULT_MODE.name
 _CONTROLLER_SETTINGS = {"mode", "lead"}
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputFileError):
     """An invalid scenario: the message names the file, the key and the reason."""
 
-    def __init__(self, source, key, reason):
-        self.source, self.key, self.reason = str(source), key, reason
-        where = f"key '{key}'" if key else "file"
-        super().__init__(f"scenario {self.source}: {where}: {reason}")
+    kind = "scenario"
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,10 @@ class Scenario:
     #: (None: the planner's default from the zero dynamics).
     mode: str = DEFAULT_MODE
     lead: float | None = None
+    #: The scenario table as read (TOML keys and tables, before validation; None for a Scenario
+    #: built field by field): :meth:`with_overrides` merges ``plant``, ``controller`` and
+    #: ``initial`` into it and validates the whole again, as a file holding them would be.
+    table: dict | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         # Built once; LSPB objects are immutable in use.
@@ -224,8 +232,45 @@ class Scenario:
         return not self.plant_parameters and not self.controller_parameters
 
     def with_overrides(self, step=None, coupling=None, stop_time=None, mode=None,
-                       lead=None) -> "Scenario":
-        """A copy with a different step, coupling, stop time, mode or lead (validated again)."""
+                       lead=None, plant=None, controller=None, initial=None) -> Scenario:
+        """A copy with some settings changed, validated again.
+
+        Parameters
+        ----------
+        step, stop_time : float, optional
+            Communication step and stop time [s] (the file's ``step`` and ``stop_time``).
+        coupling : {"gauss-seidel", "jacobi"}, optional
+        mode : {"quasi-static", "dynamic"}, optional
+            Controller mode (the file's ``[controller] mode``).
+        lead : float, optional
+            Dynamic mode's pre-actuation time [s] (``[controller] lead``).
+        plant, controller, initial : dict, optional
+            Keys merged into the file's ``[plant]``, ``[controller]`` and ``[initial]`` tables
+            (FMU variable names, state names). The result is the scenario a file holding the
+            merged tables gives: the same checks, and the starting equilibrium computed again
+            for the plant's new parameters. Needs :attr:`table` (every loaded scenario has it).
+
+        Returns
+        -------
+        Scenario
+            ``self`` unchanged when nothing is given.
+
+        Raises
+        ------
+        ScenarioError
+            The one-line message a file with these values gets, naming the key (for example
+            ``plant.m3``).
+
+        Examples
+        --------
+        >>> from scenarios import load_scenario
+        >>> wheels = load_scenario("wheels")
+        >>> heavier = wheels.with_overrides(plant={"m3": 0.75}, stop_time=4.0)
+        >>> heavier.plant_parameters, heavier.stop_time, heavier.n_steps
+        ({'m3': 0.75}, 4.0, 4000)
+        >>> wheels.plant_parameters        # the original is unchanged
+        {}
+        """
         changes = {}
         if mode is not None:
             changes["mode"] = _mode(self.source, "controller.mode", mode)
@@ -237,9 +282,49 @@ class Scenario:
             changes["stop_time"] = _number(self.source, "stop_time", stop_time)
         if coupling is not None:
             changes["coupling"] = _coupling(self.source, "coupling", coupling)
+        tables = {k: v for k, v in (("plant", plant), ("controller", controller),
+                                    ("initial", initial)) if v is not None}
+        if tables:
+            return self._with_tables(changes, tables)
+        if not changes:
+            return self
         new = dataclasses.replace(self, **changes)
+        if new.table is not None:
+            object.__setattr__(new, "table", _table_with_settings(new.table, changes))
         _check_timing(new)
         return new
+
+    def _with_tables(self, changes, tables) -> Scenario:
+        """:meth:`with_overrides` of ``[plant]``/``[controller]``/``[initial]`` keys: the
+        merged table validated again by :func:`scenario_from_dict`."""
+        if self.table is None:
+            raise ScenarioError(self.source, None, "built field by field, without its file's "
+                                "table: plant, controller and initial overrides need a scenario "
+                                "from load_scenario or scenario_from_dict")
+        data = _table_with_settings(self.table, changes)
+        for section, values in tables.items():
+            if not isinstance(values, dict):
+                raise ScenarioError(self.source, section,
+                                    f"must be a dict of key = value, got {_shown(values)}")
+            merged = data.get(section, {})
+            merged = dict(merged) if isinstance(merged, dict) else {}
+            merged.update(values)
+            data[section] = merged
+        return scenario_from_dict(data, source=self.source, default_name=self.name)
+
+
+def _table_with_settings(table, changes) -> dict:
+    """A copy of a scenario table with the :meth:`Scenario.with_overrides` settings written in
+    (``mode`` and ``lead`` go to ``[controller]``)."""
+    data = copy.deepcopy(table)
+    for key, value in changes.items():
+        if key in _CONTROLLER_SETTINGS:
+            controller = data.get("controller", {})
+            data["controller"] = {**(controller if isinstance(controller, dict) else {}),
+                                  key: value}
+        else:
+            data[key] = value
+    return data
 
 
 # -- loading ------------------------------------------------------------------------------------
@@ -277,18 +362,32 @@ def load_scenario(name_or_path) -> Scenario:
         equilibrium manifold.
     """
     path = scenario_path(name_or_path)
+    return scenario_from_dict(read_scenario_table(path), source=path, default_name=path.stem)
+
+
+def read_scenario_table(path) -> dict:
+    """The parsed TOML of scenario file ``path``, its size, encoding, nesting and integers
+    checked (:mod:`scenarios.input_files`); else :class:`ScenarioError` naming the file."""
+    from .input_files import InputContentError, load_toml
+
     try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(path, None, f"not a UTF-8 text file (byte {exc.start}: "
-                            f"{exc.reason}); scenario files are UTF-8 TOML") from None
+        return load_toml(path, "scenario")
+    except InputContentError as exc:
+        raise ScenarioError(path, exc.key, exc.reason) from None
     except OSError as exc:
-        raise ScenarioError(path, None, f"cannot be read: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, None, f"not valid TOML: {exc}") from None
-    return scenario_from_dict(data, source=path, default_name=path.stem)
+        raise ScenarioError(path, None, f"cannot be read: {exc.strerror or exc}") from None
+
+
+@functools.lru_cache(maxsize=256)
+def _design_gains(controller_items: tuple, tracked_arm: int):
+    """Design the controller of these parameters once (ValueError if the LQR design fails)."""
+    import warnings
+
+    from controller import TrackingController
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)   # scipy's casts of a failing design
+        TrackingController.from_parameters({**dict(controller_items), "tracked_arm": tracked_arm})
 
 
 def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> Scenario:
@@ -325,11 +424,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                                        _INTEGER_CONTROLLER_KEYS)
     mode = _mode(source, "controller.mode", settings.get("mode", DEFAULT_MODE))
     lead = _lead(source, "controller.lead", settings["lead"]) if "lead" in settings else None
-    if "max_substep" in plant_parameters and not (
-            0.0 < plant_parameters["max_substep"] <= MAX_SUBSTEP_LIMIT):
-        raise ScenarioError(source, "plant.max_substep",
-                            f"must satisfy 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s, got "
-                            f"{plant_parameters['max_substep']}")
+    if "max_substep" in plant_parameters:
+        try:
+            check_max_substep(plant_parameters["max_substep"])
+        except ParameterError as exc:
+            raise ScenarioError(source, "plant.max_substep", str(exc)) from None
     try:
         plant_p = _model_parameters(plant_parameters)
     except ParameterError as exc:
@@ -341,6 +440,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
         from controller import TrackingController
         TrackingController.check_parameters({**controller_parameters,
                                              "tracked_arm": int(tracked_arm)})
+        if controller_parameters:
+            # The gains themselves, designed as the controller FMU will (a weight of 1e308 or
+            # 1e-300, a design model without gravity: the Riccati equation has no solution):
+            # refused here, not as an fmi2Fatal at the FMU's start. Cached per parameter set.
+            _design_gains(tuple(sorted(controller_parameters.items())), int(tracked_arm))
     except ValueError as exc:   # ParameterError is one
         raise ScenarioError(source, "controller", str(exc)) from None
 
@@ -352,10 +456,18 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
     # computes its references there) and the plant (the starting equilibrium). An LSPB is
     # monotonic between its end values, so checking both ends covers the whole path.
     branch = equilibrium_first_arm if tracked_arm == 1 else equilibrium_second_arm
+    limit_of = first_arm_limit if tracked_arm == 1 else second_arm_limit
     for which, params in (("controller design model", design_p), ("plant", plant_p)):
         for end in ("start", "end"):
             try:
-                branch(getattr(arm, end), params)
+                # At load the limit is exact: the 1e-12 slack of the runtime check only absorbs
+                # rounding inside the run, and a file one ulp beyond the limit would pass here
+                # and be refused by the controller mid-run.
+                value, limit = getattr(arm, end), limit_of(params)
+                if not abs(value) <= limit:
+                    raise infeasible("theta2" if tracked_arm == 1 else "theta3_abs", value,
+                                     limit, parameter_C(params))
+                branch(value, params)
             except InfeasibleEquilibrium as exc:
                 raise ScenarioError(source, f"arm.{end}",
                                     f"infeasible trajectory for the {which}: {exc}") from None
@@ -381,7 +493,8 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                         initial_state=tuple(state[n] for n in STATE_NAMES), step=step,
                         start_time=start_time, stop_time=stop_time, coupling=coupling,
                         plant_parameters=plant_parameters,
-                        controller_parameters=controller_parameters, mode=mode, lead=lead)
+                        controller_parameters=controller_parameters, mode=mode, lead=lead,
+                        table=copy.deepcopy(data))
     _check_timing(scenario)
     return scenario
 
@@ -508,8 +621,12 @@ def _check_timing(s: Scenario):
     # time (start_time = 1e15 has a 0.125 s ulp and would lose a 1 ms step silently).
     resolution = 1000.0 * math.ulp(max(abs(s.start_time), abs(s.stop_time)))
     if s.step < resolution:
-        raise ScenarioError(s.source, "start_time" if 2 * abs(s.start_time) >= abs(s.stop_time)
-                            else "stop_time", f"times near {max(abs(s.start_time), abs(s.stop_time)):g} s "
+        # The step is at fault when it is too fine even for a run starting at 0 s.
+        own = s.step < 1000.0 * math.ulp(s.stop_time - s.start_time)
+        largest = max(abs(s.start_time), abs(s.stop_time))
+        raise ScenarioError(s.source, "step" if own else "start_time"
+                            if 2 * abs(s.start_time) >= abs(s.stop_time)
+                            else "stop_time", f"times near {largest:g} s "
                             f"resolve only {resolution / 1000.0:g} s: the step {s.step:g} s "
                             f"would be lost in rounding (it must be >= {resolution:g} s)")
     n = (s.stop_time - s.start_time) / s.step

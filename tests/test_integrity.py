@@ -268,6 +268,22 @@ def cli(argv, capsys):
     return code, captured.out, captured.err
 
 
+def cli_capture(argv):
+    """``wacrobot ARGV`` in this process, output captured without pytest's capsys (for
+    hypothesis, which refuses function-scoped fixtures): (exit code, stdout, stderr)."""
+    import contextlib
+    import io
+
+    from scenarios.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in argv])
+        except SystemExit as exc:   # argparse's usage errors
+            code = exc.code
+    return code, out.getvalue(), err.getvalue()
+
+
 def check_refused_command(setup, expected, fragment, may_change, tmp_path, fmu_dir, capsys,
                           monkeypatch) -> str:
     """One command mistake: exit ``expected``, one stderr line holding ``fragment``, no
@@ -473,9 +489,11 @@ def test_a_rerun_replaces_the_scenario_folder_whole(tmp_path, fmu_dir, capsys):
     second = json.loads((folder / "metrics.json").read_text())
     assert second["status"] == "failed" and "non-finite" in second["message"]
     assert second["rows"] == _csv_rows(folder / "result.csv") == 10   # t = 0 .. 0.45 s
-    assert sorted(p.name for p in folder.iterdir()) == ["metrics.json", "result.csv", "run.log"]
-    assert sorted(p.name for p in out.iterdir()) == [".wacrobot.lock", "index.html", "short",
-                                                     "summary.json", "summary.md"]
+    assert sorted(p.name for p in folder.iterdir()) == [".wacrobot-folder", "metrics.json",
+                                                        "result.csv", "run.log"]
+    assert sorted(p.name for p in out.iterdir()) == [".wacrobot-folder", ".wacrobot.lock",
+                                                     "index.html", "short", "summary.json",
+                                                     "summary.md"]
     from fmpy.util import read_csv
     assert len(read_csv(str(folder / "result.csv"))) == 10
 

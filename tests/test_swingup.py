@@ -12,8 +12,15 @@ import math
 import numpy as np
 import pytest
 
-from controller.swingup import (CATCH_ENTER, CATCH_LEAVE, PLAN_MARGIN, SwingUpError,
-                                catch_update, plan_swingup, wrap_angle)
+from controller.swingup import (
+    CATCH_ENTER,
+    CATCH_LEAVE,
+    PLAN_MARGIN,
+    SwingUpError,
+    catch_update,
+    plan_swingup,
+    wrap_angle,
+)
 from plant import WAcrobotModel, WAcrobotParameters
 from scenarios.inprocess import run_inprocess
 from scenarios.spec import ScenarioError, load_scenario
@@ -98,7 +105,7 @@ def test_plan_rows_obey_the_design_model(plan):
         x = plan.states[k0]
         for k in range(k0, k0 + 200):
             u = plan.torques[k]
-            sol = solve_ivp(lambda t, y: model.derivatives(*y, *u), (0, plan.step), x,
+            sol = solve_ivp(lambda t, y, u=u: model.derivatives(*y, *u), (0, plan.step), x,
                             rtol=1e-11, atol=1e-12)
             x = sol.y[:, -1]
         assert np.max(np.abs(x - plan.states[k0 + 200])) < 1e-6

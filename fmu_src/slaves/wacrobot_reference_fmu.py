@@ -27,8 +27,7 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
-    from controller.modes import (DEFAULT_MODE, SWING_UP, mode_valued,
-                                  reference_mode_description)
+    from controller.modes import DEFAULT_MODE, SWING_UP, mode_valued, reference_mode_description
     from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
     from controller.trajectory import LSPB
     from plant import __version__ as PLANT_VERSION

@@ -1,6 +1,9 @@
-"""A generic fixed-step FMI 2.0 co-simulation master on fmpy.
+"""A generic fixed-step FMI 2.0 / FMI 3.0 co-simulation master on fmpy.
 
-The master knows FMUs, variable names and connections, nothing about the WAcrobot. It
+The master knows FMUs, variable names and connections, nothing about the WAcrobot. It learns
+each FMU's FMI version from its model description: the differences (names, types, argument
+lists, where the start time goes) are in one binding object per version
+(:mod:`scenarios.engine.fmi_binding`), and FMUs of both versions can be mixed in one system. It
 
 * extracts and reads each FMU once per process (:func:`load_fmu`, cached by file and mtime);
 * instantiates every FMU with logging on and a logger that records each message with its
@@ -43,7 +46,10 @@ ctypes prototypes bound once per instance that take plain integer addresses (fmp
 bindings convert pointer objects on every call, about a third of a microsecond each); the
 per-step record is one copy of the buffer into a block that becomes rows every ``chunk`` steps.
 Per step and FMU the master thus adds about 2 us to the FMU's own work (see
-``benchmarks/bench_native.py``: the native plumbing floor).
+``benchmarks/bench_native.py``: the native plumbing floor). Where a C compiler is available the
+blocks of steps run in C instead (:mod:`scenarios.engine.step_loop`: the same calls and copies
+in the same order, bit-identical rows, back in Python after each block and at the first status
+other than fmi2OK), which removes that Python cost per step.
 """
 from __future__ import annotations
 
@@ -58,6 +64,9 @@ from pathlib import Path
 
 import numpy as np
 
+from plant.errors import WAcrobotError, WAcrobotWarning
+
+from .fmi_binding import FMI_CALL, binding_for
 from .fmu_log import STATUS_LABELS as _STATUS
 from .fmu_log import FmuLog, LogRecord
 
@@ -68,6 +77,11 @@ __all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
 COUPLINGS = ("gauss-seidel", "jacobi")
 
 _loaded: dict = {}
+#: Instances kept between runs by ``Master.run(keep_instances=True)``, reset (fmi2Reset) and
+#: ready for fmi2SetupExperiment: (extraction folder, instance name) -> [(FMU2Slave, FmuLog)],
+#: the log being the one whose callbacks the instance was created with.
+_idle: dict = {}
+_MAX_IDLE = 2
 
 
 def load_fmu(path):
@@ -102,11 +116,11 @@ class FMUSpec:
     start_values: dict = field(default_factory=dict)
 
 
-class StepLimitWarning(UserWarning):
+class StepLimitWarning(WAcrobotWarning):
     """The requested communication step exceeds the known stability limit of the coupling."""
 
 
-class MasterError(RuntimeError):
+class MasterError(WAcrobotError, RuntimeError):
     """A run stopped: which FMU, which call, at what time, and what the FMU said."""
 
     def __init__(self, instance, call, time, reason, messages=()):
@@ -133,7 +147,9 @@ class FMIStatusError(MasterError):
     def __init__(self, instance, call, time, status, messages=()):
         self.status = status
         label = _STATUS[status] if 0 <= status < len(_STATUS) else f"illegal status {status}"
-        super().__init__(instance, call, time, f"returned fmi2{label.capitalize()}", messages)
+        prefix = str(call)[:4] if str(call).startswith(("fmi2", "fmi3")) else "fmi2"
+        super().__init__(instance, call, time, f"returned {prefix}{label.capitalize()}",
+                         messages)
 
     @property
     def fatal(self) -> bool:
@@ -196,6 +212,7 @@ class _Model:
         self.spec = spec
         self.name = spec.name
         self.md, self.unzip_dir = load_fmu(spec.path)
+        self.binding = binding_for(self.md)   # FMI 2.0 or 3.0: the only version seam
         self.variables = {v.name: v for v in self.md.modelVariables}
         # Direct feedthrough: some output depends on inputs (missing dependencies = all).
         self.feedthrough = any(u.dependencies is None or len(u.dependencies) > 0
@@ -234,7 +251,7 @@ class _Wiring:
                                                                                      "approx"):
                     raise WiringError(model.name, f"start value '{name}' ({v.causality}, "
                                                   "calculated) cannot be set")
-                if v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+                if v.type not in model.binding.START_TYPES:
                     raise WiringError(model.name, f"start value '{name}' has unsupported type "
                                                   f"{v.type}")
 
@@ -251,7 +268,7 @@ class _Wiring:
 
     def _expect(self, key, role, causalities):
         v = self._variable(*key, role)
-        if v.causality not in causalities or v.type != "Real":
+        if v.causality not in causalities or v.type != self.models[key[0]].binding.REAL:
             raise WiringError(key[0], f"{role} {key[0]}.{key[1]} is a {v.type} {v.causality}, "
                                       f"not a Real {' or '.join(causalities)}")
 
@@ -266,8 +283,9 @@ class _Wiring:
 class _Layout:
     """Where every travelling value lives in the one flat buffer, and what moves where.
 
-    Each FMU's Real inputs then outputs occupy one contiguous slice (handed to fmi2SetReal /
-    fmi2GetReal as a pointer). Only the inputs the master drives or records and the outputs
+    Each FMU's Real (FMI 3.0: Float64) inputs then outputs occupy one contiguous slice (handed
+    to fmi2SetReal / fmi2GetReal or fmi3SetFloat64 / fmi3GetFloat64 as a pointer). Only the
+    inputs the master drives or records and the outputs
     someone uses travel. Per instance: the connection copies (source index -> destination
     index), the external-input columns and their indices. Per row: the columns read before the
     step (outputs of FMUs without feedthrough) and after it (everything else).
@@ -279,10 +297,10 @@ class _Layout:
         used = {s for s, _ in wiring.connections} | {key for _, key in wiring.record}
         for m in models.values():
             m.inputs = [v.name for v in m.md.modelVariables
-                        if v.causality == "input" and v.type == "Real"
+                        if v.causality == "input" and v.type == m.binding.REAL
                         and ((m.name, v.name) in driven or (m.name, v.name) in used)]
             m.outputs = [v.name for v in m.md.modelVariables
-                         if v.causality == "output" and v.type == "Real"
+                         if v.causality == "output" and v.type == m.binding.REAL
                          and (m.name, v.name) in used]
         self.index = {}
         for m in models.values():
@@ -326,19 +344,23 @@ class _Layout:
 class _Instance:
     """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
 
-    def __init__(self, model: _Model, ports: dict, values, ext, index, logger_callbacks):
-        from fmpy.fmi2 import FMU2Slave
-
+    def __init__(self, model: _Model, ports: dict, values, ext, index, log, idle=None):
         self.model = model
         self.spec = model.spec
         self.name = model.name
+        self.binding = model.binding
         self.variables = model.variables
         self.feedthrough = model.feedthrough
         self.inputs, self.outputs = model.inputs, model.outputs
-        self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=model.unzip_dir,
-                             modelIdentifier=model.md.coSimulation.modelIdentifier,
-                             instanceName=model.name)
-        self.callbacks = logger_callbacks
+        # A kept instance (reset after an earlier run) or a new one; `log` is where the
+        # instance's logger callbacks record (for a kept one, its own log forwards here).
+        if idle is not None:
+            self.fmu, self.log = idle
+            self.log.forward = log
+        else:
+            self.fmu = self.binding.slave(model.md, model.unzip_dir, model.name)
+            self.log = log
+        self.reused = idle is not None
         self.instantiated = False
         self.fatal = False
         for key, value in ports.items():
@@ -357,11 +379,11 @@ class _Instance:
         # Summing a memoryview is the cheapest finiteness test on a few doubles (~0.15 us
         # against ~0.7 us for ndarray.sum).
         self.out_memory = memoryview(self.out_view)
-        self.in_vr = (ctypes.c_uint * self.n_in)(
+        self.in_vr = (ctypes.c_uint32 * self.n_in)(
             *[self.variables[v].valueReference for v in self.inputs])
-        self.out_vr = (ctypes.c_uint * self.n_out)(
+        self.out_vr = (ctypes.c_uint32 * self.n_out)(
             *[self.variables[v].valueReference for v in self.outputs])
-        # The hot loop's arguments as ready ctypes objects (see _FMI_CALL).
+        # The hot loop's arguments as ready ctypes objects (see fmi_binding.FMI_CALL).
         self.in_vr_arg = ctypes.c_void_p(ctypes.addressof(self.in_vr))
         self.n_in_arg = ctypes.c_size_t(self.n_in)
         self.in_arg = ctypes.c_void_p(self.in_view.ctypes.data)
@@ -377,31 +399,25 @@ class _Instance:
         self.ext_runs = [(values[d:d + n], self.ext_block[:, s:s + n])
                          for d, s, n in _runs(self.ext_idx, np.arange(self.ext_idx.size))]
 
-    def bind(self):
-        """Look the FMI functions up once (after instantiation) for the hot loop."""
-        dll = self.fmu.dll
+    def bind(self, t_arg, h_arg):
+        """Look the FMI functions up once (after instantiation) and build the hot loop's
+        argument tuples (``t_arg``, ``h_arg``: the loop's c_double time and step, updated in
+        place); the binding knows the version's argument lists."""
+        dll, binding = self.fmu.dll, self.binding
         self.c = self.fmu.component
-        self.f_setup = dll.fmi2SetupExperiment
-        self.f_enter = dll.fmi2EnterInitializationMode
-        self.f_exit = dll.fmi2ExitInitializationMode
         self.c_arg = ctypes.c_void_p(self.c)
-        self.f_set = _FMI_CALL(_address(dll.fmi2SetReal))
-        self.f_get = _FMI_CALL(_address(dll.fmi2GetReal))
-        self.f_step = _FMI_CALL(_address(dll.fmi2DoStep))
-        self.f_term = dll.fmi2Terminate
-        self.f_free = dll.fmi2FreeInstance
-
-
-# The hot loop's FMI functions: fmi2Status result, no declared argument types, so every argument
-# is passed as a ready ctypes object of the C type (c_void_p, c_size_t, c_double, c_int) with no
-# conversion per call (fmpy's bindings convert on each call: ~0.2 us of the ~0.6 us a call costs).
-#   fmi2SetReal / fmi2GetReal(component, const fmi2ValueReference vr[], size_t nvr, fmi2Real v[])
-#   fmi2DoStep(component, currentCommunicationPoint, communicationStepSize, noSetFMUStatePrior)
-_FMI_CALL = ctypes.CFUNCTYPE(ctypes.c_int)
-
-
-def _address(function) -> int:
-    return ctypes.cast(function, ctypes.c_void_p).value
+        # The hot loop's C functions, by address (the C loop of step_loop calls the same).
+        self.addresses = binding.hot_addresses(dll)
+        self.f_set, self.f_get, self.f_step = (FMI_CALL(self.addresses[k])
+                                               for k in ("set", "get", "step"))
+        self.set_args = binding.values_args(self.c_arg, self.in_vr_arg, self.n_in_arg,
+                                            self.in_arg)
+        self.get_args = binding.values_args(self.c_arg, self.out_vr_arg, self.n_out_arg,
+                                            self.out_arg)
+        self.step_args = binding.step_args(self.c_arg, t_arg, h_arg)
+        self.f_exit = getattr(dll, binding.EXIT)
+        self.f_term = getattr(dll, binding.TERMINATE)
+        self.f_free = getattr(dll, binding.FREE)
 
 
 def _runs(dst_idx, src_idx) -> list:
@@ -477,7 +493,8 @@ class Master:
         self.external_inputs = self._wiring.external_inputs
         self.record = self._wiring.record
 
-    def run(self, external_values, progress=None, sink=None, chunk=1000) -> RunResult:
+    def run(self, external_values, progress=None, sink=None, chunk=1000,
+            keep_instances=False) -> RunResult:
         """Initialise, step to ``stop_time`` and shut down; never raises for a failed run.
 
         Parameters
@@ -492,6 +509,10 @@ class Master:
         chunk : int
             Steps per block of rows (default 1000): the rows reach ``sink`` and ``progress`` is
             called once per block.
+        keep_instances : bool
+            After a run that succeeded, keep the FMU instances (terminated and reset) for the
+            next run of the same FMUs in this process, and start from kept ones if there are
+            (a sweep's many runs); the results are those of fresh instances.
 
         Returns
         -------
@@ -512,23 +533,26 @@ class Master:
         if external_values.shape != expected:
             raise ValueError(f"external_values has shape {external_values.shape}, "
                              f"expected {expected}")
-        return _Run(self, external_values, progress, sink, chunk).execute()
+        return _Run(self, external_values, progress, sink, chunk, keep_instances).execute()
 
 
 class _Run:
     """The state of one :meth:`Master.run`: instances, value buffer, rows, log and timings."""
 
-    def __init__(self, master: Master, ext, progress, sink, chunk):
+    def __init__(self, master: Master, ext, progress, sink, chunk, keep=False):
         self.master = master
         self.layout = master._layout
         self.ext = ext
         self.progress, self.sink, self.chunk = progress, sink, chunk
+        self.keep = keep
         self.log = FmuLog()    # see scenarios.engine.fmu_log for why not fmpy's logger proxy
         self.values = self.layout.initial_values.copy()
         columns = ["time"] + [col for col, _ in master.record]
         self.columns = columns
         self.rows = np.full((master.n_steps + 1, len(columns)), np.nan)
         self.instances: list = []
+        # The hot loop's time and step, passed by every instance's step arguments.
+        self.t_arg, self.h_arg = ctypes.c_double(), ctypes.c_double(master.step_size)
         self.rows_written = 0
         self.t_loop = self.t_loop_end = None
 
@@ -545,9 +569,10 @@ class _Run:
         t_wall = _time.perf_counter()
         try:
             for name, model in master._models.items():
+                idle = _idle.get((model.unzip_dir, name))
                 self.instances.append(_Instance(model, self.layout.ports[name], self.values,
-                                                self.ext, self.layout.index,
-                                                self.log.callbacks))
+                                                self.ext, self.layout.index, self.log,
+                                                idle.pop() if self.keep and idle else None))
             self.instantiate()
             self.initialise()
             done = self.step_all()
@@ -555,7 +580,7 @@ class _Run:
             error = exc
             done = getattr(exc, "rows_done", 0)
         finally:
-            self.shutdown()
+            self.shutdown(keep=self.keep and error is None)
         wall = _time.perf_counter() - t_wall
         n_rows = done + 1 if error is None else done
         data = self.rows[:n_rows]
@@ -573,21 +598,26 @@ class _Run:
         t0, stop = self.master.start_time, self.master.stop_time
         for inst in self.instances:
             since = len(self.log.records)
+            binding = inst.binding
             try:
-                inst.fmu.instantiate(callbacks=inst.callbacks, loggingOn=True)
+                if not inst.reused:     # a kept instance is instantiated (and reset) already
+                    binding.instantiate(inst.fmu, inst.log, inst.name)
             except Exception as exc:
-                raise MasterError(inst.name, "fmi2Instantiate", t0, str(exc),
+                raise MasterError(inst.name, binding.INSTANTIATE, t0, str(exc),
                                   self.messages(inst.name, since)) from None
             inst.instantiated = True
-            inst.bind()
-            self.check(inst, "fmi2SetupExperiment",
-                       inst.f_setup(inst.c, 0, 0.0, t0, 1, stop), t0, since)
+            inst.bind(self.t_arg, self.h_arg)
+            dll = inst.fmu.dll
+            status = binding.setup(dll, inst.c, t0, stop)
+            if status is not None:
+                self.check(inst, binding.SETUP, status, t0, since)
             for name, value in inst.spec.start_values.items():
                 self.set_start(inst, name, value, t0)
             if inst.spec.start_values:
                 self.note(inst.name, "start values: " + ", ".join(
                     f"{k}={v!r}" for k, v in inst.spec.start_values.items()))
-            self.check(inst, "fmi2EnterInitializationMode", inst.f_enter(inst.c), t0, since)
+            self.check(inst, binding.ENTER, binding.enter_initialization(dll, inst.c, t0, stop),
+                       t0, since)
 
     def initialise(self):
         """Exit initialisation with the initial outputs propagated to the connected inputs."""
@@ -599,7 +629,7 @@ class _Run:
             since = len(self.log.records)
             self.gather_inputs(inst, values, 0, available=ready)
             self.set_inputs(inst, t0, since)
-            self.check(inst, "fmi2ExitInitializationMode", inst.f_exit(inst.c), t0, since)
+            self.check(inst, inst.binding.EXIT, inst.f_exit(inst.c), t0, since)
             self.get_outputs(inst, t0, since)
             ready.add(inst.name)
         for inst in self.instances:   # propagate initial outputs to every connected input
@@ -610,7 +640,7 @@ class _Run:
     def step_all(self) -> int:
         """Step from t0 to t_N filling the rows; return the number of steps (see module doc).
 
-        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, fmi2DoStep and
+        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, the step and
         :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
         a fifth of the ctypes call itself. After each step the whole buffer is copied into
         ``history`` (row j + 1 = after the j-th step of the block, row 0 = before its first);
@@ -623,69 +653,73 @@ class _Run:
         records, check, non_finite = self.log.records, self.check, self.non_finite
         jacobi = master.coupling == "jacobi"
         # What each instance's calls need, unpacked once (attribute lookups cost per step).
-        inputs_plan = [(inst, inst.c_arg, inst.connection_runs, inst.ext_runs, inst.f_set,
-                        inst.n_in, inst.in_vr_arg, inst.n_in_arg, inst.in_arg)
-                       for inst in instances]
-        step_plan = [(inst, inst.c_arg, inst.f_step) for inst in instances]
-        outputs_plan = [(inst, inst.c_arg, inst.f_get, inst.n_out, inst.out_vr_arg,
-                         inst.n_out_arg, inst.out_arg,
-                         inst.out_memory) for inst in instances]
-        plan = [a + b[2:] + c[2:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
-        t_arg, h_arg, no_prior_state = ctypes.c_double(), ctypes.c_double(h), ctypes.c_int(1)
+        # The argument tuples come from the instance's FMI binding (FMI 2.0 or 3.0).
+        inputs_plan = [(inst, inst.connection_runs, inst.ext_runs, inst.f_set, inst.n_in,
+                        inst.set_args) for inst in instances]
+        step_plan = [(inst, inst.f_step, inst.step_args) for inst in instances]
+        outputs_plan = [(inst, inst.f_get, inst.n_out, inst.get_args, inst.out_memory)
+                        for inst in instances]
+        plan = [a + b[1:] + c[1:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
+        # Instances whose version can ask the master to stop after a step (FMI 3.0's
+        # terminateSimulation): looked at once per block of rows, not per step.
+        stoppers = [inst for inst in instances if inst.binding.version[0] == "3"]
+        t_arg = self.t_arg
         history = np.empty((min(chunk, n) + 1, layout.size))
         history[0] = values
         k = start = 0
         filled = 0   # rows[:filled] are final
+        c_block = self._c_loop(history, jacobi)   # None: this Python loop (see step_loop)
         self.t_loop = _time.perf_counter()
         try:
             for start in range(0, n, chunk):
                 stop = min(start + chunk, n)
-                for k in range(start, stop):
+                if c_block is not None:
+                    c_block(start, stop)
+                    k = stop - 1
+                for k in range(start, stop if c_block is None else start):
                     t = t0 + k * h
                     t_arg.value = t
                     since = len(records)
                     if jacobi:
-                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, n_in_arg,
-                             in_p) in inputs_plan:
+                        for inst, conn, ext_runs, f_set, n_in, set_args in inputs_plan:
                             for dst, src in conn:
                                 dst[...] = src
                             for dst, block in ext_runs:
                                 dst[...] = block[k]
                             if n_in:
-                                status = f_set(c, in_vr, n_in_arg, in_p)
+                                status = f_set(*set_args)
                                 if status:
-                                    check(inst, "fmi2SetReal", status, t, since)
-                        for inst, c, f_step in step_plan:
-                            status = f_step(c, t_arg, h_arg, no_prior_state)
+                                    check(inst, inst.binding.SET_REAL, status, t, since)
+                        for inst, f_step, step_args in step_plan:
+                            status = f_step(*step_args)
                             if status:
-                                check(inst, "fmi2DoStep", status, t, since)
-                        for (inst, c, f_get, n_out, out_vr, n_out_arg, out_p,
-                             out_memory) in outputs_plan:
+                                check(inst, inst.binding.DO_STEP, status, t, since)
+                        for inst, f_get, n_out, get_args, out_memory in outputs_plan:
                             if n_out:
-                                status = f_get(c, out_vr, n_out_arg, out_p)
+                                status = f_get(*get_args)
                                 if status:
-                                    check(inst, "fmi2GetReal", status, t + h, since)
+                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
                                 total = sum(out_memory)
                                 if total - total != 0.0:   # NaN or inf (or an overflowing sum)
                                     non_finite(inst, t + h)
                     else:
-                        for (inst, c, conn, ext_runs, f_set, n_in, in_vr, n_in_arg, in_p,
-                             f_step, f_get, n_out, out_vr, n_out_arg, out_p, out_memory) in plan:
+                        for (inst, conn, ext_runs, f_set, n_in, set_args, f_step, step_args,
+                             f_get, n_out, get_args, out_memory) in plan:
                             for dst, src in conn:
                                 dst[...] = src
                             for dst, block in ext_runs:
                                 dst[...] = block[k]
                             if n_in:
-                                status = f_set(c, in_vr, n_in_arg, in_p)
+                                status = f_set(*set_args)
                                 if status:
-                                    check(inst, "fmi2SetReal", status, t, since)
-                            status = f_step(c, t_arg, h_arg, no_prior_state)
+                                    check(inst, inst.binding.SET_REAL, status, t, since)
+                            status = f_step(*step_args)
                             if status:
-                                check(inst, "fmi2DoStep", status, t, since)
+                                check(inst, inst.binding.DO_STEP, status, t, since)
                             if n_out:
-                                status = f_get(c, out_vr, n_out_arg, out_p)
+                                status = f_get(*get_args)
                                 if status:
-                                    check(inst, "fmi2GetReal", status, t + h, since)
+                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
                                 total = sum(out_memory)
                                 if total - total != 0.0:
                                     non_finite(inst, t + h)
@@ -693,6 +727,12 @@ class _Run:
                 self.fill_rows(history, start, stop)
                 filled = stop
                 history[0] = history[stop - start]
+                for inst in stoppers:
+                    if inst.binding.terminate_requested(inst.step_args):
+                        raise MasterError(inst.name, inst.binding.DO_STEP, t0 + stop * h,
+                                          "the FMU asked to terminate the simulation "
+                                          "(terminateSimulation); stopped at the end of this "
+                                          "block of steps", self.messages(inst.name, 0))
                 if progress is not None:
                     progress(stop)
                 if sink is not None:
@@ -708,6 +748,7 @@ class _Run:
             self.t_loop_end = _time.perf_counter()
         except MasterError as exc:
             self.t_loop_end = _time.perf_counter()
+            k = getattr(exc, "failed_step", k)   # the C loop's step (its k is not this one)
             # Rows 0..k-1 are complete; row k was not finished (unless the error comes from the
             # progress callback, between steps, and says how many rows are complete).
             if filled < k:
@@ -716,6 +757,104 @@ class _Run:
                 exc.rows_done = k
             raise
         return n
+
+    def _c_loop(self, history, jacobi):
+        """``block(start, stop)`` stepping in C (:mod:`scenarios.engine.step_loop`), or None
+        where the Python loop runs (no compiler, disabled, or an instance it cannot drive)."""
+        from . import step_loop
+
+        # step_loop.c calls FMI 2.0's signatures; a system with an FMI 3.0 FMU steps in Python.
+        if not step_loop.available() or any(inst.binding.version[0] != "2"
+                                             for inst in self.instances):
+            return None
+        lib = step_loop.load_library()
+        instances, values, log = self.instances, self.values, self.log
+        base, size = values.ctypes.data, values.itemsize
+
+        def offset(view, origin=base):
+            return (view.ctypes.data - origin) // size if view.size else 0
+
+        units = (step_loop.Unit * len(instances))()
+        keep = [units]
+        for unit, inst in zip(units, instances):
+            conn = np.array([(offset(d), offset(s_), d.size) for d, s_ in inst.connection_runs],
+                            dtype=np.int_).reshape(-1, 3)
+            ext_origin = inst.ext_block.ctypes.data
+            ext = np.array([(offset(d), offset(b[0], ext_origin) if b.size else 0, d.size)
+                            for d, b in inst.ext_runs], dtype=np.int_).reshape(-1, 3)
+            keep += [conn, ext]
+            unit.component = inst.c
+            unit.set_real = inst.addresses["set"]
+            unit.do_step = inst.addresses["step"]
+            unit.get_real = inst.addresses["get"]
+            unit.in_vr, unit.n_in = ctypes.addressof(inst.in_vr), inst.n_in
+            unit.in_offset = offset(inst.in_view)
+            unit.out_vr, unit.n_out = ctypes.addressof(inst.out_vr), inst.n_out
+            unit.out_offset = offset(inst.out_view)
+            unit.connections, unit.n_connections = conn.ctypes.data, len(conn)
+            unit.externals, unit.n_externals = ext.ctypes.data, len(ext)
+            unit.ext_block = ext_origin
+            unit.ext_columns = inst.ext_block.shape[1]
+        where = (ctypes.c_long * 5)()
+        count = ctypes.c_long(0)
+        log.counter = count
+        master = self.master
+        t0, h, row = master.start_time, master.step_size, history.strides[0]
+        loop = lib.wacrobot_step_loop
+        n_units, n_values = len(instances), values.size
+
+        def block(start, stop):
+            k = start
+            while k < stop:
+                count.value = len(log.records)
+                if not loop(units, n_units, int(jacobi), base, n_values,
+                            history.ctypes.data + (k - start) * row, t0, h, k, stop,
+                            ctypes.byref(count), where):
+                    return
+                k = self._finish_step(int(where[0]), where, start, history, jacobi) + 1
+
+        block.keep_alive = keep     # the structures and arrays the C side points into
+        return block
+
+    def _finish_step(self, k, where, start, history, jacobi) -> int:
+        """After the C loop stopped inside step ``k``: report what it met as the Python loop
+        does (raises for discard, error, fatal or a non-finite output), and after a warning do
+        the rest of step ``k`` here. Returns ``k``."""
+        from .step_loop import CALL_NAMES
+
+        master, values = self.master, self.values
+        t = master.start_time + k * master.step_size
+        t_after = t + master.step_size
+        unit, call, status, since = int(where[1]), int(where[2]), int(where[3]), int(where[4])
+        inst = self.instances[unit]
+        try:
+            if call == 4:
+                self.non_finite(inst, t_after)
+            else:
+                self.check(inst, CALL_NAMES[call], status, t_after if call == 3 else t, since)
+                if call == 3 and not all(math.isfinite(v) for v in inst.out_memory):
+                    self.non_finite(inst, t_after)
+            # The rest of the step, in the order of the Python loop.
+            ops = ([(i, op) for i in range(len(self.instances)) for op in (1, 2, 3)]
+                   if not jacobi else
+                   [(i, op) for op in (1, 2, 3) for i in range(len(self.instances))])
+            for i, op in ops[ops.index((unit, min(call, 3))) + 1:]:
+                other = self.instances[i]
+                if op == 1:
+                    self.gather_inputs(other, values, k)
+                    self.set_inputs(other, t, since)
+                elif op == 2:
+                    self.t_arg.value = t
+                    status = other.f_step(*other.step_args)
+                    if status:
+                        self.check(other, other.binding.DO_STEP, status, t, since)
+                else:
+                    self.get_outputs(other, t_after, since)
+        except MasterError as exc:
+            exc.failed_step = k
+            raise
+        history[k - start + 1] = values
+        return k
 
     def fill_rows(self, history, start, stop):
         """Rows ``start..stop-1`` from the buffer copies of their block (see :meth:`step_all`)."""
@@ -726,12 +865,21 @@ class _Run:
         block[:, layout.pre_cols] = history[:m][:, layout.pre_idx]
         block[:, layout.post_cols] = history[1:m + 1][:, layout.post_idx]
 
-    def shutdown(self):
-        """Terminate and free every instance (see :func:`release_instance` for the rule)."""
+    def shutdown(self, keep=False):
+        """Terminate and free every instance (see :func:`release_instance` for the rule).
+
+        With ``keep`` (a run that succeeded, ``Master.run(keep_instances=True)``) an instance
+        whose fmi2Terminate and fmi2Reset return ok or warning is kept for the next run of the
+        same FMU in this process instead (:data:`_idle`), as FMPy's parameter-variation example
+        does: no library load, no fmi2Instantiate per run.
+        """
         for inst in self.instances:
-            if inst.instantiated:
-                release_instance(inst, lambda call, status, name=inst.name: self.note(
-                    name, f"{call} returned {_STATUS[min(status, 5)]}", "error"))
+            if not inst.instantiated:
+                continue
+            if keep and not inst.fatal and _park(inst):
+                continue
+            release_instance(inst, lambda call, status, name=inst.name: self.note(
+                name, f"{call} returned {_STATUS[min(status, 5)]}", "error"))
 
     # -- FMI calls with status checks --------------------------------------------------------
     def messages(self, instance, since):
@@ -747,22 +895,13 @@ class _Run:
             raise FMIStatusError(inst.name, call, t, status,
                                  self.messages(inst.name, since if since is not None else 0))
         if status == 1:
-            self.note(inst.name, f"{call} at t = {t:.6g} s returned fmi2Warning", "warning")
+            self.note(inst.name, f"{call} at t = {t:.6g} s returned "
+                                 f"{inst.binding.status_name(1)}", "warning")
 
     def set_start(self, inst, name, value, t):
         v = inst.variables[name]      # existence, causality and type checked by _Wiring
-        vr = (ctypes.c_uint * 1)(v.valueReference)
         since = len(self.log.records)
-        dll = inst.fmu.dll
-        if v.type == "Real":
-            status = dll.fmi2SetReal(inst.c, vr, 1, (ctypes.c_double * 1)(float(value)))
-            call = "fmi2SetReal"
-        elif v.type in ("Integer", "Enumeration"):
-            status = dll.fmi2SetInteger(inst.c, vr, 1, (ctypes.c_int * 1)(int(value)))
-            call = "fmi2SetInteger"
-        else:
-            status = dll.fmi2SetBoolean(inst.c, vr, 1, (ctypes.c_int * 1)(int(bool(value))))
-            call = "fmi2SetBoolean"
+        call, status = inst.binding.set_start(inst.fmu.dll, inst.c, v, value)
         self.check(inst, f"{call}({name}={value!r})", status, t, since)
 
     @staticmethod
@@ -780,15 +919,15 @@ class _Run:
 
     def set_inputs(self, inst, t, since=None):
         if inst.n_in:
-            status = inst.f_set(inst.c_arg, inst.in_vr_arg, inst.n_in_arg, inst.in_arg)
+            status = inst.f_set(*inst.set_args)
             if status:
-                self.check(inst, "fmi2SetReal", status, t, since)
+                self.check(inst, inst.binding.SET_REAL, status, t, since)
 
     def get_outputs(self, inst, t, since=None):
         if inst.n_out:
-            status = inst.f_get(inst.c_arg, inst.out_vr_arg, inst.n_out_arg, inst.out_arg)
+            status = inst.f_get(*inst.get_args)
             if status:
-                self.check(inst, "fmi2GetReal", status, t, since)
+                self.check(inst, inst.binding.GET_REAL, status, t, since)
             total = sum(inst.out_memory)
             if total - total != 0.0:   # NaN or inf somewhere (or a sum that overflowed)
                 self.non_finite(inst, t)
@@ -798,9 +937,49 @@ class _Run:
         bad = [f"{name} = {val}" for name, val in zip(inst.outputs, inst.out_view)
                if not math.isfinite(val)]
         if bad:
-            raise NonFiniteOutputError(inst.name, "fmi2GetReal", t,
+            raise NonFiniteOutputError(inst.name, inst.binding.GET_REAL, t,
                                        "non-finite output: " + ", ".join(bad),
                                        self.messages(inst.name, 0))
+
+
+def _park(inst) -> bool:
+    """Terminate and reset ``inst`` and keep it in :data:`_idle`; False (nothing kept, the
+    caller releases it) if a call fails or enough instances of it are kept already."""
+    key = (inst.model.unzip_dir, inst.name)
+    idle = _idle.setdefault(key, [])
+    if len(idle) >= _MAX_IDLE:
+        return False
+    status = inst.f_term(inst.c)
+    if status > 1:      # release_instance reports it and frees, without a second terminate
+        inst.f_term = lambda c, status=status: status
+        return False
+    reset = getattr(inst.fmu.dll, inst.binding.RESET)
+    reset.restype = ctypes.c_int
+    if reset(ctypes.c_void_p(inst.c)) > 1:
+        inst.f_term = lambda c: 0    # terminated already; release_instance only frees it
+        return False
+    inst.instantiated = False
+    if not _idle_cleanup:
+        _idle_cleanup.append(atexit.register(_free_idle))
+    idle.append((inst.fmu, inst.log))
+    inst.log.forward = None
+    return True
+
+
+_idle_cleanup: list = []
+
+
+def _free_idle():
+    """At exit: free the kept instances (reset, so terminate is not needed) and their libraries,
+    before the extraction folders are removed."""
+    for idle in _idle.values():
+        while idle:
+            fmu, _ = idle.pop()
+            try:
+                fmu.freeInstance()
+                fmu.freeLibrary()
+            except Exception:   # pragma: no cover - exit path, nothing to report to
+                pass
 
 
 def release_instance(inst, on_error=None):
@@ -826,7 +1005,8 @@ def release_instance(inst, on_error=None):
     try:
         status = inst.f_term(inst.c)
         if status > 1 and on_error is not None:
-            on_error("fmi2Terminate", status)
+            binding = getattr(inst, "binding", None)
+            on_error(binding.TERMINATE if binding is not None else "fmi2Terminate", status)
     finally:
         inst.f_free(inst.c)
         inst.instantiated = False

@@ -5,7 +5,6 @@ Nothing here goes inside an FMU; the C sources that do live in ``fmu_src/native/
 from __future__ import annotations
 
 import hashlib
-import os
 import shutil
 import subprocess
 import uuid
@@ -13,46 +12,47 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from . import stale_fmus
+from .platforms import (
+    PLATFORMS,
+    CompilerMissing,
+    binary_folder,
+    check_windows_dll,
+    resolve_platforms,
+)
+from .platforms import find_compiler as _find_compiler
 
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
-           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native", "ensure_native_fmus",
-           "native_fmu_folder"]
+           "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native",
+           "ensure_native_fmus", "native_fmu_folder", "FMI_VERSIONS", "DEFAULT_NATIVE_OUTS"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
-#: Flags of every native build: C99, optimised but IEEE-exact (no -ffast-math, no FMA
-#: contraction), so that the C arithmetic rounds like Python's floats.
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden", "-Wall",
-          "-Wextra")
+#: Flags of every native build, on every platform: C99, optimised but IEEE-exact (no
+#: -ffast-math, no FMA contraction), so that the C arithmetic rounds like Python's floats. Each
+#: platform adds its own (``platforms.PLATFORMS``: -fPIC on Linux, a static libgcc on Windows).
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra")
 
 
-class CompilerMissing(RuntimeError):
-    """No C compiler: the message says what to install."""
-
-
-def find_compiler() -> str:
-    """Path of the C compiler (``$CC``, else ``cc``/``gcc``/``clang`` on PATH).
+def find_compiler(platform: str = "linux64") -> str:
+    """Path of the C compiler of ``platform`` (``$CC``, else ``cc``/``gcc``/``clang`` on PATH
+    for ``linux64``; ``$CC_WIN64``, else ``x86_64-w64-mingw32-gcc`` for ``win64``).
 
     Raises
     ------
     CompilerMissing
         With one line naming what to install.
     """
-    candidates = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
-    for name in candidates:
-        path = shutil.which(name)
-        if path:
-            return path
-    raise CompilerMissing(
-        "no C compiler found (tried " + ", ".join(candidates) + "): the native FMUs need one; "
-        "install gcc (Debian/Ubuntu: apt-get install gcc) or set CC")
+    return _find_compiler(platform)
 
 
 def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache_dir=None,
-                           extra_flags=()):
-    """Compile C ``sources`` into the shared library ``out_file`` (libc and libm only).
+                           extra_flags=(), platform="linux64"):
+    """Compile C ``sources`` into the shared library ``out_file`` of ``platform`` (libc and
+    libm only; on Windows KERNEL32 and msvcrt only).
 
     Only symbols marked for export (the FMI API) are visible; ``extra_flags`` (e.g.
     ``("-fvisibility=default",)`` for a test library of the equations) come last and win.
@@ -71,11 +71,11 @@ def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache
     RuntimeError
         If compilation fails (the compiler's message included).
     """
-    compiler = find_compiler()
+    compiler = find_compiler(platform)
     sources = [Path(s) for s in sources]
     out_file = Path(out_file)
-    args = (list(CFLAGS) + [f"-I{d}" for d in include_dirs] + [f"-D{d}" for d in defines]
-            + list(extra_flags))
+    args = (list(CFLAGS) + list(PLATFORMS[platform].flags)
+            + [f"-I{d}" for d in include_dirs] + [f"-D{d}" for d in defines] + list(extra_flags))
     cached = None
     if cache_dir is not None:
         digest = hashlib.sha256()
@@ -105,9 +105,20 @@ def compile_shared_library(sources, out_file, include_dirs=(), defines=(), cache
 # -- packaging -----------------------------------------------------------------------------------
 DEFAULT_NATIVE_OUT = Path("build") / "fmu-native"
 
-#: The FMI 2.0 headers compiled against (shipped in each FMU's sources/ so that the FMU compiles
-#: anywhere): fmpy's copy of the Modelica Association's standard headers (BSD-2-Clause).
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: The FMI versions the native FMUs are built for (``--fmi-version``); 2 is the default.
+FMI_VERSIONS = (2, 3)
+
+#: Default output folder of each FMI version.
+DEFAULT_NATIVE_OUTS = {2: DEFAULT_NATIVE_OUT, 3: Path("build") / "fmu-native-fmi3"}
+
+#: The FMI headers compiled against, per version (shipped in each FMU's sources/ so that the FMU
+#: compiles anywhere): fmpy's copy of the Modelica Association's standard headers
+#: (BSD-2-Clause).
+FMI_HEADERS_OF = {
+    2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+    3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+}
+FMI_HEADERS = FMI_HEADERS_OF[2]
 
 #: model identifier -> (source folders under fmu_src/native, Model Exchange too?). Every .c and
 #: .h of a folder goes into the FMU; the generated equations only where the model uses them.
@@ -121,7 +132,7 @@ NATIVE_MODELS = {
 _EXTRA_UNITS = {"rad/s2": {"rad": "1", "s": "-2"}}
 
 
-class NativeModelMissing(RuntimeError):
+class NativeModelMissing(WAcrobotError, RuntimeError):
     """A native model's C sources are not there (yet)."""
 
 
@@ -131,7 +142,7 @@ def fmi_header_dir() -> Path:
     return Path(fmpy.__file__).resolve().parent / "c-code"
 
 
-def model_sources(name: str, model_files=None) -> list:
+def model_sources(name: str, model_files=None, fmi_version: int = 2) -> list:
     """The C sources and headers of model ``name`` that go into its FMU (flat names).
 
     Parameters
@@ -141,6 +152,9 @@ def model_sources(name: str, model_files=None) -> list:
     model_files : list of path, optional
         Other model sources for the same interface instead of ``fmu_src/native/<model>/``
         (the benchmark's do-nothing models of the same shape).
+    fmi_version : {2, 3}
+        Which FMI shim (``fmu_src/native/fmi/fmi<version>/``) goes beside the version-neutral
+        core (``fmu_src/native/fmi/``); the model sources are the same for both.
 
     Raises
     ------
@@ -149,13 +163,15 @@ def model_sources(name: str, model_files=None) -> list:
     """
     from . import codegen
     folders, _ = NATIVE_MODELS[name]
-    files = sorted(p for p in (NATIVE_SRC / "fmi").glob("*.[ch]") if p.is_file())
+    layer = NATIVE_SRC / "fmi"
+    files = sorted(p for p in layer.glob("*.[ch]") if p.is_file())
+    files += sorted(p for p in (layer / f"fmi{fmi_version}").glob("*.[ch]") if p.is_file())
     if model_files is None:
         for folder in folders[1:]:
             files += sorted(p for p in (NATIVE_SRC / folder).glob("*.[ch]") if p.is_file())
     else:
         files += [Path(p) for p in model_files]
-    model_files = [p for p in files if p.parent.name != "fmi" or p.parent.parent != NATIVE_SRC]
+    model_files = [p for p in files if layer not in p.parents]
     if not any("const WacModel wac_model" in p.read_text(encoding="utf-8")
                for p in model_files):
         raise NativeModelMissing(
@@ -166,6 +182,8 @@ def model_sources(name: str, model_files=None) -> list:
     text = "".join(p.read_text(encoding="utf-8") for p in model_files)
     if "wacrobot_equations.h" in text:
         files += [generated / codegen.HEADER_NAME, generated / codegen.SOURCE_NAME]
+    if codegen.CONTROLLER_HEADER_NAME in text:
+        files.append(generated / codegen.CONTROLLER_HEADER_NAME)
     names = [p.name for p in files]
     duplicates = {n for n in names if names.count(n) > 1}
     if duplicates:
@@ -257,26 +275,57 @@ def _xml_bytes(root: ET.Element) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
-def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
-                     model_files=None) -> Path:
+def _check_fmi_version(fmi_version) -> int:
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi_version!r} is not built; known: "
+                         f"{', '.join(map(str, FMI_VERSIONS))}")
+    return int(fmi_version)
+
+
+def _descriptions(name: str, sources, fmi_version: int) -> tuple:
+    """(modelDescription.xml bytes, GUID / instantiation token, extra files under sources/).
+
+    The token hashes the sources and the description, so that a binary and a description of
+    different builds refuse each other at instantiation."""
+    from .descriptions import build_description, fmi3_model_description
+    draft = model_description(name, sources)
+    if fmi_version == 3:
+        draft = fmi3_model_description(draft, "{draft}", NATIVE_MODELS[name][1])
+    guid = _guid(name, sources, _xml_bytes(draft))
+    fmi2 = model_description(name, sources, guid)
+    if fmi_version == 2:
+        return _xml_bytes(fmi2), guid, {}
+    c_files = [p.name for p in sources if p.suffix == ".c"]
+    return (_xml_bytes(fmi3_model_description(fmi2, guid, NATIVE_MODELS[name][1])), guid,
+            {"buildDescription.xml": _xml_bytes(build_description(name, c_files))})
+
+
+def build_native_fmu(name: str, out_dir=None, cache_dir=None, model_files=None,
+                     platforms=None, fmi_version: int = 2) -> Path:
     """Build the native FMU ``name`` into ``out_dir``/``name``.fmu; return its path.
 
     ``model_files``: other model sources of the same interface (see :func:`model_sources`).
+    ``platforms``: the binaries it carries (names of :data:`platforms.PLATFORMS`); default:
+    Linux, and Windows when the mingw-w64 cross compiler is installed. Each Windows DLL is
+    checked (:func:`platforms.check_windows_dll`) before it goes in.
+    ``fmi_version``: 2 (default; ``out_dir`` defaults to ``build/fmu-native``) or 3
+    (``build/fmu-native-fmi3``): the same model sources with the FMI 3.0 shim, an FMI 3.0
+    model description and ``sources/buildDescription.xml``.
 
     Raises
     ------
-    NativeModelMissing, CompilerMissing, RuntimeError
+    NativeModelMissing, CompilerMissing, RuntimeError, ValueError
     """
     import tempfile
 
     if name not in NATIVE_MODELS:
         raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_MODELS)}")
-    sources = model_sources(name, model_files)
-    headers = [fmi_header_dir() / h for h in FMI_HEADERS]
-    draft = _xml_bytes(model_description(name, sources))
-    guid = _guid(name, sources, draft)
-    md = _xml_bytes(model_description(name, sources, guid))
-    out_dir = Path(out_dir)
+    fmi_version = _check_fmi_version(fmi_version)
+    targets, _ = resolve_platforms(platforms)
+    sources = model_sources(name, model_files, fmi_version)
+    headers = [fmi_header_dir() / h for h in FMI_HEADERS_OF[fmi_version]]
+    md, guid, extra_sources = _descriptions(name, sources, fmi_version)
+    out_dir = Path(out_dir) if out_dir is not None else DEFAULT_NATIVE_OUTS[fmi_version]
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.fmu"
     with tempfile.TemporaryDirectory(prefix=f"wacrobot_native_{name}_") as tmp:
@@ -288,10 +337,17 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
         (src_dir / "wacrobot_guid.h").write_text(
             "/* GENERATED by scenarios/packaging/native.py: the GUID of this build's "
             "modelDescription.xml */\n#define WAC_GUID \"" + guid + "\"\n", encoding="utf-8")
+        for file_name, data in extra_sources.items():
+            (src_dir / file_name).write_bytes(data)
         (stage / "modelDescription.xml").write_bytes(md)
-        binary = stage / "binaries" / "linux64" / f"{name}.so"
-        compile_shared_library(sorted(src_dir.glob("*.c")), binary, include_dirs=[src_dir],
-                               cache_dir=cache_dir)
+        version_text = f"{fmi_version}.0"
+        for platform in targets:
+            binary = (stage / "binaries" / binary_folder(platform, version_text)
+                      / f"{name}{PLATFORMS[platform].suffix}")
+            compile_shared_library(sorted(src_dir.glob("*.c")), binary, include_dirs=[src_dir],
+                                   cache_dir=cache_dir, platform=platform)
+            if platform == "win64":
+                check_windows_dll(binary, version_text)
         tmp_fmu = out_dir / f".{name}.fmu.part"
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(stage.rglob("*")):
@@ -301,8 +357,10 @@ def build_native_fmu(name: str, out_dir=DEFAULT_NATIVE_OUT, cache_dir=None,
     return target
 
 
-def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
-    """Build every native FMU whose model exists.
+def build_native_fmus(out_dir=None, names=None, cache_dir=None, platforms=None,
+                      fmi_version: int = 2):
+    """Build every native FMU whose model exists, with the binaries of ``platforms`` (default:
+    see :func:`build_native_fmu`), for FMI ``fmi_version`` (2 or 3).
 
     Returns
     -------
@@ -314,7 +372,8 @@ def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
     built, missing = {}, {}
     for name in (names or NATIVE_MODELS):
         try:
-            built[name] = build_native_fmu(name, out_dir, cache_dir=cache_dir)
+            built[name] = build_native_fmu(name, out_dir, cache_dir=cache_dir,
+                                           platforms=platforms, fmi_version=fmi_version)
         except NativeModelMissing as exc:
             if names is not None:
                 raise
@@ -322,13 +381,26 @@ def build_native_fmus(out_dir=DEFAULT_NATIVE_OUT, names=None, cache_dir=None):
     return built, missing
 
 
-def cli_build_native(out=None) -> int:
-    """``wacrobot build --native``: one line per FMU; exit 2 without a compiler."""
+def cli_build_native(out=None, platforms=None, cache_dir=None, fmi_version: int = 2) -> int:
+    """``wacrobot build --native [--platforms linux64,win64] [--fmi-version 2|3]``: one line per
+    FMU; exit 2 without a compiler for a platform asked for (the line names the package to
+    install). ``cache_dir``: see :func:`compile_shared_library` (the tests' build cache)."""
     import sys
-    out = Path(out) if out else DEFAULT_NATIVE_OUT
     try:
-        built, missing = build_native_fmus(out)
-    except CompilerMissing as exc:
+        fmi_version = _check_fmi_version(fmi_version)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(out) if out else DEFAULT_NATIVE_OUTS[fmi_version]
+    try:
+        targets, skipped = resolve_platforms(platforms)
+        if skipped:
+            print(f"note: the FMUs carry {', '.join(targets)} binaries only: no compiler for "
+                  + "; ".join(f"{p} (install {PLATFORMS[p].package})" for p in skipped),
+                  file=sys.stderr)
+        built, missing = build_native_fmus(out, platforms=targets, cache_dir=cache_dir,
+                                           fmi_version=fmi_version)
+    except (CompilerMissing, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except RuntimeError as exc:
@@ -336,8 +408,8 @@ def cli_build_native(out=None) -> int:
         print(str(exc), file=sys.stderr)
         return 1
     for name, path in built.items():
-        print(f"built {name} (native): {path}")
-    for name, why in missing.items():
+        print(f"built {name} (native, FMI {fmi_version}.0): {path}")
+    for why in missing.values():
         print(f"not built: {why}", file=sys.stderr)
     return 1 if missing else 0
 
@@ -351,9 +423,10 @@ def _newest_native_source() -> float:
     return max(p.stat().st_mtime for p in files)
 
 
-def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
-                       quiet=False) -> dict:
-    """Paths of the native FMUs in ``fmu_dir``, (re)built first if missing or stale.
+def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
+                       fmi_version: int = 2) -> dict:
+    """Paths of the native FMUs of FMI ``fmi_version`` in ``fmu_dir`` (default: that version's
+    :data:`DEFAULT_NATIVE_OUTS` folder), (re)built first if missing or stale.
 
     Raises
     ------
@@ -362,23 +435,27 @@ def ensure_native_fmus(fmu_dir=DEFAULT_NATIVE_OUT, names=tuple(NATIVE_MODELS),
     CompilerMissing
         If a build is needed and there is no C compiler.
     """
-    fmu_dir = Path(fmu_dir)
+    fmi_version = _check_fmi_version(fmi_version)
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_NATIVE_OUTS[fmi_version]
     newest = _newest_native_source()
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         from scenarios.run_output import prepare_output_folder
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
-            print(f"building native {', '.join(stale)} into {fmu_dir} ...", flush=True)
+            print(f"building native {', '.join(stale)} (FMI {fmi_version}.0) into {fmu_dir} ...",
+                  flush=True)
         for name in stale:
-            build_native_fmu(name, fmu_dir)
+            build_native_fmu(name, fmu_dir, fmi_version=fmi_version)
     return {n: fmu_dir / f"{n}.fmu" for n in names}
 
 
-def native_fmu_folder(fmu_dir=None, quiet=True) -> Path:
-    """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else
-    :data:`DEFAULT_NATIVE_OUT` with the three FMUs (re)built there if missing or stale."""
+def native_fmu_folder(fmu_dir=None, quiet=True, fmi_version: int = 2) -> Path:
+    """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else the
+    default folder of ``fmi_version`` (:data:`DEFAULT_NATIVE_OUTS`) with the three FMUs
+    (re)built there if missing or stale."""
     if fmu_dir is not None:
         return Path(fmu_dir)
-    ensure_native_fmus(DEFAULT_NATIVE_OUT, quiet=quiet)
-    return DEFAULT_NATIVE_OUT
+    fmi_version = _check_fmi_version(fmi_version)
+    ensure_native_fmus(None, quiet=quiet, fmi_version=fmi_version)
+    return DEFAULT_NATIVE_OUTS[fmi_version]

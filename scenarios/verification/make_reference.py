@@ -30,9 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import (INPUTS, PHYSICAL_PARAMETERS, SIGNALS, Case, CaseError,
+from .cases import (INPUTS, _read_json, PHYSICAL_PARAMETERS, SIGNALS, Case, CaseError,
                     load_case, time_grid)
 from .traces import write_trace
+from plant.errors import WAcrobotError
 
 __all__ = ["TABLE2", "TOLERANCES", "RTOL", "ATOL", "ReferenceUnavailable", "lagrangian_model",
            "reference_trace", "rk4_trace", "choose_window", "rk4_margin", "make_reference",
@@ -57,7 +58,7 @@ TOLERANCES = dict(theta1=1e-6, theta2=1e-6, theta3=1e-6, omega1=1e-5, omega2=1e-
 EQUATIONS = "scenarios/verification/lagrangian.py (sympy, from the energies)"
 
 
-class ReferenceUnavailable(RuntimeError):
+class ReferenceUnavailable(WAcrobotError, RuntimeError):
     """sympy (the independent derivation) is not installed."""
 
 
@@ -231,7 +232,7 @@ def make_reference(definition, out_dir, echo=None) -> Case:
     if not isinstance(definition, dict):
         path = Path(definition)
         load_case(path, require_window=False)           # the error names the file
-        definition = json.loads(path.read_text(encoding="utf-8"))
+        definition = _read_json(path)
     case, cap = prepare_case(definition)
     max_substep = _max_substep(case)
     model = lagrangian_model(case)
