@@ -37,6 +37,7 @@ import numpy as np
 import plant.integrate
 from plant import STATE_NAMES, WAcrobotModel, WAcrobotParameters
 from plant.backend import MathBackend
+from plant.errors import WAcrobotError
 
 __all__ = ["SwingUpPlan", "SwingUpError", "plan_swingup", "GAIN_COLUMNS", "GAIN_UNITS",
            "CATCH_ENTER", "CATCH_LEAVE", "catch_update", "wrap_angle",
@@ -71,7 +72,7 @@ GAIN_UNITS = tuple(("N.m/rad" if name.startswith("theta") else "N.m.s/rad")
                    for i in (1, 2) for name in STATE_NAMES)
 
 
-class SwingUpError(ValueError):
+class SwingUpError(WAcrobotError, ValueError):
     """No swing-up plan for the request; the message says why."""
 
 
