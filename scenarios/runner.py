@@ -376,10 +376,13 @@ def main_run(args) -> int:
         if getattr(args, "native", False):
             from scenarios.packaging.native import ensure_native_fmus
             fmu_paths = ensure_native_fmus(args.fmu_dir, names=(PLANT, CONTROLLER),
-                                           quiet=args.quiet, fmi_version=fmi_version or 2)
+                                           quiet=args.quiet, fmi_version=fmi_version)
         else:
             fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
     except OutputError as exc:
+        print(f"error: --fmu-dir: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:   # --fmu-dir holds FMUs of the other FMI version
         print(f"error: --fmu-dir: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:

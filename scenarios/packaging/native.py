@@ -27,7 +27,8 @@ from .platforms import find_compiler as _find_compiler
 __all__ = ["NATIVE_SRC", "NATIVE_MODELS", "DEFAULT_NATIVE_OUT", "CompilerMissing",
            "NativeModelMissing", "find_compiler", "compile_shared_library", "model_sources",
            "model_description", "build_native_fmu", "build_native_fmus", "cli_build_native",
-           "ensure_native_fmus", "native_fmu_folder", "FMI_VERSIONS", "DEFAULT_NATIVE_OUTS"]
+           "ensure_native_fmus", "native_fmu_folder", "FMI_VERSIONS", "DEFAULT_NATIVE_OUTS",
+           "folder_fmi_version"]
 
 NATIVE_SRC = Path(__file__).resolve().parents[2] / "fmu_src" / "native"
 
@@ -421,10 +422,29 @@ def _newest_native_source() -> float:
     return max(p.stat().st_mtime for p in files)
 
 
+def folder_fmi_version(fmu_dir, names=tuple(NATIVE_MODELS)):
+    """The FMI major version (2, 3) of the FMUs ``names`` already in ``fmu_dir``, None if there
+    is none (or none readable); the first one found decides."""
+    for name in names:
+        path = Path(fmu_dir) / f"{name}.fmu"
+        try:
+            with zipfile.ZipFile(path) as zf:
+                root = ET.fromstring(zf.read("modelDescription.xml"))
+        except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+            continue
+        version = root.get("fmiVersion", "")
+        if version[:1].isdigit():
+            return int(version[:1])
+    return None
+
+
 def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
-                       fmi_version: int = 2) -> dict:
+                       fmi_version=None) -> dict:
     """Paths of the native FMUs of FMI ``fmi_version`` in ``fmu_dir`` (default: that version's
     :data:`DEFAULT_NATIVE_OUTS` folder), (re)built first if missing or stale.
+
+    ``fmi_version`` None: the version of the FMUs already in ``fmu_dir`` (a folder of FMI 3.0
+    FMUs is rebuilt as FMI 3.0), else 2.
 
     Raises
     ------
@@ -432,8 +452,18 @@ def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
         If a requested model has no C sources yet (the message names it).
     CompilerMissing
         If a build is needed and there is no C compiler.
+    ValueError
+        ``fmu_dir`` holds FMUs of the other FMI version than ``fmi_version`` (they are not
+        replaced).
     """
+    found = folder_fmi_version(fmu_dir, names) if fmu_dir is not None else None
+    if fmi_version is None:
+        fmi_version = found or 2
     fmi_version = _check_fmi_version(fmi_version)
+    if found is not None and found != fmi_version:
+        raise ValueError(f"{fmu_dir} holds FMI {found}.0 FMUs, not FMI {fmi_version}.0 ones "
+                         f"(--fmi-version {fmi_version}); give a folder of FMI "
+                         f"{fmi_version}.0 FMUs or another --fmu-dir")
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else DEFAULT_NATIVE_OUTS[fmi_version]
     newest = _newest_native_source()
     stale = stale_fmus(fmu_dir, names, newest)
@@ -448,12 +478,12 @@ def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
     return {n: fmu_dir / f"{n}.fmu" for n in names}
 
 
-def native_fmu_folder(fmu_dir=None, quiet=True, fmi_version: int = 2) -> Path:
+def native_fmu_folder(fmu_dir=None, quiet=True, fmi_version=None) -> Path:
     """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else the
     default folder of ``fmi_version`` (:data:`DEFAULT_NATIVE_OUTS`) with the three FMUs
     (re)built there if missing or stale."""
     if fmu_dir is not None:
         return Path(fmu_dir)
-    fmi_version = _check_fmi_version(fmi_version)
+    fmi_version = _check_fmi_version(fmi_version or 2)
     ensure_native_fmus(None, quiet=quiet, fmi_version=fmi_version)
     return DEFAULT_NATIVE_OUTS[fmi_version]

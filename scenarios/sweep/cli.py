@@ -85,7 +85,7 @@ def _sweep_in(sweep, out, args) -> int:
             from ..packaging.native import ensure_native_fmus
             version = getattr(args, "fmi_version", None)
             fmu_paths = ensure_native_fmus(args.fmu_dir, names=(PLANT, CONTROLLER),
-                                           quiet=args.quiet, fmi_version=version or 2)
+                                           quiet=args.quiet, fmi_version=version)
             for name, path in fmu_paths.items():
                 check_fmu(path, name, native=True, fmi_version=version)
     except OutputError as exc:   # --fmu-dir cannot be created or written

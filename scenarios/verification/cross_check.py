@@ -2,7 +2,7 @@
 
 For every plant FMU given and every FMI type it supports (``cs``, ``me``), this writes::
 
-    DIR/fmus/2.0/<cs|me>/<platform>/<tool>/<tool version>/<Model>/   (each platform of the FMU)
+    DIR/fmus/<2.0|3.0>/<cs|me>/<platform>/<tool>/<tool version>/<Model>/   (each platform)
         <Model>.fmu        the FMU as given
         <Model>_in.csv     the torques tau1, tau2 at every communication point
         <Model>_ref.csv    the plant outputs, integrated with the independent reference model
@@ -18,7 +18,10 @@ importer applies the held values the reference used. The reference comes from
 torques held over each step as a co-simulation FMU sees them).
 
 ``fmpy.cross_check.validate_vendor_repo.validate_repo`` checks such a folder and
-``python -m fmpy.cross_check --simulate --fmus_dir DIR`` runs it.
+``python -m fmpy.cross_check --simulate --fmus_dir DIR`` runs it. An FMI 3.0 FMU goes under
+``fmus/3.0/`` with FMI 3.0's platform folders (``x86_64-linux``, ``x86_64-windows``); fmpy
+0.3.32's repository tools skip ``3.0`` (they know 1.0 and 2.0), its per-model validator
+``validate_test_fmu`` checks such a folder all the same.
 """
 from __future__ import annotations
 
@@ -52,6 +55,9 @@ FMI_TYPES = ("cs", "me")
 #: The binary platforms of the cross-check layout (FMI 2.0 folder names) an FMU can be exported
 #: for: each one the FMU carries a binary for gets its own folder.
 CROSS_CHECK_PLATFORMS = ("linux64", "win64", "darwin64")
+#: The same platforms' folder names in FMI 3.0 (its platform tuples).
+FMI3_PLATFORM_FOLDERS = {"linux64": "x86_64-linux", "win64": "x86_64-windows",
+                         "darwin64": "x86_64-darwin"}
 _SAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
 
 
@@ -74,9 +80,15 @@ def _read(fmu):
         md = read_model_description(str(fmu))
     except Exception as exc:
         raise FmuContractError(f"{fmu.name} is not a readable FMU: {exc}") from None
-    if md.fmiVersion != "2.0":
-        raise FmuContractError(f"{fmu.name} is FMI {md.fmiVersion}; the export is for FMI 2.0")
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise FmuContractError(f"{fmu.name} is FMI {md.fmiVersion}; the export is for FMI 2.0 "
+                               "and 3.0")
     return md
+
+
+def _platform_folder(md, platform: str) -> str:
+    """The cross-check platform folder of ``platform`` (FMI 2.0 name) for this FMU's version."""
+    return FMI3_PLATFORM_FOLDERS[platform] if md.fmiVersion == "3.0" else platform
 
 
 def plant_defaults(md) -> dict:
@@ -159,7 +171,7 @@ def _readme(model, fmi_type, case, md, tool, version) -> str:
                "and after the jump)")
     params = ", ".join(f"{k} = {v!r}" for k, v in case.parameters.items())
     initial = ", ".join(f"{k} = {v!r}" for k, v in case.initial.items())
-    return f"""# {model} ({fmi_type.upper()}, FMI 2.0)
+    return f"""# {model} ({fmi_type.upper()}, FMI {md.fmiVersion})
 
 {md.description or md.modelName}
 
@@ -274,12 +286,14 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
                                    f"{', '.join(fmi_types)}")
         targets = requested or tuple(
             p for p in CROSS_CHECK_PLATFORMS
-            if all(_has_binary(names, interfaces[t].modelIdentifier, p) for t in wanted))
+            if all(_has_binary(names, interfaces[t].modelIdentifier, _platform_folder(md, p))
+                   for t in wanted))
         if not targets:   # no binary at all: name this machine's platform
             targets = (fmpy.platform,)
         for fmi_type in wanted:
             for platform in targets:
-                if not _has_binary(names, interfaces[fmi_type].modelIdentifier, platform):
+                if not _has_binary(names, interfaces[fmi_type].modelIdentifier,
+                                   _platform_folder(md, platform)):
                     raise FmuContractError(
                         f"{fmu.name} has no {platform} binary for "
                         f"{interfaces[fmi_type].modelIdentifier} ({fmi_type})")
@@ -290,7 +304,8 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         reference = references[key]
         tool_name, version = _tool(md, tool, tool_version)
         for fmi_type, platform in ((t, p) for t in wanted for p in targets):
-            folder = out_dir / "fmus" / "2.0" / fmi_type / platform / tool_name / version / model
+            folder = (out_dir / "fmus" / md.fmiVersion / fmi_type / _platform_folder(md, platform)
+                      / tool_name / version / model)
             pending.append((fmu, fmi_type, folder, model, case, md, tool_name, version,
                             reference))
     # Only a model folder this command wrote earlier (its marker proves it) is replaced; all are

@@ -12,12 +12,13 @@ import tempfile
 import time as _time
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from ..engine.fmu_log import FmuLog
 from .cases import INPUTS, SIGNALS, find_reference_dir, load_cases
 from .compare import CaseResult, Verification, compare
 from .plants import simulate
 from .traces import read_reference
-from plant.errors import WAcrobotError
 
 __all__ = ["MePlant", "DEFAULT_RTOL", "run_case_me", "verify_fmu_me", "NoModelExchange"]
 
@@ -52,7 +53,10 @@ class MePlant:
     def __init__(self, fmu_path, parameters=None, initial=None, log=None, rtol=DEFAULT_RTOL):
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Model
+        from fmpy.fmi3 import FMU3Model
         from fmpy.sundials import CVodeSolver
+
+        from ..engine.fmi_binding import binding_for
 
         md = read_model_description(str(fmu_path))
         if md.modelExchange is None:
@@ -61,24 +65,23 @@ class MePlant:
         self.log = FmuLog() if log is None else log
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self._dir = extract(str(fmu_path), unzipdir=tempfile.mkdtemp(prefix="wacrobot_me_"))
-        self.fmu = FMU2Model(guid=md.guid, unzipDirectory=self._dir,
-                             modelIdentifier=md.modelExchange.modelIdentifier,
-                             instanceName="plant_me")
-        self.fmu.instantiate(callbacks=self.log.callbacks, loggingOn=True)
+        # FMI 2.0 or 3.0, from the model description: the calls that differ are chosen here.
+        self.binding = binding = binding_for(md)
+        fmi3 = binding.version.startswith("3")
+        self.fmu = (FMU3Model if fmi3 else FMU2Model)(
+            guid=md.guid, unzipDirectory=self._dir,
+            modelIdentifier=md.modelExchange.modelIdentifier, instanceName="plant_me")
+        binding.instantiate(self.fmu, self.log, "plant_me")
         self._open = True
         values = dict(parameters or {})
         values.update(initial or {})
+        variables = {v.name: v for v in md.modelVariables}
         try:
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-            flags = {k: v for k, v in values.items() if isinstance(v, bool)}
-            reals = {k: v for k, v in values.items() if k not in flags}
-            if flags:
-                self.fmu.setBoolean([self.vr[k] for k in flags], list(flags.values()))
-            if reals:
-                self.fmu.setReal([self.vr[k] for k in reals], [float(v) for v in reals.values()])
+            binding.enter_initialization_mode(self.fmu, 0.0)
+            for name, value in values.items():
+                binding.set_value(self.fmu, variables[name], value)
             self.fmu.exitInitializationMode()
-            self.fmu.newDiscreteStates()
+            (self.fmu.updateDiscreteStates if fmi3 else self.fmu.newDiscreteStates)()
             self.fmu.enterContinuousTimeMode()
         except Exception:
             self.close()
@@ -86,7 +89,8 @@ class MePlant:
         self.nx = md.numberOfContinuousStates
         self._solver = CVodeSolver(
             nx=self.nx, nz=0, get_x=self.fmu.getContinuousStates,
-            set_x=self.fmu.setContinuousStates, get_dx=self.fmu.getDerivatives,
+            set_x=self.fmu.setContinuousStates,
+            get_dx=self.fmu.getContinuousStateDerivatives if fmi3 else self.fmu.getDerivatives,
             get_z=self.fmu.getEventIndicators,
             get_nominals=self.fmu.getNominalsOfContinuousStates, set_time=self.fmu.setTime,
             input=_NoInput(), startTime=0.0, maxStep=1e-2, relativeTolerance=rtol,
@@ -95,12 +99,12 @@ class MePlant:
         self._in_vrs = [self.vr[n] for n in INPUTS]
 
     def outputs(self) -> list:
-        return self.fmu.getReal(self._out_vrs)
+        return self.binding.get_reals(self.fmu, self._out_vrs)
 
     def step(self, t, h, tau1, tau2):
         """Hold (tau1, tau2) and integrate from t to t + h."""
         self.fmu.setTime(t)
-        self.fmu.setReal(self._in_vrs, [tau1, tau2])
+        self.binding.set_reals(self.fmu, self._in_vrs, [tau1, tau2])
         self._solver.reset(t)   # the right-hand side jumps with the torques
         t_end = t + h
         reached = t
