@@ -11,7 +11,7 @@ from fmu_src.runtime.provenance import record_import_error
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.runtime.provenance)
     from plant import STATE_NAMES, STATE_UNITS
     from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETERS, TooManySubsteps,
-                       WAcrobotModel, WAcrobotParameters, advance)
+                       WAcrobotModel, WAcrobotParameters, advance, check_max_substep)
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -68,10 +68,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
 
     def initialize(self):
         params = self._parameters()
-        if not 0.0 < self.max_substep <= MAX_SUBSTEP_LIMIT:
-            raise ValueError(f"max_substep = {self.max_substep} s is out of range: it must "
-                             f"satisfy 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s (RK4 accuracy "
-                             "on the ~17 1/s open-loop mode)")
+        check_max_substep(self.max_substep)
         self._model = WAcrobotModel(params)
         self._x = tuple(getattr(self, f"{n}_start") for n in STATE_NAMES)
         self._publish()
@@ -102,7 +99,7 @@ class WAcrobotPlant(WAcrobotSlaveBase):
                            "step refused, last good state kept")
             return False
         self._x = x
-        self._publish()
+        self._publish(energy)      # computed once: the check above needed it already
         return True
 
     # -- FMU state ---------------------------------------------------------------------------
@@ -113,9 +110,9 @@ class WAcrobotPlant(WAcrobotSlaveBase):
             self._model = WAcrobotModel(self._parameters())
         self._publish()
 
-    def _publish(self):
+    def _publish(self, energy=None):
         x = self._x
         self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3 = x
         self.theta3_abs = x[1] + x[2]
         self.x = self._model.params.l1 * x[0]
-        self.energy = self._model.energy(*x)
+        self.energy = self._model.energy(*x) if energy is None else energy
