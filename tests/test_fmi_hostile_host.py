@@ -1,4 +1,6 @@
-"""The six FMUs under a hostile or sloppy FMI 2.0 host: cases that are in no issue.
+"""The six FMUs under a hostile or sloppy FMI 2.0 host, and the three native FMI 3.0 FMUs under
+an FMI 3.0 one (the same misuse plus FMI 3.0's own calls, each case in a fresh process:
+tests/fmi3_host.py): cases that are in no issue.
 
 Each row drives one fresh instance through raw FMI calls and states what FMI 2.0 (or our
 docs/importing.md) requires: the status of every call, a fragment of the message, and that the
@@ -586,3 +588,54 @@ def test_fmu_state_pointer_of_another_model_is_refused(flavour, unzipped):
     finally:
         plant.free()
         controller.free()
+
+
+# -- FMI 3.0: the same misuse, and FMI 3.0's own calls, each in a fresh process ----------------
+def _fmi3_host_module():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).with_name("fmi3_host.py")
+    spec = importlib.util.spec_from_file_location("fmi3_host", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+FMI3_HOST = _fmi3_host_module()
+FMI3_PARAMS = [pytest.param(case, model, id=f"fmi3-{case}-{model}")
+               for case, (_, _, models) in FMI3_HOST.CASES.items()
+               for model in (models or MODELS)]
+
+
+@pytest.fixture(scope="module")
+def fmi3_unzipped(native_fmi3_fmu_dir, tmp_path_factory):
+    from fmpy import extract, read_model_description
+    found = {}
+    for model in MODELS:
+        path = native_fmi3_fmu_dir / f"{model}.fmu"
+        unzip = extract(str(path), unzipdir=str(tmp_path_factory.mktemp(f"fmi3_{model}")))
+        found[model] = (f"{unzip}/binaries/x86_64-linux/{model}.so",
+                        read_model_description(str(path)).guid, f"{unzip}/resources")
+    return found
+
+
+@pytest.mark.parametrize("case, model", FMI3_PARAMS)
+def test_fmi3_hostile_call_gets_a_defined_status_and_a_message(case, model, fmi3_unzipped):
+    """Every FMI 3.0 case in its own process (a crash of the FMU cannot hide behind another
+    case): each call's status (or value) is the one expected, never a crash, and the FMU said
+    why (the fragment is in one of its log messages)."""
+    import subprocess
+    import sys
+    binary, token, resources = fmi3_unzipped[model]
+    proc = subprocess.run([sys.executable, str(FMI3_HOST.__file__), case, binary, token,
+                           resources], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    result = json.loads(proc.stdout)
+    for i, (got, expected) in enumerate(result["checks"]):
+        assert got == expected, (i, got, expected, result["log"])
+    statuses = [got for got, _ in result["checks"] if isinstance(got, int)]
+    if any(s >= ERROR for s in statuses) or result["fragment"]:
+        refusals = [m for status, m in result["log"] if status >= DISCARD]
+        assert refusals, result["log"]                   # every refusal is explained
+    if result["fragment"]:
+        assert any(result["fragment"] in m for _, m in result["log"]), result["log"]
