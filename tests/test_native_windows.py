@@ -146,6 +146,23 @@ def test_asked_platforms_are_exactly_what_the_fmus_carry(tmp_path, request):
             "binaries/win64/WAcrobotReference.dll"]
 
 
+@needs_mingw
+def test_the_same_sources_give_the_same_dll_wherever_they_are_built(tmp_path):
+    """No timestamp, no image base derived from the build folder (each build stages its
+    sources in a fresh temporary folder): two uncached builds are byte-identical."""
+    import hashlib
+
+    from scenarios.packaging.native import build_native_fmu
+    digests = set()
+    for folder in ("a", "b"):
+        fmu = build_native_fmu("WAcrobotReference", tmp_path / folder, platforms=("win64",))
+        with zipfile.ZipFile(fmu) as zf:
+            data = zf.read("binaries/win64/WAcrobotReference.dll")
+        digests.add(hashlib.sha256(data).hexdigest())
+        assert pe_tables(data)[0]        # a real PE image with imports
+    assert len(digests) == 1
+
+
 def test_fmi3_folders_are_the_standards_names():
     assert [binary_folder(p, "3.0") for p in ("linux64", "win64")] == ["x86_64-linux",
                                                                         "x86_64-windows"]

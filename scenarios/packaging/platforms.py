@@ -65,11 +65,13 @@ PLATFORMS = {
                         ("-fPIC",), "gcc"),
     # -static-libgcc -static: no libgcc_s_seh-1.dll / libwinpthread-1.dll beside the DLL (a
     # Windows host would not find them); the DLL then imports KERNEL32 and msvcrt only.
-    # --no-insert-timestamp: the same sources give the same bytes (cacheable, reproducible).
+    # --no-insert-timestamp and --disable-auto-image-base (ld otherwise derives the preferred
+    # base from the output's full path): the same sources give the same bytes wherever they
+    # are built (cacheable, reproducible); the DLL is still relocatable (ASLR, DYNAMIC_BASE).
     # -s: no DWARF tables (no Windows debugger reads them; the DLL shrinks from 376 to 112 kB).
     "win64": Platform("win64", "x86_64-windows", ".dll", ("x86_64-w64-mingw32-gcc",),
                       "CC_WIN64", ("-static-libgcc", "-static", "-Wl,--no-insert-timestamp",
-                                   "-s"),
+                                   "-Wl,--disable-auto-image-base", "-s"),
                       "gcc-mingw-w64-x86-64"),
 }
 
