@@ -12,6 +12,8 @@ folder to ``sys.path``, which a worker started later would inherit.
 """
 from __future__ import annotations
 
+import os
+import shutil
 from pathlib import Path
 
 __all__ = ["Renderer", "render_outputs"]
@@ -115,9 +117,17 @@ class Renderer:
                                   progress=self.progress, label=scenario.name)
             self._merge(metrics, done, write)
             return
-        future = self._pool.submit(render_outputs, scenario, columns, data, str(out_dir),
+        # The worker draws into a hidden staging folder beside the scenario's; the files move
+        # into the scenario folder together once all are drawn, so Ctrl-C or a failure never
+        # leaves an ``ok`` folder with some of its figures (a killed run's staging folder is
+        # removed by the next run, as any ``.NAME.partial-*``).
+        out_dir = Path(out_dir)
+        staging = out_dir.parent / f".{out_dir.name}.partial-render-{os.getpid()}"
+        shutil.rmtree(staging, ignore_errors=True)
+        staging.mkdir()
+        future = self._pool.submit(render_outputs, scenario, columns, data, str(staging),
                                    figures, animation)
-        self._pending.append((scenario.name, metrics, future, write))
+        self._pending.append((scenario.name, metrics, future, write, staging, out_dir))
 
     def _merge(self, metrics, done, write):
         seconds = done.pop("stage_seconds")
@@ -129,9 +139,17 @@ class Renderer:
 
     def _collect(self, entry, printer):
         """Merge a finished drawing into its metrics and report it (or its failure)."""
-        name, metrics, future, write = entry
+        name, metrics, future, write, staging, out_dir = entry
         try:
             done = future.result()
+            for stage in ("figures", "animation"):
+                if stage in done:       # all drawn: into the scenario folder together
+                    moved = []
+                    for path in done[stage]:
+                        final = out_dir / Path(path).name
+                        os.replace(path, final)
+                        moved.append(str(final))
+                    done[stage] = moved
         except Exception as exc:        # the run's own files are written; say what is missing
             metrics["render_error"] = f"{type(exc).__name__}: {exc}"
             if write is not None:
@@ -139,6 +157,8 @@ class Renderer:
             printer(f"  {name}: figures/animation FAILED in the worker process: "
                     f"{metrics['render_error']}")
             return
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
         seconds = self._merge(metrics, done, write)
         parts = []
         for stage, s in seconds.items():
@@ -182,9 +202,21 @@ class Renderer:
             self.close()
 
     def close(self):
+        """Stop the workers; a drawing not collected (Ctrl-C) is discarded whole and its
+        scenario's ``metrics.json`` says why its figures are missing."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        pending, self._pending = self._pending, []
+        for name, metrics, future, write, staging, out_dir in pending:
+            shutil.rmtree(staging, ignore_errors=True)
+            metrics["render_error"] = ("not drawn: the command was stopped (Ctrl-C) before "
+                                       "the figures and animation were finished")
+            if write is not None:
+                try:
+                    write(metrics)
+                except OSError:
+                    pass
 
     def __enter__(self):
         return self

@@ -79,7 +79,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     scenarios.run_output.OutputError
         If a build is needed and ``fmu_dir`` is not a folder that can be written (bad input).
     """
-    from scenarios.packaging import stale_fmus
+    from scenarios.packaging import check_rebuildable, stale_fmus
     from scenarios.packaging.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
@@ -87,6 +87,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         from .run_output import prepare_output_folder
+        check_rebuildable(fmu_dir, stale, "pythonfmu")   # never over a user's own FMU
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building {', '.join(stale)} into {fmu_dir} ...", flush=True)

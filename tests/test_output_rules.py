@@ -9,6 +9,7 @@ collide with result files, commands writing into each other's folders).
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -52,8 +53,38 @@ def _case(tmp, name, filename):
     return _write(tmp / filename, json.dumps({"name": name, "step": 0.01, "stop_time": 0.1}))
 
 
+def _old_fmus(tmp, tool):
+    """``tmp/fmus`` with both FMUs as zips whose modelDescription names ``tool``, dated 1970
+    (older than any source: a run would rebuild them)."""
+    import os
+    import zipfile
+
+    folder = tmp / "fmus"
+    folder.mkdir()
+    for model in ("WAcrobotPlant", "WAcrobotController"):
+        path = folder / f"{model}.fmu"
+        with zipfile.ZipFile(path, "w") as archive:
+            archive.writestr("modelDescription.xml", f'<?xml version="1.0"?>\n'
+                             f'<fmiModelDescription generationTool="{tool}" '
+                             f'modelName="{model}"/>')
+        os.utime(path, (0, 0))
+    return folder
+
+
 #: (id, setup(tmp, fmu_dir) -> argv, exit code, stderr fragment)
 CASES = [
+    # --fmu-dir: a user's FMUs older than the sources were replaced by fresh pythonfmu builds
+    ("run-fmu-dir-of-another-tools-fmus",
+     lambda t, f: _run("wheels", t / "out") + ["--fmu-dir", _old_fmus(t, "OpenModelica")], 2,
+     "is not an FMU a wacrobot build made: it is not replaced by a fresh pythonfmu build"),
+    ("run-fmu-dir-of-native-fmus",
+     lambda t, f: _run("wheels", t / "out") + ["--fmu-dir", _old_fmus(
+         t, "wacrobot native build (scenarios/packaging/native.py, C99)")], 2,
+     "is a native wacrobot build (add --native to run it)"),
+    ("run-native-fmu-dir-of-another-tools-fmus",
+     lambda t, f: _run("wheels", t / "out") + ["--native", "--fmu-dir",
+                                               _old_fmus(t, "Dymola")], 2,
+     "it is not replaced by a fresh native build"),
     # class 1: a scenario named like a folder in --out replaced it (the thesis was gone)
     ("run-scenario-named-like-a-user-folder",
      lambda t, f: _run(_scenario(t, "Documents"), _user_folder(t, "Documents")) + [
@@ -157,3 +188,41 @@ def test_plain_names_are_scenario_names(name):
 def test_names_that_are_not_plain_folder_names_are_refused(name):
     with pytest.raises(ValueError, match="not a valid scenario name"):
         check_name(name)
+
+
+def test_drawings_a_stopped_run_did_not_collect_are_discarded_whole(tmp_path):
+    """Ctrl-C while the worker processes drew left an ``ok`` folder with some figures: now a
+    worker draws into a hidden staging folder, the files move in together when collected, and
+    a drawing not collected is removed whole, the scenario's metrics.json saying why."""
+    from scenarios.inprocess import run_inprocess
+    from scenarios.progress import RunProgress
+    from scenarios.render import Renderer
+    from scenarios.results import write_metrics
+    from scenarios.spec import load_scenario
+
+    scenario = load_scenario(_scenario(tmp_path, "short"))
+    result = run_inprocess(scenario)
+    folder = tmp_path / "out" / "short"
+    folder.mkdir(parents=True)
+    metrics = {"scenario": "short", "status": "ok"}
+    with Renderer(RunProgress(quiet=True), jobs=1) as renderer:
+        renderer.submit(scenario, result.columns, result.data, folder, metrics,
+                        figures=True, animation=False,
+                        write=lambda m: write_metrics(folder / "metrics.json", m))
+        staging = list((tmp_path / "out").glob(".short.partial-render-*"))
+        assert len(staging) == 1
+    # left the block without finish(): the drawing was not collected
+    assert sorted(p.name for p in folder.iterdir()) == ["metrics.json"]
+    assert "not drawn: the command was stopped" in json.loads(
+        (folder / "metrics.json").read_text())["render_error"]
+    assert not staging[0].exists()
+
+    metrics = {"scenario": "short", "status": "ok"}
+    with Renderer(RunProgress(quiet=True), jobs=1) as renderer:       # collected: all in
+        renderer.submit(scenario, result.columns, result.data, folder, metrics,
+                        figures=True, animation=False)
+        renderer.finish()
+    from scenarios.figures import FIGURE_NAMES
+    assert len(metrics["figures"]) == len(FIGURE_NAMES)
+    assert all(Path(p).parent == folder and Path(p).is_file() for p in metrics["figures"])
+    assert not list((tmp_path / "out").glob(".short.partial-render-*"))

@@ -440,7 +440,9 @@ def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
     newest = _newest_native_source()
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
+        from scenarios.packaging import check_rebuildable
         from scenarios.run_output import prepare_output_folder
+        check_rebuildable(fmu_dir, stale, "native")      # never over a user's own FMU
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building native {', '.join(stale)} (FMI {fmi_version}.0) into {fmu_dir} ...",
