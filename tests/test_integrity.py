@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import re
 import math
 
 import pytest
@@ -488,14 +489,21 @@ def test_a_rerun_replaces_the_scenario_folder_whole(tmp_path, fmu_dir, capsys):
     assert code == 1 and "FAILED short" in err
     second = json.loads((folder / "metrics.json").read_text())
     assert second["status"] == "failed" and "non-finite" in second["message"]
-    assert second["rows"] == _csv_rows(folder / "result.csv") == 10   # t = 0 .. 0.45 s
+    # The file keeps every row before the refused step, no more: a run stopped at t_stop
+    # (0.05 s steps from t = 0) keeps rows t = 0 .. t_stop - 0.05. Where it diverges is chaotic
+    # (it moved by one step when the plant's rounding changed at 1e-16), so it is read, not pinned.
+    t_stop = float(re.search(r"run stopped at t = ([0-9.]+) s", second["message"]).group(1))
+    rows = round(t_stop / 0.05)
+    assert 5 <= rows < 61
+    assert second["rows"] == _csv_rows(folder / "result.csv") == rows
     assert sorted(p.name for p in folder.iterdir()) == [".wacrobot-folder", "metrics.json",
                                                         "result.csv", "run.log"]
     assert sorted(p.name for p in out.iterdir()) == [".wacrobot-folder", ".wacrobot.lock",
                                                      "index.html", "short", "summary.json",
                                                      "summary.md"]
     from fmpy.util import read_csv
-    assert len(read_csv(str(folder / "result.csv"))) == 10
+    recorded = read_csv(str(folder / "result.csv"))
+    assert len(recorded) == rows and recorded["time"][-1] == pytest.approx(t_stop - 0.05)
 
 
 def test_a_second_run_into_a_folder_in_use_is_refused(tmp_path, fmu_dir, capsys):
