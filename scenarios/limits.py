@@ -199,7 +199,60 @@ def check_fmu(path, model_name, required=(), native=False, fmi_version=None):
     missing = [n for n in required if n not in names]
     if missing:
         raise ValueError(f"FMU {path}: lacks the variables {', '.join(missing)}")
+    check_pythonfmu_contents(path)
     return md
+
+
+def check_pythonfmu_contents(path):
+    """Prove a pythonfmu FMU holds what its binary will import, before anything loads it.
+
+    pythonfmu's binary imports the module ``resources/slavemodule.txt`` names; when that file
+    (or code it imports from the FMU) is missing, the import fails inside the binary and the
+    host process dies (SIGSEGV, no message). So: the named module must be in ``resources/``, and
+    for a wacrobot build every file its build fingerprint lists must be there with the digest
+    recorded at build time. Other FMUs (native, other tools) pass.
+
+    Raises
+    ------
+    ValueError
+        Naming the FMU and the missing or changed file.
+    """
+    import hashlib
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        names = set(archive.namelist())
+        if "resources/slavemodule.txt" not in names:
+            return
+        module = archive.read("resources/slavemodule.txt").decode("utf-8", "replace").strip()
+        if not module.isidentifier():
+            raise ValueError(f"FMU {path}: resources/slavemodule.txt names no Python module "
+                             f"({module[:40]!r}): pythonfmu could not load it")
+        if f"resources/{module}.py" not in names:
+            raise ValueError(f"FMU {path}: a pythonfmu FMU without its slave module "
+                             f"resources/{module}.py (loading it would crash the process); "
+                             "rebuild it with `wacrobot build`")
+        if "resources/wacrobot_fingerprint.json" not in names:
+            return
+        try:
+            record = json.loads(archive.read("resources/wacrobot_fingerprint.json"))
+            expected = {f"resources/{record['script']['module']}.py": record["script"]["sha256"]}
+            for package, manifest in record["packages"].items():
+                for relative, digest in manifest.items():
+                    expected[f"resources/{package}/{relative}"] = digest
+        except (ValueError, KeyError, TypeError, AttributeError):
+            raise ValueError(f"FMU {path}: resources/wacrobot_fingerprint.json is damaged; "
+                             "rebuild the FMU with `wacrobot build`") from None
+        for member, digest in sorted(expected.items()):
+            if member not in names:
+                raise ValueError(f"FMU {path}: lacks {member}, which its build bundled "
+                                 "(loading it would crash the process); rebuild it with "
+                                 "`wacrobot build`")
+            if hashlib.sha256(archive.read(member)).hexdigest() != digest:
+                raise ValueError(f"FMU {path}: {member} differs from the file its build "
+                                 "bundled (edited inside the FMU); rebuild it with "
+                                 "`wacrobot build`")
 
 
 def check_ssp(path, models):

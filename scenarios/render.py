@@ -208,7 +208,7 @@ class Renderer:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
         pending, self._pending = self._pending, []
-        for name, metrics, future, write, staging, out_dir in pending:
+        for _name, metrics, _future, write, staging, _out_dir in pending:
             shutil.rmtree(staging, ignore_errors=True)
             metrics["render_error"] = ("not drawn: the command was stopped (Ctrl-C) before "
                                        "the figures and animation were finished")

@@ -260,3 +260,87 @@ def test_an_unexpected_error_is_one_line_naming_the_command_and_input(tmp_path, 
     code, out, err = cli(["stability", scenario, "--debug"], capsys)
     assert code == 1 and "Traceback (most recent call last)" in err
     assert err.strip().splitlines()[-1].startswith("wacrobot stability: unexpected error")
+
+
+# -- FMUs that crashed the host (issue 21, class 6): a fresh process per case ---------------------
+def _without(source, target, drop):
+    """A copy of FMU ``source`` at ``target`` without the members ``drop`` (a list)."""
+    import zipfile
+
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(target, "w") as new:
+        for item in old.infolist():
+            if item.filename not in drop:
+                new.writestr(item, old.read(item.filename))
+    return target
+
+
+def _broken_fmu_dir(t, f, drop):
+    folder = t / "fmus"
+    folder.mkdir()
+    _without(f / "WAcrobotPlant.fmu", folder / "WAcrobotPlant.fmu", drop)
+    shutil.copy(f / "WAcrobotController.fmu", folder / "WAcrobotController.fmu")
+    return folder
+
+
+NO_SLAVE = ["resources/wacrobot_plant_fmu.py"]
+NO_DYNAMICS = ["resources/plant/dynamics.py"]
+
+CRASH_CASES = [
+    ("run-plant-without-its-slave-module",
+     lambda t, f: ["run", "wheels", "--out", t / "out", "--quiet", "--no-figures",
+                   "--no-animation", "--fmu-dir", _broken_fmu_dir(t, f, NO_SLAVE)],
+     "without its slave module resources/wacrobot_plant_fmu.py"),
+    ("run-plant-without-a-bundled-module",
+     lambda t, f: ["run", "wheels", "--out", t / "out", "--quiet", "--no-figures",
+                   "--no-animation", "--fmu-dir", _broken_fmu_dir(t, f, NO_DYNAMICS)],
+     "lacks resources/plant/dynamics.py"),
+    ("verify-plant-without-its-slave-module",
+     lambda t, f: ["verify-plant", _without(f / "WAcrobotPlant.fmu", t / "p.fmu", NO_SLAVE)],
+     "without its slave module"),
+    ("cosim-check-ssp-with-a-plant-without-its-slave-module",
+     lambda t, f: ["cosim-check", "wheels", "--ssp", _ssp_of(t, f, NO_SLAVE)],
+     "without its slave module"),
+]
+
+
+def _ssp_of(t, f, drop):
+    import zipfile
+
+    from scenarios.interop.ssp import export_ssp
+
+    full = export_ssp("wheels", t / "full.ssp", f)
+    path = t / "broken.ssp"
+    with zipfile.ZipFile(full) as old, zipfile.ZipFile(path, "w") as new:
+        for item in old.infolist():
+            data = old.read(item.filename)
+            if item.filename == "resources/WAcrobotPlant.fmu":
+                (t / "in.fmu").write_bytes(data)
+                data = _without(t / "in.fmu", t / "out.fmu", drop).read_bytes()
+            new.writestr(item, data)
+    full.unlink()
+    for name in ("in.fmu", "out.fmu"):
+        (t / name).unlink()
+    return path
+
+
+@pytest.mark.parametrize("case", CRASH_CASES, ids=[c[0] for c in CRASH_CASES])
+def test_an_fmu_that_would_crash_the_host_is_refused_in_one_line(case, tmp_path, fmu_dir):
+    """In a fresh process (the defect was a SIGSEGV): exit 2, one line, nothing written."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.test_integrity import changed, snapshot
+
+    name, setup, fragment = case
+    work = tmp_path / "work"
+    work.mkdir()
+    argv = [str(a) for a in setup(work, fmu_dir)]
+    before = snapshot(tmp_path)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run([sys.executable, "-m", "scenarios.cli", *argv], cwd=work, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert changed(before, snapshot(tmp_path)) == []

@@ -6,6 +6,7 @@ this is how a test runs a deliberately altered model through the very code ``ver
 """
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,12 @@ def check_host_can_run(fmu_path):
     from fmu_src.runtime.provenance import bundled_code_problems
 
     from ..engine.master import load_fmu
+    from ..limits import check_pythonfmu_contents
 
+    try:
+        check_pythonfmu_contents(fmu_path)   # a missing slave module crashes the host
+    except (OSError, zipfile.BadZipFile):
+        pass                                 # FmuStepper reports an unreadable FMU
     try:
         _, unzip_dir = load_fmu(fmu_path)
     except FileNotFoundError:
