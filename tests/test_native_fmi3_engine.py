@@ -125,3 +125,22 @@ def test_cosim_check_refuses_fmi3_fmus_given_by_folder(native_fmi3_fmu_dir, caps
                  "--stop-time", "0.1"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "cannot load FMI 3.0" in err, err
+
+
+@pytest.mark.parametrize("coupling", COUPLINGS)
+def test_fmi3_c_loop_equals_the_python_loop_bit_for_bit(native_fmi3_fmu_dir, coupling,
+                                                        monkeypatch):
+    """The master's C step loop drives FMI 3.0 units with FMI 3.0's signatures: the same rows
+    and log as its Python loop (WACROBOT_PYTHON_LOOP=1)."""
+    from scenarios.engine import step_loop
+    if not step_loop.available():
+        pytest.fail("no C compiler for the master's step loop")
+    scenario = load_scenario("wheels-and-arm").with_overrides(stop_time=2.0)
+    runs = []
+    for disabled in ("1", "0"):
+        monkeypatch.setenv(step_loop.DISABLE_VARIABLE, disabled)
+        runs.append(run_scenario_fmu(scenario, _paths(native_fmi3_fmu_dir), coupling=coupling))
+    python, c = runs
+    assert python.ok and c.ok, (python.error, c.error)
+    assert np.array_equal(python.data, c.data)
+    assert [str(r) for r in python.log] == [str(r) for r in c.log]

@@ -763,9 +763,7 @@ class _Run:
         where the Python loop runs (no compiler, disabled, or an instance it cannot drive)."""
         from . import step_loop
 
-        # step_loop.c calls FMI 2.0's signatures; a system with an FMI 3.0 FMU steps in Python.
-        if not step_loop.available() or any(inst.binding.version[0] != "2"
-                                             for inst in self.instances):
+        if not step_loop.available():
             return None
         lib = step_loop.load_library()
         instances, values, log = self.instances, self.values, self.log
@@ -795,6 +793,7 @@ class _Run:
             unit.externals, unit.n_externals = ext.ctypes.data, len(ext)
             unit.ext_block = ext_origin
             unit.ext_columns = inst.ext_block.shape[1]
+            unit.fmi_version = int(inst.binding.version[0])   # which signatures to call
         where = (ctypes.c_long * 5)()
         count = ctypes.c_long(0)
         log.counter = count
@@ -820,18 +819,21 @@ class _Run:
         """After the C loop stopped inside step ``k``: report what it met as the Python loop
         does (raises for discard, error, fatal or a non-finite output), and after a warning do
         the rest of step ``k`` here. Returns ``k``."""
-        from .step_loop import CALL_NAMES
-
         master, values = self.master, self.values
         t = master.start_time + k * master.step_size
         t_after = t + master.step_size
         unit, call, status, since = int(where[1]), int(where[2]), int(where[3]), int(where[4])
         inst = self.instances[unit]
+        names = {1: inst.binding.SET_REAL, 2: inst.binding.DO_STEP, 3: inst.binding.GET_REAL}
         try:
+            if call == 5:   # an FMI 3.0 step asked to terminate (terminateSimulation)
+                raise MasterError(inst.name, inst.binding.DO_STEP, t,
+                                  "the FMU asked to terminate the simulation "
+                                  "(terminateSimulation)", self.messages(inst.name, since))
             if call == 4:
                 self.non_finite(inst, t_after)
             else:
-                self.check(inst, CALL_NAMES[call], status, t_after if call == 3 else t, since)
+                self.check(inst, names[call], status, t_after if call == 3 else t, since)
                 if call == 3 and not all(math.isfinite(v) for v in inst.out_memory):
                     self.non_finite(inst, t_after)
             # The rest of the step, in the order of the Python loop.

@@ -8,13 +8,14 @@ copy into the block history, so the rows are bit-identical (a test runs every pa
 both ways). It returns to Python after every block (progress, the sink, Ctrl-C stay as they
 are) and at the first call that does not return fmi2OK or the first non-finite output; the
 master then reports it as its own loop does (a warning is noted and the step finished in
-Python).
+Python). FMI 2.0 and FMI 3.0 instances alike (a unit says which signatures its functions have);
+an FMI 3.0 step that sets terminateSimulation stops the loop after that step.
 
 The library is compiled on first use with the C compiler (``$CC``, ``cc``, ``gcc`` or
 ``clang``) into the cache folder (``$WACROBOT_CACHE``, else ``~/.cache/wacrobot``), named by the
 hash of its source and compiler, and loaded once per process. Without a compiler, on a platform
-other than Linux/macOS, for FMI 3.0 instances, or with ``WACROBOT_PYTHON_LOOP=1`` in the
-environment, the master keeps its Python loop: the same results, slower.
+other than Linux/macOS, or with ``WACROBOT_PYTHON_LOOP=1`` in the environment, the master keeps
+its Python loop: the same results, slower.
 """
 from __future__ import annotations
 
@@ -32,8 +33,10 @@ __all__ = ["available", "load_library", "Unit", "CALL_NAMES", "DISABLE_VARIABLE"
 SOURCE = Path(__file__).with_name("step_loop.c")
 #: Set to 1 to run the Python loop (the reference the C loop is tested against).
 DISABLE_VARIABLE = "WACROBOT_PYTHON_LOOP"
-#: ``where[2]`` of a stop -> the FMI call (4: a non-finite output after fmi2GetReal).
-CALL_NAMES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "non-finite"}
+#: ``where[2]`` of a stop -> the FMI call (4: a non-finite output after fmi2GetReal; 5: an FMI
+#: 3.0 step that asked to terminate); the FMI 2.0 names (an FMI 3.0 unit's are its binding's).
+CALL_NAMES = {1: "fmi2SetReal", 2: "fmi2DoStep", 3: "fmi2GetReal", 4: "non-finite",
+              5: "terminateSimulation"}
 
 _c_long_p = ctypes.POINTER(ctypes.c_long)
 
@@ -49,7 +52,8 @@ class Unit(ctypes.Structure):
                 ("out_offset", ctypes.c_long),
                 ("connections", ctypes.c_void_p), ("n_connections", ctypes.c_long),
                 ("externals", ctypes.c_void_p), ("n_externals", ctypes.c_long),
-                ("ext_block", ctypes.c_void_p), ("ext_columns", ctypes.c_long)]
+                ("ext_block", ctypes.c_void_p), ("ext_columns", ctypes.c_long),
+                ("fmi_version", ctypes.c_long)]
 
 
 _library = None
