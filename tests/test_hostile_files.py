@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -344,3 +345,41 @@ def test_an_fmu_that_would_crash_the_host_is_refused_in_one_line(case, tmp_path,
     assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
     assert changed(before, snapshot(tmp_path)) == []
+
+
+FREED_STATE_HOST = r"""
+import ctypes, sys, tempfile
+from fmpy import extract
+from tests.test_integrity import Raw
+
+fmu = sys.argv[1]
+unzip = extract(fmu, tempfile.mkdtemp())
+host = Raw(fmu, unzip, "initialized")
+state = host.fmu.getFMUstate()
+host.fmu.freeFMUstate(state)
+import gc; gc.collect()
+status = host.dll.fmi2SetFMUstate(host.c, state)
+print("status", status)
+print("log", " | ".join(host.log.errors()))
+host.free()
+"""
+
+
+@pytest.mark.parametrize("model", ["WAcrobotPlant", "WAcrobotController"])
+def test_set_fmu_state_with_a_freed_state_is_refused_not_a_crash(model, tmp_path, fmu_dir):
+    """fmi2SetFMUstate of a state already freed segfaulted the pythonfmu flavour (the native one
+    refuses it). A fresh host process: the call returns an error status with a message (fatal:
+    the only failure pythonfmu can return there) and the host ends normally."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "host.py"
+    script.write_text(FREED_STATE_HOST)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run([sys.executable, str(script), str(fmu_dir / f"{model}.fmu")],
+                          cwd=Path(__file__).resolve().parents[1], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert "status 4" in proc.stdout, proc.stdout
+    assert "the state was freed by fmi2FreeFMUstate" in proc.stdout, proc.stdout

@@ -58,6 +58,34 @@ STATE_REFUSED = "_wacrobot_refused_state"
 class IllegalCall(WAcrobotError, ValueError):
     """A call FMI 2.0 forbids in the instance's current state (becomes fmi2Fatal)."""
 
+
+#: FMU states the importer freed (fmi2FreeFMUstate), kept alive so that a later use of the
+#: dangling pointer finds a live object marked freed instead of freed memory (a segfault in
+#: pythonfmu's binary). Bounded: only the newest ones are kept (about 5 kB each).
+_FREED_STATES: list = []
+MAX_FREED_STATES = 1000
+
+
+class FMUState(dict):
+    """An FMU state handed to the importer (a dict, as pythonfmu serialises it).
+
+    pythonfmu's fmi2FreeFMUstate only drops its reference; when that was the last one, the
+    finaliser marks the state ``freed`` and resurrects it into :data:`_FREED_STATES`, so that
+    fmi2SetFMUstate with the freed pointer is refused with a message (the native FMUs refuse
+    it too) instead of reading freed memory.
+    """
+
+    freed = False
+
+    def __del__(self):
+        try:
+            self.freed = True
+            _FREED_STATES.append(self)            # resurrected (PEP 442): the memory stays
+            if len(_FREED_STATES) > MAX_FREED_STATES:
+                del _FREED_STATES[:len(_FREED_STATES) - MAX_FREED_STATES]
+        except Exception:                          # interpreter shutdown: nothing to keep
+            pass
+
 #: The slave methods pythonfmu's binary calls after construction.
 _ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
                  "do_step", "terminate", "get_real", "get_integer", "get_boolean", "get_string",
@@ -496,7 +524,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
             state[name] = list(value) if isinstance(value, tuple) else value
         state["_input_faults"] = dict(self._input_faults)
         state[STATE_MARKER] = type(self).__name__
-        return state
+        return FMUState(state)
 
     @classmethod
     def _fmu_state_from_bytes(cls, data):
@@ -508,13 +536,17 @@ class WAcrobotSlaveBase(Fmi2Slave):
         try:
             state = super()._fmu_state_from_bytes(data)
         except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-            return {STATE_REFUSED: f"not a serialised FMU state ({type(exc).__name__}: {exc})"}
+            return FMUState({STATE_REFUSED: f"not a serialised FMU state "
+                                            f"({type(exc).__name__}: {exc})"})
         if not isinstance(state, dict) or state.get(STATE_MARKER) != cls.__name__:
-            return {STATE_REFUSED: f"not a serialised state of {cls.__name__}"}
-        return state
+            return FMUState({STATE_REFUSED: f"not a serialised state of {cls.__name__}"})
+        return FMUState(state)
 
     def _check_state(self, state):
         """Raise :class:`IllegalCall` unless ``state`` is a complete state of this FMU."""
+        if getattr(state, "freed", False):
+            self._fail(f"{self.instance_name}: fmi2SetFMUstate: the state was freed by "
+                       "fmi2FreeFMUstate and cannot be used again")
         if isinstance(state, dict) and STATE_REFUSED in state:
             self._fail(f"{self.instance_name}: fmi2SetFMUstate refused: {state[STATE_REFUSED]}")
         if not isinstance(state, dict) or state.get(STATE_MARKER) != type(self).__name__:
