@@ -53,8 +53,8 @@ __all__ = [
 #: Environment variable naming the cache folder of the FMUs the API builds (default:
 #: ``$XDG_CACHE_HOME/wacrobot``, else ``~/.cache/wacrobot``).
 CACHE_ENV = "WACROBOT_CACHE_DIR"
-#: FMI versions the scenario FMUs are built for.
-FMI_VERSIONS = (2,)
+#: FMI versions the scenario FMUs are built for (FMI 3.0: the native FMUs only).
+FMI_VERSIONS = (2, 3)
 
 
 class ArgumentError(WAcrobotError, ValueError):
@@ -271,14 +271,23 @@ def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
         raise ArgumentError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
                          + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
                          + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
+    if fmi_version == 3 and not native:
+        raise ArgumentError("fmi_version 3: FMI 3.0 FMUs are the native ones (give "
+                            "native=True); the pythonfmu FMUs are FMI 2.0 only")
     folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native)
+    if fmu_dir is None and fmi_version == 3:
+        folder = folder.with_name("native-fmi3")
     if native:
         from .packaging.native import ensure_native_fmus
-        paths = ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet)
+        try:
+            paths = ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet,
+                                       fmi_version=fmi_version)
+        except ValueError as exc:    # fmu_dir holds FMUs of the other FMI version
+            raise ArgumentError(f"fmu_dir: {exc}") from None
     else:
         paths = ensure_fmus(folder, quiet=quiet)
     for name, path in paths.items():
-        check_fmu(path, name, native=native)
+        check_fmu(path, name, native=native, fmi_version=fmi_version)
     return paths
 
 
@@ -302,7 +311,8 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
         pythonfmu ones: the same results (``tests/test_native_scenarios.py``), about 6 times
         less time per step (``docs/performance.md``).
     fmi_version : int
-        FMI version of the FMUs: 2 (FMI 2.0, the only one built so far).
+        FMI version of the FMUs (``--fmi-version``): 2 (default) or 3 (with ``native=True``:
+        the native FMUs built as FMI 3.0, the same results to 1e-12).
     mode : {"quasi-static", "dynamic"}, optional
         Controller mode (``--mode``, ``[controller] mode``); default: the scenario's.
     lead : float, optional

@@ -217,8 +217,23 @@ def test_bad_input_raises_the_commands_error_and_message(case, tmp_path, capsys,
 def test_fmi_version_is_checked():
     from scenarios.api import ArgumentError
 
-    with pytest.raises(ArgumentError, match="fmi_version 3: the scenario FMUs are built for FM"):
+    with pytest.raises(ArgumentError, match="fmi_version 4: the scenario FMUs are built for FM"):
+        scenarios.run_scenario("wheels", fmi_version=4)
+    with pytest.raises(ArgumentError, match="native=True"):    # FMI 3.0: native FMUs only
         scenarios.run_scenario("wheels", fmi_version=3)
+
+
+def test_fmi_version_3_runs_the_native_fmi3_fmus(native_fmu_dir, native_fmi3_fmu_dir):
+    import numpy as np
+    two = scenarios.run_scenario("wheels", native=True, fmu_dir=native_fmu_dir, stop_time=1.0,
+                                 figures=False, animation=False)
+    three = scenarios.run_scenario("wheels", native=True, fmi_version=3, stop_time=1.0,
+                                   fmu_dir=native_fmi3_fmu_dir, figures=False, animation=False)
+    for name in two.data.dtype.names:
+        np.testing.assert_allclose(three.data[name], two.data[name], rtol=0, atol=1e-12)
+    from scenarios.api import ArgumentError
+    with pytest.raises(ArgumentError, match="FMI 3.0 FMUs"):     # a folder of the other version
+        scenarios.run_scenario("wheels", native=True, fmu_dir=native_fmi3_fmu_dir)
 
 
 def test_run_sweep_out_writes_the_commands_files_and_resumes(cache, tmp_path):
