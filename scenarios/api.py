@@ -26,11 +26,12 @@ argument that has no file equivalent (``fmi_version``, ``workers``, ``scheduler`
 all derive from :class:`plant.errors.WAcrobotError`.
 
 ``import scenarios`` does not import this module (the package exports its names lazily), and
-this module imports only ``plant.errors`` at import time: the simulation stack is loaded by the
-first call.
+this module imports only the error classes at import time: the simulation stack is loaded by
+the first call.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from dataclasses import dataclass, field
@@ -38,10 +39,15 @@ from pathlib import Path
 
 from plant.errors import WAcrobotError
 
+from .run_output import OutputError
+
 __all__ = [
     "CACHE_ENV",
     "ArgumentError",
+    "FmuBuildError",
+    "FmuFolderError",
     "RunResult",
+    "SummaryError",
     "SweepResult",
     "fmu_cache_dir",
     "load_scenario",
@@ -60,6 +66,26 @@ FMI_VERSIONS = (2,)
 class ArgumentError(WAcrobotError, ValueError):
     """An argument without a scenario-file equivalent is invalid (``fmi_version``,
     ``engine``, ``workers``, ``scheduler``); the message is the one line the command prints."""
+
+
+class FmuBuildError(WAcrobotError, RuntimeError):
+    """The FMUs were missing or stale and could not be built (no C compiler, a failed
+    pythonfmu build ...): ``could not build the FMUs: <why>``; the commands exit 1."""
+
+
+class FmuFolderError(OutputError):
+    """The FMU folder (``fmu_dir``) cannot hold the FMUs: a file, not writable; the commands
+    print the message after ``error: --fmu-dir:`` and exit 2."""
+
+
+class SummaryError(WAcrobotError, RuntimeError):
+    """The sweep ran but its summary could not be written; ``samples.csv`` holds the runs.
+
+    ``interrupted`` is True when Ctrl-C stopped the summary or the sweep before it."""
+
+    def __init__(self, message, interrupted=False):
+        super().__init__(message)
+        self.interrupted = interrupted
 
 
 # -- results --------------------------------------------------------------------------------------
@@ -220,19 +246,37 @@ def load_scenario(scenario):
     return load(scenario)
 
 
-def _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
-              allow_large):
-    """The scenario of :func:`run_scenario` with its overrides, checked as ``wacrobot run``
-    checks it before any run (a dynamic task needs a feasible plan; the size limit)."""
+def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mode=None,
+                     lead=None, plant=None, controller=None, initial=None,
+                     allow_large_run=False) -> list:
+    """The scenarios of a run with their overrides, checked as ``wacrobot run`` checks them
+    before any run: each loaded (:func:`load_scenario`) and overridden, a dynamic task needs a
+    feasible plan, no two share a name (they would write the same folder), each within the
+    size limit. :func:`run_scenario` and ``wacrobot run`` both call this.
+
+    Raises
+    ------
+    ScenarioError, RunTooLarge
+    """
     from .dynamic import prepare
     from .limits import check_run_size
+    from .spec import ScenarioError
 
-    s = load_scenario(scenario).with_overrides(
-        step=step, coupling=coupling, stop_time=stop_time, mode=mode, lead=lead, plant=plant,
-        controller=controller, initial=initial)
-    prepare(s)
-    check_run_size(s, allow_large=allow_large)
-    return s
+    loaded = [load_scenario(item) for item in scenarios]
+    loaded = [s.with_overrides(step=step, coupling=coupling, stop_time=stop_time, mode=mode,
+                               lead=lead, plant=plant, controller=controller, initial=initial)
+              for s in loaded]
+    for s in loaded:
+        prepare(s)
+    seen = {}
+    for s in loaded:
+        if s.name in seen:
+            raise ScenarioError(s.source, "name", f"scenario '{s.name}' is given twice (also "
+                                f"{seen[s.name]}): both would write the folder {s.name}")
+        seen[s.name] = s.source
+    for s in loaded:
+        check_run_size(s, allow_large=allow_large_run)
+    return loaded
 
 
 # -- FMUs -----------------------------------------------------------------------------------------
@@ -261,25 +305,61 @@ def fmu_cache_dir(native=False) -> Path:
     return Path(root) / f"fmu-{plant.__version__}-{key}" / ("native" if native else "pythonfmu")
 
 
-def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
-    """The plant and controller FMUs in ``fmu_dir`` (default :func:`fmu_cache_dir`), built
-    first if missing or stale, and checked as the commands check them."""
-    from .limits import check_fmu
+def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) -> dict:
+    """Paths of the plant and controller FMUs in ``fmu_dir`` (default :func:`fmu_cache_dir`),
+    built first if missing or older than the sources.
+
+    Raises
+    ------
+    ArgumentError
+        ``fmi_version`` is not one the scenario FMUs are built for.
+    FmuFolderError
+        ``fmu_dir`` cannot hold them (a file, not writable); an OutputError, that the
+        commands print after ``error: --fmu-dir:``.
+    FmuBuildError
+        The build failed (no C compiler for the native FMUs, ...).
+    """
     from .runner import CONTROLLER, PLANT, ensure_fmus
 
     if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
         raise ArgumentError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
-                         + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
-                         + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
+                            + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
+                            + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
     folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native)
-    if native:
-        from .packaging.native import ensure_native_fmus
-        paths = ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet)
-    else:
-        paths = ensure_fmus(folder, quiet=quiet)
-    for name, path in paths.items():
+    try:
+        if native:
+            from .packaging.native import ensure_native_fmus
+            return ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet)
+        return ensure_fmus(folder, quiet=quiet)
+    except OutputError as exc:
+        raise FmuFolderError(str(exc)) from None
+    except Exception as exc:
+        raise FmuBuildError(f"could not build the FMUs: {exc}") from exc
+
+
+def check_scenario_fmus(fmu_paths, native=False):
+    """Refuse FMUs that are not the plant and controller a run needs (ValueError, the
+    one-line message of :func:`scenarios.limits.check_fmu`)."""
+    from .limits import check_fmu
+
+    for name, path in fmu_paths.items():
         check_fmu(path, name, native=native)
+
+
+def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
+    paths = ensure_scenario_fmus(native, fmi_version, fmu_dir, quiet)
+    check_scenario_fmus(paths, native)
     return paths
+
+
+def run_folder(out, scenarios):
+    """``(folder, rules)``: ``out`` prepared for ``wacrobot run`` of ``scenarios`` (created,
+    writable, not another command's; :func:`scenarios.run_output.prepare_run_folder`) and the
+    folder rules its lock applies. Raises OutputError."""
+    from .run_output import prepare_run_folder, run_rules
+
+    rules = run_rules([s.name for s in scenarios])
+    return prepare_run_folder(out, rules=rules), rules
 
 
 # -- one scenario ---------------------------------------------------------------------------------
@@ -352,6 +432,8 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
         ``out`` or ``fmu_dir`` cannot be used (a file, not writable, held by another command).
     ArgumentError
         ``fmi_version`` is not one the FMUs are built for.
+    FmuBuildError
+        The FMUs were missing or stale and could not be built.
 
     See Also
     --------
@@ -379,8 +461,9 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
     ...
     scenarios.spec.ScenarioError: scenario ...wheels.toml: key 'plant': parameter m3 = -1.0 kg ...
     """
-    s = _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
-                  allow_large_run)
+    (s,) = scenarios_to_run([scenario], step=step, coupling=coupling, stop_time=stop_time,
+                            mode=mode, lead=lead, plant=plant, controller=controller,
+                            initial=initial, allow_large_run=allow_large_run)
     fmu_paths = _fmu_paths(native, fmi_version, fmu_dir, quiet=not progress)
     if out is not None:
         return _run_into_folder(s, out, fmu_paths, figures, animation, progress)
@@ -411,11 +494,9 @@ def _run_into_folder(s, out, fmu_paths, figures, animation, progress) -> RunResu
     """``wacrobot run`` of one scenario into ``out`` (drawing in this process)."""
     from .progress import RunProgress
     from .results import result_array
-    from .run_output import prepare_run_folder, run_rules
     from .runner import write_runs
 
-    rules = run_rules([s.name])
-    folder = prepare_run_folder(out, rules=rules)
+    folder, rules = run_folder(out, [s])
     held = {}
     batch = write_runs([s], folder, fmu_paths, RunProgress(quiet=not progress), jobs=0,
                        figures=figures, animation=animation,
@@ -535,7 +616,11 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         Invalid sweep file or ``samples``.
     SweepStateError, OutputError
         ``out`` holds another sweep's table, or is held by another command, or cannot be
-        written; nothing in it has changed then.
+        written; nothing in it has changed then. Also ``fmu_dir`` that cannot be used.
+    FmuBuildError
+        The FMUs were missing or stale and could not be built.
+    SummaryError
+        The runs are in ``samples.csv`` but the summary could not be written.
     ArgumentError
         Invalid ``engine``, ``workers`` or ``scheduler``.
     OSError, TimeoutError
@@ -561,45 +646,70 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     """
     import tempfile
 
-    from .run_output import OutputError
     from .sweep.output import check_folder, sweep_output
-    from .sweep.spec import ENGINES
 
     sweep = load_sweep(sweep, samples)
+    check_sweep_arguments(engine, workers, scheduler, fmu_dir)
+    if out is None:
+        with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
+            result = _sweep_into(sweep, Path(scratch) / "sweep", engine, fmu_dir, workers,
+                                 scheduler, False, progress, figures=False)
+        return dataclasses.replace(result, folder=None)
+    # Refused at once, before anything is written, if the folder is held or does not fit.
+    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
+                                                             resume)) as folder:
+        return _sweep_into(sweep, folder, engine, fmu_dir, workers, scheduler, resume,
+                           progress)
+
+
+def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
+    """The arguments of :func:`run_sweep` (and options of ``wacrobot sweep``) that no file
+    holds, checked before anything is written or connected.
+
+    Raises
+    ------
+    ArgumentError
+        Unknown engine; ``workers`` not >= 1 or above the machine's limit; a ``scheduler``
+        that is not a Dask address; both given.
+    OutputError
+        ``fmu_dir`` is a file.
+    """
+    from .sweep.spec import ENGINES
+
     if engine not in ENGINES:
         raise ArgumentError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
     _check_cluster(workers, scheduler)
     if fmu_dir is not None and Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
         raise OutputError(f"--fmu-dir {fmu_dir}: a file, not a folder")
-    fmu_paths = None if engine == "inprocess" else _fmu_paths(
-        engine == "native", 2, fmu_dir, quiet=not progress)
-    if out is None:
-        with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
-            result = _sweep_into(sweep, Path(scratch) / "sweep", engine, fmu_paths, workers,
-                                 scheduler, False, progress, figures=False)
-        return _replace(result, folder=None)
-    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
-                                                             resume)) as folder:
-        return _sweep_into(sweep, folder, engine, fmu_paths, workers, scheduler, resume,
-                           progress)
 
 
-def _replace(result, **changes):
-    import dataclasses
-
-    return dataclasses.replace(result, **changes)
-
-
-def _sweep_into(sweep, folder, engine, fmu_paths, workers, scheduler, resume, progress,
+def _sweep_into(sweep, folder, engine, fmu_dir, workers, scheduler, resume, progress,
                 figures=True):
-    """The sweep and its summary in ``folder`` (held by the caller or new)."""
+    """The sweep and its summary in ``folder`` (checked and held by the caller, or new)."""
     from .sweep.driver import run_sweep as drive
-    from .sweep.output import SAMPLES_FILE
+    from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
     from .sweep.summary import write_summary
 
+    fmu_paths = None if engine == "inprocess" else _fmu_paths(
+        engine == "native", 2, fmu_dir, quiet=not progress)
+    if progress:
+        where = scheduler or f"a local cluster of {workers or 'one worker per core'}"
+        print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
+              f"{sweep.grid_size} grid points), engine {engine}, on {where} -> {folder}",
+              flush=True)
     outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
                     scheduler=scheduler, resume=resume, progress=progress, lock=False)
-    summary = write_summary(sweep, folder, figures=figures)
+    had_summary = (folder / SUMMARY_FILE).is_file()
+    try:
+        summary = write_summary(sweep, folder, figures=figures)
+    except (Exception, KeyboardInterrupt) as exc:
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        why = "interrupted" if interrupted else f"{type(exc).__name__}: {exc}".splitlines()[0]
+        kept = (f"{folder / SUMMARY_FILE} and the figures are the previous ones" if had_summary
+                else f"no {SUMMARY_FILE} was written")
+        raise SummaryError(f"could not write the summary ({why}); {kept}; "
+                           f"{folder / SAMPLES_FILE} holds the runs (--resume writes the summary "
+                           "again)", interrupted=interrupted or outcome.interrupted) from None
     return SweepResult(sweep, sample_array(folder / SAMPLES_FILE),
                        Path(summary).read_text(encoding="utf-8"), dict(outcome.counts),
                        outcome.ran, outcome.skipped, outcome.wall_time, outcome.interrupted,

@@ -14,20 +14,27 @@ from __future__ import annotations
 import json
 import sys
 import warnings
+from datetime import UTC
 from pathlib import Path
 
 import numpy as np
 
-from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
-from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
-from .results import (RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics,
-                      write_metrics)
-from .run_output import (EXIT_INTERRUPTED, InterruptFlag, OutputError, OutputLock, StagedFolder,
-                         prepare_run_folder, run_rules, write_text_atomic)
-from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
 from controller.modes import mode_named
 
-from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
+from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
+from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
+from .limits import OVERRIDE_FLAG, RunTooLarge
+from .results import RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics, write_metrics
+from .run_output import (
+    EXIT_INTERRUPTED,
+    InterruptFlag,
+    OutputError,
+    OutputLock,
+    StagedFolder,
+    run_rules,
+    write_text_atomic,
+)
+from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError
 
 __all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
            "run_and_save", "main_run",
@@ -321,6 +328,10 @@ def metrics_table(rows) -> str:
 
 
 def main_run(args) -> int:
+    """``wacrobot run``: the options through :mod:`scenarios.api` (the checks, the FMUs, the
+    folder; :func:`write_runs` the runs), then progress and printing."""
+    from . import api
+
     if args.all and args.scenarios:
         print("wacrobot run: give scenario names or files, or --all, not both", file=sys.stderr)
         return 2
@@ -329,43 +340,29 @@ def main_run(args) -> int:
         print("wacrobot run: give scenario names or files, or --all", file=sys.stderr)
         return 2
     try:
-        scenarios = [load_scenario(n) for n in names]
-        scenarios = [s.with_overrides(step=args.step, coupling=args.coupling, mode=args.mode,
-                                      lead=args.lead) for s in scenarios]
-        for s in scenarios:   # a dynamic task without a feasible plan is refused before any run
-            prepare(s)
-        seen = {}
-        for s in scenarios:
-            if s.name in seen:
-                raise ScenarioError(s.source, "name", f"scenario '{s.name}' is given twice (also "
-                                    f"{seen[s.name]}): both would write the folder {s.name}")
-            seen[s.name] = s.source
-        for s in scenarios:
-            check_run_size(s, allow_large=getattr(args, "allow_large_run", False))
+        scenarios = api.scenarios_to_run(
+            names, step=args.step, coupling=args.coupling, mode=args.mode, lead=args.lead,
+            allow_large_run=getattr(args, "allow_large_run", False))
     except (ScenarioError, RunTooLarge) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from .progress import RunProgress
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
+    native = getattr(args, "native", False)
     try:
-        if getattr(args, "native", False):
-            from scenarios.packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
-            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
-                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
-        else:
-            fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
-    except OutputError as exc:
+        # The command's FMUs are under build/ in the working folder (the API's: a user cache).
+        fmu_paths = api.ensure_scenario_fmus(native, fmu_dir=args.fmu_dir or default_fmu_dir(
+            native), quiet=args.quiet)
+    except api.FmuFolderError as exc:
         print(f"error: --fmu-dir: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:
-        print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
+    except api.FmuBuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 1
     try:
-        for name, path in fmu_paths.items():
-            check_fmu(path, name, native=getattr(args, "native", False))
-        rules = run_rules([s.name for s in scenarios])
-        out = prepare_run_folder(args.out, rules=rules)
+        api.check_scenario_fmus(fmu_paths, native)
+        out, rules = api.run_folder(args.out, scenarios)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -470,6 +467,15 @@ def write_runs(scenarios, out, fmu_paths, progress, jobs=0, figures=True, animat
     return RunBatch(rows, table, interrupted, page)
 
 
+def default_fmu_dir(native=False) -> Path:
+    """Where ``wacrobot run`` and ``sweep`` build the FMUs without ``--fmu-dir``:
+    ``build/fmu`` or, for the native ones, ``build/fmu-native``, in the working folder."""
+    if native:
+        from scenarios.packaging.native import DEFAULT_NATIVE_OUT
+        return DEFAULT_NATIVE_OUT
+    return DEFAULT_FMU_DIR
+
+
 def default_jobs() -> int:
     """Drawing workers when ``--jobs`` is not given: one per core, at most two.
 
@@ -485,7 +491,7 @@ def default_jobs() -> int:
 def _run_settings(rows, fmu_paths, totals, jobs, figures, animation) -> dict:
     """What the results page states about the run (label -> text)."""
     import platform
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     from .cli import package_version
 
@@ -506,7 +512,7 @@ def _run_settings(rows, fmu_paths, totals, jobs, figures, animation) -> dict:
         "drawn by": (f"{jobs} worker processes, while the next scenario simulated ("
                      + ", ".join(f"{k} {v:.1f} s" for k, v in totals["background"].items())
                      + ")") if jobs else "this process, after each simulation",
-        "finished (UTC)": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "finished (UTC)": datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S"),
         "software": f"wacrobot {package_version()}, Python {platform.python_version()}, "
                     f"{platform.system()} {platform.machine()}",
     }

@@ -221,20 +221,32 @@ def test_fmi_version_is_checked():
         scenarios.run_scenario("wheels", fmi_version=3)
 
 
-def test_run_sweep_out_writes_the_commands_files_and_resumes(cache, tmp_path):
-    sweep = {"scenario": "wheels", "set": {"stop_time": 1.0},
-             "vary": {"plant.m3": {"values": [0.5, 0.75]}}}
-    result = scenarios.run_sweep(sweep, engine="native", workers=1, out=tmp_path / "sw")
-    written = {p.name for p in (tmp_path / "sw").iterdir() if not p.name.startswith(".")}
-    assert written == {"samples.csv", "sweep.json", "summary.md", "error_histograms.png",
-                       "error_vs_keys.png"}
-    names, rows = read_samples(tmp_path / "sw" / "samples.csv")
+def test_run_sweep_out_writes_what_the_command_writes_and_resumes(cache, tmp_path):
+    """``run_sweep(FILE, out=A)`` and ``wacrobot sweep FILE --out B``: the same files, the same
+    table byte for byte and the same summary; the returned table is the file's."""
+    path = tmp_path / "m3.toml"
+    path.write_text('scenario = "wheels"\n[set]\nstop_time = 1.0\n'
+                    '[vary]\n"plant.m3" = { values = [0.5, 0.75] }\n')
+    fmu_dir = scenarios.fmu_cache_dir(native=True)
+    result = scenarios.run_sweep(path, engine="native", workers=1, fmu_dir=fmu_dir,
+                                 out=tmp_path / "api")
+    assert main(["sweep", str(path), "--engine", "native", "--workers", "1", "--fmu-dir",
+                 str(fmu_dir), "--out", str(tmp_path / "cli"), "--quiet"]) == 0
+    assert sorted(tree(tmp_path / "api")) == sorted(tree(tmp_path / "cli"))
+    assert {p.name for p in (tmp_path / "api").iterdir()} >= {
+        "samples.csv", "sweep.json", "summary.md", "error_histograms.png"}
+    for name in ("samples.csv", "summary.md"):
+        assert (tmp_path / "api" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes()
+    names, rows = read_samples(tmp_path / "cli" / "samples.csv")
     assert list(result.table.dtype.names) == names
-    assert result.table["plant.m3"].tolist() == [0.5, 0.75] == [float(r[2]) for r in rows]
+    assert result.table["plant.m3"].tolist() == [0.5, 0.75] == [
+        float(r[names.index("plant.m3")]) for r in rows]
     assert result.table["max_x_error"].tolist() == [float(r[names.index("max_x_error")])
                                                     for r in rows]
-    assert result.summary == (tmp_path / "sw" / "summary.md").read_text()
-    again = scenarios.run_sweep(sweep, engine="native", out=tmp_path / "sw", resume=True)
+    assert result.table["status"].tolist() == ["ok", "ok"]
+    assert result.summary == (tmp_path / "cli" / "summary.md").read_text()
+    again = scenarios.run_sweep(path, engine="native", fmu_dir=fmu_dir, out=tmp_path / "api",
+                                resume=True)
     assert (again.ran, again.skipped) == (0, 2)
     assert np.array_equal(again.table, result.table)
 

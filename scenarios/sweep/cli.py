@@ -14,110 +14,57 @@ def _error(message) -> int:
 
 
 def main_sweep(args) -> int:
+    """``wacrobot sweep``: :func:`scenarios.api.run_sweep` with the options, then printing."""
+    from .. import api
     from ..run_output import EXIT_INTERRUPTED, OutputError
-    from .output import SweepStateError, check_folder, sweep_output
+    from ..runner import default_fmu_dir
+    from .output import SAMPLES_FILE, SUMMARY_FILE, SweepStateError
     from .spec import SweepError
 
     try:
-        sweep = _load(args)
-    except SweepError as exc:
+        sweep = api.load_sweep(args.file, args.samples)
+        api.check_sweep_arguments(args.engine, args.workers, args.scheduler, args.fmu_dir)
+    except (SweepError, api.ArgumentError, OutputError) as exc:
         return _error(exc)
-    if args.workers is not None and args.workers < 1:
-        return _error(f"--workers must be >= 1, got {args.workers}")
-    if args.workers is not None:
-        from ..limits import check_process_count
-        try:
-            check_process_count("--workers", args.workers)
-        except ValueError as exc:
-            return _error(f"{exc}; a larger cluster is reached with --scheduler")
-    if args.scheduler is not None:
-        try:
-            _check_scheduler_address(args.scheduler)
-        except ValueError as exc:
-            return _error(f"--scheduler {args.scheduler!r} is not a Dask scheduler address "
-                          f"({exc}); give e.g. tcp://10.0.0.5:8786")
-    if args.fmu_dir and Path(args.fmu_dir).exists() and not Path(args.fmu_dir).is_dir():
-        return _error(f"--fmu-dir {args.fmu_dir}: a file, not a folder")
     out = (args.out if args.out is not None
            else Path("results") / f"sweep-{Path(args.file).stem}")
+    # The command's FMUs are under build/ in the working folder (the API's: a user cache).
+    fmu_dir = args.fmu_dir or default_fmu_dir(args.engine == "native")
     try:
-        # Refused at once, before anything is written, if the folder is held or does not fit.
-        with sweep_output(out, check=lambda folder: check_folder(
-                sweep, folder, args.engine, args.resume)) as folder:
-            return _sweep_in(sweep, folder, args)
+        result = api.run_sweep(sweep, engine=args.engine, workers=args.workers,
+                               scheduler=args.scheduler, resume=args.resume, fmu_dir=fmu_dir,
+                               out=out, progress=not args.quiet)
+    except api.FmuFolderError as exc:
+        return _error(f"--fmu-dir: {exc}")
     except (SweepStateError, OutputError) as exc:
         return _error(exc)
-    except KeyboardInterrupt:
-        print(f"wacrobot sweep: interrupted; {Path(out) / 'samples.csv'} holds the finished runs "
-              "(rerun with --resume)", file=sys.stderr)
-        return EXIT_INTERRUPTED
-
-
-def _load(args):
-    """The sweep of ``args.file`` with ``--samples`` applied (SweepError if it is invalid)."""
-    from .spec import load_sweep
-
-    sweep = load_sweep(_sweep_path(args.file))
-    return sweep.with_draws(args.samples) if args.samples is not None else sweep
-
-
-def _sweep_in(sweep, out, args) -> int:
-    """The sweep and its summary in the checked, locked folder ``out``."""
-    from ..run_output import EXIT_INTERRUPTED, OutputError
-    from ..runner import CONTROLLER, DEFAULT_FMU_DIR, PLANT, ensure_fmus
-    from .driver import run_sweep
-    from .output import SUMMARY_FILE
-    from .summary import write_summary
-
-    fmu_paths = None
-    try:
-        if args.engine == "fmu":
-            fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
-        elif args.engine == "native":
-            from ..packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
-            fmu_paths = ensure_native_fmus(args.fmu_dir or DEFAULT_NATIVE_OUT,
-                                           names=(PLANT, CONTROLLER), quiet=args.quiet)
-    except OutputError as exc:   # --fmu-dir cannot be created or written
-        return _error(f"--fmu-dir: {exc}")
-    except Exception as exc:
-        print(f"wacrobot sweep: error: could not build the FMUs: {exc}", file=sys.stderr)
+    except api.FmuBuildError as exc:
+        print(f"wacrobot sweep: error: {exc}", file=sys.stderr)
         return 1
-    if not args.quiet:
-        where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
-        print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
-              f"{sweep.grid_size} grid points), engine {args.engine}, on {where} -> {out}",
-              flush=True)
-    try:
-        outcome = run_sweep(sweep, out, engine=args.engine, fmu_paths=fmu_paths,
-                            workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                            progress=not args.quiet, lock=False)
+    except api.SummaryError as exc:
+        print(f"wacrobot sweep: error: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED if exc.interrupted else 1
     except (OSError, TimeoutError) as exc:
         if args.scheduler:
             return _error(f"cannot reach the Dask scheduler {args.scheduler}: {exc}")
         print(f"wacrobot sweep: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
-    had_summary = (out / SUMMARY_FILE).is_file()
-    try:
-        summary = write_summary(sweep, out)
-    except (Exception, KeyboardInterrupt) as exc:
-        interrupted = isinstance(exc, KeyboardInterrupt)
-        why = "interrupted" if interrupted else f"{type(exc).__name__}: {exc}".splitlines()[0]
-        kept = (f"{out / SUMMARY_FILE} and the figures are the previous ones" if had_summary
-                else f"no {SUMMARY_FILE} was written")
-        print(f"wacrobot sweep: error: could not write the summary ({why}); {kept}; "
-              f"{out / 'samples.csv'} holds the runs (--resume writes the summary again)",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED if interrupted or outcome.interrupted else 1
-    counts = ", ".join(f"{k} {v}" for k, v in sorted(outcome.counts.items()))
-    if outcome.interrupted:
-        print(f"interrupted: {outcome.ran} runs finished this time ({counts or 'none'}); "
-              f"{out / 'samples.csv'} holds them and {summary} sums them up; rerun with "
+    except KeyboardInterrupt:
+        print(f"wacrobot sweep: interrupted; {Path(out) / SAMPLES_FILE} holds the finished runs "
+              "(rerun with --resume)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    folder = result.folder
+    summary = folder / SUMMARY_FILE
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(result.counts.items()))
+    if result.interrupted:
+        print(f"interrupted: {result.ran} runs finished this time ({counts or 'none'}); "
+              f"{folder / SAMPLES_FILE} holds them and {summary} sums them up; rerun with "
               "--resume to finish", file=sys.stderr)
         return EXIT_INTERRUPTED
     if not args.quiet:
-        print(f"{outcome.ran} runs in {outcome.wall_time:.1f} s ({counts or 'nothing to run'}"
-              f"{f', {outcome.skipped} already in the table' if outcome.skipped else ''}) -> "
-              f"{out / 'samples.csv'}, {summary}")
+        print(f"{result.ran} runs in {result.wall_time:.1f} s ({counts or 'nothing to run'}"
+              f"{f', {result.skipped} already in the table' if result.skipped else ''}) -> "
+              f"{folder / SAMPLES_FILE}, {summary}")
     return 0
 
 
