@@ -59,8 +59,8 @@ __all__ = [
 #: Environment variable naming the cache folder of the FMUs the API builds (default:
 #: ``$XDG_CACHE_HOME/wacrobot``, else ``~/.cache/wacrobot``).
 CACHE_ENV = "WACROBOT_CACHE_DIR"
-#: FMI versions the scenario FMUs are built for.
-FMI_VERSIONS = (2,)
+#: FMI versions the native scenario FMUs are built for (the pythonfmu ones: 2.0 only).
+FMI_VERSIONS = (2, 3)
 
 
 class ArgumentError(WAcrobotError, ValueError):
@@ -250,9 +250,10 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
                      lead=None, plant=None, controller=None, initial=None,
                      allow_large_run=False) -> list:
     """The scenarios of a run with their overrides, checked as ``wacrobot run`` checks them
-    before any run: each loaded (:func:`load_scenario`) and overridden, a dynamic task needs a
-    feasible plan, no two share a name (they would write the same folder), each within the
-    size limit. :func:`run_scenario` and ``wacrobot run`` both call this.
+    before any run: each loaded (:func:`load_scenario`) and overridden, ``lead`` only for a
+    mode that plays a plan, a dynamic task needs a feasible plan, no two share a name (they
+    would write the same folder), each within the size limit. :func:`run_scenario` and
+    ``wacrobot run`` both call this.
 
     Raises
     ------
@@ -266,6 +267,16 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
     loaded = [s.with_overrides(step=step, coupling=coupling, stop_time=stop_time, mode=mode,
                                lead=lead, plant=plant, controller=controller, initial=initial)
               for s in loaded]
+    if lead is not None:
+        from controller.modes import mode_named
+
+        ignoring = [s for s in loaded if not mode_named(s.mode).plays_plan]
+        if ignoring:
+            raise ScenarioError(ignoring[0].source, "controller.lead",
+                                f"--lead {lead:g} s is the pre-actuation of a planned "
+                                f"motion, but {ignoring[0].name} runs in mode "
+                                f"{ignoring[0].mode}, which plays no plan: add --mode "
+                                "dynamic or drop --lead")
     for s in loaded:
         prepare(s)
     seen = {}
@@ -280,13 +291,14 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
 
 
 # -- FMUs -----------------------------------------------------------------------------------------
-def fmu_cache_dir(native=False) -> Path:
+def fmu_cache_dir(native=False, fmi_version=2) -> Path:
     """Folder where the API builds the FMUs when no ``fmu_dir`` is given.
 
     ``$WACROBOT_CACHE_DIR`` (:data:`CACHE_ENV`), else ``$XDG_CACHE_HOME/wacrobot``, else
     ``~/.cache/wacrobot``; below it one folder per version and checkout of the project (two
-    checkouts never share FMUs built from different sources), then ``pythonfmu`` or
-    ``native``. An FMU there is rebuilt when a source file is newer, as in ``build/fmu``.
+    checkouts never share FMUs built from different sources), then ``pythonfmu``, ``native``
+    or ``native-fmi3``. An FMU there is rebuilt when a source file is newer, as in
+    ``build/fmu``.
 
     Examples
     --------
@@ -302,7 +314,9 @@ def fmu_cache_dir(native=False) -> Path:
         root = Path(xdg) / "wacrobot" if xdg else Path.home() / ".cache" / "wacrobot"
     checkout = Path(plant.__file__).resolve().parents[1]
     key = hashlib.sha256(str(checkout).encode("utf-8")).hexdigest()[:12]
-    return Path(root) / f"fmu-{plant.__version__}-{key}" / ("native" if native else "pythonfmu")
+    flavour = ("native" if fmi_version == 2 else f"native-fmi{fmi_version}") if native \
+        else "pythonfmu"
+    return Path(root) / f"fmu-{plant.__version__}-{key}" / flavour
 
 
 def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) -> dict:
@@ -312,7 +326,7 @@ def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) 
     Raises
     ------
     ArgumentError
-        ``fmi_version`` is not one the scenario FMUs are built for.
+        ``fmi_version`` is not 2 or 3, or 3 without ``native``.
     FmuFolderError
         ``fmu_dir`` cannot hold them (a file, not writable); an OutputError, that the
         commands print after ``error: --fmu-dir:``.
@@ -321,15 +335,13 @@ def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) 
     """
     from .runner import CONTROLLER, PLANT, ensure_fmus
 
-    if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
-        raise ArgumentError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
-                            + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
-                            + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
-    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native)
+    fmi_version = _fmi_version(native, fmi_version)
+    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native, fmi_version)
     try:
         if native:
             from .packaging.native import ensure_native_fmus
-            return ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet)
+            return ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet,
+                                      fmi_version=fmi_version)
         return ensure_fmus(folder, quiet=quiet)
     except OutputError as exc:
         raise FmuFolderError(str(exc)) from None
@@ -337,18 +349,33 @@ def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) 
         raise FmuBuildError(f"could not build the FMUs: {exc}") from exc
 
 
-def check_scenario_fmus(fmu_paths, native=False):
-    """Refuse FMUs that are not the plant and controller a run needs (ValueError, the
-    one-line message of :func:`scenarios.limits.check_fmu`)."""
+def _fmi_version(native, fmi_version) -> int:
+    """The FMI version to build: ``fmi_version`` checked (None: 2)."""
+    if fmi_version is None:
+        return 2
+    if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
+        raise ArgumentError(f"fmi_version {fmi_version!r}: the native FMUs are built for FMI "
+                            + " and ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
+                            + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
+    if fmi_version != 2 and not native:
+        raise ArgumentError(f"fmi_version {fmi_version}: the pythonfmu FMUs are FMI 2.0 only; "
+                            f"FMI {fmi_version}.0 is for the native FMUs (native=True)")
+    return fmi_version
+
+
+def check_scenario_fmus(fmu_paths, native=False, fmi_version=None):
+    """Refuse FMUs that are not the plant and controller a run needs, or not of FMI
+    ``fmi_version`` when given (ValueError, the one-line message of
+    :func:`scenarios.limits.check_fmu`)."""
     from .limits import check_fmu
 
     for name, path in fmu_paths.items():
-        check_fmu(path, name, native=native)
+        check_fmu(path, name, native=native, fmi_version=fmi_version)
 
 
 def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
     paths = ensure_scenario_fmus(native, fmi_version, fmu_dir, quiet)
-    check_scenario_fmus(paths, native)
+    check_scenario_fmus(paths, native, fmi_version)
     return paths
 
 
@@ -381,8 +408,10 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
         Use the native C FMUs (``--native``, built with the C compiler) instead of the
         pythonfmu ones: the same results (``tests/test_native_scenarios.py``), about 6 times
         less time per step (``docs/performance.md``).
-    fmi_version : int
-        FMI version of the FMUs: 2 (FMI 2.0, the only one built so far).
+    fmi_version : {2, 3} or None
+        FMI version of the FMUs: 2 (FMI 2.0), or 3 (FMI 3.0, native FMUs only;
+        ``--fmi-version``). None: FMI 2.0 when the FMUs are built, and the FMUs of ``fmu_dir``
+        whatever their version (the command without ``--fmi-version``).
     mode : {"quasi-static", "dynamic"}, optional
         Controller mode (``--mode``, ``[controller] mode``); default: the scenario's.
     lead : float, optional
@@ -431,7 +460,7 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
     OutputError
         ``out`` or ``fmu_dir`` cannot be used (a file, not writable, held by another command).
     ArgumentError
-        ``fmi_version`` is not one the FMUs are built for.
+        ``fmi_version`` is not one the FMUs are built for (3 needs ``native=True``).
     FmuBuildError
         The FMUs were missing or stale and could not be built.
 
@@ -561,16 +590,20 @@ def _check_cluster(workers, scheduler):
         except ValueError as exc:
             raise ArgumentError(f"{exc}; a larger cluster is reached with --scheduler") from None
     if scheduler is not None:
-        from .sweep.cli import _check_scheduler_address
+        from .sweep.cli import _check_scheduler_address, _check_scheduler_reachable
         try:
             _check_scheduler_address(scheduler)
         except ValueError as exc:
             raise ArgumentError(f"--scheduler {scheduler!r} is not a Dask scheduler address "
-                             f"({exc}); give e.g. tcp://10.0.0.5:8786") from None
+                                f"({exc}); give e.g. tcp://10.0.0.5:8786") from None
+        try:
+            _check_scheduler_reachable(scheduler)
+        except ValueError as exc:
+            raise ArgumentError(f"--scheduler {scheduler}: {exc}") from None
 
 
 def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None, resume=False,
-              fmu_dir=None, out=None, progress=False) -> SweepResult:
+              fmu_dir=None, fmi_version=2, out=None, progress=False) -> SweepResult:
     """Run a robustness sweep on Dask and return its table and summary.
 
     The sweep of ``wacrobot sweep FILE [options]``, from Python, with its guarantees: every
@@ -596,6 +629,9 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         With ``out``: keep the rows of ``out/samples.csv`` and run only the missing ones.
     fmu_dir : path-like, optional
         Folder of the FMUs, built there if missing or stale (default: :func:`fmu_cache_dir`).
+    fmi_version : {2, 3} or None
+        FMI version of the FMUs (3: ``engine="native"`` only; ``--fmi-version``); None as in
+        :func:`run_scenario`.
     out : path-like, optional
         Output folder: if given, writes what ``wacrobot sweep FILE --out OUT`` writes
         (``samples.csv``, ``sweep.json``, ``summary.md`` and the figures). Default: the sweep
@@ -650,16 +686,18 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
 
     sweep = load_sweep(sweep, samples)
     check_sweep_arguments(engine, workers, scheduler, fmu_dir)
+    if engine != "inprocess":
+        _fmi_version(engine == "native", fmi_version)
+    fmus = (engine, fmu_dir, fmi_version)
     if out is None:
         with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
-            result = _sweep_into(sweep, Path(scratch) / "sweep", engine, fmu_dir, workers,
-                                 scheduler, False, progress, figures=False)
+            result = _sweep_into(sweep, Path(scratch) / "sweep", fmus, workers, scheduler,
+                                 False, progress, figures=False)
         return dataclasses.replace(result, folder=None)
     # Refused at once, before anything is written, if the folder is held or does not fit.
     with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
                                                              resume)) as folder:
-        return _sweep_into(sweep, folder, engine, fmu_dir, workers, scheduler, resume,
-                           progress)
+        return _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress)
 
 
 def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
@@ -683,15 +721,16 @@ def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
         raise OutputError(f"--fmu-dir {fmu_dir}: a file, not a folder")
 
 
-def _sweep_into(sweep, folder, engine, fmu_dir, workers, scheduler, resume, progress,
-                figures=True):
-    """The sweep and its summary in ``folder`` (checked and held by the caller, or new)."""
+def _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress, figures=True):
+    """The sweep and its summary in ``folder`` (checked and held by the caller, or new);
+    ``fmus`` is ``(engine, fmu_dir, fmi_version)``."""
     from .sweep.driver import run_sweep as drive
     from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
     from .sweep.summary import write_summary
 
+    engine, fmu_dir, fmi_version = fmus
     fmu_paths = None if engine == "inprocess" else _fmu_paths(
-        engine == "native", 2, fmu_dir, quiet=not progress)
+        engine == "native", fmi_version, fmu_dir, quiet=not progress)
     if progress:
         where = scheduler or f"a local cluster of {workers or 'one worker per core'}"
         print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "

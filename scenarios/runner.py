@@ -146,14 +146,17 @@ def reference_table(scenario, step=None) -> np.ndarray:
 
 
 def run_scenario_fmu(scenario, fmu_paths, coupling=None, step=None, sink=None, progress=None,
-                     chunk=1000):
+                     chunk=1000, keep_instances=False):
     """Run ``scenario`` through the FMUs; returns the :class:`scenarios.engine.master.RunResult`.
 
     In the dynamic mode the run starts at the plan's start (see :func:`scenarios.dynamic.prepare`).
+    ``keep_instances``: reuse reset FMU instances between runs in this process (a sweep; see
+    :meth:`scenarios.engine.master.Master.run`).
     """
     s, _ = prepare(scenario.with_overrides(step=step, coupling=coupling))
     master = scenario_master(s, fmu_paths)
-    return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk)
+    return master.run(reference_table(s), progress=progress, sink=sink, chunk=chunk,
+                      keep_instances=keep_instances)
 
 
 # -- one scenario to its folder -----------------------------------------------------------------
@@ -350,10 +353,16 @@ def main_run(args) -> int:
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
     native = getattr(args, "native", False)
+    fmi_version = getattr(args, "fmi_version", None)
+    if fmi_version is not None and not native:
+        print("error: --fmi-version chooses the FMI version of the native FMUs: use it with "
+              "--native (the pythonfmu FMUs are FMI 2.0 only)", file=sys.stderr)
+        return 2
     try:
         # The command's FMUs are under build/ in the working folder (the API's: a user cache).
-        fmu_paths = api.ensure_scenario_fmus(native, fmu_dir=args.fmu_dir or default_fmu_dir(
-            native), quiet=args.quiet)
+        fmu_paths = api.ensure_scenario_fmus(
+            native, fmi_version or 2, fmu_dir=args.fmu_dir or default_fmu_dir(
+                native, fmi_version or 2), quiet=args.quiet)
     except api.FmuFolderError as exc:
         print(f"error: --fmu-dir: {exc}", file=sys.stderr)
         return 2
@@ -361,7 +370,7 @@ def main_run(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     try:
-        api.check_scenario_fmus(fmu_paths, native)
+        api.check_scenario_fmus(fmu_paths, native, fmi_version)
         out, rules = api.run_folder(args.out, scenarios)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -467,12 +476,13 @@ def write_runs(scenarios, out, fmu_paths, progress, jobs=0, figures=True, animat
     return RunBatch(rows, table, interrupted, page)
 
 
-def default_fmu_dir(native=False) -> Path:
+def default_fmu_dir(native=False, fmi_version=2) -> Path:
     """Where ``wacrobot run`` and ``sweep`` build the FMUs without ``--fmu-dir``:
-    ``build/fmu`` or, for the native ones, ``build/fmu-native``, in the working folder."""
+    ``build/fmu`` or, for the native ones, ``build/fmu-native`` (``build/fmu-native-fmi3``
+    for FMI 3.0), in the working folder."""
     if native:
-        from scenarios.packaging.native import DEFAULT_NATIVE_OUT
-        return DEFAULT_NATIVE_OUT
+        from scenarios.packaging.native import DEFAULT_NATIVE_OUTS
+        return DEFAULT_NATIVE_OUTS[fmi_version]
     return DEFAULT_FMU_DIR
 
 
@@ -556,9 +566,13 @@ def register(subparsers):
                         "start (default: chosen by the planner from the zero dynamics)")
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
-                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native)")
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native, "
+                        "build/fmu-native-fmi3 with --native --fmi-version 3)")
     p.add_argument("--native", action="store_true",
                    help="use the native C FMUs (wacrobot build --native) instead of pythonfmu's")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="with --native: the FMI version of the native FMUs (default 2; 3 uses "
+                        "build/fmu-native-fmi3, built there if missing or stale)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF and snapshot PNG")
     p.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",

@@ -65,6 +65,8 @@ MODEL_NAME = "WAcrobotClosedLoop"
 _TASK_PARAMETERS = {"controller": ("tracked_arm",)}
 #: FMI 2.0 type -> FMI 3.0 type (the container's configuration speaks FMI 3.0 only).
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+#: FMI 3.0 type -> FMI 2.0 type (a Signal's type is the FMI 2.0 name, whatever the parts are).
+_FMI2_TYPES = {"Float64": "Real", "Int32": "Integer"}
 
 
 class ClosedLoopError(WAcrobotError, ValueError):
@@ -115,7 +117,8 @@ def interface(scenario, descriptions) -> list:
         part, name = key.split(".", 1)
         v = variables[part][name]
         signals.append(Signal(column, "output", ((part, name),), unit=v.unit,
-                              description=v.description or column, type=v.type))
+                              description=v.description or column,
+                              type=_FMI2_TYPES.get(v.type, v.type)))
     starts = component_start_values(scenario)
     dynamic = scenario.mode == "dynamic"
     modes = [(part, "mode") for part in ("controller", "reference")
@@ -123,11 +126,18 @@ def interface(scenario, descriptions) -> list:
     parameters = [(part, v) for part in ("reference", "controller", "plant")
                   for v in descriptions[part].modelVariables
                   if v.causality == "parameter" and v.name != "mode"]
-    # Grouped for the reader: the task, the start state, then the plant, then the controller.
-    group = {"reference": 0, "controller": 3, "plant": 2}
-    parameters.sort(key=lambda pv: (0 if pv[0] == "reference" or pv[1].name == "tracked_arm"
-                                    else 1 if _is_task_parameter(*pv[0:1], pv[1].name)
-                                    else group[pv[0]]))
+
+    def reading_order(part_variable):
+        """The task (trajectories, tracked arm), the start state, the plant, the controller
+        (a stable sort keeps each part's own order within a group)."""
+        part, v = part_variable
+        if part == "reference" or v.name in _TASK_PARAMETERS.get(part, ()):
+            return 0
+        if _is_task_parameter(part, v.name):
+            return 1
+        return 2 if part == "plant" else 3
+
+    parameters.sort(key=reading_order)
     for part, v in parameters:
         task = _is_task_parameter(part, v.name)
         name = v.name if task else f"{part}.{v.name}"
@@ -142,7 +152,8 @@ def interface(scenario, descriptions) -> list:
             description += (" (a constant of this export: the embedded plan was computed from "
                             "it; export again to change it)")
         signals.append(Signal(name, "local" if fixed else "parameter", ((part, v.name),),
-                              start=start, unit=v.unit, description=description, type=v.type))
+                              start=start, unit=v.unit, description=description,
+                              type=_FMI2_TYPES.get(v.type, v.type)))
     if modes:
         value = starts[modes[0][0]]["mode"]
         signals.append(Signal("mode", "local", tuple(modes), start=value, type="Integer",
@@ -302,9 +313,11 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         renamed, so a failed export leaves no half file.
     fmu_dir : path, optional
         Folder of the native ``WAcrobotPlant``, ``WAcrobotController`` and
-        ``WAcrobotReference`` FMUs, built there if missing or older than their sources (as
-        ``wacrobot run --native`` does; default ``build/fmu-native``).
+        ``WAcrobotReference`` FMUs of that FMI version, built there if missing or older than
+        their sources (as ``wacrobot run --native`` does; default ``build/fmu-native``, for FMI
+        3.0 ``build/fmu-native-fmi3``).
     fmi_version : {"2", "3"}
+        FMI version of the closed-loop FMU and of its native parts.
     step : float, optional
         Fixed internal step [s] (default the scenario's); the scenario's run interval must be
         a whole number of it.
@@ -317,14 +330,12 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     """
     from scenarios.dynamic import plan_table, prepare
     from scenarios.interop.ssp import INSTANCES, reference_with_plan
-    from scenarios.packaging.native import DEFAULT_NATIVE_OUT, ensure_native_fmus
+    from scenarios.packaging.native import ensure_native_fmus
     from scenarios.spec import ScenarioError, load_scenario
 
     fmi_version = str(fmi_version)
     if fmi_version not in FMI_VERSIONS:
         raise ClosedLoopError(f"--fmi-version {fmi_version}: use 2 or 3")
-    if fmi_version == "3":
-        raise ClosedLoopError("--fmi-version 3: the native FMUs are FMI 2.0 only in this build")
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
     try:
@@ -332,12 +343,12 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     except ScenarioError as exc:
         raise ClosedLoopError(f"--step {step}: {exc}") from None
     scenario, plan = prepare(scenario)
+    if out is not None and not str(out).strip():
+        raise ClosedLoopError("--out '': an empty name is not a file; give the .fmu to write")
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.fmu"
-    if out.is_dir():
-        raise ClosedLoopError(f"output {out} is a folder: give the .fmu file to write "
-                              f"(e.g. {out / (scenario.name + '.fmu')})")
+    _check_replaceable(out, scenario.name)
     models = tuple(INSTANCES.values())
-    paths = ensure_native_fmus(fmu_dir or DEFAULT_NATIVE_OUT, names=models, quiet=quiet)
+    paths = ensure_native_fmus(fmu_dir, names=models, quiet=quiet, fmi_version=int(fmi_version))
     parts = {part: paths[model] for part, model in INSTANCES.items()}
     for part, model in INSTANCES.items():
         _check_part(parts[part], model)
@@ -364,6 +375,29 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     return out
 
 
+def _check_replaceable(out: Path, name: str) -> None:
+    """Refuse an output that is a folder, or a file other than an earlier closed-loop FMU of
+    this command (a user's file is never overwritten)."""
+    import os
+
+    if out.is_dir():
+        raise ClosedLoopError(f"output {out} is a folder: give the .fmu file to write "
+                              f"(e.g. {out / (name + '.fmu')})")
+    if not os.path.lexists(out):
+        return
+    tool = ""
+    if out.is_file() and not out.is_symlink():
+        try:
+            from fmpy import read_model_description
+            tool = read_model_description(str(out), validate=False).generationTool or ""
+        except Exception:   # not an FMU at all: fmpy raises many kinds
+            tool = ""
+    if not tool.startswith("wacrobot export-closed-loop"):
+        raise ClosedLoopError(f"output {out} exists and is not a closed-loop FMU written by "
+                              "wacrobot export-closed-loop: not overwritten; remove it or give "
+                              "another --out")
+
+
 def _repack(container, target) -> None:
     """Copy the container FMU without the empty ``Container.zip`` that ``create_container_fmu``
     archives into itself (it zips its work folder while writing the archive there)."""
@@ -376,11 +410,12 @@ def _repack(container, target) -> None:
                 fmu.writestr(item, source.read(item.filename))
 
 
-def _check_fmpy(stream=sys.stderr) -> None:
+def _check_fmpy() -> None:
+    """One warning line on stderr when fmpy is not a version the container was proven with."""
     version = _fmpy_version()
     if version not in PROVEN_FMPY:
         print(f"warning: fmpy {version}: the closed-loop export is proven with fmpy "
-              f"{', '.join(PROVEN_FMPY)} (docs/importing.md); check the result", file=stream)
+              f"{', '.join(PROVEN_FMPY)} (docs/importing.md); check the result", file=sys.stderr)
 
 
 def register(subparsers):
@@ -393,9 +428,11 @@ def register(subparsers):
     p.add_argument("scenario", help="shipped scenario name or path to a scenario .toml file")
     p.add_argument("--out", "-o", help="output .fmu (default: build/closed-loop/<scenario>.fmu)")
     p.add_argument("--fmu-dir", help="folder of the native FMUs, built there if missing or "
-                                     "stale (default: build/fmu-native)")
+                                     "stale (default: build/fmu-native, or "
+                                     "build/fmu-native-fmi3 with --fmi-version 3)")
     p.add_argument("--fmi-version", choices=FMI_VERSIONS, default="2",
-                   help="FMI version of the closed-loop FMU (default: %(default)s)")
+                   help="FMI version of the closed-loop FMU and its native parts "
+                        "(default: %(default)s)")
     p.add_argument("--step", type=float, default=None,
                    help="fixed internal step [s] (default: the scenario's, 1 ms); a host's "
                         "communication step must be a whole multiple of it")
@@ -419,6 +456,10 @@ def _cli_export(args) -> int:
     except (ScenarioError, ClosedLoopError, OutputError, CompilerMissing) as exc:
         print(f"export-closed-loop: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:   # a native build that failed (the compiler's message)
+        print(f"export-closed-loop: could not build the native FMUs: "
+              f"{str(exc).splitlines()[0]}", file=sys.stderr)
+        return 1
     except OSError as exc:
         print(f"export-closed-loop: cannot write {args.out or 'the FMU'}: "
               f"{exc.strerror or exc}", file=sys.stderr)

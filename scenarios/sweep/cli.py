@@ -26,17 +26,23 @@ def main_sweep(args) -> int:
         api.check_sweep_arguments(args.engine, args.workers, args.scheduler, args.fmu_dir)
     except (SweepError, api.ArgumentError, OutputError) as exc:
         return _error(exc)
+    if getattr(args, "fmi_version", None) is not None and args.engine != "native":
+        return _error("--fmi-version chooses the FMI version of the native FMUs: use it with "
+                      "--engine native (the pythonfmu FMUs are FMI 2.0 only)")
     out = (args.out if args.out is not None
            else Path("results") / f"sweep-{Path(args.file).stem}")
     # The command's FMUs are under build/ in the working folder (the API's: a user cache).
-    fmu_dir = args.fmu_dir or default_fmu_dir(args.engine == "native")
+    version = getattr(args, "fmi_version", None)
+    fmu_dir = args.fmu_dir or default_fmu_dir(args.engine == "native", version or 2)
     try:
         result = api.run_sweep(sweep, engine=args.engine, workers=args.workers,
                                scheduler=args.scheduler, resume=args.resume, fmu_dir=fmu_dir,
-                               out=out, progress=not args.quiet)
+                               fmi_version=version, out=out, progress=not args.quiet)
     except api.FmuFolderError as exc:
         return _error(f"--fmu-dir: {exc}")
     except (SweepStateError, OutputError) as exc:
+        return _error(exc)
+    except ValueError as exc:    # an FMU of the wrong FMI version or kind (check_fmu)
         return _error(exc)
     except api.FmuBuildError as exc:
         print(f"wacrobot sweep: error: {exc}", file=sys.stderr)
@@ -75,10 +81,35 @@ def _check_scheduler_address(address):
     from distributed.comm.registry import backends
 
     scheme, location = parse_address(address)
+    if scheme == "inproc":
+        raise ValueError("an inproc:// scheduler lives inside one process and cannot be reached "
+                         "from this command; a `dask scheduler` has a tcp:// address")
     if scheme not in backends:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(sorted(backends))}")
     if scheme in ("tcp", "tls", "ws", "wss"):
         parse_host_port(location)
+
+
+#: Seconds to wait for a scheduler's port to accept a connection before refusing the address.
+SCHEDULER_CONNECT_TIMEOUT = 10.0
+
+
+def _check_scheduler_reachable(address):
+    """Raise ValueError unless the scheduler's host accepts a TCP connection on its port: an
+    unreachable scheduler is refused before the output folder is created."""
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme not in ("tcp", "tls", "ws", "wss"):
+        return
+    host, port = parse_host_port(location)
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_CONNECT_TIMEOUT).close()
+    except OSError as exc:
+        raise ValueError(f"cannot reach {host}:{port} ({exc.strerror or exc}); is the "
+                         "scheduler running?") from None
 
 
 def _sweep_path(text) -> Path:
@@ -88,7 +119,7 @@ def _sweep_path(text) -> Path:
     path = Path(text)
     if path.suffix == ".toml" or path.exists():
         return path
-    shipped = Path(str(resources.files("scenarios").joinpath("sweeps", f"{text}.toml")))
+    shipped = Path(str(resources.files("scenarios").joinpath("sweep_files", f"{text}.toml")))
     return shipped if shipped.is_file() else path
 
 
@@ -121,8 +152,12 @@ def register(subparsers):
                    help="fmu: the pythonfmu plant and controller FMUs (default); native: the "
                         "native C FMUs (wacrobot build --native); inprocess: plant/ and "
                         "controller/ called directly")
+    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
+                   help="with --engine native: the FMI version of the native FMUs (default 2; "
+                        "3 uses build/fmu-native-fmi3)")
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
-                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --engine native)")
+                        f"{DEFAULT_FMU_DIR}, or build/fmu-native with --engine native, "
+                        "build/fmu-native-fmi3 with --fmi-version 3)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main_sweep)

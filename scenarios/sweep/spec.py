@@ -42,7 +42,6 @@ import itertools
 import json
 import math
 import reprlib
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +50,7 @@ import numpy as np
 
 from plant.errors import InputFileError
 
-from ..spec import ScenarioError, Scenario, scenario_from_dict, scenario_path
+from ..spec import ScenarioError, Scenario, read_scenario_table, scenario_from_dict, scenario_path
 
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
            "DISTRIBUTIONS", "ENGINES"]
@@ -237,7 +236,7 @@ def apply_values(data: dict, values: dict) -> dict:
 def base_value(scenario: Scenario, dotted: str):
     """The value a scenario uses for a dotted key (its file's value or the default), or None."""
     from plant import DEFAULT_MAX_SUBSTEP, STATE_NAMES
-    from controller import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R
+    from controller.parameters import CONTROLLER_PARAMETER_DEFAULTS
 
     if dotted in _NO_BASE:
         return None
@@ -256,12 +255,8 @@ def base_value(scenario: Scenario, dotted: str):
         p = scenario.controller_parameters
         if name in p:
             return p[name]
-        if name[:1] in "QR" and name[1:].isdigit():
-            table = DEFAULT_Q if name[0] == "Q" else DEFAULT_R
-            i = int(name[1:]) - 1
-            return table[i] if 0 <= i < len(table) else None
-        if name == "schedule_points":
-            return DEFAULT_POINTS
+        if name in CONTROLLER_PARAMETER_DEFAULTS:   # the controller FMU's own default
+            return CONTROLLER_PARAMETER_DEFAULTS[name]
         return getattr(scenario.design_params(), name, None)
     return None
 
@@ -272,10 +267,14 @@ def load_sweep(path) -> Sweep:
     path = Path(path)
     if not path.is_file():
         raise SweepError(path, None, "no such file")
+    from ..input_files import InputContentError, load_toml
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(path, None, f"not valid TOML: {exc}") from None
+        data = load_toml(path, "sweep")
+    except InputContentError as exc:
+        raise SweepError(path, exc.key, exc.reason) from None
+    except OSError as exc:
+        raise SweepError(path, None, f"cannot be read: {exc.strerror or exc}") from None
     return sweep_from_dict(data, source=path, base_dir=path.parent)
 
 
@@ -355,11 +354,10 @@ def _scenario_table(source, name, base_dir):
             candidate = relative
     try:
         path = scenario_path(candidate if candidate.suffix == ".toml" else name)
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = read_scenario_table(path)
     except ScenarioError as exc:
-        raise SweepError(source, "scenario", exc.reason) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(source, "scenario", f"{name}: not valid TOML: {exc}") from None
+        where = f"scenario: {exc.key}" if exc.key else "scenario"
+        raise SweepError(source, where, f"{name}: {exc.reason}") from None
     return data, path.stem
 
 
