@@ -214,14 +214,15 @@ def test_bad_input_raises_the_commands_error_and_message(case, tmp_path, capsys,
     assert capsys.readouterr().err.strip().splitlines() == [prefix + message]
 
 
-def test_fmi_version_3_runs_the_fmi3_fmus_and_bad_versions_are_refused(default_run, cache):
+def test_fmi_version_3_runs_the_fmi3_fmus_and_bad_versions_are_refused(cache):
     """``fmi_version=3`` builds and runs the native FMI 3.0 FMUs (their own cache folder):
     the same numbers as the FMI 2.0 ones; 3 without ``native`` and 4 are refused."""
     from scenarios.api import ArgumentError
 
     fmi3 = scenarios.run_scenario("wheels", native=True, fmi_version=3, stop_time=2.0)
     assert {Path(p).parent.name for p in fmi3.metrics["fmus"].values()} == {"native-fmi3"}
-    assert np.array_equal(fmi3.data, default_run[0].data[:len(fmi3.data)])
+    fmi2 = scenarios.run_scenario("wheels", native=True, stop_time=2.0)
+    assert np.array_equal(fmi3.data, fmi2.data) and len(fmi3.data) == 2001
     with pytest.raises(ArgumentError, match="the pythonfmu FMUs are FMI 2.0 only"):
         scenarios.run_scenario("wheels", fmi_version=3)
     with pytest.raises(ArgumentError, match="fmi_version 4: the native FMUs are built for FMI"):
