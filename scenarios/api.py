@@ -328,22 +328,24 @@ def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) 
     ArgumentError
         ``fmi_version`` is not 2 or 3, or 3 without ``native``.
     FmuFolderError
-        ``fmu_dir`` cannot hold them (a file, not writable); an OutputError, that the
-        commands print after ``error: --fmu-dir:``.
+        ``fmu_dir`` cannot hold them (a file, not writable, FMUs of the other FMI version or
+        not made by wacrobot); an OutputError, that the commands print after
+        ``error: --fmu-dir:``.
     FmuBuildError
         The build failed (no C compiler for the native FMUs, ...).
     """
     from .runner import CONTROLLER, PLANT, ensure_fmus
 
-    fmi_version = _fmi_version(native, fmi_version)
-    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native, fmi_version)
+    checked = _fmi_version(native, fmi_version)
+    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native, checked)
     try:
         if native:
             from .packaging.native import ensure_native_fmus
+            # None: the version of the FMUs already in the folder, else 2.
             return ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet,
                                       fmi_version=fmi_version)
         return ensure_fmus(folder, quiet=quiet)
-    except OutputError as exc:
+    except (OutputError, ValueError) as exc:  # ValueError: FMUs of the other FMI version
         raise FmuFolderError(str(exc)) from None
     except Exception as exc:
         raise FmuBuildError(f"could not build the FMUs: {exc}") from exc
@@ -410,8 +412,8 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
         less time per step (``docs/performance.md``).
     fmi_version : {2, 3} or None
         FMI version of the FMUs: 2 (FMI 2.0), or 3 (FMI 3.0, native FMUs only;
-        ``--fmi-version``). None: FMI 2.0 when the FMUs are built, and the FMUs of ``fmu_dir``
-        whatever their version (the command without ``--fmi-version``).
+        ``--fmi-version``). None: the version of the native FMUs already in ``fmu_dir``,
+        else 2 (the command without ``--fmi-version``).
     mode : {"quasi-static", "dynamic"}, optional
         Controller mode (``--mode``, ``[controller] mode``); default: the scenario's.
     lead : float, optional

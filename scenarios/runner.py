@@ -78,7 +78,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     scenarios.run_output.OutputError
         If a build is needed and ``fmu_dir`` is not a folder that can be written (bad input).
     """
-    from scenarios.packaging import stale_fmus
+    from scenarios.packaging import check_rebuildable, stale_fmus
     from scenarios.packaging.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
@@ -86,6 +86,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         from .run_output import prepare_output_folder
+        check_rebuildable(fmu_dir, stale, "pythonfmu")   # never over a user's own FMU
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building {', '.join(stale)} into {fmu_dir} ...", flush=True)
@@ -361,7 +362,7 @@ def main_run(args) -> int:
     try:
         # The command's FMUs are under build/ in the working folder (the API's: a user cache).
         fmu_paths = api.ensure_scenario_fmus(
-            native, fmi_version or 2, fmu_dir=args.fmu_dir or default_fmu_dir(
+            native, fmi_version, fmu_dir=args.fmu_dir or default_fmu_dir(
                 native, fmi_version or 2), quiet=args.quiet)
     except api.FmuFolderError as exc:
         print(f"error: --fmu-dir: {exc}", file=sys.stderr)
