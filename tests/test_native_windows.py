@@ -127,8 +127,9 @@ def test_without_the_cross_compiler_the_build_says_once_it_is_linux_only(
     cache = getattr(request.config, "cache", None)
     cache = cache.mkdir("wacrobot-native") if cache else None
     assert cli_build_native(tmp_path, cache_dir=cache) == 0
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert err.count("\n") == 1 and "linux64 binaries only" in err and MINGW in err, err
+    assert out.count("(native, FMI 2.0, linux64)") == len(NAMES), out
     for name in NAMES:
         with zipfile.ZipFile(tmp_path / f"{name}.fmu") as zf:
             assert [n for n in zf.namelist() if n.startswith("binaries/")] == [

@@ -409,7 +409,7 @@ def cli_build_native(out=None, platforms=None, cache_dir=None, fmi_version: int 
         print(str(exc), file=sys.stderr)
         return 1
     for name, path in built.items():
-        print(f"built {name} (native, FMI {fmi_version}.0): {path}")
+        print(f"built {name} (native, FMI {fmi_version}.0, {', '.join(targets)}): {path}")
     for why in missing.values():
         print(f"not built: {why}", file=sys.stderr)
     return 1 if missing else 0
