@@ -29,7 +29,7 @@ from .dynamic import (
     prepare,
 )
 from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
-from .limits import OVERRIDE_FLAG, RunTooLarge, check_fmu, check_run_size
+from .limits import OVERRIDE_FLAG, RunTooLarge
 from .results import RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics, write_metrics
 from .run_output import (
     EXIT_INTERRUPTED,
@@ -37,11 +37,10 @@ from .run_output import (
     OutputError,
     OutputLock,
     StagedFolder,
-    prepare_run_folder,
     run_rules,
     write_text_atomic,
 )
-from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError, load_scenario
+from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError
 
 __all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
            "run_and_save", "main_run",
@@ -85,7 +84,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     scenarios.run_output.OutputError
         If a build is needed and ``fmu_dir`` is not a folder that can be written (bad input).
     """
-    from scenarios.packaging import stale_fmus
+    from scenarios.packaging import check_rebuildable, stale_fmus
     from scenarios.packaging.build import build_fmus
 
     fmu_dir = Path(fmu_dir)
@@ -93,6 +92,7 @@ def ensure_fmus(fmu_dir=DEFAULT_FMU_DIR, names=(PLANT, CONTROLLER), quiet=False)
     stale = stale_fmus(fmu_dir, names, newest)
     if stale:
         from .run_output import prepare_output_folder
+        check_rebuildable(fmu_dir, stale, "pythonfmu")   # never over a user's own FMU
         prepare_output_folder(fmu_dir)   # a file, an unwritable place: OutputError, one line
         if not quiet:
             print(f"building {', '.join(stale)} into {fmu_dir} ...", flush=True)
@@ -341,6 +341,10 @@ def metrics_table(rows) -> str:
 
 
 def main_run(args) -> int:
+    """``wacrobot run``: the options through :mod:`scenarios.api` (the checks, the FMUs, the
+    folder; :func:`write_runs` the runs), then progress and printing."""
+    from . import api
+
     if args.all and args.scenarios:
         print("wacrobot run: give scenario names or files, or --all, not both", file=sys.stderr)
         return 2
@@ -349,57 +353,35 @@ def main_run(args) -> int:
         print("wacrobot run: give scenario names or files, or --all", file=sys.stderr)
         return 2
     try:
-        scenarios = [load_scenario(n) for n in names]
-        scenarios = [s.with_overrides(step=args.step, coupling=args.coupling, mode=args.mode,
-                                      lead=args.lead) for s in scenarios]
-        if args.lead is not None:
-            ignoring = [s for s in scenarios if not mode_named(s.mode).plays_plan]
-            if ignoring:
-                raise ScenarioError(ignoring[0].source, "controller.lead",
-                                    f"--lead {args.lead:g} s is the pre-actuation of a planned "
-                                    f"motion, but {ignoring[0].name} runs in mode "
-                                    f"{ignoring[0].mode}, which plays no plan: add --mode "
-                                    "dynamic or drop --lead")
-        for s in scenarios:   # a dynamic task without a feasible plan is refused before any run
-            prepare(s)
-        seen = {}
-        for s in scenarios:
-            if s.name in seen:
-                raise ScenarioError(s.source, "name", f"scenario '{s.name}' is given twice (also "
-                                    f"{seen[s.name]}): both would write the folder {s.name}")
-            seen[s.name] = s.source
-        for s in scenarios:
-            check_run_size(s, allow_large=getattr(args, "allow_large_run", False))
+        scenarios = api.scenarios_to_run(
+            names, step=args.step, coupling=args.coupling, mode=args.mode, lead=args.lead,
+            allow_large_run=getattr(args, "allow_large_run", False))
     except (ScenarioError, RunTooLarge) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from .progress import RunProgress
 
     progress = RunProgress(quiet=args.quiet, started=getattr(args, "started", None))
+    native = getattr(args, "native", False)
     fmi_version = getattr(args, "fmi_version", None)
-    if fmi_version is not None and not getattr(args, "native", False):
+    if fmi_version is not None and not native:
         print("error: --fmi-version chooses the FMI version of the native FMUs: use it with "
               "--native (the pythonfmu FMUs are FMI 2.0 only)", file=sys.stderr)
         return 2
     try:
-        if getattr(args, "native", False):
-            from scenarios.packaging.native import ensure_native_fmus
-            fmu_paths = ensure_native_fmus(args.fmu_dir, names=(PLANT, CONTROLLER),
-                                           quiet=args.quiet, fmi_version=fmi_version or 2)
-        else:
-            fmu_paths = ensure_fmus(args.fmu_dir or DEFAULT_FMU_DIR, quiet=args.quiet)
-    except OutputError as exc:
+        # The command's FMUs are under build/ in the working folder (the API's: a user cache).
+        fmu_paths = api.ensure_scenario_fmus(
+            native, fmi_version, fmu_dir=args.fmu_dir or default_fmu_dir(
+                native, fmi_version or 2), quiet=args.quiet)
+    except api.FmuFolderError as exc:
         print(f"error: --fmu-dir: {exc}", file=sys.stderr)
         return 2
-    except Exception as exc:
-        print(f"error: could not build the FMUs: {exc}", file=sys.stderr)
+    except api.FmuBuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 1
     try:
-        for name, path in fmu_paths.items():
-            check_fmu(path, name, native=getattr(args, "native", False),
-                      fmi_version=fmi_version)
-        rules = run_rules([s.name for s in scenarios])
-        out = prepare_run_folder(args.out, rules=rules)
+        api.check_scenario_fmus(fmu_paths, native, fmi_version)
+        out, rules = api.run_folder(args.out, scenarios)
     except (ValueError, OutputError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -502,6 +484,16 @@ def write_runs(scenarios, out, fmu_paths, progress, jobs=0, figures=True, animat
                                                            figures, animation))
         progress.heading(f"results page: {page}")
     return RunBatch(rows, table, interrupted, page)
+
+
+def default_fmu_dir(native=False, fmi_version=2) -> Path:
+    """Where ``wacrobot run`` and ``sweep`` build the FMUs without ``--fmu-dir``:
+    ``build/fmu`` or, for the native ones, ``build/fmu-native`` (``build/fmu-native-fmi3``
+    for FMI 3.0), in the working folder."""
+    if native:
+        from scenarios.packaging.native import DEFAULT_NATIVE_OUTS
+        return DEFAULT_NATIVE_OUTS[fmi_version]
+    return DEFAULT_FMU_DIR
 
 
 def default_jobs() -> int:
