@@ -41,9 +41,12 @@ def _columns(columns, data):
 
 def _axes_limits(params, geometry):
     xs = np.concatenate([geometry[k][0].ravel() for k in ("centre", "elbow", "tip")])
+    ys = np.concatenate([geometry[k][1].ravel() for k in ("elbow", "tip")])
     margin = params.l1 + 0.1
     reach = params.l1 + params.l2 + params.l3
-    return (float(xs.min()) - margin, float(xs.max()) + margin), (-0.03, reach + 0.08)
+    # Arms that hang below the ground (a swing-up: the model has no floor) stay in view.
+    bottom = min(-0.03, float(ys.min()) - 0.05)
+    return (float(xs.min()) - margin, float(xs.max()) + margin), (bottom, reach + 0.08)
 
 
 def _new_figure(xlim, ylim, height=3.6, dpi=90):
@@ -113,7 +116,10 @@ def _frame_indices(t, fps, speed):
 
 
 def _status_text(scenario, c, i):
-    return (f"{scenario.name}    t = {c['time'][i]:5.2f} s\n"
+    phase = ""
+    if "caught" in c:   # the swing-up mode: mark the catch
+        phase = "    CAUGHT (upright LQR)" if c["caught"][i] > 0.5 else "    swinging up (plan)  "
+    return (f"{scenario.name}    t = {c['time'][i]:5.2f} s{phase}\n"
             f"x = {c['x'][i]:6.3f} m    theta2 = {c['theta2'][i]:6.3f} rad    "
             f"theta3_abs = {c['theta3_abs'][i]:6.3f} rad")
 

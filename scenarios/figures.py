@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.ticker import ScalarFormatter
 
-__all__ = ["FIGURE_NAMES", "scenario_figures", "responses_figure", "errors_figure", "trajectories_figure"]
+__all__ = ["FIGURE_NAMES", "figure_names", "scenario_figures", "responses_figure",
+           "errors_figure", "trajectories_figure"]
 
 _REF_STYLE = dict(color="0.15", linestyle="--", linewidth=1.2)
 _COLORS = {"wheel": "tab:blue", "arm1": "tab:orange", "arm2": "tab:green", "tau1": "tab:purple",
@@ -171,20 +172,33 @@ class PlainTickFormatter(ScalarFormatter):
 FIGURE_NAMES = ("responses.png", "tracking_errors.png", "trajectories.png")
 
 
+def figure_names(columns) -> tuple:
+    """The PNGs :func:`scenario_figures` writes for rows with ``columns``: :data:`FIGURE_NAMES`,
+    and for a swing-up run (a ``caught`` column) also ``swing_up.png``."""
+    if "caught" in columns:
+        from .swingup import SWINGUP_FIGURE
+        return FIGURE_NAMES + (SWINGUP_FIGURE,)
+    return FIGURE_NAMES
+
+
 def scenario_figures(scenario, columns, data, out_dir, progress=None) -> list:
-    """Write the three PNGs (:data:`FIGURE_NAMES`) into ``out_dir``; return their paths.
+    """Write the PNGs (:func:`figure_names`) into ``out_dir``; return their paths.
 
     ``progress(done, total)`` is called after each figure.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
+    names = figure_names(columns)
     makers = (responses_figure, errors_figure, trajectories_figure)
-    for name, make in zip(FIGURE_NAMES, makers):
+    if "caught" in columns:   # the swing-up mode: the arms turning over, the catch marked
+        from .swingup import swingup_figure
+        makers += (swingup_figure,)
+    for name, make in zip(names, makers):
         fig = make(scenario, columns, data)
         path = out_dir / name
         fig.savefig(path)
         paths.append(path)
         if progress is not None:
-            progress(len(paths), len(FIGURE_NAMES))
+            progress(len(paths), len(names))
     return paths

@@ -47,9 +47,9 @@ def render_outputs(scenario, columns, data, out_dir, figures=True, animation=Tru
     out = Path(out_dir)
     result = {"stage_seconds": {}}
     if figures:
-        from .figures import FIGURE_NAMES, scenario_figures
+        from .figures import figure_names, scenario_figures
 
-        with _stage(progress, "figures", label, len(FIGURE_NAMES), "figure",
+        with _stage(progress, "figures", label, len(figure_names(columns)), "figure",
                     result["stage_seconds"]) as stage:
             paths = scenario_figures(scenario, columns, data, out, progress=stage.update)
             stage.note(", ".join(p.name for p in paths))

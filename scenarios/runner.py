@@ -19,8 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.modes import mode_named
-
 from .dynamic import (
     output_columns,
     plan_input_columns,
@@ -253,8 +251,9 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
         rows_out.update(scenario=s, columns=result.columns, data=result.data, log=log)
     if len(result.data) > 1 and not stopped():
         if figures:
-            from .figures import FIGURE_NAMES, scenario_figures
-            with progress.stage("figures", s.name, total=len(FIGURE_NAMES), unit="figure",
+            from .figures import figure_names, scenario_figures
+            with progress.stage("figures", s.name, total=len(figure_names(result.columns)),
+                                unit="figure",
                                 times=stage_seconds) as stage:
                 paths = scenario_figures(s, result.columns, result.data, staged.path,
                                          progress=stage.update)

@@ -29,8 +29,11 @@ from controller.swingup import GAIN_COLUMNS, GAIN_UNITS, SwingUpError, plan_swin
 from .spec import ScenarioError
 
 __all__ = ["GAIN_COLUMNS", "GAIN_UNITS", "OUTPUT_COLUMNS", "SETTLE_BY", "ANGLE_TOL", "RATE_TOL",
-           "X_LIMIT", "scenario_swingup_plan", "swingup_check", "swingup_metrics"]
+           "X_LIMIT", "SWINGUP_FIGURE", "scenario_swingup_plan", "swingup_check",
+           "swingup_metrics", "swingup_figure"]
 
+#: The figure a swing-up run adds to scenarios.figures.FIGURE_NAMES.
+SWINGUP_FIGURE = "swing_up.png"
 #: Controller outputs a swing-up run records besides the base columns.
 OUTPUT_COLUMNS = ("caught",)
 #: The success criterion (issue 23).
@@ -151,3 +154,71 @@ def swingup_metrics(scenario, columns, data) -> dict:
                      f"at {-p.l1:g} m; arms below it need a raised rail or a platform edge")
     return check
 
+
+
+def swingup_figure(scenario, columns, data):
+    """``swing_up.png``: the arms turning over (poses every 0.1 s up to half a second after the
+    catch, the catch pose marked), the arm angles and the torques with the catch and the
+    settling marked and the torque limits drawn."""
+    from matplotlib.figure import Figure
+
+    from .animate import robot_geometry
+
+    data = np.asarray(data, float)
+    c = {name: data[:, i] for i, name in enumerate(columns)}
+    p = scenario.plant_params()
+    limits = _limits(scenario)
+    check = swingup_check(columns, data, limits, p.l1, p.l2, p.l3)
+    t = c["time"]
+    catch = check["catch_time"]
+    g = robot_geometry(p, c["x"], c["theta1"], c["theta2"], c["theta3_abs"])
+    fig = Figure(figsize=(10, 9), dpi=110, layout="constrained")
+    top, middle, bottom = fig.subplots(3, 1, height_ratios=[1.4, 1, 1])
+    shown_to = (catch if catch is not None else t[-1]) + 0.5
+    idx = np.flatnonzero(np.isclose((t - t[0]) / 0.1, np.round((t - t[0]) / 0.1), atol=1e-6)
+                         & (t <= shown_to + 1e-9))
+    for n, i in enumerate(idx):
+        alpha = 0.15 + 0.75 * (n + 1) / len(idx)
+        cx, cy = g["centre"][0][i], g["centre"][1][i]
+        ex, ey = g["elbow"][0][i], g["elbow"][1][i]
+        top.plot([cx, ex], [cy, ey], color="tab:orange", alpha=alpha, linewidth=2)
+        top.plot([ex, g["tip"][0][i]], [ey, g["tip"][1][i]], color="tab:green", alpha=alpha,
+                 linewidth=2)
+    if catch is not None:
+        k = int(np.searchsorted(t, catch - 1e-9))
+        top.plot([g["centre"][0][k], g["elbow"][0][k], g["tip"][0][k]],
+                 [g["centre"][1][k], g["elbow"][1][k], g["tip"][1][k]], color="tab:red",
+                 linewidth=3, label=f"catch, t = {catch:.3f} s")
+    top.plot(g["tip"][0][t <= shown_to], g["tip"][1][t <= shown_to], color="tab:green",
+             linewidth=0.6, alpha=0.6, label="second-arm tip path")
+    top.axhline(0.0, color="0.3", linewidth=1.5, linestyle="--",
+                label="ground (the model has no floor)")
+    top.set_aspect("equal")
+    top.set_xlabel("x [m]")
+    top.set_ylabel("height [m]")
+    top.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+    top.set_title(f"{scenario.name}: the arms turning over, poses every 0.1 s to "
+                  f"{shown_to:.1f} s (later darker)", fontsize=10)
+    middle.plot(t, c["theta2"], color="tab:orange", label="theta2")
+    middle.plot(t, c["theta3"], color="tab:green", label="theta3 (relative)")
+    for k in range(-2, 3):   # the uprights (multiples of 2 pi) and the pendent angles
+        middle.axhline(k * math.pi, color="0.5", linewidth=0.6,
+                       linestyle="-" if k % 2 == 0 else ":")
+    middle.set_ylabel("angle [rad] (upright: 0, 2 pi)")
+    bottom.plot(t, c["tau1"], color="tab:purple", label="tau1")
+    bottom.plot(t, c["tau2"], color="tab:red", label="tau2")
+    for limit, color in zip(limits, ("tab:purple", "tab:red")):
+        for sign in (-1, 1):
+            bottom.axhline(sign * limit, color=color, linestyle=":", linewidth=1)
+    bottom.set_ylabel("torque [N.m] (limits dotted)")
+    bottom.set_xlabel("time [s]")
+    for ax in (middle, bottom):
+        if catch is not None:
+            ax.axvline(catch, color="tab:red", linewidth=1, label="catch")
+        if check["settle_time"] is not None:
+            ax.axvline(check["settle_time"], color="0.3", linestyle="--", linewidth=1,
+                       label="settled (0.01 rad, 0.1 rad/s)")
+        ax.set_xlim(t[0], min(t[-1], max(shown_to + 3.0, (check["settle_time"] or 0) + 1.0)))
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    return fig
