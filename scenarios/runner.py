@@ -220,10 +220,9 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
         def step_progress(done):
             stage.update(done)
             if stopped() and done < s.n_steps:
-                exc = RunInterrupted("master", "Ctrl-C", s.start_time + done * s.step,
+                # Raised from the progress callback: the master keeps rows 0..done-1.
+                raise RunInterrupted("master", "Ctrl-C", s.start_time + done * s.step,
                                      "interrupted by the user")
-                exc.rows_done = done   # rows 0..done-1 are complete
-                raise exc
 
         with ResultWriter(staged.file("result.csv"), s, result_columns(s)) as writer, \
                 warnings.catch_warnings(record=True) as w:

@@ -202,7 +202,7 @@ def test_fixed_parameter_change_after_initialisation_is_refused(open_plant):
     # fmu_src.runtime.base); the instance may then only be freed.
     with pytest.raises(FMICallException) as info:
         fmu.fmu.setReal([fmu.vr["m2"]], [5.0])
-    fmu._fatal = True
+    fmu.driver.fatal = True   # a raw fmpy call bypassed the stepper: tell its driver
     assert info.value.status == 4
     assert any("m2" in m and "fixed parameter" in m for m in log.errors())
 

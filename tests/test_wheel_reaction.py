@@ -104,7 +104,7 @@ def test_boolean_changed_after_initialisation_is_refused(open_plant):
     fmu = open_plant(START, parameters={"wheel_reaction": True}, log=log)
     with pytest.raises(FMICallException) as info:   # refused by the set itself: fmi2Fatal
         fmu.fmu.setBoolean([fmu.vr["wheel_reaction"]], [False])
-    fmu._fatal = True
+    fmu.driver.fatal = True   # a raw fmpy call bypassed the stepper: tell its driver
     assert info.value.status == 4
     assert any("wheel_reaction" in m and "fixed parameter" in m for m in log.errors())
 

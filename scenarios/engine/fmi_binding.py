@@ -89,21 +89,6 @@ class FmiBinding:
         """Set one start value by its declared type; return ``(call name, status)``."""
         raise NotImplementedError
 
-    # -- through fmpy's objects (raising fmpy's FMICallException), for the one-FMU stepper ----
-    def enter_initialization_mode(self, fmu, start_time) -> None:
-        """Set up the experiment (FMI 2.0) and enter initialisation mode."""
-        raise NotImplementedError
-
-    def set_value(self, fmu, variable, value) -> None:
-        """Set one variable by its declared type."""
-        raise NotImplementedError
-
-    def get_reals(self, fmu, vrs) -> list:
-        raise NotImplementedError
-
-    def set_reals(self, fmu, vrs, values) -> None:
-        raise NotImplementedError
-
 
 class Fmi2Binding(FmiBinding):
     """FMI 2.0 Co-Simulation."""
@@ -128,7 +113,8 @@ class Fmi2Binding(FmiBinding):
 
     def setup(self, dll, c, start_time, stop_time):
         return dll.fmi2SetupExperiment(c, 0, ctypes.c_double(0.0), ctypes.c_double(start_time),
-                                       1, ctypes.c_double(stop_time))
+                                       int(stop_time is not None),
+                                       ctypes.c_double(stop_time or 0.0))
 
     def enter_initialization(self, dll, c, start_time, stop_time) -> int:
         return dll.fmi2EnterInitializationMode(c)
@@ -150,27 +136,6 @@ class Fmi2Binding(FmiBinding):
             return "fmi2SetInteger", dll.fmi2SetInteger(c, vr, 1, (ctypes.c_int * 1)(int(value)))
         return "fmi2SetBoolean", dll.fmi2SetBoolean(c, vr, 1,
                                                     (ctypes.c_int * 1)(int(bool(value))))
-
-    def enter_initialization_mode(self, fmu, start_time) -> None:
-        fmu.setupExperiment(startTime=start_time)
-        fmu.enterInitializationMode()
-
-    def set_value(self, fmu, variable, value) -> None:
-        vr = [variable.valueReference]
-        if variable.type == "Real":
-            fmu.setReal(vr, [float(value)])
-        elif variable.type in ("Integer", "Enumeration"):
-            fmu.setInteger(vr, [int(value)])
-        elif variable.type == "Boolean":
-            fmu.setBoolean(vr, [bool(value)])
-        else:
-            fmu.setString(vr, [str(value)])
-
-    def get_reals(self, fmu, vrs) -> list:
-        return fmu.getReal(vrs)
-
-    def set_reals(self, fmu, vrs, values) -> None:
-        fmu.setReal(vrs, values)
 
 
 class Fmi3Binding(FmiBinding):
@@ -200,8 +165,9 @@ class Fmi3Binding(FmiBinding):
 
     def enter_initialization(self, dll, c, start_time, stop_time) -> int:
         return dll.fmi3EnterInitializationMode(c, ctypes.c_bool(False), ctypes.c_double(0.0),
-                                               ctypes.c_double(start_time), ctypes.c_bool(True),
-                                               ctypes.c_double(stop_time))
+                                               ctypes.c_double(start_time),
+                                               ctypes.c_bool(stop_time is not None),
+                                               ctypes.c_double(stop_time or 0.0))
 
     def values_args(self, c, vr_arg, n_arg, values_arg) -> tuple:
         # fmi3SetFloat64 / fmi3GetFloat64(instance, const fmi3ValueReference vr[], size_t nvr,
@@ -241,28 +207,6 @@ class Fmi3Binding(FmiBinding):
         return "fmi3SetBoolean", dll.fmi3SetBoolean(c, vr, ctypes.c_size_t(1),
                                                     (ctypes.c_bool * 1)(bool(value)),
                                                     ctypes.c_size_t(1))
-
-    def enter_initialization_mode(self, fmu, start_time) -> None:
-        fmu.enterInitializationMode(startTime=start_time)
-
-    def set_value(self, fmu, variable, value) -> None:
-        vr = [variable.valueReference]
-        if variable.type == "Float64":
-            fmu.setFloat64(vr, [float(value)])
-        elif variable.type == "Int32":
-            fmu.setInt32(vr, [int(value)])
-        elif variable.type == "Enumeration":
-            fmu.setInt64(vr, [int(value)])
-        elif variable.type == "Boolean":
-            fmu.setBoolean(vr, [bool(value)])
-        else:
-            fmu.setString(vr, [str(value)])
-
-    def get_reals(self, fmu, vrs) -> list:
-        return fmu.getFloat64(vrs)
-
-    def set_reals(self, fmu, vrs, values) -> None:
-        fmu.setFloat64(vrs, values)
 
 
 class _StepArgs(tuple):

@@ -66,6 +66,7 @@ import numpy as np
 
 from plant.errors import WAcrobotError, WAcrobotWarning
 
+from .driver import FmuDriver, release_instance
 from .fmi_binding import FMI_CALL, binding_for
 from .fmu_log import STATUS_LABELS as _STATUS
 from .fmu_log import FmuLog, LogRecord
@@ -280,6 +281,17 @@ class _Wiring:
         drivers[dst] = source
 
 
+@dataclass(frozen=True)
+class _Ports:
+    """Where one instance's travelling values come from, as buffer indices (see _Layout)."""
+
+    src_idx: np.ndarray      # connection sources ...
+    dst_idx: np.ndarray      # ... and their destinations (this instance's inputs)
+    src_owner: list          # the instance that owns each source
+    ext_cols: np.ndarray     # external-input columns that drive this instance ...
+    ext_idx: np.ndarray      # ... and the inputs they drive
+
+
 class _Layout:
     """Where every travelling value lives in the one flat buffer, and what moves where.
 
@@ -325,7 +337,7 @@ class _Layout:
         self.pre_cols, self.pre_idx = np.array(pre_cols, int), np.array(pre_idx, int)
         self.post_cols, self.post_idx = np.array(post_cols, int), np.array(post_idx, int)
 
-    def _ports(self, m, wiring) -> dict:
+    def _ports(self, m, wiring) -> _Ports:
         src_idx, dst_idx, src_owner, ext_cols, ext_idx = [], [], [], [], []
         for (src, svar), (dst, dvar) in wiring.connections:
             if dst == m.name:
@@ -336,35 +348,30 @@ class _Layout:
             if key[0] == m.name:
                 ext_cols.append(j)
                 ext_idx.append(self.index[key])
-        return dict(src_idx=np.array(src_idx, int), dst_idx=np.array(dst_idx, int),
-                    src_owner=src_owner, ext_cols=np.array(ext_cols, int),
-                    ext_idx=np.array(ext_idx, int))
+        return _Ports(src_idx=np.array(src_idx, int), dst_idx=np.array(dst_idx, int),
+                      src_owner=src_owner, ext_cols=np.array(ext_cols, int),
+                      ext_idx=np.array(ext_idx, int))
 
 
-class _Instance:
-    """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
+class _Instance(FmuDriver):
+    """One FMU of one run: the engine's driver plus the views of the value buffer it uses."""
 
-    def __init__(self, model: _Model, ports: dict, values, ext, index, log, idle=None):
-        self.model = model
-        self.spec = model.spec
-        self.name = model.name
-        self.binding = model.binding
-        self.variables = model.variables
-        self.feedthrough = model.feedthrough
-        self.inputs, self.outputs = model.inputs, model.outputs
+    def __init__(self, model: _Model, ports: _Ports, values, ext, index, log, idle=None):
         # A kept instance (reset after an earlier run) or a new one; `log` is where the
         # instance's logger callbacks record (for a kept one, its own log forwards here).
         if idle is not None:
-            self.fmu, self.log = idle
-            self.log.forward = log
+            fmu, own_log = idle
+            own_log.forward = log
         else:
-            self.fmu = self.binding.slave(model.md, model.unzip_dir, model.name)
-            self.log = log
-        self.reused = idle is not None
-        self.instantiated = False
-        self.fatal = False
-        for key, value in ports.items():
-            setattr(self, key, value)
+            fmu, own_log = None, log
+        super().__init__(model.name, model.binding, model.md, model.unzip_dir, own_log, fmu)
+        self.model = model
+        self.spec = model.spec
+        self.variables = model.variables
+        self.feedthrough = model.feedthrough
+        self.inputs, self.outputs = model.inputs, model.outputs
+        self.src_idx, self.dst_idx, self.src_owner = ports.src_idx, ports.dst_idx, ports.src_owner
+        self.ext_cols, self.ext_idx = ports.ext_cols, ports.ext_idx
         self.n_in, self.n_out = len(self.inputs), len(self.outputs)
         # The C addresses of this instance's input and output slices of the buffer, and of
         # their value-reference arrays (kept alive here).
@@ -400,12 +407,10 @@ class _Instance:
                          for d, s, n in _runs(self.ext_idx, np.arange(self.ext_idx.size))]
 
     def bind(self, t_arg, h_arg):
-        """Look the FMI functions up once (after instantiation) and build the hot loop's
+        """Look the hot loop's FMI functions up once (after instantiation) and build their
         argument tuples (``t_arg``, ``h_arg``: the loop's c_double time and step, updated in
         place); the binding knows the version's argument lists."""
         dll, binding = self.fmu.dll, self.binding
-        self.c = self.fmu.component
-        self.c_arg = ctypes.c_void_p(self.c)
         # The hot loop's C functions, by address (the C loop of step_loop calls the same).
         self.addresses = binding.hot_addresses(dll)
         self.f_set, self.f_get, self.f_step = (FMI_CALL(self.addresses[k])
@@ -415,9 +420,6 @@ class _Instance:
         self.get_args = binding.values_args(self.c_arg, self.out_vr_arg, self.n_out_arg,
                                             self.out_arg)
         self.step_args = binding.step_args(self.c_arg, t_arg, h_arg)
-        self.f_exit = getattr(dll, binding.EXIT)
-        self.f_term = getattr(dll, binding.TERMINATE)
-        self.f_free = getattr(dll, binding.FREE)
 
 
 def _runs(dst_idx, src_idx) -> list:
@@ -574,11 +576,10 @@ class _Run:
                                                 self.ext, self.layout.index, self.log,
                                                 idle.pop() if self.keep and idle else None))
             self.instantiate()
-            self.initialise()
-            done = self.step_all()
-        except MasterError as exc:
-            error = exc
-            done = getattr(exc, "rows_done", 0)
+            self.initialize()
+            done, error = self.step_all()
+        except MasterError as exc:   # instantiation or initialisation: no row is complete
+            done, error = 0, exc
         finally:
             self.shutdown(keep=self.keep and error is None)
         wall = _time.perf_counter() - t_wall
@@ -598,28 +599,23 @@ class _Run:
         t0, stop = self.master.start_time, self.master.stop_time
         for inst in self.instances:
             since = len(self.log.records)
-            binding = inst.binding
             try:
-                if not inst.reused:     # a kept instance is instantiated (and reset) already
-                    binding.instantiate(inst.fmu, inst.log, inst.name)
+                inst.instantiate()      # a kept instance is instantiated (and reset) already
             except Exception as exc:
-                raise MasterError(inst.name, binding.INSTANTIATE, t0, str(exc),
+                raise MasterError(inst.name, inst.binding.INSTANTIATE, t0, str(exc),
                                   self.messages(inst.name, since)) from None
-            inst.instantiated = True
             inst.bind(self.t_arg, self.h_arg)
-            dll = inst.fmu.dll
-            status = binding.setup(dll, inst.c, t0, stop)
-            if status is not None:
-                self.check(inst, binding.SETUP, status, t0, since)
-            for name, value in inst.spec.start_values.items():
-                self.set_start(inst, name, value, t0)
-            if inst.spec.start_values:
-                self.note(inst.name, "start values: " + ", ".join(
-                    f"{k}={v!r}" for k, v in inst.spec.start_values.items()))
-            self.check(inst, binding.ENTER, binding.enter_initialization(dll, inst.c, t0, stop),
-                       t0, since)
+            start_values = inst.spec.start_values
 
-    def initialise(self):
+            def check(call, status, inst=inst, since=since):
+                self.check(inst, call, status, t0, since)
+
+            inst.enter_initialization(t0, stop, start_values, check)
+            if start_values:
+                self.note(inst.name, "start values: " + ", ".join(
+                    f"{k}={v!r}" for k, v in start_values.items()))
+
+    def initialize(self):
         """Exit initialisation with the initial outputs propagated to the connected inputs."""
         t0, values = self.master.start_time, self.values
         ready = set()
@@ -637,8 +633,11 @@ class _Run:
             self.gather_inputs(inst, values, 0)
             self.set_inputs(inst, t0, since)
 
-    def step_all(self) -> int:
-        """Step from t0 to t_N filling the rows; return the number of steps (see module doc).
+    def step_all(self) -> tuple[int, MasterError | None]:
+        """Step from t0 to t_N filling the rows (see module doc).
+
+        Returns ``(steps, None)`` after all N steps, or ``(complete rows, error)`` when the run
+        stopped (an FMI status, a non-finite output, or an error raised by ``progress``).
 
         The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, the step and
         :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
@@ -734,7 +733,10 @@ class _Run:
                                           "(terminateSimulation); stopped at the end of this "
                                           "block of steps", self.messages(inst.name, 0))
                 if progress is not None:
-                    progress(stop)
+                    try:
+                        progress(stop)
+                    except MasterError as exc:   # e.g. Ctrl-C: rows 0..stop-1 are complete
+                        raise _StepFailure(stop, exc) from None
                 if sink is not None:
                     sink.write(rows[self.rows_written:stop])
                     self.rows_written = stop
@@ -746,17 +748,15 @@ class _Run:
             row[layout.pre_cols] = values[layout.pre_idx]
             row[layout.post_cols] = values[layout.post_idx]
             self.t_loop_end = _time.perf_counter()
-        except MasterError as exc:
+        except (MasterError, _StepFailure) as exc:
             self.t_loop_end = _time.perf_counter()
-            k = getattr(exc, "failed_step", k)   # the C loop's step (its k is not this one)
-            # Rows 0..k-1 are complete; row k was not finished (unless the error comes from the
-            # progress callback, between steps, and says how many rows are complete).
-            if filled < k:
-                self.fill_rows(history, start, k)
-            if getattr(exc, "rows_done", None) is None:
-                exc.rows_done = k
-            raise
-        return n
+            # Rows 0..k-1 are complete; row k was not finished. A _StepFailure says its k (the
+            # C loop's step, or the rows done when progress stopped the run between blocks).
+            failure = exc if isinstance(exc, _StepFailure) else _StepFailure(k, exc)
+            if filled < failure.step:
+                self.fill_rows(history, start, failure.step)
+            return failure.step, failure.error
+        return n, None
 
     def _c_loop(self, history, jacobi):
         """``block(start, stop)`` stepping in C (:mod:`scenarios.engine.step_loop`), or None
@@ -851,8 +851,7 @@ class _Run:
                 else:
                     self.get_outputs(other, t_after, since)
         except MasterError as exc:
-            exc.failed_step = k
-            raise
+            raise _StepFailure(k, exc) from None
         history[k - start + 1] = values
         return k
 
@@ -898,12 +897,6 @@ class _Run:
             self.note(inst.name, f"{call} at t = {t:.6g} s returned "
                                  f"{inst.binding.status_name(1)}", "warning")
 
-    def set_start(self, inst, name, value, t):
-        v = inst.variables[name]      # existence, causality and type checked by _Wiring
-        since = len(self.log.records)
-        call, status = inst.binding.set_start(inst.fmu.dll, inst.c, v, value)
-        self.check(inst, f"{call}({name}={value!r})", status, t, since)
-
     @staticmethod
     def gather_inputs(inst, values, k, available=None):
         if available is None:
@@ -940,6 +933,15 @@ class _Run:
             raise NonFiniteOutputError(inst.name, inst.binding.GET_REAL, t,
                                        "non-finite output: " + ", ".join(bad),
                                        self.messages(inst.name, 0))
+
+
+class _StepFailure(Exception):
+    """Inside :meth:`_Run.step_all`: ``error`` stopped the run when ``step`` rows were complete
+    (a typed pair, so that no attribute is added to the project's error)."""
+
+    def __init__(self, step: int, error: MasterError):
+        super().__init__(step, error)
+        self.step, self.error = step, error
 
 
 def _park(inst) -> bool:
@@ -980,40 +982,6 @@ def _free_idle():
                 fmu.freeLibrary()
             except Exception:   # pragma: no cover - exit path, nothing to report to
                 pass
-
-
-def release_instance(inst, on_error=None):
-    """Terminate and free an instance of :class:`_Instance`, unless it returned fmi2Fatal.
-
-    The one rule for every host in this project: after fmi2Fatal the FMI standard forbids any
-    further call into the instance, fmi2FreeInstance included, and unloading its library under
-    it is no safer, so such an instance is leaked on purpose (its logger callbacks are kept
-    alive by :mod:`scenarios.engine.fmu_log`). Otherwise fmi2Terminate, fmi2FreeInstance and
-    the library unload always happen, even when terminate fails.
-
-    Parameters
-    ----------
-    inst : object
-        With ``instantiated``, ``fatal``, ``c`` (component), ``f_term``, ``f_free`` and ``fmu``
-        (an fmpy ``FMU2Slave``).
-    on_error : callable, optional
-        ``on_error(call, status)`` for a terminate that returned discard or worse.
-    """
-    if inst.fatal:
-        inst.instantiated = False
-        return
-    try:
-        status = inst.f_term(inst.c)
-        if status > 1 and on_error is not None:
-            binding = getattr(inst, "binding", None)
-            on_error(binding.TERMINATE if binding is not None else "fmi2Terminate", status)
-    finally:
-        inst.f_free(inst.c)
-        inst.instantiated = False
-        try:
-            inst.fmu.freeLibrary()
-        except Exception:   # pragma: no cover
-            pass
 
 
 def _split(ref):

@@ -3,21 +3,23 @@
 :class:`~scenarios.engine.master.Master` runs a whole system to its stop time; a
 :class:`FmuStepper` hands one co-simulation FMU to the caller, who sets its inputs, steps it and
 reads its outputs one communication point at a time (a verification loop, a test that saves and
-restores FMU states). Both load the FMU with :func:`~scenarios.engine.master.load_fmu`, capture
-its log with :class:`~scenarios.engine.fmu_log.FmuLog` and follow the same shutdown rule.
+restores FMU states). Both load the FMU with :func:`~scenarios.engine.master.load_fmu` and drive
+it with the one :class:`~scenarios.engine.driver.FmuDriver` (instantiation, start values, the
+initialisation sequence, the shutdown rule), capturing its log with
+:class:`~scenarios.engine.fmu_log.FmuLog`.
 
 Nothing here knows a particular model: the stepper sees variable names.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from types import SimpleNamespace
 
 from plant.errors import WAcrobotError
 
+from .driver import FmuDriver
 from .fmi_binding import binding_for
 from .fmu_log import FmuLog
-from .master import load_fmu, release_instance
+from .master import load_fmu
 
 __all__ = ["FmuStepper", "FmuContractError"]
 
@@ -39,8 +41,8 @@ class FmuStepper:
     inputs, outputs : sequence of str
         Real inputs set by :meth:`step` and Real outputs read by :meth:`get`, in that order.
     start_values : dict, optional
-        Variable name -> value applied in initialisation mode, by the type the model description
-        declares (Real, Integer/Enumeration, Boolean).
+        Variable name -> value applied before initialisation mode (as the master does), by the
+        type the model description declares (Real, Integer/Enumeration, Boolean).
     log : FmuLog, optional
         Receives the FMU's messages (a new one by default); logging is always on.
     instance_name : str
@@ -64,7 +66,8 @@ class FmuStepper:
     Notes
     -----
     Errors of :meth:`step` and :meth:`get` are fmpy's ``FMICallException`` with the FMI status;
-    the FMU's own explanation is in :attr:`log`.
+    the FMU's own explanation is in :attr:`log`. :attr:`fmu` is the fmpy object (for calls the
+    stepper does not wrap, such as saving and restoring FMU states).
     """
 
     def __init__(self, fmu_path, inputs, outputs, start_values=None, log=None,
@@ -96,22 +99,25 @@ class FmuStepper:
         start_values = dict(start_values or {})
         self._check_contract(start_values)
         self.log = FmuLog() if log is None else log
-        self.fmu = self.binding.slave(md, unzip_dir, instance_name)
+        self.driver = FmuDriver(instance_name, self.binding, md, unzip_dir, self.log)
+        self.fmu = self.driver.fmu
         self._in_vrs = [self.vr[n] for n in self.input_names]
         self._out_vrs = [self.vr[n] for n in self.output_names]
-        self._fatal = False
-        self._instantiated = False
-        self.binding.instantiate(self.fmu, self.log, instance_name)
-        self._instantiated = True
+        self.driver.instantiate()
         try:
-            self.binding.enter_initialization_mode(self.fmu, start_time)
-            for name, value in start_values.items():
-                self.binding.set_value(self.fmu, self.variables[name], value)
-            self.fmu.exitInitializationMode()
-        except Exception as exc:
-            self._fatal = getattr(exc, "status", 4) >= 4
+            self.driver.enter_initialization(start_time, None, start_values, self._check)
+            self._check(self.binding.EXIT, self.driver.exit_initialization())
+        except Exception:
             self.close()
             raise
+
+    def _check(self, call, status):
+        """fmpy's FMICallException for discard, error or fatal (the documented errors)."""
+        if status > 1:
+            from fmpy.fmi1 import FMICallException
+
+            self.driver.fatal = self.driver.fatal or status >= 4
+            raise FMICallException(call, status)
 
     def _check_contract(self, start_values):
         problems = []
@@ -127,38 +133,33 @@ class FmuStepper:
         unknown = [n for n in start_values if n not in self.variables]
         if unknown:
             problems.append(f"no variables {', '.join(unknown)} to give start values")
+        typed = [n for n in start_values if n in self.variables
+                 and self.variables[n].type not in self.binding.START_TYPES]
+        if typed:
+            problems.append(f"start values of {', '.join(typed)} (type "
+                            f"{self.variables[typed[0]].type}) are not supported")
         if problems:
             raise FmuContractError(f"{self.fmu_path.name} ({self.model_description.modelName}) "
                                    "does not fit: " + "; ".join(problems))
 
     def get(self) -> list:
         """The outputs, in the order given at construction."""
-        return self.binding.get_reals(self.fmu, self._out_vrs)
+        status, values = self.driver.get_reals(self._out_vrs)
+        self._check(self.binding.GET_REAL, status)
+        return values
 
     def step(self, t, h, values):
         """Set the inputs to ``values`` (held over the step) and step from ``t`` by ``h``."""
-        from fmpy.fmi1 import FMICallException
-
-        self.binding.set_reals(self.fmu, self._in_vrs, [float(v) for v in values])
-        try:
-            self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-        except FMICallException as exc:
-            self._fatal = exc.status >= 4     # fmi2Fatal / fmi3Fatal
-            raise
+        self._check(self.binding.SET_REAL,
+                    self.driver.set_reals(self._in_vrs, [float(v) for v in values]))
+        self._check(self.binding.DO_STEP, self.driver.do_step(float(t), float(h)))
 
     def close(self):
         """Terminate and free the instance, by the engine's one rule
-        (:func:`~scenarios.engine.master.release_instance`: nothing after fmi2Fatal)."""
-        if not self._instantiated:
-            return
-        fmu = self.fmu
-        handle = SimpleNamespace(instantiated=True, fatal=self._fatal, c=fmu.component,
-                                 f_term=getattr(fmu.dll, self.binding.TERMINATE),
-                                 f_free=getattr(fmu.dll, self.binding.FREE), fmu=fmu,
-                                 binding=self.binding)
-        self._instantiated = False
-        release_instance(handle, on_error=lambda call, status: self.log.note(
-            fmu.instanceName, f"{call} returned status {status}", "error"))
+        (:func:`~scenarios.engine.driver.release_instance`: nothing after a fatal status)."""
+        name = self.driver.name
+        self.driver.release(on_error=lambda call, status: self.log.note(
+            name, f"{call} returned status {status}", "error"))
 
     def __enter__(self):
         return self
