@@ -25,7 +25,10 @@ FMI_CALL = ctypes.CFUNCTYPE(ctypes.c_int)
 
 def address_of(function) -> int:
     """The C address of a ctypes function of a loaded library."""
-    return ctypes.cast(function, ctypes.c_void_p).value
+    address = ctypes.cast(function, ctypes.c_void_p).value
+    if address is None:   # pragma: no cover - a loaded function is never NULL
+        raise ValueError("NULL function pointer")
+    return address
 
 
 class FmiBinding:
@@ -211,6 +214,8 @@ class Fmi3Binding(FmiBinding):
 
 class _StepArgs(tuple):
     """A step's argument tuple that also holds the buffers its pointers point into."""
+
+    outputs: tuple = ()
 
 
 _BINDINGS = {"2": Fmi2Binding, "3": Fmi3Binding}

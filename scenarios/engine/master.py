@@ -268,7 +268,7 @@ class _Wiring:
         return v
 
     def _expect(self, key, role, causalities):
-        v = self._variable(*key, role)
+        v = self._variable(key[0], key[1], role)
         if v.causality not in causalities or v.type != self.models[key[0]].binding.REAL:
             raise WiringError(key[0], f"{role} {key[0]}.{key[1]} is a {v.type} {v.causality}, "
                                       f"not a Real {' or '.join(causalities)}")
@@ -314,7 +314,7 @@ class _Layout:
             m.outputs = [v.name for v in m.md.modelVariables
                          if v.causality == "output" and v.type == m.binding.REAL
                          and (m.name, v.name) in used]
-        self.index = {}
+        self.index: dict[tuple[str, str], int] = {}
         for m in models.values():
             for name in m.inputs + m.outputs:
                 self.index[(m.name, name)] = len(self.index)
@@ -327,13 +327,16 @@ class _Layout:
                 self.initial_values[self.index[(m.name, name)]] = (
                     float(start) if start is not None else 0.0)
         self.ports = {name: self._ports(m, wiring) for name, m in models.items()}
-        pre_cols, pre_idx, post_cols, post_idx = [], [], [], []
+        pre_cols: list[int] = []
+        pre_idx: list[int] = []
+        post_cols: list[int] = []
+        post_idx: list[int] = []
         for j, (_, key) in enumerate(wiring.record, start=1):
             m = models[key[0]]
-            if key[1] in m.outputs and not m.feedthrough:
-                pre_cols.append(j), pre_idx.append(self.index[key])
-            else:
-                post_cols.append(j), post_idx.append(self.index[key])
+            cols, idx = (pre_cols, pre_idx) if key[1] in m.outputs and not m.feedthrough \
+                else (post_cols, post_idx)
+            cols.append(j)
+            idx.append(self.index[key])
         self.pre_cols, self.pre_idx = np.array(pre_cols, int), np.array(pre_idx, int)
         self.post_cols, self.post_idx = np.array(post_cols, int), np.array(post_idx, int)
 
@@ -424,7 +427,7 @@ class _Instance(FmuDriver):
 
 def _runs(dst_idx, src_idx) -> list:
     """``(dst_start, src_start, length)`` of the maximal runs where both indices go up by one."""
-    runs = []
+    runs: list[list[int]] = []
     for d, s in zip(dst_idx.tolist(), src_idx.tolist()):
         if runs and d == runs[-1][0] + runs[-1][2] and s == runs[-1][1] + runs[-1][2]:
             runs[-1][2] += 1
@@ -556,7 +559,8 @@ class _Run:
         # The hot loop's time and step, passed by every instance's step arguments.
         self.t_arg, self.h_arg = ctypes.c_double(), ctypes.c_double(master.step_size)
         self.rows_written = 0
-        self.t_loop = self.t_loop_end = None
+        self.t_loop: float | None = None
+        self.t_loop_end: float | None = None
 
     # -- the phases --------------------------------------------------------------------------
     def execute(self) -> RunResult:
@@ -618,7 +622,7 @@ class _Run:
     def initialize(self):
         """Exit initialisation with the initial outputs propagated to the connected inputs."""
         t0, values = self.master.start_time, self.values
-        ready = set()
+        ready: set[str] = set()
         order = ([i for i in self.instances if not i.feedthrough]
                  + [i for i in self.instances if i.feedthrough])
         for inst in order:
@@ -775,7 +779,7 @@ class _Run:
             return (view.ctypes.data - origin) // size if view.size else 0
 
         units = (step_loop.Unit * len(instances))()
-        keep = [units]
+        keep: list = [units]
         for unit, inst in zip(units, instances):
             conn = np.array([(offset(d), offset(s_), d.size) for d, s_ in inst.connection_runs],
                             dtype=np.int_).reshape(-1, 3)
@@ -813,7 +817,7 @@ class _Run:
                     return
                 k = self._finish_step(int(where[0]), where, start, history, jacobi) + 1
 
-        block.keep_alive = keep     # the structures and arrays the C side points into
+        block.keep_alive = keep  # type: ignore[attr-defined]  # what the C side points into
         return block
 
     def _finish_step(self, k, where, start, history, jacobi) -> int:
