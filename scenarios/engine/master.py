@@ -77,6 +77,25 @@ __all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 
+#: The calls of a communication step: set the inputs, step, get the outputs (the numbers are
+#: the ``call`` codes the C loop of :mod:`scenarios.engine.step_loop` reports).
+SET_INPUTS, DO_STEP, GET_OUTPUTS = 1, 2, 3
+
+
+def coupling_order(n_instances: int, jacobi: bool) -> list[tuple[int, int]]:
+    """The calls of one communication step in order, as ``(instance index, call)``.
+
+    Jacobi: every instance's inputs (all from the previous step's outputs), then every step,
+    then every output. Gauss-Seidel: instance by instance, inputs, step, outputs, so an
+    instance sees the outputs of the instances before it from this step. The one statement of
+    the order: the hot loops (:meth:`_Run._python_loop`, ``step_loop.c``) are it written out,
+    and a step the C loop stopped in is finished by walking it (:meth:`_Run._finish_step`).
+    """
+    calls = (SET_INPUTS, DO_STEP, GET_OUTPUTS)
+    if jacobi:
+        return [(i, call) for call in calls for i in range(n_instances)]
+    return [(i, call) for i in range(n_instances) for call in calls]
+
 _loaded: dict = {}
 #: Instances kept between runs by ``Master.run(keep_instances=True)``, reset (fmi2Reset) and
 #: ready for fmi2SetupExperiment: (extraction folder, instance name) -> [(FMU2Slave, FmuLog)],
@@ -642,125 +661,125 @@ class _Run:
 
         Returns ``(steps, None)`` after all N steps, or ``(complete rows, error)`` when the run
         stopped (an FMI status, a non-finite output, or an error raised by ``progress``).
-
-        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, the step and
-        :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
-        a fifth of the ctypes call itself. After each step the whole buffer is copied into
-        ``history`` (row j + 1 = after the j-th step of the block, row 0 = before its first);
-        :meth:`fill_rows` turns a block into rows before the sink or progress sees them.
+        The steps run in blocks of ``chunk`` (in C where :mod:`step_loop` can, else
+        :meth:`_python_loop`); after each block the rows are filled, then the FMI 3.0
+        terminate flags, ``progress`` and ``sink`` see it (:meth:`_block_done`).
         """
-        master, layout = self.master, self.layout
-        h, t0, n = master.step_size, master.start_time, master.n_steps
-        values, rows, instances = self.values, self.rows, self.instances
-        progress, sink, chunk = self.progress, self.sink, self.chunk
-        records, check, non_finite = self.log.records, self.check, self.non_finite
+        master = self.master
+        n, chunk = master.n_steps, self.chunk
         jacobi = master.coupling == "jacobi"
-        # What each instance's calls need, unpacked once (attribute lookups cost per step).
-        # The argument tuples come from the instance's FMI binding (FMI 2.0 or 3.0).
-        inputs_plan = [(inst, inst.connection_runs, inst.ext_runs, inst.f_set, inst.n_in,
-                        inst.set_args) for inst in instances]
-        step_plan = [(inst, inst.f_step, inst.step_args) for inst in instances]
-        outputs_plan = [(inst, inst.f_get, inst.n_out, inst.get_args, inst.out_memory)
-                        for inst in instances]
-        plan = [a + b[1:] + c[1:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
-        # Instances whose version can ask the master to stop after a step (FMI 3.0's
-        # terminateSimulation): looked at once per block of rows, not per step.
-        stoppers = [inst for inst in instances if inst.binding.version[0] == "3"]
-        t_arg = self.t_arg
-        history = np.empty((min(chunk, n) + 1, layout.size))
-        history[0] = values
-        k = start = 0
-        filled = 0   # rows[:filled] are final
-        c_block = self._c_loop(history, jacobi)   # None: this Python loop (see step_loop)
+        history = np.empty((min(chunk, n) + 1, self.layout.size))
+        history[0] = self.values
+        run_block = self._c_loop(history, jacobi) or self._python_loop(history, jacobi)
+        start = filled = 0   # rows[:filled] are final
         self.t_loop = _time.perf_counter()
         try:
             for start in range(0, n, chunk):
                 stop = min(start + chunk, n)
-                if c_block is not None:
-                    c_block(start, stop)
-                    k = stop - 1
-                for k in range(start, stop if c_block is None else start):
-                    t = t0 + k * h
-                    t_arg.value = t
-                    since = len(records)
-                    if jacobi:
-                        for inst, conn, ext_runs, f_set, n_in, set_args in inputs_plan:
-                            for dst, src in conn:
-                                dst[...] = src
-                            for dst, block in ext_runs:
-                                dst[...] = block[k]
-                            if n_in:
-                                status = f_set(*set_args)
-                                if status:
-                                    check(inst, inst.binding.SET_REAL, status, t, since)
-                        for inst, f_step, step_args in step_plan:
-                            status = f_step(*step_args)
-                            if status:
-                                check(inst, inst.binding.DO_STEP, status, t, since)
-                        for inst, f_get, n_out, get_args, out_memory in outputs_plan:
-                            if n_out:
-                                status = f_get(*get_args)
-                                if status:
-                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
-                                total = sum(out_memory)
-                                if total - total != 0.0:   # NaN or inf (or an overflowing sum)
-                                    non_finite(inst, t + h)
-                    else:
-                        for (inst, conn, ext_runs, f_set, n_in, set_args, f_step, step_args,
-                             f_get, n_out, get_args, out_memory) in plan:
-                            for dst, src in conn:
-                                dst[...] = src
-                            for dst, block in ext_runs:
-                                dst[...] = block[k]
-                            if n_in:
-                                status = f_set(*set_args)
-                                if status:
-                                    check(inst, inst.binding.SET_REAL, status, t, since)
-                            status = f_step(*step_args)
-                            if status:
-                                check(inst, inst.binding.DO_STEP, status, t, since)
-                            if n_out:
-                                status = f_get(*get_args)
-                                if status:
-                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
-                                total = sum(out_memory)
-                                if total - total != 0.0:
-                                    non_finite(inst, t + h)
-                    history[k - start + 1] = values
+                run_block(start, stop)
                 self.fill_rows(history, start, stop)
                 filled = stop
                 history[0] = history[stop - start]
-                for inst in stoppers:
-                    if inst.binding.terminate_requested(inst.step_args):
-                        raise MasterError(inst.name, inst.binding.DO_STEP, t0 + stop * h,
-                                          "the FMU asked to terminate the simulation "
-                                          "(terminateSimulation); stopped at the end of this "
-                                          "block of steps", self.messages(inst.name, 0))
-                if progress is not None:
-                    try:
-                        progress(stop)
-                    except MasterError as exc:   # e.g. Ctrl-C: rows 0..stop-1 are complete
-                        raise _StepFailure(stop, exc) from None
-                if sink is not None:
-                    sink.write(rows[self.rows_written:stop])
-                    self.rows_written = stop
-            row = rows[n]
-            row[0] = t0 + n * h
-            for inst in instances:   # the references at t_N are known; nothing is stepped
-                for dst, block in inst.ext_runs:
-                    dst[...] = block[n]
-            row[layout.pre_cols] = values[layout.pre_idx]
-            row[layout.post_cols] = values[layout.post_idx]
+                self._block_done(stop)
+            self._last_row(n)
             self.t_loop_end = _time.perf_counter()
-        except (MasterError, _StepFailure) as exc:
+        except _StepFailure as failure:
             self.t_loop_end = _time.perf_counter()
-            # Rows 0..k-1 are complete; row k was not finished. A _StepFailure says its k (the
-            # C loop's step, or the rows done when progress stopped the run between blocks).
-            failure = exc if isinstance(exc, _StepFailure) else _StepFailure(k, exc)
+            # Rows 0..step-1 are complete; row `step` was not finished.
             if filled < failure.step:
                 self.fill_rows(history, start, failure.step)
             return failure.step, failure.error
         return n, None
+
+    def _python_loop(self, history, jacobi):
+        """``block(start, stop)``: steps ``start..stop-1`` in Python, the buffer after step j
+        into ``history[j - start + 1]``; raises :class:`_StepFailure` at the failing step.
+
+        One loop body walks :func:`coupling_order`, with :meth:`gather_inputs`,
+        :meth:`set_inputs`, the step and :meth:`get_outputs` written out in place (a method
+        call per FMI call: +0.09 and -0.01 us on a ~1 us fmi2GetReal in two runs of
+        benchmarks/bench_hot_loop.py, load 10 on 2 cores, i.e. within the noise; the one body
+        against the two written-out ones it replaced: 13.2 / 9.0 against 7.6 / 12.2 us per
+        Gauss-Seidel step of the native FMUs in alternating runs, also within the noise). This
+        loop runs where the C loop of :mod:`step_loop` cannot (no compiler, FMI 3.0).
+        """
+        master = self.master
+        h, t0 = master.step_size, master.start_time
+        values, instances = self.values, self.instances
+        records, check, non_finite = self.log.records, self.check, self.non_finite
+        # What each instance's calls need, unpacked once (attribute lookups cost per step).
+        # The argument tuples come from the instance's FMI binding (FMI 2.0 or 3.0).
+        plan = [(inst, inst.connection_runs, inst.ext_runs, inst.f_set, inst.n_in, inst.set_args,
+                 inst.f_step, inst.step_args, inst.f_get, inst.n_out, inst.get_args,
+                 inst.out_memory) for inst in instances]
+        t_arg = self.t_arg
+        # The step's calls in the coupling's order, each with what it needs.
+        steps = [(call, plan[i]) for i, call in coupling_order(len(instances), jacobi)]
+
+        def block(start, stop):
+            k = start
+            try:
+                for k in range(start, stop):
+                    t = t0 + k * h
+                    t_arg.value = t
+                    since = len(records)
+                    for call, (inst, conn, ext_runs, f_set, n_in, set_args, f_step, step_args,
+                               f_get, n_out, get_args, out_memory) in steps:
+                        if call == SET_INPUTS:
+                            for dst, src in conn:
+                                dst[...] = src
+                            for dst, ext_block in ext_runs:
+                                dst[...] = ext_block[k]
+                            if n_in:
+                                status = f_set(*set_args)
+                                if status:
+                                    check(inst, inst.binding.SET_REAL, status, t, since)
+                        elif call == DO_STEP:
+                            status = f_step(*step_args)
+                            if status:
+                                check(inst, inst.binding.DO_STEP, status, t, since)
+                        elif n_out:
+                            status = f_get(*get_args)
+                            if status:
+                                check(inst, inst.binding.GET_REAL, status, t + h, since)
+                            total = sum(out_memory)
+                            if total - total != 0.0:   # NaN or inf (or an overflowing sum)
+                                non_finite(inst, t + h)
+                    history[k - start + 1] = values
+            except MasterError as exc:
+                raise _StepFailure(k, exc) from None
+
+        return block
+
+    def _block_done(self, stop):
+        """After the rows up to ``stop``: an FMI 3.0 FMU's request to terminate, then
+        ``progress`` and ``sink`` (either may stop the run; the rows stay complete)."""
+        master = self.master
+        for inst in self.instances:
+            if inst.binding.terminate_requested(inst.step_args):   # FMI 3.0 only
+                raise _StepFailure(stop - 1, MasterError(
+                    inst.name, inst.binding.DO_STEP, master.start_time + stop * master.step_size,
+                    "the FMU asked to terminate the simulation (terminateSimulation); stopped "
+                    "at the end of this block of steps", self.messages(inst.name, 0)))
+        if self.progress is not None:
+            try:
+                self.progress(stop)
+            except MasterError as exc:   # e.g. Ctrl-C: rows 0..stop-1 are complete
+                raise _StepFailure(stop, exc) from None
+        if self.sink is not None:
+            self.sink.write(self.rows[self.rows_written:stop])
+            self.rows_written = stop
+
+    def _last_row(self, n):
+        """Row N at t_N: the held inputs and feedthrough outputs of the last step, with the
+        external inputs (references) at t_N; nothing is stepped."""
+        layout, row = self.layout, self.rows[n]
+        row[0] = self.master.start_time + n * self.master.step_size
+        for inst in self.instances:
+            for dst, ext_block in inst.ext_runs:
+                dst[...] = ext_block[n]
+        row[layout.pre_cols] = self.values[layout.pre_idx]
+        row[layout.post_cols] = self.values[layout.post_idx]
 
     def _c_loop(self, history, jacobi):
         """``block(start, stop)`` stepping in C (:mod:`scenarios.engine.step_loop`), or None
@@ -838,16 +857,14 @@ class _Run:
                 self.check(inst, CALL_NAMES[call], status, t_after if call == 3 else t, since)
                 if call == 3 and not all(math.isfinite(v) for v in inst.out_memory):
                     self.non_finite(inst, t_after)
-            # The rest of the step, in the order of the Python loop.
-            ops = ([(i, op) for i in range(len(self.instances)) for op in (1, 2, 3)]
-                   if not jacobi else
-                   [(i, op) for op in (1, 2, 3) for i in range(len(self.instances))])
+            # The rest of the step, in the coupling's order.
+            ops = coupling_order(len(self.instances), jacobi)
             for i, op in ops[ops.index((unit, min(call, 3))) + 1:]:
                 other = self.instances[i]
-                if op == 1:
+                if op == SET_INPUTS:
                     self.gather_inputs(other, values, k)
                     self.set_inputs(other, t, since)
-                elif op == 2:
+                elif op == DO_STEP:
                     self.t_arg.value = t
                     status = other.f_step(*other.step_args)
                     if status:
