@@ -393,26 +393,69 @@ def _design_gains(controller_items: tuple, tracked_arm: int):
 def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> Scenario:
     """Validate a parsed scenario table (see :func:`load_scenario`)."""
     _unknown(source, "", data, _TOP_KEYS)
+    name = _scenario_name(source, data, default_name)
+    description = _string(source, "description", data.get("description", ""))
+    tracked_arm = _tracked_arm(source, data)
+    step = _positive(source, "step", data.get("step", DEFAULT_STEP))
+    start_time = _number(source, "start_time", data.get("start_time", 0.0))
+    stop_time = _number(source, "stop_time", data.get("stop_time", DEFAULT_STOP_TIME))
+    coupling = _coupling(source, "coupling", data.get("coupling", DEFAULT_COUPLING))
+    plant_parameters, plant_p = _plant_section(source, data)
+    controller_parameters, design_p, mode, lead = _controller_section(source, data, tracked_arm)
+    wheel = _trajectory(source, "wheel", data.get("wheel", {"start": 0.0, "end": 0.0}),
+                        start_time)
+    arm = _trajectory(source, "arm", data.get("arm", {"start": 0.0, "end": 0.0}), start_time)
+    _check_on_manifold(source, tracked_arm, arm, design_p, plant_p)
+    state = _initial_state(source, data, tracked_arm, wheel, arm, plant_p)
+    scenario = Scenario(name=name, description=description, source=str(source),
+                        tracked_arm=tracked_arm, wheel=wheel, arm=arm,
+                        initial_state=tuple(state[n] for n in STATE_NAMES), step=step,
+                        start_time=start_time, stop_time=stop_time, coupling=coupling,
+                        plant_parameters=plant_parameters,
+                        controller_parameters=controller_parameters, mode=mode, lead=lead,
+                        table=copy.deepcopy(data))
+    _check_timing(scenario)
+    return scenario
+
+
+def _scenario_name(source, data, default_name) -> str:
     name = _string(source, "name", data.get("name", default_name))
     try:
         check_name(name)
     except ValueError as exc:
         hint = "" if "name" in data else " (it comes from the file name: add a name key)"
         raise ScenarioError(source, "name", f"{exc}{hint}") from None
-    description = _string(source, "description", data.get("description", ""))
+    return name
+
+
+def _tracked_arm(source, data) -> int:
     if "tracked_arm" not in data:
         raise ScenarioError(source, "tracked_arm", "missing value: 1 (first arm theta2) or 2 "
                             "(absolute second-arm angle theta3_abs)")
     tracked_arm = data["tracked_arm"]
     if isinstance(tracked_arm, bool) or tracked_arm not in (1, 2):
-        raise ScenarioError(source, "tracked_arm", f"{_shown(tracked_arm)} is not 1 (first arm theta2) "
-                            "or 2 (absolute second-arm angle theta3_abs)")
-    step = _positive(source, "step", data.get("step", DEFAULT_STEP))
-    start_time = _number(source, "start_time", data.get("start_time", 0.0))
-    stop_time = _number(source, "stop_time", data.get("stop_time", DEFAULT_STOP_TIME))
-    coupling = _coupling(source, "coupling", data.get("coupling", DEFAULT_COUPLING))
+        raise ScenarioError(source, "tracked_arm", f"{_shown(tracked_arm)} is not 1 (first arm "
+                            "theta2) or 2 (absolute second-arm angle theta3_abs)")
+    return int(tracked_arm)
 
+
+def _plant_section(source, data):
+    """``[plant]``: the overrides and the plant's parameters (max_substep checked first)."""
     plant_parameters = _overrides(source, "plant", data.get("plant", {}), _PLANT_KEYS, set())
+    if "max_substep" in plant_parameters:
+        try:
+            check_max_substep(plant_parameters["max_substep"])
+        except ParameterError as exc:
+            raise ScenarioError(source, "plant.max_substep", str(exc)) from None
+    try:
+        return plant_parameters, _model_parameters(plant_parameters)
+    except ParameterError as exc:
+        raise ScenarioError(source, "plant", str(exc)) from None
+
+
+def _controller_section(source, data, tracked_arm):
+    """``[controller]``: the FMU parameters, the design model, the mode and the lead, with the
+    controller FMU's own rules applied (a bad value is refused here, not as an fmi2Fatal)."""
     controller_table = data.get("controller", {})
     settings = {}
     if isinstance(controller_table, dict):
@@ -424,37 +467,27 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                                        _INTEGER_CONTROLLER_KEYS)
     mode = _mode(source, "controller.mode", settings.get("mode", DEFAULT_MODE))
     lead = _lead(source, "controller.lead", settings["lead"]) if "lead" in settings else None
-    if "max_substep" in plant_parameters:
-        try:
-            check_max_substep(plant_parameters["max_substep"])
-        except ParameterError as exc:
-            raise ScenarioError(source, "plant.max_substep", str(exc)) from None
-    try:
-        plant_p = _model_parameters(plant_parameters)
-    except ParameterError as exc:
-        raise ScenarioError(source, "plant", str(exc)) from None
     try:
         design_p = _model_parameters(controller_parameters)
         # The controller FMU's own rules (weights, schedule, torque limits), applied here so
         # that a bad value is refused before any FMU starts instead of as an fmi2Fatal.
         from controller import TrackingController
         TrackingController.check_parameters({**controller_parameters,
-                                             "tracked_arm": int(tracked_arm)})
+                                             "tracked_arm": tracked_arm})
         if controller_parameters:
             # The gains themselves, designed as the controller FMU will (a weight of 1e308 or
             # 1e-300, a design model without gravity: the Riccati equation has no solution):
             # refused here, not as an fmi2Fatal at the FMU's start. Cached per parameter set.
-            _design_gains(tuple(sorted(controller_parameters.items())), int(tracked_arm))
+            _design_gains(tuple(sorted(controller_parameters.items())), tracked_arm)
     except ValueError as exc:   # ParameterError is one
         raise ScenarioError(source, "controller", str(exc)) from None
+    return controller_parameters, design_p, mode, lead
 
-    wheel = _trajectory(source, "wheel", data.get("wheel", {"start": 0.0, "end": 0.0}),
-                        start_time)
-    arm = _trajectory(source, "arm", data.get("arm", {"start": 0.0, "end": 0.0}), start_time)
 
-    # The tracked arm must stay on the manifold of both the design model (the controller
-    # computes its references there) and the plant (the starting equilibrium). An LSPB is
-    # monotonic between its end values, so checking both ends covers the whole path.
+def _check_on_manifold(source, tracked_arm, arm, design_p, plant_p):
+    """The tracked arm must stay on the manifold of both the design model (the controller
+    computes its references there) and the plant (the starting equilibrium). An LSPB is
+    monotonic between its end values, so checking both ends covers the whole path."""
     branch = equilibrium_first_arm if tracked_arm == 1 else equilibrium_second_arm
     limit_of = first_arm_limit if tracked_arm == 1 else second_arm_limit
     for which, params in (("controller design model", design_p), ("plant", plant_p)):
@@ -472,6 +505,11 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
                 raise ScenarioError(source, f"arm.{end}",
                                     f"infeasible trajectory for the {which}: {exc}") from None
 
+
+def _initial_state(source, data, tracked_arm, wheel, arm, plant_p) -> dict:
+    """The starting state: the plant's equilibrium at the trajectories' starts, with the
+    ``[initial]`` values in its place; refused if its energy is not finite."""
+    branch = equilibrium_first_arm if tracked_arm == 1 else equilibrium_second_arm
     eq = branch(arm.start, plant_p)
     state = dict(zip(STATE_NAMES, eq.state(wheel.start / plant_p.l1)))
     initial = data.get("initial", {})
@@ -487,16 +525,7 @@ def scenario_from_dict(data: dict, source="<dict>", default_name="scenario") -> 
         # The plant FMU would refuse its own initial outputs (a failed run, not a run).
         raise ScenarioError(source, "initial", f"the starting state has no finite energy "
                             f"({energy} J): its values are too large")
-
-    scenario = Scenario(name=name, description=description, source=str(source),
-                        tracked_arm=int(tracked_arm), wheel=wheel, arm=arm,
-                        initial_state=tuple(state[n] for n in STATE_NAMES), step=step,
-                        start_time=start_time, stop_time=stop_time, coupling=coupling,
-                        plant_parameters=plant_parameters,
-                        controller_parameters=controller_parameters, mode=mode, lead=lead,
-                        table=copy.deepcopy(data))
-    _check_timing(scenario)
-    return scenario
+    return state
 
 
 def _model_parameters(overrides) -> WAcrobotParameters:
