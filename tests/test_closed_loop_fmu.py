@@ -136,42 +136,94 @@ def test_interface_has_units_descriptions_and_the_scenario_values(wheels):
     assert float(md.defaultExperiment.stopTime) == scenario.stop_time
 
 
-def test_a_parameter_set_on_the_closed_loop_takes_effect(wheels):
+#: The parameter the tests set on the closed loop: the wheels go to 0.8 m instead of 1.6 m.
+WHEEL_END = 0.8
+
+
+@pytest.fixture(scope="module")
+def wheel_end_run(wheels):
+    """fmpy's run of the FMI 2.0 closed loop with wheel_end = WHEEL_END."""
+    return _simulate(wheels[1], start_values={"wheel_end": WHEEL_END})
+
+
+@pytest.fixture(scope="module")
+def wheels_fmi3(wheels, native_fmi3_fmu_dir, tmp_path_factory):
+    """The FMI 3.0 closed loop of the same scenario (FMI 3.0 native parts)."""
+    from scenarios.packaging.closed_loop import export_closed_loop
+
+    return export_closed_loop(wheels[0], tmp_path_factory.mktemp("cl3") / "fmi3.fmu",
+                              native_fmi3_fmu_dir, fmi_version=3)
+
+
+def test_a_parameter_set_on_the_closed_loop_takes_effect(wheel_end_run):
     """wheel_end = 0.8 m instead of 1.6 m: the wheels stop at 0.8 m (the container hands the
     parameter to the reference part, the controller tracks it)."""
-    _, fmu, _, _ = wheels
-    result = _simulate(fmu, start_values={"wheel_end": 0.8})
-    assert result["x_ref"][-1] == pytest.approx(0.8, abs=1e-12)
-    assert result["x"][-1] == pytest.approx(0.8, abs=1e-3)
+    assert wheel_end_run["x_ref"][-1] == pytest.approx(WHEEL_END, abs=1e-12)
+    assert wheel_end_run["x"][-1] == pytest.approx(WHEEL_END, abs=1e-3)
 
 
 #: The plain C host of the native tests, compiled once per module.
 c_host = native_c_host.host
 
 
-def test_c_host_runs_the_closed_loop_without_python(wheels, c_host, tmp_path):
-    """The plain C host of the native tests loads the one FMU (the container, and through it the
-    three native parts) with an empty environment, and ends where fmpy's run ends."""
+def _host_config(fmu, folder, platform="linux64"):
+    """The C host's configuration for the closed-loop ``fmu`` (its binary of ``platform``):
+    wheel_end = WHEEL_END set as a start value, the states and x recorded at every point into
+    ``folder``/trajectory.csv. Returns (config path, trajectory path, recorded names)."""
     from fmpy import extract, read_model_description
 
-    _, fmu, result, _ = wheels
+    from scenarios.packaging.platforms import PLATFORMS, binary_folder
+
     md = read_model_description(str(fmu))
-    unzip = Path(extract(str(fmu), unzipdir=str(tmp_path / "cl")))
-    so = unzip / "binaries" / "linux64" / "container_fmu.so"
+    unzip = Path(extract(str(fmu), unzipdir=str(folder / "fmu")))
+    binary = (unzip / "binaries" / binary_folder(platform, md.fmiVersion)
+              / f"container_fmu{PLATFORMS[platform].suffix}")
+    resources = unzip / "resources"
+    if md.fmiVersion.startswith("2"):
+        line = (f"fmu {native_c_host.host_path(binary, platform)} container_fmu {md.guid} "
+                f"{native_c_host.host_uri(resources, platform)}")
+    else:   # FMI 3.0 takes the resource folder as a path, with its trailing separator
+        separator = "\\" if platform == "win64" else "/"
+        line = (f"fmu3 {native_c_host.host_path(binary, platform)} container_fmu {md.guid} "
+                f"{native_c_host.host_path(resources, platform)}{separator}")
     by_name = {v.name: v for v in md.modelVariables}
-    lines = [f"fmu {so} container_fmu {md.guid} {(unzip / 'resources').as_uri()}/"]
-    lines += [f"record 0 {by_name[n].valueReference} {n}" for n in STATE_NAMES + ("x",)]
-    lines.append(f"experiment {md.defaultExperiment.startTime} {md.defaultExperiment.stopTime} "
-                 f"{md.defaultExperiment.stepSize}")
-    config = tmp_path / "closed_loop.cfg"
+    names = STATE_NAMES + ("x", "x_ref")
+    trajectory = folder / "trajectory.csv"
+    lines = [line, f"start 0 R {by_name['wheel_end'].valueReference} {WHEEL_END!r}"]
+    lines += [f"record 0 {by_name[n].valueReference} {n}" for n in names]
+    lines += [f"experiment {md.defaultExperiment.startTime} {md.defaultExperiment.stopTime} "
+              f"{md.defaultExperiment.stepSize}",
+              f"trajectory {native_c_host.host_path(trajectory, platform)}"]
+    config = folder / "closed_loop.cfg"
     config.write_text("\n".join(lines) + "\n")
-    proc = subprocess.run([str(c_host), str(config)], capture_output=True, text=True, timeout=120,
-                          env={})
+    return config, trajectory, names
+
+
+def _check_trajectory(trajectory, names, expected):
+    """Every row of the host's trajectory equals fmpy's run to TOLERANCE."""
+    rows = np.loadtxt(trajectory, delimiter=",", skiprows=1)
+    header = trajectory.read_text().splitlines()[0].split(",")
+    assert header == ["time", *names]
+    assert rows.shape == (len(expected), len(names) + 1)
+    assert np.allclose(rows[:, 0], expected["time"], rtol=0, atol=1e-12)
+    for j, name in enumerate(names, start=1):
+        assert np.max(np.abs(rows[:, j] - expected[name])) <= TOLERANCE, name
+    assert rows[-1, header.index("x")] == pytest.approx(WHEEL_END, abs=1e-3)
+
+
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_c_host_runs_the_closed_loop_without_python(wheels, wheels_fmi3, wheel_end_run, c_host,
+                                                     tmp_path, fmi_version):
+    """The plain C host of the native tests loads the one FMU (the container, and through it the
+    three native parts) with an empty environment, sets wheel_end on it, and gives fmpy's run
+    at every communication point; no Python is mapped into the process."""
+    fmu = wheels[1] if fmi_version == 2 else wheels_fmi3
+    config, trajectory, names = _host_config(fmu, tmp_path)
+    proc = subprocess.run([str(c_host), str(config)], capture_output=True, text=True,
+                          timeout=120, env={})
     assert proc.returncode == 0, proc.stderr
-    got = {k: float(v) for k, v in (line.split() for line in proc.stdout.splitlines())}
-    assert got.pop("libpython_mapped") == 0
-    for n in STATE_NAMES + ("x",):
-        assert got[n] == pytest.approx(result[n][-1], abs=TOLERANCE), n
+    assert "libpython_mapped 0" in proc.stdout
+    _check_trajectory(trajectory, names, wheel_end_run)
 
 
 def test_libcosim_loads_and_runs_the_closed_loop(wheels):
@@ -202,14 +254,12 @@ def test_libcosim_loads_and_runs_the_closed_loop(wheels):
     assert result["x"][row] > 0.1
 
 
-def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wine, tmp_path):
+def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wheel_end_run, wine, tmp_path):
     """The container's win64 DLL (from fmpy) and the parts' win64 DLLs, driven by the C host
-    cross-compiled with mingw-w64 under Wine, end where the Linux run ends (msvcrt's libm may
-    differ from glibc's in the last bits). Two Wine-only needs, both outside the FMU: the
+    cross-compiled with mingw-w64 under Wine, give the Linux run at every point (msvcrt's libm
+    may differ from glibc's in the last bits). Two Wine-only needs, both outside the FMU: the
     stand-in bcryptprimitives.dll beside the host (tests/c_host/bcryptprimitives_standin.c)
     and a Windows file URI (file:///Z:/...) for the container's resources."""
-    from fmpy import extract, read_model_description
-
     from scenarios.packaging.native import fmi_header_dir
     from scenarios.packaging.platforms import CompilerMissing, find_compiler
 
@@ -217,56 +267,40 @@ def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wine, tmp_path)
         compiler = find_compiler("win64")
     except CompilerMissing as exc:
         pytest.skip(str(exc))
-    _, fmu, result, _ = wheels
-    c_host = Path(__file__).parent / "c_host"
+    c_sources = Path(__file__).parent / "c_host"
     exe = tmp_path / "wacrobot_host.exe"
     subprocess.run([compiler, "-std=c99", "-O2", f"-I{fmi_header_dir()}",
-                    str(c_host / "wacrobot_host.c"), "-o", str(exe), "-static"],
+                    str(c_sources / "wacrobot_host.c"), "-o", str(exe), "-static"],
                    check=True, capture_output=True, text=True)
-    subprocess.run([compiler, "-shared", "-O2", str(c_host / "bcryptprimitives_standin.c"),
+    subprocess.run([compiler, "-shared", "-O2", str(c_sources / "bcryptprimitives_standin.c"),
                     "-o", str(tmp_path / "bcryptprimitives.dll"), "-ladvapi32"],
                    check=True, capture_output=True, text=True)
-    md = read_model_description(str(fmu))
-    unzip = Path(extract(str(fmu), unzipdir=str(tmp_path / "cl")))
-    by_name = {v.name: v for v in md.modelVariables}
-    dll = native_c_host.host_path(unzip / "binaries" / "win64" / "container_fmu.dll", "win64")
-    lines = [f"fmu {dll} container_fmu {md.guid} "
-             f"{native_c_host.host_uri(unzip / 'resources', 'win64')}"]
-    lines += [f"record 0 {by_name[n].valueReference} {n}" for n in STATE_NAMES + ("x",)]
-    lines.append(f"experiment {md.defaultExperiment.startTime} {md.defaultExperiment.stopTime} "
-                 f"{md.defaultExperiment.stepSize}")
-    config = tmp_path / "closed_loop.cfg"
-    config.write_text("\n".join(lines) + "\n")
+    config, trajectory, names = _host_config(wheels[1], tmp_path, platform="win64")
     proc = wine.run(exe, native_c_host.host_path(config, "win64"), timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    got = {k: float(v) for k, v in (line.split() for line in proc.stdout.splitlines())}
-    for n in STATE_NAMES + ("x",):
-        assert got[n] == pytest.approx(result[n][-1], abs=TOLERANCE), n
-    assert got["x"] == pytest.approx(1.6, abs=1e-3)
+    _check_trajectory(trajectory, names, wheel_end_run)
 
 
-def test_fmi3_variant_equals_the_fmi2_variant(wheels, native_fmi3_fmu_dir, tmp_path):
+def test_fmi3_variant_equals_the_fmi2_variant(wheels, wheels_fmi3, wheel_end_run):
     """The FMI 3.0 closed loop (FMI 3.0 container of the FMI 3.0 native parts) validates and
     gives the FMI 2.0 one's run bit for bit, parameters set on it included."""
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
-    from scenarios.packaging.closed_loop import export_closed_loop
-
-    scenario, fmu2, _, _ = wheels
-    fmu3 = export_closed_loop(scenario, tmp_path / "fmi3.fmu", native_fmi3_fmu_dir,
-                              fmi_version=3)
-    md = read_model_description(str(fmu3))
-    assert md.fmiVersion == "3.0" and validate_fmu(str(fmu3)) == []
+    md = read_model_description(str(wheels_fmi3))
+    assert md.fmiVersion == "3.0" and validate_fmu(str(wheels_fmi3)) == []
     assert {v.type for v in md.modelVariables} == {"Float64", "Int32", "Boolean"}
-    config, _ = _container_files(fmu3)
+    config, _ = _container_files(wheels_fmi3)
     assert {c["fmiMajorVersion"] for c in config["components"]} == {"3"}
-    changed = {"wheel_end": 1.0, "tracked_arm": 1, "plant.wheel_reaction": False}
-    run2, run3 = (_simulate(f, start_values=changed, stop_time=3.0) for f in (fmu2, fmu3))
-    assert run2.dtype.names == run3.dtype.names
-    for name in run2.dtype.names:
-        assert np.array_equal(run2[name], run3[name]), name
-    assert np.ptp(run3["x_ref"]) > 0.1
+    run3 = _simulate(wheels_fmi3, start_values={"wheel_end": WHEEL_END})
+    assert run3.dtype.names == wheel_end_run.dtype.names
+    for name in run3.dtype.names:
+        assert np.array_equal(run3[name], wheel_end_run[name]), name
+    changed = {"tracked_arm": 2, "plant.wheel_reaction": True, "controller.schedule_points": 5}
+    short2, short3 = (_simulate(f, start_values=changed, stop_time=1.0)
+                      for f in (wheels[1], wheels_fmi3))
+    for name in short3.dtype.names:
+        assert np.array_equal(short2[name], short3[name]), name
 
 
 def test_closed_loop_carries_every_binary_of_its_parts(wheels, native_fmu_dir):
