@@ -15,6 +15,7 @@ import pytest
 
 from scenarios.engine import master as master_module
 from scenarios.engine import step_loop
+from scenarios.engine.fmi_binding import FMI_CALL
 from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
 from scenarios.spec import COUPLINGS, PAPER_SCENARIOS, load_scenario
 
@@ -79,8 +80,8 @@ def _inject(monkeypatch, instance, call, status, at_time):
     original_bind = master_module._Instance.bind
     kept = []
 
-    def bind(self):
-        original_bind(self)
+    def bind(self, *args):
+        original_bind(self, *args)
         if self.name != instance:
             return
         if call == "step":
@@ -102,7 +103,7 @@ def _inject(monkeypatch, instance, call, status, at_time):
             wrapper = _SET_REAL(fake)
         kept.append(wrapper)
         self.addresses[call] = ctypes.cast(wrapper, ctypes.c_void_p).value
-        setattr(self, f"f_{call}", master_module._FMI_CALL(self.addresses[call]))
+        setattr(self, f"f_{call}", FMI_CALL(self.addresses[call]))
 
     monkeypatch.setattr(master_module._Instance, "bind", bind)
     return kept

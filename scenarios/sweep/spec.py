@@ -42,7 +42,6 @@ import itertools
 import json
 import math
 import reprlib
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +50,7 @@ import numpy as np
 
 from plant.errors import InputFileError
 
-from ..spec import ScenarioError, Scenario, scenario_from_dict, scenario_path
+from ..spec import ScenarioError, Scenario, read_scenario_table, scenario_from_dict, scenario_path
 
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
            "DISTRIBUTIONS", "ENGINES"]
@@ -152,8 +151,9 @@ class Sweep:
     fall_angle : float
         A run whose arm (theta2 or theta3_abs) leaves +-fall_angle [rad] has diverged.
     fingerprint : str
-        Hash of the scenario, the varied keys and the seed (not the number of draws): a table
-        with the same fingerprint holds the same runs under the same sample ids.
+        Hash of what every run is given (:meth:`run_settings`: the scenario, ``fall_angle``),
+        the varied keys and the seed (not the number of draws): a table with the same
+        fingerprint holds the same runs, judged alike, under the same sample ids.
     """
 
     source: str
@@ -166,6 +166,14 @@ class Sweep:
     limits: dict
     fall_angle: float
     fingerprint: str
+
+    def run_settings(self) -> dict:
+        """What every run of the sweep is given besides its sample id and values (the worker's
+        task is this plus those): everything that decides a row's values and verdict, so all
+        of it is in :attr:`fingerprint` (:func:`sweep_fingerprint`) and a table is never
+        resumed under other settings (rows judged by two criteria in one table)."""
+        return {"scenario_data": self.scenario_data, "scenario_name": self.scenario_name,
+                "fall_angle": self.fall_angle}
 
     def with_draws(self, draws: int) -> "Sweep":
         """The same sweep with another number of draws: the first draws are the same runs
@@ -237,7 +245,7 @@ def apply_values(data: dict, values: dict) -> dict:
 def base_value(scenario: Scenario, dotted: str):
     """The value a scenario uses for a dotted key (its file's value or the default), or None."""
     from plant import DEFAULT_MAX_SUBSTEP, STATE_NAMES
-    from controller import DEFAULT_POINTS, DEFAULT_Q, DEFAULT_R
+    from controller.parameters import CONTROLLER_PARAMETER_DEFAULTS
 
     if dotted in _NO_BASE:
         return None
@@ -256,14 +264,18 @@ def base_value(scenario: Scenario, dotted: str):
         p = scenario.controller_parameters
         if name in p:
             return p[name]
-        if name[:1] in "QR" and name[1:].isdigit():
-            table = DEFAULT_Q if name[0] == "Q" else DEFAULT_R
-            i = int(name[1:]) - 1
-            return table[i] if 0 <= i < len(table) else None
-        if name == "schedule_points":
-            return DEFAULT_POINTS
+        if name in CONTROLLER_PARAMETER_DEFAULTS:   # the controller FMU's own default
+            return CONTROLLER_PARAMETER_DEFAULTS[name]
         return getattr(scenario.design_params(), name, None)
     return None
+
+
+def sweep_fingerprint(sweep: Sweep, vary: dict) -> str:
+    """Hash of everything a run is given (:meth:`Sweep.run_settings`), the varied keys as the
+    file gives them and the seed; not the number of draws (a table may be extended)."""
+    return hashlib.sha256(json.dumps(
+        {"run": sweep.run_settings(), "vary": vary, "seed": sweep.seed},
+        sort_keys=True, default=repr).encode()).hexdigest()[:16]
 
 
 # -- loading --------------------------------------------------------------------------------------
@@ -272,10 +284,14 @@ def load_sweep(path) -> Sweep:
     path = Path(path)
     if not path.is_file():
         raise SweepError(path, None, "no such file")
+    from ..input_files import InputContentError, load_toml
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(path, None, f"not valid TOML: {exc}") from None
+        data = load_toml(path, "sweep")
+    except InputContentError as exc:
+        raise SweepError(path, exc.key, exc.reason) from None
+    except OSError as exc:
+        raise SweepError(path, None, f"cannot be read: {exc.strerror or exc}") from None
     return sweep_from_dict(data, source=path, base_dir=path.parent)
 
 
@@ -326,12 +342,10 @@ def sweep_from_dict(data: dict, source="<dict>", base_dir=None) -> Sweep:
         if limits[key] < 0.0:
             raise SweepError(source, f"limits.{key}", f"must be >= 0, got {value}")
 
-    fingerprint = hashlib.sha256(json.dumps(
-        {"scenario": scenario_data, "vary": vary, "seed": seed},
-        sort_keys=True, default=str).encode()).hexdigest()[:16]
     sweep = Sweep(source=str(source), description=description, scenario_data=scenario_data,
                   scenario_name=scenario_name, axes=axes, draws=draws, seed=seed, limits=limits,
-                  fall_angle=fall_angle, fingerprint=fingerprint)
+                  fall_angle=fall_angle, fingerprint="")
+    sweep = dataclasses.replace(sweep, fingerprint=sweep_fingerprint(sweep, vary))
     _check_size(sweep)   # before checking every grid point: there may be 1e12 of them
     _check_values(sweep)
     return sweep
@@ -355,11 +369,10 @@ def _scenario_table(source, name, base_dir):
             candidate = relative
     try:
         path = scenario_path(candidate if candidate.suffix == ".toml" else name)
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = read_scenario_table(path)
     except ScenarioError as exc:
-        raise SweepError(source, "scenario", exc.reason) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(source, "scenario", f"{name}: not valid TOML: {exc}") from None
+        where = f"scenario: {exc.key}" if exc.key else "scenario"
+        raise SweepError(source, where, f"{name}: {exc.reason}") from None
     return data, path.stem
 
 
