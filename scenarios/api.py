@@ -26,11 +26,12 @@ argument that has no file equivalent (``fmi_version``, ``workers``, ``scheduler`
 all derive from :class:`plant.errors.WAcrobotError`.
 
 ``import scenarios`` does not import this module (the package exports its names lazily), and
-this module imports only ``plant.errors`` at import time: the simulation stack is loaded by the
-first call.
+this module imports only the error classes at import time: the simulation stack is loaded by
+the first call.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from dataclasses import dataclass, field
@@ -38,10 +39,15 @@ from pathlib import Path
 
 from plant.errors import WAcrobotError
 
+from .run_output import OutputError
+
 __all__ = [
     "CACHE_ENV",
     "ArgumentError",
+    "FmuBuildError",
+    "FmuFolderError",
     "RunResult",
+    "SummaryError",
     "SweepResult",
     "fmu_cache_dir",
     "load_scenario",
@@ -53,13 +59,33 @@ __all__ = [
 #: Environment variable naming the cache folder of the FMUs the API builds (default:
 #: ``$XDG_CACHE_HOME/wacrobot``, else ``~/.cache/wacrobot``).
 CACHE_ENV = "WACROBOT_CACHE_DIR"
-#: FMI versions the scenario FMUs are built for.
-FMI_VERSIONS = (2,)
+#: FMI versions the native scenario FMUs are built for (the pythonfmu ones: 2.0 only).
+FMI_VERSIONS = (2, 3)
 
 
 class ArgumentError(WAcrobotError, ValueError):
     """An argument without a scenario-file equivalent is invalid (``fmi_version``,
     ``engine``, ``workers``, ``scheduler``); the message is the one line the command prints."""
+
+
+class FmuBuildError(WAcrobotError, RuntimeError):
+    """The FMUs were missing or stale and could not be built (no C compiler, a failed
+    pythonfmu build ...): ``could not build the FMUs: <why>``; the commands exit 1."""
+
+
+class FmuFolderError(OutputError):
+    """The FMU folder (``fmu_dir``) cannot hold the FMUs: a file, not writable; the commands
+    print the message after ``error: --fmu-dir:`` and exit 2."""
+
+
+class SummaryError(WAcrobotError, RuntimeError):
+    """The sweep ran but its summary could not be written; ``samples.csv`` holds the runs.
+
+    ``interrupted`` is True when Ctrl-C stopped the summary or the sweep before it."""
+
+    def __init__(self, message, interrupted=False):
+        super().__init__(message)
+        self.interrupted = interrupted
 
 
 # -- results --------------------------------------------------------------------------------------
@@ -220,29 +246,59 @@ def load_scenario(scenario):
     return load(scenario)
 
 
-def _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
-              allow_large):
-    """The scenario of :func:`run_scenario` with its overrides, checked as ``wacrobot run``
-    checks it before any run (a dynamic task needs a feasible plan; the size limit)."""
+def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mode=None,
+                     lead=None, plant=None, controller=None, initial=None,
+                     allow_large_run=False) -> list:
+    """The scenarios of a run with their overrides, checked as ``wacrobot run`` checks them
+    before any run: each loaded (:func:`load_scenario`) and overridden, ``lead`` only for a
+    mode that plays a plan, a dynamic task needs a feasible plan, no two share a name (they
+    would write the same folder), each within the size limit. :func:`run_scenario` and
+    ``wacrobot run`` both call this.
+
+    Raises
+    ------
+    ScenarioError, RunTooLarge
+    """
     from .dynamic import prepare
     from .limits import check_run_size
+    from .spec import ScenarioError
 
-    s = load_scenario(scenario).with_overrides(
-        step=step, coupling=coupling, stop_time=stop_time, mode=mode, lead=lead, plant=plant,
-        controller=controller, initial=initial)
-    prepare(s)
-    check_run_size(s, allow_large=allow_large)
-    return s
+    loaded = [load_scenario(item) for item in scenarios]
+    loaded = [s.with_overrides(step=step, coupling=coupling, stop_time=stop_time, mode=mode,
+                               lead=lead, plant=plant, controller=controller, initial=initial)
+              for s in loaded]
+    if lead is not None:
+        from controller.modes import mode_named
+
+        ignoring = [s for s in loaded if not mode_named(s.mode).plays_plan]
+        if ignoring:
+            raise ScenarioError(ignoring[0].source, "controller.lead",
+                                f"--lead {lead:g} s is the pre-actuation of a planned "
+                                f"motion, but {ignoring[0].name} runs in mode "
+                                f"{ignoring[0].mode}, which plays no plan: add --mode "
+                                "dynamic or drop --lead")
+    for s in loaded:
+        prepare(s)
+    seen = {}
+    for s in loaded:
+        if s.name in seen:
+            raise ScenarioError(s.source, "name", f"scenario '{s.name}' is given twice (also "
+                                f"{seen[s.name]}): both would write the folder {s.name}")
+        seen[s.name] = s.source
+    for s in loaded:
+        check_run_size(s, allow_large=allow_large_run)
+    return loaded
 
 
 # -- FMUs -----------------------------------------------------------------------------------------
-def fmu_cache_dir(native=False) -> Path:
+def fmu_cache_dir(native=False, fmi_version=2) -> Path:
     """Folder where the API builds the FMUs when no ``fmu_dir`` is given.
 
     ``$WACROBOT_CACHE_DIR`` (:data:`CACHE_ENV`), else ``$XDG_CACHE_HOME/wacrobot``, else
     ``~/.cache/wacrobot``; below it one folder per version and checkout of the project (two
-    checkouts never share FMUs built from different sources), then ``pythonfmu`` or
-    ``native``. An FMU there is rebuilt when a source file is newer, as in ``build/fmu``.
+    checkouts never share FMUs built from different sources), then ``pythonfmu``, ``native``
+    or ``native-fmi3``. An FMU there is rebuilt when a source file is newer, as in
+    ``build/fmu``.
 
     Examples
     --------
@@ -258,28 +314,81 @@ def fmu_cache_dir(native=False) -> Path:
         root = Path(xdg) / "wacrobot" if xdg else Path.home() / ".cache" / "wacrobot"
     checkout = Path(plant.__file__).resolve().parents[1]
     key = hashlib.sha256(str(checkout).encode("utf-8")).hexdigest()[:12]
-    return Path(root) / f"fmu-{plant.__version__}-{key}" / ("native" if native else "pythonfmu")
+    flavour = ("native" if fmi_version == 2 else f"native-fmi{fmi_version}") if native \
+        else "pythonfmu"
+    return Path(root) / f"fmu-{plant.__version__}-{key}" / flavour
+
+
+def ensure_scenario_fmus(native=False, fmi_version=2, fmu_dir=None, quiet=True) -> dict:
+    """Paths of the plant and controller FMUs in ``fmu_dir`` (default :func:`fmu_cache_dir`),
+    built first if missing or older than the sources.
+
+    Raises
+    ------
+    ArgumentError
+        ``fmi_version`` is not 2 or 3, or 3 without ``native``.
+    FmuFolderError
+        ``fmu_dir`` cannot hold them (a file, not writable, FMUs of the other FMI version or
+        not made by wacrobot); an OutputError, that the commands print after
+        ``error: --fmu-dir:``.
+    FmuBuildError
+        The build failed (no C compiler for the native FMUs, ...).
+    """
+    from .runner import CONTROLLER, PLANT, ensure_fmus
+
+    checked = _fmi_version(native, fmi_version)
+    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native, checked)
+    try:
+        if native:
+            from .packaging.native import ensure_native_fmus
+            # None: the version of the FMUs already in the folder, else 2.
+            return ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet,
+                                      fmi_version=fmi_version)
+        return ensure_fmus(folder, quiet=quiet)
+    except (OutputError, ValueError) as exc:  # ValueError: FMUs of the other FMI version
+        raise FmuFolderError(str(exc)) from None
+    except Exception as exc:
+        raise FmuBuildError(f"could not build the FMUs: {exc}") from exc
+
+
+def _fmi_version(native, fmi_version) -> int:
+    """The FMI version to build: ``fmi_version`` checked (None: 2)."""
+    if fmi_version is None:
+        return 2
+    if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
+        raise ArgumentError(f"fmi_version {fmi_version!r}: the native FMUs are built for FMI "
+                            + " and ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
+                            + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
+    if fmi_version != 2 and not native:
+        raise ArgumentError(f"fmi_version {fmi_version}: the pythonfmu FMUs are FMI 2.0 only; "
+                            f"FMI {fmi_version}.0 is for the native FMUs (native=True)")
+    return fmi_version
+
+
+def check_scenario_fmus(fmu_paths, native=False, fmi_version=None):
+    """Refuse FMUs that are not the plant and controller a run needs, or not of FMI
+    ``fmi_version`` when given (ValueError, the one-line message of
+    :func:`scenarios.limits.check_fmu`)."""
+    from .limits import check_fmu
+
+    for name, path in fmu_paths.items():
+        check_fmu(path, name, native=native, fmi_version=fmi_version)
 
 
 def _fmu_paths(native, fmi_version, fmu_dir, quiet=True) -> dict:
-    """The plant and controller FMUs in ``fmu_dir`` (default :func:`fmu_cache_dir`), built
-    first if missing or stale, and checked as the commands check them."""
-    from .limits import check_fmu
-    from .runner import CONTROLLER, PLANT, ensure_fmus
-
-    if isinstance(fmi_version, bool) or fmi_version not in FMI_VERSIONS:
-        raise ArgumentError(f"fmi_version {fmi_version!r}: the scenario FMUs are built for FMI "
-                         + ", ".join(f"{v}.0" for v in FMI_VERSIONS) + " (give "
-                         + " or ".join(str(v) for v in FMI_VERSIONS) + ")")
-    folder = Path(fmu_dir) if fmu_dir is not None else fmu_cache_dir(native)
-    if native:
-        from .packaging.native import ensure_native_fmus
-        paths = ensure_native_fmus(folder, names=(PLANT, CONTROLLER), quiet=quiet)
-    else:
-        paths = ensure_fmus(folder, quiet=quiet)
-    for name, path in paths.items():
-        check_fmu(path, name, native=native)
+    paths = ensure_scenario_fmus(native, fmi_version, fmu_dir, quiet)
+    check_scenario_fmus(paths, native, fmi_version)
     return paths
+
+
+def run_folder(out, scenarios):
+    """``(folder, rules)``: ``out`` prepared for ``wacrobot run`` of ``scenarios`` (created,
+    writable, not another command's; :func:`scenarios.run_output.prepare_run_folder`) and the
+    folder rules its lock applies. Raises OutputError."""
+    from .run_output import prepare_run_folder, run_rules
+
+    rules = run_rules([s.name for s in scenarios])
+    return prepare_run_folder(out, rules=rules), rules
 
 
 # -- one scenario ---------------------------------------------------------------------------------
@@ -301,8 +410,10 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
         Use the native C FMUs (``--native``, built with the C compiler) instead of the
         pythonfmu ones: the same results (``tests/test_native_scenarios.py``), about 6 times
         less time per step (``docs/performance.md``).
-    fmi_version : int
-        FMI version of the FMUs: 2 (FMI 2.0, the only one built so far).
+    fmi_version : {2, 3} or None
+        FMI version of the FMUs: 2 (FMI 2.0), or 3 (FMI 3.0, native FMUs only;
+        ``--fmi-version``). None: the version of the native FMUs already in ``fmu_dir``,
+        else 2 (the command without ``--fmi-version``).
     mode : {"quasi-static", "dynamic"}, optional
         Controller mode (``--mode``, ``[controller] mode``); default: the scenario's.
     lead : float, optional
@@ -351,7 +462,9 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
     OutputError
         ``out`` or ``fmu_dir`` cannot be used (a file, not writable, held by another command).
     ArgumentError
-        ``fmi_version`` is not one the FMUs are built for.
+        ``fmi_version`` is not one the FMUs are built for (3 needs ``native=True``).
+    FmuBuildError
+        The FMUs were missing or stale and could not be built.
 
     See Also
     --------
@@ -379,8 +492,9 @@ def run_scenario(scenario, *, native=False, fmi_version=2, mode=None, lead=None,
     ...
     scenarios.spec.ScenarioError: scenario ...wheels.toml: key 'plant': parameter m3 = -1.0 kg ...
     """
-    s = _scenario(scenario, step, coupling, stop_time, mode, lead, plant, controller, initial,
-                  allow_large_run)
+    (s,) = scenarios_to_run([scenario], step=step, coupling=coupling, stop_time=stop_time,
+                            mode=mode, lead=lead, plant=plant, controller=controller,
+                            initial=initial, allow_large_run=allow_large_run)
     fmu_paths = _fmu_paths(native, fmi_version, fmu_dir, quiet=not progress)
     if out is not None:
         return _run_into_folder(s, out, fmu_paths, figures, animation, progress)
@@ -411,11 +525,9 @@ def _run_into_folder(s, out, fmu_paths, figures, animation, progress) -> RunResu
     """``wacrobot run`` of one scenario into ``out`` (drawing in this process)."""
     from .progress import RunProgress
     from .results import result_array
-    from .run_output import prepare_run_folder, run_rules
     from .runner import write_runs
 
-    rules = run_rules([s.name])
-    folder = prepare_run_folder(out, rules=rules)
+    folder, rules = run_folder(out, [s])
     held = {}
     batch = write_runs([s], folder, fmu_paths, RunProgress(quiet=not progress), jobs=0,
                        figures=figures, animation=animation,
@@ -480,16 +592,20 @@ def _check_cluster(workers, scheduler):
         except ValueError as exc:
             raise ArgumentError(f"{exc}; a larger cluster is reached with --scheduler") from None
     if scheduler is not None:
-        from .sweep.cli import _check_scheduler_address
+        from .sweep.cli import _check_scheduler_address, _check_scheduler_reachable
         try:
             _check_scheduler_address(scheduler)
         except ValueError as exc:
             raise ArgumentError(f"--scheduler {scheduler!r} is not a Dask scheduler address "
-                             f"({exc}); give e.g. tcp://10.0.0.5:8786") from None
+                                f"({exc}); give e.g. tcp://10.0.0.5:8786") from None
+        try:
+            _check_scheduler_reachable(scheduler)
+        except ValueError as exc:
+            raise ArgumentError(f"--scheduler {scheduler}: {exc}") from None
 
 
 def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None, resume=False,
-              fmu_dir=None, out=None, progress=False) -> SweepResult:
+              fmu_dir=None, fmi_version=2, out=None, progress=False) -> SweepResult:
     """Run a robustness sweep on Dask and return its table and summary.
 
     The sweep of ``wacrobot sweep FILE [options]``, from Python, with its guarantees: every
@@ -515,6 +631,9 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         With ``out``: keep the rows of ``out/samples.csv`` and run only the missing ones.
     fmu_dir : path-like, optional
         Folder of the FMUs, built there if missing or stale (default: :func:`fmu_cache_dir`).
+    fmi_version : {2, 3} or None
+        FMI version of the FMUs (3: ``engine="native"`` only; ``--fmi-version``); None as in
+        :func:`run_scenario`.
     out : path-like, optional
         Output folder: if given, writes what ``wacrobot sweep FILE --out OUT`` writes
         (``samples.csv``, ``sweep.json``, ``summary.md`` and the figures). Default: the sweep
@@ -535,7 +654,11 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         Invalid sweep file or ``samples``.
     SweepStateError, OutputError
         ``out`` holds another sweep's table, or is held by another command, or cannot be
-        written; nothing in it has changed then.
+        written; nothing in it has changed then. Also ``fmu_dir`` that cannot be used.
+    FmuBuildError
+        The FMUs were missing or stale and could not be built.
+    SummaryError
+        The runs are in ``samples.csv`` but the summary could not be written.
     ArgumentError
         Invalid ``engine``, ``workers`` or ``scheduler``.
     OSError, TimeoutError
@@ -561,45 +684,73 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     """
     import tempfile
 
-    from .run_output import OutputError
     from .sweep.output import check_folder, sweep_output
-    from .sweep.spec import ENGINES
 
     sweep = load_sweep(sweep, samples)
+    check_sweep_arguments(engine, workers, scheduler, fmu_dir)
+    if engine != "inprocess":
+        _fmi_version(engine == "native", fmi_version)
+    fmus = (engine, fmu_dir, fmi_version)
+    if out is None:
+        with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
+            result = _sweep_into(sweep, Path(scratch) / "sweep", fmus, workers, scheduler,
+                                 False, progress, figures=False)
+        return dataclasses.replace(result, folder=None)
+    # Refused at once, before anything is written, if the folder is held or does not fit.
+    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
+                                                             resume)) as folder:
+        return _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress)
+
+
+def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
+    """The arguments of :func:`run_sweep` (and options of ``wacrobot sweep``) that no file
+    holds, checked before anything is written or connected.
+
+    Raises
+    ------
+    ArgumentError
+        Unknown engine; ``workers`` not >= 1 or above the machine's limit; a ``scheduler``
+        that is not a Dask address; both given.
+    OutputError
+        ``fmu_dir`` is a file.
+    """
+    from .sweep.spec import ENGINES
+
     if engine not in ENGINES:
         raise ArgumentError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
     _check_cluster(workers, scheduler)
     if fmu_dir is not None and Path(fmu_dir).exists() and not Path(fmu_dir).is_dir():
         raise OutputError(f"--fmu-dir {fmu_dir}: a file, not a folder")
-    fmu_paths = None if engine == "inprocess" else _fmu_paths(
-        engine == "native", 2, fmu_dir, quiet=not progress)
-    if out is None:
-        with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
-            result = _sweep_into(sweep, Path(scratch) / "sweep", engine, fmu_paths, workers,
-                                 scheduler, False, progress, figures=False)
-        return _replace(result, folder=None)
-    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
-                                                             resume)) as folder:
-        return _sweep_into(sweep, folder, engine, fmu_paths, workers, scheduler, resume,
-                           progress)
 
 
-def _replace(result, **changes):
-    import dataclasses
-
-    return dataclasses.replace(result, **changes)
-
-
-def _sweep_into(sweep, folder, engine, fmu_paths, workers, scheduler, resume, progress,
-                figures=True):
-    """The sweep and its summary in ``folder`` (held by the caller or new)."""
+def _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress, figures=True):
+    """The sweep and its summary in ``folder`` (checked and held by the caller, or new);
+    ``fmus`` is ``(engine, fmu_dir, fmi_version)``."""
     from .sweep.driver import run_sweep as drive
-    from .sweep.output import SAMPLES_FILE
+    from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
     from .sweep.summary import write_summary
 
+    engine, fmu_dir, fmi_version = fmus
+    fmu_paths = None if engine == "inprocess" else _fmu_paths(
+        engine == "native", fmi_version, fmu_dir, quiet=not progress)
+    if progress:
+        where = scheduler or f"a local cluster of {workers or 'one worker per core'}"
+        print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
+              f"{sweep.grid_size} grid points), engine {engine}, on {where} -> {folder}",
+              flush=True)
     outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
                     scheduler=scheduler, resume=resume, progress=progress, lock=False)
-    summary = write_summary(sweep, folder, figures=figures)
+    had_summary = (folder / SUMMARY_FILE).is_file()
+    try:
+        summary = write_summary(sweep, folder, figures=figures)
+    except (Exception, KeyboardInterrupt) as exc:
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        why = "interrupted" if interrupted else f"{type(exc).__name__}: {exc}".splitlines()[0]
+        kept = (f"{folder / SUMMARY_FILE} and the figures are the previous ones" if had_summary
+                else f"no {SUMMARY_FILE} was written")
+        raise SummaryError(f"could not write the summary ({why}); {kept}; "
+                           f"{folder / SAMPLES_FILE} holds the runs (--resume writes the summary "
+                           "again)", interrupted=interrupted or outcome.interrupted) from None
     return SweepResult(sweep, sample_array(folder / SAMPLES_FILE),
                        Path(summary).read_text(encoding="utf-8"), dict(outcome.counts),
                        outcome.ran, outcome.skipped, outcome.wall_time, outcome.interrupted,
