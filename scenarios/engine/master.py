@@ -701,7 +701,7 @@ class _Run:
         benchmarks/bench_hot_loop.py, load 10 on 2 cores, i.e. within the noise; the one body
         against the two written-out ones it replaced: 13.2 / 9.0 against 7.6 / 12.2 us per
         Gauss-Seidel step of the native FMUs in alternating runs, also within the noise). This
-        loop runs where the C loop of :mod:`step_loop` cannot (no compiler, FMI 3.0).
+        loop runs where the C loop of :mod:`step_loop` does not (no compiler, or disabled).
         """
         master = self.master
         h, t0 = master.step_size, master.start_time
