@@ -958,7 +958,7 @@ class _Run:
                                        self.messages(inst.name, 0))
 
 
-class _StepFailure(Exception):
+class _StepFailure(WAcrobotError):
     """Inside :meth:`_Run.step_all`: ``error`` stopped the run when ``step`` rows were complete
     (a typed pair, so that no attribute is added to the project's error)."""
 
