@@ -164,6 +164,32 @@ def test_the_same_sources_give_the_same_dll_wherever_they_are_built(tmp_path):
     assert len(digests) == 1
 
 
+@needs_mingw
+def test_the_build_check_refuses_foreign_imports_and_exports(tmp_path):
+    """What check_windows_dll stops before packaging: a DLL that needs a non-system DLL, lacks
+    FMI functions or exports more; and a file that is no DLL. One message names each."""
+    from scenarios.packaging.platforms import check_windows_dll, find_compiler
+    gcc = find_compiler("win64")
+    (tmp_path / "helper.c").write_text("__declspec(dllexport) int helper(void) { return 1; }\n")
+    (tmp_path / "fmu.c").write_text(
+        "__declspec(dllimport) int helper(void);\n"
+        "__declspec(dllexport) const char *fmi2GetVersion(void) { return \"2.0\"; }\n"
+        "__declspec(dllexport) int wac_internal(void) { return helper(); }\n")
+    for args in (["helper.c", "-o", "libhelper.dll"],
+                 ["fmu.c", "-o", "fmu.dll", "-L.", "-lhelper"]):
+        subprocess.run([gcc, "-shared", *args], cwd=tmp_path, check=True, capture_output=True)
+    with pytest.raises(RuntimeError) as refused:
+        check_windows_dll(tmp_path / "fmu.dll", "2.0")
+    message = str(refused.value)
+    assert "\n" not in message
+    assert "imports non-system DLLs libhelper.dll" in message
+    assert "does not export fmi2CancelStep" in message and "fmi2GetVersion," not in message
+    assert "exports more than the FMI 2.0 API: wac_internal" in message
+    (tmp_path / "junk.dll").write_bytes(b"MZ not really")
+    with pytest.raises(RuntimeError, match="junk.dll is not a readable Windows DLL"):
+        check_windows_dll(tmp_path / "junk.dll")
+
+
 def test_fmi3_folders_are_the_standards_names():
     assert [binary_folder(p, "3.0") for p in ("linux64", "win64")] == ["x86_64-linux",
                                                                         "x86_64-windows"]

@@ -187,8 +187,12 @@ def _objdump() -> str:
 def dll_imports_exports(dll) -> tuple:
     """(imported DLL names, exported symbol names) of the Windows DLL ``dll``, read from its
     PE import and export tables with mingw-w64's ``objdump -p``."""
-    text = subprocess.run([_objdump(), "-p", str(dll)], capture_output=True, text=True,
-                          check=True).stdout
+    proc = subprocess.run([_objdump(), "-p", str(dll)], capture_output=True, text=True,
+                          check=False)
+    if proc.returncode != 0:
+        detail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"{Path(dll).name} is not a readable Windows DLL ({detail})")
+    text = proc.stdout
     imports = re.findall(r"^\s*DLL Name:\s*(\S+)", text, re.MULTILINE)
     exports = []
     table = text.split("[Ordinal/Name Pointer] Table", 1)
