@@ -100,6 +100,7 @@ def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, re
     monkeypatch.setattr(master._Instance, "__init__", counting)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")          # the coarse step is above the known limit
+        monkeypatch.setattr(master, "_idle", {})     # instances kept by earlier tests aside
         monkeypatch.setattr(master, "_MAX_IDLE", 0)              # nothing kept: as before
         monkeypatch.setenv(step_loop.DISABLE_VARIABLE, "1")
         before = run_serial(_small_sweep(), tmp_path / "before", engine=engine,
@@ -108,7 +109,10 @@ def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, re
         instantiations.clear()
         monkeypatch.setattr(master, "_MAX_IDLE", 2)
         monkeypatch.delenv(step_loop.DISABLE_VARIABLE)
-        now = run_serial(_small_sweep(), tmp_path / "now", engine=engine, fmu_paths=paths)
+        try:
+            now = run_serial(_small_sweep(), tmp_path / "now", engine=engine, fmu_paths=paths)
+        finally:
+            master._free_idle()       # the instances this test kept (in its own pool)
     table = (tmp_path / "now" / "samples.csv").read_bytes()
     assert table == (tmp_path / "before" / "samples.csv").read_bytes()
     assert before.counts == now.counts and now.counts.get("ok", 0) >= 6
@@ -116,3 +120,18 @@ def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, re
     # Only the first run and the runs after a failure instantiate (a failed run's instances
     # are released, never kept).
     assert sum(instantiations) >= len(instantiations) - 2 * (1 + now.counts["diverged"])
+
+
+def test_the_summary_wilson_interval_is_scipys_to_the_bit():
+    """The sweep summary computes the Wilson interval itself (importing scipy.stats costs a
+    second); its numbers are those of scipy's binomtest for every count."""
+    from scipy.stats import binomtest
+
+    from scenarios.sweep.summary import failure_interval
+
+    for runs in (1, 2, 3, 7, 20, 59, 200, 1201):
+        for failures in sorted({0, 1, runs // 3, runs // 2, runs - 1, runs}):
+            ci = binomtest(failures, runs).proportion_ci(confidence_level=0.95,
+                                                         method="wilson")
+            assert failure_interval(failures, runs) == (failures / runs, float(ci.low),
+                                                        float(ci.high))

@@ -14,6 +14,27 @@ def _error(message) -> int:
 
 
 def main_sweep(args) -> int:
+    from .driver import cluster_starting
+
+    # The local cluster starts (~2 s) while the sweep file, the folder and the FMUs are
+    # checked; a bad --workers starts nothing (it is refused below).
+    with cluster_starting(args.workers, scheduler=args.scheduler,
+                          start=_workers_allowed(args.workers)):
+        return _main_sweep(args)
+
+
+def _workers_allowed(workers) -> bool:
+    """May a local cluster of ``workers`` (None: one per core) be started at all?"""
+    from ..limits import check_process_count
+
+    try:
+        return workers is None or (workers >= 1 and bool(check_process_count("--workers",
+                                                                             workers)))
+    except ValueError:
+        return False
+
+
+def _main_sweep(args) -> int:
     from ..run_output import EXIT_INTERRUPTED, OutputError
     from .output import SweepStateError, check_folder, sweep_output
     from .spec import SweepError

@@ -23,7 +23,8 @@ import os
 import sys
 import time
 import uuid
-from contextlib import nullcontext
+import threading
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,6 +76,96 @@ def local_cluster(n_workers=None, **kwargs):
     with dask.config.set(SCHEDULER_CONFIG):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                             dashboard_address=":0", silence_logs=logging.ERROR, **kwargs)
+
+
+#: Local clusters being started ahead of their sweep (:func:`cluster_starting`), by size.
+_early_clusters: dict = {}
+
+
+class _EarlyCluster:
+    """A LocalCluster and its Client started in a background thread, workers warmed up."""
+
+    def __init__(self, workers):
+        self.cluster = self.client = self.error = self.closing = None
+        self.taken = False
+        self.thread = threading.Thread(target=self._start, args=(workers,), daemon=True,
+                                       name="wacrobot-sweep-cluster-start")
+        self.thread.start()
+
+    def _start(self, workers):
+        try:
+            from distributed import Client
+
+            self.cluster = local_cluster(workers)
+            self.client = Client(self.cluster)
+            # Each worker imports what a run needs now, not during its first run.
+            self.client.run(_warm_up)
+        except Exception as exc:       # reported when the sweep takes the cluster
+            self.error = exc
+
+    def take(self):
+        """``(cluster, client)`` once started; the caller closes them. Raises what the start
+        raised (the cluster, if it exists, is closed first)."""
+        self.thread.join()
+        if self.error is not None:
+            self.close()
+            raise self.error
+        self.taken = True
+        return self.cluster, self.client
+
+    def close_later(self):
+        """Close the cluster in a background thread (the sweep that took it is done);
+        :meth:`close` waits for it."""
+        self.closing = threading.Thread(target=self._close, name="wacrobot-sweep-cluster-close")
+        self.closing.start()
+
+    def _close(self):
+        for part in (self.client, self.cluster):
+            if part is not None:
+                try:
+                    part.close()
+                except Exception:       # pragma: no cover - closing after a failed start
+                    pass
+
+    def close(self):
+        """Wait for the start (and a background close) to end; close what the start made
+        unless a sweep took it (that sweep closes it, or :meth:`close_later` did)."""
+        self.thread.join()
+        if self.closing is not None:
+            self.closing.join()
+        if not self.taken:
+            self.taken = True
+            self._close()
+
+
+def _warm_up():
+    """On a worker: import the modules a run uses (numpy, fmpy, the engine, the runner)."""
+    import fmpy.fmi2  # noqa: F401
+
+    from .. import runner  # noqa: F401
+    from ..engine import master, step_loop  # noqa: F401
+
+    step_loop.load_library()
+
+
+@contextmanager
+def cluster_starting(workers=None, scheduler=None, start=True):
+    """Start the local cluster that :func:`run_sweep` (``workers``, no ``scheduler``) will
+    use, in the background, while the caller checks the sweep file, the folder and the FMUs;
+    :func:`run_sweep` takes it when it gets there. A cluster no sweep took (an input error,
+    nothing left to run) is closed when the block ends. With ``scheduler`` or ``start`` False
+    nothing is started.
+    """
+    if not start or scheduler is not None or workers in _early_clusters:
+        yield
+        return
+    early = _early_clusters[workers] = _EarlyCluster(workers)
+    try:
+        yield
+    finally:
+        if _early_clusters.get(workers) is early:
+            del _early_clusters[workers]
+        early.close()
 
 
 def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
@@ -217,7 +308,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
     if not missing:
         return outcome
 
-    own_cluster = own_client = None
+    own_cluster = own_client = early = None
     bar = None
     futures = []
     t0 = time.perf_counter()
@@ -229,8 +320,12 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
                 # then stops the sweep, closing the cluster in the `finally` below.
                 from ..run_output import InterruptFlag
                 with InterruptFlag() as starting:
-                    own_cluster = local_cluster(workers)
-                    own_client = client = Client(own_cluster)
+                    early = _early_clusters.pop(workers, None)   # one sweep takes it
+                    if early is not None:     # started while the command checked its inputs
+                        own_cluster, own_client = early.take()
+                    else:
+                        own_cluster = local_cluster(workers)
+                    client = own_client = own_client or Client(own_cluster)
                 if starting.requested:
                     raise KeyboardInterrupt
             else:
@@ -277,10 +372,13 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             bar.close()
         sort_table(table_path)
         outcome.wall_time = time.perf_counter() - t0
-        if own_client is not None:
-            own_client.close()
-        if own_cluster is not None:
-            own_cluster.close()
+        if early is not None and early.taken:
+            early.close_later()     # while the caller writes the summary (cluster_starting)
+        else:
+            if own_client is not None:
+                own_client.close()
+            if own_cluster is not None:
+                own_cluster.close()
     return outcome
 
 

@@ -64,14 +64,32 @@ def passes(row, limits) -> bool:
     return row["status"] == "ok" and all(row[m] <= limit for m, limit in limits.items())
 
 
-def failure_interval(failures: int, runs: int, confidence=0.95) -> tuple:
-    """``(rate, low, high)``: failure share and its Wilson score interval."""
-    from scipy.stats import binomtest
+#: Two-sided normal quantiles z(0.5 + confidence / 2), as scipy's ``ndtri`` gives them (the
+#: standard library's ``NormalDist`` differs in the last bit).
+_Z = {0.95: 1.959963984540054}
 
+
+def failure_interval(failures: int, runs: int, confidence=0.95) -> tuple:
+    """``(rate, low, high)``: failure share and its Wilson score interval.
+
+    The formula of ``scipy.stats.binomtest(...).proportion_ci(method="wilson")`` (Newcombe
+    1998, no continuity correction), operation for operation, so the numbers are scipy's (a
+    test compares them); written out because importing ``scipy.stats`` costs about a second.
+    """
     if runs == 0:
         return math.nan, math.nan, math.nan
-    ci = binomtest(failures, runs).proportion_ci(confidence_level=confidence, method="wilson")
-    return failures / runs, float(ci.low), float(ci.high)
+    from statistics import NormalDist
+
+    z = _Z.get(confidence) or NormalDist().inv_cdf(0.5 + 0.5 * confidence)
+    k, n = failures, runs
+    p = k / n
+    denom = 2 * (n + z ** 2)
+    center = (2 * n * p + z ** 2) / denom
+    q = 1 - p
+    delta = z / denom * math.sqrt(4 * n * p * q + z ** 2)
+    low = 0.0 if k == 0 else center - delta
+    high = 1.0 if k == n else center + delta
+    return failures / runs, float(low), float(high)
 
 
 def _fmt(x, digits=3):
