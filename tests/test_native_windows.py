@@ -127,8 +127,9 @@ def test_without_the_cross_compiler_the_build_says_once_it_is_linux_only(
     cache = getattr(request.config, "cache", None)
     cache = cache.mkdir("wacrobot-native") if cache else None
     assert cli_build_native(tmp_path, cache_dir=cache) == 0
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert err.count("\n") == 1 and "linux64 binaries only" in err and MINGW in err, err
+    assert out.count("(native, FMI 2.0, linux64)") == len(NAMES), out
     for name in NAMES:
         with zipfile.ZipFile(tmp_path / f"{name}.fmu") as zf:
             assert [n for n in zf.namelist() if n.startswith("binaries/")] == [
@@ -144,6 +145,23 @@ def test_asked_platforms_are_exactly_what_the_fmus_carry(tmp_path, request):
     with zipfile.ZipFile(fmu) as zf:
         assert [n for n in zf.namelist() if n.startswith("binaries/")] == [
             "binaries/win64/WAcrobotReference.dll"]
+
+
+@needs_mingw
+def test_the_same_sources_give_the_same_dll_wherever_they_are_built(tmp_path):
+    """No timestamp, no image base derived from the build folder (each build stages its
+    sources in a fresh temporary folder): two uncached builds are byte-identical."""
+    import hashlib
+
+    from scenarios.packaging.native import build_native_fmu
+    digests = set()
+    for folder in ("a", "b"):
+        fmu = build_native_fmu("WAcrobotReference", tmp_path / folder, platforms=("win64",))
+        with zipfile.ZipFile(fmu) as zf:
+            data = zf.read("binaries/win64/WAcrobotReference.dll")
+        digests.add(hashlib.sha256(data).hexdigest())
+        assert pe_tables(data)[0]        # a real PE image with imports
+    assert len(digests) == 1
 
 
 def test_fmi3_folders_are_the_standards_names():
