@@ -436,6 +436,19 @@ def test_an_existing_file_is_replaced_only_if_it_is_an_earlier_closed_loop(
     assert zipfile.is_zipfile(ours)
 
 
+def test_a_step_above_the_stable_jacobi_step_warns(native_fmu_dir, tmp_path, capsys):
+    """wheels: stable Jacobi steps end at 3.92 ms (docs/scenarios.md); 5 ms is exported with
+    one warning line, 2 ms without."""
+    from scenarios.cli import main
+
+    args = ["export-closed-loop", "wheels", "--fmu-dir", str(native_fmu_dir), "--out"]
+    assert main(args + [str(tmp_path / "fast.fmu"), "--step", "0.005"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("warning:") and "diverge" in err[0], err
+    assert main(args + [str(tmp_path / "fine.fmu"), "--step", "0.002"]) == 0
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.parametrize("args, words", [
     (["--out", "{tmp}"], "is a folder"),
     (["--out", ""], "empty name"),

@@ -343,6 +343,7 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     except ScenarioError as exc:
         raise ClosedLoopError(f"--step {step}: {exc}") from None
     scenario, plan = prepare(scenario)
+    _warn_above_the_stable_step(scenario)
     if out is not None and not str(out).strip():
         raise ClosedLoopError("--out '': an empty name is not a file; give the .fmu to write")
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.fmu"
@@ -373,6 +374,21 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         _repack(partial, tmp / out.name)
         (tmp / out.name).replace(out)
     return out
+
+
+def _warn_above_the_stable_step(scenario) -> None:
+    """The container couples Jacobi: a step above the scenario's known stable Jacobi step warns
+    (:class:`scenarios.engine.master.StepLimitWarning`), as ``wacrobot run`` does."""
+    import warnings
+
+    from scenarios.engine.master import StepLimitWarning
+    from scenarios.runner import known_step_limit
+
+    limit = known_step_limit(scenario, "jacobi")
+    if limit is not None and scenario.step > limit:
+        warnings.warn(f"internal step {scenario.step:g} s exceeds the known stable limit "
+                      f"{limit:g} s of Jacobi coupling (the container's) for this scenario: "
+                      "the closed-loop FMU will diverge", StepLimitWarning, stacklevel=3)
 
 
 def _check_replaceable(out: Path, name: str) -> None:
@@ -444,6 +460,9 @@ def register(subparsers):
 
 
 def _cli_export(args) -> int:
+    import warnings
+
+    from scenarios.engine.master import StepLimitWarning
     from scenarios.packaging.native import CompilerMissing
     from scenarios.run_output import OutputError
     from scenarios.spec import ScenarioError, load_scenario
@@ -451,8 +470,12 @@ def _cli_export(args) -> int:
     _check_fmpy()
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
-        path = export_closed_loop(scenario, args.out, args.fmu_dir, args.fmi_version, args.step,
-                                  quiet=False)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", StepLimitWarning)
+            path = export_closed_loop(scenario, args.out, args.fmu_dir, args.fmi_version,
+                                      args.step, quiet=False)
+        for warning in caught:
+            print(f"warning: {warning.message}", file=sys.stderr)
     except (ScenarioError, ClosedLoopError, OutputError, CompilerMissing) as exc:
         print(f"export-closed-loop: {exc}", file=sys.stderr)
         return 2
