@@ -240,3 +240,17 @@ def test_fmi_version_3_without_native_is_one_clear_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "--native" in proc.stderr, proc.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_build_command_writes_fmi3_into_its_default_folder(tmp_path, monkeypatch, capsys,
+                                                           request):
+    """``wacrobot build --native --fmi-version 3`` without --out: build/fmu-native-fmi3/."""
+    from scenarios.packaging.native import cli_build_native
+    monkeypatch.chdir(tmp_path)
+    cache = request.config.cache.mkdir("wacrobot-native")
+    assert cli_build_native(None, "linux64", cache_dir=cache, fmi_version=3) == 0
+    out = capsys.readouterr().out
+    assert out.count("FMI 3.0") == 3, out
+    folder = tmp_path / "build" / "fmu-native-fmi3"
+    assert sorted(p.name for p in folder.iterdir()) == sorted(f"{n}.fmu" for n in NAMES)
+    assert {_md(folder / f"{n}.fmu").get("fmiVersion") for n in NAMES} == {"3.0"}
