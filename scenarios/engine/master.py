@@ -66,6 +66,7 @@ import numpy as np
 
 from plant.errors import WAcrobotError, WAcrobotWarning
 
+from .driver import FmuDriver, release_instance
 from .fmi_binding import FMI_CALL, binding_for
 from .fmu_log import STATUS_LABELS as _STATUS
 from .fmu_log import FmuLog, LogRecord
@@ -75,6 +76,25 @@ __all__ = ["FMUSpec", "Master", "MasterError", "WiringError", "FMIStatusError",
            "release_instance", "COUPLINGS"]
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+
+#: The calls of a communication step: set the inputs, step, get the outputs (the numbers are
+#: the ``call`` codes the C loop of :mod:`scenarios.engine.step_loop` reports).
+SET_INPUTS, DO_STEP, GET_OUTPUTS = 1, 2, 3
+
+
+def coupling_order(n_instances: int, jacobi: bool) -> list[tuple[int, int]]:
+    """The calls of one communication step in order, as ``(instance index, call)``.
+
+    Jacobi: every instance's inputs (all from the previous step's outputs), then every step,
+    then every output. Gauss-Seidel: instance by instance, inputs, step, outputs, so an
+    instance sees the outputs of the instances before it from this step. The one statement of
+    the order: the hot loops (:meth:`_Run._python_loop`, ``step_loop.c``) are it written out,
+    and a step the C loop stopped in is finished by walking it (:meth:`_Run._finish_step`).
+    """
+    calls = (SET_INPUTS, DO_STEP, GET_OUTPUTS)
+    if jacobi:
+        return [(i, call) for call in calls for i in range(n_instances)]
+    return [(i, call) for i in range(n_instances) for call in calls]
 
 _loaded: dict = {}
 #: Instances kept between runs by ``Master.run(keep_instances=True)``, reset (fmi2Reset) and
@@ -267,7 +287,7 @@ class _Wiring:
         return v
 
     def _expect(self, key, role, causalities):
-        v = self._variable(*key, role)
+        v = self._variable(key[0], key[1], role)
         if v.causality not in causalities or v.type != self.models[key[0]].binding.REAL:
             raise WiringError(key[0], f"{role} {key[0]}.{key[1]} is a {v.type} {v.causality}, "
                                       f"not a Real {' or '.join(causalities)}")
@@ -278,6 +298,17 @@ class _Wiring:
             raise WiringError(dst[0], f"input {dst[0]}.{dst[1]} is driven twice: by "
                                       f"{drivers[dst]} and by {source}")
         drivers[dst] = source
+
+
+@dataclass(frozen=True)
+class _Ports:
+    """Where one instance's travelling values come from, as buffer indices (see _Layout)."""
+
+    src_idx: np.ndarray      # connection sources ...
+    dst_idx: np.ndarray      # ... and their destinations (this instance's inputs)
+    src_owner: list          # the instance that owns each source
+    ext_cols: np.ndarray     # external-input columns that drive this instance ...
+    ext_idx: np.ndarray      # ... and the inputs they drive
 
 
 class _Layout:
@@ -302,7 +333,7 @@ class _Layout:
             m.outputs = [v.name for v in m.md.modelVariables
                          if v.causality == "output" and v.type == m.binding.REAL
                          and (m.name, v.name) in used]
-        self.index = {}
+        self.index: dict[tuple[str, str], int] = {}
         for m in models.values():
             for name in m.inputs + m.outputs:
                 self.index[(m.name, name)] = len(self.index)
@@ -315,17 +346,20 @@ class _Layout:
                 self.initial_values[self.index[(m.name, name)]] = (
                     float(start) if start is not None else 0.0)
         self.ports = {name: self._ports(m, wiring) for name, m in models.items()}
-        pre_cols, pre_idx, post_cols, post_idx = [], [], [], []
+        pre_cols: list[int] = []
+        pre_idx: list[int] = []
+        post_cols: list[int] = []
+        post_idx: list[int] = []
         for j, (_, key) in enumerate(wiring.record, start=1):
             m = models[key[0]]
-            if key[1] in m.outputs and not m.feedthrough:
-                pre_cols.append(j), pre_idx.append(self.index[key])
-            else:
-                post_cols.append(j), post_idx.append(self.index[key])
+            cols, idx = (pre_cols, pre_idx) if key[1] in m.outputs and not m.feedthrough \
+                else (post_cols, post_idx)
+            cols.append(j)
+            idx.append(self.index[key])
         self.pre_cols, self.pre_idx = np.array(pre_cols, int), np.array(pre_idx, int)
         self.post_cols, self.post_idx = np.array(post_cols, int), np.array(post_idx, int)
 
-    def _ports(self, m, wiring) -> dict:
+    def _ports(self, m, wiring) -> _Ports:
         src_idx, dst_idx, src_owner, ext_cols, ext_idx = [], [], [], [], []
         for (src, svar), (dst, dvar) in wiring.connections:
             if dst == m.name:
@@ -336,35 +370,30 @@ class _Layout:
             if key[0] == m.name:
                 ext_cols.append(j)
                 ext_idx.append(self.index[key])
-        return dict(src_idx=np.array(src_idx, int), dst_idx=np.array(dst_idx, int),
-                    src_owner=src_owner, ext_cols=np.array(ext_cols, int),
-                    ext_idx=np.array(ext_idx, int))
+        return _Ports(src_idx=np.array(src_idx, int), dst_idx=np.array(dst_idx, int),
+                      src_owner=src_owner, ext_cols=np.array(ext_cols, int),
+                      ext_idx=np.array(ext_idx, int))
 
 
-class _Instance:
-    """One instantiated FMU of one run: its fmpy object, bound FMI functions, buffer views."""
+class _Instance(FmuDriver):
+    """One FMU of one run: the engine's driver plus the views of the value buffer it uses."""
 
-    def __init__(self, model: _Model, ports: dict, values, ext, index, log, idle=None):
-        self.model = model
-        self.spec = model.spec
-        self.name = model.name
-        self.binding = model.binding
-        self.variables = model.variables
-        self.feedthrough = model.feedthrough
-        self.inputs, self.outputs = model.inputs, model.outputs
+    def __init__(self, model: _Model, ports: _Ports, values, ext, index, log, idle=None):
         # A kept instance (reset after an earlier run) or a new one; `log` is where the
         # instance's logger callbacks record (for a kept one, its own log forwards here).
         if idle is not None:
-            self.fmu, self.log = idle
-            self.log.forward = log
+            fmu, own_log = idle
+            own_log.forward = log
         else:
-            self.fmu = self.binding.slave(model.md, model.unzip_dir, model.name)
-            self.log = log
-        self.reused = idle is not None
-        self.instantiated = False
-        self.fatal = False
-        for key, value in ports.items():
-            setattr(self, key, value)
+            fmu, own_log = None, log
+        super().__init__(model.name, model.binding, model.md, model.unzip_dir, own_log, fmu)
+        self.model = model
+        self.spec = model.spec
+        self.variables = model.variables
+        self.feedthrough = model.feedthrough
+        self.inputs, self.outputs = model.inputs, model.outputs
+        self.src_idx, self.dst_idx, self.src_owner = ports.src_idx, ports.dst_idx, ports.src_owner
+        self.ext_cols, self.ext_idx = ports.ext_cols, ports.ext_idx
         self.n_in, self.n_out = len(self.inputs), len(self.outputs)
         # The C addresses of this instance's input and output slices of the buffer, and of
         # their value-reference arrays (kept alive here).
@@ -400,12 +429,10 @@ class _Instance:
                          for d, s, n in _runs(self.ext_idx, np.arange(self.ext_idx.size))]
 
     def bind(self, t_arg, h_arg):
-        """Look the FMI functions up once (after instantiation) and build the hot loop's
+        """Look the hot loop's FMI functions up once (after instantiation) and build their
         argument tuples (``t_arg``, ``h_arg``: the loop's c_double time and step, updated in
         place); the binding knows the version's argument lists."""
         dll, binding = self.fmu.dll, self.binding
-        self.c = self.fmu.component
-        self.c_arg = ctypes.c_void_p(self.c)
         # The hot loop's C functions, by address (the C loop of step_loop calls the same).
         self.addresses = binding.hot_addresses(dll)
         self.f_set, self.f_get, self.f_step = (FMI_CALL(self.addresses[k])
@@ -415,14 +442,11 @@ class _Instance:
         self.get_args = binding.values_args(self.c_arg, self.out_vr_arg, self.n_out_arg,
                                             self.out_arg)
         self.step_args = binding.step_args(self.c_arg, t_arg, h_arg)
-        self.f_exit = getattr(dll, binding.EXIT)
-        self.f_term = getattr(dll, binding.TERMINATE)
-        self.f_free = getattr(dll, binding.FREE)
 
 
 def _runs(dst_idx, src_idx) -> list:
     """``(dst_start, src_start, length)`` of the maximal runs where both indices go up by one."""
-    runs = []
+    runs: list[list[int]] = []
     for d, s in zip(dst_idx.tolist(), src_idx.tolist()):
         if runs and d == runs[-1][0] + runs[-1][2] and s == runs[-1][1] + runs[-1][2]:
             runs[-1][2] += 1
@@ -554,7 +578,8 @@ class _Run:
         # The hot loop's time and step, passed by every instance's step arguments.
         self.t_arg, self.h_arg = ctypes.c_double(), ctypes.c_double(master.step_size)
         self.rows_written = 0
-        self.t_loop = self.t_loop_end = None
+        self.t_loop: float | None = None
+        self.t_loop_end: float | None = None
 
     # -- the phases --------------------------------------------------------------------------
     def execute(self) -> RunResult:
@@ -574,11 +599,10 @@ class _Run:
                                                 self.ext, self.layout.index, self.log,
                                                 idle.pop() if self.keep and idle else None))
             self.instantiate()
-            self.initialise()
-            done = self.step_all()
-        except MasterError as exc:
-            error = exc
-            done = getattr(exc, "rows_done", 0)
+            self.initialize()
+            done, error = self.step_all()
+        except MasterError as exc:   # instantiation or initialisation: no row is complete
+            done, error = 0, exc
         finally:
             self.shutdown(keep=self.keep and error is None)
         wall = _time.perf_counter() - t_wall
@@ -598,31 +622,26 @@ class _Run:
         t0, stop = self.master.start_time, self.master.stop_time
         for inst in self.instances:
             since = len(self.log.records)
-            binding = inst.binding
             try:
-                if not inst.reused:     # a kept instance is instantiated (and reset) already
-                    binding.instantiate(inst.fmu, inst.log, inst.name)
+                inst.instantiate()      # a kept instance is instantiated (and reset) already
             except Exception as exc:
-                raise MasterError(inst.name, binding.INSTANTIATE, t0, str(exc),
+                raise MasterError(inst.name, inst.binding.INSTANTIATE, t0, str(exc),
                                   self.messages(inst.name, since)) from None
-            inst.instantiated = True
             inst.bind(self.t_arg, self.h_arg)
-            dll = inst.fmu.dll
-            status = binding.setup(dll, inst.c, t0, stop)
-            if status is not None:
-                self.check(inst, binding.SETUP, status, t0, since)
-            for name, value in inst.spec.start_values.items():
-                self.set_start(inst, name, value, t0)
-            if inst.spec.start_values:
-                self.note(inst.name, "start values: " + ", ".join(
-                    f"{k}={v!r}" for k, v in inst.spec.start_values.items()))
-            self.check(inst, binding.ENTER, binding.enter_initialization(dll, inst.c, t0, stop),
-                       t0, since)
+            start_values = inst.spec.start_values
 
-    def initialise(self):
+            def check(call, status, inst=inst, since=since):
+                self.check(inst, call, status, t0, since)
+
+            inst.enter_initialization(t0, stop, start_values, check)
+            if start_values:
+                self.note(inst.name, "start values: " + ", ".join(
+                    f"{k}={v!r}" for k, v in start_values.items()))
+
+    def initialize(self):
         """Exit initialisation with the initial outputs propagated to the connected inputs."""
         t0, values = self.master.start_time, self.values
-        ready = set()
+        ready: set[str] = set()
         order = ([i for i in self.instances if not i.feedthrough]
                  + [i for i in self.instances if i.feedthrough])
         for inst in order:
@@ -637,126 +656,130 @@ class _Run:
             self.gather_inputs(inst, values, 0)
             self.set_inputs(inst, t0, since)
 
-    def step_all(self) -> int:
-        """Step from t0 to t_N filling the rows; return the number of steps (see module doc).
+    def step_all(self) -> tuple[int, MasterError | None]:
+        """Step from t0 to t_N filling the rows (see module doc).
 
-        The loop body is :meth:`gather_inputs`, :meth:`set_inputs`, the step and
-        :meth:`get_outputs` written out in place: a Python method call per FMI call would cost
-        a fifth of the ctypes call itself. After each step the whole buffer is copied into
-        ``history`` (row j + 1 = after the j-th step of the block, row 0 = before its first);
-        :meth:`fill_rows` turns a block into rows before the sink or progress sees them.
+        Returns ``(steps, None)`` after all N steps, or ``(complete rows, error)`` when the run
+        stopped (an FMI status, a non-finite output, or an error raised by ``progress``).
+        The steps run in blocks of ``chunk`` (in C where :mod:`step_loop` can, else
+        :meth:`_python_loop`); after each block the rows are filled, then the FMI 3.0
+        terminate flags, ``progress`` and ``sink`` see it (:meth:`_block_done`).
         """
-        master, layout = self.master, self.layout
-        h, t0, n = master.step_size, master.start_time, master.n_steps
-        values, rows, instances = self.values, self.rows, self.instances
-        progress, sink, chunk = self.progress, self.sink, self.chunk
-        records, check, non_finite = self.log.records, self.check, self.non_finite
+        master = self.master
+        n, chunk = master.n_steps, self.chunk
         jacobi = master.coupling == "jacobi"
-        # What each instance's calls need, unpacked once (attribute lookups cost per step).
-        # The argument tuples come from the instance's FMI binding (FMI 2.0 or 3.0).
-        inputs_plan = [(inst, inst.connection_runs, inst.ext_runs, inst.f_set, inst.n_in,
-                        inst.set_args) for inst in instances]
-        step_plan = [(inst, inst.f_step, inst.step_args) for inst in instances]
-        outputs_plan = [(inst, inst.f_get, inst.n_out, inst.get_args, inst.out_memory)
-                        for inst in instances]
-        plan = [a + b[1:] + c[1:] for a, b, c in zip(inputs_plan, step_plan, outputs_plan)]
-        # Instances whose version can ask the master to stop after a step (FMI 3.0's
-        # terminateSimulation): looked at once per block of rows, not per step.
-        stoppers = [inst for inst in instances if inst.binding.version[0] == "3"]
-        t_arg = self.t_arg
-        history = np.empty((min(chunk, n) + 1, layout.size))
-        history[0] = values
-        k = start = 0
-        filled = 0   # rows[:filled] are final
-        c_block = self._c_loop(history, jacobi)   # None: this Python loop (see step_loop)
+        history = np.empty((min(chunk, n) + 1, self.layout.size))
+        history[0] = self.values
+        run_block = self._c_loop(history, jacobi) or self._python_loop(history, jacobi)
+        start = filled = 0   # rows[:filled] are final
         self.t_loop = _time.perf_counter()
         try:
             for start in range(0, n, chunk):
                 stop = min(start + chunk, n)
-                if c_block is not None:
-                    c_block(start, stop)
-                    k = stop - 1
-                for k in range(start, stop if c_block is None else start):
-                    t = t0 + k * h
-                    t_arg.value = t
-                    since = len(records)
-                    if jacobi:
-                        for inst, conn, ext_runs, f_set, n_in, set_args in inputs_plan:
-                            for dst, src in conn:
-                                dst[...] = src
-                            for dst, block in ext_runs:
-                                dst[...] = block[k]
-                            if n_in:
-                                status = f_set(*set_args)
-                                if status:
-                                    check(inst, inst.binding.SET_REAL, status, t, since)
-                        for inst, f_step, step_args in step_plan:
-                            status = f_step(*step_args)
-                            if status:
-                                check(inst, inst.binding.DO_STEP, status, t, since)
-                        for inst, f_get, n_out, get_args, out_memory in outputs_plan:
-                            if n_out:
-                                status = f_get(*get_args)
-                                if status:
-                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
-                                total = sum(out_memory)
-                                if total - total != 0.0:   # NaN or inf (or an overflowing sum)
-                                    non_finite(inst, t + h)
-                    else:
-                        for (inst, conn, ext_runs, f_set, n_in, set_args, f_step, step_args,
-                             f_get, n_out, get_args, out_memory) in plan:
-                            for dst, src in conn:
-                                dst[...] = src
-                            for dst, block in ext_runs:
-                                dst[...] = block[k]
-                            if n_in:
-                                status = f_set(*set_args)
-                                if status:
-                                    check(inst, inst.binding.SET_REAL, status, t, since)
-                            status = f_step(*step_args)
-                            if status:
-                                check(inst, inst.binding.DO_STEP, status, t, since)
-                            if n_out:
-                                status = f_get(*get_args)
-                                if status:
-                                    check(inst, inst.binding.GET_REAL, status, t + h, since)
-                                total = sum(out_memory)
-                                if total - total != 0.0:
-                                    non_finite(inst, t + h)
-                    history[k - start + 1] = values
+                run_block(start, stop)
                 self.fill_rows(history, start, stop)
                 filled = stop
                 history[0] = history[stop - start]
-                for inst in stoppers:
-                    if inst.binding.terminate_requested(inst.step_args):
-                        raise MasterError(inst.name, inst.binding.DO_STEP, t0 + stop * h,
-                                          "the FMU asked to terminate the simulation "
-                                          "(terminateSimulation); stopped at the end of this "
-                                          "block of steps", self.messages(inst.name, 0))
-                if progress is not None:
-                    progress(stop)
-                if sink is not None:
-                    sink.write(rows[self.rows_written:stop])
-                    self.rows_written = stop
-            row = rows[n]
-            row[0] = t0 + n * h
-            for inst in instances:   # the references at t_N are known; nothing is stepped
-                for dst, block in inst.ext_runs:
-                    dst[...] = block[n]
-            row[layout.pre_cols] = values[layout.pre_idx]
-            row[layout.post_cols] = values[layout.post_idx]
+                self._block_done(stop)
+            self._last_row(n)
             self.t_loop_end = _time.perf_counter()
-        except MasterError as exc:
+        except _StepFailure as failure:
             self.t_loop_end = _time.perf_counter()
-            k = getattr(exc, "failed_step", k)   # the C loop's step (its k is not this one)
-            # Rows 0..k-1 are complete; row k was not finished (unless the error comes from the
-            # progress callback, between steps, and says how many rows are complete).
-            if filled < k:
-                self.fill_rows(history, start, k)
-            if getattr(exc, "rows_done", None) is None:
-                exc.rows_done = k
-            raise
-        return n
+            # Rows 0..step-1 are complete; row `step` was not finished.
+            if filled < failure.step:
+                self.fill_rows(history, start, failure.step)
+            return failure.step, failure.error
+        return n, None
+
+    def _python_loop(self, history, jacobi):
+        """``block(start, stop)``: steps ``start..stop-1`` in Python, the buffer after step j
+        into ``history[j - start + 1]``; raises :class:`_StepFailure` at the failing step.
+
+        One loop body walks :func:`coupling_order`, with :meth:`gather_inputs`,
+        :meth:`set_inputs`, the step and :meth:`get_outputs` written out in place (a method
+        call per FMI call: +0.09 and -0.01 us on a ~1 us fmi2GetReal in two runs of
+        benchmarks/bench_hot_loop.py, load 10 on 2 cores, i.e. within the noise; the one body
+        against the two written-out ones it replaced: 13.2 / 9.0 against 7.6 / 12.2 us per
+        Gauss-Seidel step of the native FMUs in alternating runs, also within the noise). This
+        loop runs where the C loop of :mod:`step_loop` does not (no compiler, or disabled).
+        """
+        master = self.master
+        h, t0 = master.step_size, master.start_time
+        values, instances = self.values, self.instances
+        records, check, non_finite = self.log.records, self.check, self.non_finite
+        # What each instance's calls need, unpacked once (attribute lookups cost per step).
+        # The argument tuples come from the instance's FMI binding (FMI 2.0 or 3.0).
+        plan = [(inst, inst.connection_runs, inst.ext_runs, inst.f_set, inst.n_in, inst.set_args,
+                 inst.f_step, inst.step_args, inst.f_get, inst.n_out, inst.get_args,
+                 inst.out_memory) for inst in instances]
+        t_arg = self.t_arg
+        # The step's calls in the coupling's order, each with what it needs.
+        steps = [(call, plan[i]) for i, call in coupling_order(len(instances), jacobi)]
+
+        def block(start, stop):
+            k = start
+            try:
+                for k in range(start, stop):
+                    t = t0 + k * h
+                    t_arg.value = t
+                    since = len(records)
+                    for call, (inst, conn, ext_runs, f_set, n_in, set_args, f_step, step_args,
+                               f_get, n_out, get_args, out_memory) in steps:
+                        if call == SET_INPUTS:
+                            for dst, src in conn:
+                                dst[...] = src
+                            for dst, ext_block in ext_runs:
+                                dst[...] = ext_block[k]
+                            if n_in:
+                                status = f_set(*set_args)
+                                if status:
+                                    check(inst, inst.binding.SET_REAL, status, t, since)
+                        elif call == DO_STEP:
+                            status = f_step(*step_args)
+                            if status:
+                                check(inst, inst.binding.DO_STEP, status, t, since)
+                        elif n_out:
+                            status = f_get(*get_args)
+                            if status:
+                                check(inst, inst.binding.GET_REAL, status, t + h, since)
+                            total = sum(out_memory)
+                            if total - total != 0.0:   # NaN or inf (or an overflowing sum)
+                                non_finite(inst, t + h)
+                    history[k - start + 1] = values
+            except MasterError as exc:
+                raise _StepFailure(k, exc) from None
+
+        return block
+
+    def _block_done(self, stop):
+        """After the rows up to ``stop``: an FMI 3.0 FMU's request to terminate, then
+        ``progress`` and ``sink`` (either may stop the run; the rows stay complete)."""
+        master = self.master
+        for inst in self.instances:
+            if inst.binding.terminate_requested(inst.step_args):   # FMI 3.0 only
+                raise _StepFailure(stop - 1, MasterError(
+                    inst.name, inst.binding.DO_STEP, master.start_time + stop * master.step_size,
+                    "the FMU asked to terminate the simulation (terminateSimulation); stopped "
+                    "at the end of this block of steps", self.messages(inst.name, 0)))
+        if self.progress is not None:
+            try:
+                self.progress(stop)
+            except MasterError as exc:   # e.g. Ctrl-C: rows 0..stop-1 are complete
+                raise _StepFailure(stop, exc) from None
+        if self.sink is not None:
+            self.sink.write(self.rows[self.rows_written:stop])
+            self.rows_written = stop
+
+    def _last_row(self, n):
+        """Row N at t_N: the held inputs and feedthrough outputs of the last step, with the
+        external inputs (references) at t_N; nothing is stepped."""
+        layout, row = self.layout, self.rows[n]
+        row[0] = self.master.start_time + n * self.master.step_size
+        for inst in self.instances:
+            for dst, ext_block in inst.ext_runs:
+                dst[...] = ext_block[n]
+        row[layout.pre_cols] = self.values[layout.pre_idx]
+        row[layout.post_cols] = self.values[layout.post_idx]
 
     def _c_loop(self, history, jacobi):
         """``block(start, stop)`` stepping in C (:mod:`scenarios.engine.step_loop`), or None
@@ -773,7 +796,7 @@ class _Run:
             return (view.ctypes.data - origin) // size if view.size else 0
 
         units = (step_loop.Unit * len(instances))()
-        keep = [units]
+        keep: list = [units]
         for unit, inst in zip(units, instances):
             conn = np.array([(offset(d), offset(s_), d.size) for d, s_ in inst.connection_runs],
                             dtype=np.int_).reshape(-1, 3)
@@ -812,7 +835,7 @@ class _Run:
                     return
                 k = self._finish_step(int(where[0]), where, start, history, jacobi) + 1
 
-        block.keep_alive = keep     # the structures and arrays the C side points into
+        block.keep_alive = keep  # type: ignore[attr-defined]  # what the C side points into
         return block
 
     def _finish_step(self, k, where, start, history, jacobi) -> int:
@@ -836,16 +859,14 @@ class _Run:
                 self.check(inst, names[call], status, t_after if call == 3 else t, since)
                 if call == 3 and not all(math.isfinite(v) for v in inst.out_memory):
                     self.non_finite(inst, t_after)
-            # The rest of the step, in the order of the Python loop.
-            ops = ([(i, op) for i in range(len(self.instances)) for op in (1, 2, 3)]
-                   if not jacobi else
-                   [(i, op) for op in (1, 2, 3) for i in range(len(self.instances))])
+            # The rest of the step, in the coupling's order.
+            ops = coupling_order(len(self.instances), jacobi)
             for i, op in ops[ops.index((unit, min(call, 3))) + 1:]:
                 other = self.instances[i]
-                if op == 1:
+                if op == SET_INPUTS:
                     self.gather_inputs(other, values, k)
                     self.set_inputs(other, t, since)
-                elif op == 2:
+                elif op == DO_STEP:
                     self.t_arg.value = t
                     status = other.f_step(*other.step_args)
                     if status:
@@ -853,8 +874,7 @@ class _Run:
                 else:
                     self.get_outputs(other, t_after, since)
         except MasterError as exc:
-            exc.failed_step = k
-            raise
+            raise _StepFailure(k, exc) from None
         history[k - start + 1] = values
         return k
 
@@ -900,12 +920,6 @@ class _Run:
             self.note(inst.name, f"{call} at t = {t:.6g} s returned "
                                  f"{inst.binding.status_name(1)}", "warning")
 
-    def set_start(self, inst, name, value, t):
-        v = inst.variables[name]      # existence, causality and type checked by _Wiring
-        since = len(self.log.records)
-        call, status = inst.binding.set_start(inst.fmu.dll, inst.c, v, value)
-        self.check(inst, f"{call}({name}={value!r})", status, t, since)
-
     @staticmethod
     def gather_inputs(inst, values, k, available=None):
         if available is None:
@@ -942,6 +956,15 @@ class _Run:
             raise NonFiniteOutputError(inst.name, inst.binding.GET_REAL, t,
                                        "non-finite output: " + ", ".join(bad),
                                        self.messages(inst.name, 0))
+
+
+class _StepFailure(WAcrobotError):
+    """Inside :meth:`_Run.step_all`: ``error`` stopped the run when ``step`` rows were complete
+    (a typed pair, so that no attribute is added to the project's error)."""
+
+    def __init__(self, step: int, error: MasterError):
+        super().__init__(step, error)
+        self.step, self.error = step, error
 
 
 def _park(inst) -> bool:
@@ -982,40 +1005,6 @@ def _free_idle():
                 fmu.freeLibrary()
             except Exception:   # pragma: no cover - exit path, nothing to report to
                 pass
-
-
-def release_instance(inst, on_error=None):
-    """Terminate and free an instance of :class:`_Instance`, unless it returned fmi2Fatal.
-
-    The one rule for every host in this project: after fmi2Fatal the FMI standard forbids any
-    further call into the instance, fmi2FreeInstance included, and unloading its library under
-    it is no safer, so such an instance is leaked on purpose (its logger callbacks are kept
-    alive by :mod:`scenarios.engine.fmu_log`). Otherwise fmi2Terminate, fmi2FreeInstance and
-    the library unload always happen, even when terminate fails.
-
-    Parameters
-    ----------
-    inst : object
-        With ``instantiated``, ``fatal``, ``c`` (component), ``f_term``, ``f_free`` and ``fmu``
-        (an fmpy ``FMU2Slave``).
-    on_error : callable, optional
-        ``on_error(call, status)`` for a terminate that returned discard or worse.
-    """
-    if inst.fatal:
-        inst.instantiated = False
-        return
-    try:
-        status = inst.f_term(inst.c)
-        if status > 1 and on_error is not None:
-            binding = getattr(inst, "binding", None)
-            on_error(binding.TERMINATE if binding is not None else "fmi2Terminate", status)
-    finally:
-        inst.f_free(inst.c)
-        inst.instantiated = False
-        try:
-            inst.fmu.freeLibrary()
-        except Exception:   # pragma: no cover
-            pass
 
 
 def _split(ref):
