@@ -200,3 +200,28 @@ def test_fmus_equal_the_inprocess_loop(request, flavour, shipped_inprocess):
         assert np.max(np.abs(run.data[:, col[name]] - reference.data[:, col[name]])) < 1e-9, name
     assert np.max(np.abs(run.data[:, col["tau1"]])) <= 0.5
     assert np.max(run.data[:, col["caught"]]) == 1.0
+
+
+# -- sweeps ------------------------------------------------------------------------------------
+def test_swing_up_sweep_has_catch_settle_and_success_columns(tmp_path):
+    """Two draws of the shipped swing-up sweep, in process: the table gets the swing-up
+    columns, each run's verdict is the checker's, and the other sweeps' columns are unchanged."""
+    from pathlib import Path
+
+    from scenarios.sweep.driver import run_serial
+    from scenarios.sweep.spec import METRICS, SWINGUP_METRICS, load_sweep
+    from scenarios.sweep.summary import load_table
+
+    shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweep_files"
+    sweep = load_sweep(shipped / "swing-up-mismatch.toml").with_draws(2)
+    assert sweep.metrics == METRICS + SWINGUP_METRICS
+    assert load_sweep(shipped / "mismatch.toml").metrics == METRICS
+    run_serial(sweep, tmp_path, engine="inprocess")
+    header = (tmp_path / "samples.csv").read_text().splitlines()[0].split(",")
+    assert header[-4:] == [*SWINGUP_METRICS, "message"]
+    rows = load_table(tmp_path / "samples.csv")
+    assert len(rows) == 2
+    for row in rows:
+        assert row["status"] == "ok" and row["swing_up_success"] == 1.0, row
+        assert 0 < row["catch_time"] <= row["settle_time"] <= 17.0
+        assert abs(row["initial.theta2"] - math.pi) <= 0.3

@@ -21,17 +21,25 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 import uuid
-import threading
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..run_output import inside
-from .output import (SAMPLES_FILE, STATE_FILE, SweepStateError, check_folder, open_sweep_folder,
-                     sweep_output, sweep_state, write_state)
-from .spec import ENGINES, METRICS, Sweep
+from .output import (
+    SAMPLES_FILE,
+    STATE_FILE,
+    SweepStateError,
+    check_folder,
+    open_sweep_folder,
+    sweep_output,
+    sweep_state,
+    write_state,
+)
+from .spec import ENGINES, Sweep, metrics_for
 from .table import SampleTable, columns_for, sort_table
 from .worker import FmuBytesPlugin, run_sample
 
@@ -205,7 +213,8 @@ def _task(sweep: Sweep, sample: int, engine: str) -> dict:
 
 
 def _lost_row(task, reason) -> dict:
-    return {"sample": task["sample"], **task["values"], **{m: math.nan for m in METRICS},
+    metrics = metrics_for(task["scenario_data"])
+    return {"sample": task["sample"], **task["values"], **{m: math.nan for m in metrics},
             "status": "worker-lost", "message": reason}
 
 
@@ -222,7 +231,7 @@ def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
         outcome = SweepOutcome(out, sweep.size, 0, len(done), workers=0)
         t0 = time.perf_counter()
         try:
-            with SampleTable(out / SAMPLES_FILE, columns_for(sweep.keys)) as table:
+            with SampleTable(out / SAMPLES_FILE, columns_for(sweep.keys, sweep.metrics)) as table:
                 for sample in missing:
                     row = run_sample(_task(sweep, sample, engine))
                     _record(table, row, outcome, on_row)
@@ -343,7 +352,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             from tqdm import tqdm
             bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
                        file=sys.stderr, mininterval=0.5, smoothing=0.05)
-        with SampleTable(table_path, columns_for(sweep.keys)) as table:
+        with SampleTable(table_path, columns_for(sweep.keys, sweep.metrics)) as table:
             for future in as_completed(futures):
                 task = tasks[future.key]
                 try:

@@ -53,7 +53,7 @@ from plant.errors import InputFileError
 from ..spec import ScenarioError, Scenario, read_scenario_table, scenario_from_dict, scenario_path
 
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
-           "DISTRIBUTIONS", "ENGINES"]
+           "SWINGUP_METRICS", "metrics_for", "DISTRIBUTIONS", "ENGINES"]
 
 #: How each run is simulated: the pythonfmu FMUs or the native C FMUs through the master, or
 #: plant/ and controller/ called directly.
@@ -62,6 +62,19 @@ ENGINES = ("fmu", "native", "inprocess")
 #: Metric columns of ``samples.csv`` (see :mod:`scenarios.sweep.worker`), all >= 0.
 METRICS = ("max_x_error", "max_theta2_error", "max_theta3_abs_error", "final_x_error",
            "final_arm_error", "peak_tau1", "peak_tau2")
+#: More metric columns of a swing-up sweep (``[controller] mode = "swing-up"``): the catch and
+#: settle times [s] and the issue's success criterion (1 met, 0 missed; see
+#: :func:`scenarios.swingup.swingup_check`).
+SWINGUP_METRICS = ("catch_time", "settle_time", "swing_up_success")
+
+
+def metrics_for(scenario_data) -> tuple:
+    """The metric columns of a sweep over the scenario table ``scenario_data``."""
+    controller = scenario_data.get("controller", {}) if isinstance(scenario_data, dict) else {}
+    swing = isinstance(controller, dict) and controller.get("mode") == "swing-up"
+    return METRICS + (SWINGUP_METRICS if swing else ())
+
+
 DISTRIBUTIONS = {
     "uniform": ("low", "high"),
     "normal": ("std",),            # mean: the base value (relative: 1)
@@ -174,6 +187,11 @@ class Sweep:
         resumed under other settings (rows judged by two criteria in one table)."""
         return {"scenario_data": self.scenario_data, "scenario_name": self.scenario_name,
                 "fall_angle": self.fall_angle}
+
+    @property
+    def metrics(self) -> tuple:
+        """The metric columns of this sweep's table (:func:`metrics_for`)."""
+        return metrics_for(self.scenario_data)
 
     def with_draws(self, draws: int) -> "Sweep":
         """The same sweep with another number of draws: the first draws are the same runs
@@ -335,9 +353,10 @@ def sweep_from_dict(data: dict, source="<dict>", base_dir=None) -> Sweep:
 
     limits = _table(source, "limits", data.get("limits", {}))
     for key, value in limits.items():
-        if key not in METRICS:
+        known = metrics_for(scenario_data)
+        if key not in known:
             raise SweepError(source, f"limits.{key}", "unknown metric; metrics are "
-                             + ", ".join(METRICS))
+                             + ", ".join(known))
         limits[key] = _float(source, f"limits.{key}", value)
         if limits[key] < 0.0:
             raise SweepError(source, f"limits.{key}", f"must be >= 0, got {value}")

@@ -33,7 +33,8 @@ __all__ = ["load_table", "passes", "failure_interval", "write_summary", "summary
 
 ERROR_METRICS = METRICS[:5]
 PERCENTILES = (5, 50, 95, 99)
-UNITS = {"max_x_error": "m", "max_theta2_error": "rad", "max_theta3_abs_error": "rad",
+UNITS = {"catch_time": "s", "settle_time": "s", "swing_up_success": "1",
+         "max_x_error": "m", "max_theta2_error": "rad", "max_theta3_abs_error": "rad",
          "final_x_error": "m", "final_arm_error": "rad", "peak_tau1": "N.m", "peak_tau2": "N.m"}
 
 
@@ -109,7 +110,8 @@ def _rate(failures, runs):
 
 def _severity(row, limits):
     """How far a run is from passing: status first, then the largest metric/limit ratio."""
-    order = {"ok": 0, "diverged": 2, "fmu-error": 3, "worker-lost": 1, "infeasible": 1}
+    order = {"ok": 0, "missed": 2, "diverged": 2, "fmu-error": 3, "worker-lost": 1,
+             "infeasible": 1}
     ratios = [row[m] / lim if lim > 0 else (math.inf if row[m] > 0 else 0.0)
               for m, lim in limits.items()] or [row["max_theta2_error"]]
     ratios = [r for r in ratios if not math.isnan(r)]
@@ -130,7 +132,8 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
     if sweep.description:
         lines += [sweep.description, ""]
     counts = {s: sum(r["status"] == s for r in rows) for s in
-              ("ok", "diverged", "infeasible", "fmu-error", "worker-lost")}
+              ("ok", "diverged", "infeasible", "fmu-error", "worker-lost")
+              + (("missed",) if "swing_up_success" in sweep.metrics else ())}
     lines.append(f"{len(rows)} of {sweep.size} runs in the table ({sweep.draws} draws x "
                  f"{sweep.grid_size} grid points, seed {sweep.seed}); status: "
                  + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".")
@@ -172,7 +175,7 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
     lines += [f"## Metrics over the {len(ok)} ok runs", "",
               "| metric | unit | " + " | ".join(f"p{p}" for p in PERCENTILES) + " | max |",
               "|" + "---|" * (len(PERCENTILES) + 3)]
-    for m in METRICS:
+    for m in sweep.metrics:
         lines.append(f"| {m} | {UNITS[m]} | " + " | ".join(_fmt(_pct(ok, m, p))
                                                          for p in PERCENTILES + (100,)) + " |")
     lines.append("")

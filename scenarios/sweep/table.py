@@ -18,9 +18,10 @@ import io
 import math
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from ..run_output import StagedFiles
 from .spec import METRICS
-from plant.errors import WAcrobotError
 
 __all__ = ["columns_for", "SampleTable", "read_rows", "sort_table", "format_value", "TableError"]
 
@@ -29,9 +30,9 @@ class TableError(WAcrobotError, ValueError):
     """A ``samples.csv`` line that no sweep writes (the message names the line)."""
 
 
-def columns_for(keys) -> list:
-    """Column names of a sweep varying ``keys``."""
-    return ["sample", "status", *keys, *METRICS, "message"]
+def columns_for(keys, metrics=METRICS) -> list:
+    """Column names of a sweep varying ``keys`` with the metric columns ``metrics``."""
+    return ["sample", "status", *keys, *metrics, "message"]
 
 
 def format_value(value) -> str:

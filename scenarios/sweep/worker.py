@@ -14,6 +14,10 @@ A run's status is one of :data:`STATUSES`:
 ``fmu-error``
     any other failure of a run (an FMU returned error/fatal, a Python exception): the message
     says what;
+``missed``
+    a swing-up run (``[controller] mode = "swing-up"``) that ran to its stop time but missed the
+    swing-up criterion (:func:`scenarios.swingup.swingup_check`; the message says how). A
+    swing-up starts hanging, so it has no ``fall_angle`` check;
 ``worker-lost``
     the worker process died during the run twice (set by the driver, never here).
 """
@@ -27,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .spec import METRICS
+from .spec import SWINGUP_METRICS, metrics_for
 
 __all__ = ["STATUSES", "run_sample", "FmuBytesPlugin", "use_fmus", "metrics_row"]
 
-STATUSES = ("ok", "diverged", "infeasible", "fmu-error", "worker-lost")
+STATUSES = ("ok", "diverged", "infeasible", "fmu-error", "missed", "worker-lost")
 
 #: FMU name -> path of the FMU file this process runs (set by the plugin or :func:`use_fmus`).
 _FMU_PATHS: dict = {}
@@ -94,6 +98,17 @@ def metrics_row(scenario, columns, data) -> dict:
             "peak_tau1": m["peak_torque"]["tau1"], "peak_tau2": m["peak_torque"]["tau2"]}
 
 
+def swingup_row(scenario, columns, data) -> dict:
+    """The swing-up columns (:data:`SWINGUP_METRICS`) of a run and why it missed, if it did."""
+    from ..swingup import swingup_metrics
+
+    m = swingup_metrics(scenario, columns, data)
+    nan = math.nan
+    return {"catch_time": nan if m["catch_time"] is None else m["catch_time"],
+            "settle_time": nan if m["settle_time"] is None else m["settle_time"],
+            "swing_up_success": 1.0 if m["success"] else 0.0, "failures": m["failures"]}
+
+
 def _fell(columns, data, limit) -> bool:
     if not len(data):
         return False
@@ -127,8 +142,8 @@ def _run_sample(task: dict) -> dict:
     from ..spec import ScenarioError, scenario_from_dict
     from .spec import apply_values
 
-    row = {"sample": task["sample"], **task["values"], **{m: math.nan for m in METRICS},
-           "message": ""}
+    row = {"sample": task["sample"], **task["values"],
+           **{m: math.nan for m in metrics_for(task["scenario_data"])}, "message": ""}
     try:
         scenario = scenario_from_dict(apply_values(task["scenario_data"], task["values"]),
                                       source=f"{task['source']} sample {task['sample']}",
@@ -140,11 +155,17 @@ def _run_sample(task: dict) -> dict:
             columns, data, message, diverged = _run_inprocess(scenario, task["fall_angle"])
         else:
             columns, data, message, diverged = _run_fmu(scenario)
-        if message is None and _fell(columns, data, task["fall_angle"]):
+        swing = scenario.mode == "swing-up"   # starts hanging: no fall check, its own verdict
+        if message is None and not swing and _fell(columns, data, task["fall_angle"]):
             message, diverged = f"an arm left +-{task['fall_angle']:.4g} rad", True
         status = "ok" if message is None else ("diverged" if diverged else "fmu-error")
         if len(data):
             row.update(metrics_row(scenario, columns, data))
+        if swing and len(data):
+            verdict = swingup_row(scenario, columns, data)
+            row.update({k: verdict[k] for k in SWINGUP_METRICS})
+            if status == "ok" and not verdict["swing_up_success"]:
+                status, message = "missed", "; ".join(verdict["failures"])
         return {**row, "status": status, "message": message or ""}
     except Exception as exc:       # a row with the reason, never a lost row
         where = traceback.extract_tb(exc.__traceback__)[-1]
@@ -154,9 +175,10 @@ def _run_sample(task: dict) -> dict:
 
 
 def _run_fmu(scenario):
+    import warnings
+
     from ..engine.master import NonFiniteOutputError
     from ..runner import run_scenario_fmu
-    import warnings
 
     if not _FMU_PATHS:
         raise RuntimeError("no FMUs on this worker (FmuBytesPlugin not registered)")
@@ -176,5 +198,7 @@ def _run_fmu(scenario):
 def _run_inprocess(scenario, fall_angle):
     from ..inprocess import run_inprocess
 
-    result = run_inprocess(scenario, divergence_limit=fall_angle)
+    # A swing-up starts hanging: no fall limit (its verdict is swingup_check's).
+    limit = None if scenario.mode == "swing-up" else fall_angle
+    result = run_inprocess(scenario, divergence_limit=limit)
     return result.columns, result.data, result.error, result.error is not None
