@@ -512,6 +512,11 @@ class InterruptFlag:
         self.requested = True
 
     def __enter__(self):
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            # Started with SIGINT ignored (in the background: `&`, nohup, CI): the shell asked
+            # for no Ctrl-C, so a SIGINT sent to the process group stays ignored.
+            self._previous = None
+            return self
         try:
             self._previous = signal.signal(signal.SIGINT, self._handler)
         except ValueError:   # not the main thread: leave the default handler

@@ -23,7 +23,7 @@ import os
 import sys
 import time
 import uuid
-from contextlib import nullcontext
+from contextlib import ExitStack, contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,9 +72,48 @@ def local_cluster(n_workers=None, **kwargs):
     from distributed import LocalCluster
 
     n_workers = n_workers or os.cpu_count() or 1
+    kwargs.setdefault("preload", [WORKER_PRELOAD])
     with dask.config.set(SCHEDULER_CONFIG):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                             dashboard_address=":0", silence_logs=logging.ERROR, **kwargs)
+
+
+@contextmanager
+def _workers_ignore_sigint():
+    """While the block runs, processes that multiprocessing spawns start with SIGINT ignored.
+
+    The spawn executable becomes a two-line ``/bin/sh`` wrapper (``trap '' INT; exec python``):
+    an ignored signal survives exec, and Python then installs no handler, so a Dask worker
+    (also one the nanny starts to replace a lost one) ignores SIGINT from its first instruction,
+    even while it still imports. Why: a SIGINT sent to the process group (Ctrl-C, or ``kill -INT
+    -PGID`` of a sweep started in the background) killed workers with KeyboardInterrupt
+    tracebacks, and in the background the lost workers were not replaced and the driver
+    waited forever. The driver alone decides (Ctrl-C: exit 130; ignored: the sweep goes on).
+    POSIX only; elsewhere nothing changes.
+    """
+    import multiprocessing.spawn as spawn
+    import shlex
+    import tempfile
+
+    if os.name != "posix" or not Path("/bin/sh").exists():
+        yield
+        return
+    previous = spawn.get_executable()
+    with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as folder:
+        wrapper = Path(folder) / "python-ignoring-sigint"
+        python = shlex.quote(os.fsdecode(previous))
+        wrapper.write_text(f"#!/bin/sh\ntrap '' INT\nexec {python} \"$@\"\n", encoding="utf-8")
+        wrapper.chmod(0o755)
+        spawn.set_executable(str(wrapper))
+        try:
+            yield
+        finally:
+            spawn.set_executable(previous)
+
+
+#: Loaded by every worker process of the local cluster, also one the nanny starts to replace a
+#: lost worker (:func:`scenarios.sweep.worker.dask_setup`): the worker ignores SIGINT.
+WORKER_PRELOAD = "scenarios.sweep.worker"
 
 
 def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
@@ -218,6 +257,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
         return outcome
 
     own_cluster = own_client = None
+    spawn_guard = ExitStack()          # holds _workers_ignore_sigint for the own cluster
     bar = None
     futures = []
     t0 = time.perf_counter()
@@ -226,8 +266,10 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             if scheduler is None:
                 # A LocalCluster interrupted half-built cannot be closed (distributed's atexit
                 # hook then fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and
-                # then stops the sweep, closing the cluster in the `finally` below.
+                # then stops the sweep, closing the cluster in the `finally` below. Its
+                # workers ignore SIGINT (_workers_ignore_sigint, until the cluster is closed).
                 from ..run_output import InterruptFlag
+                spawn_guard.enter_context(_workers_ignore_sigint())
                 with InterruptFlag() as starting:
                     own_cluster = local_cluster(workers)
                     own_client = client = Client(own_cluster)
@@ -281,6 +323,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             own_client.close()
         if own_cluster is not None:
             own_cluster.close()
+        spawn_guard.close()
     return outcome
 
 

@@ -178,3 +178,20 @@ def _run_inprocess(scenario, fall_angle):
 
     result = run_inprocess(scenario, divergence_limit=fall_angle)
     return result.columns, result.data, result.error, result.error is not None
+
+
+def dask_setup(worker):
+    """Dask preload hook of the local cluster's workers: ignore SIGINT.
+
+    A SIGINT sent to the whole process group (Ctrl-C in a terminal, ``kill -INT -PGID`` of a
+    sweep started in the background) reached every worker: each printed a KeyboardInterrupt
+    traceback and died, and in the background (where the driver ignores SIGINT) the lost
+    workers were not replaced and the driver waited forever. Only the driver decides: with a
+    real Ctrl-C it stops the sweep (exit 130) and closes the cluster, which ends the workers;
+    started with SIGINT ignored it goes on, and so do they.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)

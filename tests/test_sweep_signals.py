@@ -1,0 +1,64 @@
+"""SIGINT to a sweep's whole process group (issue 21, class 8), in fresh processes.
+
+Started in the background (SIGINT ignored, as ``&``, nohup and CI do) and sent SIGINT as a
+process group, a Dask worker died with a traceback, was not replaced, and the driver waited
+forever (10 minutes seen). Now the workers ignore SIGINT (the local cluster's preload) and only
+the driver decides: ignored, the sweep goes on to the end; a real Ctrl-C ends it with exit 130
+and one line, no worker traceback.
+"""
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "killpg"), reason="POSIX process groups")
+
+#: Seconds after the start when the group gets SIGINT: the cluster and its workers are up.
+SIGNAL_AFTER = 8.0
+
+
+def _sweep_then_group_sigint(out, ignored):
+    def start_with_sigint():
+        signal.signal(signal.SIGINT, signal.SIG_IGN if ignored else signal.SIG_DFL)
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "scenarios.cli", "sweep", "mismatch", "--samples", "1",
+         "--engine", "inprocess", "--out", str(out), "--workers", "2", "--quiet"],
+        start_new_session=True, preexec_fn=start_with_sigint, env=env,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(SIGNAL_AFTER)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        stdout, stderr = proc.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.communicate()
+        pytest.fail("the sweep did not end within 240 s after SIGINT to its process group")
+    return proc.returncode, stdout, stderr
+
+
+def test_a_background_sweep_ignores_a_group_sigint_and_finishes(tmp_path):
+    out = tmp_path / "sw"
+    code, stdout, stderr = _sweep_then_group_sigint(out, ignored=True)
+    assert code == 0, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    with open(out / "samples.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted(int(r["sample"]) for r in rows) == list(range(6))   # 1 draw x 6 points
+    assert {r["status"] for r in rows} <= {"ok", "diverged", "failed"}
+
+
+def test_a_real_ctrl_c_ends_the_sweep_with_130_and_no_worker_traceback(tmp_path):
+    code, stdout, stderr = _sweep_then_group_sigint(tmp_path / "sw", ignored=False)
+    assert code == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert len(stderr.strip().splitlines()) == 1, stderr
+    assert "rerun with --resume" in stderr
