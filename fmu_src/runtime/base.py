@@ -311,8 +311,13 @@ class WAcrobotSlaveBase(Fmi2Slave):
         return accepted_vrs, accepted
 
     def _fail(self, message):
-        """Log ``message`` as an error and raise :class:`IllegalCall` with it (-> fmi2Fatal)."""
-        self.log_error(message)
+        """Raise :class:`IllegalCall` with ``message`` (-> fmi2Fatal, the message in its log).
+
+        Not logged first: a message queued while the exception leaves the call makes pythonfmu
+        0.7 lose the exception's value, and its fmi2Fatal record then said only "unknown error"
+        (measured; docs/importing.md, "pythonfmu upstream"). Raised alone, the record reads
+        ``Fatal py exception encountered: [setReal] ...IllegalCall('<message>')``.
+        """
         raise IllegalCall(message)
 
     def _refuse_illegal_set(self, vrs):
