@@ -19,6 +19,8 @@ from __future__ import annotations
 import ctypes
 from collections.abc import Callable
 
+from .fmi_binding import FMI_CALL
+
 __all__ = ["FmuDriver", "release_instance"]
 
 
@@ -76,6 +78,12 @@ class FmuDriver:
         self.f_exit = getattr(dll, binding.EXIT)
         self.f_term = getattr(dll, binding.TERMINATE)
         self.f_free = getattr(dll, binding.FREE)
+        # Set, get and step through raw prototypes (no argtypes): the binding's argument tuples
+        # are ready ctypes objects, which fmpy's prototypes (e.g. fmi3DoStep's bool pointers)
+        # would refuse.
+        addresses = binding.hot_addresses(dll)
+        self.f_set, self.f_get, self.f_step = (FMI_CALL(addresses[k])
+                                               for k in ("set", "get", "step"))
 
     def enter_initialization(self, start_time: float, stop_time: float | None,
                              start_values: dict, check: Callable[[str, int], None]) -> None:
@@ -99,7 +107,7 @@ class FmuDriver:
     def set_reals(self, vrs, values) -> int:
         """Set Reals (Float64) ``values`` at value references ``vrs``; the status."""
         n = len(vrs)
-        return getattr(self.fmu.dll, self.binding.SET_REAL)(
+        return self.f_set(
             *self.binding.values_args(self.c_arg, (ctypes.c_uint32 * n)(*vrs), ctypes.c_size_t(n),
                                       (ctypes.c_double * n)(*values)))
 
@@ -107,7 +115,7 @@ class FmuDriver:
         """``(status, values)`` of the Reals (Float64) at value references ``vrs``."""
         n = len(vrs)
         out = (ctypes.c_double * n)()
-        status = getattr(self.fmu.dll, self.binding.GET_REAL)(
+        status = self.f_get(
             *self.binding.values_args(self.c_arg, (ctypes.c_uint32 * n)(*vrs), ctypes.c_size_t(n),
                                       out))
         return status, list(out)
@@ -115,7 +123,7 @@ class FmuDriver:
     def do_step(self, t: float, h: float) -> int:
         """One communication step from ``t`` by ``h``; the status."""
         args = self.binding.step_args(self.c_arg, ctypes.c_double(t), ctypes.c_double(h))
-        return getattr(self.fmu.dll, self.binding.DO_STEP)(*args)
+        return self.f_step(*args)
 
     def release(self, on_error=None) -> None:
         """Terminate and free by the one rule (:func:`release_instance`)."""

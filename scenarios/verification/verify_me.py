@@ -77,9 +77,15 @@ class MePlant:
         values.update(initial or {})
         variables = {v.name: v for v in md.modelVariables}
         try:
-            binding.enter_initialization_mode(self.fmu, 0.0)
+            # The engine's order: set up (FMI 2.0), start values by type, enter (FMI 3.0: with
+            # the start time).
+            dll, c = self.fmu.dll, self.fmu.component
+            status = binding.setup(dll, c, 0.0, None)
+            if status is not None:
+                self._check(binding.SETUP, status)
             for name, value in values.items():
-                binding.set_value(self.fmu, variables[name], value)
+                self._check(*binding.set_start(dll, c, variables[name], value))
+            self._check(binding.ENTER, binding.enter_initialization(dll, c, 0.0, None))
             self.fmu.exitInitializationMode()
             (self.fmu.updateDiscreteStates if fmi3 else self.fmu.newDiscreteStates)()
             self.fmu.enterContinuousTimeMode()
@@ -95,16 +101,23 @@ class MePlant:
             get_nominals=self.fmu.getNominalsOfContinuousStates, set_time=self.fmu.setTime,
             input=_NoInput(), startTime=0.0, maxStep=1e-2, relativeTolerance=rtol,
             maxNumSteps=100000)
+        self._get_reals = self.fmu.getFloat64 if fmi3 else self.fmu.getReal
+        self._set_reals = self.fmu.setFloat64 if fmi3 else self.fmu.setReal
         self._out_vrs = [self.vr[n] for n in SIGNALS]
         self._in_vrs = [self.vr[n] for n in INPUTS]
 
+    def _check(self, call, status):
+        if status > 1:
+            from fmpy.fmi1 import FMICallException
+            raise FMICallException(function=call, status=status)
+
     def outputs(self) -> list:
-        return self.binding.get_reals(self.fmu, self._out_vrs)
+        return self._get_reals(self._out_vrs)
 
     def step(self, t, h, tau1, tau2):
         """Hold (tau1, tau2) and integrate from t to t + h."""
         self.fmu.setTime(t)
-        self.binding.set_reals(self.fmu, self._in_vrs, [tau1, tau2])
+        self._set_reals(self._in_vrs, [tau1, tau2])
         self._solver.reset(t)   # the right-hand side jumps with the torques
         t_end = t + h
         reached = t
