@@ -171,8 +171,14 @@ static void manifold_constants(wac_ctrl *c, const double *design)
 static void infeasible(const wac_ctrl *c, double value, char *msg, size_t size)
 {
     const char *name = TRACKED_NAME[c->tracked_arm];
-    say(msg, size, "no equilibrium for %s = %.6g rad: with C = %.6g the feasible range is "
-        "|%s| <= %.6g rad (%.4g deg)", name, value, c->c, name, c->limit,
+    /* plant.equilibrium.infeasible's rule: six digits, or every digit when six would print
+     * the value as its limit (one ulp outside the range). */
+    char shown_value[32], shown_limit[32];
+    snprintf(shown_value, sizeof shown_value, "%.6g", fabs(value));
+    snprintf(shown_limit, sizeof shown_limit, "%.6g", c->limit);
+    int digits = strcmp(shown_value, shown_limit) != 0 ? 6 : 17;
+    say(msg, size, "no equilibrium for %s = %.*g rad: with C = %.6g the feasible range is "
+        "|%s| <= %.*g rad (%.4g deg)", name, digits, value, c->c, name, digits, c->limit,
         c->limit * 180.0 / M_PI);
 }
 
