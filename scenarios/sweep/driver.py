@@ -73,9 +73,54 @@ def local_cluster(n_workers=None, **kwargs):
     from distributed import LocalCluster
 
     n_workers = n_workers or os.cpu_count() or 1
+    kwargs.setdefault("preload", [WORKER_PRELOAD])
+    _spawn_ignoring_sigint()
     with dask.config.set(SCHEDULER_CONFIG):
         return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                             dashboard_address=":0", silence_logs=logging.ERROR, **kwargs)
+
+
+def _spawn_ignoring_sigint():
+    """From now on, processes that multiprocessing spawns in this process start with SIGINT
+    ignored (idempotent; POSIX only).
+
+    The spawn executable becomes a two-line ``/bin/sh`` wrapper (``trap '' INT; exec python``):
+    an ignored signal survives exec, and Python then installs no handler, so a Dask worker
+    (also one the nanny starts to replace a lost one) ignores SIGINT from its first instruction,
+    even while it still imports. Why: a SIGINT sent to the process group (Ctrl-C, or ``kill -INT
+    -PGID`` of a sweep started in the background) killed workers with KeyboardInterrupt
+    tracebacks, and in the background the lost workers were not replaced and the driver
+    waited forever. The driver alone decides (Ctrl-C: exit 130; ignored: the sweep goes on).
+    It stays set for the process (a cluster may outlive the sweep that started it, and the
+    nanny spawns replacements at any time); the wrapper is removed when the process exits.
+    """
+    import atexit
+    import multiprocessing.spawn as spawn
+    import shlex
+    import shutil
+    import tempfile
+
+    if os.name != "posix" or not Path("/bin/sh").exists():
+        return
+    current = os.fsdecode(spawn.get_executable())
+    if Path(current).name == SPAWN_WRAPPER:
+        return
+    folder = tempfile.mkdtemp(prefix="wacrobot-sweep-")
+    atexit.register(shutil.rmtree, folder, True)
+    wrapper = Path(folder) / SPAWN_WRAPPER
+    wrapper.write_text(f"#!/bin/sh\ntrap '' INT\nexec {shlex.quote(current)} \"$@\"\n",
+                       encoding="utf-8")
+    wrapper.chmod(0o755)
+    spawn.set_executable(str(wrapper))
+
+
+#: The file name of :func:`_spawn_ignoring_sigint`'s wrapper.
+SPAWN_WRAPPER = "python-ignoring-sigint"
+
+
+#: Loaded by every worker process of the local cluster, also one the nanny starts to replace a
+#: lost worker (:func:`scenarios.sweep.worker.dask_setup`): the worker ignores SIGINT.
+WORKER_PRELOAD = "scenarios.sweep.worker"
 
 
 #: Local clusters being started ahead of their sweep (:func:`cluster_starting`), by size.
@@ -317,7 +362,8 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             if scheduler is None:
                 # A LocalCluster interrupted half-built cannot be closed (distributed's atexit
                 # hook then fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and
-                # then stops the sweep, closing the cluster in the `finally` below.
+                # then stops the sweep, closing the cluster in the `finally` below. Its
+                # workers ignore SIGINT (local_cluster).
                 from ..run_output import InterruptFlag
                 with InterruptFlag() as starting:
                     early = _early_clusters.pop(workers, None)   # one sweep takes it
