@@ -19,9 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.modes import mode_named
-
-from .dynamic import PLAN_COLUMNS, plan_metrics, plan_table, prepare
+from .dynamic import (
+    output_columns,
+    plan_input_columns,
+    plan_metrics,
+    plan_table,
+    prepare,
+)
 from .engine.master import FMUSpec, Master, MasterError, StepLimitWarning
 from .limits import OVERRIDE_FLAG, RunTooLarge
 from .results import RESULT_COLUMNS, ResultWriter, _json_safe, compute_metrics, write_metrics
@@ -107,8 +111,9 @@ def known_step_limit(scenario, coupling):
 
 
 def result_columns(scenario) -> tuple:
-    """Columns the run records: :data:`RESULT_COLUMNS`, plus the plan in the dynamic mode."""
-    return RESULT_COLUMNS + (PLAN_COLUMNS if mode_named(scenario.mode).plays_plan else ())
+    """Columns the run records: :data:`RESULT_COLUMNS`, plus the plan in the dynamic mode (and
+    its gains and the ``caught`` output in the swing-up mode)."""
+    return RESULT_COLUMNS + plan_input_columns(scenario) + output_columns(scenario)
 
 
 def recorded_signals(scenario) -> list:
@@ -128,8 +133,7 @@ def scenario_master(scenario, fmu_paths, coupling=None, step=None) -> Master:
     step = step or scenario.step
     fmus = [FMUSpec("controller", str(fmu_paths[CONTROLLER]), scenario.controller_start_values()),
             FMUSpec("plant", str(fmu_paths[PLANT]), scenario.plant_start_values())]
-    columns = result_columns(scenario)
-    external = REFERENCE_INPUTS + columns[len(RESULT_COLUMNS):]
+    external = REFERENCE_INPUTS + plan_input_columns(scenario)
     return Master(fmus, CONNECTIONS, [f"controller.{n}" for n in external],
                   recorded_signals(scenario),
                   step_size=step, start_time=scenario.start_time, stop_time=scenario.stop_time,
@@ -246,8 +250,9 @@ def _run_into(staged, s, plan, original_start, fmu_paths, figures, animation, pr
         rows_out.update(scenario=s, columns=result.columns, data=result.data, log=log)
     if len(result.data) > 1 and not stopped():
         if figures:
-            from .figures import FIGURE_NAMES, scenario_figures
-            with progress.stage("figures", s.name, total=len(FIGURE_NAMES), unit="figure",
+            from .figures import figure_names, scenario_figures
+            with progress.stage("figures", s.name, total=len(figure_names(result.columns)),
+                                unit="figure",
                                 times=stage_seconds) as stage:
                 paths = scenario_figures(s, result.columns, result.data, staged.path,
                                          progress=stage.update)
@@ -284,6 +289,9 @@ def run_metrics(scenario, result, fmu_paths, plan_info=None) -> dict:
     metrics["mode"] = scenario.mode
     if plan_info is not None:
         metrics["plan"] = plan_info
+    if output_columns(scenario) and len(result.data):   # the swing-up: catch, settle, success
+        from .swingup import swingup_metrics
+        metrics["swing_up"] = swingup_metrics(scenario, result.columns, result.data)
     metrics["fmus"] = {name: str(path) for name, path in fmu_paths.items()}
     metrics["per_step_us"] = 1e6 * result.wall_time / max(result.steps, 1)
     return metrics
