@@ -115,6 +115,7 @@ print(statistics.median(times[1:]))
 def _fmu_hosts(rounds: int, busy_loop: bool) -> None:
     """Median exitInitializationMode of the controller FMU per host kind, ``rounds`` hosts each."""
     import tempfile
+
     from scenarios.packaging.build import build_fmus
     fmu = build_fmus(tempfile.mkdtemp(prefix="wacrobot_bench_blas_"),
                      names=["WAcrobotController"])["WAcrobotController"]

@@ -3,11 +3,11 @@
 Run from the repository root: ``python benchmarks/bench_mainjob.py [--suite] [--update]``.
 
 1. ``wacrobot run --all`` in a fresh process, as a user runs it, once with ``--jobs 2`` (two worker
-   processes draw) and once with ``--jobs 0`` (everything in one process, the default), FMUs built beforehand (the
-   build is measured apart). Measured: the wall time of the whole command from outside (start-up
-   included) and, from ``summary.json``, the five simulations' own seconds (the master's run of
-   each scenario) and the seconds per stage. The target of issue 10 is the ratio
-   command / summed simulations <= 4.
+   processes draw) and once with ``--jobs 0`` (everything in one process, the default), FMUs
+   built beforehand (the build is measured apart). Measured: the wall time of the whole command
+   from outside (start-up included) and, from ``summary.json``, the five simulations' own
+   seconds (the master's run of each scenario) and the seconds per stage. The target of issue
+   10 is the ratio command / summed simulations <= 4.
 2. One animation (``wheels-and-arm``, 121 frames) drawn again from the run's ``result.csv``,
    median of three (target <= 3 s).
 3. With ``--suite``: the test suite (``python -m pytest -q``), as the Quickstart's second
@@ -136,7 +136,7 @@ def chart(runs, target_ratio, path):
     ax = fig.add_subplot()
     colors = {"simulation": "tab:blue", "figures": "tab:orange", "animation": "tab:green",
               "waiting for workers": "tab:red", "other": "0.6"}
-    for row, (label, r) in enumerate(runs):
+    for row, (_label, r) in enumerate(runs):
         parts = {"simulation": r["stages"].get("simulate", 0.0),
                  "figures": r["stages"].get("figures", 0.0),
                  "animation": r["stages"].get("animation", 0.0),

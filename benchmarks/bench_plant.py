@@ -1,9 +1,10 @@
 """Plant cost per call: dynamics, in-process RK4 step, plant FMU step vs the FMI plumbing floor.
 
-Run from the repository root: ``python benchmarks/bench_plant.py [--fmu build/fmu/WAcrobotPlant.fmu]``
-(without ``--fmu`` the plant FMU is built into a temporary folder first). Target: the plant FMU
-step (setReal tau1, tau2 + doStep 1 ms + getReal of the 9 outputs) costs at most 2x the same call
-sequence on a trivial pythonfmu FMU. Results go to docs/performance.md by hand.
+Run from the repository root:
+``python benchmarks/bench_plant.py [--fmu build/fmu/WAcrobotPlant.fmu]`` (without ``--fmu``
+the plant FMU is built into a temporary folder first). Target: the plant FMU step (setReal
+tau1, tau2 + doStep 1 ms + getReal of the 9 outputs) costs at most 2x the same call sequence
+on a trivial pythonfmu FMU. Results go to docs/performance.md by hand.
 """
 from __future__ import annotations
 

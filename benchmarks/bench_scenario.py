@@ -1,6 +1,7 @@
 """Benchmark of a full scenario: FMU co-simulation vs the plumbing floor and vs python-control.
 
-Run from the repository root: ``python benchmarks/bench_scenario.py [SCENARIO]`` (default ``wheels-and-arm``).
+Run from the repository root: ``python benchmarks/bench_scenario.py [SCENARIO]`` (default
+``wheels-and-arm``).
 
 1. Per-step cost of the scenario through the plant and controller FMUs with our master
    (``Master.run``, stepping loop only: no instantiation), against the same master driving two
@@ -107,10 +108,10 @@ def python_control_run(scenario):
 
 
 def main(argv=None):
+    import argparse
+
     from scenarios.inprocess import run_inprocess
     from scenarios.spec import load_scenario
-
-    import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenario", nargs="?", default="wheels-and-arm",

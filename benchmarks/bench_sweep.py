@@ -118,7 +118,8 @@ def main(argv=None) -> int:
               f"({cpu['loop'][-1]:.1f} s), 1 worker {times[1][-1]:.1f} s ({cpu[1][-1]:.1f} s), "
               f"2 workers {times[2][-1]:.1f} s ({cpu[2][-1]:.1f} s) "
               f"(load {os.getloadavg()[0]:.1f})", flush=True)
-    same = (work / "loop" / "samples.csv").read_text() == (work / "dask2" / "samples.csv").read_text()
+    same = ((work / "loop" / "samples.csv").read_text()
+            == (work / "dask2" / "samples.csv").read_text())
     for cluster, client, _ in clusters.values():
         client.close()
         cluster.close()

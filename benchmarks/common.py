@@ -50,7 +50,7 @@ def build_trivial_fmu(out_dir) -> Path:
     return Path(FmuBuilder.build_FMU(TRIVIAL_SCRIPT, dest=out_dir / "TrivialFmu.fmu"))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def trivial_fmu() -> Path:
     """Path of a TrivialFmu.fmu built once per process into a temporary folder."""
     folder = Path(tempfile.mkdtemp(prefix="wacrobot_bench_"))

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import ctypes
 import importlib.util
 import math
 import os
@@ -104,7 +103,7 @@ def worker_steps(fmu_dir: Path) -> int:
 
 
 def worker_master(fmu_dir: Path) -> int:
-    from scenarios.runner import PLANT, CONTROLLER, run_scenario_fmu
+    from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
     from scenarios.spec import load_scenario
 
     paths = {PLANT: fmu_dir / f"{PLANT}.fmu", CONTROLLER: fmu_dir / f"{CONTROLLER}.fmu"}
@@ -138,7 +137,7 @@ def main(argv=None) -> int:
             from scenarios.packaging.build import build_fmus
             build_fmus(fmu_dir)
         env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-        print(f"| kind | runs | exit 0 | other exit codes | signals | heap messages | s/run |")
+        print("| kind | runs | exit 0 | other exit codes | signals | heap messages | s/run |")
         print("|---|---|---|---|---|---|---|")
         bad = 0
         for kind in args.kind:

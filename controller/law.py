@@ -17,8 +17,8 @@ from typing import NamedTuple
 
 from plant import WAcrobotParameters
 
+from .parameters import CONTROLLER_PARAMETER_DEFAULTS, NO_LIMIT
 from .reference import ManifoldReference
-from .parameters import CONTROLLER_PARAMETER_DEFAULTS, CONTROLLER_PARAMETER_NAMES, NO_LIMIT
 from .schedule import DEFAULT_Q, DEFAULT_R, GainSchedule
 
 __all__ = ["ControlOutput", "TrackingController"]
@@ -96,7 +96,7 @@ class TrackingController:
         self._saturate = math.isfinite(self.tau1_max) or math.isfinite(self.tau2_max)
 
     @classmethod
-    def from_parameters(cls, values) -> "TrackingController":
+    def from_parameters(cls, values) -> TrackingController:
         """The controller for a set of controller-FMU parameter values; the one home of their rules.
 
         Parameters

@@ -48,12 +48,17 @@ from typing import Any
 
 import numpy as np
 
-from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
-                   equilibrium_second_arm, linearize_equilibrium)
+from plant import (
+    WAcrobotModel,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    linearize_equilibrium,
+)
+from plant.errors import WAcrobotError
 
 from .reference import TRACKED_ARMS, check_tracked_arm
 from .trajectory import LSPB
-from plant.errors import WAcrobotError
 
 __all__ = ["MotionPlan", "PlanError", "plan_motion", "zero_dynamics_rate", "transmission_zeros",
            "default_lead", "LEAD_TIME_CONSTANTS", "PLAN_COLUMNS", "PLAN_UNITS"]
@@ -74,7 +79,7 @@ class PlanError(WAcrobotError, ValueError):
     """No dynamically feasible plan for the task; the message says why."""
 
 
-# -- the coordinates --------------------------------------------------------------------------------
+# -- the coordinates -------------------------------------------------------------------------------
 def _split_matrices(tracked_arm):
     """(C, e): outputs y = C q, internal z = e q, for q = (theta1, theta2, theta3 relative)."""
     if tracked_arm == 1:
@@ -420,7 +425,8 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
             J[2 * i, 2 * i + 1] = widths[i]
             for k in range(m):
                 f0 = internal_rhs(i, t[k], z[k], zd[k])
-                J[2 * i + 1, 2 * i, k] = widths[i] * (internal_rhs(i, t[k], z[k] + h, zd[k]) - f0) / h
+                J[2 * i + 1, 2 * i, k] = widths[i] * (
+                    internal_rhs(i, t[k], z[k] + h, zd[k]) - f0) / h
                 J[2 * i + 1, 2 * i + 1, k] = widths[i] * (
                     internal_rhs(i, t[k], z[k], zd[k] + h) - f0) / h
         return J

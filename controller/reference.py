@@ -28,9 +28,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from plant import (InfeasibleEquilibrium, WAcrobotParameters, equilibrium_first_arm,
-                   equilibrium_second_arm, first_arm_limit, first_arm_slope, gravity_moments,
-                   infeasible, parameter_C, second_arm_limit, second_arm_slope)
+from plant import (
+    InfeasibleEquilibrium,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    first_arm_limit,
+    first_arm_slope,
+    gravity_moments,
+    infeasible,
+    parameter_C,
+    second_arm_limit,
+    second_arm_slope,
+)
 
 __all__ = ["Reference", "ManifoldReference", "TRACKED_ARMS"]
 

@@ -16,12 +16,18 @@ import math
 
 import numpy as np
 
-from plant import (InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters,
-                   equilibrium_first_arm, equilibrium_second_arm, linearize_equilibrium,
-                   parameter_C)
+from plant import (
+    InfeasibleEquilibrium,
+    WAcrobotModel,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    linearize_equilibrium,
+    parameter_C,
+)
 
 from .blas import single_blas_thread
-from .reference import ManifoldReference, TRACKED_ARMS, check_tracked_arm
+from .reference import TRACKED_ARMS, ManifoldReference, check_tracked_arm
 
 __all__ = ["GainSchedule", "DEFAULT_Q", "DEFAULT_R", "DEFAULT_SCHEDULE", "DEFAULT_POINTS",
            "STABILISABILITY_TOL", "weight_matrix", "stabilisability_margin", "design_lqr",
@@ -247,7 +253,8 @@ class GainSchedule:
                 f"-{limit:.6g} <= schedule_min <= schedule_max <= {limit:.6g} rad: the feasible "
                 f"range of {name} on the manifold (C = {parameter_C(params):.6g})")
         if n == 1 and lo != hi:
-            raise ValueError("schedule_points = 1 (a fixed gain) needs schedule_min == schedule_max")
+            raise ValueError("schedule_points = 1 (a fixed gain) needs "
+                             "schedule_min == schedule_max")
         if n > 1 and not lo < hi:
             raise ValueError(f"schedule_points = {n} needs schedule_min < schedule_max, got "
                              f"[{lo:g}, {hi:g}]")

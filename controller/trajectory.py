@@ -81,7 +81,7 @@ class LSPB:
 
     @classmethod
     def from_velocity(cls, start: float, end: float, t0: float, duration: float,
-                      velocity: float) -> "LSPB":
+                      velocity: float) -> LSPB:
         """The LSPB that cruises at ``velocity``; the blend follows as b = T - D / V.
 
         Parameters

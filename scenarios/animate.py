@@ -7,8 +7,8 @@ from the elbow over l3 at the absolute angle theta3_abs = theta2 + theta3. A spo
 the wheel angle theta1 (rolling to +x turns it clockwise).
 
 ``animation.gif`` is rendered by blitting the moving parts over a static background and
-written by Pillow (a dependency); ``snapshots.png`` superimposes the robot every ``snapshot_every`` seconds, older
-poses fainter, like the paper's Figs. 5, 9 and 14.
+written by Pillow (a dependency); ``snapshots.png`` superimposes the robot every
+``snapshot_every`` seconds, older poses fainter, like the paper's Figs. 5, 9 and 14.
 """
 from __future__ import annotations
 

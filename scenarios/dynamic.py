@@ -17,12 +17,12 @@ import math
 
 import numpy as np
 
-from .spec import ScenarioError
-
 from controller import NO_LIMIT
 from controller.modes import DYNAMIC
 from controller.planner import PLAN_COLUMNS, PLAN_UNITS, PlanError, plan_motion
 from plant import InfeasibleEquilibrium
+
+from .spec import ScenarioError
 
 __all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
            "plan_metrics"]

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.ticker import ScalarFormatter
 
-__all__ = ["FIGURE_NAMES", "scenario_figures", "responses_figure", "errors_figure", "trajectories_figure"]
+__all__ = ["FIGURE_NAMES", "scenario_figures", "responses_figure", "errors_figure",
+           "trajectories_figure"]
 
 _REF_STYLE = dict(color="0.15", linestyle="--", linewidth=1.2)
 _COLORS = {"wheel": "tab:blue", "arm1": "tab:orange", "arm2": "tab:green", "tau1": "tab:purple",

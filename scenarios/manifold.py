@@ -14,8 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from plant import (WAcrobotParameters, equilibrium_first_arm, equilibrium_second_arm,
-                   first_arm_limit, parameter_C, second_arm_limit)
+from plant import (
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    first_arm_limit,
+    parameter_C,
+    second_arm_limit,
+)
 
 __all__ = ["params_with_C", "manifold_figure", "DEFAULT_C_VALUES"]
 

@@ -53,7 +53,8 @@ UNITS = {"time": "s", "x": "m", "theta1": "rad", "theta2": "rad", "theta3": "rad
          "theta2_ref": "rad", "theta3_abs_ref": "rad", "tau1": "N.m", "tau2": "N.m",
          "tau2_eq": "N.m", "theta1_plan": "rad", "theta2_plan": "rad", "theta3_plan": "rad",
          "omega1_plan": "rad/s", "omega2_plan": "rad/s", "omega3_plan": "rad/s",
-         "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
+         "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s",
+         "theta2_error": "rad",
          "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s"}
 
 

@@ -45,17 +45,24 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_output import check_name
-from plant import (PARAMETER_NAMES, STATE_NAMES, InfeasibleEquilibrium,
-                   ParameterError, WAcrobotParameters, check_max_substep, equilibrium_first_arm,
-                   equilibrium_second_arm)
+from controller.modes import DEFAULT_MODE as _DEFAULT_MODE
+from controller.modes import MODE_VALUES
+from controller.parameters import CONTROLLER_PARAMETER_NAMES, INTEGER_CONTROLLER_PARAMETERS
+from plant import (
+    PARAMETER_NAMES,
+    STATE_NAMES,
+    InfeasibleEquilibrium,
+    ParameterError,
+    WAcrobotParameters,
+    check_max_substep,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+)
 from plant.equilibrium import first_arm_limit, infeasible, parameter_C, second_arm_limit
-
 from plant.errors import InputFileError
 
 from .engine.master import COUPLINGS
-from controller.modes import DEFAULT_MODE as _DEFAULT_MODE, MODE_VALUES
-from controller.parameters import CONTROLLER_PARAMETER_NAMES, INTEGER_CONTROLLER_PARAMETERS
+from .run_output import check_name
 
 __all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
            "scenario_path", "PAPER_SCENARIOS", "STATE_NAMES", "COUPLINGS"]
@@ -205,7 +212,8 @@ class Scenario:
         return {"x_ref": x, "v_ref": v, "arm_ref": a, "arm_rate_ref": w}
 
     def plant_start_values(self) -> dict:
-        """Plant FMU start values: parameter overrides and ``<state>_start`` from the initial state."""
+        """Plant FMU start values: parameter overrides and ``<state>_start`` from the initial
+        state."""
         values = dict(self.plant_parameters)
         values.update({f"{n}_start": float(v) for n, v in zip(STATE_NAMES, self.initial_state)})
         return values
@@ -638,7 +646,8 @@ def _trajectory(source, section, table, start_time):
         trajectory.lspb()
     except ValueError as exc:
         key = "velocity" if trajectory.velocity is not None else "blend"
-        raise ScenarioError(source, f"{section}.{key}", f"inconsistent LSPB timing: {exc}") from None
+        raise ScenarioError(source, f"{section}.{key}",
+                            f"inconsistent LSPB timing: {exc}") from None
     return trajectory
 
 

@@ -24,8 +24,8 @@ import sys
 
 import numpy as np
 
-__all__ = ["KNOWN_STABLE_STEP", "known_stable_step", "scenario_content_key", "closed_loop_matrix", "spectral_radius", "linear_step_limit",
-           "path_linear_step_limit", "stable_at",
+__all__ = ["KNOWN_STABLE_STEP", "known_stable_step", "scenario_content_key", "closed_loop_matrix",
+           "spectral_radius", "linear_step_limit", "path_linear_step_limit", "stable_at",
            "is_stable", "nonlinear_step_limit", "upright_design"]
 
 #: Largest stable communication step [s] found by :func:`nonlinear_step_limit` (relative
@@ -62,7 +62,7 @@ def scenario_content_key(scenario) -> tuple:
     return tuple(key)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _known_keys() -> dict:
     """Content key of each shipped scenario in :data:`KNOWN_STABLE_STEP` -> its name."""
     from .spec import load_scenario
@@ -87,8 +87,12 @@ def upright_design(scenario=None, sigma=None):
     A, B: the plant linearisation (plant parameters of the scenario); K: the controller's
     scheduled gain there (design model of the scenario).
     """
-    from plant import (WAcrobotModel, equilibrium_first_arm, equilibrium_second_arm,
-                       linearize_equilibrium)
+    from plant import (
+        WAcrobotModel,
+        equilibrium_first_arm,
+        equilibrium_second_arm,
+        linearize_equilibrium,
+    )
 
     from .inprocess import controller_for
     from .spec import load_scenario

@@ -15,8 +15,16 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 import controller.blas as blas
 import controller.schedule as schedule
-from controller import (DEFAULT_Q, DEFAULT_R, GainSchedule, TrackingController,
-                        blas_limit_problem, design_lqr, single_blas_thread, weight_matrix)
+from controller import (
+    DEFAULT_Q,
+    DEFAULT_R,
+    GainSchedule,
+    TrackingController,
+    blas_limit_problem,
+    design_lqr,
+    single_blas_thread,
+    weight_matrix,
+)
 from plant import WAcrobotModel, WAcrobotParameters
 
 

@@ -135,7 +135,8 @@ def test_model_description_units_descriptions_integers(controller_fmu):
 
 
 def test_fmpy_validate_reports_no_problems(controller_fmu):
-    fmpy_cli = shutil.which("fmpy") or str(__import__("pathlib").Path(sys.executable).with_name("fmpy"))
+    fmpy_cli = shutil.which("fmpy") or str(
+        __import__("pathlib").Path(sys.executable).with_name("fmpy"))
     result = subprocess.run([fmpy_cli, "validate", str(controller_fmu)], capture_output=True,
                             text=True, timeout=120)
     assert "No problems found" in result.stdout, result.stdout + result.stderr

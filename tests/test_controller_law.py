@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from controller import LSPB, TrackingController
-from plant import (InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters, advance,
-                   equilibrium_first_arm, equilibrium_second_arm)
+from plant import (
+    InfeasibleEquilibrium,
+    WAcrobotModel,
+    WAcrobotParameters,
+    advance,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+)
 
 P = WAcrobotParameters()
 MODEL = WAcrobotModel(P)

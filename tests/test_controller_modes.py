@@ -8,9 +8,18 @@ import re
 
 import pytest
 
-from controller.modes import (CONTROLLER_MODES, DEFAULT_MODE, MODE_VALUES, MODES,
-                              TRACKING_MODES, controller_mode_description, invalid_mode_message,
-                              mode_named, mode_valued, reference_mode_description)
+from controller.modes import (
+    CONTROLLER_MODES,
+    DEFAULT_MODE,
+    MODE_VALUES,
+    MODES,
+    TRACKING_MODES,
+    controller_mode_description,
+    invalid_mode_message,
+    mode_named,
+    mode_valued,
+    reference_mode_description,
+)
 from scenarios.packaging import codegen
 
 

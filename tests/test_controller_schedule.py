@@ -7,8 +7,13 @@ import pytest
 import scipy.linalg
 
 from controller import DEFAULT_SCHEDULE, GainSchedule, survey_manifold, weight_matrix
-from plant import (WAcrobotModel, WAcrobotParameters, equilibrium_first_arm,
-                   equilibrium_second_arm, linearize_equilibrium)
+from plant import (
+    WAcrobotModel,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    linearize_equilibrium,
+)
 
 P = WAcrobotParameters()
 MODEL = WAcrobotModel(P)

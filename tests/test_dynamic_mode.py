@@ -17,8 +17,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from controller import TrackingController
-from controller.planner import (PLAN_COLUMNS, PlanError, plan_motion, transmission_zeros,
-                                zero_dynamics_rate)
+from controller.planner import (
+    PLAN_COLUMNS,
+    PlanError,
+    plan_motion,
+    transmission_zeros,
+    zero_dynamics_rate,
+)
 from controller.trajectory import LSPB
 from plant import WAcrobotModel, WAcrobotParameters
 from scenarios.results import compute_metrics
@@ -29,7 +34,7 @@ TASKS = ("wheels", "wheels-arm-1rad", "arm", "wheels-and-arm")
 COUPLINGS = ("gauss-seidel", "jacobi")
 
 
-# -- the zero dynamics ------------------------------------------------------------------------------
+# -- the zero dynamics -----------------------------------------------------------------------------
 @pytest.mark.parametrize("tracked_arm, sigmas", [(1, (0.0, 0.4, 0.8, 1.0, -0.6)),
                                                  (2, (0.0, 0.3, 0.6, -0.8))])
 def test_unstable_zero_equals_the_transmission_zeros(tracked_arm, sigmas):
@@ -46,7 +51,7 @@ def test_upright_zeros_are_the_issue_values():
     assert zero_dynamics_rate(0.0, tracked_arm=2) == pytest.approx(5.45, abs=0.005)
 
 
-# -- the plan ---------------------------------------------------------------------------------------
+# -- the plan --------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def wheels_and_arm_plan():
     return plan_motion(LSPB(0.0, 1.6), LSPB(0.0, 0.8), tracked_arm=1)
@@ -123,7 +128,7 @@ def test_infeasible_plans_are_refused_with_the_reason():
         plan_motion(LSPB(0.0, 1.5), LSPB(0.0, 0.0), lead=-1.0)
 
 
-# -- the control law --------------------------------------------------------------------------------
+# -- the control law -------------------------------------------------------------------------------
 def test_dynamic_law_is_feed_forward_minus_scheduled_feedback():
     ctrl = TrackingController()
     rng = np.random.default_rng(13)
@@ -140,7 +145,7 @@ def test_dynamic_law_is_feed_forward_minus_scheduled_feedback():
         assert tau2_eq == pytest.approx(ctrl.output((0,) * 6, 0, 0, sigma, 0).tau2_eq, abs=1e-15)
 
 
-# -- through the FMUs -------------------------------------------------------------------------------
+# -- through the FMUs ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def dynamic_runs(fmu_paths):
     runs = {}

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import ctypes
 import json
-import re
 import math
+import re
 
 import pytest
 
@@ -255,7 +255,8 @@ def snapshot(root):
 
 
 def changed(before, after):
-    return sorted(k for k in set(before) | set(after) if before.get(k, "gone") != after.get(k, "gone"))
+    return sorted(k for k in set(before) | set(after)
+                  if before.get(k, "gone") != after.get(k, "gone"))
 
 
 def cli(argv, capsys):
@@ -397,13 +398,17 @@ CLI_CASES = [
                                  "stop_time = 1.000000000000012e15\n"), "--out", t / "out",
                    "--fmu-dir", f], 2, "lost in rounding", ()),
     ("first-arm-beyond-horizontal",
-     lambda t, f: ["run", _write(t / "arm2.toml", "tracked_arm = 1\n[arm]\nstart = 0.0\nend = 2.0\n"),
-                   "--out", t / "out", "--fmu-dir", f], 2, "feasible range is |theta2| <= 1.5708", ()),
+     lambda t, f: ["run", _write(t / "arm2.toml",
+                                 "tracked_arm = 1\n[arm]\nstart = 0.0\nend = 2.0\n"),
+                   "--out", t / "out", "--fmu-dir", f], 2, "feasible range is |theta2| <= 1.5708",
+     ()),
     ("first-arm-1.6",
-     lambda t, f: ["run", _write(t / "arm3.toml", "tracked_arm = 1\n[arm]\nstart = 1.6\nend = 0.0\n"),
+     lambda t, f: ["run", _write(t / "arm3.toml",
+                                 "tracked_arm = 1\n[arm]\nstart = 1.6\nend = 0.0\n"),
                    "--out", t / "out", "--fmu-dir", f], 2, "arm.start", ()),
     ("second-arm-beyond-limit",
-     lambda t, f: ["run", _write(t / "arm4.toml", "tracked_arm = 2\n[arm]\nstart = 0.0\nend = -3.0\n"),
+     lambda t, f: ["run", _write(t / "arm4.toml",
+                                 "tracked_arm = 2\n[arm]\nstart = 0.0\nend = -3.0\n"),
                    "--out", t / "out", "--fmu-dir", f], 2, "|theta3_abs| <= 0.921", ()),
     ("scenario-random-bytes",
      lambda t, f: ["run", _bytes(t / "rand.toml", bytes(range(256)) * 3), "--out", t / "out",

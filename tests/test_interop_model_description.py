@@ -10,8 +10,8 @@ from xml.etree import ElementTree
 
 import pytest
 
-from scenarios.packaging.build import FMU_SCRIPTS
 from fmu_src.runtime.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE
+from scenarios.packaging.build import FMU_SCRIPTS
 
 MODELS = tuple(FMU_SCRIPTS)
 
@@ -85,7 +85,7 @@ def test_model_structure_lists_outputs_and_initial_unknowns(fmu):
     initial = {u.get("index"): u for u in structure.find("InitialUnknowns")}
     assert set(listed) == outputs and len(listed) == len(outputs)
     assert set(initial) == outputs
-    for idx, unknown in initial.items():
+    for _idx, unknown in initial.items():
         deps = unknown.get("dependencies").split()
         assert all(index[d].get("causality") in ("input", "parameter") for d in deps)
         assert len(unknown.get("dependenciesKind", "").split()) == len(deps)
@@ -161,7 +161,8 @@ def test_fingerprint_describes_the_bundled_sources(fmu):
 
 
 def test_importing_doc_variable_tables_are_up_to_date(fmu_dir):
-    """docs/importing.md's tables are generated; regenerate with `python -m scenarios.packaging.doc_tables`."""
+    """docs/importing.md's tables are generated; regenerate with
+    `python -m scenarios.packaging.doc_tables`."""
     from scenarios.packaging.doc_tables import update_doc
 
     doc = Path(__file__).resolve().parent.parent / "docs" / "importing.md"

@@ -7,8 +7,8 @@ from xml.etree import ElementTree
 import pytest
 
 from scenarios.interop.cosim_check import DEFAULT_TOLERANCE, cosim_check, run_libcosim
-from scenarios.spec import PAPER_SCENARIOS, load_scenario
 from scenarios.interop.ssp import NAMESPACES, export_ssp, reference_start_values
+from scenarios.spec import PAPER_SCENARIOS, load_scenario
 
 #: Long enough to pass the first 2 s blend into the cruise of every LSPB (the CLI runs 12 s).
 TEST_STOP_TIME = 3.0
@@ -82,7 +82,8 @@ def test_cosim_check_detects_a_different_binding(ssp_dir, tmp_path):
             data = zin.read(item.filename)
             if item.filename == "SystemStructure.ssd":
                 text = data.decode()
-                marker = '<ssv:Parameter name="theta2_start">\n                    <ssv:Real value="0.0"'
+                marker = ('<ssv:Parameter name="theta2_start">\n'
+                          '                    <ssv:Real value="0.0"')
                 assert marker in text
                 data = text.replace(marker, marker.replace('"0.0"', '"1e-06"')).encode()
             zout.writestr(item, data)

@@ -190,7 +190,7 @@ def test_wrong_guid_is_refused_with_a_message(native_fmu_dir, tmp_path):
     fmu = FMU2Slave(guid="{00000000-1111-2222-3333-444444444444}",
                     unzipDirectory=extract(str(native), unzipdir=str(tmp_path)),
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
-    with pytest.raises(Exception):
+    with pytest.raises(Exception):  # noqa: B017 - fmpy raises a bare Exception here
         fmu.instantiate(callbacks=log.callbacks)
     assert any("GUID" in m and md.guid in m for m in log.errors()), log.text()
 

@@ -7,11 +7,11 @@ the pythonfmu flavour demand, with a message naming the cause.
 """
 from __future__ import annotations
 
-import numpy as np
-import pytest
 import shutil
 from pathlib import Path
 
+import numpy as np
+import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave

@@ -6,9 +6,19 @@ import ctypes
 import numpy as np
 import pytest
 
-from plant import (PARAMETER_NAMES, InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters,
-                   equilibrium_first_arm, equilibrium_second_arm, first_arm_limit,
-                   first_arm_slope, parameter_C, second_arm_limit, second_arm_slope)
+from plant import (
+    PARAMETER_NAMES,
+    InfeasibleEquilibrium,
+    WAcrobotModel,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    first_arm_limit,
+    first_arm_slope,
+    parameter_C,
+    second_arm_limit,
+    second_arm_slope,
+)
 from scenarios.packaging import codegen
 from scenarios.packaging.native import compile_shared_library
 

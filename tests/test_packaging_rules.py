@@ -43,9 +43,9 @@ def test_the_version_is_written_once():
 
 
 def test_pythonfmu_version_check():
-    from fmu_src.runtime.base import PYTHONFMU_VERIFIED, pythonfmu_version_problem
-
     import pythonfmu
+
+    from fmu_src.runtime.base import PYTHONFMU_VERIFIED, pythonfmu_version_problem
     assert pythonfmu.__version__ in PYTHONFMU_VERIFIED      # the pin of pyproject.toml
     assert pythonfmu_version_problem() is None
     text = pythonfmu_version_problem("0.9.2")

@@ -6,9 +6,18 @@ import math
 import numpy as np
 import pytest
 
-from plant import (InfeasibleEquilibrium, WAcrobotModel, WAcrobotParameters,
-                   equilibrium_first_arm, equilibrium_second_arm, first_arm_limit,
-                   first_arm_slope, parameter_C, second_arm_limit, second_arm_slope)
+from plant import (
+    InfeasibleEquilibrium,
+    WAcrobotModel,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    equilibrium_second_arm,
+    first_arm_limit,
+    first_arm_slope,
+    parameter_C,
+    second_arm_limit,
+    second_arm_slope,
+)
 
 TABLE2 = WAcrobotParameters()
 #: Table 2 with a heavier first arm: C = (0.72*0.15 + 2.0*0.075)/(0.72*0.225) = 1.593 > 1.

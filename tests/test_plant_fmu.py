@@ -66,7 +66,7 @@ def test_outputs_match_in_process_advance(open_plant):
     ref = ModelPlant(model, [START[f"{n}_start"] for n in STATE])
     assert fmu.outputs() == pytest.approx(ref.outputs(), abs=1e-15)
     t = 0.0
-    for k, h in enumerate([1e-3] * 50 + [0.01] * 20 + [0.0037] * 10 + [0.05] * 4):
+    for h in [1e-3] * 50 + [0.01] * 20 + [0.0037] * 10 + [0.05] * 4:
         tau1, tau2 = 0.05 * math.sin(3.0 * t), 0.4 * math.cos(2.0 * t)
         fmu.step(t, h, tau1, tau2)
         ref.step(t, h, tau1, tau2)

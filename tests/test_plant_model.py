@@ -68,7 +68,7 @@ def test_matrices_match_the_lagrangian_derivation(symbolic, wheel_reaction):
 def test_fast_derivatives_solve_the_accessor_matrices(wheel_reaction):
     """The hot path's cofactor solve gives M^-1 (S tau - H - G) of the accessors above."""
     rng = np.random.default_rng(RNG_SEED)
-    for trial in range(5):
+    for _trial in range(5):
         model = WAcrobotModel(random_parameters(rng).replace(wheel_reaction=wheel_reaction))
         for _ in range(200):
             args = rng.uniform(-6, 6, 8)

@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from scenarios.inprocess import run_inprocess
-from scenarios.results import (ERROR_COLUMNS, RESULT_COLUMNS, ResultWriter, compute_metrics,
-                               error_columns, time_texts)
+from scenarios.results import (
+    ERROR_COLUMNS,
+    RESULT_COLUMNS,
+    ResultWriter,
+    compute_metrics,
+    error_columns,
+    time_texts,
+)
 from scenarios.spec import load_scenario
 
 

@@ -134,7 +134,8 @@ def test_page_renders_in_headless_chromium(results):
     browser = next((shutil.which(n) for n in CHROMIUM_NAMES if shutil.which(n)), None)
     if browser is None:
         warnings.warn("Chromium is not installed: results/index.html was checked with an HTML "
-                      "parser and Pillow only (test_page_links_every_file_and_shows_the_table)")
+                      "parser and Pillow only (test_page_links_every_file_and_shows_the_table)",
+                      stacklevel=2)
         return
     # The page itself has no script; a copy beside it adds one that reports what loaded.
     page = (results / "index.html").read_text(encoding="utf-8")

@@ -40,8 +40,8 @@ def test_manifold_curves_satisfy_eq14_and_eq18():
         assert np.allclose(np.sin(theta3_abs), -c * np.sin(theta2), atol=1e-12)
         if c > 1.0:   # the first-arm range shrinks to arcsin(1/C)
             assert np.max(np.abs(theta2)) == pytest.approx(math.asin(1.0 / c))
-    labels = [l.get_label() for l in right.get_lines()]
-    assert any("Table 2" in l for l in labels)
+    labels = [line.get_label() for line in right.get_lines()]
+    assert any("Table 2" in label for label in labels)
     assert "[rad]" in left.get_xlabel() and "[rad]" in left.get_ylabel()
 
 

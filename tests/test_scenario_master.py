@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 
 from plant import WAcrobotModel, advance
-from scenarios.engine.master import (FMIStatusError, FMUSpec, Master, MasterError,
-                                     NonFiniteOutputError, StepLimitWarning, WiringError)
+from scenarios.engine.master import (
+    FMIStatusError,
+    FMUSpec,
+    Master,
+    MasterError,
+    NonFiniteOutputError,
+    StepLimitWarning,
+    WiringError,
+)
 
 
 def _plant_master(plant_fmu, start, stop=0.2, step=1e-3, **kw):

@@ -101,7 +101,8 @@ def test_run_and_save_writes_readable_results(fmu_paths, tmp_path):
     assert np.allclose(table["x_error"], table["x"] - table["x_ref"])
     saved = json.loads((folder / "metrics.json").read_text())
     assert saved["status"] == "ok" and saved["rows"] == 1501
-    assert saved["tracking_error"]["x"]["max"] == pytest.approx(metrics["tracking_error"]["x"]["max"])
+    assert saved["tracking_error"]["x"]["max"] == pytest.approx(
+        metrics["tracking_error"]["x"]["max"])
     assert saved["real_time_factor"] > 0 and saved["peak_torque"]["tau2"] > 0
     for name in ("responses.png", "tracking_errors.png", "trajectories.png", "snapshots.png",
                  "animation.gif", "run.log"):

@@ -5,8 +5,13 @@ import math
 
 import pytest
 
-from scenarios.spec import (PAPER_SCENARIOS, ScenarioError, load_scenario, scenario_from_dict,
-                            scenario_names)
+from scenarios.spec import (
+    PAPER_SCENARIOS,
+    ScenarioError,
+    load_scenario,
+    scenario_from_dict,
+    scenario_names,
+)
 
 # Table 2, written out here so the expectation does not come from plant/.
 M2, M3, L2, LC2, LC3, G = 0.28, 0.72, 0.15, 0.075, 0.225, 9.81
@@ -54,7 +59,8 @@ def test_second_arm_scenario_tracks_the_absolute_second_arm():
 
 
 def _base():
-    return {"tracked_arm": 1, "wheel": {"start": 0.0, "end": 1.0}, "arm": {"start": 0.0, "end": 0.0}}
+    return {"tracked_arm": 1, "wheel": {"start": 0.0, "end": 1.0},
+            "arm": {"start": 0.0, "end": 0.0}}
 
 
 @pytest.mark.parametrize("change, key, words", [

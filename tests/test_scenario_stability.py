@@ -6,10 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from scenarios.stability import (KNOWN_STABLE_STEP, closed_loop_matrix, is_stable,
-                                 linear_step_limit, nonlinear_step_limit, spectral_radius,
-                                 upright_design)
 from scenarios.spec import load_scenario
+from scenarios.stability import (
+    KNOWN_STABLE_STEP,
+    closed_loop_matrix,
+    is_stable,
+    linear_step_limit,
+    nonlinear_step_limit,
+    spectral_radius,
+    upright_design,
+)
 
 
 @pytest.fixture(scope="module")

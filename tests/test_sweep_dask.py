@@ -98,7 +98,8 @@ def test_one_and_two_workers_give_the_same_table(cluster, fmu_paths, reference, 
     assert [int(r["sample"]) for r in rows] == list(range(s.size))
     for row, other in zip(rows, inproc):
         values = s.values(int(row["sample"]))
-        assert float(row["plant.m3"]) == values["plant.m3"] and row["coupling"] == values["coupling"]
+        assert float(row["plant.m3"]) == values["plant.m3"]
+        assert row["coupling"] == values["coupling"]
         for metric in ("max_x_error", "max_theta2_error", "peak_tau2"):
             assert float(row[metric]) == pytest.approx(float(other[metric]), rel=1e-7)
 

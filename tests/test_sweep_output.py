@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from scenarios.run_output import OutputLock, write_marker
-from scenarios.sweep.output import sweep_state as _state, write_state
+from scenarios.sweep.output import sweep_state as _state
+from scenarios.sweep.output import write_state
 from scenarios.sweep.spec import METRICS, load_sweep
 from scenarios.sweep.table import SampleTable, columns_for, read_rows
 
@@ -198,7 +199,7 @@ def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path, capsys, no_figure
     code, _, err = cli(sweep_cli(file, out, "--resume"), capsys)
     assert code == 0, err
     assert (out / ".wacrobot.lock").read_text() == f"{os.getpid()} wacrobot sweep\n"
-    assert f"4 of 4 runs in the table" in (out / "summary.md").read_text()
+    assert "4 of 4 runs in the table" in (out / "summary.md").read_text()
     assert not list(out.glob(".*.tmp-*"))          # the killed sweep's temporary file is gone
     with OutputLock(out):                          # and the lock was released at the end
         pass

@@ -28,7 +28,7 @@ def task(sweep, sample, engine="inprocess"):
     return _task(sweep, sample, engine)
 
 
-# -- the file ---------------------------------------------------------------------------------------
+# -- the file --------------------------------------------------------------------------------------
 def test_shipped_mismatch_sweep_loads():
     from scenarios.sweep.cli import _sweep_path
 
@@ -87,7 +87,7 @@ def test_missing_file_and_bad_scenario_name():
         sweep_from_dict({**small(), "scenario": "nowhere"})
 
 
-# -- sample ids -------------------------------------------------------------------------------------
+# -- sample ids ------------------------------------------------------------------------------------
 def test_sample_id_alone_determines_the_values():
     a = sweep_from_dict(small())
     # grid axes vary fastest: ids 0, 1 share draw 0 at step 0.002 and 0.004
@@ -111,7 +111,7 @@ def test_sample_id_alone_determines_the_values():
     assert draws.min() >= 0.9 and draws.max() <= 1.1 and len(set(draws)) == 50
 
 
-# -- one run -> one row -----------------------------------------------------------------------------
+# -- one run -> one row ----------------------------------------------------------------------------
 def test_rows_ok_infeasible_diverged():
     from scenarios.inprocess import run_inprocess
 
@@ -148,7 +148,7 @@ def test_fmu_engine_without_fmus_is_an_fmu_error_row():
     assert row["status"] == "fmu-error" and "no FMUs" in row["message"]
 
 
-# -- the table --------------------------------------------------------------------------------------
+# -- the table -------------------------------------------------------------------------------------
 def test_table_survives_a_cut_line_and_sorts(tmp_path):
     path = tmp_path / "samples.csv"
     cols = columns_for(["plant.m3", "coupling"])
@@ -167,7 +167,7 @@ def test_table_survives_a_cut_line_and_sorts(tmp_path):
     assert float(rows[1]["plant.m3"]) == 0.1 + 1e-17     # repr round-trips exactly
 
 
-# -- the summary ------------------------------------------------------------------------------------
+# -- the summary -----------------------------------------------------------------------------------
 def test_failure_interval_is_the_wilson_interval():
     # Wilson score interval by hand: (p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)
     z = 1.959963984540054

@@ -248,7 +248,8 @@ def test_bad_verify_inputs_exit_2(plant_fmu, tmp_path, capsys):
 @pytest.mark.parametrize("definition, words", [
     (dict(step=0.01, stop_time=1.0), ("name",)),
     (dict(name="a b", step=0.01, stop_time=1.0), ("name",)),
-    (dict(name="c", step=0.01, stop_time=1.0, initial=dict(theta2=0.1)), ("theta2", "theta2_start")),
+    (dict(name="c", step=0.01, stop_time=1.0, initial=dict(theta2=0.1)),
+     ("theta2", "theta2_start")),
     (dict(name="c", step=0.03, stop_time=1.0), ("stop_time", "whole number")),
     (dict(name="c", step=0.01, stop_time=1.0, parameters=dict(m3=-1.0)), ("m3",)),
     (dict(name="c", step=0.01, stop_time=1.0, parameters=dict(mass=1.0)), ("mass",)),
@@ -316,7 +317,8 @@ def test_cross_check_export_has_the_layout_and_passes_fmpys_validator(cross_chec
             "WAcrobotPlant_ref.opt", "ReadMe.md", ".wacrobot-folder"])
         # The experiment the FMU's defaults define: 5 s, fmpy's runner step (1 ms doubled to
         # 1000 steps at most: 8 ms).
-        opt = dict(line.split(",") for line in (folder / "WAcrobotPlant_ref.opt").read_text().split())
+        opt = dict(line.split(",")
+                   for line in (folder / "WAcrobotPlant_ref.opt").read_text().split())
         assert float(opt["StopTime"]) == 5.0 and float(opt["StepSize"]) == 0.008
         ref = read_trace(folder / "WAcrobotPlant_ref.csv")
         assert list(ref) == ["time", *SIGNALS]
@@ -328,7 +330,8 @@ def test_cross_check_export_has_the_layout_and_passes_fmpys_validator(cross_chec
         np.testing.assert_array_equal(inputs["time"], np.repeat(ref["time"], 2)[1:-1])
         for name, law in (("tau1", DEFAULT_TAU1), ("tau2", DEFAULT_TAU2)):
             samples = [law(float(t)) for t in ref["time"][:-1]]
-            np.testing.assert_array_equal(inputs[name], np.repeat(samples, 2))   # k over [t_k, t_k+1]
+            # k over [t_k, t_k+1]
+            np.testing.assert_array_equal(inputs[name], np.repeat(samples, 2))
         assert np.ptp(inputs["tau2"]) > 0.19                  # 0.1 N.m amplitude: a real input
     # Same defaults, same experiment: one reference for all three.
     refs = {(f / "WAcrobotPlant_ref.csv").read_bytes() for f in folders}

@@ -16,8 +16,13 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from controller import TrackingController
-from plant import (MAX_SUBSTEP_LIMIT, WAcrobotModel, WAcrobotParameters,
-                   equilibrium_first_arm, linearize_equilibrium)
+from plant import (
+    MAX_SUBSTEP_LIMIT,
+    WAcrobotModel,
+    WAcrobotParameters,
+    equilibrium_first_arm,
+    linearize_equilibrium,
+)
 from scenarios.engine.fmu_log import FmuLog
 from scenarios.inprocess import run_inprocess
 from scenarios.results import compute_metrics

@@ -272,7 +272,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self.register_variable(var_type(name, description, causality=causality,
                                         variability=getattr(Fmi2Variability, variability)))
 
-    def to_xml(self, model_options=dict()):
+    def to_xml(self, model_options=dict()):  # noqa: B006 - pythonfmu's Fmi2Slave.to_xml signature
         root = super().to_xml(model_options)
         return complete_model_description(root, list(self.vars.values()),
                                           self.output_dependencies, self.initial_dependencies)
@@ -333,7 +333,8 @@ class WAcrobotSlaveBase(Fmi2Slave):
 
     def set_real(self, vrs, values):
         # Per-step fast path: finite values for inputs only, after initialisation, before
-        # terminate, no pending fault. Same effect as the guarded path below at a fraction of its cost.
+        # terminate, no pending fault. Same effect as the guarded path below at a fraction of its
+        # cost.
         if self._initialized and not self._input_faults and not self._terminated:
             names = self._input_setters.get(tuple(vrs))
             if names is None:

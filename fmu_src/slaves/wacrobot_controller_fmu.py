@@ -18,11 +18,15 @@ try:  # a host without numpy/scipy/control gets a clear message at instantiation
     # The gain design (at initialisation) needs python-control, which `controller` imports
     # only when a design runs: import it here so that a host without it is told at once.
     import control  # noqa: F401
-    from controller import (CONTROLLER_PARAMETER_NAMES, CONTROLLER_PARAMETERS,
-                            TrackingController, blas_limit_problem)
+
+    from controller import (
+        CONTROLLER_PARAMETER_NAMES,
+        CONTROLLER_PARAMETERS,
+        TrackingController,
+        blas_limit_problem,
+    )
     from controller.modes import DEFAULT_MODE, DYNAMIC, controller_mode_description, mode_valued
-    from plant import STATE_NAMES, STATE_UNITS
-    from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
+    from plant import PARAMETER_NAMES, PARAMETERS, STATE_NAMES, STATE_UNITS, InfeasibleEquilibrium
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -41,7 +45,8 @@ REFERENCE_INPUTS = (
     ("x_ref", "m", "Wheel-centre position reference"),
     ("v_ref", "m/s", "Wheel-centre velocity reference"),
     ("arm_ref", "rad", "Tracked arm angle reference (theta2 if tracked_arm = 1, absolute "
-                       "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling variable"),
+                       "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling "
+                       "variable"),
     ("arm_rate_ref", "rad/s", "Rate of the tracked arm angle reference"),
 )
 #: Inputs of the dynamic mode (mode = 2): the planned state and the feed-forward torques of
@@ -74,7 +79,8 @@ OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
 
 
 class NonFiniteCommand(WAcrobotError, ArithmeticError):
-    """The control law gave a NaN or infinite output (inputs so large that the product overflows)."""
+    """The control law gave a NaN or infinite output (inputs so large that the product
+    overflows)."""
 
 
 class WAcrobotController(WAcrobotSlaveBase):

@@ -9,9 +9,18 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy gets a clear message at instantiation (see fmu_src.runtime.provenance)
-    from plant import STATE_NAMES, STATE_UNITS
-    from plant import (DEFAULT_MAX_SUBSTEP, MAX_SUBSTEP_LIMIT, PARAMETERS, TooManySubsteps,
-                       WAcrobotModel, WAcrobotParameters, advance, check_max_substep)
+    from plant import (
+        DEFAULT_MAX_SUBSTEP,
+        MAX_SUBSTEP_LIMIT,
+        PARAMETERS,
+        STATE_NAMES,
+        STATE_UNITS,
+        TooManySubsteps,
+        WAcrobotModel,
+        WAcrobotParameters,
+        advance,
+        check_max_substep,
+    )
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
@@ -42,16 +51,19 @@ class WAcrobotPlant(WAcrobotSlaveBase):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.declare("tau1", "input", "N.m", "Wheel motor torque (held over the step)")
-        self.declare("tau2", "input", "N.m", "Elbow motor torque on the second arm (held over the step)")
+        self.declare("tau2", "input", "N.m",
+                     "Elbow motor torque on the second arm (held over the step)")
         for name, unit, desc in zip(STATE_NAMES, STATE_UNITS, _STATE_DESCRIPTIONS):
             self.declare(name, "output", unit, desc)
-        self.declare("theta3_abs", "output", "rad", "Second-arm angle from the vertical, theta2 + theta3")
+        self.declare("theta3_abs", "output", "rad",
+                     "Second-arm angle from the vertical, theta2 + theta3")
         self.declare("x", "output", "m", "Wheel-centre position, l1*theta1")
         self.declare("energy", "output", "J", "Total mechanical energy T + V (paper eq. 3 datum)")
         for p in PARAMETERS:
             self.declare(p.name, "parameter", p.unit, p.description, start=p.default)
         for name, unit, desc in zip(STATE_NAMES, STATE_UNITS, _STATE_DESCRIPTIONS):
-            self.declare(f"{name}_start", "parameter", unit, f"Initial value: {desc[0].lower()}{desc[1:]}")
+            self.declare(f"{name}_start", "parameter", unit,
+                         f"Initial value: {desc[0].lower()}{desc[1:]}")
         self.declare("max_substep", "parameter", "s",
                      f"Longest internal RK4 substep, 0 < max_substep <= {MAX_SUBSTEP_LIMIT:g} s",
                      start=DEFAULT_MAX_SUBSTEP)

@@ -27,8 +27,7 @@ from fmu_src.runtime.base import WAcrobotSlaveBase
 from fmu_src.runtime.provenance import record_import_error
 
 try:  # a host without numpy/scipy/control gets a clear message at instantiation
-    from controller.modes import (DEFAULT_MODE, mode_valued,
-                                  reference_mode_description)
+    from controller.modes import DEFAULT_MODE, mode_valued, reference_mode_description
     from controller.trajectory import LSPB
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
@@ -102,7 +101,7 @@ class WAcrobotReference(WAcrobotSlaveBase):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for prefix, unit, what, start, end in TRAJECTORIES:
+        for prefix, unit, what, _start, _end in TRAJECTORIES:
             position, velocity = OUTPUTS[prefix]
             self.declare(position, "output", unit, f"Reference {what}")
             self.declare(velocity, "output", _RATE_UNITS[unit], f"Rate of the reference {what}")
@@ -143,8 +142,8 @@ class WAcrobotReference(WAcrobotSlaveBase):
         elif self._plan is None:   # the table is a resource of this FMU: read it once
             path = os.path.join(self.resources or "", PLAN_FILE)
             if not os.path.isfile(path):
-                raise ValueError(f"mode = {mode.value} needs the plan table {PLAN_FILE} in the FMU's "
-                                 f"resources folder ({path}); wacrobot export-ssp writes it")
+                raise ValueError(f"mode = {mode.value} needs the plan table {PLAN_FILE} in the "
+                                 f"FMU's resources folder ({path}); wacrobot export-ssp writes it")
             self._plan = read_plan_table(path)
             self._cursor = 0
 

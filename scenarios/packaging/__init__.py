@@ -4,6 +4,7 @@ Nothing here goes inside an FMU; what an FMU contains lives in ``fmu_src``.
 """
 
 from pathlib import Path
+
 from plant.errors import WAcrobotError
 
 __all__ = ["PackagingError", "stale_fmus", "check_rebuildable"]

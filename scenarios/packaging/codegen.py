@@ -325,8 +325,8 @@ def variables_header(model_identifier: str) -> str:
     rows = []
     for vr, var in sorted(slave.vars.items()):
         lines.append(f"#define VR_{var.name} {vr}")
-        kind = type(var).__mro__[1].__name__ if type(var).__name__.startswith(("Unit", "Described")) \
-            else type(var).__name__
+        described = type(var).__name__.startswith(("Unit", "Described"))
+        kind = type(var).__mro__[1].__name__ if described else type(var).__name__
         ctype = {"Real": "WAC_REAL", "Integer": "WAC_INTEGER", "Boolean": "WAC_BOOLEAN"}[kind]
         start = var.getter()
         start = float(start) if kind == "Real" else int(start)
@@ -525,8 +525,9 @@ def stale_files(out_dir=OUT_DIR) -> list:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m scenarios.packaging.codegen",
-                                     description="Generate the native FMUs' C equations from plant/.")
+    parser = argparse.ArgumentParser(
+        prog="python -m scenarios.packaging.codegen",
+        description="Generate the native FMUs' C equations from plant/.")
     parser.add_argument("--out", default=str(OUT_DIR), help="output folder (default: %(default)s)")
     parser.add_argument("--check", action="store_true",
                         help="only compare with the files in --out; exit 1 if they differ")

@@ -21,16 +21,24 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 import uuid
-import threading
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..run_output import inside
-from .output import (SAMPLES_FILE, STATE_FILE, SweepStateError, check_folder, open_sweep_folder,
-                     sweep_output, sweep_state, write_state)
+from .output import (
+    SAMPLES_FILE,
+    STATE_FILE,
+    SweepStateError,
+    check_folder,
+    open_sweep_folder,
+    sweep_output,
+    sweep_state,
+    write_state,
+)
 from .spec import ENGINES, METRICS, Sweep
 from .table import SampleTable, columns_for, sort_table
 from .worker import FmuBytesPlugin, run_sample

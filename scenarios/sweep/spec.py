@@ -50,7 +50,7 @@ import numpy as np
 
 from plant.errors import InputFileError
 
-from ..spec import ScenarioError, Scenario, read_scenario_table, scenario_from_dict, scenario_path
+from ..spec import Scenario, ScenarioError, read_scenario_table, scenario_from_dict, scenario_path
 
 __all__ = ["SweepError", "Axis", "Sweep", "load_sweep", "sweep_from_dict", "METRICS",
            "DISTRIBUTIONS", "ENGINES"]
@@ -175,7 +175,7 @@ class Sweep:
         return {"scenario_data": self.scenario_data, "scenario_name": self.scenario_name,
                 "fall_angle": self.fall_angle}
 
-    def with_draws(self, draws: int) -> "Sweep":
+    def with_draws(self, draws: int) -> Sweep:
         """The same sweep with another number of draws: the first draws are the same runs
         (same sample ids, same values), so a table can be extended with ``--resume``."""
         if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
@@ -244,8 +244,8 @@ def apply_values(data: dict, values: dict) -> dict:
 
 def base_value(scenario: Scenario, dotted: str):
     """The value a scenario uses for a dotted key (its file's value or the default), or None."""
-    from plant import DEFAULT_MAX_SUBSTEP, STATE_NAMES
     from controller.parameters import CONTROLLER_PARAMETER_DEFAULTS
+    from plant import DEFAULT_MAX_SUBSTEP, STATE_NAMES
 
     if dotted in _NO_BASE:
         return None
@@ -351,7 +351,7 @@ def sweep_from_dict(data: dict, source="<dict>", base_dir=None) -> Sweep:
     return sweep
 
 
-def _check_size(sweep) -> "Sweep":
+def _check_size(sweep) -> Sweep:
     """``sweep`` if it has at most :data:`MAX_RUNS` runs, else :class:`SweepError`."""
     if sweep.size > MAX_RUNS:
         key = "samples" if sweep.draws > 1 else "vary"

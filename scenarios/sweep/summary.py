@@ -163,7 +163,8 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
             lines.append("| " + " | ".join(_fmt(v) for v in values)
                          + f" | {len(cell)} | {len(cell) - len(ok)} | {fails} | "
                          f"{_rate(fails, len(cell)) if cell else '-'} | "
-                         f"{_fmt(_pct(ok, 'max_x_error', 50))} | {_fmt(_pct(ok, 'max_x_error', 95))} "
+                         f"{_fmt(_pct(ok, 'max_x_error', 50))} | "
+                         f"{_fmt(_pct(ok, 'max_x_error', 95))} "
                          f"| {_fmt(_pct(ok, 'max_theta2_error', 95))} | "
                          f"{_fmt(_pct(ok, 'peak_tau2', 100))} |")
         lines.append("")
@@ -338,7 +339,8 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
         fig, ax = plt.subplots(figsize=(1.4 * len(b.values) + 2.5, 0.8 * len(a.values) + 1.6))
         image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
         for i, k in itertools.product(range(len(a.values)), range(len(b.values))):
-            text = "-" if np.isnan(share[i, k]) else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})"
+            text = ("-" if np.isnan(share[i, k])
+                    else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})")
             ax.text(k, i, text, ha="center", va="center", fontsize=8)
         ax.set_xticks(range(len(b.values)), [_fmt(v) for v in b.values])
         ax.set_yticks(range(len(a.values)), [_fmt(v) for v in a.values])

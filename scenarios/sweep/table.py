@@ -18,9 +18,10 @@ import io
 import math
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from ..run_output import StagedFiles
 from .spec import METRICS
-from plant.errors import WAcrobotError
 
 __all__ = ["columns_for", "SampleTable", "read_rows", "sort_table", "format_value", "TableError"]
 

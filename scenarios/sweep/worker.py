@@ -154,9 +154,10 @@ def _run_sample(task: dict) -> dict:
 
 
 def _run_fmu(scenario):
+    import warnings
+
     from ..engine.master import NonFiniteOutputError
     from ..runner import run_scenario_fmu
-    import warnings
 
     if not _FMU_PATHS:
         raise RuntimeError("no FMUs on this worker (FmuBytesPlugin not registered)")

@@ -29,7 +29,6 @@ made and are carried along.
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -115,7 +114,7 @@ class TorqueLaw:
                     phase=self.phase)
 
     @classmethod
-    def from_dict(cls, d, what) -> "TorqueLaw":
+    def from_dict(cls, d, what) -> TorqueLaw:
         if not isinstance(d, dict):
             raise CaseError(f"{what} must be an object with offset/amplitude/frequency/phase")
         unknown = set(d) - {"offset", "amplitude", "frequency", "phase"}
@@ -196,7 +195,7 @@ class Case:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, require_window=True) -> "Case":
+    def from_dict(cls, d: dict, require_window=True) -> Case:
         """Validate and build a case; ``require_window=False`` for a definition to integrate.
 
         Without ``window_end`` (allowed only then) the window is the whole run; without
@@ -211,7 +210,8 @@ class Case:
             raise CaseError("a case definition must be a JSON object")
         unknown = set(d) - _KNOWN_KEYS
         if unknown:
-            raise CaseError(f"unknown keys {sorted(unknown)} (known: {', '.join(sorted(_KNOWN_KEYS))})")
+            raise CaseError(f"unknown keys {sorted(unknown)} "
+                            f"(known: {', '.join(sorted(_KNOWN_KEYS))})")
         for key in ("name", "step", "stop_time") + (("window_end", "tolerances")
                                                      if require_window else ()):
             if key not in d:

@@ -171,6 +171,8 @@ def _readme(model, fmi_type, case, md, tool, version) -> str:
                "and after the jump)")
     params = ", ".join(f"{k} = {v!r}" for k, v in case.parameters.items())
     initial = ", ".join(f"{k} = {v!r}" for k, v in case.initial.items())
+    tau1, tau2 = (f"{s.offset:g} + {s.amplitude:g} sin(2 pi {s.frequency:g} t + {s.phase:g}) N.m"
+                  for s in (case.tau1, case.tau2))
     return f"""# {model} ({fmi_type.upper()}, FMI {md.fmiVersion})
 
 {md.description or md.modelName}
@@ -186,8 +188,8 @@ value is changed: the FMU's defaults apply ({initial}; {params}).
 
 Inputs (`{model}_in.csv`, {applied}):
 
-- `tau1` = {case.tau1.offset:g} + {case.tau1.amplitude:g} sin(2 pi {case.tau1.frequency:g} t + {case.tau1.phase:g}) N.m
-- `tau2` = {case.tau2.offset:g} + {case.tau2.amplitude:g} sin(2 pi {case.tau2.frequency:g} t + {case.tau2.phase:g}) N.m
+- `tau1` = {tau1}
+- `tau2` = {tau2}
 
 ## Reference
 

@@ -29,7 +29,7 @@ import sympy as sp
 PARAMETER_SYMBOLS = ("m1", "m2", "m3", "l1", "l2", "l3", "lc2", "lc3", "I1", "I2", "I3", "g")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def derive():
     """Symbolic M, H, G, S, T, V of the mechanism.
 
@@ -77,7 +77,7 @@ def derive():
     return dict(q=q, dq=dq, params=params, r=r, M=M, H=H, G=G, S=S, T=T, V=V)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def numeric_functions():
     """Lambdified (plain ``math``) M, H, G, S and energy.
 

@@ -30,10 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import (INPUTS, _read_json, PHYSICAL_PARAMETERS, SIGNALS, Case, CaseError,
-                    load_case, time_grid)
-from .traces import write_trace
 from plant.errors import WAcrobotError
+
+from .cases import (
+    INPUTS,
+    PHYSICAL_PARAMETERS,
+    SIGNALS,
+    Case,
+    CaseError,
+    _read_json,
+    load_case,
+    time_grid,
+)
+from .traces import write_trace
 
 __all__ = ["TABLE2", "TOLERANCES", "RTOL", "ATOL", "ReferenceUnavailable", "lagrangian_model",
            "reference_trace", "rk4_trace", "choose_window", "rk4_margin", "make_reference",
@@ -129,7 +138,7 @@ def reference_trace(model, case) -> dict:
     states = [x.copy()]
     for k in range(len(times) - 1):
         tau = case.torques(float(times[k]))
-        sol = solve_ivp(lambda t, y: model.rhs(y, tau), (times[k], times[k + 1]), x,
+        sol = solve_ivp(lambda t, y, tau=tau: model.rhs(y, tau), (times[k], times[k + 1]), x,
                         method="DOP853", rtol=RTOL, atol=ATOL)
         if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
             raise RuntimeError(f"{case.name}: DOP853 failed at t = {times[k]}: {sol.message}")

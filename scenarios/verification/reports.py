@@ -79,7 +79,7 @@ def junit_xml(verification: Verification) -> ET.ElementTree:
     suite = ET.SubElement(root, "testsuite", name=f"verify-plant.{model}",
                           tests=str(len(results)), failures=str(n_fail), errors=str(n_err),
                           skipped="0", time=f"{total:.3f}",
-                          timestamp=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+                          timestamp=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"))
     props = ET.SubElement(suite, "properties")
     ET.SubElement(props, "property", name="fmu", value=str(verification.fmu))
     ET.SubElement(props, "property", name="reference_dir", value=str(verification.reference_dir))
@@ -94,7 +94,8 @@ def junit_xml(verification: Verification) -> ET.ElementTree:
                                type="ToleranceExceeded")
             el.text = "\n".join(_row_message(row) for row in r.failed_rows)
         out = ET.SubElement(case, "system-out")
-        out.text = (r.case.description + "\n" + format_table(r.rows)) if r.rows else r.case.description
+        out.text = ((r.case.description + "\n" + format_table(r.rows)) if r.rows
+                    else r.case.description)
     ET.indent(root)
     return ET.ElementTree(root)
 
