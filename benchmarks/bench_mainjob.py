@@ -189,7 +189,8 @@ def update(parallel, serial, animation_s, build_s, suite_s, where, out):
         f"`wacrobot build` took {build_s:.0f} s and `wacrobot run --all` (its default drawing "
         f"workers) {parallel['command']:.0f} s ({parallel['simulations']:.1f} s of it the five "
         f"simulations) on {where} (the pip "
-        "install not counted). The second installs the test extras and runs the test suite "
+        "install not counted). The second installs the test extras, checks the house rules "
+        "(ruff, mypy) and runs the test suite "
         f"({suite}`.ci/run` runs exactly this command).")
     text = _replace_block(text, "quickstart", textwrap.fill(quick, width=96))
     sims = parallel["per_scenario"]
