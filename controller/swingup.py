@@ -172,8 +172,8 @@ def _casadi_functions(params: WAcrobotParameters, step: float, h_sub: float):
         x = ca.SX.sym("x", 6)
         u = ca.SX.sym("u", 2)
 
-        def derivatives(*args):
-            return model.derivatives(*args, m=backend)
+        def derivatives(t1, t2, t3, w1, w2, w3, tau1, tau2):
+            return model.derivatives(t1, t2, t3, w1, w2, w3, tau1, tau2, m=backend)
 
         def rk4(h):
             nxt = plant.integrate.rk4_step(derivatives, tuple(x[i] for i in range(6)), u[0],
