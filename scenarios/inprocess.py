@@ -63,6 +63,39 @@ def controller_for(scenario: Scenario):
     return TrackingController.from_parameters(scenario.controller_start_values())
 
 
+def _control_law(s, plan, references):
+    """``(columns, extra, law)``: the result columns, the extra (plan) values of each row and
+    ``law(state, k)``, the controller's outputs at step k (quasi-static on the references, or
+    the dynamic mode on the plan table the FMU run sets as inputs)."""
+    from .dynamic import PLAN_COLUMNS, plan_table
+
+    ctrl = controller_for(s)
+    xr, vr, ar, wr = references
+    if plan is None:
+        compute = ctrl.compute
+
+        def law(y, k):
+            return compute(y, xr[k], vr[k], ar[k], wr[k])
+
+        return COLUMNS, [()] * (s.n_steps + 1), law
+    extra = [tuple(row) for row in plan_table(s, plan).tolist()]
+    compute_dynamic = ctrl.compute_dynamic
+
+    def dynamic_law(y, k):
+        p = extra[k]
+        return compute_dynamic(y, p[:6], p[6], p[7], ar[k])
+
+    return COLUMNS + PLAN_COLUMNS, extra, dynamic_law
+
+
+def _diverged(y, limit, t):
+    """The message if an arm angle from the vertical of state ``y`` left [-limit, limit] rad."""
+    if limit is not None and max(abs(y[1]), abs(y[1] + y[2])) > limit:
+        return (f"diverged: an arm (theta2 or theta3_abs) left +-{limit} rad "
+                f"at t = {t:.6g} s")
+    return None
+
+
 def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
                   divergence_limit=None) -> InProcessResult:
     """Simulate the closed loop of ``scenario`` without FMUs.
@@ -82,7 +115,7 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         ``error`` is a message when the state became non-finite or diverged; ``data`` keeps
         the rows up to that point.
     """
-    from .dynamic import PLAN_COLUMNS, plan_table, prepare
+    from .dynamic import prepare
 
     s, plan = prepare(scenario.with_overrides(step=step, coupling=coupling, stop_time=stop_time))
     h, t0, n = s.step, s.start_time, s.n_steps
@@ -91,26 +124,11 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
     energy = model.energy
     l1 = model.params.l1
     max_substep = s.plant_parameters.get("max_substep", DEFAULT_MAX_SUBSTEP)
-    ctrl = controller_for(s)
-    compute = ctrl.compute
     refs = s.references(s.times())
     xr, vr, ar, wr = (np.asarray(refs[k], float).tolist()
                       for k in ("x_ref", "v_ref", "arm_ref", "arm_rate_ref"))
     jacobi = s.coupling == "jacobi"
-    if plan is None:
-        columns, extra = COLUMNS, [()] * (n + 1)
-
-        def law(y, k):
-            return compute(y, xr[k], vr[k], ar[k], wr[k])
-    else:   # the dynamic mode, on the plan table the FMU run sets as inputs
-        columns = COLUMNS + PLAN_COLUMNS
-        extra = [tuple(row) for row in plan_table(s, plan).tolist()]
-        compute_dynamic = ctrl.compute_dynamic
-
-        def law(y, k):
-            p = extra[k]
-            return compute_dynamic(y, p[:6], p[6], p[7], ar[k])
-
+    columns, extra, law = _control_law(s, plan, (xr, vr, ar, wr))
     rows = np.full((n + 1, len(columns)), np.nan)
     y = tuple(float(v) for v in s.initial_state)
     error = None
@@ -134,10 +152,8 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
             error = f"state became non-finite at t = {t + h:.6g} s"
             k += 1
             break
-        if divergence_limit is not None and max(abs(y_next[1]), abs(y_next[1] + y_next[2])) \
-                > divergence_limit:
-            error = (f"diverged: an arm (theta2 or theta3_abs) left +-{divergence_limit} rad "
-                     f"at t = {t + h:.6g} s")
+        error = _diverged(y_next, divergence_limit, t + h)
+        if error is not None:
             k += 1
             break
         y = y_next

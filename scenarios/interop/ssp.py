@@ -139,7 +139,7 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
     if sources is None:
         sources = {name: f"resources/{Path(path).name}" for name, path in fmu_paths.items()}
     starts = component_start_values(scenario)
-    used_connectors = {}
+    used_connectors: dict = {}
     for a, ac, b, bc in connections():
         used_connectors.setdefault(a, set()).add(ac)
         used_connectors.setdefault(b, set()).add(bc)
@@ -151,57 +151,69 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
                          "description": scenario.description or scenario.name})
     elements = SubElement(system, _q("ssd", "Elements"))
     for name in INSTANCES:
-        md = descriptions[name]
-        variables = {v.name: v for v in md.modelVariables}
         component = SubElement(elements, _q("ssd", "Component"), {
             "name": name, "type": "application/x-fmu-sharedlibrary", "source": sources[name]})
-        connectors = SubElement(component, _q("ssd", "Connectors"))
-        for v in md.modelVariables:
-            if v.causality not in ("input", "output"):
-                continue
-            if v.name not in used_connectors.get(name, ()):
-                continue
-            connector = SubElement(connectors, _q("ssd", "Connector"),
-                                   {"name": v.name, "kind": v.causality})
-            kind = _SSP_TYPE.get(v.type, v.type)
-            attrib = {"unit": v.unit} if kind == "Real" and v.unit else {}
-            SubElement(connector, _q("ssc", kind), attrib)
-        values = starts[name]
-        if values:
-            unknown = sorted(set(values) - set(variables))
-            if unknown:
-                raise ValueError(f"scenario {scenario.name}: {INSTANCES[name]} has no "
-                                 f"variable(s) {unknown}")
-            bindings = SubElement(component, _q("ssd", "ParameterBindings"))
-            binding = SubElement(bindings, _q("ssd", "ParameterBinding"))
-            holder = SubElement(binding, _q("ssd", "ParameterValues"))
-            pset = SubElement(holder, _q("ssv", "ParameterSet"),
-                              {"version": "1.0", "name": f"{scenario.name}-{name}"})
-            params = SubElement(pset, _q("ssv", "Parameters"))
-            for var_name, value in values.items():
-                v = variables[var_name]
-                p = SubElement(params, _q("ssv", "Parameter"), {"name": var_name})
-                kind = _SSP_TYPE.get(v.type, v.type)
-                if kind == "Real":
-                    if not math.isfinite(float(value)):
-                        raise ValueError(f"{name}.{var_name} = {value} is not finite")
-                    attrib = {"value": _number(value)}
-                    if v.unit:
-                        attrib["unit"] = v.unit
-                    SubElement(p, _q("ssv", "Real"), attrib)
-                elif kind == "Integer":
-                    if int(value) != value:
-                        raise ValueError(f"{name}.{var_name} = {value} must be an integer")
-                    SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
-                elif kind == "Boolean":
-                    SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
-                else:
-                    SubElement(p, _q("ssv", "String"), {"value": str(value)})
+        _add_connectors(component, descriptions[name], used_connectors.get(name, ()))
+        if starts[name]:
+            _add_parameter_bindings(component, scenario, name, descriptions[name], starts[name])
     conns = SubElement(system, _q("ssd", "Connections"))
     for a, ac, b, bc in connections():
         SubElement(conns, _q("ssd", "Connection"), {
             "startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
+    _add_units(root, descriptions)
+    _add_default_experiment(root, scenario)
+    return root
 
+
+def _add_connectors(component, md, used):
+    """The component's inputs and outputs that a connection uses, with type and unit."""
+    connectors = SubElement(component, _q("ssd", "Connectors"))
+    for v in md.modelVariables:
+        if v.causality not in ("input", "output") or v.name not in used:
+            continue
+        connector = SubElement(connectors, _q("ssd", "Connector"),
+                               {"name": v.name, "kind": v.causality})
+        kind = _SSP_TYPE.get(v.type, v.type)
+        attrib = {"unit": v.unit} if kind == "Real" and v.unit else {}
+        SubElement(connector, _q("ssc", kind), attrib)
+
+
+def _add_parameter_bindings(component, scenario, name, md, values):
+    """The component's start values as one SSV parameter set (typed, units on Reals)."""
+    variables = {v.name: v for v in md.modelVariables}
+    unknown = sorted(set(values) - set(variables))
+    if unknown:
+        raise ValueError(f"scenario {scenario.name}: {INSTANCES[name]} has no "
+                         f"variable(s) {unknown}")
+    bindings = SubElement(component, _q("ssd", "ParameterBindings"))
+    binding = SubElement(bindings, _q("ssd", "ParameterBinding"))
+    holder = SubElement(binding, _q("ssd", "ParameterValues"))
+    pset = SubElement(holder, _q("ssv", "ParameterSet"),
+                      {"version": "1.0", "name": f"{scenario.name}-{name}"})
+    params = SubElement(pset, _q("ssv", "Parameters"))
+    for var_name, value in values.items():
+        v = variables[var_name]
+        p = SubElement(params, _q("ssv", "Parameter"), {"name": var_name})
+        kind = _SSP_TYPE.get(v.type, v.type)
+        if kind == "Real":
+            if not math.isfinite(float(value)):
+                raise ValueError(f"{name}.{var_name} = {value} is not finite")
+            attrib = {"value": _number(value)}
+            if v.unit:
+                attrib["unit"] = v.unit
+            SubElement(p, _q("ssv", "Real"), attrib)
+        elif kind == "Integer":
+            if int(value) != value:
+                raise ValueError(f"{name}.{var_name} = {value} must be an integer")
+            SubElement(p, _q("ssv", "Integer"), {"value": str(int(value))})
+        elif kind == "Boolean":
+            SubElement(p, _q("ssv", "Boolean"), {"value": "true" if value else "false"})
+        else:
+            SubElement(p, _q("ssv", "String"), {"value": str(value)})
+
+
+def _add_units(root, descriptions):
+    """Every unit the FMUs use, with its SI base-unit exponents, factor and offset."""
     units = SubElement(root, _q("ssd", "Units"))
     for unit in sorted(_units_used(descriptions).values(), key=lambda u: u.name):
         u = SubElement(units, _q("ssc", "Unit"), {"name": unit.name})
@@ -218,6 +230,9 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
                 attrib["offset"] = _number(base.offset)
         SubElement(u, _q("ssc", "BaseUnit"), attrib)
 
+
+def _add_default_experiment(root, scenario):
+    """Start and stop time, and the step as libcosim's fixed-step algorithm annotation."""
     experiment = SubElement(root, _q("ssd", "DefaultExperiment"), {
         "startTime": _number(scenario.start_time), "stopTime": _number(scenario.stop_time)})
     annotations = SubElement(experiment, _q("ssd", "Annotations"))
@@ -225,7 +240,6 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
                             {"type": "com.opensimulationplatform"})
     algorithm = SubElement(annotation, _q("osp", "Algorithm"))
     SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": _number(scenario.step)})
-    return root
 
 
 def ssd_text(root: Element) -> bytes:
