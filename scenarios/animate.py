@@ -155,44 +155,19 @@ def write_animation(scenario, columns, data, path, fps=10, speed=1.0, progress=N
     -------
     pathlib.Path
     """
-    from matplotlib.patches import Circle
     from PIL import Image, ImageDraw
 
     c, params, g = _geometry_of(scenario, columns, data)
     xlim, ylim = _axes_limits(params, g)
     # 10-11 pt at 100 dpi: 14-15 px glyphs, readable at the GIF's own size.
     fig, ax = _new_figure(xlim, ylim, height=3.6, dpi=100)
-    t = c["time"]
-    frames = _frame_indices(t, fps, speed)
-    ax.plot(c["x_ref"], np.zeros_like(t), color="0.5", linewidth=4, alpha=0.3,
-            label="x_ref path")
-    marker, = ax.plot([], [], "v", color="k", markersize=8, label="x_ref", animated=True)
-    wheel = ax.add_patch(Circle((0.0, params.l1), params.l1, fill=False, color="tab:blue",
-                                linewidth=1.5, animated=True))
-    spoke, = ax.plot([], [], color="tab:blue", linewidth=1, animated=True)
-    arm1, = ax.plot([], [], color="tab:orange", linewidth=3, solid_capstyle="round",
-                    label="first arm", animated=True)
-    arm2, = ax.plot([], [], color="tab:green", linewidth=3, solid_capstyle="round",
-                    label="second arm", animated=True)
-    elbow, = ax.plot([], [], "o", color="k", markersize=4, animated=True)
-    ax.legend(loc="upper right", fontsize=9)
-    # The layout is computed once, with the longest status text in the title's place, then
-    # frozen; the status text itself is drawn per frame by Pillow in the same font (FreeType
-    # both), because matplotlib's text layout would cost more than the rest of a frame.
-    font_pt = 10
-    title = ax.set_title(_status_text(scenario, c, int(frames[-1])), fontsize=font_pt,
-                         family="monospace", loc="left")
+    frames = _frame_indices(c["time"], fps, speed)
+    moving = _robot_artists(ax, c, params)
+    marker, wheel, spoke, arm1, arm2, elbow = moving
+    text_origin, font, line_gap = _frozen_status_layout(fig, ax, _status_text(
+        scenario, c, int(frames[-1])))
     canvas = fig.canvas
-    canvas.draw()
-    fig.set_layout_engine("none")
-    box = title.get_window_extent()
-    text_origin = (box.x0, fig.bbox.height - box.y1)
-    font = _pil_font(title.get_fontproperties(), font_pt * fig.dpi / 72.0)
-    line_gap = round(0.2 * font_pt * fig.dpi / 72.0)      # matplotlib's linespacing 1.2
-    title.set_visible(False)
-    canvas.draw()                       # the background without the animated artists
     background = canvas.copy_from_bbox(fig.bbox)
-    moving = (marker, wheel, spoke, arm1, arm2, elbow)
     size = (int(fig.bbox.width), int(fig.bbox.height))
 
     def render(i):
@@ -213,6 +188,55 @@ def write_animation(scenario, columns, data, path, fps=10, speed=1.0, progress=N
                                              fill=(0, 0, 0), font=font, spacing=line_gap)
         return image
 
+    return _save_gif(Path(path), frames, render, fps, progress)
+
+
+def _robot_artists(ax, c, params):
+    """The reference path (static) and the animated artists: x_ref marker, wheel, spoke, both
+    arms and the elbow; with the legend."""
+    from matplotlib.patches import Circle
+
+    ax.plot(c["x_ref"], np.zeros_like(c["time"]), color="0.5", linewidth=4, alpha=0.3,
+            label="x_ref path")
+    marker, = ax.plot([], [], "v", color="k", markersize=8, label="x_ref", animated=True)
+    wheel = ax.add_patch(Circle((0.0, params.l1), params.l1, fill=False, color="tab:blue",
+                                linewidth=1.5, animated=True))
+    spoke, = ax.plot([], [], color="tab:blue", linewidth=1, animated=True)
+    arm1, = ax.plot([], [], color="tab:orange", linewidth=3, solid_capstyle="round",
+                    label="first arm", animated=True)
+    arm2, = ax.plot([], [], color="tab:green", linewidth=3, solid_capstyle="round",
+                    label="second arm", animated=True)
+    elbow, = ax.plot([], [], "o", color="k", markersize=4, animated=True)
+    ax.legend(loc="upper right", fontsize=9)
+    return marker, wheel, spoke, arm1, arm2, elbow
+
+
+def _frozen_status_layout(fig, ax, longest_status):
+    """Lay the figure out once with the longest status text in the title's place, then freeze
+    it and draw the background without the animated artists (and without the title).
+
+    The status text itself is drawn per frame by Pillow in the same font (FreeType both),
+    because matplotlib's text layout would cost more than the rest of a frame. Returns where
+    and in which font: ``(text origin in pixels, Pillow font, line gap)``.
+    """
+    font_pt = 10
+    title = ax.set_title(longest_status, fontsize=font_pt, family="monospace", loc="left")
+    canvas = fig.canvas
+    canvas.draw()
+    fig.set_layout_engine("none")
+    box = title.get_window_extent()
+    text_origin = (box.x0, fig.bbox.height - box.y1)
+    font = _pil_font(title.get_fontproperties(), font_pt * fig.dpi / 72.0)
+    line_gap = round(0.2 * font_pt * fig.dpi / 72.0)      # matplotlib's linespacing 1.2
+    title.set_visible(False)
+    canvas.draw()                       # the background without the animated artists
+    return text_origin, font, line_gap
+
+
+def _save_gif(path, frames, render, fps, progress):
+    """Render every frame, quantise it to one palette and write the GIF."""
+    from PIL import Image
+
     first = render(int(frames[0]))
     # One adaptive palette from the background plus a pose serves every frame: the colours
     # never change, only positions. No dithering: flat colours stay flat.
@@ -224,7 +248,6 @@ def write_animation(scenario, columns, data, path, fps=10, speed=1.0, progress=N
         images.append(render(int(i)).quantize(palette=palette, dither=Image.Dither.NONE))
         if progress is not None:
             progress(n, len(frames))
-    path = Path(path)
     images[0].save(path, save_all=True, append_images=images[1:],
                    duration=round(1000 / fps), loop=0, optimize=False)
     return path
