@@ -91,6 +91,11 @@ OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
 _SWINGUP_ROW = tuple(r[0] for r in PLAN_INPUTS) + tuple(r[0] for r in GAIN_INPUTS)
 
 
+#: Designed controllers by parameter key (see _build_controller), oldest first.
+_DESIGNS: dict = {}
+_MAX_DESIGNS = 4
+
+
 class NonFiniteCommand(WAcrobotError, ArithmeticError):
     """The control law gave a NaN or infinite output (inputs so large that the product overflows)."""
 
@@ -160,8 +165,18 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     def _build_controller(self):
         # The parameter rules (default range, no-limit value) live in from_parameters alone.
-        self._controller = TrackingController.from_parameters(self)
-        self._controller_key = self._parameter_key()
+        # A design is kept per process by its parameters (a TrackingController holds no run
+        # state): a sweep's runs, each a reset or new instance, redesign only when the design
+        # inputs change (25 Riccati solves, 50-90 ms).
+        key = self._parameter_key()
+        controller = _DESIGNS.get(key)
+        if controller is None:
+            controller = TrackingController.from_parameters(self)
+            while len(_DESIGNS) >= _MAX_DESIGNS:
+                _DESIGNS.pop(next(iter(_DESIGNS)))
+            _DESIGNS[key] = controller
+        self._controller = controller
+        self._controller_key = key
         problem = blas_limit_problem()
         if problem and not self._blas_problem_logged:
             # The host's Python may lack threadpoolctl (requirements.txt lists it): the design
