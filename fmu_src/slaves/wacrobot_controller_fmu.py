@@ -52,7 +52,8 @@ REFERENCE_INPUTS = (
     ("x_ref", "m", "Wheel-centre position reference"),
     ("v_ref", "m/s", "Wheel-centre velocity reference"),
     ("arm_ref", "rad", "Tracked arm angle reference (theta2 if tracked_arm = 1, absolute "
-                       "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling variable"),
+                       "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling "
+                       "variable"),
     ("arm_rate_ref", "rad/s", "Rate of the tracked arm angle reference"),
 )
 #: Inputs of the dynamic mode (mode = 2): the planned state and the feed-forward torques of
@@ -97,7 +98,8 @@ _MAX_DESIGNS = 4
 
 
 class NonFiniteCommand(WAcrobotError, ArithmeticError):
-    """The control law gave a NaN or infinite output (inputs so large that the product overflows)."""
+    """The control law gave a NaN or infinite output (inputs so large that the product
+    overflows)."""
 
 
 class WAcrobotController(WAcrobotSlaveBase):

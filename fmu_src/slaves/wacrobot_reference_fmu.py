@@ -109,7 +109,7 @@ class WAcrobotReference(WAcrobotSlaveBase):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        for prefix, unit, what, start, end in TRAJECTORIES:
+        for prefix, unit, what, _start, _end in TRAJECTORIES:
             position, velocity = OUTPUTS[prefix]
             self.declare(position, "output", unit, f"Reference {what}")
             self.declare(velocity, "output", _RATE_UNITS[unit], f"Rate of the reference {what}")
@@ -154,8 +154,8 @@ class WAcrobotReference(WAcrobotSlaveBase):
                 GAIN_NAMES if mode is SWING_UP else ()):   # a resource of this FMU: read once
             path = os.path.join(self.resources or "", PLAN_FILE)
             if not os.path.isfile(path):
-                raise ValueError(f"mode = {mode.value} needs the plan table {PLAN_FILE} in the FMU's "
-                                 f"resources folder ({path}); wacrobot export-ssp writes it")
+                raise ValueError(f"mode = {mode.value} needs the plan table {PLAN_FILE} in the "
+                                 f"FMU's resources folder ({path}); wacrobot export-ssp writes it")
             self._plan_names = PLAN_NAMES + (GAIN_NAMES if mode is SWING_UP else ())
             self._plan = read_plan_table(path, self._plan_names)
             self._cursor = 0
