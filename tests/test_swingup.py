@@ -225,3 +225,25 @@ def test_swing_up_sweep_has_catch_settle_and_success_columns(tmp_path):
         assert row["status"] == "ok" and row["swing_up_success"] == 1.0, row
         assert 0 < row["catch_time"] <= row["settle_time"] <= 17.0
         assert abs(row["initial.theta2"] - math.pi) <= 0.3
+
+
+def test_swing_up_ssp_plays_the_gains_in_libcosim_like_the_master(native_fmu_dir, tmp_path):
+    """The native reference FMU plays the swing-up table (plan and gains) from the SSP archive:
+    libcosim, which has only the archive, equals the fmpy master through the catch."""
+    import zipfile
+
+    from scenarios.interop.cosim_check import cosim_check
+    from scenarios.interop.ssp import export_ssp
+
+    s = load_scenario("swing-up").with_overrides(stop_time=2.5)
+    ssp = export_ssp(s, tmp_path / "swing.ssp", native_fmu_dir)
+    with zipfile.ZipFile(ssp) as archive:
+        ssd = archive.read("SystemStructure.ssd").decode()
+        with zipfile.ZipFile(archive.open("resources/WAcrobotReference.fmu")) as reference:
+            header = reference.read("resources/plan.csv").decode().splitlines()[0]
+    assert header.endswith(",tau2_ff,K1_theta1,K1_theta2,K1_theta3,K1_omega1,K1_omega2,"
+                           "K1_omega3,K2_theta1,K2_theta2,K2_theta3,K2_omega1,K2_omega2,K2_omega3")
+    assert 'endConnector="K2_omega3"' in ssd
+    report = cosim_check(s, ssp=ssp)
+    assert report.ok, report.table()
+    assert report.differences["tau2"] <= 1e-9 and report.differences["theta2"] <= 1e-9
