@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
+
 from .csvtext import decimal_times, format_rows
 
 __all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
@@ -53,8 +55,9 @@ UNITS = {"time": "s", "x": "m", "theta1": "rad", "theta2": "rad", "theta3": "rad
          "theta2_ref": "rad", "theta3_abs_ref": "rad", "tau1": "N.m", "tau2": "N.m",
          "tau2_eq": "N.m", "theta1_plan": "rad", "theta2_plan": "rad", "theta3_plan": "rad",
          "omega1_plan": "rad/s", "omega2_plan": "rad/s", "omega3_plan": "rad/s",
-         "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s", "theta2_error": "rad",
-         "omega2_error": "rad/s", "theta3_abs_error": "rad", "omega3_abs_error": "rad/s"}
+         "tau1_ff": "N.m", "tau2_ff": "N.m", "x_error": "m", "v_error": "m/s",
+         "theta2_error": "rad", "omega2_error": "rad/s", "theta3_abs_error": "rad",
+         "omega3_abs_error": "rad/s", "caught": "1", **dict(zip(GAIN_COLUMNS, GAIN_UNITS))}
 
 
 def reference_rates(scenario, columns, data) -> dict:

@@ -66,7 +66,7 @@ def test_outputs_match_in_process_advance(open_plant):
     ref = ModelPlant(model, [START[f"{n}_start"] for n in STATE])
     assert fmu.outputs() == pytest.approx(ref.outputs(), abs=1e-15)
     t = 0.0
-    for k, h in enumerate([1e-3] * 50 + [0.01] * 20 + [0.0037] * 10 + [0.05] * 4):
+    for h in [1e-3] * 50 + [0.01] * 20 + [0.0037] * 10 + [0.05] * 4:
         tau1, tau2 = 0.05 * math.sin(3.0 * t), 0.4 * math.cos(2.0 * t)
         fmu.step(t, h, tau1, tau2)
         ref.step(t, h, tau1, tau2)
@@ -202,7 +202,7 @@ def test_fixed_parameter_change_after_initialisation_is_refused(open_plant):
     # fmu_src.runtime.base); the instance may then only be freed.
     with pytest.raises(FMICallException) as info:
         fmu.fmu.setReal([fmu.vr["m2"]], [5.0])
-    fmu._fatal = True
+    fmu.driver.fatal = True   # a raw fmpy call bypassed the stepper: tell its driver
     assert info.value.status == 4
     assert any("m2" in m and "fixed parameter" in m for m in log.errors())
 

@@ -272,7 +272,7 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self.register_variable(var_type(name, description, causality=causality,
                                         variability=getattr(Fmi2Variability, variability)))
 
-    def to_xml(self, model_options=dict()):
+    def to_xml(self, model_options=dict()):  # noqa: B006 - pythonfmu's Fmi2Slave.to_xml signature
         root = super().to_xml(model_options)
         return complete_model_description(root, list(self.vars.values()),
                                           self.output_dependencies, self.initial_dependencies)
@@ -311,8 +311,13 @@ class WAcrobotSlaveBase(Fmi2Slave):
         return accepted_vrs, accepted
 
     def _fail(self, message):
-        """Log ``message`` as an error and raise :class:`IllegalCall` with it (-> fmi2Fatal)."""
-        self.log_error(message)
+        """Raise :class:`IllegalCall` with ``message`` (-> fmi2Fatal, the message in its log).
+
+        Not logged first: a message queued while the exception leaves the call makes pythonfmu
+        0.7 lose the exception's value, and its fmi2Fatal record then said only "unknown error"
+        (measured; docs/importing.md, "pythonfmu upstream"). Raised alone, the record reads
+        ``Fatal py exception encountered: [setReal] ...IllegalCall('<message>')``.
+        """
         raise IllegalCall(message)
 
     def _refuse_illegal_set(self, vrs):
@@ -333,7 +338,8 @@ class WAcrobotSlaveBase(Fmi2Slave):
 
     def set_real(self, vrs, values):
         # Per-step fast path: finite values for inputs only, after initialisation, before
-        # terminate, no pending fault. Same effect as the guarded path below at a fraction of its cost.
+        # terminate, no pending fault. Same effect as the guarded path below at a fraction of its
+        # cost.
         if self._initialized and not self._input_faults and not self._terminated:
             names = self._input_setters.get(tuple(vrs))
             if names is None:

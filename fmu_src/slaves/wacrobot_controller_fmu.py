@@ -18,16 +18,27 @@ try:  # a host without numpy/scipy/control gets a clear message at instantiation
     # The gain design (at initialisation) needs python-control, which `controller` imports
     # only when a design runs: import it here so that a host without it is told at once.
     import control  # noqa: F401
-    from controller import (CONTROLLER_PARAMETER_NAMES, CONTROLLER_PARAMETERS,
-                            TrackingController, blas_limit_problem)
-    from controller.modes import DEFAULT_MODE, DYNAMIC, controller_mode_description, mode_valued
-    from plant import STATE_NAMES, STATE_UNITS
-    from plant import PARAMETER_NAMES, PARAMETERS, InfeasibleEquilibrium
+
+    from controller import (
+        CONTROLLER_PARAMETER_NAMES,
+        CONTROLLER_PARAMETERS,
+        TrackingController,
+        blas_limit_problem,
+    )
+    from controller.modes import (
+        DEFAULT_MODE,
+        DYNAMIC,
+        SWING_UP,
+        controller_mode_description,
+        mode_valued,
+    )
+    from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
+    from plant import PARAMETER_NAMES, PARAMETERS, STATE_NAMES, STATE_UNITS, InfeasibleEquilibrium
     from plant import __version__ as PLANT_VERSION
 except ImportError as exc:
     record_import_error(__name__, exc)
     PLANT_VERSION = "unknown"
-    STATE_NAMES = STATE_UNITS = ()   # never used: the instance refuses to start
+    STATE_NAMES = STATE_UNITS = GAIN_COLUMNS = GAIN_UNITS = ()   # never used: refused start
 
 _STATE_DESCRIPTIONS = (
     "Measured wheel rotation angle (plant output theta1)",
@@ -41,7 +52,8 @@ REFERENCE_INPUTS = (
     ("x_ref", "m", "Wheel-centre position reference"),
     ("v_ref", "m/s", "Wheel-centre velocity reference"),
     ("arm_ref", "rad", "Tracked arm angle reference (theta2 if tracked_arm = 1, absolute "
-                       "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling variable"),
+                       "second-arm angle theta3_abs if tracked_arm = 2); also the scheduling "
+                       "variable"),
     ("arm_rate_ref", "rad/s", "Rate of the tracked arm angle reference"),
 )
 #: Inputs of the dynamic mode (mode = 2): the planned state and the feed-forward torques of
@@ -57,8 +69,13 @@ PLAN_INPUTS = (
     ("tau1_ff", "N.m", "Feed-forward wheel torque of the plan (dynamic mode)"),
     ("tau2_ff", "N.m", "Feed-forward elbow torque of the plan (dynamic mode)"),
 )
+#: Inputs of the swing-up mode (mode = 3) besides PLAN_INPUTS: the plan's time-varying LQR gain
+#: (controller.swingup; the reference source plays it). Declared after every older variable.
+GAIN_INPUTS = tuple(
+    (name, unit, f"Swing-up plan: time-varying LQR gain from {name[3:]} to tau{name[1]} "
+                 "(swing-up mode)") for name, unit in zip(GAIN_COLUMNS, GAIN_UNITS))
 INPUT_NAMES = STATE_NAMES + tuple(r[0] for r in REFERENCE_INPUTS) + tuple(
-    r[0] for r in PLAN_INPUTS)
+    r[0] for r in PLAN_INPUTS) + tuple(r[0] for r in GAIN_INPUTS)
 OUTPUTS = (
     ("tau1", "N.m", "Wheel torque command, u_eq - K (x - x_ref) (mode 1) or "
                     "tau1_ff - K (x - x_plan) (mode 2), held over the step"),
@@ -71,10 +88,18 @@ OUTPUTS = (
     ("tau2_eq", "N.m", "Feed-forward elbow torque holding the arms at the reference angles"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+#: The inputs of one swing-up plan row (controller.swingup.SwingUpPlan.row), in row order.
+_SWINGUP_ROW = tuple(r[0] for r in PLAN_INPUTS) + tuple(r[0] for r in GAIN_INPUTS)
+
+
+#: Designed controllers by parameter key (see _build_controller), oldest first.
+_DESIGNS: dict = {}
+_MAX_DESIGNS = 4
 
 
 class NonFiniteCommand(WAcrobotError, ArithmeticError):
-    """The control law gave a NaN or infinite output (inputs so large that the product overflows)."""
+    """The control law gave a NaN or infinite output (inputs so large that the product
+    overflows)."""
 
 
 class WAcrobotController(WAcrobotSlaveBase):
@@ -89,7 +114,8 @@ class WAcrobotController(WAcrobotSlaveBase):
     output_dependencies = {"tau1": INPUT_NAMES, "tau2": INPUT_NAMES,
                            "theta2_ref": ("arm_ref", "theta2_plan"),
                            "theta3_abs_ref": ("arm_ref", "theta2_plan", "theta3_plan"),
-                           "tau2_eq": ("arm_ref",)}
+                           "tau2_eq": ("arm_ref",),
+                           "caught": STATE_NAMES + ("x_ref",)}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -118,6 +144,12 @@ class WAcrobotController(WAcrobotSlaveBase):
             self.declare(name, "input", unit, desc)
         self.declare_integer("mode", "parameter", controller_mode_description(),
                              start=DEFAULT_MODE.value)
+        for name, unit, desc in GAIN_INPUTS:
+            self.declare(name, "input", unit, desc)
+        self.declare("caught", "output", "1",
+                     "Swing-up mode: 1 while the upright LQR holds the robot (caught; engaged and "
+                     "released with hysteresis), 0 while the plan is tracked; 0 in the other "
+                     "modes")
         self._controller = None
         self._controller_key = None
         self._blas_problem_logged = False
@@ -135,8 +167,18 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     def _build_controller(self):
         # The parameter rules (default range, no-limit value) live in from_parameters alone.
-        self._controller = TrackingController.from_parameters(self)
-        self._controller_key = self._parameter_key()
+        # A design is kept per process by its parameters (a TrackingController holds no run
+        # state): a sweep's runs, each a reset or new instance, redesign only when the design
+        # inputs change (25 Riccati solves, 50-90 ms).
+        key = self._parameter_key()
+        controller = _DESIGNS.get(key)
+        if controller is None:
+            controller = TrackingController.from_parameters(self)
+            while len(_DESIGNS) >= _MAX_DESIGNS:
+                _DESIGNS.pop(next(iter(_DESIGNS)))
+            _DESIGNS[key] = controller
+        self._controller = controller
+        self._controller_key = key
         problem = blas_limit_problem()
         if problem and not self._blas_problem_logged:
             # The host's Python may lack threadpoolctl (requirements.txt lists it): the design
@@ -176,6 +218,14 @@ class WAcrobotController(WAcrobotSlaveBase):
 
     def _update_outputs(self):
         state = (self.theta1, self.theta2, self.theta3, self.omega1, self.omega2, self.omega3)
+        if self.mode == SWING_UP.value:
+            *outputs, caught = self._controller.compute_swingup(
+                state, tuple(getattr(self, n) for n in _SWINGUP_ROW), self.x_ref,
+                self.caught > 0.5)
+            self._check_finite(outputs)
+            (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
+            self.caught = 1.0 if caught else 0.0
+            return
         if self.mode == DYNAMIC.value:
             outputs = self._controller.compute_dynamic(
                 state, (self.theta1_plan, self.theta2_plan, self.theta3_plan, self.omega1_plan,
@@ -184,6 +234,10 @@ class WAcrobotController(WAcrobotSlaveBase):
         else:
             outputs = self._controller.compute(
                 state, self.x_ref, self.v_ref, self.arm_ref, self.arm_rate_ref)
+        self._check_finite(outputs)
+        (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
+
+    def _check_finite(self, outputs):
         if not all(map(math.isfinite, outputs)):
             # Finite but huge inputs (1e306) overflow the gain product: refuse, keep the outputs.
             raise NonFiniteCommand(
@@ -192,7 +246,6 @@ class WAcrobotController(WAcrobotSlaveBase):
                                                   if not math.isfinite(v))
                 + " from the inputs " + ", ".join(f"{n} = {getattr(self, n)}"
                                                   for n in INPUT_NAMES))
-        (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
 
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state)

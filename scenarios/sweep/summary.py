@@ -64,14 +64,32 @@ def passes(row, limits) -> bool:
     return row["status"] == "ok" and all(row[m] <= limit for m, limit in limits.items())
 
 
-def failure_interval(failures: int, runs: int, confidence=0.95) -> tuple:
-    """``(rate, low, high)``: failure share and its Wilson score interval."""
-    from scipy.stats import binomtest
+#: Two-sided normal quantiles z(0.5 + confidence / 2), as scipy's ``ndtri`` gives them (the
+#: standard library's ``NormalDist`` differs in the last bit).
+_Z = {0.95: 1.959963984540054}
 
+
+def failure_interval(failures: int, runs: int, confidence=0.95) -> tuple:
+    """``(rate, low, high)``: failure share and its Wilson score interval.
+
+    The formula of ``scipy.stats.binomtest(...).proportion_ci(method="wilson")`` (Newcombe
+    1998, no continuity correction), operation for operation, so the numbers are scipy's (a
+    test compares them); written out because importing ``scipy.stats`` costs about a second.
+    """
     if runs == 0:
         return math.nan, math.nan, math.nan
-    ci = binomtest(failures, runs).proportion_ci(confidence_level=confidence, method="wilson")
-    return failures / runs, float(ci.low), float(ci.high)
+    from statistics import NormalDist
+
+    z = _Z.get(confidence) or NormalDist().inv_cdf(0.5 + 0.5 * confidence)
+    k, n = failures, runs
+    p = k / n
+    denom = 2 * (n + z ** 2)
+    center = (2 * n * p + z ** 2) / denom
+    q = 1 - p
+    delta = z / denom * math.sqrt(4 * n * p * q + z ** 2)
+    low = 0.0 if k == 0 else center - delta
+    high = 1.0 if k == n else center + delta
+    return failures / runs, float(low), float(high)
 
 
 def _fmt(x, digits=3):
@@ -145,7 +163,8 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
             lines.append("| " + " | ".join(_fmt(v) for v in values)
                          + f" | {len(cell)} | {len(cell) - len(ok)} | {fails} | "
                          f"{_rate(fails, len(cell)) if cell else '-'} | "
-                         f"{_fmt(_pct(ok, 'max_x_error', 50))} | {_fmt(_pct(ok, 'max_x_error', 95))} "
+                         f"{_fmt(_pct(ok, 'max_x_error', 50))} | "
+                         f"{_fmt(_pct(ok, 'max_x_error', 95))} "
                          f"| {_fmt(_pct(ok, 'max_theta2_error', 95))} | "
                          f"{_fmt(_pct(ok, 'peak_tau2', 100))} |")
         lines.append("")
@@ -320,7 +339,8 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
         fig, ax = plt.subplots(figsize=(1.4 * len(b.values) + 2.5, 0.8 * len(a.values) + 1.6))
         image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
         for i, k in itertools.product(range(len(a.values)), range(len(b.values))):
-            text = "-" if np.isnan(share[i, k]) else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})"
+            text = ("-" if np.isnan(share[i, k])
+                    else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})")
             ax.text(k, i, text, ha="center", va="center", fontsize=8)
         ax.set_xticks(range(len(b.values)), [_fmt(v) for v in b.values])
         ax.set_yticks(range(len(a.values)), [_fmt(v) for v in a.values])
