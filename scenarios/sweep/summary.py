@@ -148,7 +148,28 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
                   + ", ".join(f"{m} {sum(r[m] > v for r in ok_rows)}" for m, v in limits.items())
                   + ".", ""]
 
-    grid = sweep.grid_axes
+    lines += _grid_table(sweep, rows)
+    lines += _metrics_table(rows)
+    lines += _sensitivity(sweep, [r for r in rows if r["status"] == "ok"]) or []
+    lines += _worst_runs(sweep, rows, worst)
+    path = out / SUMMARY_FILE
+    with StagedFiles(out) as staged:
+        figures = summary_figures(sweep, rows, out, staged) if figures else []
+        if figures:
+            lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
+        staged.file(path).write_text("\n".join(lines), encoding="utf-8")
+    drawn = {p.name for p in figures}
+    for name in FIGURE_FILES:
+        stale = inside(out, out / name)
+        if name not in drawn and stale.is_file():
+            stale.unlink()
+    return path
+
+
+def _grid_table(sweep, rows) -> list:
+    """The "By grid point" section (no lines for a sweep without grid axes)."""
+    grid, limits = sweep.grid_axes, sweep.limits
+    lines: list = []
     if grid:
         lines += ["## By grid point", "",
                   "| " + " | ".join(a.key for a in grid) + " | runs | not ok | fail | failure "
@@ -168,22 +189,27 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
                          f"| {_fmt(_pct(ok, 'max_theta2_error', 95))} | "
                          f"{_fmt(_pct(ok, 'peak_tau2', 100))} |")
         lines.append("")
+    return lines
 
+
+def _metrics_table(rows) -> list:
+    """Percentiles of every metric over the ok runs."""
     ok = [r for r in rows if r["status"] == "ok"]
-    lines += [f"## Metrics over the {len(ok)} ok runs", "",
+    lines = [f"## Metrics over the {len(ok)} ok runs", "",
               "| metric | unit | " + " | ".join(f"p{p}" for p in PERCENTILES) + " | max |",
               "|" + "---|" * (len(PERCENTILES) + 3)]
     for m in METRICS:
         lines.append(f"| {m} | {UNITS[m]} | " + " | ".join(_fmt(_pct(ok, m, p))
                                                          for p in PERCENTILES + (100,)) + " |")
     lines.append("")
+    return lines
 
-    sensitivity = _sensitivity(sweep, ok)
-    if sensitivity:
-        lines += sensitivity
+
+def _worst_runs(sweep, rows, worst) -> list:
+    """The ``worst`` runs by severity, with their keys, errors and messages."""
     keys = list(sweep.keys)
-    ranked = sorted(rows, key=lambda r: _severity(r, limits), reverse=True)[:worst]
-    lines += [f"## The {len(ranked)} worst runs", "",
+    ranked = sorted(rows, key=lambda r: _severity(r, sweep.limits), reverse=True)[:worst]
+    lines = [f"## The {len(ranked)} worst runs", "",
               "| sample | status | " + " | ".join(keys) + " | max_x_error [m] | "
               "max_theta2_error [rad] | peak_tau2 [N.m] | message |",
               "|" + "---|" * (len(keys) + 6)]
@@ -193,18 +219,7 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
             f"{_fmt(r['max_theta2_error'])} | {_fmt(r['peak_tau2'])} | "
             f"{r['message'][:100].replace('|', '/')} |")
     lines.append("")
-    path = out / SUMMARY_FILE
-    with StagedFiles(out) as staged:
-        figures = summary_figures(sweep, rows, out, staged) if figures else []
-        if figures:
-            lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
-        staged.file(path).write_text("\n".join(lines), encoding="utf-8")
-    drawn = {p.name for p in figures}
-    for name in FIGURE_FILES:
-        stale = inside(out, out / name)
-        if name not in drawn and stale.is_file():
-            stale.unlink()
-    return path
+    return lines
 
 
 def _sensitivity(sweep, ok) -> list:
@@ -263,7 +278,7 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
     import matplotlib.pyplot as plt
 
     out = Path(out)
-    paths = []
+    paths: list = []
     ok = [r for r in rows if r["status"] == "ok"]
     if not rows:
         return paths
@@ -275,6 +290,15 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
             plt.close(fig)
         paths.append(out / name)
 
+    save(_error_histograms(plt, sweep, ok), "error_histograms.png")
+    save(_errors_against_keys(plt, sweep, rows), "error_vs_keys.png")
+    if len(sweep.grid_axes) >= 2:
+        save(_pass_fail_map(plt, sweep, rows), "pass_fail_map.png")
+    return paths
+
+
+def _error_histograms(plt, sweep, ok):
+    """One log-scale histogram per error metric over the ok runs, limits as dashed lines."""
     fig, axes = plt.subplots(1, len(ERROR_METRICS), figsize=(3.2 * len(ERROR_METRICS), 2.8))
     for ax, m in zip(axes, ERROR_METRICS):
         values = np.array([r[m] for r in ok], float)
@@ -292,8 +316,11 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
     axes[0].set_ylabel("ok runs")
     fig.suptitle(f"{sweep.scenario_name}: errors of the {len(ok)} ok runs", fontsize=9)
     fig.tight_layout()
-    save(fig, "error_histograms.png")
+    return fig
 
+
+def _errors_against_keys(plt, sweep, rows):
+    """Three error metrics against every varied key, passing and failing runs apart."""
     shown = ("max_x_error", "max_theta2_error", "final_arm_error")
     fig, axes = plt.subplots(len(shown), len(sweep.axes), squeeze=False,
                              figsize=(3.0 * len(sweep.axes), 2.6 * len(shown)))
@@ -322,36 +349,37 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
             ax.tick_params(labelsize=7)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    save(fig, "error_vs_keys.png")
+    return fig
 
+
+def _pass_fail_map(plt, sweep, rows):
+    """The share of passing runs over the first two grid axes (pooled over the others)."""
     grid = sweep.grid_axes
-    if len(grid) >= 2:
-        a, b = grid[0], grid[1]
-        share = np.full((len(a.values), len(b.values)), np.nan)
-        counts = np.zeros_like(share)
-        for i, va in enumerate(a.values):
-            for k, vb in enumerate(b.values):
-                cell = [r for r in rows if _same(r[a.key], a.value(va))
-                        and _same(r[b.key], b.value(vb))]
-                counts[i, k] = len(cell)
-                if cell:
-                    share[i, k] = np.mean([passes(r, sweep.limits) for r in cell])
-        fig, ax = plt.subplots(figsize=(1.4 * len(b.values) + 2.5, 0.8 * len(a.values) + 1.6))
-        image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
-        for i, k in itertools.product(range(len(a.values)), range(len(b.values))):
-            text = ("-" if np.isnan(share[i, k])
-                    else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})")
-            ax.text(k, i, text, ha="center", va="center", fontsize=8)
-        ax.set_xticks(range(len(b.values)), [_fmt(v) for v in b.values])
-        ax.set_yticks(range(len(a.values)), [_fmt(v) for v in a.values])
-        ax.set_xlabel(b.key)
-        ax.set_ylabel(a.key)
-        rest = f" (pooled over {', '.join(x.key for x in grid[2:])})" if len(grid) > 2 else ""
-        ax.set_title(f"share of runs that pass{rest}", fontsize=9)
-        fig.colorbar(image, ax=ax, fraction=0.05)
-        fig.tight_layout()
-        save(fig, "pass_fail_map.png")
-    return paths
+    a, b = grid[0], grid[1]
+    share = np.full((len(a.values), len(b.values)), np.nan)
+    counts = np.zeros_like(share)
+    for i, va in enumerate(a.values):
+        for k, vb in enumerate(b.values):
+            cell = [r for r in rows if _same(r[a.key], a.value(va))
+                    and _same(r[b.key], b.value(vb))]
+            counts[i, k] = len(cell)
+            if cell:
+                share[i, k] = np.mean([passes(r, sweep.limits) for r in cell])
+    fig, ax = plt.subplots(figsize=(1.4 * len(b.values) + 2.5, 0.8 * len(a.values) + 1.6))
+    image = ax.imshow(share, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    for i, k in itertools.product(range(len(a.values)), range(len(b.values))):
+        text = ("-" if np.isnan(share[i, k])
+                else f"{100 * share[i, k]:.0f} %\n(n={counts[i, k]:.0f})")
+        ax.text(k, i, text, ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(b.values)), [_fmt(v) for v in b.values])
+    ax.set_yticks(range(len(a.values)), [_fmt(v) for v in a.values])
+    ax.set_xlabel(b.key)
+    ax.set_ylabel(a.key)
+    rest = f" (pooled over {', '.join(x.key for x in grid[2:])})" if len(grid) > 2 else ""
+    ax.set_title(f"share of runs that pass{rest}", fontsize=9)
+    fig.colorbar(image, ax=ax, fraction=0.05)
+    fig.tight_layout()
+    return fig
 
 
 def _match(value, candidates):
