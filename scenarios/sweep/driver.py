@@ -39,7 +39,7 @@ from .output import (
     sweep_state,
     write_state,
 )
-from .spec import ENGINES, METRICS, Sweep
+from .spec import ENGINES, Sweep, metrics_for
 from .table import SampleTable, columns_for, sort_table
 from .worker import FmuBytesPlugin, run_sample
 
@@ -258,7 +258,8 @@ def _task(sweep: Sweep, sample: int, engine: str) -> dict:
 
 
 def _lost_row(task, reason) -> dict:
-    return {"sample": task["sample"], **task["values"], **{m: math.nan for m in METRICS},
+    metrics = metrics_for(task["scenario_data"])
+    return {"sample": task["sample"], **task["values"], **{m: math.nan for m in metrics},
             "status": "worker-lost", "message": reason}
 
 
@@ -275,7 +276,7 @@ def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
         outcome = SweepOutcome(out, sweep.size, 0, len(done), workers=0)
         t0 = time.perf_counter()
         try:
-            with SampleTable(out / SAMPLES_FILE, columns_for(sweep.keys)) as table:
+            with SampleTable(out / SAMPLES_FILE, columns_for(sweep.keys, sweep.metrics)) as table:
                 for sample in missing:
                     row = run_sample(_task(sweep, sample, engine))
                     _record(table, row, outcome, on_row)
@@ -397,7 +398,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             from tqdm import tqdm
             bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
                        file=sys.stderr, mininterval=0.5, smoothing=0.05)
-        with SampleTable(table_path, columns_for(sweep.keys)) as table:
+        with SampleTable(table_path, columns_for(sweep.keys, sweep.metrics)) as table:
             for future in as_completed(futures):
                 task = tasks[future.key]
                 try:
