@@ -152,7 +152,7 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
                   + ".", ""]
 
     lines += _grid_table(sweep, rows)
-    lines += _metrics_table(rows)
+    lines += _metrics_table(sweep, rows)
     lines += _sensitivity(sweep, [r for r in rows if r["status"] == "ok"]) or []
     lines += _worst_runs(sweep, rows, worst)
     path = out / SUMMARY_FILE
@@ -195,8 +195,8 @@ def _grid_table(sweep, rows) -> list:
     return lines
 
 
-def _metrics_table(rows) -> list:
-    """Percentiles of every metric over the ok runs."""
+def _metrics_table(sweep, rows) -> list:
+    """Percentiles of every metric of the sweep over the ok runs."""
     ok = [r for r in rows if r["status"] == "ok"]
     lines = [f"## Metrics over the {len(ok)} ok runs", "",
               "| metric | unit | " + " | ".join(f"p{p}" for p in PERCENTILES) + " | max |",
