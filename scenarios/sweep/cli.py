@@ -15,13 +15,10 @@ def _error(message) -> int:
 
 def main_sweep(args) -> int:
     """``wacrobot sweep``: :func:`scenarios.api.run_sweep` with the options, then printing."""
-    from .driver import cluster_starting
-
-    # The local cluster starts (~2 s) while the sweep file, the folder and the FMUs are
-    # checked; a bad --workers starts nothing (it is refused below).
-    with cluster_starting(args.workers, scheduler=args.scheduler,
-                          start=_workers_allowed(args.workers)):
-        return _main_sweep(args)
+    # driver.cluster_starting (the local cluster started while the inputs are checked) is
+    # not used here: with the cluster starting in a thread, a Ctrl-C could land in one of
+    # distributed's callbacks on the main thread and be swallowed (tests/test_sweep_signals).
+    return _main_sweep(args)
 
 
 def _workers_allowed(workers) -> bool:
