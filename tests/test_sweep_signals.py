@@ -19,23 +19,40 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "killpg"), reason="POSIX process groups")
 
-#: Seconds after the start when the group gets SIGINT: the cluster and its workers are up.
-SIGNAL_AFTER = 8.0
+#: Longest wait [s] for the sweep's first finished row (cluster up, workers running).
+FIRST_ROW_WITHIN = 180.0
 
 
-def _sweep_then_group_sigint(out, ignored):
+def _first_row_written(out):
+    try:
+        with open(out / "samples.csv") as f:
+            return sum(1 for _ in f) >= 2      # header + one finished run
+    except FileNotFoundError:
+        return False
+
+
+def _sweep_then_group_sigint(out, ignored, samples):
+    """Start a sweep, SIGINT its process group once a run has finished, wait for the end.
+
+    The signal goes when the first row is on disk, so the cluster and its workers are up and
+    runs are in flight, whatever the machine's speed (a fixed delay was too early on a loaded
+    machine and too late once sweeps got faster). ``samples`` draws of the 6-point grid must
+    outlast that moment: the test fails if the sweep ended before the signal could be sent.
+    """
     def start_with_sigint():
         signal.signal(signal.SIGINT, signal.SIG_IGN if ignored else signal.SIG_DFL)
 
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "scenarios.cli", "sweep", "mismatch", "--samples", "1",
+        [sys.executable, "-m", "scenarios.cli", "sweep", "mismatch", "--samples", str(samples),
          "--engine", "inprocess", "--out", str(out), "--workers", "2", "--quiet"],
         start_new_session=True, preexec_fn=start_with_sigint, env=env,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(SIGNAL_AFTER)
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
+    deadline = time.monotonic() + FIRST_ROW_WITHIN
+    while proc.poll() is None and not _first_row_written(out) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, "the sweep ended before it could be signalled: make it longer"
+    os.killpg(proc.pid, signal.SIGINT)
     try:
         stdout, stderr = proc.communicate(timeout=240)
     except subprocess.TimeoutExpired:
@@ -47,17 +64,17 @@ def _sweep_then_group_sigint(out, ignored):
 
 def test_a_background_sweep_ignores_a_group_sigint_and_finishes(tmp_path):
     out = tmp_path / "sw"
-    code, stdout, stderr = _sweep_then_group_sigint(out, ignored=True)
+    code, stdout, stderr = _sweep_then_group_sigint(out, ignored=True, samples=2)
     assert code == 0, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     with open(out / "samples.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert sorted(int(r["sample"]) for r in rows) == list(range(6))   # 1 draw x 6 points
+    assert sorted(int(r["sample"]) for r in rows) == list(range(12))   # 2 draws x 6 points
     assert {r["status"] for r in rows} <= {"ok", "diverged", "failed"}
 
 
 def test_a_real_ctrl_c_ends_the_sweep_with_130_and_no_worker_traceback(tmp_path):
-    code, stdout, stderr = _sweep_then_group_sigint(tmp_path / "sw", ignored=False)
+    code, stdout, stderr = _sweep_then_group_sigint(tmp_path / "sw", ignored=False, samples=20)
     assert code == 130, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     assert len(stderr.strip().splitlines()) == 1, stderr
