@@ -112,6 +112,28 @@ def test_dynamic_mode_carries_its_plan(native_fmu_dir, tmp_path):
     assert variables["plant.m1"].causality == "parameter"
 
 
+def test_swing_up_carries_its_plan_and_gains(native_fmu_dir, tmp_path):
+    """The swing-up plan travels with its time-varying gain columns, and they are wired to the
+    controller: the closed loop equals the master's Jacobi run, gains included (without the
+    gains connected the controller plays the plan open loop and the arms spin away)."""
+    from scenarios.dynamic import plan_input_columns
+    from scenarios.spec import load_scenario
+
+    scenario = load_scenario("swing-up").with_overrides(stop_time=4.0)
+    gains = [name for name in plan_input_columns(scenario) if name.startswith("K")]
+    assert len(gains) == 12     # K (2 x 6) along the plan
+    fmu, result, master = _export_and_run(scenario, native_fmu_dir, tmp_path)
+    diffs = _max_differences(result, master)
+    # The catch latch is computed by the controller like its calculated references: row k + 1
+    # of the closed loop is the master's row k (see _max_differences).
+    caught = np.asarray(result["caught"])
+    assert np.array_equal(caught[1:], master.column("caught")[:-1]) and caught[-1] == 1
+    del diffs["caught"]
+    assert max(diffs.values()) <= TOLERANCE, {k: v for k, v in diffs.items() if v > TOLERANCE}
+    # It swung up: from hanging (theta2 near pi) to near upright within the 4 s.
+    assert abs(result["theta2"][0]) > 2.5 and abs(result["theta2"][-1]) < 0.1
+
+
 def test_interface_has_units_descriptions_and_the_scenario_values(wheels):
     from fmpy import read_model_description
 

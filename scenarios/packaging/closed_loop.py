@@ -217,7 +217,7 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
         return v
 
     wires = [Connection(components[a], [fmi3_typed(a, ac)], components[b], [fmi3_typed(b, bc)])
-             for a, ac, b, bc in connections()]
+             for a, ac, b, bc in connections(scenario)]
     signals = interface(scenario, descriptions)
     three = str(fmi_version) == "3"
 
@@ -328,7 +328,7 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         Bad input: a pythonfmu or broken part, a step that does not divide the run, an FMI
         version without parts, an output path that is a folder.
     """
-    from scenarios.dynamic import plan_table, prepare
+    from scenarios.dynamic import plan_input_columns, plan_table, prepare
     from scenarios.interop.ssp import INSTANCES, reference_with_plan
     from scenarios.packaging.native import ensure_native_fmus
     from scenarios.spec import ScenarioError, load_scenario
@@ -365,7 +365,8 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         tmp = Path(tmp)
         if plan is not None:
             parts["reference"] = reference_with_plan(parts["reference"], tmp / "planned",
-                                                     scenario.times(), plan_table(scenario, plan))
+                                                     scenario.times(), plan_table(scenario, plan),
+                                                     plan_input_columns(scenario))
         config, _ = container_configuration(scenario, parts, fmi_version, scenario.step)
         partial = tmp / f"{out.name}.partial"
         work = tmp / "container"
