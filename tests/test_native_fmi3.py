@@ -247,8 +247,9 @@ def test_build_command_writes_fmi3_into_its_default_folder(tmp_path, monkeypatch
     """``wacrobot build --native --fmi-version 3`` without --out: build/fmu-native-fmi3/."""
     from scenarios.packaging.native import cli_build_native
     monkeypatch.chdir(tmp_path)
-    cache = request.config.cache.mkdir("wacrobot-native")
-    assert cli_build_native(None, "linux64", cache_dir=cache, fmi_version=3) == 0
+    cache = getattr(request.config, "cache", None)   # None with -p no:cacheprovider
+    cache_dir = cache.mkdir("wacrobot-native") if cache else None
+    assert cli_build_native(None, "linux64", cache_dir=cache_dir, fmi_version=3) == 0
     out = capsys.readouterr().out
     assert out.count("FMI 3.0") == 3, out
     folder = tmp_path / "build" / "fmu-native-fmi3"
