@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -229,3 +230,42 @@ def test_freeing_instances_after_fatal_errors_does_not_corrupt_the_host(plant_fm
     assert "FATALS 40" in run.stdout
     theta2 = float(run.stdout.split("THETA2", 1)[1].split()[0])
     assert 0.1 < theta2 < 0.1001          # the fresh instance falls away from 0.1 rad
+
+
+_LOAD_THEN_EXIT_HOST = textwrap.dedent("""
+    import sys
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    for path in sys.argv[1:]:
+        md = read_model_description(path)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+        fmu.instantiate()
+        fmu.freeInstance()          # fmpy dlcloses here, yet the C++ library stays mapped
+    print("EXITING")
+""")
+
+
+def test_a_host_exits_without_touching_freed_memory(plant_fmu):
+    """pythonfmu 0.7's binary releases its interpreter handle twice when a host exits with the
+    library mapped (a static destructor, then finalizePythonInterpreter): a read of freed memory
+    every time, a `corrupted double-linked list` abort now and then (once in CI). valgrind sees
+    the read deterministically; fmu_src/runtime/exit_guard.py releases the handle first. The
+    binary is pythonfmu's, the same in every FMU: the plant alone keeps this at ~12 s."""
+    import shutil
+
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        pytest.skip("valgrind not installed")
+    python = os.path.realpath(sys.executable)          # not a shell shim valgrind cannot follow
+    env = dict(os.environ, PYTHONMALLOC="malloc")      # every block visible to memcheck
+    run = subprocess.run([valgrind, "--error-limit=no", "--undef-value-errors=no", python, "-c",
+                          _LOAD_THEN_EXIT_HOST, str(plant_fmu)],
+                         capture_output=True, text=True, timeout=600, env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "EXITING" in run.stdout
+    assert "ERROR SUMMARY" in run.stderr                # valgrind really ran the host
+    records = run.stderr.split("\n==")
+    bad = [r for r in records if "finalizePythonInterpreter" in r or "createInstance" in r]
+    assert not bad, "\n".join(bad)[:3000]

@@ -35,6 +35,7 @@ import traceback
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
+from .exit_guard import guard_library_exit
 from .provenance import bundled_code_problems, import_problem
 from .variables import DescribedBoolean, DescribedInteger, UnitReal, complete_model_description
 
@@ -218,6 +219,8 @@ class WAcrobotSlaveBase(Fmi2Slave):
         self._real_getters: dict = {}
         self._input_setters: dict = {}
         self._output_getter = None
+        # Before anything can fail: a host that exits after a refused instantiation needs it too.
+        guard_library_exit(self.resources, type(self).__name__)
         self._refuse_foreign_host()
         if _PYTHONFMU_PROBLEM:   # pragma: no cover - see PYTHONFMU_VERIFIED
             self.log(_PYTHONFMU_PROBLEM, Fmi2Status.warning)
