@@ -170,6 +170,9 @@ class SweepResult:
         Seconds of the runs.
     interrupted : bool
         Ctrl-C stopped the sweep; :attr:`table` holds the runs that finished.
+    no_workers : bool
+        The sweep ended early: its cluster had no worker for ``worker_wait`` seconds, and the
+        runs without a result are ``worker-lost`` rows (``resume`` runs them again).
     folder : pathlib.Path or None
         The sweep's folder when ``out`` was given, else None.
     """
@@ -183,6 +186,7 @@ class SweepResult:
     wall_time: float = 0.0
     interrupted: bool = False
     folder: Path | None = None
+    no_workers: bool = False
 
     @property
     def complete(self) -> bool:
@@ -605,7 +609,8 @@ def _check_cluster(workers, scheduler):
 
 
 def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None, resume=False,
-              fmu_dir=None, fmi_version=2, out=None, progress=False) -> SweepResult:
+              fmu_dir=None, fmi_version=2, out=None, progress=False,
+              worker_wait=None) -> SweepResult:
     """Run a robustness sweep on Dask and return its table and summary.
 
     The sweep of ``wacrobot sweep FILE [options]``, from Python, with its guarantees: every
@@ -641,6 +646,10 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         not touched); the table and the summary text (without the figures) are returned.
     progress : bool
         A progress bar over the sweep on stderr.
+    worker_wait : float, optional
+        Seconds to wait while the cluster has no worker before the sweep ends with
+        ``worker-lost`` rows for the runs without a result (``--worker-wait``; default
+        :data:`scenarios.sweep.driver.WORKER_WAIT`, 60 s).
 
     Returns
     -------
@@ -660,7 +669,7 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     SummaryError
         The runs are in ``samples.csv`` but the summary could not be written.
     ArgumentError
-        Invalid ``engine``, ``workers`` or ``scheduler``.
+        Invalid ``engine``, ``workers``, ``scheduler`` or ``worker_wait``.
     OSError, TimeoutError
         The scheduler cannot be reached.
 
@@ -688,18 +697,42 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
 
     sweep = load_sweep(sweep, samples)
     check_sweep_arguments(engine, workers, scheduler, fmu_dir)
+    worker_wait = check_worker_wait(worker_wait)
     if engine != "inprocess":
         _fmi_version(engine == "native", fmi_version)
     fmus = (engine, fmu_dir, fmi_version)
+    cluster = (workers, scheduler, worker_wait)
     if out is None:
         with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
-            result = _sweep_into(sweep, Path(scratch) / "sweep", fmus, workers, scheduler,
-                                 False, progress, figures=False)
+            result = _sweep_into(sweep, Path(scratch) / "sweep", fmus, cluster, False,
+                                 progress, figures=False)
         return dataclasses.replace(result, folder=None)
     # Refused at once, before anything is written, if the folder is held or does not fit.
     with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
                                                              resume)) as folder:
-        return _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress)
+        return _sweep_into(sweep, folder, fmus, cluster, resume, progress)
+
+
+#: Bounds of ``--worker-wait`` [s]. Below 5 s a worker that its nanny is replacing (about
+#: 1.4 s, measured) could be taken for lost; above a day the sweep has in effect no bound.
+WORKER_WAIT_RANGE = (5.0, 86400.0)
+
+
+def check_worker_wait(worker_wait) -> float:
+    """``worker_wait`` (``--worker-wait``) as seconds, default
+    :data:`scenarios.sweep.driver.WORKER_WAIT`; ArgumentError outside :data:`WORKER_WAIT_RANGE`."""
+    from .sweep.driver import WORKER_WAIT
+
+    if worker_wait is None:
+        return WORKER_WAIT
+    low, high = WORKER_WAIT_RANGE
+    if isinstance(worker_wait, bool) or not isinstance(worker_wait, (int, float)) \
+            or not low <= worker_wait <= high:
+        raise ArgumentError(
+            f"--worker-wait {worker_wait!r}: give {low:g} to {high:g} seconds (how long a sweep "
+            f"whose cluster has no worker waits for one: below {low:g} s a worker being "
+            "replaced (~1.4 s) could be taken for lost, above a day there is no bound)")
+    return float(worker_wait)
 
 
 def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
@@ -723,14 +756,16 @@ def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
         raise OutputError(f"--fmu-dir {fmu_dir}: a file, not a folder")
 
 
-def _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress, figures=True):
+def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
     """The sweep and its summary in ``folder`` (checked and held by the caller, or new);
-    ``fmus`` is ``(engine, fmu_dir, fmi_version)``."""
+    ``fmus`` is ``(engine, fmu_dir, fmi_version)``, ``cluster`` ``(workers, scheduler,
+    worker_wait)``."""
     from .sweep.driver import run_sweep as drive
     from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
     from .sweep.summary import write_summary
 
     engine, fmu_dir, fmi_version = fmus
+    workers, scheduler, worker_wait = cluster
     fmu_paths = None if engine == "inprocess" else _fmu_paths(
         engine == "native", fmi_version, fmu_dir, quiet=not progress)
     if progress:
@@ -739,7 +774,8 @@ def _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress, figur
               f"{sweep.grid_size} grid points), engine {engine}, on {where} -> {folder}",
               flush=True)
     outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
-                    scheduler=scheduler, resume=resume, progress=progress, lock=False)
+                    scheduler=scheduler, resume=resume, progress=progress, lock=False,
+                    worker_wait=worker_wait)
     had_summary = (folder / SUMMARY_FILE).is_file()
     try:
         summary = write_summary(sweep, folder, figures=figures)
@@ -754,7 +790,7 @@ def _sweep_into(sweep, folder, fmus, workers, scheduler, resume, progress, figur
     return SweepResult(sweep, sample_array(folder / SAMPLES_FILE),
                        Path(summary).read_text(encoding="utf-8"), dict(outcome.counts),
                        outcome.ran, outcome.skipped, outcome.wall_time, outcome.interrupted,
-                       Path(folder))
+                       Path(folder), outcome.no_workers)
 
 
 def sample_array(path):

@@ -42,6 +42,7 @@ def _main_sweep(args) -> int:
     try:
         sweep = api.load_sweep(args.file, args.samples)
         api.check_sweep_arguments(args.engine, args.workers, args.scheduler, args.fmu_dir)
+        worker_wait = api.check_worker_wait(getattr(args, "worker_wait", None))
     except (SweepError, api.ArgumentError, OutputError) as exc:
         return _error(exc)
     if getattr(args, "fmi_version", None) is not None and args.engine != "native":
@@ -55,7 +56,8 @@ def _main_sweep(args) -> int:
     try:
         result = api.run_sweep(sweep, engine=args.engine, workers=args.workers,
                                scheduler=args.scheduler, resume=args.resume, fmu_dir=fmu_dir,
-                               fmi_version=version, out=out, progress=not args.quiet)
+                               fmi_version=version, out=out, progress=not args.quiet,
+                               worker_wait=worker_wait)
     except api.FmuFolderError as exc:
         return _error(f"--fmu-dir: {exc}")
     except (SweepStateError, OutputError) as exc:
@@ -85,6 +87,12 @@ def _main_sweep(args) -> int:
               f"{folder / SAMPLES_FILE} holds them and {summary} sums them up; rerun with "
               "--resume to finish", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if result.no_workers:
+        print(f"wacrobot sweep: error: the cluster had no worker for {worker_wait:g} s (lost, "
+              f"none replaced): the sweep ended; the runs without a result are worker-lost rows "
+              f"in {folder / SAMPLES_FILE}; rerun with --resume once workers are back",
+              file=sys.stderr)
+        return 1
     if not args.quiet:
         print(f"{result.ran} runs in {result.wall_time:.1f} s ({counts or 'nothing to run'}"
               f"{f', {result.skipped} already in the table' if result.skipped else ''}) -> "
@@ -177,5 +185,9 @@ def register(subparsers):
                    help=f"where the FMUs are (built there if missing or stale; default: "
                         f"{DEFAULT_FMU_DIR}, or build/fmu-native with --engine native, "
                         "build/fmu-native-fmi3 with --fmi-version 3)")
+    p.add_argument("--worker-wait", type=float, default=None, metavar="SECONDS",
+                   help="how long [s] a sweep whose cluster has no worker (all lost, none "
+                        "replaced) waits for one before it ends with worker-lost rows and exit "
+                        "1 (default 60; 5 to 86400)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main_sweep)

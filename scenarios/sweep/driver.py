@@ -28,6 +28,8 @@ from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from plant.errors import WAcrobotError
+
 from ..run_output import inside
 from .output import (
     SAMPLES_FILE,
@@ -40,7 +42,7 @@ from .output import (
     write_state,
 )
 from .spec import ENGINES, Sweep, metrics_for
-from .table import SampleTable, columns_for, sort_table
+from .table import NO_WORKER_MESSAGE, SampleTable, columns_for, never_ran, sort_table
 from .worker import FmuBytesPlugin, run_sample
 
 __all__ = ["run_sweep", "local_cluster", "SweepOutcome", "SweepStateError", "ENGINES",
@@ -52,6 +54,15 @@ ALLOWED_FAILURES = 1
 #: so a worker's death is blamed on that run alone, not on runs merely waiting there.
 SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
                     "distributed.scheduler.worker-saturation": 1.0}
+#: Seconds a sweep waits while its cluster has no worker at all (every worker lost and none
+#: replaced, or a scheduler that no worker joined) before it ends: the runs it has no result for
+#: get ``worker-lost`` rows (:data:`NO_WORKER_MESSAGE`) and ``wacrobot sweep`` exits 1. A nanny
+#: replaces a killed worker in about 1.4 s (measured on 2 busy cores), so the bound ends only a
+#: sweep whose workers are really gone, never one whose worker is being replaced
+#: (``wacrobot sweep --worker-wait``).
+WORKER_WAIT = 60.0
+#: How often the driver asks the scheduler how many workers it has while no run finishes.
+WORKER_POLL = 1.0
 
 
 @dataclass
@@ -66,6 +77,9 @@ class SweepOutcome:
     wall_time: float = 0.0
     interrupted: bool = False
     workers: int = 0
+    #: The sweep ended early because its cluster had no worker for ``worker_wait`` seconds;
+    #: the runs it had no result for are ``worker-lost`` rows (:data:`NO_WORKER_MESSAGE`).
+    no_workers: bool = False
 
     @property
     def complete(self) -> bool:
@@ -231,8 +245,11 @@ def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
     rows = check_folder(sweep, out, engine, resume)
     table = inside(out, out / SAMPLES_FILE)
     write_state(out, sweep_state(sweep, engine))
+    # Runs a sweep ended without, for want of a worker, run again: they have no verdict.
+    rows = [r for r in rows if not never_ran(r)]
     if rows:
-        sort_table(table)          # drop a line cut off by a hard kill before appending
+        # drop a line cut off by a hard kill (and the runs to do again) before appending
+        sort_table(table, keep=lambda row: not never_ran(row))
     elif table.exists():
         table.unlink()             # a header without rows
     return {int(r["sample"]) for r in rows}
@@ -296,7 +313,7 @@ def _record(table, row, outcome, on_row):
 
 def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, scheduler=None,
               client=None, resume=False, progress=True, on_row=None,
-              run_function=run_sample, lock=True) -> SweepOutcome:
+              run_function=run_sample, lock=True, worker_wait=WORKER_WAIT) -> SweepOutcome:
     """Run every sample of ``sweep`` missing from ``out/samples.csv`` on a Dask cluster.
 
     Parameters
@@ -329,11 +346,15 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
     lock : bool
         Hold ``out`` for the sweep (:func:`scenarios.sweep.output.sweep_output`); False when
         the caller already holds it.
+    worker_wait : float
+        Seconds to wait while the cluster has no worker (:data:`WORKER_WAIT`); then every run
+        without a result gets a ``worker-lost`` row and the sweep ends (``no_workers``).
 
     Returns
     -------
     SweepOutcome
         ``interrupted`` is True after Ctrl-C; the table then holds every finished run, sorted.
+        ``no_workers`` is True when the sweep ended because no worker was left.
 
     Raises
     ------
@@ -347,12 +368,92 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
         raise ValueError(f"the {engine} engine needs fmu_paths")
     with _locked(sweep, out, engine, resume, lock) as out:
         return _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume,
-                          progress, on_row, run_function)
+                          progress, on_row, run_function, worker_wait)
+
+
+def _worker_count(client) -> int:
+    if _takes_n_workers(client):
+        return len(client.scheduler_info(n_workers=-1)["workers"])
+    return len(client.scheduler_info()["workers"])
+
+
+class _WorkerWatch:
+    """Is the cluster without any worker, and for how long? (:func:`_finished`)"""
+
+    def __init__(self, client, worker_wait):
+        self.client = client
+        self.worker_wait = worker_wait
+        self.since = None      # when the cluster was first seen without a worker
+        self.checked = time.monotonic()
+        self.gave_up = False
+
+    def progress(self):
+        """A run finished: workers are there."""
+        self.since = None
+
+    def given_up(self) -> bool:
+        """True once the cluster has had no worker for ``worker_wait`` s (asks the scheduler
+        at most every :data:`WORKER_POLL` s)."""
+        now = time.monotonic()
+        if self.gave_up or now - self.checked < WORKER_POLL:
+            return self.gave_up
+        self.checked = now
+        try:
+            alive = _worker_count(self.client)
+        except Exception:            # the scheduler cannot answer: no worker we can reach
+            alive = 0
+        if alive:
+            self.since = None
+        elif self.since is None:
+            self.since = now
+        elif now - self.since >= self.worker_wait:
+            self.gave_up = True
+        return self.gave_up
+
+
+class _NoWorkerLeft(WAcrobotError):
+    """The watch gave up while the driver waited for a result."""
+
+
+def _finished(futures, watch: _WorkerWatch):
+    """Yield each of ``futures`` as it finishes (as ``distributed.as_completed``), but stop
+    once the cluster has had no worker for ``watch.worker_wait`` seconds (``watch.gave_up``):
+    a lost worker that is never replaced would otherwise make the driver wait forever."""
+    from distributed import as_completed
+
+    pending = as_completed(futures)
+    while not pending.is_empty():
+        batch = pending.next_batch(block=False)
+        if batch:
+            watch.progress()
+            yield from batch
+            continue
+        if watch.given_up():
+            return
+        time.sleep(0.05)             # as_completed's own wait polls every 0.1 s
+
+
+def _result(future, watch: _WorkerWatch):
+    """``future.result()``, which waits if the result was lost with its worker after the run
+    finished (the scheduler computes it again): :class:`_NoWorkerLeft` if no worker is left
+    to do so within the watch's bound."""
+    while True:
+        # A lost result makes the future pending again: wait for it here, where the watch
+        # can give up, rather than in a gather that times out (and logs it).
+        while future.status == "pending":
+            if watch.given_up():
+                raise _NoWorkerLeft
+            time.sleep(0.05)
+        try:
+            return future.result(timeout=WORKER_POLL)
+        except TimeoutError:
+            if watch.given_up():
+                raise _NoWorkerLeft from None
 
 
 def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume, progress,
-               on_row, run_function) -> SweepOutcome:
-    from distributed import Client, as_completed
+               on_row, run_function, worker_wait=WORKER_WAIT) -> SweepOutcome:
+    from distributed import Client
     from distributed.scheduler import KilledWorker
 
     done = prepare_out(sweep, out, engine, resume)
@@ -388,8 +489,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
         if engine != "inprocess":
             plugin = FmuBytesPlugin({name: Path(p).read_bytes() for name, p in fmu_paths.items()})
             client.register_plugin(plugin, name=plugin.name)
-        outcome.workers = len(client.scheduler_info(n_workers=-1)["workers"]) \
-            if _takes_n_workers(client) else len(client.scheduler_info()["workers"])
+        outcome.workers = _worker_count(client)
         tasks = {f"wacrobot-sweep-{uuid.uuid4().hex[:8]}-{i}": _task(sweep, i, engine)
                  for i in missing}
         futures = [client.submit(run_function, task, key=key, pure=False)
@@ -398,13 +498,17 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             from tqdm import tqdm
             bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
                        file=sys.stderr, mininterval=0.5, smoothing=0.05)
+        watch = _WorkerWatch(client, worker_wait)
         with SampleTable(table_path, columns_for(sweep.keys, sweep.metrics)) as table:
-            for future in as_completed(futures):
+            recorded = set()
+            for future in _finished(futures, watch):
                 task = tasks[future.key]
                 try:
                     # Waits if the result was lost with its worker after finishing (the
                     # scheduler then computes it again: same sample, same row).
-                    row = future.result()
+                    row = _result(future, watch)
+                except _NoWorkerLeft:
+                    break
                 except KilledWorker:
                     row = _lost_row(task, f"the worker died during this run "
                                           f"{ALLOWED_FAILURES + 1} times")
@@ -412,9 +516,13 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
                     row = {**_lost_row(task, ""), "status": "fmu-error",
                            "message": f"{type(exc).__name__}: {exc}"}
                 future.release()
+                recorded.add(future.key)
                 _record(table, row, outcome, on_row)
                 if bar is not None:
                     bar.update(1)
+            if watch.gave_up:
+                _end_without_workers(client, futures, recorded, tasks, worker_wait, table,
+                                     outcome, on_row)
     except KeyboardInterrupt:
         outcome.interrupted = True
         if futures and client is not None:
@@ -435,6 +543,21 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             if own_cluster is not None:
                 own_cluster.close()
     return outcome
+
+
+def _end_without_workers(client, futures, recorded, tasks, worker_wait, table, outcome, on_row):
+    """The cluster has had no worker for ``worker_wait`` s: cancel the runs without a result
+    and give each a ``worker-lost`` row (``--resume`` runs them again)."""
+    unfinished = [f for f in futures if f.key not in recorded]
+    try:
+        client.cancel(unfinished)
+    except Exception:
+        pass
+    reason = (f"{NO_WORKER_MESSAGE}: the cluster had no worker for {worker_wait:g} s (all "
+              "lost, none replaced); rerun with --resume")
+    for future in sorted(unfinished, key=lambda f: tasks[f.key]["sample"]):
+        _record(table, _lost_row(tasks[future.key], reason), outcome, on_row)
+    outcome.no_workers = True
 
 
 def _takes_n_workers(client) -> bool:

@@ -27,7 +27,7 @@ import numpy as np
 from ..run_output import StagedFiles, inside
 from .output import FIGURE_FILES, SAMPLES_FILE, SUMMARY_FILE
 from .spec import METRICS, Sweep
-from .table import read_rows
+from .table import never_ran, read_rows
 
 __all__ = ["load_table", "passes", "failure_interval", "write_summary", "summary_figures"]
 
@@ -127,6 +127,9 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
     """
     out = Path(out).resolve()
     rows = load_table(inside(out, out / SAMPLES_FILE))
+    # Runs the sweep ended without (no worker left) have no result: missing, not failed.
+    unrun = sum(never_ran(r) for r in rows)
+    rows = [r for r in rows if not never_ran(r)]
     limits = sweep.limits
     lines = [f"# Sweep `{Path(sweep.source).name}`: scenario `{sweep.scenario_name}`", ""]
     if sweep.description:
@@ -138,7 +141,9 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
                  f"{sweep.grid_size} grid points, seed {sweep.seed}); status: "
                  + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".")
     if len(rows) < sweep.size:
-        lines.append(f"**Incomplete**: {sweep.size - len(rows)} runs missing "
+        unrun_note = (f"; {unrun} of them are `worker-lost` rows of runs that never ran, no "
+                      "worker being left" if unrun else "")
+        lines.append(f"**Incomplete**: {sweep.size - len(rows)} runs missing{unrun_note} "
                      "(`wacrobot sweep ... --resume` runs them).")
     lines.append("")
     criterion = "status ok" + "".join(f", {m} <= {v:g} {UNITS[m]}" for m, v in limits.items())

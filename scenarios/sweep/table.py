@@ -129,12 +129,27 @@ def read_rows(path, strict=False) -> tuple:
     return columns, rows
 
 
-def sort_table(path):
-    """Rewrite ``samples.csv`` sorted by sample id (atomically: a temporary file, then rename)."""
+#: The start of the message of a run that never got a result because the sweep's cluster had
+#: no worker left (scenarios.sweep.driver.WORKER_WAIT): ``--resume`` runs such rows again, and
+#: the summary counts them as missing, not as failed (a ``worker-lost`` row of a run that
+#: killed its worker twice is a result, kept).
+NO_WORKER_MESSAGE = "no worker left to run it"
+
+
+def never_ran(row) -> bool:
+    """A row written when the sweep ended for want of a worker (:data:`NO_WORKER_MESSAGE`)."""
+    return row["status"] == "worker-lost" and row["message"].startswith(NO_WORKER_MESSAGE)
+
+
+def sort_table(path, keep=None):
+    """Rewrite ``samples.csv`` sorted by sample id (atomically: a temporary file, then rename);
+    with ``keep``, only the rows for which ``keep(row)`` is true."""
     path = Path(path)
     columns, rows = read_rows(path)
     if not columns:
         return
+    if keep is not None:
+        rows = [row for row in rows if keep(row)]
     with StagedFiles() as staged, open(staged.file(path), "w", encoding="utf-8",
                                        newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
