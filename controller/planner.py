@@ -204,9 +204,8 @@ def default_lead(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = Non
                  tracked_arm: int = 1) -> float:
     """Pre-actuation time [s]: :data:`LEAD_TIME_CONSTANTS` / (slowest unstable zero on the
     task's path), rounded up to 0.1 s (1.8 s upright with Table 2)."""
-    rate = _path_zero_rate(arm, WAcrobotParameters() if params is None else params,
-                           check_tracked_arm(tracked_arm))
-    return math.ceil(10.0 * LEAD_TIME_CONSTANTS / rate - 1e-9) / 10.0
+    return _lead_from_rate(_path_zero_rate(
+        arm, WAcrobotParameters() if params is None else params, check_tracked_arm(tracked_arm)))
 
 
 # -- the plan -------------------------------------------------------------------------------------
@@ -338,6 +337,144 @@ def _breakpoints(profile: LSPB):
     return (t0, t0 + b, t0 + T - b, t0 + T) if _moving(profile) else ()
 
 
+def _lead_from_rate(rate: float) -> float:
+    """:data:`LEAD_TIME_CONSTANTS` time constants of the unstable zero ``rate``, up to 0.1 s."""
+    return math.ceil(10.0 * LEAD_TIME_CONSTANTS / rate - 1e-9) / 10.0
+
+
+def _segment_edges(moving: list[LSPB], t_a: float, t_b: float) -> np.ndarray:
+    """The cuts of [t_a, t_b] at the blend boundaries of the moving profiles (> 1e-9 apart)."""
+    cuts = sorted({t_a, t_b, *(c for p in moving for c in _breakpoints(p) if t_a < c < t_b)})
+    cuts = [c for i, c in enumerate(cuts) if i == 0 or c - cuts[i - 1] > 1e-9]
+    return np.array(cuts)
+
+
+class _StackedInversion:
+    """The stable inversion on [t_a, t_b] as one stacked two-point BVP for ``solve_bvp``.
+
+    Segment ``i`` of the cut interval, [edges[i], edges[i + 1]], is mapped onto tau in [0, 1];
+    its (z, z') are rows 2 i and 2 i + 1 of the stacked state. Within a segment the output
+    accelerations are constant (their value at the segment's midpoint), so every collocation
+    interval sees a smooth right-hand side.
+    """
+
+    def __init__(self, wheel: LSPB, arm: LSPB, params: WAcrobotParameters, tracked_arm: int,
+                 inversion: _Inversion, edges: np.ndarray):
+        self.wheel, self.arm, self.params, self.tracked_arm = wheel, arm, params, tracked_arm
+        self.inversion = inversion
+        self.edges = edges
+        self.widths = np.diff(edges)
+        self.n_seg = len(self.widths)
+        self.l1 = params.l1
+        mids = 0.5 * (edges[:-1] + edges[1:])
+        self.acc = np.array([[wheel.evaluate(m)[2] / self.l1, arm.evaluate(m)[2]] for m in mids])
+        self.z_a = _rest_internal(tracked_arm, arm.start, params)
+        self.z_b = _rest_internal(tracked_arm, arm.end, params)
+        rates = zero_dynamics_rate(np.array([arm.start, arm.end]), params, tracked_arm)
+        self.lam_a, self.lam_b = float(rates[0]), float(rates[1])
+
+    def _outputs(self, t):
+        """The task outputs (theta1, sigma) and their rates at ``t``."""
+        x, v, _ = self.wheel.evaluate(t)
+        s, sd, _ = self.arm.evaluate(t)
+        return (x / self.l1, s), (v / self.l1, sd)
+
+    def internal_rhs(self, i, t, z, zd):
+        """z'' of segment ``i`` at time ``t`` and internal state (z, z')."""
+        y, yd = self._outputs(t)
+        return self.inversion.solve(y, yd, self.acc[i], z, zd)[0]
+
+    def fun(self, tau, Y):
+        """The stacked right-hand side (``solve_bvp``'s ``fun``)."""
+        dY = np.empty_like(Y)
+        for i in range(self.n_seg):
+            t = self.edges[i] + tau * self.widths[i]
+            z, zd = Y[2 * i], Y[2 * i + 1]
+            dY[2 * i] = self.widths[i] * zd
+            dY[2 * i + 1] = self.widths[i] * np.array(
+                [self.internal_rhs(i, t[k], z[k], zd[k]) for k in range(len(tau))])
+        return dY
+
+    def fun_jac(self, tau, Y):
+        """Its Jacobian by forward differences of step 1e-7 (``solve_bvp``'s ``fun_jac``)."""
+        m = len(tau)
+        J = np.zeros((2 * self.n_seg, 2 * self.n_seg, m))
+        h = 1e-7
+        for i in range(self.n_seg):
+            w = self.widths[i]
+            t = self.edges[i] + tau * w
+            z, zd = Y[2 * i], Y[2 * i + 1]
+            J[2 * i, 2 * i + 1] = w
+            for k in range(m):
+                f0 = self.internal_rhs(i, t[k], z[k], zd[k])
+                J[2 * i + 1, 2 * i, k] = w * (self.internal_rhs(i, t[k], z[k] + h, zd[k]) - f0) / h
+                J[2 * i + 1, 2 * i + 1, k] = w * (
+                    self.internal_rhs(i, t[k], z[k], zd[k] + h) - f0) / h
+        return J
+
+    def bc(self, Ya, Yb):
+        """The saddles' characteristic conditions at the ends, continuity between segments."""
+        res = [Ya[1] - self.lam_a * (Ya[0] - self.z_a)]
+        for i in range(self.n_seg - 1):
+            res += [Yb[2 * i] - Ya[2 * i + 2], Yb[2 * i + 1] - Ya[2 * i + 3]]
+        res.append(Yb[2 * self.n_seg - 1] + self.lam_b * (Yb[2 * self.n_seg - 2] - self.z_b))
+        return np.array(res)
+
+    def initial_guess(self, tau) -> np.ndarray:
+        """The quasi-static motion: the manifold point of the LSPB at each instant."""
+        arm, params, tracked_arm = self.arm, self.params, self.tracked_arm
+        guess = np.empty((2 * self.n_seg, len(tau)))
+        for i in range(self.n_seg):
+            t = self.edges[i] + tau * self.widths[i]
+            s, sd, _ = arm.evaluate(t)
+            guess[2 * i] = _rest_internal(tracked_arm, s, params)
+            ds = 1e-6 * np.sign(arm.end - arm.start)
+            slope = ((_rest_internal(tracked_arm, s + ds, params) - _rest_internal(
+                tracked_arm, s, params)) / ds) if ds else 0.0
+            guess[2 * i + 1] = slope * sd
+        return guess
+
+    def solve(self, tol: float):
+        """``solve_bvp``'s solution; PlanError if it fails or does not converge."""
+        from scipy.integrate import solve_bvp  # only the dynamic mode plans: not at import
+
+        tau = np.linspace(0.0, 1.0, 41)
+        try:
+            sol = solve_bvp(self.fun, self.bc, tau, self.initial_guess(tau),
+                            fun_jac=self.fun_jac, tol=tol, max_nodes=5000)
+        except PlanError:
+            raise
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise PlanError(f"the stable inversion failed ({exc}): the task is probably too "
+                            "fast for the robot") from None
+        if sol.status != 0:
+            raise PlanError(f"the stable inversion did not converge ({sol.message}): no bounded "
+                            "motion of the untracked arm realises this task; make it slower "
+                            "(longer duration or blend) or smaller")
+        return sol
+
+    def interpolant(self, sol) -> Callable:
+        """(z, z') at times t through ``solve_bvp``'s own C1 cubic, segment by segment."""
+        edges, widths, n_seg = self.edges, self.widths, self.n_seg
+
+        def interpolant(t):
+            t = np.asarray(t, float)
+            seg = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n_seg - 1)
+            z, zd = np.empty_like(t), np.empty_like(t)
+            for i in np.unique(seg):
+                sel = seg == i
+                Y = sol.sol((t[sel] - edges[i]) / widths[i])
+                z[sel], zd[sel] = Y[2 * i], Y[2 * i + 1]
+            return z, zd
+
+        return interpolant
+
+    def boundary_residual(self, sol) -> float:
+        """How far the solution's ends are from the rest points (in rad)."""
+        return max(abs(sol.y[0, 0] - self.z_a) + abs(sol.y[1, 0]) / self.lam_a,
+                   abs(sol.y[-2, -1] - self.z_b) + abs(sol.y[-1, -1]) / self.lam_b)
+
+
 def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None,
                 tracked_arm: int = 1, lead: float | None = None, post: float | None = None,
                 tau_max=(math.inf, math.inf), tol: float = BVP_TOLERANCE) -> MotionPlan:
@@ -368,116 +505,24 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
     params = WAcrobotParameters() if params is None else params
     tracked_arm = check_tracked_arm(tracked_arm)
     path_rate = _path_zero_rate(arm, params, tracked_arm)
-    auto = math.ceil(10.0 * LEAD_TIME_CONSTANTS / path_rate - 1e-9) / 10.0
     for name, value in (("lead", lead), ("post", post)):
         if value is not None and not (math.isfinite(value) and value >= 0.0):
             raise PlanError(f"{name} = {value} s must be a finite number >= 0")
+    auto = _lead_from_rate(path_rate)
     lead = auto if lead is None else float(lead)
     post = auto if post is None else float(post)
-    model = WAcrobotModel(params)
-    inversion = _Inversion(model, tracked_arm)
+    inversion = _Inversion(WAcrobotModel(params), tracked_arm)
     moving = [p for p in (wheel, arm) if _moving(p)]
-    rates = zero_dynamics_rate(np.array([arm.start, arm.end]), params, tracked_arm)
     if not moving:
         return MotionPlan(tracked_arm, params, wheel, arm, wheel.t0, wheel.t0, 0.0, 0.0,
                           path_rate, 0.0, None, inversion)
     t_a = min(p.t0 for p in moving) - lead
     t_b = max(p.t_end for p in moving) + post
-    cuts = sorted({t_a, t_b, *(c for p in moving for c in _breakpoints(p) if t_a < c < t_b)})
-    cuts = [c for i, c in enumerate(cuts) if i == 0 or c - cuts[i - 1] > 1e-9]
-    edges = np.array(cuts)
-    widths = np.diff(edges)
-    n_seg = len(widths)
-    l1 = params.l1
-    # Piecewise-constant output accelerations: each segment's value at its midpoint.
-    mids = 0.5 * (edges[:-1] + edges[1:])
-    acc = np.array([[wheel.evaluate(m)[2] / l1, arm.evaluate(m)[2]] for m in mids])
-    z_a = _rest_internal(tracked_arm, arm.start, params)
-    z_b = _rest_internal(tracked_arm, arm.end, params)
-    lam_a, lam_b = float(rates[0]), float(rates[1])
-
-    def outputs(t):
-        x, v, _ = wheel.evaluate(t)
-        s, sd, _ = arm.evaluate(t)
-        return (x / l1, s), (v / l1, sd)
-
-    def internal_rhs(i, t, z, zd):
-        y, yd = outputs(t)
-        return inversion.solve(y, yd, acc[i], z, zd)[0]
-
-    def fun(tau, Y):
-        dY = np.empty_like(Y)
-        for i in range(n_seg):
-            t = edges[i] + tau * widths[i]
-            z, zd = Y[2 * i], Y[2 * i + 1]
-            dY[2 * i] = widths[i] * zd
-            dY[2 * i + 1] = widths[i] * np.array(
-                [internal_rhs(i, t[k], z[k], zd[k]) for k in range(len(tau))])
-        return dY
-
-    def fun_jac(tau, Y):
-        m = len(tau)
-        J = np.zeros((2 * n_seg, 2 * n_seg, m))
-        h = 1e-7
-        for i in range(n_seg):
-            t = edges[i] + tau * widths[i]
-            z, zd = Y[2 * i], Y[2 * i + 1]
-            J[2 * i, 2 * i + 1] = widths[i]
-            for k in range(m):
-                f0 = internal_rhs(i, t[k], z[k], zd[k])
-                J[2 * i + 1, 2 * i, k] = widths[i] * (
-                    internal_rhs(i, t[k], z[k] + h, zd[k]) - f0) / h
-                J[2 * i + 1, 2 * i + 1, k] = widths[i] * (
-                    internal_rhs(i, t[k], z[k], zd[k] + h) - f0) / h
-        return J
-
-    def bc(Ya, Yb):
-        res = [Ya[1] - lam_a * (Ya[0] - z_a)]
-        for i in range(n_seg - 1):
-            res += [Yb[2 * i] - Ya[2 * i + 2], Yb[2 * i + 1] - Ya[2 * i + 3]]
-        res.append(Yb[2 * n_seg - 1] + lam_b * (Yb[2 * n_seg - 2] - z_b))
-        return np.array(res)
-
-    # Initial guess: the quasi-static motion (the manifold point of the LSPB at each instant).
-    tau = np.linspace(0.0, 1.0, 41)
-    guess = np.empty((2 * n_seg, len(tau)))
-    for i in range(n_seg):
-        t = edges[i] + tau * widths[i]
-        s, sd, _ = arm.evaluate(t)
-        guess[2 * i] = _rest_internal(tracked_arm, s, params)
-        ds = 1e-6 * np.sign(arm.end - arm.start)
-        slope = ((_rest_internal(tracked_arm, s + ds, params) - _rest_internal(
-            tracked_arm, s, params)) / ds) if ds else 0.0
-        guess[2 * i + 1] = slope * sd
-    from scipy.integrate import solve_bvp  # only the dynamic mode plans: not at import
-
-    try:
-        sol = solve_bvp(fun, bc, tau, guess, fun_jac=fun_jac, tol=tol, max_nodes=5000)
-    except PlanError:
-        raise
-    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        raise PlanError(f"the stable inversion failed ({exc}): the task is probably too fast "
-                        "for the robot") from None
-    if sol.status != 0:
-        raise PlanError(f"the stable inversion did not converge ({sol.message}): no bounded "
-                        "motion of the untracked arm realises this task; make it slower "
-                        "(longer duration or blend) or smaller")
-    # Evaluate through solve_bvp's own C1 cubic interpolant, segment by segment.
-    def interpolant(t):
-        t = np.asarray(t, float)
-        seg = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, n_seg - 1)
-        z, zd = np.empty_like(t), np.empty_like(t)
-        for i in np.unique(seg):
-            sel = seg == i
-            Y = sol.sol((t[sel] - edges[i]) / widths[i])
-            z[sel], zd[sel] = Y[2 * i], Y[2 * i + 1]
-        return z, zd
-
-    residual = max(abs(sol.y[0, 0] - z_a) + abs(sol.y[1, 0]) / lam_a,
-                   abs(sol.y[-2, -1] - z_b) + abs(sol.y[-1, -1]) / lam_b)
-    plan = MotionPlan(tracked_arm, params, wheel, arm, t_a, t_b, lead, post,
-                      path_rate, float(residual), interpolant,
-                      inversion)
+    bvp = _StackedInversion(wheel, arm, params, tracked_arm, inversion,
+                            _segment_edges(moving, t_a, t_b))
+    sol = bvp.solve(tol)
+    plan = MotionPlan(tracked_arm, params, wheel, arm, t_a, t_b, lead, post, path_rate,
+                      float(bvp.boundary_residual(sol)), bvp.interpolant(sol), inversion)
     _check_plan(plan, tau_max)
     return plan
 

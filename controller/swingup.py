@@ -227,6 +227,112 @@ def _discrete_lqr(A, B, Q, R):
     return P, np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
 
+def _steps_per_interval(duration: float, intervals: int, step: float) -> int:
+    """Communication steps per torque interval (SwingUpError unless a whole number >= 1)."""
+    per = duration / intervals / step
+    if abs(per - round(per)) > 1e-9 or round(per) < 1:
+        raise SwingUpError(f"duration / intervals = {duration / intervals:g} s must be a whole "
+                           f"number of communication steps ({step:g} s)")
+    return int(round(per))
+
+
+def _check_arguments(initial_state, tau_max, duration, intervals, margin, x_max, step):
+    """The initial state and torque limits as arrays; SwingUpError on any invalid argument."""
+    x0 = np.asarray(initial_state, float)
+    if x0.shape != (6,) or not np.all(np.isfinite(x0)):
+        raise SwingUpError(f"initial state must be 6 finite values, got {initial_state!r}")
+    lim = np.array([float(v) for v in tau_max])
+    if lim.shape != (2,) or not np.all(np.isfinite(lim)) or not np.all(lim > 0):
+        raise SwingUpError("the swing-up needs finite positive torque limits tau1_max and "
+                           f"tau2_max, got {tuple(tau_max)}")
+    if not (duration > 0 and intervals >= 2 and 0 < margin <= 1 and x_max > 0 and step > 0):
+        raise SwingUpError("duration, intervals, margin, x_max and step must be positive "
+                           "(margin <= 1, intervals >= 2)")
+    return x0, lim
+
+
+def _optimise(p: WAcrobotParameters, x0, target, lim, duration, intervals, step, margin, x_max):
+    """Step 1, the optimisation: states at the interval ends (N + 1, 6), torques (N, 2), stats.
+
+    Raises SwingUpError when IPOPT finds no plan within the limits.
+    """
+    N = intervals
+    solver = _solver(p, float(duration), int(N), float(step))
+    s = np.linspace(0.0, 1.0, N + 1)
+    guess = np.concatenate([(np.outer(1 - s, x0) + np.outer(s, target)).ravel(), np.zeros(2 * N)])
+    big = 1e20
+    lbx = np.full(6 * (N + 1), -big)
+    ubx = np.full(6 * (N + 1), big)
+    lbx[0::6] = target[0] - x_max / p.l1
+    ubx[0::6] = target[0] + x_max / p.l1
+    lbx[:6] = ubx[:6] = x0
+    lbx[-6:] = ubx[-6:] = target
+    ulim = np.tile(margin * lim, N)
+    sol = solver(x0=guess, lbx=np.concatenate([lbx, -ulim]), ubx=np.concatenate([ubx, ulim]),
+                 lbg=0.0, ubg=0.0)
+    stats = solver.stats()
+    if not stats.get("success", False):
+        raise SwingUpError(
+            f"no swing-up plan within {100 * margin:g} % of tau1_max = {lim[0]:g} N.m, tau2_max = "
+            f"{lim[1]:g} N.m, |x - x_target| <= {x_max:g} m in {duration:g} s (IPOPT: "
+            f"{stats.get('return_status', 'failed')})")
+    w = np.asarray(sol["x"]).ravel()
+    return w[:6 * (N + 1)].reshape(N + 1, 6), w[6 * (N + 1):].reshape(N, 2), stats
+
+
+def _replay(nominal: WAcrobotModel, x0, nodes, torques, per: int, step: float) -> np.ndarray:
+    """The plan at the communication step: RK4 under the held torques, restarted at each node."""
+    n = len(torques)
+    states = np.zeros((n + 1, 6))
+    states[0] = x0
+    for k in range(n):
+        if k % per == 0:
+            states[k] = nodes[k // per]
+        states[k + 1] = plant.integrate.rk4_step(nominal.derivatives, tuple(states[k]),
+                                                 torques[k, 0], torques[k, 1], step)
+    return states
+
+
+def _tracking_gains(f_jac, states, torques, target, Qm, Rm) -> np.ndarray:
+    """Step 2, the time-varying LQR (n + 1, 2, 6): the discrete Riccati recursion run backward
+    along the replay from the upright's discrete LQR."""
+    n = len(torques)
+    jac = f_jac.map(n)
+    A_all, B_all = (np.asarray(m) for m in jac(states[:-1].T, torques.T))
+    A_all = A_all.reshape(6, n, 6).transpose(1, 0, 2)
+    B_all = B_all.reshape(6, n, 2).transpose(1, 0, 2)
+    A_up, B_up = (np.asarray(m) for m in f_jac(target, np.zeros(2)))
+    P, K_up = _discrete_lqr(A_up, B_up, Qm, Rm)
+    gains = np.zeros((n + 1, 2, 6))
+    gains[n] = K_up
+    for k in range(n - 1, -1, -1):
+        A, B = A_all[k], B_all[k]
+        PB = P @ B
+        K = np.linalg.solve(Rm + B.T @ PB, PB.T @ A)
+        P = Qm + A.T @ P @ (A - B @ K)
+        P = 0.5 * (P + P.T)
+        gains[k] = K
+    return gains
+
+
+def _closed_loop(nominal: WAcrobotModel, x0, states, torques, gains, lim, step: float):
+    """The sampled nominal loop from ``x0`` along the plan: its states and applied torques.
+
+    The planned rows become exactly what the loop does (the interval-end defects of the replay
+    are absorbed here), with the torques clipped to the limits as in the controller.
+    """
+    x = x0.copy()
+    closed = np.zeros_like(states)
+    closed[0] = x
+    applied = np.zeros_like(torques)
+    for k in range(len(torques)):
+        u = np.clip(torques[k] - gains[k] @ (x - states[k]), -lim, lim)
+        applied[k] = u
+        x = np.array(plant.integrate.rk4_step(nominal.derivatives, tuple(x), u[0], u[1], step))
+        closed[k + 1] = x
+    return closed, applied
+
+
 def plan_swingup(initial_state, params: WAcrobotParameters | None = None, x_target: float = 0.0,
                  tau_max=(0.5, 3.0), Q=SWINGUP_Q, R=SWINGUP_R, t_begin: float = 0.0,
                  step: float = 1e-3, duration: float = DEFAULT_DURATION,
@@ -255,90 +361,20 @@ def plan_swingup(initial_state, params: WAcrobotParameters | None = None, x_targ
         Invalid arguments, or IPOPT finds no plan (the message names the limits).
     """
     p = WAcrobotParameters() if params is None else params
-    x0 = np.asarray(initial_state, float)
-    if x0.shape != (6,) or not np.all(np.isfinite(x0)):
-        raise SwingUpError(f"initial state must be 6 finite values, got {initial_state!r}")
-    lim = np.array([float(v) for v in tau_max])
-    if lim.shape != (2,) or not np.all(np.isfinite(lim)) or not np.all(lim > 0):
-        raise SwingUpError("the swing-up needs finite positive torque limits tau1_max and "
-                           f"tau2_max, got {tuple(tau_max)}")
-    if not (duration > 0 and intervals >= 2 and 0 < margin <= 1 and x_max > 0 and step > 0):
-        raise SwingUpError("duration, intervals, margin, x_max and step must be positive "
-                           "(margin <= 1, intervals >= 2)")
-    per = duration / intervals / step
-    if abs(per - round(per)) > 1e-9 or round(per) < 1:
-        raise SwingUpError(f"duration / intervals = {duration / intervals:g} s must be a whole "
-                           f"number of communication steps ({step:g} s)")
-    per = int(round(per))
+    x0, lim = _check_arguments(initial_state, tau_max, duration, intervals, margin, x_max, step)
+    per = _steps_per_interval(duration, intervals, step)
     Qm, Rm = np.diag([float(v) for v in Q]), np.diag([float(v) for v in R])
     target = np.array([x_target / p.l1, upright_target(x0[1]), upright_target(x0[2]), 0, 0, 0])
-
-    # 1. The optimisation: states at the interval ends, torques per interval.
-    N = intervals
-    solver = _solver(p, float(duration), int(N), float(step))
-    s = np.linspace(0.0, 1.0, N + 1)
-    guess = np.concatenate([(np.outer(1 - s, x0) + np.outer(s, target)).ravel(), np.zeros(2 * N)])
-    big = 1e20
-    lbx = np.full(6 * (N + 1), -big)
-    ubx = np.full(6 * (N + 1), big)
-    lbx[0::6] = target[0] - x_max / p.l1
-    ubx[0::6] = target[0] + x_max / p.l1
-    lbx[:6] = ubx[:6] = x0
-    lbx[-6:] = ubx[-6:] = target
-    ulim = np.tile(margin * lim, N)
-    sol = solver(x0=guess, lbx=np.concatenate([lbx, -ulim]), ubx=np.concatenate([ubx, ulim]),
-                 lbg=0.0, ubg=0.0)
-    stats = solver.stats()
-    if not stats.get("success", False):
-        raise SwingUpError(
-            f"no swing-up plan within {100 * margin:g} % of tau1_max = {lim[0]:g} N.m, tau2_max = "
-            f"{lim[1]:g} N.m, |x - x_target| <= {x_max:g} m in {duration:g} s (IPOPT: "
-            f"{stats.get('return_status', 'failed')})")
-    w = np.asarray(sol["x"]).ravel()
-    torques = np.repeat(w[6 * (N + 1):].reshape(N, 2), per, axis=0)
-    n = len(torques)
-
-    # 2. Replay at the step and the time-varying LQR around the replay.
-    f_step, f_jac, _ = _casadi_functions(p, float(step), float(duration / intervals /
-                                                                 _SUBSTEPS))
+    nodes, interval_torques, stats = _optimise(p, x0, target, lim, duration, intervals, step,
+                                               margin, x_max)
+    torques = np.repeat(interval_torques, per, axis=0)
+    _, f_jac, _ = _casadi_functions(p, float(step), float(duration / intervals / _SUBSTEPS))
     nominal = WAcrobotModel(p)
-    states = np.zeros((n + 1, 6))
-    states[0] = x0
-    nodes = w[:6 * (N + 1)].reshape(N + 1, 6)
-    for k in range(n):
-        if k % per == 0:
-            states[k] = nodes[k // per]
-        states[k + 1] = plant.integrate.rk4_step(nominal.derivatives, tuple(states[k]),
-                                                 torques[k, 0], torques[k, 1], step)
-    jac = f_jac.map(n)
-    A_all, B_all = (np.asarray(m) for m in jac(states[:-1].T, torques.T))
-    A_all = A_all.reshape(6, n, 6).transpose(1, 0, 2)
-    B_all = B_all.reshape(6, n, 2).transpose(1, 0, 2)
-    A_up, B_up = (np.asarray(m) for m in f_jac(target, np.zeros(2)))
-    P, K_up = _discrete_lqr(A_up, B_up, Qm, Rm)
-    gains = np.zeros((n + 1, 2, 6))
-    gains[n] = K_up
-    for k in range(n - 1, -1, -1):
-        A, B = A_all[k], B_all[k]
-        PB = P @ B
-        K = np.linalg.solve(Rm + B.T @ PB, PB.T @ A)
-        P = Qm + A.T @ P @ (A - B @ K)
-        P = 0.5 * (P + P.T)
-        gains[k] = K
-    # The closed loop on the design model from the initial state: the planned rows become
-    # exactly what the sampled nominal loop does (the interval-end defects of the 1 ms
-    # replay are absorbed here), with the torques clipped to the limits as in the controller.
-    x = x0.copy()
-    closed = np.zeros_like(states)
-    closed[0] = x
-    applied = np.zeros_like(torques)
-    for k in range(n):
-        u = np.clip(torques[k] - gains[k] @ (x - states[k]), -lim, lim)
-        applied[k] = u
-        x = np.array(plant.integrate.rk4_step(nominal.derivatives, tuple(x), u[0], u[1], step))
-        closed[k + 1] = x
+    states = _replay(nominal, x0, nodes, torques, per, step)
+    gains = _tracking_gains(f_jac, states, torques, target, Qm, Rm)
+    closed, applied = _closed_loop(nominal, x0, states, torques, gains, lim, step)
     end_error = float(np.max(np.abs(closed[-1] - target)))
-    info = dict(duration=float(duration), intervals=int(N), margin=float(margin),
+    info = dict(duration=float(duration), intervals=int(intervals), margin=float(margin),
                 x_target=float(x_target), l1=p.l1, ipopt_iterations=int(stats.get("iter_count", 0)),
                 nominal_end_error=end_error,
                 peak_plan_rates=[float(v) for v in np.max(np.abs(closed[:, 3:]), axis=0)],
