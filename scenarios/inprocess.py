@@ -63,6 +63,51 @@ def controller_for(scenario: Scenario):
     return TrackingController.from_parameters(scenario.controller_start_values())
 
 
+def _control_law(s: Scenario, plan, ctrl, refs):
+    """The controller call of the scenario's mode: (columns, law(y, k), tail(k, out)).
+
+    ``law`` gives the controller outputs for plant output ``y`` at step ``k``; ``tail`` the
+    mode's extra cells of row ``k`` after :data:`COLUMNS` (the plan table the FMU run sets as
+    inputs, and the swing-up's caught output).
+    """
+    from .dynamic import PLAN_COLUMNS, output_columns, plan_input_columns, plan_table
+
+    compute = ctrl.compute
+    xr, vr, ar, wr = refs
+    if plan is None:
+        def law(y, k):
+            return compute(y, xr[k], vr[k], ar[k], wr[k])
+
+        def tail(k, out):
+            return ()
+        return COLUMNS, law, tail
+    if output_columns(s):   # the swing-up, on the plan table the FMU run sets as inputs
+        table = [tuple(row) for row in plan_table(s, plan).tolist()]
+        compute_swingup = ctrl.compute_swingup
+        latch = [False]   # the controller's caught output, held between samples
+
+        def swingup_law(y, k):
+            out = compute_swingup(y, table[k], xr[k], latch[0])
+            latch[0] = out[5]
+            return out
+
+        def swingup_tail(k, out):
+            return (*table[k], float(out[5]))
+        return (COLUMNS + plan_input_columns(s) + output_columns(s), swingup_law,
+                swingup_tail)
+    # the dynamic mode, on the plan table the FMU run sets as inputs
+    extra = [tuple(row) for row in plan_table(s, plan).tolist()]
+    compute_dynamic = ctrl.compute_dynamic
+
+    def dynamic_law(y, k):
+        p = extra[k]
+        return compute_dynamic(y, p[:6], p[6], p[7], ar[k])
+
+    def dynamic_tail(k, out):
+        return extra[k]
+    return COLUMNS + PLAN_COLUMNS, dynamic_law, dynamic_tail
+
+
 def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
                   divergence_limit=None) -> InProcessResult:
     """Simulate the closed loop of ``scenario`` without FMUs.
@@ -82,55 +127,43 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         ``error`` is a message when the state became non-finite or diverged; ``data`` keeps
         the rows up to that point.
     """
-    from .dynamic import PLAN_COLUMNS, output_columns, plan_input_columns, plan_table, prepare
+    from .dynamic import prepare
 
     s, plan = prepare(scenario.with_overrides(step=step, coupling=coupling, stop_time=stop_time))
-    h, t0, n = s.step, s.start_time, s.n_steps
     model = WAcrobotModel(s.plant_params())
+    ctrl = controller_for(s)
+    refs = s.references(s.times())
+    refs = tuple(np.asarray(refs[k], float).tolist()
+                 for k in ("x_ref", "v_ref", "arm_ref", "arm_rate_ref"))
+    columns, law, tail = _control_law(s, plan, ctrl, refs)
+    data, error, wall = _closed_loop(s, model, law, tail, len(columns), refs, divergence_limit)
+    return InProcessResult(columns, data, error, wall, len(data) - 1, s.step, s.coupling)
+
+
+def _closed_loop(s: Scenario, model: WAcrobotModel, law, tail, width: int, refs,
+                 divergence_limit):
+    """The sampled loop in :class:`engine.master.Master`'s row convention.
+
+    One function on purpose: the loop body is the in-process hot path (locals, no calls
+    beyond the plant, the law and the row's tail).
+
+    Returns
+    -------
+    rows : ndarray
+        The rows up to the last finite state.
+    error : str or None
+        Why the loop stopped early.
+    wall : float
+        Wall-clock time of the loop [s].
+    """
+    h, t0, n = s.step, s.start_time, s.n_steps
     derivatives = model.derivatives
     energy = model.energy
     l1 = model.params.l1
     max_substep = s.plant_parameters.get("max_substep", DEFAULT_MAX_SUBSTEP)
-    ctrl = controller_for(s)
-    compute = ctrl.compute
-    refs = s.references(s.times())
-    xr, vr, ar, wr = (np.asarray(refs[k], float).tolist()
-                      for k in ("x_ref", "v_ref", "arm_ref", "arm_rate_ref"))
+    xr, vr, ar, wr = refs
     jacobi = s.coupling == "jacobi"
-    if plan is None:
-        columns = COLUMNS
-
-        def law(y, k):
-            return compute(y, xr[k], vr[k], ar[k], wr[k])
-
-        def tail(k, out):
-            return ()
-    elif output_columns(s):   # the swing-up, on the plan table the FMU run sets as inputs
-        columns = COLUMNS + plan_input_columns(s) + output_columns(s)
-        table = [tuple(row) for row in plan_table(s, plan).tolist()]
-        compute_swingup = ctrl.compute_swingup
-        latch = [False]   # the controller's caught output, held between samples
-
-        def law(y, k):
-            out = compute_swingup(y, table[k], xr[k], latch[0])
-            latch[0] = out[5]
-            return out
-
-        def tail(k, out):
-            return (*table[k], float(out[5]))
-    else:   # the dynamic mode, on the plan table the FMU run sets as inputs
-        columns = COLUMNS + PLAN_COLUMNS
-        extra = [tuple(row) for row in plan_table(s, plan).tolist()]
-        compute_dynamic = ctrl.compute_dynamic
-
-        def law(y, k):
-            p = extra[k]
-            return compute_dynamic(y, p[:6], p[6], p[7], ar[k])
-
-        def tail(k, out):
-            return extra[k]
-
-    rows = np.full((n + 1, len(columns)), np.nan)
+    rows = np.full((n + 1, width), np.nan)
     y = tuple(float(v) for v in s.initial_state)
     error = None
     t_wall = _time.perf_counter()
@@ -163,5 +196,4 @@ def run_inprocess(scenario: Scenario, step=None, coupling=None, stop_time=None,
         held = out
         last_out, last_applied = out, applied
     wall = _time.perf_counter() - t_wall
-    data = rows[:k + 1] if error is None else rows[:k]
-    return InProcessResult(columns, data, error, wall, len(data) - 1, h, s.coupling)
+    return (rows[:k + 1] if error is None else rows[:k]), error, wall

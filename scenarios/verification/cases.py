@@ -206,83 +206,109 @@ class Case:
         CaseError
             Naming the field.
         """
-        if not isinstance(d, dict):
-            raise CaseError("a case definition must be a JSON object")
-        unknown = set(d) - _KNOWN_KEYS
-        if unknown:
-            raise CaseError(f"unknown keys {sorted(unknown)} "
-                            f"(known: {', '.join(sorted(_KNOWN_KEYS))})")
-        for key in ("name", "step", "stop_time") + (("window_end", "tolerances")
-                                                     if require_window else ()):
-            if key not in d:
-                raise CaseError(f"missing required key '{key}'")
+        _check_keys(d, require_window)
         name = d["name"]
         if not isinstance(name, str) or not _NAME.match(name):
             raise CaseError(f"name {name!r} must be a file stem (letters, digits, _ - .)")
-        given = d.get("initial", {})
-        if not isinstance(given, dict):
-            raise CaseError("initial must be an object of theta1_start ... omega3_start")
-        bad = set(given) - set(INITIAL_NAMES)
-        if bad:
-            raise CaseError(f"initial has unknown names {sorted(bad)} (known: "
-                            f"{', '.join(INITIAL_NAMES)})")
-        initial = {n: _number(given.get(n, 0.0), f"initial.{n}",
-                              *((RATE_LIMIT, " rad/s") if n.startswith("omega")
-                                else (ANGLE_LIMIT, " rad"))) for n in INITIAL_NAMES}
-        step = _number(d["step"], "step")
-        stop = _number(d["stop_time"], "stop_time")
-        if not step > 0.0:
-            raise CaseError(f"step = {step} s must be positive")
-        n = stop / step
-        if math.isfinite(n) and n > MAX_CASE_STEPS:
-            shown = f"{n:,.0f}" if n < 1e15 else f"{n:.3g}"
-            raise CaseError(f"stop_time / step = {stop:g} s / {step:g} s = {shown} steps: a "
-                            f"reference case has at most {MAX_CASE_STEPS:,} steps (each a row "
-                            "of the trace, integrated twice)")
-        if not math.isfinite(n):
-            raise CaseError(f"stop_time / step = {stop:g} s / {step:g} s is not a number of "
-                            "steps (the step is too small)")
-        if not n >= 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
-            raise CaseError(f"stop_time = {stop} s is not a whole number (>= 1) of steps of "
-                            f"{step} s")
+        initial = _initial_state(d.get("initial", {}))
+        step, stop = _time_grid(d["step"], d["stop_time"])
         window = _number(d.get("window_end", stop), "window_end")
         if not 0.0 < window <= stop + 1e-12:
             raise CaseError(f"window_end = {window} s must satisfy 0 < window_end <= stop_time "
                             f"= {stop} s")
-        tolerances = d.get("tolerances", {})
-        if not isinstance(tolerances, dict):
-            raise CaseError("tolerances must be an object signal -> absolute error")
-        bad = set(tolerances) - set(SIGNALS)
-        if bad:
-            raise CaseError(f"tolerances for unknown signals {sorted(bad)} (known: "
-                            f"{', '.join(SIGNALS)})")
-        tolerances = {k: _number(v, f"tolerances.{k}") for k, v in tolerances.items()}
-        bad = [k for k, v in tolerances.items() if not v > 0.0]
-        if bad:
-            raise CaseError(f"tolerances must be positive: {bad}")
-        if require_window and not tolerances:
-            raise CaseError("tolerances is empty: nothing would be compared")
-        parameters = d.get("parameters", {})
-        if not isinstance(parameters, dict):
-            raise CaseError("parameters must be an object name -> value")
-        bad = set(parameters) - set(CASE_PARAMETERS)
-        if bad:
-            raise CaseError(f"parameters has unknown names {sorted(bad)} (known: "
-                            f"{', '.join(CASE_PARAMETERS)})")
-        params = {}
-        for k, v in parameters.items():
-            if k == "wheel_reaction":
-                if not isinstance(v, bool):
-                    raise CaseError(f"parameters.wheel_reaction must be true or false, got {v!r}")
-                params[k] = v
-            else:
-                params[k] = _number(v, f"parameters.{k}")
+        tolerances = _tolerances(d.get("tolerances", {}), require_window)
+        parameters = _case_parameters(d.get("parameters", {}))
         return cls(name=name, description=str(d.get("description", "")), initial=initial,
                    tau1=TorqueLaw.from_dict(d.get("tau1", {}), "tau1"),
                    tau2=TorqueLaw.from_dict(d.get("tau2", {}), "tau2"),
                    step=step, stop_time=stop, window_end=window, tolerances=tolerances,
-                   parameters=params, window_note=str(d.get("window_note", "")),
+                   parameters=parameters, window_note=str(d.get("window_note", "")),
                    extra={k: d[k] for k in ("reference_integrator", "equations") if k in d})
+
+
+def _check_keys(d, require_window: bool) -> None:
+    """A JSON object with known keys only and the required ones (CaseError otherwise)."""
+    if not isinstance(d, dict):
+        raise CaseError("a case definition must be a JSON object")
+    unknown = set(d) - _KNOWN_KEYS
+    if unknown:
+        raise CaseError(f"unknown keys {sorted(unknown)} "
+                        f"(known: {', '.join(sorted(_KNOWN_KEYS))})")
+    for key in ("name", "step", "stop_time") + (("window_end", "tolerances")
+                                                 if require_window else ()):
+        if key not in d:
+            raise CaseError(f"missing required key '{key}'")
+
+
+def _initial_state(given) -> dict:
+    """The six ``<state>_start`` values (0 where not given), each within its limit."""
+    if not isinstance(given, dict):
+        raise CaseError("initial must be an object of theta1_start ... omega3_start")
+    bad = set(given) - set(INITIAL_NAMES)
+    if bad:
+        raise CaseError(f"initial has unknown names {sorted(bad)} (known: "
+                        f"{', '.join(INITIAL_NAMES)})")
+    return {n: _number(given.get(n, 0.0), f"initial.{n}",
+                       *((RATE_LIMIT, " rad/s") if n.startswith("omega")
+                         else (ANGLE_LIMIT, " rad"))) for n in INITIAL_NAMES}
+
+
+def _time_grid(step_value, stop_value) -> tuple[float, float]:
+    """(step, stop_time) [s]: a positive step and a whole number of steps, at most
+    :data:`MAX_CASE_STEPS`."""
+    step = _number(step_value, "step")
+    stop = _number(stop_value, "stop_time")
+    if not step > 0.0:
+        raise CaseError(f"step = {step} s must be positive")
+    n = stop / step
+    if math.isfinite(n) and n > MAX_CASE_STEPS:
+        shown = f"{n:,.0f}" if n < 1e15 else f"{n:.3g}"
+        raise CaseError(f"stop_time / step = {stop:g} s / {step:g} s = {shown} steps: a "
+                        f"reference case has at most {MAX_CASE_STEPS:,} steps (each a row "
+                        "of the trace, integrated twice)")
+    if not math.isfinite(n):
+        raise CaseError(f"stop_time / step = {stop:g} s / {step:g} s is not a number of "
+                        "steps (the step is too small)")
+    if not n >= 1 or abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise CaseError(f"stop_time = {stop} s is not a whole number (>= 1) of steps of "
+                        f"{step} s")
+    return step, stop
+
+
+def _tolerances(tolerances, require_window: bool) -> dict:
+    """Signal -> positive absolute error; not empty when the case is compared."""
+    if not isinstance(tolerances, dict):
+        raise CaseError("tolerances must be an object signal -> absolute error")
+    bad = set(tolerances) - set(SIGNALS)
+    if bad:
+        raise CaseError(f"tolerances for unknown signals {sorted(bad)} (known: "
+                        f"{', '.join(SIGNALS)})")
+    tolerances = {k: _number(v, f"tolerances.{k}") for k, v in tolerances.items()}
+    bad_values = [k for k, v in tolerances.items() if not v > 0.0]
+    if bad_values:
+        raise CaseError(f"tolerances must be positive: {bad_values}")
+    if require_window and not tolerances:
+        raise CaseError("tolerances is empty: nothing would be compared")
+    return tolerances
+
+
+def _case_parameters(parameters) -> dict:
+    """Parameter overrides of :data:`CASE_PARAMETERS`: numbers, ``wheel_reaction`` a bool."""
+    if not isinstance(parameters, dict):
+        raise CaseError("parameters must be an object name -> value")
+    bad = set(parameters) - set(CASE_PARAMETERS)
+    if bad:
+        raise CaseError(f"parameters has unknown names {sorted(bad)} (known: "
+                        f"{', '.join(CASE_PARAMETERS)})")
+    params = {}
+    for k, v in parameters.items():
+        if k == "wheel_reaction":
+            if not isinstance(v, bool):
+                raise CaseError(f"parameters.wheel_reaction must be true or false, got {v!r}")
+            params[k] = v
+        else:
+            params[k] = _number(v, f"parameters.{k}")
+    return params
 
 
 def _read_json(path: Path):

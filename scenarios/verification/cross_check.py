@@ -206,6 +206,111 @@ def _has_binary(names, identifier: str, platform: str) -> bool:
     return any(n.startswith(f"binaries/{platform}/{identifier}.") for n in names)
 
 
+def _requested_platforms(fmi_types, platforms, platform) -> tuple:
+    """The platforms asked for (maybe none); ValueError on an unknown FMI type or platform."""
+    unknown = set(fmi_types) - set(FMI_TYPES)
+    if unknown:
+        raise ValueError(f"unknown FMI type(s) {sorted(unknown)}; known: cs, me")
+    requested = tuple(platforms or ()) + ((platform,) if platform else ())
+    unknown = set(requested) - set(CROSS_CHECK_PLATFORMS)
+    if unknown:
+        raise ValueError(f"unknown platform(s) {sorted(unknown)}; known: "
+                         f"{', '.join(CROSS_CHECK_PLATFORMS)}")
+    return requested
+
+
+def _experiment(model: str, md, step_size, stop_time, tau1: TorqueLaw, tau2: TorqueLaw) -> dict:
+    """The case definition of ``model``'s experiment: its defaults, the torques, the grid."""
+    defaults = plant_defaults(md)
+    stop = stop_time
+    if stop is None:
+        stop = (float(md.defaultExperiment.stopTime) if md.defaultExperiment is not None
+                and md.defaultExperiment.stopTime is not None else 5.0)
+    step = runner_step(md, 0.0, stop) if step_size is None else float(step_size)
+    return dict(name=model, description=f"cross-check experiment of {model}",
+                initial={k: v for k, v in defaults.items() if k in INITIAL_NAMES},
+                parameters={k: v for k, v in defaults.items() if k not in INITIAL_NAMES},
+                tau1=tau1.as_dict(), tau2=tau2.as_dict(), step=step, stop_time=stop)
+
+
+def _export_targets(fmu: Path, md, fmi_types, requested: tuple):
+    """The FMI types the FMU offers of ``fmi_types`` and the platforms to write them for.
+
+    Without ``requested`` platforms: every one the FMU carries all wanted binaries for, else
+    this machine's. FmuContractError if the FMU offers none of the types or lacks a binary.
+    """
+    import zipfile
+
+    import fmpy
+
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+    interfaces = {"cs": md.coSimulation, "me": md.modelExchange}
+    wanted = [t for t in fmi_types if interfaces[t] is not None]
+    if not wanted:
+        raise FmuContractError(f"{fmu.name} offers none of the FMI types "
+                               f"{', '.join(fmi_types)}")
+    targets = requested or tuple(
+        p for p in CROSS_CHECK_PLATFORMS
+        if all(_has_binary(names, interfaces[t].modelIdentifier, _platform_folder(md, p))
+               for t in wanted))
+    if not targets:   # no binary at all: name this machine's platform
+        targets = (fmpy.platform,)
+    for fmi_type in wanted:
+        for platform in targets:
+            if not _has_binary(names, interfaces[fmi_type].modelIdentifier,
+                               _platform_folder(md, platform)):
+                raise FmuContractError(
+                    f"{fmu.name} has no {platform} binary for "
+                    f"{interfaces[fmi_type].modelIdentifier} ({fmi_type})")
+    return wanted, targets
+
+
+@dataclass(frozen=True)
+class _PendingModel:
+    """A model folder to write: the FMU, its interface, its experiment and reference trace."""
+
+    fmu: Path
+    fmi_type: str
+    folder: Path
+    model: str
+    case: object
+    md: object
+    tool_name: str
+    version: str
+    reference: object
+
+
+def _check_folders(pending: list[_PendingModel]) -> None:
+    """Every folder once, and each new or written by this command earlier (its marker)."""
+    from ..run_output import check_own_folder
+
+    folders = [item.folder for item in pending]
+    for folder in folders:
+        if folders.count(folder) > 1:
+            raise ValueError(f"two FMUs would be exported to {folder}: give one FMU per "
+                             "model, tool and version")
+        check_own_folder(folder, EXPORT_COMMAND)
+
+
+def _write_model(item: _PendingModel) -> ExportedModel:
+    """Write one model folder: marker, FMU, reference, held inputs, options, ReadMe."""
+    from ..run_output import write_marker
+
+    folder, model, case = item.folder, item.model, item.case
+    folder.mkdir(parents=True, exist_ok=True)
+    write_marker(folder, EXPORT_COMMAND)
+    shutil.copyfile(item.fmu, folder / f"{model}.fmu")
+    write_trace(folder / f"{model}_ref.csv", item.reference, columns=SIGNALS)
+    write_held_inputs(folder / f"{model}_in.csv", item.reference)
+    (folder / f"{model}_ref.opt").write_text(
+        f"StartTime,0.0\nStopTime,{case.stop_time!r}\nStepSize,{case.step!r}\n"
+        f"RelTol,{REL_TOL!r}\n", encoding="utf-8")
+    (folder / "ReadMe.md").write_text(_readme(model, item.fmi_type, case, item.md,
+                                              item.tool_name, item.version), encoding="utf-8")
+    return ExportedModel(item.fmu, item.fmi_type, folder)
+
+
 def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_version=None,
                        step_size=None, stop_time=None, tau1=DEFAULT_TAU1,
                        tau2=DEFAULT_TAU2, platform=None, platforms=None) -> list:
@@ -245,93 +350,33 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
         A missing or unreadable FMU, not a plant FMU, no binary for the platform, or an
         experiment that does not divide into whole steps.
     """
-    import zipfile
-
-    import fmpy
-
     from .make_reference import lagrangian_model, prepare_case, reference_trace
 
-    unknown = set(fmi_types) - set(FMI_TYPES)
-    if unknown:
-        raise ValueError(f"unknown FMI type(s) {sorted(unknown)}; known: cs, me")
-    requested = tuple(platforms or ()) + ((platform,) if platform else ())
-    unknown = set(requested) - set(CROSS_CHECK_PLATFORMS)
-    if unknown:
-        raise ValueError(f"unknown platform(s) {sorted(unknown)}; known: "
-                         f"{', '.join(CROSS_CHECK_PLATFORMS)}")
+    requested = _requested_platforms(fmi_types, platforms, platform)
     out_dir = Path(out_dir)
-    exported, pending = [], []
-    references = {}
+    pending: list[_PendingModel] = []
+    references: dict = {}
     for fmu in fmus:
         fmu = Path(fmu)
         md = _read(fmu)
-        defaults = plant_defaults(md)
-        stop = stop_time
-        if stop is None:
-            stop = (float(md.defaultExperiment.stopTime) if md.defaultExperiment is not None
-                    and md.defaultExperiment.stopTime is not None else 5.0)
-        step = runner_step(md, 0.0, stop) if step_size is None else float(step_size)
         model = _SAFE.sub("_", fmu.stem)
-        definition = dict(name=model, description=f"cross-check experiment of {model}",
-                          initial={k: v for k, v in defaults.items() if k in INITIAL_NAMES},
-                          parameters={k: v for k, v in defaults.items()
-                                      if k not in INITIAL_NAMES},
-                          tau1=tau1.as_dict(), tau2=tau2.as_dict(), step=step,
-                          stop_time=stop)
+        definition = _experiment(model, md, step_size, stop_time, tau1, tau2)
         case, _ = prepare_case(definition)
-        with zipfile.ZipFile(fmu) as z:
-            names = z.namelist()
-        interfaces = {"cs": md.coSimulation, "me": md.modelExchange}
-        wanted = [t for t in fmi_types if interfaces[t] is not None]
-        if not wanted:
-            raise FmuContractError(f"{fmu.name} offers none of the FMI types "
-                                   f"{', '.join(fmi_types)}")
-        targets = requested or tuple(
-            p for p in CROSS_CHECK_PLATFORMS
-            if all(_has_binary(names, interfaces[t].modelIdentifier, _platform_folder(md, p))
-                   for t in wanted))
-        if not targets:   # no binary at all: name this machine's platform
-            targets = (fmpy.platform,)
-        for fmi_type in wanted:
-            for platform in targets:
-                if not _has_binary(names, interfaces[fmi_type].modelIdentifier,
-                                   _platform_folder(md, platform)):
-                    raise FmuContractError(
-                        f"{fmu.name} has no {platform} binary for "
-                        f"{interfaces[fmi_type].modelIdentifier} ({fmi_type})")
+        wanted, targets = _export_targets(fmu, md, fmi_types, requested)
         # FMUs with the same defaults share the experiment: integrate it once.
         key = json.dumps(dict(definition, name=""), sort_keys=True)
         if key not in references:
             references[key] = reference_trace(lagrangian_model(case), case)
-        reference = references[key]
         tool_name, version = _tool(md, tool, tool_version)
-        for fmi_type, platform in ((t, p) for t in wanted for p in targets):
-            folder = (out_dir / "fmus" / md.fmiVersion / fmi_type / _platform_folder(md, platform)
+        for fmi_type, target in ((t, p) for t in wanted for p in targets):
+            folder = (out_dir / "fmus" / md.fmiVersion / fmi_type / _platform_folder(md, target)
                       / tool_name / version / model)
-            pending.append((fmu, fmi_type, folder, model, case, md, tool_name, version,
-                            reference))
+            pending.append(_PendingModel(fmu, fmi_type, folder, model, case, md, tool_name,
+                                         version, references[key]))
     # Only a model folder this command wrote earlier (its marker proves it) is replaced; all are
     # checked before the first is written, so a refusal leaves DIR as it was.
-    from ..run_output import check_own_folder, write_marker
-    folders = [item[2] for item in pending]
-    for folder in folders:
-        if folders.count(folder) > 1:
-            raise ValueError(f"two FMUs would be exported to {folder}: give one FMU per "
-                             "model, tool and version")
-        check_own_folder(folder, EXPORT_COMMAND)
-    for fmu, fmi_type, folder, model, case, md, tool_name, version, reference in pending:
-        folder.mkdir(parents=True, exist_ok=True)
-        write_marker(folder, EXPORT_COMMAND)
-        shutil.copyfile(fmu, folder / f"{model}.fmu")
-        write_trace(folder / f"{model}_ref.csv", reference, columns=SIGNALS)
-        write_held_inputs(folder / f"{model}_in.csv", reference)
-        (folder / f"{model}_ref.opt").write_text(
-            f"StartTime,0.0\nStopTime,{case.stop_time!r}\nStepSize,{case.step!r}\n"
-            f"RelTol,{REL_TOL!r}\n", encoding="utf-8")
-        (folder / "ReadMe.md").write_text(_readme(model, fmi_type, case, md, tool_name,
-                                                  version), encoding="utf-8")
-        exported.append(ExportedModel(fmu, fmi_type, folder))
-    return exported
+    _check_folders(pending)
+    return [_write_model(item) for item in pending]
 
 
 #: The command the marker of an exported model folder names.
