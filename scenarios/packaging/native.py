@@ -408,8 +408,10 @@ def cli_build_native(out=None, platforms=None, cache_dir=None, fmi_version: int 
         print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         print(str(exc), file=sys.stderr)
         return 1
+    # The binaries/ folder names of the FMU's own version, as a user finds them in the archive.
+    folders = [t if fmi_version == 2 else PLATFORMS[t].fmi3_folder for t in targets]
     for name, path in built.items():
-        print(f"built {name} (native, FMI {fmi_version}.0, {', '.join(targets)}): {path}")
+        print(f"built {name} (native, FMI {fmi_version}.0, {', '.join(folders)}): {path}")
     for why in missing.values():
         print(f"not built: {why}", file=sys.stderr)
     return 1 if missing else 0
