@@ -3,7 +3,7 @@
 Builds on ``plant`` (equilibrium manifold, exact linearisation); see docs/controller.md.
 """
 from .blas import blas_limit_problem, single_blas_thread
-from .law import ControlOutput, TrackingController
+from .law import ControlOutput, TrackingController, arm_tracking_errors
 from .modes import (
     CONTROLLER_MODES,
     DEFAULT_MODE,
@@ -47,5 +47,5 @@ __all__ = [
     "INTEGER_CONTROLLER_PARAMETERS", "ControllerParameterSpec", "MODES", "MODE_VALUES",
     "DEFAULT_MODE", "CONTROLLER_MODES",
     "ControllerMode", "mode_named", "mode_valued", "invalid_mode_message", "single_blas_thread",
-    "blas_limit_problem",
+    "blas_limit_problem", "arm_tracking_errors",
 ]

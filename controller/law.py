@@ -24,7 +24,7 @@ from .reference import ManifoldReference
 from .schedule import DEFAULT_Q, DEFAULT_R, GainSchedule
 from .swingup import catch_update, wrap_angle
 
-__all__ = ["ControlOutput", "TrackingController"]
+__all__ = ["ControlOutput", "TrackingController", "arm_tracking_errors"]
 
 
 
@@ -45,6 +45,30 @@ class ControlOutput(NamedTuple):
     theta2_ref: float
     theta3_abs_ref: float
     tau2_eq: float
+
+
+def arm_tracking_errors(state, theta2_ref, theta3_abs_ref, omega2_ref, omega3_ref):
+    """The arms' tracking errors as ``result.csv`` defines them (``scenarios/results.py``).
+
+    Parameters
+    ----------
+    state : sequence of 6 float
+        Measured state (theta1, theta2, theta3 rel, omega1, omega2, omega3 rel).
+    theta2_ref, theta3_abs_ref : float
+        The controller's reference angles [rad] (its outputs of the same sample).
+    omega2_ref, omega3_ref : float
+        Rate references [rad/s] of the first arm and of the second arm relative to it (the
+        manifold reference's state[4], state[5]; the plan's rates in the dynamic modes).
+
+    Returns
+    -------
+    (theta2_error, omega2_error, theta3_abs_error, omega3_abs_error) : measured - reference,
+    with theta3_abs = theta2 + theta3 and omega3_abs = omega2 + omega3 (the same roundings as
+    the plant's outputs and the result file's columns).
+    """
+    _, t2, t3, _, w2, w3 = state
+    return (t2 - theta2_ref, w2 - omega2_ref, (t2 + t3) - theta3_abs_ref,
+            (w2 + w3) - (omega2_ref + omega3_ref))
 
 
 def _getter(values):

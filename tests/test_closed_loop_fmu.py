@@ -66,6 +66,23 @@ def _max_differences(result, master):
     return diffs
 
 
+def _error_differences(scenario, result, master):
+    """Largest |closed loop - master| per tracking-error column of ``result.csv`` the closed
+    loop outputs. The master computes them from its rows (:func:`scenarios.results.
+    error_columns`); the closed loop's arm errors come from the controller with its calculated
+    references: row k + 1 of the closed loop is the master's row k (as for theta2_ref)."""
+    from scenarios.dynamic import prepare
+    from scenarios.results import ERROR_COLUMNS, error_columns
+
+    expected = error_columns(prepare(scenario)[0], master.columns, master.data)
+    return {name: float(np.max(np.abs(np.asarray(result[name])[1:] - expected[:-1, j])))
+            for j, name in enumerate(ERROR_COLUMNS) if name in result.dtype.names}
+
+
+#: The tracking errors the closed loop outputs (the arms'; computed by the controller).
+ARM_ERRORS = ("theta2_error", "omega2_error", "theta3_abs_error", "omega3_abs_error")
+
+
 def test_closed_loop_fmu_validates(wheels):
     from fmpy.validation import validate_fmu
 
@@ -88,6 +105,17 @@ def test_closed_loop_equals_master_jacobi_in_every_signal(wheels):
     assert np.ptp(result["theta3_abs_ref"]) > 0.1 and np.max(np.abs(result["tau1"])) > 1e-3
 
 
+def test_closed_loop_tracking_errors_equal_the_master_jacobi_error_columns(wheels):
+    """The arms' tracking errors are outputs, equal to the error columns the master writes
+    into result.csv (measured ~1e-13), one row late like the calculated references; and they
+    are not trivially zero (the arm lags its 0.8 rad move by up to ~0.03 rad)."""
+    scenario, _, result, master = wheels
+    diffs = _error_differences(scenario, result, master)
+    assert set(diffs) == set(ARM_ERRORS)
+    assert max(diffs.values()) <= TOLERANCE, diffs
+    assert np.ptp(result["theta2_error"]) > 1e-2 and np.ptp(result["omega3_abs_error"]) > 0.1
+
+
 def test_dynamic_mode_carries_its_plan(native_fmu_dir, tmp_path):
     """The dynamic mode's plan travels in the reference part: the closed loop starts at the
     plan's start (pre-actuation) and equals the master's Jacobi run, plan columns included."""
@@ -104,6 +132,8 @@ def test_dynamic_mode_carries_its_plan(native_fmu_dir, tmp_path):
     assert set(PLAN_COLUMNS) <= set(diffs)
     assert max(diffs.values()) <= TOLERANCE, diffs
     assert np.ptp(result["tau1_ff"]) > 1e-3
+    errors = _error_differences(scenario, result, master)   # the plan's rates as references
+    assert set(errors) == set(ARM_ERRORS) and max(errors.values()) <= TOLERANCE, errors
     md = read_model_description(str(fmu))
     variables = {v.name: v for v in md.modelVariables}
     assert int(variables["mode"].start) == 2 and variables["mode"].variability == "constant"
@@ -130,6 +160,8 @@ def test_swing_up_carries_its_plan_and_gains(native_fmu_dir, tmp_path):
     assert np.array_equal(caught[1:], master.column("caught")[:-1]) and caught[-1] == 1
     del diffs["caught"]
     assert max(diffs.values()) <= TOLERANCE, {k: v for k, v in diffs.items() if v > TOLERANCE}
+    errors = _error_differences(scenario, result, master)   # upright held once caught
+    assert set(errors) == set(ARM_ERRORS) and max(errors.values()) <= TOLERANCE, errors
     # It swung up: from hanging (theta2 near pi) to near upright within the 4 s.
     assert abs(result["theta2"][0]) > 2.5 and abs(result["theta2"][-1]) < 0.1
 

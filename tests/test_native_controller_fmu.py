@@ -22,7 +22,8 @@ from scenarios.runner import CONTROLLER, PLANT, run_scenario_fmu
 FMI_DISCARD, FMI_ERROR = 2, 3
 INPUTS = ("theta1", "theta2", "theta3", "omega1", "omega2", "omega3",
           "x_ref", "v_ref", "arm_ref", "arm_rate_ref")
-OUTPUTS = ("tau1", "tau2", "theta2_ref", "theta3_abs_ref", "tau2_eq")
+OUTPUTS = ("tau1", "tau2", "theta2_ref", "theta3_abs_ref", "tau2_eq", "theta2_error",
+           "omega2_error", "theta3_abs_error", "omega3_abs_error")
 PLAN_INPUTS = ("theta1_plan", "theta2_plan", "theta3_plan", "omega1_plan", "omega2_plan",
                "omega3_plan", "tau1_ff", "tau2_ff")
 

@@ -23,6 +23,7 @@ try:  # a host without numpy/scipy/control gets a clear message at instantiation
         CONTROLLER_PARAMETER_NAMES,
         CONTROLLER_PARAMETERS,
         TrackingController,
+        arm_tracking_errors,
         blas_limit_problem,
     )
     from controller.modes import (
@@ -88,6 +89,20 @@ OUTPUTS = (
     ("tau2_eq", "N.m", "Feed-forward elbow torque holding the arms at the reference angles"),
 )
 OUTPUT_NAMES = tuple(o[0] for o in OUTPUTS)
+#: The arms' tracking errors, as result.csv defines them (scenarios/results.py), from the inputs
+#: the outputs above are computed from (so that they come out of a Jacobi container exact, one
+#: step late like theta2_ref). Declared after every older variable.
+ERROR_OUTPUTS = (
+    ("theta2_error", "rad", "Tracking error of the first arm, theta2 - theta2_ref (computed "
+                            "with the outputs, from the inputs at the start of the step)"),
+    ("omega2_error", "rad/s", "Tracking error of the first arm's rate, omega2 - omega2_ref "
+                              "(manifold rate reference; the planned rate in modes 2 and 3)"),
+    ("theta3_abs_error", "rad", "Tracking error of the second arm's absolute angle, "
+                                "(theta2 + theta3) - theta3_abs_ref"),
+    ("omega3_abs_error", "rad/s", "Tracking error of the second arm's absolute rate, "
+                                  "(omega2 + omega3) - omega3_abs_ref (manifold rate "
+                                  "reference; the planned rate in modes 2 and 3)"),
+)
 #: The inputs of one swing-up plan row (controller.swingup.SwingUpPlan.row), in row order.
 _SWINGUP_ROW = tuple(r[0] for r in PLAN_INPUTS) + tuple(r[0] for r in GAIN_INPUTS)
 
@@ -115,7 +130,13 @@ class WAcrobotController(WAcrobotSlaveBase):
                            "theta2_ref": ("arm_ref", "theta2_plan"),
                            "theta3_abs_ref": ("arm_ref", "theta2_plan", "theta3_plan"),
                            "tau2_eq": ("arm_ref",),
-                           "caught": STATE_NAMES + ("x_ref",)}
+                           "caught": STATE_NAMES + ("x_ref",),
+                           "theta2_error": ("theta2", "arm_ref", "theta2_plan"),
+                           "omega2_error": ("omega2", "arm_ref", "arm_rate_ref", "omega2_plan"),
+                           "theta3_abs_error": ("theta2", "theta3", "arm_ref", "theta2_plan",
+                                                "theta3_plan"),
+                           "omega3_abs_error": ("omega2", "omega3", "arm_ref", "arm_rate_ref",
+                                                "omega2_plan", "omega3_plan")}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -150,6 +171,8 @@ class WAcrobotController(WAcrobotSlaveBase):
                      "Swing-up mode: 1 while the upright LQR holds the robot (caught; engaged and "
                      "released with hysteresis), 0 while the plan is tracked; 0 in the other "
                      "modes")
+        for name, unit, desc in ERROR_OUTPUTS:
+            self.declare(name, "output", unit, desc)
         self._controller = None
         self._controller_key = None
         self._blas_problem_logged = False
@@ -225,17 +248,30 @@ class WAcrobotController(WAcrobotSlaveBase):
             self._check_finite(outputs)
             (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
             self.caught = 1.0 if caught else 0.0
+            self._update_errors(state, (self.omega2_plan, self.omega3_plan))
             return
         if self.mode == DYNAMIC.value:
             outputs = self._controller.compute_dynamic(
                 state, (self.theta1_plan, self.theta2_plan, self.theta3_plan, self.omega1_plan,
                         self.omega2_plan, self.omega3_plan), self.tau1_ff, self.tau2_ff,
                 self.arm_ref)
+            rates = (self.omega2_plan, self.omega3_plan)
         else:
             outputs = self._controller.compute(
                 state, self.x_ref, self.v_ref, self.arm_ref, self.arm_rate_ref)
+            reference = self._controller.reference.scalar(self.x_ref, self.v_ref, self.arm_ref,
+                                                          self.arm_rate_ref)[0]
+            rates = (reference[4], reference[5])
         self._check_finite(outputs)
         (self.tau1, self.tau2, self.theta2_ref, self.theta3_abs_ref, self.tau2_eq) = outputs
+        self._update_errors(state, rates)
+
+    def _update_errors(self, state, rates):
+        """The tracking-error outputs from ``state``, the reference outputs just computed and
+        ``rates`` = (omega2_ref, omega3_ref relative) (:func:`controller.arm_tracking_errors`)."""
+        (self.theta2_error, self.omega2_error, self.theta3_abs_error,
+         self.omega3_abs_error) = arm_tracking_errors(state, self.theta2_ref,
+                                                      self.theta3_abs_ref, *rates)
 
     def _check_finite(self, outputs):
         if not all(map(math.isfinite, outputs)):

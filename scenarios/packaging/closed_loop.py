@@ -108,6 +108,7 @@ def interface(scenario, descriptions) -> list:
         Part name (``plant``, ``controller``, ``reference``) -> fmpy model description.
     """
     from scenarios.interop.ssp import component_start_values
+    from scenarios.results import ERROR_COLUMNS
     from scenarios.runner import recorded_signals
 
     variables = {part: {v.name: v for v in md.modelVariables}
@@ -119,6 +120,11 @@ def interface(scenario, descriptions) -> list:
         signals.append(Signal(column, "output", ((part, name),), unit=v.unit,
                               description=v.description or column,
                               type=_FMI2_TYPES.get(v.type, v.type)))
+    for column in ERROR_COLUMNS:
+        v = variables["controller"].get(column)
+        if v is not None:   # the arms' errors: the controller computes them with its outputs
+            signals.append(Signal(column, "output", (("controller", column),), unit=v.unit,
+                                  description=v.description, type="Real"))
     starts = component_start_values(scenario)
     dynamic = scenario.mode == "dynamic"
     modes = [(part, "mode") for part in ("controller", "reference")

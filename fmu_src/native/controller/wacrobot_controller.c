@@ -3,7 +3,8 @@
  * A thin adapter around controller_core.c, with the timing of
  * fmu_src/slaves/wacrobot_controller_fmu.py: the outputs are computed from the current inputs at
  * exitInitializationMode (and whenever the host reads them in initialisation mode) and at the
- * START of every doStep, and held until the next one. The gain table is designed at
+ * START of every doStep, and held until the next one; the arms' tracking errors (theta2_error ..
+ * omega3_abs_error, as result.csv defines them) with them. The gain table is designed at
  * initialisation, and again only when a restored FMU state carries other parameters.
  *
  * The dynamic mode (Integer parameter mode = 2: u = u_ff - K(sigma)(x - x_plan) with the
@@ -43,6 +44,17 @@ static const unsigned SWINGUP_ROW_VR[20] = {
 static const double CATCH_ENTER[3] = WAC_SWINGUP_CATCH_ENTER;
 static const double CATCH_LEAVE[3] = WAC_SWINGUP_CATCH_LEAVE;
 #endif
+
+/* The arms' tracking errors as result.csv defines them (controller.arm_tracking_errors): from
+ * the measured state x, the reference outputs just computed and the rate references w2_ref,
+ * w3_ref (the second arm's relative to the first; manifold or plan). */
+static void update_errors(double *r, const double x[6], double w2_ref, double w3_ref)
+{
+    r[VR_theta2_error] = x[1] - r[VR_theta2_ref];
+    r[VR_omega2_error] = x[4] - w2_ref;
+    r[VR_theta3_abs_error] = (x[1] + x[2]) - r[VR_theta3_abs_ref];
+    r[VR_omega3_abs_error] = (x[4] + x[5]) - (w2_ref + w3_ref);
+}
 
 /* The FMU's parameter values as the core's parameter set. */
 static void read_parameters(WacInstance *inst, wac_ctrl_params *p)
@@ -105,6 +117,7 @@ static int update_outputs(WacInstance *inst, const wac_ctrl *ctrl, char *msg, si
             return -1;
         for (int i = 0; i < 5; ++i) r[OUTPUT_VR[i]] = out[i];
         r[VR_caught] = caught ? 1.0 : 0.0;
+        update_errors(r, x, r[VR_omega2_plan], r[VR_omega3_plan]);
         return 0;
     }
 #endif
@@ -115,11 +128,15 @@ static int update_outputs(WacInstance *inst, const wac_ctrl *ctrl, char *msg, si
         if (wac_ctrl_output_dynamic(ctrl, x, plan, u_ff, refs[2], out, msg, size) != WAC_CTRL_OK)
             return -1;
         for (int i = 0; i < 5; ++i) r[OUTPUT_VR[i]] = out[i];
+        update_errors(r, x, plan[4], plan[5]);
         return 0;
     }
 #endif
     if (wac_ctrl_output(ctrl, x, refs, out, msg, size) != WAC_CTRL_OK) return -1;
+    double state_ref[6], ref[3];   /* the rate references (feasible: the law just used them) */
+    wac_ctrl_reference(ctrl, refs[0], refs[1], refs[2], refs[3], state_ref, ref, msg, size);
     for (int i = 0; i < 5; ++i) r[OUTPUT_VR[i]] = out[i];
+    update_errors(r, x, state_ref[4], state_ref[5]);
     return 0;
 }
 

@@ -71,6 +71,10 @@
 #define VR_K2_omega2 61
 #define VR_K2_omega3 62
 #define VR_caught 63
+#define VR_theta2_error 64
+#define VR_omega2_error 65
+#define VR_theta3_abs_error 66
+#define VR_omega3_abs_error 67
 
 /* Controller modes (controller/modes.py): the Integer parameter mode. */
 #define WAC_MODE_QUASI_STATIC 1
@@ -84,7 +88,7 @@
 #define WAC_SWINGUP_CATCH_ENTER {0.1, 1.0, 0.1}
 #define WAC_SWINGUP_CATCH_LEAVE {0.3, 3.0, 0.3}
 
-#define WAC_N_VARIABLES 64
+#define WAC_N_VARIABLES 68
 
 #ifdef WAC_VARIABLE_TABLE   /* defined by the one source that owns the table */
 static const WacVariable wac_variables[WAC_N_VARIABLES] = {
@@ -152,6 +156,10 @@ static const WacVariable wac_variables[WAC_N_VARIABLES] = {
     {"K2_omega2", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
     {"K2_omega3", WAC_REAL, WAC_INPUT, WAC_CONTINUOUS, 0.0},
     {"caught", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"theta2_error", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"omega2_error", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"theta3_abs_error", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
+    {"omega3_abs_error", WAC_REAL, WAC_OUTPUT, WAC_CONTINUOUS, 0.0},
 };
 #endif
 
