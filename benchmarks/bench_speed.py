@@ -21,8 +21,8 @@ runs, alternating where two things are compared so that a change of load hits bo
    on ``wheels`` with the native FMUs, stepping in C (:mod:`scenarios.engine.step_loop`) and in
    Python (``WACROBOT_PYTHON_LOOP=1``), against the C host's time per step (its 12 s run minus
    a one-step run, over 12 000 steps);
-6. **result.csv writer**: the block writer against ``numpy.savetxt`` on the same rows
-   (``bench_writer.py``).
+6. **result.csv writer**: the block writer (its C formatter, and its Python formatter)
+   against ``numpy.savetxt`` on the same rows (``bench_writer.py``).
 
 The load average is printed before and after: on a shared machine only the ratios mean much.
 Numbers only; nothing is asserted.
@@ -242,7 +242,9 @@ def main(argv=None) -> int:
         for w in measure(rounds=repeat):
             rows.append((f"result.csv, {w['case']} ({w['megabytes']:.0f} MB): savetxt / block "
                          "writer", f"{w['ratio']:.1f}x ({w['savetxt']:.2f} s / {w['block']:.2f} "
-                         f"s; bytes identical: {w['identical']})", "faster, same bytes",
+                         f"s; C formatter in use: {w['c_in_use']}; in Python "
+                         f"{w['python_block']:.2f} s = {w['python_ratio']:.1f}x; bytes "
+                         f"identical: {w['identical']})", "faster, same bytes",
                          w["identical"] and w["ratio"] > 1.0))
     print("| figure | measured | target | met |")
     print("|---|---|---|---|")

@@ -5,10 +5,12 @@ Run from the repository root: ``python benchmarks/bench_writer.py [--rounds 5]``
 The rows are those of real runs (the in-process loop, the same columns the FMU runs record):
 ``wheels`` (12 s at 1 ms, 12 001 rows) and the same task run for 120 s (120 001 rows: the
 robot settles after the trajectory and most columns then repeat). Each round writes the rows
-in blocks of 1000 (as the master hands them to its sink) to a file in a temporary folder, once
-with :class:`scenarios.results.ResultWriter` and once with the row-by-row writer it replaced
-(:func:`scenarios.csvtext.savetxt_rows` with the same time texts), alternately; medians over the
-rounds. Both files are compared byte for byte. Numbers only; nothing is asserted.
+in blocks of 1000 (as the master hands them to its sink) to a file in a temporary folder, with
+:class:`scenarios.results.ResultWriter` as it writes (the C formatter where a compiler exists),
+with the same writer formatting in Python (``WACROBOT_PYTHON_CSV=1``) and with the row-by-row
+writer it replaced (:func:`scenarios.csvtext.savetxt_rows` with the same time texts),
+alternately; medians over the rounds. The files are compared byte for byte. Numbers only;
+nothing is asserted.
 """
 from __future__ import annotations
 
@@ -61,26 +63,40 @@ def _write_savetxt(path, scenario, columns, data):
 
 
 def measure(rounds=5, stop_times=(12.0, 120.0)) -> list[dict]:
-    """Per case: rows, values, medians [s] of both writers, ratio, identical bytes."""
+    """Per case: rows, values, medians [s] of the writers (``block``: as the writer writes;
+    ``python_block``: its Python formatter; ``savetxt``), ratios, identical bytes."""
+    from scenarios.csvtext import PYTHON_VARIABLE, c_formatter
+
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for stop in stop_times:
             scenario, columns, data = _rows(stop)
             a, b = Path(tmp) / "block.csv", Path(tmp) / "savetxt.csv"
-            t_block, t_savetxt = [], []
+            c = Path(tmp) / "python-block.csv"
+            t_block, t_python, t_savetxt = [], [], []
             for _ in range(rounds):
                 t = time.perf_counter()
                 _write_blocks(a, scenario, columns, data)
                 t_block.append(time.perf_counter() - t)
+                os.environ[PYTHON_VARIABLE] = "1"
+                try:
+                    t = time.perf_counter()
+                    _write_blocks(c, scenario, columns, data)
+                    t_python.append(time.perf_counter() - t)
+                finally:
+                    del os.environ[PYTHON_VARIABLE]
                 t = time.perf_counter()
                 _write_savetxt(b, scenario, columns, data)
                 t_savetxt.append(time.perf_counter() - t)
             block, savetxt = statistics.median(t_block), statistics.median(t_savetxt)
+            python = statistics.median(t_python)
             results.append({"case": f"wheels {stop:g} s", "rows": len(data),
                             "values": data.shape[0] * (data.shape[1] + 6),
                             "megabytes": a.stat().st_size / 1e6, "block": block,
-                            "savetxt": savetxt, "ratio": savetxt / block,
-                            "identical": a.read_bytes() == b.read_bytes()})
+                            "python_block": python, "savetxt": savetxt,
+                            "ratio": savetxt / block, "python_ratio": savetxt / python,
+                            "c_in_use": c_formatter() is not None,
+                            "identical": a.read_bytes() == b.read_bytes() == c.read_bytes()})
     return results
 
 
@@ -89,12 +105,13 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args(argv)
     print(f"load average before: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print("| rows | file [MB] | savetxt [s] | block writer [s] | savetxt / block "
-          "| bytes identical |")
-    print("|---|---|---|---|---|---|")
+    print("| rows | file [MB] | savetxt [s] | block writer, Python [s] | block writer [s] "
+          "| savetxt / block | C in use | bytes identical |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in measure(args.rounds):
         print(f"| {r['case']}: {r['rows']} | {r['megabytes']:.1f} | {r['savetxt']:.3f} | "
-              f"{r['block']:.3f} | **{r['ratio']:.1f}x** | {r['identical']} |")
+              f"{r['python_block']:.3f} | {r['block']:.3f} | **{r['ratio']:.1f}x** | "
+              f"{r['c_in_use']} | {r['identical']} |")
     print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
 

@@ -12,15 +12,35 @@ text above. The comparison is on the bits, so ``-0.0`` and ``0.0`` stay apart an
 :func:`decimal_times` writes the times t_k = t0 + k h of a regular grid in exact decimal (from
 the integer k), as :func:`scenarios.results.time_texts` defines them, with a table of the
 fractional parts instead of decimal arithmetic per row.
+
+:func:`format_rows_bytes` writes the same bytes in C (``csvtext.c``, compiled on first use into
+the user's cache, as the master's stepping loop is): 17 digits from long double arithmetic
+with an exact ``snprintf`` wherever the rounding could be in doubt, and the time column from
+the integers of :func:`time_grid`. Before its first use in a process it is checked against
+:func:`format_rows` on a block of awkward values (every magnitude, ties, powers of ten and
+their neighbours, signed zeros, NaN, infinities, subnormals); where it is missing or differs,
+or with ``WACROBOT_PYTHON_CSV=1``, :func:`format_rows` writes.
 """
 from __future__ import annotations
 
+import ctypes
 import functools
+import os
+import sys
 from decimal import Decimal
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["format_rows", "decimal_times", "savetxt_rows"]
+__all__ = ["format_rows", "format_rows_bytes", "decimal_times", "time_grid", "TimeGrid",
+           "savetxt_rows", "c_formatter", "PYTHON_VARIABLE"]
+
+#: Set to 1 to format in Python only (the reference the C formatter is checked against).
+PYTHON_VARIABLE = "WACROBOT_PYTHON_CSV"
+C_SOURCE = Path(__file__).with_name("csvtext.c")
+#: Most bytes the C formatter writes per value (24 characters and a comma) and per time text.
+_VALUE_BYTES, _TIME_BYTES = 33, 48
 
 #: How every value is written (savetxt's ``fmt``): 17 significant digits round-trip a double.
 VALUE_FORMAT = "%.17g"
@@ -116,16 +136,43 @@ def savetxt_rows(block, first=None) -> str:
     return "".join(f"{t},{line}\n" for t, line in zip(first, text.getvalue().splitlines()))
 
 
+class TimeGrid(NamedTuple):
+    """t_k = (start + k step) / 10^digits exactly: the integers of :func:`decimal_times`."""
+
+    start: int
+    step: int
+    digits: int
+
+    def fits_c(self, first, count) -> bool:
+        """Can the C formatter write t_k for k = first .. first + count - 1 (and are their
+        doubles ``(start + k step) / 10^digits`` exact divisions of exact doubles)?"""
+        ends = (self.start + first * self.step, self.start + (first + count) * self.step)
+        return self.digits <= 15 and max(abs(e) for e in ends) < 2 ** 53
+
+    def values(self, first, count) -> np.ndarray:
+        """The doubles of t_k (only where :meth:`fits_c`: each is then the double nearest to
+        the exact decimal, as ``float(text)`` gives it)."""
+        k = np.arange(first, first + count, dtype=np.int64)
+        return (self.start + k * self.step).astype(np.float64) / float(10 ** self.digits)
+
+
+def time_grid(start, step) -> TimeGrid:
+    """The integers of the decimal values of ``repr(start)`` and ``repr(step)`` on their common
+    decimal scale."""
+    start_d, step_d = Decimal(repr(float(start))), Decimal(repr(float(step)))
+    digits = max(0, -start_d.as_tuple().exponent, -step_d.as_tuple().exponent)
+    scale = 10 ** digits
+    return TimeGrid(int(start_d * scale), int(step_d * scale), digits)
+
+
 def decimal_times(start, step, first, count) -> list[str]:
     """Exact decimal text of t_k = start + k step for k = first .. first + count - 1.
 
     The same texts as :func:`scenarios.results.time_texts` (integer arithmetic on the decimal
     values of ``repr(start)`` and ``repr(step)``; no trailing zeros, no bare point).
     """
-    start_d, step_d = Decimal(repr(float(start))), Decimal(repr(float(step)))
-    digits = max(0, -start_d.as_tuple().exponent, -step_d.as_tuple().exponent)
+    start_i, step_i, digits = time_grid(start, step)
     scale = 10 ** digits
-    start_i, step_i = int(start_d * scale), int(step_d * scale)
     values = range(start_i + first * step_i, start_i + (first + count) * step_i, step_i) \
         if step_i else [start_i] * count
     if not digits:
@@ -154,3 +201,91 @@ def decimal_times(start, step, first, count) -> list[str]:
 def _fractions(digits) -> tuple:
     """``"." + the digits of f / 10^digits`` without trailing zeros, for every f (``""`` for 0)."""
     return ("",) + tuple(("." + f"{f:0{digits}d}").rstrip("0") for f in range(1, 10 ** digits))
+
+
+_library = None
+_tried = False
+
+
+def c_formatter():
+    """The C formatter (``ctypes.CDLL`` of ``csvtext.c``), or None where Python formats: no C
+    compiler, a platform other than Linux/macOS, ``WACROBOT_PYTHON_CSV=1``, or a library whose
+    texts differ from Python's on the check block (:func:`_check_block`)."""
+    global _library, _tried
+    if os.environ.get(PYTHON_VARIABLE, "") in ("1", "true", "yes"):
+        return None
+    if not _tried:
+        _tried = True
+        if sys.platform.startswith(("linux", "darwin")):
+            from .engine.step_loop import build_library
+
+            path = build_library(C_SOURCE, "csvtext")
+            if path is not None:
+                try:
+                    lib = ctypes.CDLL(str(path))
+                    lib.wacrobot_format_rows.restype = ctypes.c_long
+                    lib.wacrobot_format_rows.argtypes = [
+                        ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_int,
+                        ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_int,
+                        ctypes.c_char_p, ctypes.c_long]
+                except (OSError, AttributeError):
+                    lib = None
+                if lib is not None and _c_rows(lib, _check_block()) == \
+                        format_rows(_check_block())[0].encode("ascii"):
+                    _library = lib
+    return _library
+
+
+def _c_rows(lib, block, grid=None, first=0) -> bytes:
+    a = np.ascontiguousarray(block, dtype=np.float64)
+    n, m = a.shape
+    capacity = n * (m * _VALUE_BYTES + _TIME_BYTES) + 1
+    out = ctypes.create_string_buffer(capacity)
+    start, step, digits = grid if grid is not None else (0, 0, 0)
+    written = lib.wacrobot_format_rows(a.ctypes.data, n, m, int(grid is not None), start, step,
+                                       first, digits, out, capacity)
+    if written < 0:       # cannot happen: the capacity is the most a row can take
+        raise RuntimeError("csvtext.c: output buffer too small")
+    return ctypes.string_at(out, written)
+
+
+def format_rows_bytes(block, grid: TimeGrid | None = None, first=0) -> bytes | None:
+    """The bytes of :func:`format_rows` written in C, or None where the C formatter is not
+    available (or ``grid`` does not fit it, :meth:`TimeGrid.fits_c`): then call
+    :func:`format_rows`.
+
+    Parameters
+    ----------
+    block : array_like, shape (n, m)
+    grid : TimeGrid, optional
+        A first column of exact times t_k, k = ``first`` .. ``first`` + n - 1 (the texts of
+        :func:`decimal_times`).
+    first : int
+        Index k of the block's first row on ``grid``.
+    """
+    lib = c_formatter()
+    a = np.ascontiguousarray(block, dtype=np.float64)
+    if lib is None or a.ndim != 2 or (grid is not None and not grid.fits_c(first, len(a))):
+        return None
+    return _c_rows(lib, a, grid, first)
+
+
+@functools.lru_cache(maxsize=1)
+def _check_block() -> np.ndarray:
+    """Values where a fast 17-digit formatter could go wrong, 8 columns: every binary exponent,
+    powers of ten and their neighbours, exact ties at the 17th digit, rounding to the next power
+    of ten, repeats (the text reuse), signed zeros, NaN, infinities, subnormals, the largest."""
+    rng = np.random.default_rng(20261218)
+    values = [0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 5e-324, -2.2250738585072014e-308,
+              1.7976931348623157e308, 0.1, 1 / 3, 2 / 3, 1e16, 1e17, 99999999999999999.0,
+              9.9999999999999995e-5, 0.5, 0.25, 1.5, 2.5]
+    for e in range(-325, 309):
+        p = float(f"1e{e}")
+        values += [p, np.nextafter(p, 0.0), np.nextafter(p, np.inf), -p]
+    values += (rng.integers(1, 2 ** 53, 512) / 2.0 ** rng.integers(0, 80, 512)).tolist()
+    values += (rng.integers(1, 2 ** 20, 256) * 10.0 ** rng.integers(0, 22, 256)).tolist()
+    values += rng.integers(0, 2 ** 63, 2048, dtype=np.int64).view(np.float64).tolist()
+    values += (rng.standard_normal(2048) * 10.0 ** rng.integers(-40, 40, 2048)).tolist()
+    values += [values[-1]] * 9 + [-0.0, 0.0] * 4
+    values += [0.0] * (-len(values) % 8)
+    return np.array(values, dtype=np.float64).reshape(-1, 8)

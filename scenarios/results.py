@@ -37,7 +37,7 @@ import numpy as np
 
 from controller.swingup import GAIN_COLUMNS, GAIN_UNITS
 
-from .csvtext import decimal_times, format_rows
+from .csvtext import decimal_times, format_rows, format_rows_bytes, time_grid
 
 __all__ = ["RESULT_COLUMNS", "ERROR_COLUMNS", "UNITS", "ResultWriter", "reference_rates",
            "error_columns", "time_texts", "compute_metrics", "write_metrics", "read_result",
@@ -109,9 +109,10 @@ def time_texts(start, step, first, count) -> list:
 class ResultWriter:
     """Writes ``result.csv`` block by block (the master's ``sink``), flushing every block.
 
-    Each block is formatted at once (:func:`scenarios.csvtext.format_rows`: the bytes of
-    ``numpy.savetxt(fmt="%.17g")``, each value formatted once per run of equal values in its
-    column), not row by row.
+    Each block is formatted at once, not row by row: the bytes of ``numpy.savetxt(fmt="%.17g")``
+    with the exact time texts, written in C where a compiler exists
+    (:func:`scenarios.csvtext.format_rows_bytes`), else by :func:`scenarios.csvtext.format_rows`
+    (each value formatted once per run of equal values in its column).
 
     Parameters
     ----------
@@ -128,9 +129,10 @@ class ResultWriter:
         self.columns = list(columns)
         self.rows = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", encoding="ascii", newline="\n")
+        self._file = open(self.path, "wb")
         names = self.columns + list(ERROR_COLUMNS)
-        self._file.write(",".join(f'"{n}"' for n in names) + "\n")
+        self._file.write((",".join(f'"{n}"' for n in names) + "\n").encode("ascii"))
+        self._grid = time_grid(scenario.start_time, scenario.step)
         self._file.flush()
         self._previous = None       # the last block's last row, for format_rows
 
@@ -139,15 +141,33 @@ class ResultWriter:
         if rows.size == 0:
             return
         full = np.hstack([rows, error_columns(self.scenario, self.columns, rows)])
-        times = time_texts(self.scenario.start_time, self.scenario.step, self.rows, len(rows))
+        grid, n = self._grid, len(rows)
+        if grid.fits_c(self.rows, n):
+            times = None
+            grid_values = grid.values(self.rows, n)      # float(text) of each time text
+        else:
+            times = time_texts(self.scenario.start_time, self.scenario.step, self.rows, n)
+            grid_values = np.array(times, float)
         on_grid = self.columns[0] == "time" and np.allclose(
-            np.array(times, float), rows[:, 0], rtol=0.0, atol=1e-9 * self.scenario.step)
-        # 17 significant digits: the CSV round-trips the doubles exactly.
-        if not on_grid:         # not the regular grid of communication points: write as is
+            grid_values, rows[:, 0], rtol=0.0, atol=1e-9 * self.scenario.step)
+        # 17 significant digits: the CSV round-trips the doubles exactly. Off the regular grid
+        # of communication points the time column is written as it is.
+        text = None
+        if not on_grid:
+            text = format_rows_bytes(full)
+        elif times is None:
+            text = format_rows_bytes(full[:, 1:], grid, self.rows)
+        if text is not None:
+            self._previous = None      # format_rows's state is stale after a block in C
+        elif not on_grid:
             text, self._previous = format_rows(full, previous=self._previous)
         else:
+            if times is None:
+                times = time_texts(self.scenario.start_time, self.scenario.step, self.rows, n)
             text, self._previous = format_rows(full[:, 1:], first=times,
                                                previous=self._previous)
+        if isinstance(text, str):
+            text = text.encode("ascii")
         self._file.write(text)
         self._file.flush()
         self.rows += len(rows)

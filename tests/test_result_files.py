@@ -177,11 +177,80 @@ def test_block_formatter_writes_the_bytes_of_savetxt():
     assert "-0," in expected and ",0," in expected and "nan" in expected   # the cases occur
 
 
-def test_result_csv_is_byte_identical_to_the_row_by_row_writer(short_run, tmp_path):
-    """The file the block writer makes equals the one the savetxt writer made on the same rows
-    (header, exact times, 17-digit values, error columns), written in uneven blocks."""
-    from scenarios.csvtext import savetxt_rows
+#: savetxt's value format, applied with % as savetxt does.
+PERCENT_G17 = "%.17g"
 
+
+def _c_formatter_or_skip():
+    from scenarios.csvtext import c_formatter
+
+    if c_formatter() is None:
+        pytest.skip("no C compiler: the result files are written by the Python formatter")
+
+
+def test_c_formatter_writes_what_python_writes_for_every_kind_of_double():
+    """Python's '%.17g' is the expectation, value by value: random bit patterns (every binary
+    exponent), every power of ten and its neighbours, integers, exact binary fractions (ties
+    at the 17th digit), values that round up to the next power of ten."""
+    import math
+
+    from scenarios.csvtext import format_rows_bytes
+
+    _c_formatter_or_skip()
+    rng = np.random.default_rng(2512)
+    values = rng.integers(0, 2 ** 64, 60000, dtype=np.uint64).view(np.float64).tolist()
+    values += (rng.standard_normal(60000) * 10.0 ** rng.integers(-35, 35, 60000)).tolist()
+    for e in range(-330, 310):
+        p = float(f"1e{e}")
+        values += [p, math.nextafter(p, 0.0), math.nextafter(p, math.inf), -p]
+    values += (rng.integers(1, 2 ** 53, 20000) / 2.0 ** rng.integers(0, 70, 20000)).tolist()
+    values += (rng.integers(1, 10 ** 6, 5000) * 10.0 ** rng.integers(0, 20, 5000)).tolist()
+    values += [(2 * i + 1) * 5e-17 for i in range(2000)] + [1e17 - i for i in range(2000)]
+    values += [0.0, -0.0, math.inf, -math.inf, math.nan, -math.nan, 5e-324, 2 ** -1022]
+    values += [0.0] * (-len(values) % 4)
+    block = np.array(values).reshape(-1, 4)
+    # %-formatting, as numpy.savetxt(fmt="%.17g") does
+    expected = "".join(",".join(PERCENT_G17 % v for v in row) + "\n" for row in block.tolist())
+    assert format_rows_bytes(block) == expected.encode("ascii")
+
+
+@pytest.mark.parametrize("start, step, first, count", [
+    (0.0, 0.001, 0, 3000), (0.0, 0.001, 119000, 1001), (0.5, 0.0025, 7, 500),
+    (-0.2, 0.1, 0, 40), (0.0, 1.0, 0, 20), (1.25, 3e-7, 0, 50), (-1.0, 1e-8, 5, 20),
+    (2.0, 0.0, 0, 3), (0.0, 1e-15, 0, 30)])
+def test_c_formatter_time_column_is_the_decimal_text(start, step, first, count):
+    from scenarios.csvtext import format_rows_bytes, time_grid
+
+    _c_formatter_or_skip()
+    block = np.random.default_rng(first).standard_normal((count, 3))
+    texts = _time_texts_row_by_row(start, step, first, count)
+    expected = "".join(f"{t},{','.join(PERCENT_G17 % v for v in row)}\n"
+                       for t, row in zip(texts, block.tolist()))
+    assert format_rows_bytes(block, time_grid(start, step), first) == expected.encode("ascii")
+    assert format_rows_bytes(np.empty((count, 0)), time_grid(start, step), first) == \
+        "".join(t + "\n" for t in texts).encode("ascii")
+
+
+def test_c_formatter_falls_back_where_its_integers_do_not_fit():
+    from scenarios.csvtext import format_rows_bytes, time_grid
+
+    assert not time_grid(0.0, 1e-16).fits_c(0, 10)        # 16 decimals: Python writes
+    assert not time_grid(0.0, 1e9).fits_c(10 ** 7, 10)     # 1e16 > 2^53
+    assert format_rows_bytes(np.zeros((2, 2)), time_grid(0.0, 1e-16), 0) is None
+
+
+@pytest.mark.parametrize("formatter", ["c", "python"])
+def test_result_csv_is_byte_identical_to_the_row_by_row_writer(short_run, tmp_path, formatter,
+                                                               monkeypatch):
+    """The file the block writer makes equals the one the savetxt writer made on the same rows
+    (header, exact times, 17-digit values, error columns), written in uneven blocks, by the C
+    formatter and by the Python one."""
+    from scenarios.csvtext import PYTHON_VARIABLE, savetxt_rows
+
+    if formatter == "c":
+        _c_formatter_or_skip()
+    else:
+        monkeypatch.setenv(PYTHON_VARIABLE, "1")
     scenario, run = short_run
     path = tmp_path / "result.csv"
     cuts = [0, 1, 1000, 1234, 3000, len(run.data)]
@@ -196,3 +265,26 @@ def test_result_csv_is_byte_identical_to_the_row_by_row_writer(short_run, tmp_pa
         times = _time_texts_row_by_row(scenario.start_time, scenario.step, lo, hi - lo)
         expected.append(savetxt_rows(full[:, 1:], first=times))
     assert path.read_bytes() == "".join(expected).encode("ascii")
+
+
+@pytest.mark.parametrize("formatter", ["c", "python"])
+def test_result_csv_off_the_time_grid_writes_the_time_values(short_run, tmp_path, formatter,
+                                                             monkeypatch):
+    """Rows whose times are not the regular grid (a master that stepped differently) keep
+    their time column as 17-digit values, with both formatters."""
+    from scenarios.csvtext import PYTHON_VARIABLE, savetxt_rows
+
+    if formatter == "c":
+        _c_formatter_or_skip()
+    else:
+        monkeypatch.setenv(PYTHON_VARIABLE, "1")
+    scenario, run = short_run
+    rows = run.data[:500].copy()
+    rows[:, 0] += 0.3 * scenario.step
+    path = tmp_path / "result.csv"
+    with ResultWriter(path, scenario) as writer:
+        writer.write(rows[:200])
+        writer.write(rows[200:])
+    full = np.hstack([rows, error_columns(scenario, run.columns, rows)])
+    header = ",".join(f'"{n}"' for n in list(RESULT_COLUMNS) + list(ERROR_COLUMNS)) + "\n"
+    assert path.read_bytes() == (header + savetxt_rows(full)).encode("ascii")

@@ -28,7 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["available", "load_library", "Unit", "CALL_NAMES", "DISABLE_VARIABLE"]
+__all__ = ["available", "load_library", "build_library", "Unit", "CALL_NAMES", "DISABLE_VARIABLE"]
 
 SOURCE = Path(__file__).with_name("step_loop.c")
 #: Set to 1 to run the Python loop (the reference the C loop is tested against).
@@ -77,13 +77,20 @@ def _compiler():
 
 def _build() -> Path | None:
     """The compiled library in the cache folder (compiled now if it is not there), or None."""
+    return build_library(SOURCE, "step_loop")
+
+
+def build_library(source: Path, stem: str) -> Path | None:
+    """``source`` (one C file) compiled into a shared library in the cache folder, named by
+    ``stem`` and the hash of the source and the compiler (compiled now if it is not there), or
+    None without a compiler or if it does not compile."""
     cc = _compiler()
     if cc is None:
         return None
-    source = SOURCE.read_bytes()
+    code = Path(source).read_bytes()
     flags = ["-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off"]
-    digest = hashlib.sha256(source + cc.encode() + " ".join(flags).encode()).hexdigest()[:16]
-    target = _cache_dir() / f"step_loop-{digest}.so"
+    digest = hashlib.sha256(code + cc.encode() + " ".join(flags).encode()).hexdigest()[:16]
+    target = _cache_dir() / f"{stem}-{digest}.so"
     if target.is_file():
         return target
     try:
@@ -91,7 +98,7 @@ def _build() -> Path | None:
         # Compiled aside and renamed: concurrent workers never load a half-written library.
         with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
             built = Path(tmp) / target.name
-            subprocess.run([cc, *flags, str(SOURCE), "-o", str(built), "-lm"], check=True,
+            subprocess.run([cc, *flags, str(source), "-o", str(built), "-lm"], check=True,
                            capture_output=True, timeout=120)
             os.replace(built, target)
     except (OSError, subprocess.SubprocessError):
