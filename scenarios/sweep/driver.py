@@ -362,29 +362,16 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
     if not missing:
         return outcome
 
-    own_cluster = own_client = early = None
+    owned = _OwnedCluster()
     bar = None
     futures = []
     t0 = time.perf_counter()
     try:
         if client is None:
             if scheduler is None:
-                # A LocalCluster interrupted half-built cannot be closed (distributed's atexit
-                # hook then fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and
-                # then stops the sweep, closing the cluster in the `finally` below. Its
-                # workers ignore SIGINT (local_cluster).
-                from ..run_output import InterruptFlag
-                with InterruptFlag() as starting:
-                    early = _early_clusters.pop(workers, None)   # one sweep takes it
-                    if early is not None:     # started while the command checked its inputs
-                        own_cluster, own_client = early.take()
-                    else:
-                        own_cluster = local_cluster(workers)
-                    client = own_client = own_client or Client(own_cluster)
-                if starting.requested:
-                    raise KeyboardInterrupt
+                client = owned.start(workers)
             else:
-                own_client = client = Client(scheduler, timeout="30s")
+                owned.client = client = Client(scheduler, timeout="30s")
         if engine != "inprocess":
             plugin = FmuBytesPlugin({name: Path(p).read_bytes() for name, p in fmu_paths.items()})
             client.register_plugin(plugin, name=plugin.name)
@@ -427,14 +414,54 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             bar.close()
         sort_table(table_path)
         outcome.wall_time = time.perf_counter() - t0
-        if early is not None and early.taken:
-            early.close_later()     # while the caller writes the summary (cluster_starting)
-        else:
-            if own_client is not None:
-                own_client.close()
-            if own_cluster is not None:
-                own_cluster.close()
+        owned.close()
     return outcome
+
+
+class _OwnedCluster:
+    """What a sweep started and closes: its client, its local cluster (or the early one).
+
+    Each attribute is set as soon as what it names exists, so that :meth:`close` closes
+    exactly that, whichever step was interrupted.
+    """
+
+    def __init__(self):
+        self.cluster = None
+        self.client = None
+        self.early = None
+
+    def start(self, workers):
+        """A client of a local cluster of ``workers``: the one started early, else a new one.
+
+        A LocalCluster interrupted half-built cannot be closed (distributed's atexit hook then
+        fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and then stops the sweep
+        (KeyboardInterrupt), the caller closing the cluster. Its workers ignore SIGINT
+        (:func:`local_cluster`).
+        """
+        from distributed import Client
+
+        from ..run_output import InterruptFlag
+
+        with InterruptFlag() as starting:
+            self.early = _early_clusters.pop(workers, None)   # one sweep takes it
+            if self.early is not None:     # started while the command checked its inputs
+                self.cluster, self.client = self.early.take()
+            else:
+                self.cluster = local_cluster(workers)
+            self.client = self.client or Client(self.cluster)
+        if starting.requested:
+            raise KeyboardInterrupt
+        return self.client
+
+    def close(self):
+        """Close the client and cluster; the early cluster is closed in the background."""
+        if self.early is not None and self.early.taken:
+            self.early.close_later()     # while the caller writes the summary (cluster_starting)
+        else:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
 
 
 def _takes_n_workers(client) -> bool:
