@@ -204,7 +204,6 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
         CoSimulation,
         DefaultExperiment,
         ModelDescription,
-        ModelVariable,
         Unknown,
     )
 
@@ -230,6 +229,40 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
     def type_name(t):
         return _FMI3_TYPES.get(t, t) if three else t
 
+    model_variables, mappings = _container_variables(signals, type_name, components, part_vars)
+    units = _used_units(descriptions, signals)
+    token = _instantiation_token(fmi_version, step, descriptions, model_variables)
+    outputs = [v for v in model_variables if v.causality == "output"]
+    md = ModelDescription(
+        fmiVersion="3.0" if three else "2.0", modelName=MODEL_NAME, instantiationToken=token,
+        description=(f"WAcrobot closed loop of scenario {scenario.name} ({scenario.mode}): "
+                     "reference source, gain-scheduled LQR controller and plant (native FMUs) "
+                     f"in FMPy's container, Jacobi coupling, fixed internal step {step:g} s "
+                     "(communication steps must be whole multiples of it)"),
+        author="wacrobot", version=_version(), generationTool=f"wacrobot export-closed-loop "
+        f"(fmpy {_fmpy_version()} container_fmu)", variableNamingConvention="structured",
+        defaultExperiment=DefaultExperiment(startTime=repr(float(scenario.start_time)),
+                                            stopTime=repr(float(scenario.stop_time)),
+                                            stepSize=repr(step)),
+        coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step),
+        unitDefinitions=units,
+        modelVariables=model_variables)
+    md.outputs = [Unknown(variable=v, dependencies=[]) for v in outputs]
+    md.initialUnknowns = [Unknown(variable=v) for v in outputs]
+    config = Configuration(parallelDoStep=False,   # trap: True aborts the host process
+                           modelDescription=md, components=list(components.values()),
+                           connections=wires, variableMappings=mappings)
+    return config, signals
+
+
+def _container_variables(signals, type_name, components, part_vars):
+    """The closed loop's model variables (``time`` first, then one per signal) and the
+    container's mapping of each to the part variables it stands for.
+
+    ``type_name`` maps a signal's FMI 2.0 type to the closed loop's FMI version's.
+    """
+    from fmpy.model_description import ModelVariable
+
     time = ModelVariable(name="time", type=type_name("Real"), causality="independent",
                          variability="continuous", unit="s", description="Simulation time")
     model_variables, mappings = [time], {}
@@ -246,38 +279,27 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
                           unit=s.unit if s.type == "Real" else None, **attrs)
         model_variables.append(v)
         mappings[v] = [(components[p], part_vars[p][n]) for p, n in s.targets]
+    return model_variables, mappings
+
+
+def _used_units(descriptions, signals) -> list:
+    """The parts' unit definitions of the units the signals (and ``time``) use, by name."""
     units = {}
     for md in descriptions.values():
         for unit in md.unitDefinitions:
             units.setdefault(unit.name, unit)
     used = {s.unit for s in signals if s.unit} | {"s"}
+    return [units[u] for u in sorted(units) if u in used]
+
+
+def _instantiation_token(fmi_version, step, descriptions, model_variables) -> str:
+    """A GUID that changes with the FMI version, the step, the parts and every start value."""
     digest = hashlib.sha256(f"{fmi_version} {step!r}".encode())
     for p in sorted(descriptions):
         digest.update(descriptions[p].guid.encode())
     for v in model_variables:
         digest.update(f"{v.name}={v.start}".encode())
-    token = "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=5)) + "}"
-    outputs = [v for v in model_variables if v.causality == "output"]
-    md = ModelDescription(
-        fmiVersion="3.0" if three else "2.0", modelName=MODEL_NAME, instantiationToken=token,
-        description=(f"WAcrobot closed loop of scenario {scenario.name} ({scenario.mode}): "
-                     "reference source, gain-scheduled LQR controller and plant (native FMUs) "
-                     f"in FMPy's container, Jacobi coupling, fixed internal step {step:g} s "
-                     "(communication steps must be whole multiples of it)"),
-        author="wacrobot", version=_version(), generationTool=f"wacrobot export-closed-loop "
-        f"(fmpy {_fmpy_version()} container_fmu)", variableNamingConvention="structured",
-        defaultExperiment=DefaultExperiment(startTime=repr(float(scenario.start_time)),
-                                            stopTime=repr(float(scenario.stop_time)),
-                                            stepSize=repr(step)),
-        coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step),
-        unitDefinitions=[units[u] for u in sorted(units) if u in used],
-        modelVariables=model_variables)
-    md.outputs = [Unknown(variable=v, dependencies=[]) for v in outputs]
-    md.initialUnknowns = [Unknown(variable=v) for v in outputs]
-    config = Configuration(parallelDoStep=False,   # trap: True aborts the host process
-                           modelDescription=md, components=list(components.values()),
-                           connections=wires, variableMappings=mappings)
-    return config, signals
+    return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=5)) + "}"
 
 
 def _fmpy_version() -> str:
