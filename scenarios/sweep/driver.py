@@ -454,7 +454,6 @@ def _result(future, watch: _WorkerWatch):
 def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume, progress,
                on_row, run_function, worker_wait=WORKER_WAIT) -> SweepOutcome:
     from distributed import Client
-    from distributed.scheduler import KilledWorker
 
     done = prepare_out(sweep, out, engine, resume)
     table_path = inside(out, out / SAMPLES_FILE)
@@ -463,29 +462,16 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
     if not missing:
         return outcome
 
-    own_cluster = own_client = early = None
+    owned = _OwnedCluster()
     bar = None
     futures = []
     t0 = time.perf_counter()
     try:
         if client is None:
             if scheduler is None:
-                # A LocalCluster interrupted half-built cannot be closed (distributed's atexit
-                # hook then fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and
-                # then stops the sweep, closing the cluster in the `finally` below. Its
-                # workers ignore SIGINT (local_cluster).
-                from ..run_output import InterruptFlag
-                with InterruptFlag() as starting:
-                    early = _early_clusters.pop(workers, None)   # one sweep takes it
-                    if early is not None:     # started while the command checked its inputs
-                        own_cluster, own_client = early.take()
-                    else:
-                        own_cluster = local_cluster(workers)
-                    client = own_client = own_client or Client(own_cluster)
-                if starting.requested:
-                    raise KeyboardInterrupt
+                client = owned.start(workers)
             else:
-                own_client = client = Client(scheduler, timeout="30s")
+                owned.client = client = Client(scheduler, timeout="30s")
         if engine != "inprocess":
             plugin = FmuBytesPlugin({name: Path(p).read_bytes() for name, p in fmu_paths.items()})
             client.register_plugin(plugin, name=plugin.name)
@@ -498,31 +484,8 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             from tqdm import tqdm
             bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
                        file=sys.stderr, mininterval=0.5, smoothing=0.05)
-        watch = _WorkerWatch(client, worker_wait)
         with SampleTable(table_path, columns_for(sweep.keys, sweep.metrics)) as table:
-            recorded = set()
-            for future in _finished(futures, watch):
-                task = tasks[future.key]
-                try:
-                    # Waits if the result was lost with its worker after finishing (the
-                    # scheduler then computes it again: same sample, same row).
-                    row = _result(future, watch)
-                except _NoWorkerLeft:
-                    break
-                except KilledWorker:
-                    row = _lost_row(task, f"the worker died during this run "
-                                          f"{ALLOWED_FAILURES + 1} times")
-                except Exception as exc:     # run_sample never raises: an infrastructure error
-                    row = {**_lost_row(task, ""), "status": "fmu-error",
-                           "message": f"{type(exc).__name__}: {exc}"}
-                future.release()
-                recorded.add(future.key)
-                _record(table, row, outcome, on_row)
-                if bar is not None:
-                    bar.update(1)
-            if watch.gave_up:
-                _end_without_workers(client, futures, recorded, tasks, worker_wait, table,
-                                     outcome, on_row)
+            _collect(client, futures, tasks, worker_wait, table, outcome, on_row, bar)
     except KeyboardInterrupt:
         outcome.interrupted = True
         if futures and client is not None:
@@ -535,14 +498,39 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             bar.close()
         sort_table(table_path)
         outcome.wall_time = time.perf_counter() - t0
-        if early is not None and early.taken:
-            early.close_later()     # while the caller writes the summary (cluster_starting)
-        else:
-            if own_client is not None:
-                own_client.close()
-            if own_cluster is not None:
-                own_cluster.close()
+        owned.close()
     return outcome
+
+
+def _collect(client, futures, tasks, worker_wait, table, outcome, on_row, bar):
+    """Write each run's row as it finishes; if the cluster has no worker for ``worker_wait``
+    s, the runs without a result get ``worker-lost`` rows (:func:`_end_without_workers`)."""
+    from distributed.scheduler import KilledWorker
+
+    watch = _WorkerWatch(client, worker_wait)
+    recorded = set()
+    for future in _finished(futures, watch):
+        task = tasks[future.key]
+        try:
+            # Waits if the result was lost with its worker after finishing (the scheduler
+            # then computes it again: same sample, same row).
+            row = _result(future, watch)
+        except _NoWorkerLeft:
+            break
+        except KilledWorker:
+            row = _lost_row(task, f"the worker died during this run "
+                                  f"{ALLOWED_FAILURES + 1} times")
+        except Exception as exc:     # run_sample never raises: an infrastructure error
+            row = {**_lost_row(task, ""), "status": "fmu-error",
+                   "message": f"{type(exc).__name__}: {exc}"}
+        future.release()
+        recorded.add(future.key)
+        _record(table, row, outcome, on_row)
+        if bar is not None:
+            bar.update(1)
+    if watch.gave_up:
+        _end_without_workers(client, futures, recorded, tasks, worker_wait, table, outcome,
+                             on_row)
 
 
 def _end_without_workers(client, futures, recorded, tasks, worker_wait, table, outcome, on_row):
@@ -558,6 +546,52 @@ def _end_without_workers(client, futures, recorded, tasks, worker_wait, table, o
     for future in sorted(unfinished, key=lambda f: tasks[f.key]["sample"]):
         _record(table, _lost_row(tasks[future.key], reason), outcome, on_row)
     outcome.no_workers = True
+
+
+class _OwnedCluster:
+    """What a sweep started and closes: its client, its local cluster (or the early one).
+
+    Each attribute is set as soon as what it names exists, so that :meth:`close` closes
+    exactly that, whichever step was interrupted.
+    """
+
+    def __init__(self):
+        self.cluster = None
+        self.client = None
+        self.early = None
+
+    def start(self, workers):
+        """A client of a local cluster of ``workers``: the one started early, else a new one.
+
+        A LocalCluster interrupted half-built cannot be closed (distributed's atexit hook then
+        fails with a traceback): Ctrl-C waits until it exists (~1-2 s) and then stops the sweep
+        (KeyboardInterrupt), the caller closing the cluster. Its workers ignore SIGINT
+        (:func:`local_cluster`).
+        """
+        from distributed import Client
+
+        from ..run_output import InterruptFlag
+
+        with InterruptFlag() as starting:
+            self.early = _early_clusters.pop(workers, None)   # one sweep takes it
+            if self.early is not None:     # started while the command checked its inputs
+                self.cluster, self.client = self.early.take()
+            else:
+                self.cluster = local_cluster(workers)
+            self.client = self.client or Client(self.cluster)
+        if starting.requested:
+            raise KeyboardInterrupt
+        return self.client
+
+    def close(self):
+        """Close the client and cluster; the early cluster is closed in the background."""
+        if self.early is not None and self.early.taken:
+            self.early.close_later()     # while the caller writes the summary (cluster_starting)
+        else:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
 
 
 def _takes_n_workers(client) -> bool:
