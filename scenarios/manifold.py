@@ -76,6 +76,10 @@ def manifold_figure(c_values=DEFAULT_C_VALUES, points=801):
     return fig
 
 
+#: The mark (PNG ``Software`` text) of the figure this command writes.
+MANIFOLD_COMMAND = "wacrobot manifold"
+
+
 def register(subparsers):
     p = subparsers.add_parser("manifold", help="plot the equilibrium sets for several C (Fig. 2)",
                               description="Plot the equilibrium manifold for several values of "
@@ -102,12 +106,20 @@ def _cli_manifold(args) -> int:
         print(f"error: --out {args.out}: the figure is a PNG file (or give a folder)",
               file=sys.stderr)
         return 2
+    from .run_output import OutputError, StagedFiles, check_output_file
+
+    try:       # only an earlier figure of this command is replaced (the single-file rule)
+        check_output_file(out, MANIFOLD_COMMAND)
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         figure = manifold_figure(args.c_values)
     except ValueError as exc:   # a C no valid parameter set has (ParameterError is one)
         print(f"error: --C {' '.join(f'{c:g}' for c in args.c_values)}: {exc}", file=sys.stderr)
         return 2
     out.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(out)
+    with StagedFiles() as staged:    # the PNG's Software text is the command's mark
+        figure.savefig(staged.file(out), format="png", metadata={"Software": MANIFOLD_COMMAND})
     print(f"wrote {out}")
     return 0

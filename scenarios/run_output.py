@@ -44,7 +44,8 @@ __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "Interrup
            "check_name", "inside", "prepare_output_folder", "prepare_run_folder",
            "write_text_atomic", "run_result_marks", "NAME_PATTERN", "EXIT_INTERRUPTED",
            "SWEEP_STATE_FILE", "MARKER_NAME", "RESERVED_NAMES", "FolderRules", "folder_owner",
-           "check_out_argument", "RUN_FILES"]
+           "check_out_argument", "RUN_FILES", "file_owner", "check_output_file",
+           "check_output_files", "FILE_MARK_KEY"]
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, the shell's convention).
 EXIT_INTERRUPTED = 130
@@ -191,6 +192,117 @@ def check_own_folder(path, command):
         why = f"no {MARKER_NAME}" if owner is None else f"it holds results of {owner}"
         raise OutputError(f"{path} exists and is not an earlier result of {command} ({why}): "
                           "nothing replaced; move it away or choose another name or --out")
+
+
+#: The key of the mark a command writes into a JSON result file (``"written_by"``).
+FILE_MARK_KEY = "written_by"
+#: How each kind of single result file names the command that wrote it: the JSON key above,
+#: the JUnit root's ``name``, an XML root's ``generationTool`` (an FMU's modelDescription.xml,
+#: an SSP's SystemStructure.ssd), a PNG's ``Software`` text.
+_MARK_PATTERNS = (re.compile(r'"written_by"\s*:\s*"(wacrobot [a-z][a-z-]*)'),
+                  re.compile(r'<testsuites\b[^>]*\bname="(wacrobot [a-z][a-z-]*)"'),
+                  re.compile(r'\bgenerationTool="(wacrobot [a-z][a-z-]*)'))
+_HEAD = 8192
+
+
+def file_owner(path) -> str | None:
+    """The wacrobot command that wrote the single result file ``path``, from the mark it
+    carries, else None (a user's file, or no file).
+
+    A wacrobot build's FMU counts as ``"wacrobot build"`` (pythonfmu: its fingerprint
+    resource; native: its ``generationTool``); a closed-loop FMU as ``"wacrobot
+    export-closed-loop"``; an SSP archive by its ssd's ``generationTool``; a JSON or JUnit
+    report by its mark (:data:`FILE_MARK_KEY`, the root's ``name``); a PNG by its ``Software``
+    text chunk. Reads at most a few kilobytes of the file.
+    """
+    import zipfile
+
+    path = Path(path)
+    if path.is_symlink() or not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as f:
+            head = f.read(_HEAD)
+        if head.startswith(b"PK"):
+            with zipfile.ZipFile(path) as archive:
+                names = set(archive.namelist())
+                from scenarios.packaging import PYTHONFMU_PROOF, built_by
+                if PYTHONFMU_PROOF in names or built_by(path) == "native":
+                    return "wacrobot build"
+                inner = next((n for n in ("SystemStructure.ssd", "modelDescription.xml")
+                              if n in names), None)
+                if inner is None:
+                    return None
+                head = archive.open(inner).read(_HEAD)
+        elif head.startswith(b"\x89PNG\r\n\x1a\n"):
+            return _png_software(head)
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, RuntimeError):
+        return None
+    text = head.decode("utf-8", "replace")
+    for pattern in _MARK_PATTERNS:
+        found = pattern.search(text)
+        if found:
+            return found.group(1)
+    return None
+
+
+def _png_software(head: bytes) -> str | None:
+    """The ``Software`` tEXt chunk of a PNG (in its first bytes, where matplotlib puts it)."""
+    import struct
+
+    at = 8
+    while at + 8 <= len(head):
+        length, kind = struct.unpack(">I4s", head[at:at + 8])
+        data = head[at + 8:at + 8 + length]
+        if kind == b"tEXt" and data.startswith(b"Software\x00"):
+            value = data[len(b"Software\x00"):].decode("latin-1")
+            return value if value.startswith("wacrobot ") else None
+        if kind == b"IDAT":
+            return None
+        at += 12 + length
+    return None
+
+
+def check_output_file(path, command, option="--out") -> Path:
+    """The single-file rule (:class:`FolderRules` for a command that writes one file): refuse
+    (:class:`OutputError`, before anything is written) unless ``command`` may write ``path``.
+
+    ``path`` may be absent (its folder is created when written), or a regular file that
+    ``command`` wrote earlier (:func:`file_owner`); a folder, a link, a device or a file of the
+    user's or of another command is never replaced. Returns ``path`` as a Path.
+    """
+    path = check_out_argument(path, option)
+    if not _lexists(path):
+        for parent in path.parents:
+            if _lexists(parent) and not parent.is_dir():
+                raise OutputError(f"{option} {path}: {parent} is a file, not a folder")
+        return path
+    if path.is_dir() and not path.is_symlink():
+        raise OutputError(f"{option} {path} is a folder: give the file to write "
+                          f"(e.g. {path / 'NAME'})")
+    owner = file_owner(path)
+    if owner != command:
+        why = ("a link" if path.is_symlink() else "not a regular file" if not path.is_file()
+               else f"written by {owner}" if owner else f"not written by {command}")
+        raise OutputError(f"{option} {path} exists and is {why}: nothing replaced; move it "
+                          "away or give another file")
+    return path
+
+
+def check_output_files(command, files: dict) -> dict:
+    """:func:`check_output_file` for each ``option -> path`` of one command (None: not asked
+    for), refusing two options that name the same file; returns the checked paths."""
+    checked, seen = {}, {}
+    for option, path in files.items():
+        if path is None:
+            continue
+        checked[option] = check_output_file(path, command, option)
+        key = os.path.normcase(os.path.abspath(checked[option]))
+        if key in seen:
+            raise OutputError(f"{seen[key]} and {option} name the same file {path}: each report "
+                              "needs its own")
+        seen[key] = option
+    return checked
 
 
 def inside(root, path) -> Path:
@@ -452,7 +564,11 @@ class StagedFolder:
         if self.path.exists():
             shutil.rmtree(self.path)
         self.path.mkdir(parents=True)
-        write_marker(self.path, command)
+        try:
+            write_marker(self.path, command)
+        except BaseException:        # disk full, Ctrl-C: no staging folder is left behind
+            self.discard()
+            raise
 
     def discard(self):
         """Remove the staging folder (a scenario that ends without a commit)."""
@@ -471,18 +587,25 @@ class StagedFolder:
             ``OUT/NAME`` appeared meanwhile and is not this command's (the staging folder is
             removed, ``OUT/NAME`` kept).
         """
+        old = None
         try:
             check_own_folder(self.final, self.command)
-        except OutputError:
+            if self.final.exists() or self.final.is_symlink():
+                old = self.final.with_name(f".{self.final.name}.old-{os.getpid()}")
+                if old.exists():
+                    shutil.rmtree(old)
+                os.replace(self.final, old)
+            os.replace(self.path, self.final)
+        except BaseException:
+            # Refused, or the swap failed (a full disk, a second Ctrl-C between the renames):
+            # the previous folder goes back in place and no staging folder is left behind.
+            if old is not None and not _lexists(self.final):
+                try:
+                    os.replace(old, self.final)
+                except OSError:
+                    pass
             self.discard()
             raise
-        old = None
-        if self.final.exists() or self.final.is_symlink():
-            old = self.final.with_name(f".{self.final.name}.old-{os.getpid()}")
-            if old.exists():
-                shutil.rmtree(old)
-            os.replace(self.final, old)
-        os.replace(self.path, self.final)
         if old is not None:
             if old.is_dir() and not old.is_symlink():
                 shutil.rmtree(old, ignore_errors=True)

@@ -27,6 +27,7 @@ the writer uses exactly those. It ignores (with a log warning) parameter values 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import tempfile
 import zipfile
@@ -150,7 +151,8 @@ def system_structure(scenario, fmu_paths: dict, sources: dict | None = None) -> 
         used_connectors.setdefault(b, set()).add(bc)
 
     root = Element(_q("ssd", "SystemStructureDescription"),
-                   {"version": "1.0", "name": f"wacrobot-{scenario.name}"})
+                   {"version": "1.0", "name": f"wacrobot-{scenario.name}",
+                    "generationTool": EXPORT_COMMAND})
     system = SubElement(root, _q("ssd", "System"),
                         {"name": scenario.name.replace(" ", "_"),
                          "description": scenario.description or scenario.name})
@@ -271,10 +273,7 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
     scenario, plan = prepare(scenario)
-    out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.ssp"
-    if out.is_dir():
-        raise ValueError(f"output {out} is a folder: give the .ssp file to write "
-                         f"(e.g. {out / (scenario.name + '.ssp')})")
+    out = ssp_output(out, scenario.name)
     with tempfile.TemporaryDirectory(prefix="wacrobot_ssp_") as tmp:
         if fmu_dir is None:
             from scenarios.packaging.build import build_fmus
@@ -299,7 +298,7 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         except (FileExistsError, NotADirectoryError):
             raise ValueError(f"output {out}: a part of its path is a file, not a folder") from None
         # Written aside and renamed: a failed export never leaves half an archive at ``out``.
-        partial = out.with_name(f".{out.name}.partial")
+        partial = out.with_name(f".{out.name}.partial-{os.getpid()}")
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
                 archive.writestr("SystemStructure.ssd", ssd_text(root))
@@ -310,6 +309,20 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         finally:
             partial.unlink(missing_ok=True)
     return out
+
+
+#: The command whose mark (the ssd's ``generationTool``) an exported archive carries.
+EXPORT_COMMAND = "wacrobot export-ssp"
+
+
+def ssp_output(out, name) -> Path:
+    """The archive ``out`` (default ``build/ssp/NAME.ssp``) after the single-file rule
+    (:func:`scenarios.run_output.check_output_file`): only an earlier archive of
+    ``wacrobot export-ssp`` is replaced (OutputError, before anything is built or written)."""
+    from scenarios.run_output import check_output_file
+
+    return check_output_file(DEFAULT_OUT / f"{name}.ssp" if out is None else out,
+                             EXPORT_COMMAND)
 
 
 def reference_with_plan(fmu, folder: Path, times, table, names=PLAN_NAMES) -> Path:
@@ -353,16 +366,20 @@ def register(subparsers):
 
 
 def _cli_export(args) -> int:
+    from scenarios.dynamic import check_lead_override
+    from scenarios.run_output import OutputError
     from scenarios.spec import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
+        check_lead_override(scenario, args.lead)      # never ignored silently
+        ssp_output(args.out, scenario.name)     # refused before any FMU is built
         fmu_dir = args.fmu_dir
         if getattr(args, "native", False):
             from scenarios.packaging.native import native_fmu_folder
             fmu_dir = native_fmu_folder(fmu_dir)
         path = export_ssp(scenario, args.out, fmu_dir)
-    except (ScenarioError, FileNotFoundError, ValueError, RuntimeError) as exc:
+    except (ScenarioError, FileNotFoundError, ValueError, RuntimeError, OutputError) as exc:
         print(f"export-ssp: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -180,7 +180,45 @@ def register(subparsers):
     p.set_defaults(func=_cli_build)
 
 
+def check_build_out(out_dir, names) -> None:
+    """``wacrobot build --out DIR`` writing the FMUs ``names``: the single-file rule for each
+    (:func:`scenarios.run_output.check_output_file`): an existing ``DIR/NAME.fmu`` is replaced
+    only if a wacrobot build made it (pythonfmu or native), never a user's own FMU or file.
+
+    Raises
+    ------
+    scenarios.run_output.OutputError
+        Before anything is built or written.
+    """
+    from scenarios.run_output import OutputError, check_out_argument, check_output_file
+
+    out_dir = check_out_argument(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"--out {out_dir}: a file, not a folder")
+    for name in names:
+        check_output_file(out_dir / f"{name}.fmu", BUILD_COMMAND, "--out")
+
+
+#: What a wacrobot build's FMU counts as (scenarios.run_output.file_owner).
+BUILD_COMMAND = "wacrobot build"
+
+
 def _cli_build(args) -> int:
+    import sys
+
+    from scenarios.run_output import OutputError
+
+    try:
+        if args.native:
+            from .native import DEFAULT_NATIVE_OUTS, NATIVE_MODELS
+            check_build_out(args.out or DEFAULT_NATIVE_OUTS.get(args.fmi_version or 2,
+                                                                 DEFAULT_NATIVE_OUTS[2]),
+                            NATIVE_MODELS)
+        else:
+            check_build_out(args.out or DEFAULT_OUT, FMU_SCRIPTS)
+    except OutputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.native:
         from .native import cli_build_native
         return cli_build_native(args.out, args.platforms, fmi_version=args.fmi_version or 2)

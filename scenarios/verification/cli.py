@@ -19,6 +19,10 @@ def _error(message) -> int:
     return 2
 
 
+#: The command whose mark the report files carry (scenarios.run_output.file_owner).
+REPORT_COMMAND = "wacrobot verify-plant"
+
+
 def _writable(path, option):
     """Refuse a report path that cannot be written before the cases run (minutes, for ME)."""
     import os
@@ -105,16 +109,22 @@ def _cli_verify(args) -> int:
     fmu = Path(args.fmu)
     if not fmu.is_file():
         return _error(f"plant FMU not found: {fmu} (run `wacrobot build` first)")
+    from ..run_output import OutputError, check_output_files
+
     try:
-        for path, option in ((args.junit_xml, "--junit-xml"), (args.json, "--json")):
+        reports = {"--junit-xml": args.junit_xml, "--json": args.json}
+        for option, path in reports.items():
             if path:
                 _writable(path, option)
+        # Only an earlier report of this command is replaced (the single-file rule).
+        check_output_files(REPORT_COMMAND, reports)
         if getattr(args, "model_exchange", False):
             from .verify_me import verify_fmu_me
             result = verify_fmu_me(fmu, args.reference_dir, args.cases, echo=sys.stdout)
         else:
             result = verify_fmu(fmu, args.reference_dir, args.cases, echo=sys.stdout)
-    except (FileNotFoundError, CaseError, TraceError, FmuContractError, ValueError) as exc:
+    except (FileNotFoundError, CaseError, TraceError, FmuContractError, ValueError,
+            OutputError) as exc:
         return _error(exc)
     print(f"plant FMU: {fmu}\nreference: {result.reference_dir} ({len(result.results)} cases)")
     print(format_table(result.rows))

@@ -11,7 +11,6 @@ import datetime as _dt
 import json
 import math
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 from .compare import CaseResult, ComparisonRow, Verification
 
@@ -101,7 +100,11 @@ def junit_xml(verification: Verification) -> ET.ElementTree:
 
 
 def write_junit(path, verification: Verification):
-    junit_xml(verification).write(Path(path), encoding="utf-8", xml_declaration=True)
+    """Write the JUnit report (through a temporary file: a reader never sees half of it)."""
+    from ..run_output import StagedFiles
+
+    with StagedFiles() as staged:
+        junit_xml(verification).write(staged.file(path), encoding="utf-8", xml_declaration=True)
 
 
 def _number(x):
@@ -124,4 +127,8 @@ def as_json(verification: Verification) -> dict:
 
 
 def write_json(path, verification: Verification):
-    Path(path).write_text(json.dumps(as_json(verification), indent=2) + "\n", encoding="utf-8")
+    """Write the JSON report (through a temporary file), marked as this command's."""
+    from ..run_output import FILE_MARK_KEY, write_text_atomic
+
+    data = {FILE_MARK_KEY: "wacrobot verify-plant", **as_json(verification)}
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")
