@@ -61,10 +61,17 @@ from .reference import TRACKED_ARMS, check_tracked_arm
 from .trajectory import LSPB
 
 __all__ = ["MotionPlan", "PlanError", "plan_motion", "zero_dynamics_rate", "transmission_zeros",
-           "default_lead", "LEAD_TIME_CONSTANTS", "PLAN_COLUMNS", "PLAN_UNITS"]
+           "default_lead", "LEAD_TIME_CONSTANTS", "MAX_LEAD_TIME_CONSTANTS", "PLAN_COLUMNS",
+           "PLAN_UNITS"]
 
 #: Pre-/post-actuation time in units of the slowest unstable zero's time constant 1/lambda.
 LEAD_TIME_CONSTANTS = 8.0
+#: Longest pre-/post-actuation, in time constants 1/lambda of the task's unstable zero. The plan
+#: on [t_first - lead, t_last + post] differs from the infinite-horizon stable inversion by
+#: terms of order exp(-lambda lead); at 36 time constants exp(-36) = 2.3e-16 is below double
+#: precision (2.2e-16 relative), so a longer lead cannot change the plan, only start the run
+#: earlier (``--lead 1000`` simulated 1000 s more, about 120 s of wall time).
+MAX_LEAD_TIME_CONSTANTS = 36.0
 #: Relative tolerance of the collocation residual (solve_bvp ``tol``).
 BVP_TOLERANCE = 1e-6
 #: Largest |untracked arm angle| [rad] a plan may reach: the arm stays above the horizontal.
@@ -342,6 +349,21 @@ def _lead_from_rate(rate: float) -> float:
     return math.ceil(10.0 * LEAD_TIME_CONSTANTS / rate - 1e-9) / 10.0
 
 
+def _check_horizon(lead: float, post: float, rate: float, default: float) -> None:
+    """PlanError for a ``lead`` or ``post`` beyond :data:`MAX_LEAD_TIME_CONSTANTS` time
+    constants of the unstable zero ``rate``: it cannot improve the plan, only lengthen the run."""
+    longest = MAX_LEAD_TIME_CONSTANTS / rate
+    for name, value in (("lead", lead), ("post", post)):
+        if value > longest:
+            raise PlanError(
+                f"{name} = {value:g} s is longer than {MAX_LEAD_TIME_CONSTANTS:g} time constants "
+                f"of the task's unstable zero ({MAX_LEAD_TIME_CONSTANTS:g} / {rate:.3g} 1/s = "
+                f"{longest:.3g} s): the plan's truncation error exp(-lambda {name}) is then "
+                f"below double precision, so a longer {name} cannot change the plan, only "
+                f"lengthen the run; give at most {math.floor(longest * 100) / 100:g} s (the "
+                f"default is {default:g} s)")
+
+
 def _segment_edges(moving: list[LSPB], t_a: float, t_b: float) -> np.ndarray:
     """The cuts of [t_a, t_b] at the blend boundaries of the moving profiles (> 1e-9 apart)."""
     cuts = sorted({t_a, t_b, *(c for p in moving for c in _breakpoints(p) if t_a < c < t_b)})
@@ -511,6 +533,7 @@ def plan_motion(wheel: LSPB, arm: LSPB, params: WAcrobotParameters | None = None
     auto = _lead_from_rate(path_rate)
     lead = auto if lead is None else float(lead)
     post = auto if post is None else float(post)
+    _check_horizon(lead, post, path_rate, auto)
     inversion = _Inversion(WAcrobotModel(params), tracked_arm)
     moving = [p for p in (wheel, arm) if _moving(p)]
     if not moving:

@@ -263,7 +263,7 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
     ------
     ScenarioError, RunTooLarge
     """
-    from .dynamic import prepare
+    from .dynamic import check_lead_override, prepare
     from .limits import check_run_size
     from .spec import ScenarioError
 
@@ -271,16 +271,8 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
     loaded = [s.with_overrides(step=step, coupling=coupling, stop_time=stop_time, mode=mode,
                                lead=lead, plant=plant, controller=controller, initial=initial)
               for s in loaded]
-    if lead is not None:
-        from controller.modes import mode_named
-
-        ignoring = [s for s in loaded if not mode_named(s.mode).plays_plan]
-        if ignoring:
-            raise ScenarioError(ignoring[0].source, "controller.lead",
-                                f"--lead {lead:g} s is the pre-actuation of a planned "
-                                f"motion, but {ignoring[0].name} runs in mode "
-                                f"{ignoring[0].mode}, which plays no plan: add --mode "
-                                "dynamic or drop --lead")
+    for s in loaded:
+        check_lead_override(s, lead)
     for s in loaded:
         prepare(s)
     seen = {}

@@ -25,6 +25,7 @@ from plant import InfeasibleEquilibrium
 from .spec import ScenarioError
 
 __all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
+           "check_lead_override",
            "plan_metrics", "plan_input_columns", "output_columns"]
 
 _cache: dict = {}
@@ -36,6 +37,26 @@ def _limits(scenario):
         value = float(scenario.controller_parameters.get(name, math.inf))
         limits.append(math.inf if value >= NO_LIMIT else value)
     return tuple(limits)
+
+
+def check_lead_override(scenario, lead) -> None:
+    """Refuse ``--lead`` for a scenario whose mode does not use it (it would be ignored
+    silently): only the dynamic mode's stable inversion has a pre-actuation time; the paper's
+    mode plays no plan and the swing-up plan starts at the scenario's start.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``controller.lead``, the scenario and its mode.
+    """
+    if lead is None or scenario.mode == DYNAMIC.name:
+        return
+    why = ("whose plan starts at the scenario's start (no pre-actuation)"
+           if scenario.mode == SWING_UP.name else "which plays no plan")
+    raise ScenarioError(scenario.source, "controller.lead",
+                        f"--lead {lead:g} s is the pre-actuation of a planned motion, but "
+                        f"{scenario.name} runs in mode {scenario.mode}, {why}: add --mode "
+                        "dynamic or drop --lead")
 
 
 def scenario_plan(scenario):
@@ -57,8 +78,8 @@ def scenario_plan(scenario):
         except (PlanError, InfeasibleEquilibrium) as exc:
             # The plan's own path (pre-actuation, overshoot of the untracked arm) may leave the
             # manifold even when both ends are on it: refused at load like any other bad task.
-            raise ScenarioError(scenario.source, "controller.mode",
-                                f"dynamic mode refused: {exc}") from None
+            key = "controller.lead" if str(exc).startswith("lead = ") else "controller.mode"
+            raise ScenarioError(scenario.source, key, f"dynamic mode refused: {exc}") from None
     return _cache[key]
 
 

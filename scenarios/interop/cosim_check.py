@@ -246,7 +246,7 @@ def _refuse_fmi3(fmu_paths: dict) -> None:
 
 
 def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
-                tolerance=DEFAULT_TOLERANCE) -> CosimCheckReport:
+                tolerance=DEFAULT_TOLERANCE, allow_large_run=False) -> CosimCheckReport:
     """Run ``scenario`` in libcosim and in the fmpy master (Jacobi) and compare.
 
     Parameters
@@ -259,6 +259,10 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
         An archive exported before (default: export one now into a temporary folder).
     fmu_dir : path, optional
         FMUs to export (default: build them fresh).
+    allow_large_run : bool
+        Run more than :data:`scenarios.limits.MAX_STEPS` steps (``--allow-large-run``); a run
+        whose rows do not fit in memory is refused anyway (:func:`scenarios.limits.check_run_size`,
+        RunTooLarge, a ValueError).
     """
     from scenarios.interop.ssp import export_ssp
     from scenarios.runner import run_scenario_fmu
@@ -267,8 +271,10 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
     from scenarios.dynamic import prepare
+    from scenarios.limits import check_run_size
 
     s, _ = prepare(scenario.with_overrides(stop_time=stop_time, coupling="jacobi"))
+    check_run_size(s, allow_large=allow_large_run)   # --stop-time 1e6: 1e9 steps, twice
     with tempfile.TemporaryDirectory(prefix="wacrobot_cosim_") as tmp:
         tmp = Path(tmp)
         if ssp is None:
@@ -319,6 +325,9 @@ def register(subparsers):
     p.add_argument("--fmi-version", type=int, choices=(2, 3), default=None,
                    help="FMI version of the native FMUs (default 2; 3 is refused: libcosim "
                         "loads FMI 2.0 only)")
+    p.add_argument("--allow-large-run", action="store_true",
+                   help="run more than 1,000,000 steps (a run whose rows do not fit in memory "
+                        "is refused anyway)")
     p.add_argument("--tolerance", type=non_negative_number, default=DEFAULT_TOLERANCE,
                    help="largest allowed difference [the signal's unit: rad, rad/s, m or "
                         "N.m] (default: %(default)g)")
@@ -326,6 +335,8 @@ def register(subparsers):
 
 
 def _cli_check(args) -> int:
+    from scenarios.dynamic import check_lead_override, prepare
+    from scenarios.limits import check_run_size
     from scenarios.spec import ScenarioError, load_scenario
 
     if getattr(args, "fmi_version", None) == 3:
@@ -333,12 +344,17 @@ def _cli_check(args) -> int:
         return 2
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
+        check_lead_override(scenario, args.lead)      # never ignored silently
+        # The size check before any FMU is built (cosim_check repeats it for the API).
+        check_run_size(prepare(scenario.with_overrides(stop_time=args.stop_time,
+                                                       coupling="jacobi"))[0],
+                       allow_large=getattr(args, "allow_large_run", False))
         fmu_dir = args.fmu_dir
         if getattr(args, "native", False) and not args.ssp:
             from scenarios.packaging.native import native_fmu_folder
             fmu_dir = native_fmu_folder(fmu_dir)
         report = cosim_check(scenario, args.stop_time, args.ssp, fmu_dir,
-                             args.tolerance)
+                             args.tolerance, getattr(args, "allow_large_run", False))
     except (ScenarioError, LibcosimError, RuntimeError, FileNotFoundError, ValueError) as exc:
         print(f"cosim-check: {exc}", file=sys.stderr)
         return 2

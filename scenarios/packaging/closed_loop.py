@@ -491,6 +491,7 @@ def register(subparsers):
 def _cli_export(args) -> int:
     import warnings
 
+    from scenarios.dynamic import check_lead_override
     from scenarios.engine.master import StepLimitWarning
     from scenarios.packaging.native import CompilerMissing
     from scenarios.run_output import OutputError
@@ -499,6 +500,7 @@ def _cli_export(args) -> int:
     _check_fmpy()
     try:
         scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
+        check_lead_override(scenario, args.lead)      # never ignored silently
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", StepLimitWarning)
             path = export_closed_loop(scenario, args.out, args.fmu_dir, args.fmi_version,
