@@ -125,8 +125,12 @@ class Renderer:
         staging = out_dir.parent / f".{out_dir.name}.partial-render-{os.getpid()}"
         shutil.rmtree(staging, ignore_errors=True)
         staging.mkdir()
-        future = self._pool.submit(render_outputs, scenario, columns, data, str(staging),
-                                   figures, animation)
+        try:
+            future = self._pool.submit(render_outputs, scenario, columns, data, str(staging),
+                                       figures, animation)
+        except BaseException:        # a broken pool, Ctrl-C: the staging folder goes too
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
         self._pending.append((scenario.name, metrics, future, write, staging, out_dir))
 
     def _merge(self, metrics, done, write):
