@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.run_output import MARKER_NAME, check_name, write_marker
+from scenarios.run_output import MARKER_NAME, OutputError, check_name, write_marker
 from tests.test_integrity import SHORT, _write, check_refused_command, cli
 
 
@@ -226,3 +226,291 @@ def test_drawings_a_stopped_run_did_not_collect_are_discarded_whole(tmp_path):
     assert len(metrics["figures"]) == len(FIGURE_NAMES)
     assert all(Path(p).parent == folder and Path(p).is_file() for p in metrics["figures"])
     assert not list((tmp_path / "out").glob(".short.partial-render-*"))
+
+
+# -- the single-file rule (scenarios.run_output.check_output_file) -------------------------------
+def _zip(path, members):
+    import zipfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, text in members.items():
+            archive.writestr(name, text)
+    return path
+
+
+def _png(path, software):
+    """A real PNG whose Software text is ``software`` (None: matplotlib's own)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig = plt.figure(figsize=(1, 1))
+    fig.savefig(path, format="png", metadata={"Software": software} if software else None)
+    plt.close(fig)
+    return path
+
+
+def _link(path, target):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.symlink_to(target)
+    return path
+
+
+def _verify(f, *options):
+    return ["verify-plant", f / "WAcrobotPlant.fmu", *options]
+
+
+#: (id, setup(tmp, fmu_dir) -> argv, stderr fragment): every command that writes one file (or
+#: FMU files into a folder) refuses, before anything runs, to replace a file it did not write.
+FILE_CASES = [
+    ("verify-json-over-a-users-json",
+     lambda t, f: _verify(f, "--json", _write(t / "results.json", '{"mine": 1}')),
+     "--json", "exists and is not written by wacrobot verify-plant"),
+    ("verify-junit-over-another-tools-report",
+     lambda t, f: _verify(f, "--junit-xml", _write(
+         t / "junit.xml", '<?xml version="1.0"?>\n<testsuites name="pytest" tests="3"/>')),
+     "--junit-xml", "exists and is not written by wacrobot verify-plant"),
+    ("verify-junit-over-a-users-text",
+     lambda t, f: _verify(f, "--junit-xml", _write(t / "README.md", "# my notes")),
+     "--junit-xml", "is not written by wacrobot verify-plant: nothing replaced"),
+    ("verify-json-and-junit-one-file",
+     lambda t, f: _verify(f, "--junit-xml", t / "report", "--json", t / "report"),
+     "--junit-xml", "and --json name the same file"),
+    ("verify-json-a-link",
+     lambda t, f: _verify(f, "--json", _link(t / "r.json", _write(t / "elsewhere.txt", "x"))),
+     "--json", "is a link: nothing replaced"),
+    ("export-ssp-over-a-users-zip",
+     lambda t, f: ["export-ssp", "wheels", "-o", _zip(t / "thesis.ssp", {"ch1.tex": "x"}),
+                   "--fmu-dir", f], "--out", "exists and is not written by wacrobot export-ssp"),
+    ("export-ssp-over-another-tools-ssp",
+     lambda t, f: ["export-ssp", "arm", "-o", _zip(t / "plant.ssp", {
+         "SystemStructure.ssd": '<ssd:SystemStructureDescription generationTool="Dymola"/>'}),
+                   "--fmu-dir", f], "--out", "exists and is not written by wacrobot export-ssp"),
+    ("export-ssp-under-a-file",
+     lambda t, f: ["export-ssp", "wheels", "-o", _write(t / "plain", "x") / "a.ssp",
+                   "--fmu-dir", f], "--out", "is a file, not a folder"),
+    ("export-ssp-over-a-wacrobot-fmu",
+     lambda t, f: ["export-ssp", "wheels", "-o", _zip(t / "WAcrobotPlant.ssp", {
+         "resources/wacrobot_fingerprint.json": "{}"}), "--fmu-dir", f], "--out",
+     "exists and is written by wacrobot build"),
+    ("export-closed-loop-over-a-users-file",
+     lambda t, f: ["export-closed-loop", "second-arm", "--out", _write(t / "model.fmu", "x")],
+     "", "exists and is not a closed-loop FMU written by wacrobot export-closed-loop"),
+    ("build-over-another-tools-fmu",
+     lambda t, f: ["build", "--out", _zip(t / "fmus" / "WAcrobotController.fmu", {
+         "modelDescription.xml": '<fmiModelDescription generationTool="OpenModelica"/>'}).parent],
+     "--out", "WAcrobotController.fmu exists and is not written by wacrobot build"),
+    ("build-native-over-a-users-file",
+     lambda t, f: ["build", "--native", "--out", _write(t / "n" / "WAcrobotPlant.fmu",
+                                                        "mine").parent],
+     "--out", "WAcrobotPlant.fmu exists and is not written by wacrobot build"),
+    ("build-out-a-file",
+     lambda t, f: ["build", "--out", _write(t / "fmus.txt", "x")], "--out", "a file, not a folder"),
+    ("manifold-over-a-users-png",
+     lambda t, f: ["manifold", "--out", _png(t / "holiday.png", None)], "--out",
+     "exists and is not written by wacrobot manifold"),
+    ("manifold-into-a-folder-over-a-users-png",
+     lambda t, f: ["manifold", "--out", _png(t / "figs" / "manifold.png", "GIMP 2.10").parent],
+     "--out", "manifold.png exists and is not written by wacrobot manifold"),
+]
+
+
+@pytest.mark.parametrize("case", FILE_CASES, ids=[c[0] for c in FILE_CASES])
+def test_a_file_that_is_not_the_commands_own_is_refused(case, tmp_path, fmu_dir, capsys,
+                                                         monkeypatch):
+    name, setup, option, fragment = case
+    err = check_refused_command(setup, 2, fragment, (), tmp_path, fmu_dir, capsys, monkeypatch)
+    assert option in err
+
+
+def test_each_command_replaces_its_own_file(tmp_path, fmu_dir, capsys):
+    """The rule lets a command's own earlier file through, and the mark proves it."""
+    from scenarios.run_output import file_owner
+
+    figure = tmp_path / "m.png"
+    for _ in range(2):
+        code, _, err = cli(["manifold", "--out", figure], capsys)
+        assert code == 0, err
+    assert file_owner(figure) == "wacrobot manifold"
+    # The FMUs of a wacrobot build (pythonfmu), any flavour, count as its own: build may replace
+    from scenarios.packaging.build import check_build_out
+
+    check_build_out(fmu_dir, ("WAcrobotPlant", "WAcrobotController"))
+    assert file_owner(fmu_dir / "WAcrobotPlant.fmu") == "wacrobot build"
+    assert file_owner(_write(tmp_path / "a.json", '{"written_by": "wacrobot verify-plant"}'))\
+        == "wacrobot verify-plant"
+    assert file_owner(_write(tmp_path / "c.json", '{"by": "wacrobot verify-plant"}')) is None
+
+
+def test_verify_plant_replaces_its_own_reports(tmp_path, fmu_dir, capsys):
+    from scenarios.run_output import file_owner
+
+    junit, report = tmp_path / "junit.xml", tmp_path / "report.json"
+    for _ in range(2):
+        code, _, err = cli(_verify(fmu_dir, "--junit-xml", junit, "--json", report), capsys)
+        assert code == 0, err
+    assert file_owner(junit) == file_owner(report) == "wacrobot verify-plant"
+    assert json.loads(report.read_text())["passed"] is True
+    assert not list(tmp_path.glob(".*.tmp-*"))
+
+
+def test_export_ssp_replaces_its_own_archive(tmp_path, fmu_dir, capsys):
+    from scenarios.run_output import file_owner
+
+    archive = tmp_path / "w.ssp"
+    for _ in range(2):
+        code, _, err = cli(["export-ssp", "wheels", "-o", archive, "--fmu-dir", fmu_dir], capsys)
+        assert code == 0, err
+    assert file_owner(archive) == "wacrobot export-ssp"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.ssp"]
+
+
+# -- staging folders (.NAME.partial-PID): every way out of a run removes them -----------------
+def _partials(root):
+    return sorted(p.name for p in Path(root).rglob(".*.partial-*")) + sorted(
+        p.name for p in Path(root).rglob(".*.old-*"))
+
+
+def _previous_run(out, name="short"):
+    """``out/name`` as an earlier ``wacrobot run`` left it (marker, one result file)."""
+    folder = _made_by(out, "wacrobot run", name, files=("result.csv",))
+    write_marker(out, "wacrobot run")
+    return folder
+
+
+def _fail_on(exc, when):
+    """An ``os.replace`` that raises ``exc`` for the call ``when(src, dst)`` picks."""
+    import os
+
+    real = os.replace
+
+    def replace(src, dst):
+        if when(Path(src), Path(dst)):
+            raise exc
+        return real(src, dst)
+    return replace
+
+
+def _refused_before(out, monkeypatch):
+    _user_folder(out.parent, "short", inside=out.name)
+    return OutputError
+
+
+def _marker_fails(out, monkeypatch):
+    import scenarios.run_output as run_output
+
+    def no_space(folder, command):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(run_output, "write_marker", no_space)
+    return OSError
+
+
+#: (id, prepare(out, monkeypatch) -> expected exception, before or at StagedFolder())
+BEFORE_STAGING = [
+    ("refused-before-staging", _refused_before),
+    ("marker-write-fails-after-mkdir", _marker_fails),
+]
+
+
+@pytest.mark.parametrize("case", BEFORE_STAGING, ids=[c[0] for c in BEFORE_STAGING])
+def test_a_staging_folder_that_cannot_start_leaves_nothing(case, tmp_path, monkeypatch):
+    from scenarios.run_output import StagedFolder
+
+    out = tmp_path / "out"
+    out.mkdir()
+    expected = case[1](out, monkeypatch)
+    before = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*"))
+    with pytest.raises(expected):
+        StagedFolder(out, "short")
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == before
+
+
+#: (id, exception raised by os.replace, which rename fails, what OUT/short holds afterwards)
+AT_COMMIT = [
+    ("refused-at-commit-a-user-folder-appeared", None, None, "years of work"),
+    ("disk-full-on-the-first-rename", OSError(28, "No space left on device"),
+     lambda src, dst: dst.name.startswith(".short.old-"), "result.csv of wacrobot run"),
+    ("disk-full-on-the-second-rename", OSError(28, "No space left on device"),
+     lambda src, dst: src.name.startswith(".short.partial-"), "result.csv of wacrobot run"),
+    ("ctrl-c-between-the-two-renames", KeyboardInterrupt(),
+     lambda src, dst: src.name.startswith(".short.partial-"), "result.csv of wacrobot run"),
+]
+
+
+@pytest.mark.parametrize("case", AT_COMMIT, ids=[c[0] for c in AT_COMMIT])
+def test_a_commit_that_fails_keeps_the_previous_folder_and_no_staging(case, tmp_path,
+                                                                     monkeypatch):
+    import os
+
+    from scenarios.run_output import StagedFolder
+
+    name, exc, when, kept = case
+    out = tmp_path / "out"
+    out.mkdir()
+    if exc is None:
+        staged = StagedFolder(out, "short")
+        _user_folder(tmp_path, "short")            # appears while the run runs
+        expected = OutputError
+        keep = out / "short" / "thesis.txt"
+    else:
+        _previous_run(out)
+        staged = StagedFolder(out, "short")
+        monkeypatch.setattr(os, "replace", _fail_on(exc, when))
+        expected = type(exc)
+        keep = out / "short" / "result.csv"
+    staged.file("result.csv").write_text("the new run")
+    with pytest.raises(expected):
+        staged.commit()
+    monkeypatch.undo()
+    assert keep.read_text() == kept
+    assert _partials(tmp_path) == []
+
+
+@pytest.mark.parametrize("raised, status", [(RuntimeError("a bug"), "failed"),
+                                            (KeyboardInterrupt(), "interrupted")])
+@pytest.mark.parametrize("metrics_write_fails", [False, True])
+def test_a_run_stopped_by_an_exception_leaves_no_staging(tmp_path, monkeypatch, raised, status,
+                                                         metrics_write_fails):
+    """A run that raises (a bug, a second Ctrl-C) ends as a ``failed``/``interrupted`` folder,
+    also when even its metrics.json cannot be written; never as a staging folder."""
+    import scenarios.runner as runner
+    from scenarios.spec import load_scenario
+
+    out = tmp_path / "out"
+    out.mkdir()
+
+    def stop(*args, **kwargs):
+        raise raised
+    monkeypatch.setattr(runner, "_run_into", stop)
+    if metrics_write_fails:
+        def no_space(path, metrics):
+            raise OSError(28, "No space left on device")
+        monkeypatch.setattr(runner, "write_metrics", no_space)
+    with pytest.raises((type(raised), OSError)):
+        runner.run_and_save(load_scenario(_scenario(tmp_path, "short")), out, fmu_paths={},
+                            show_progress=False)
+    assert _partials(tmp_path) == []
+    if not metrics_write_fails:
+        assert json.loads((out / "short" / "metrics.json").read_text())["status"] == status
+
+
+def test_a_drawing_that_cannot_be_submitted_leaves_no_staging(tmp_path):
+    from scenarios.progress import RunProgress
+    from scenarios.render import Renderer
+
+    class BrokenPool:
+        def submit(self, *args):
+            raise RuntimeError("the pool is broken")
+
+        def shutdown(self, *args, **kwargs):
+            pass
+
+    folder = tmp_path / "out" / "short"
+    folder.mkdir(parents=True)
+    renderer = Renderer(RunProgress(quiet=True), jobs=0)
+    renderer._pool = BrokenPool()
+    with pytest.raises(RuntimeError, match="broken"):
+        renderer.submit(None, (), None, folder, {}, figures=True, animation=False)
+    assert _partials(tmp_path) == []
