@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 #: Top-level packages a native ``run --no-figures --no-animation`` has no use for: the
@@ -135,3 +136,31 @@ def test_the_summary_wilson_interval_is_scipys_to_the_bit():
                                                          method="wilson")
             assert failure_interval(failures, runs) == (failures / runs, float(ci.low),
                                                         float(ci.high))
+
+
+def test_the_summary_spearman_correlation_is_scipys_to_the_bit():
+    """The sweep summary's rank correlation without scipy.stats: scipy's spearmanr statistic,
+    bit for bit, on continuous samples, on samples with many ties (grid-like keys, clipped
+    metrics), tiny samples, and NaN for a constant sample."""
+    import math
+    import warnings
+
+    from scipy.stats import spearmanr
+
+    from scenarios.sweep.summary import spearman
+
+    rng = np.random.default_rng(25)
+    for n in (3, 4, 5, 17, 200, 1001):
+        for ties in (None, 3, n // 2 + 1):
+            x = rng.standard_normal(n)
+            y = x ** 3 + rng.standard_normal(n)
+            if ties:
+                x = np.round(x * ties) / ties
+                y = np.minimum(y, np.quantile(y, 0.7))
+            assert spearman(x, y) == spearmanr(x, y).statistic, (n, ties)
+            assert spearman(y, x) == spearmanr(y, x).statistic, (n, ties)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # scipy warns about the constant input
+        assert math.isnan(spearmanr([1.0, 1.0, 1.0], [1.0, 2.0, 3.0]).statistic)
+    assert math.isnan(spearman([1.0, 1.0, 1.0], [1.0, 2.0, 3.0]))
+    assert spearman([1.0, 2.0, 3.0], [3.0, 2.0, 1.0]) == -1.0

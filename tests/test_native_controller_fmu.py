@@ -291,19 +291,34 @@ def test_closed_loop_with_the_native_controller_equals_pythonfmu(native_fmu_dir,
     assert np.max(np.abs(mixed.data - python.data)) <= 1e-9
 
 
-def test_reset_releases_the_table_and_the_next_initialisation_designs_anew(native_controller):
+@pytest.mark.parametrize("changes", [
+    {}, dict(R1=1.0, tracked_arm=2), dict(m3=0.9), dict(I2=0.011), dict(Q3=7.0),
+    dict(schedule_points=9), dict(tau2_max=0.001)])
+def test_a_reset_instance_designs_for_its_new_parameters(native_controller, changes):
+    """fmi2Reset keeps the gain table for the next initialisation (a sweep's runs that share
+    the design inputs design once); with any design input changed, the next initialisation
+    designs for the new values: the outputs are those of a fresh instance, step by step, also
+    after going back to the first parameters."""
     u = [0.1, 0.05, -0.02, 0.3, 0.1, -0.2, 0.004, 0.1, 0.35, 0.2]
-    reused, fresh = Controller(native_controller, "reused"), Controller(native_controller)
+    reused = Controller(native_controller, "reused")
+    fresh = [Controller(native_controller, f"fresh{i}") for i in range(2)]
     try:
         assert reused.init({}, u)[0] == 0
         reused.step(0.0, 1e-3, u)
-        reused.fmu.reset()
-        assert reused.init(dict(R1=1.0, tracked_arm=2), u)[0] == 0
-        assert fresh.init(dict(R1=1.0, tracked_arm=2), u)[0] == 0
-        np.testing.assert_array_equal(reused.step(0.0, 1e-3, u), fresh.step(0.0, 1e-3, u))
+        for parameters, other in ((changes, fresh[0]), ({}, fresh[1])):
+            reused.fmu.reset()
+            assert reused.init(dict(parameters), u)[0] == 0
+            assert other.init(dict(parameters), u)[0] == 0
+            for k in range(3):
+                np.testing.assert_array_equal(reused.step(k * 1e-3, 1e-3, u),
+                                              other.step(k * 1e-3, 1e-3, u))
+        if changes:
+            assert np.max(np.abs(fresh[0].step(3e-3, 1e-3, u)[:2]
+                                 - fresh[1].step(3e-3, 1e-3, u)[:2])) > 0.0
     finally:
         reused.close()
-        fresh.close()
+        for c in fresh:
+            c.close()
 
 
 def test_rebuilt_from_its_listed_sources_gives_the_same_outputs(native_controller, tmp_path):

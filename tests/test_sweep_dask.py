@@ -217,3 +217,38 @@ def test_ctrl_c_while_the_local_cluster_starts_stops_the_sweep_and_closes_it(mon
     assert outcome.interrupted and outcome.ran == 0
     assert len(started) == 1 and started[0].status.name == "closed"
     assert read_rows(tmp_path / "samples.csv")[1] == []
+
+
+def test_a_ctrl_c_dropped_in_a_gc_callback_still_stops_the_sweep(cluster, tmp_path, capfd):
+    """A KeyboardInterrupt raised inside a gc callback (distributed's scheduler, in the driver's
+    process, hooks one into every collection), a ``__del__`` or a weakref callback is dropped by
+    Python ("Exception ignored in ..."): the sweep went on as if Ctrl-C had not been pressed.
+    SweepInterrupt keeps the request and the driver stops at its next check."""
+    import gc
+
+    from scenarios.sweep.driver import SweepInterrupt
+
+    _, client = cluster
+    finished, went_on = [], []
+
+    def ctrl_c_inside_a_gc_callback(phase, info):
+        gc.callbacks.remove(ctrl_c_inside_a_gc_callback)
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100):           # the handler runs here, inside the callback
+            pass
+
+    def on_row(row):
+        finished.append(row["sample"])
+        if len(finished) == 1:
+            gc.callbacks.append(ctrl_c_inside_a_gc_callback)
+            gc.collect()
+            went_on.append(True)       # the KeyboardInterrupt did not come out of gc.collect
+
+    with SweepInterrupt() as interrupt:
+        outcome = run_sweep(sweep(), tmp_path, engine="inprocess", client=client,
+                            progress=False, on_row=on_row)
+    assert went_on == [True] and interrupt.requested
+    assert outcome.interrupted and outcome.ran == 1 < sweep().size
+    assert [int(r["sample"]) for r in read_rows(tmp_path / "samples.csv")[1]] == finished
+    assert "KeyboardInterrupt" not in capfd.readouterr().err     # no "Exception ignored"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # restored

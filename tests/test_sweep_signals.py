@@ -17,6 +17,8 @@ import time
 
 import pytest
 
+from scenarios.sweep.table import read_rows
+
 pytestmark = pytest.mark.skipif(not hasattr(os, "killpg"), reason="POSIX process groups")
 
 #: Longest wait [s] for the sweep's first finished row (cluster up, workers running).
@@ -31,7 +33,7 @@ def _first_row_written(out):
         return False
 
 
-def _sweep_then_group_sigint(out, ignored, samples):
+def _sweep_then_group_sigint(out, ignored, samples, ready=_first_row_written):
     """Start a sweep, SIGINT its process group once a run has finished, wait for the end.
 
     The signal goes when the first row is on disk, so the cluster and its workers are up and
@@ -49,7 +51,7 @@ def _sweep_then_group_sigint(out, ignored, samples):
         start_new_session=True, preexec_fn=start_with_sigint, env=env,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + FIRST_ROW_WITHIN
-    while proc.poll() is None and not _first_row_written(out) and time.monotonic() < deadline:
+    while proc.poll() is None and not ready(out) and time.monotonic() < deadline:
         time.sleep(0.02)
     assert proc.poll() is None, "the sweep ended before it could be signalled: make it longer"
     os.killpg(proc.pid, signal.SIGINT)
@@ -79,3 +81,21 @@ def test_a_real_ctrl_c_ends_the_sweep_with_130_and_no_worker_traceback(tmp_path)
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     assert len(stderr.strip().splitlines()) == 1, stderr
     assert "interrupted" in stderr     # "wacrobot sweep: interrupted" while it starts
+
+
+def _folder_made(out):
+    """The command has checked its inputs and holds its folder: the local cluster, started
+    while the inputs were checked, is still coming up (it takes a second or more)."""
+    return out.is_dir()
+
+
+def test_a_ctrl_c_while_the_cluster_starts_ends_with_130_and_no_traceback(tmp_path):
+    out = tmp_path / "sw"
+    code, stdout, stderr = _sweep_then_group_sigint(out, ignored=False, samples=20,
+                                                    ready=_folder_made)
+    assert code == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert len(stderr.strip().splitlines()) == 1, stderr
+    assert "interrupted" in stderr
+    _, rows = read_rows(out / "samples.csv") if (out / "samples.csv").exists() else (None, [])
+    assert len(rows) < 120                       # stopped: 20 draws x 6 points not all run

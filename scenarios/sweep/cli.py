@@ -15,10 +15,23 @@ def _error(message) -> int:
 
 def main_sweep(args) -> int:
     """``wacrobot sweep``: :func:`scenarios.api.run_sweep` with the options, then printing."""
-    # driver.cluster_starting (the local cluster started while the inputs are checked) is
-    # not used here: with the cluster starting in a thread, a Ctrl-C could land in one of
-    # distributed's callbacks on the main thread and be swallowed (tests/test_sweep_signals).
-    return _main_sweep(args)
+    from ..run_output import EXIT_INTERRUPTED
+    from .driver import SweepInterrupt, cluster_starting
+
+    # The local cluster starts (~1-2 s) while the sweep file, the folder and the FMUs are
+    # checked; a bad --workers starts nothing (it is refused below). SweepInterrupt: a Ctrl-C
+    # is never lost in distributed's callbacks, also not while the cluster starts.
+    with SweepInterrupt() as interrupt, \
+            cluster_starting(args.workers, scheduler=args.scheduler,
+                             start=_workers_allowed(args.workers)):
+        code = _main_sweep(args)
+        if interrupt.requested and code == 0:
+            # Pressed while the last runs or the summary finished, its KeyboardInterrupt
+            # dropped where it landed: the work is done and saved, but the user asked to stop.
+            print("wacrobot sweep: interrupted; the table and the summary are complete",
+                  file=sys.stderr)
+            code = EXIT_INTERRUPTED
+        return code
 
 
 def _workers_allowed(workers) -> bool:

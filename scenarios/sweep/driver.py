@@ -44,7 +44,7 @@ from .table import SampleTable, columns_for, sort_table
 from .worker import FmuBytesPlugin, run_sample
 
 __all__ = ["run_sweep", "local_cluster", "SweepOutcome", "SweepStateError", "ENGINES",
-           "SAMPLES_FILE", "STATE_FILE"]
+           "SAMPLES_FILE", "STATE_FILE", "SweepInterrupt", "raise_if_interrupted"]
 #: One retry after a worker death, then the run is lost (distributed's default is 3).
 ALLOWED_FAILURES = 1
 #: Scheduler settings of the local cluster (see docs/robustness.md for a remote one). A worker
@@ -131,6 +131,79 @@ SPAWN_WRAPPER = "python-ignoring-sigint"
 WORKER_PRELOAD = "scenarios.sweep.worker"
 
 
+class SweepInterrupt:
+    """Ctrl-C of a sweep command (a ``with`` block in the main thread): a KeyboardInterrupt
+    that cannot be lost.
+
+    Python raises KeyboardInterrupt wherever the main thread happens to run Python code when
+    SIGINT arrives. In a sweep that is often distributed's code: its scheduler lives in the
+    driver's process and hooks a gc callback (``GCDiagnosis._gc_callback``) into every
+    collection; a KeyboardInterrupt raised inside a gc callback, a ``__del__`` or a weakref
+    callback is printed as "Exception ignored in ..." and dropped, and the sweep went on as if
+    nothing had been pressed. Here the handler records the request before it raises, the
+    driver checks the record at its safe points (:func:`raise_if_interrupted`: after each
+    finished run, while it waits, when its runs are done) and ``wacrobot sweep`` once more at
+    its end, so a dropped KeyboardInterrupt stops the sweep at the next check (exit 130); the
+    "Exception ignored" report of a dropped KeyboardInterrupt is not printed.
+
+    Started with SIGINT ignored (in the background: ``&``, nohup, CI) nothing changes: the
+    shell asked for no Ctrl-C.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self.active = False
+        self._previous = None
+        self._hook = None
+
+    def _handler(self, signum, frame):
+        self.requested = True
+        raise KeyboardInterrupt
+
+    def _unraisable(self, unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and self.requested:
+            return                 # dropped where it was raised; the driver acts on the record
+        self._hook(unraisable)
+
+    def __enter__(self):
+        import signal
+
+        if threading.current_thread() is not threading.main_thread() or \
+                signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            return self
+        self._previous = signal.signal(signal.SIGINT, self._handler)
+        self._hook, sys.unraisablehook = sys.unraisablehook, self._unraisable
+        self.active = True
+        _interrupts.append(self)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.active:
+            self.active = False
+            _interrupts.remove(self)
+            signal.signal(signal.SIGINT, self._previous)
+            sys.unraisablehook = self._hook
+        return False
+
+
+#: The active :class:`SweepInterrupt` blocks, innermost last.
+_interrupts: list = []
+
+
+def interrupt_requested() -> bool:
+    """Has Ctrl-C been pressed during an active :class:`SweepInterrupt` block?"""
+    return any(i.requested for i in _interrupts)
+
+
+def raise_if_interrupted():
+    """Raise KeyboardInterrupt if Ctrl-C was pressed in a :class:`SweepInterrupt` block (also
+    when the KeyboardInterrupt it raised was dropped where it landed)."""
+    if interrupt_requested():
+        raise KeyboardInterrupt
+
+
 #: Local clusters being started ahead of their sweep (:func:`cluster_starting`), by size.
 _early_clusters: dict = {}
 
@@ -212,13 +285,19 @@ def cluster_starting(workers=None, scheduler=None, start=True):
     if not start or scheduler is not None or workers in _early_clusters:
         yield
         return
+    from ..run_output import InterruptFlag
+
     early = _early_clusters[workers] = _EarlyCluster(workers)
     try:
         yield
     finally:
         if _early_clusters.get(workers) is early:
             del _early_clusters[workers]
-        early.close()
+        # A cluster interrupted half-closed cannot be closed again (distributed's atexit hook
+        # then fails with a traceback): a Ctrl-C now waits for the close (it follows the
+        # interrupt the command already reports, or the end of its work).
+        with InterruptFlag():
+            early.close()
 
 
 def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
@@ -292,6 +371,7 @@ def _record(table, row, outcome, on_row):
     outcome.counts[row["status"]] = outcome.counts.get(row["status"], 0) + 1
     if on_row is not None:
         on_row(row)
+    raise_if_interrupted()        # a Ctrl-C whose KeyboardInterrupt was dropped (SweepInterrupt)
 
 
 def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, scheduler=None,
@@ -415,6 +495,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
                 _record(table, row, outcome, on_row)
                 if bar is not None:
                     bar.update(1)
+        raise_if_interrupted()
     except KeyboardInterrupt:
         outcome.interrupted = True
         if futures and client is not None:

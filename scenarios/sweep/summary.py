@@ -29,7 +29,8 @@ from .output import FIGURE_FILES, SAMPLES_FILE, SUMMARY_FILE
 from .spec import METRICS, Sweep
 from .table import read_rows
 
-__all__ = ["load_table", "passes", "failure_interval", "write_summary", "summary_figures"]
+__all__ = ["load_table", "passes", "failure_interval", "write_summary", "summary_figures",
+           "spearman"]
 
 ERROR_METRICS = METRICS[:5]
 PERCENTILES = (5, 50, 95, 99)
@@ -228,8 +229,6 @@ def _worst_runs(sweep, rows, worst) -> list:
 def _sensitivity(sweep, ok) -> list:
     """Spearman rank correlation of each metric with each random key over the ok runs (the
     grid points pooled: their draws are the same, so the grid does not bias the ranking)."""
-    from scipy.stats import spearmanr
-
     axes = sweep.random_axes
     if not axes or len(ok) < 5:
         return []
@@ -242,10 +241,38 @@ def _sensitivity(sweep, ok) -> list:
         for m in shown:
             y = np.array([r[m] for r in ok], float)
             keep = np.isfinite(x) & np.isfinite(y)
-            rho = spearmanr(x[keep], y[keep]).statistic if keep.sum() > 2 else math.nan
+            rho = spearman(x[keep], y[keep]) if keep.sum() > 2 else math.nan
             cells.append("-" if not np.isfinite(rho) else f"{rho:+.2f}")
         lines.append(f"| {axis.key} | " + " | ".join(cells) + " |")
     return lines + [""]
+
+
+def spearman(x, y) -> float:
+    """Spearman's rank correlation of two 1-D samples without NaN: the statistic of
+    ``scipy.stats.spearmanr(x, y)`` to the bit (a test compares them), NaN if either is
+    constant, written out because importing ``scipy.stats`` costs about a second.
+
+    The ranks (ties averaged) are exact in any order of computation; the correlation is
+    ``numpy.corrcoef`` of the ranks laid out as scipy lays them out (two columns).
+    """
+    a = np.column_stack((np.asarray(x, float), np.asarray(y, float)))
+    if len(a) <= 1 or (a[:, 0][0] == a[:, 0]).all() or (a[:, 1][0] == a[:, 1]).all():
+        return math.nan
+    ranked = np.column_stack([_average_ranks(a[:, k]) for k in range(2)])
+    return float(np.corrcoef(ranked, rowvar=False)[1, 0])
+
+
+def _average_ranks(values) -> np.ndarray:
+    """Ranks 1..n, tied values sharing the mean of their ranks (``rankdata``'s average)."""
+    order = np.argsort(values, kind="quicksort")
+    ordered = values[order]
+    first = np.concatenate([[True], ordered[:-1] != ordered[1:]])
+    starts = np.flatnonzero(first)
+    counts = np.diff(starts, append=len(values))
+    tied = np.repeat(starts + 1 + (counts - 1) / 2.0, counts)
+    ranks = np.empty(len(values), float)
+    ranks[order] = tied
+    return ranks
 
 
 def _same(a, b):

@@ -202,4 +202,6 @@ const WacModel wac_model = {
     .do_step = do_step,
     .restored = restored,
     .free_cache = free_cache,
+    /* The gain table is designed anew only when the design inputs differ (controller()). */
+    .keep_cache_on_reset = 1,
 };

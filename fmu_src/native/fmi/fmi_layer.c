@@ -272,7 +272,9 @@ static int settable(WacInstance *inst, const char *call, unsigned vr)
     return 1;
 }
 
-static void reset_values(WacInstance *inst)
+/* Start values, cleared data, the state machine at its start; the model's cache freed unless
+ * keep_cache (a reset of a model whose cache outlives it, see keep_cache_on_reset). */
+static void reset_values(WacInstance *inst, int keep_cache)
 {
     for (unsigned i = 0; i < wac_model.n_variables; i++) {
         const WacVariable *var = &wac_model.variables[i];
@@ -283,9 +285,11 @@ static void reset_values(WacInstance *inst)
     }
     if (wac_model.data_size)
         memset(inst->data, 0, wac_model.data_size);
-    if (inst->cache && wac_model.free_cache)
-        wac_model.free_cache(inst);
-    inst->cache = NULL;
+    if (!keep_cache) {
+        if (inst->cache && wac_model.free_cache)
+            wac_model.free_cache(inst);
+        inst->cache = NULL;
+    }
     inst->state = ST_INSTANTIATED;
     inst->time = inst->start_time = 0.0;
     inst->stop_time_defined = 0;
@@ -352,7 +356,8 @@ WacInstance *wac_instantiate(const WacApi *api, void (*logger)(void), void *envi
     inst->magic = INSTANCE_MAGIC;
     inst->type = type;
     inst->logging_on = logging_on ? 1 : 0;
-    reset_values(inst);
+    inst->cache = NULL;
+    reset_values(inst, 0);
     return inst;
 }
 
@@ -464,7 +469,7 @@ WacStatus wac_terminate(WacInstance *inst)
 
 WacStatus wac_reset(WacInstance *inst)
 {
-    reset_values(inst);
+    reset_values(inst, wac_model.keep_cache_on_reset);
     return WAC_OK;
 }
 

@@ -26,7 +26,8 @@
  * FMU state (fmi2GetFMUstate / SerializeFMUstate): the layer saves the value arrays, its own
  * state-machine state and the model's `data` block (data_size bytes, copied byte for byte:
  * plain values only, NO POINTERS). Caches a model can rebuild from parameters (e.g. a gain
- * table) belong in `*wac_cache(inst)` (never saved; freed through free_cache); after a state
+ * table) belong in `*wac_cache(inst)` (never saved; freed through free_cache, see
+ * keep_cache_on_reset); after a state
  * is restored the layer calls restored(), where the model rebuilds them if needed and checks
  * that the state is one it can run (WAC_ERROR refuses it: the layer then puts the previous
  * state back, so a refused fmi2SetFMUstate changes nothing).
@@ -116,8 +117,14 @@ typedef struct {
 
     /* After fmi2SetFMUstate/DeSerializeFMUstate (values and data block restored). May be NULL. */
     WacStatus (*restored)(WacInstance *inst);
-    /* Free *wac_cache(inst) (called at fmi2FreeInstance and fmi2Reset). May be NULL. */
+    /* Free *wac_cache(inst) (called at fmi2FreeInstance, and at fmi2Reset unless
+     * keep_cache_on_reset). May be NULL. */
     void (*free_cache)(WacInstance *inst);
+    /* 1: fmi2Reset/fmi3Reset keeps *wac_cache(inst) for the next initialisation. Only for a
+     * cache that is a pure function of the parameters and checked against them before every
+     * use (the controller's gain table: a sweep whose runs share the design inputs then
+     * designs once per instance, not once per run). 0: the reset frees it. */
+    int keep_cache_on_reset;
 } WacModel;
 
 /* The one model of a binary: defined by the model source, used by fmi_layer.c. */
