@@ -183,7 +183,7 @@ def update(parallel, serial, animation_s, build_s, suite_s, where, out):
     text = readme.read_text(encoding="utf-8")
     suite = (f"{suite_s / 60:.1f} min on the same machine; " if suite_s is not None else "")
     quick = (
-        "The first command installs the project, builds the three FMUs into `build/fmu/`, runs "
+        "The first command installs the project, builds the FMUs into `build/fmu/`, runs "
         "the paper's five scenarios through them and writes results, metrics, figures, "
         "animations and a page to open in a browser (`results/index.html`) to `results/`: "
         f"`wacrobot build` took {build_s:.0f} s and `wacrobot run --all` (its default drawing "
@@ -247,7 +247,7 @@ def main(argv=None) -> int:
                   f"{st.get('waiting', 0):.1f} | {wk.get('figures', 0):.1f} / "
                   f"{wk.get('animation', 0):.1f} |")
         print(f"\none animation (wheels-and-arm, 121 frames, median of 3): {animation_s:.2f} s")
-        print(f"FMU build (three FMUs): {build_s:.1f} s")
+        print(f"FMU build (all FMUs): {build_s:.1f} s")
         if suite_s is not None:
             print(f"test suite: {suite_s:.1f} s")
         if args.update:

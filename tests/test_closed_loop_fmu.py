@@ -67,19 +67,28 @@ def _max_differences(result, master):
 
 
 def _error_differences(scenario, result, master):
-    """Largest |closed loop - master| per tracking-error column of ``result.csv`` the closed
-    loop outputs. The master computes them from its rows (:func:`scenarios.results.
-    error_columns`); the closed loop's arm errors come from the controller with its calculated
-    references: row k + 1 of the closed loop is the master's row k (as for theta2_ref)."""
+    """Largest |closed loop - master| per tracking-error column of ``result.csv``. The master
+    computes them from its rows (:func:`scenarios.results.error_columns`). The closed loop's
+    wheel errors come from the errors part (direct feedthrough of the plant's and reference's
+    values at t_k): rows aligned like the states. Its arm errors come from the controller with
+    its calculated references: row k + 1 of the closed loop is the master's row k (as for
+    theta2_ref)."""
     from scenarios.dynamic import prepare
     from scenarios.results import ERROR_COLUMNS, error_columns
 
     expected = error_columns(prepare(scenario)[0], master.columns, master.data)
-    return {name: float(np.max(np.abs(np.asarray(result[name])[1:] - expected[:-1, j])))
-            for j, name in enumerate(ERROR_COLUMNS) if name in result.dtype.names}
+    diffs = {}
+    for j, name in enumerate(ERROR_COLUMNS):
+        ours = np.asarray(result[name])
+        if name in ARM_ERRORS:
+            ours, theirs = ours[1:], expected[:-1, j]
+        else:
+            theirs = expected[:, j]
+        diffs[name] = float(np.max(np.abs(ours - theirs)))
+    return diffs
 
 
-#: The tracking errors the closed loop outputs (the arms'; computed by the controller).
+#: The arms' tracking errors (computed by the controller, one row late in the closed loop).
 ARM_ERRORS = ("theta2_error", "omega2_error", "theta3_abs_error", "omega3_abs_error")
 
 
@@ -106,14 +115,20 @@ def test_closed_loop_equals_master_jacobi_in_every_signal(wheels):
 
 
 def test_closed_loop_tracking_errors_equal_the_master_jacobi_error_columns(wheels):
-    """The arms' tracking errors are outputs, equal to the error columns the master writes
-    into result.csv (measured ~1e-13), one row late like the calculated references; and they
-    are not trivially zero (the arm lags its 0.8 rad move by up to ~0.03 rad)."""
+    """Every tracking error of result.csv is an output, equal to the error column the master
+    writes (measured ~1e-13): the wheel's at the same row, the arms' one row late like the
+    calculated references. Not trivially zero: the wheels lag their 1.6 m move by up to ~2 cm,
+    the arm its 0.8 rad move by up to ~0.03 rad."""
+    from scenarios.results import ERROR_COLUMNS
+
     scenario, _, result, master = wheels
+    assert set(ERROR_COLUMNS) <= set(result.dtype.names)
     diffs = _error_differences(scenario, result, master)
-    assert set(diffs) == set(ARM_ERRORS)
     assert max(diffs.values()) <= TOLERANCE, diffs
+    assert np.ptp(result["x_error"]) > 1e-2 and np.ptp(result["v_error"]) > 1e-2
     assert np.ptp(result["theta2_error"]) > 1e-2 and np.ptp(result["omega3_abs_error"]) > 0.1
+    # x_error is x - x_ref of the same row, bit for bit (both read at t_k from their parts).
+    assert np.array_equal(result["x_error"], result["x"] - result["x_ref"])
 
 
 def test_dynamic_mode_carries_its_plan(native_fmu_dir, tmp_path):
@@ -133,7 +148,7 @@ def test_dynamic_mode_carries_its_plan(native_fmu_dir, tmp_path):
     assert max(diffs.values()) <= TOLERANCE, diffs
     assert np.ptp(result["tau1_ff"]) > 1e-3
     errors = _error_differences(scenario, result, master)   # the plan's rates as references
-    assert set(errors) == set(ARM_ERRORS) and max(errors.values()) <= TOLERANCE, errors
+    assert max(errors.values()) <= TOLERANCE, errors
     md = read_model_description(str(fmu))
     variables = {v.name: v for v in md.modelVariables}
     assert int(variables["mode"].start) == 2 and variables["mode"].variability == "constant"
@@ -161,7 +176,7 @@ def test_swing_up_carries_its_plan_and_gains(native_fmu_dir, tmp_path):
     del diffs["caught"]
     assert max(diffs.values()) <= TOLERANCE, {k: v for k, v in diffs.items() if v > TOLERANCE}
     errors = _error_differences(scenario, result, master)   # upright held once caught
-    assert set(errors) == set(ARM_ERRORS) and max(errors.values()) <= TOLERANCE, errors
+    assert max(errors.values()) <= TOLERANCE, errors
     # It swung up: from hanging (theta2 near pi) to near upright within the 4 s.
     assert abs(result["theta2"][0]) > 2.5 and abs(result["theta2"][-1]) < 0.1
 
@@ -214,6 +229,16 @@ def test_a_parameter_set_on_the_closed_loop_takes_effect(wheel_end_run):
     parameter to the reference part, the controller tracks it)."""
     assert wheel_end_run["x_ref"][-1] == pytest.approx(WHEEL_END, abs=1e-12)
     assert wheel_end_run["x"][-1] == pytest.approx(WHEEL_END, abs=1e-3)
+
+
+def test_plant_l1_set_on_the_closed_loop_reaches_the_plant_and_the_wheel_errors(wheels):
+    """plant.l1 is one parameter of the closed loop mapped to the plant and to the errors part:
+    x = l1 theta1 and v_error = l1 omega1 - v_ref with the value set (0.06 m, not 0.05 m)."""
+    l1 = 0.06
+    run = _simulate(wheels[1], start_values={"plant.l1": l1}, stop_time=2.0)
+    assert np.array_equal(run["x"], l1 * run["theta1"])
+    assert np.array_equal(run["v_error"], l1 * run["omega1"] - run["v_ref"])
+    assert np.max(np.abs(run["v_error"] - (0.05 * run["omega1"] - run["v_ref"]))) > 1e-3
 
 
 #: The plain C host of the native tests, compiled once per module.
@@ -364,7 +389,8 @@ def test_closed_loop_carries_every_binary_of_its_parts(wheels, native_fmu_dir):
     with zipfile.ZipFile(fmu) as z:
         names = set(z.namelist())
     assert {"binaries/linux64/container_fmu.so", "binaries/win64/container_fmu.dll"} <= names
-    for model in ("WAcrobotPlant", "WAcrobotController", "WAcrobotReference"):
+    for model in ("WAcrobotPlant", "WAcrobotController", "WAcrobotReference",
+                  "WAcrobotWheelErrors"):
         with zipfile.ZipFile(native_fmu_dir / f"{model}.fmu") as part:
             binaries = [n for n in part.namelist() if n.startswith("binaries/")
                         and not n.endswith("/")]
@@ -546,6 +572,7 @@ from scenarios.spec import load_scenario
 
 parts = {p: Path(sys.argv[1]) / f"WAcrobot{p.capitalize()}.fmu"
          for p in ("plant", "controller", "reference")}
+parts["errors"] = Path(sys.argv[1]) / "WAcrobotWheelErrors.fmu"
 config, _ = container_configuration(load_scenario("wheels"), parts)
 if sys.argv[2] == "parallel":
     config.parallelDoStep = True

@@ -101,7 +101,9 @@ def test_fmpy_validate_and_fmutool_check_are_clean(native_fmu_dir, name):
     text = proc.stdout + proc.stderr
     assert proc.returncode == 0, text
     assert "compliant with FMI-2.0" in text and "No semantic error" in text, text
-    assert "ERROR" not in text.upper().replace("NO SEMANTIC ERROR", ""), text
+    # (the FMU's path is echoed: WAcrobotWheelErrors.fmu is no error message)
+    messages = text.replace(str(fmu), "").upper().replace("NO SEMANTIC ERROR", "")
+    assert "ERROR" not in messages, text
 
 
 def _run_plant(fmu_path, unzip, steps=200):

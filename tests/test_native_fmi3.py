@@ -251,7 +251,7 @@ def test_build_command_writes_fmi3_into_its_default_folder(tmp_path, monkeypatch
     cache_dir = cache.mkdir("wacrobot-native") if cache else None
     assert cli_build_native(None, "linux64", cache_dir=cache_dir, fmi_version=3) == 0
     out = capsys.readouterr().out
-    assert out.count("(native, FMI 3.0, x86_64-linux)") == 3, out   # the archive's folder name
+    assert out.count("(native, FMI 3.0, x86_64-linux)") == len(NAMES), out   # archive folder
     folder = tmp_path / "build" / "fmu-native-fmi3"
     assert sorted(p.name for p in folder.iterdir()) == sorted(f"{n}.fmu" for n in NAMES)
     assert {_md(folder / f"{n}.fmu").get("fmiVersion") for n in NAMES} == {"3.0"}

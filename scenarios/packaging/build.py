@@ -36,6 +36,7 @@ FMU_SCRIPTS = {
     "WAcrobotController": (SLAVES / "wacrobot_controller_fmu.py",
                            ("plant", "controller", "fmu_src")),
     "WAcrobotReference": (SLAVES / "wacrobot_reference_fmu.py", ("controller", "plant", "fmu_src")),
+    "WAcrobotWheelErrors": (SLAVES / "wacrobot_wheel_errors_fmu.py", ("plant", "fmu_src")),
 }
 
 #: bundled package -> distributions it imports (their version specifiers come from pyproject).
@@ -158,9 +159,10 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
 
 def register(subparsers):
     p = subparsers.add_parser(
-        "build", help="build the three FMUs (plant, controller, reference source)",
-        description="Build the three FMI 2.0 FMUs, WAcrobotPlant.fmu, WAcrobotController.fmu "
-                    "and WAcrobotReference.fmu (the reference source of the SSP export): with "
+        "build", help="build the FMUs (plant, controller, reference source, wheel errors)",
+        description="Build the FMI 2.0 FMUs WAcrobotPlant.fmu, WAcrobotController.fmu, "
+                    "WAcrobotReference.fmu (the reference source of the SSP export) and "
+                    "WAcrobotWheelErrors.fmu (a part of the closed-loop FMU): with "
                     "pythonfmu (default), or as native C FMUs (--native: ME + CS plant, no "
                     "Python needed by the host; needs a C compiler; --fmi-version 3 builds them "
                     "as FMI 3.0 FMUs).")

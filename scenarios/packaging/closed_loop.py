@@ -1,8 +1,10 @@
 """``wacrobot export-closed-loop``: the controlled robot as one co-simulation FMU.
 
-The native reference source, controller and plant FMUs of a scenario go into one FMU made with
-FMPy's container (``fmpy.container_fmu``: a Rust binary for linux64, win64 and darwin64 that
-steps FMI 2.0/3.0 co-simulation FMUs inside one FMU). The parts are wired as
+The native reference source, controller and plant FMUs of a scenario (and the small
+wheel-errors FMU) go into one FMU made with FMPy's container (``fmpy.container_fmu``: a Rust
+binary for linux64, win64 and darwin64 that steps FMI 2.0/3.0 co-simulation FMUs inside one
+FMU; it transfers the connections after each internal step of all parts, and reads an output
+from its part when the host reads it). The parts are wired as
 ``wacrobot export-ssp`` wires them (:func:`scenarios.interop.ssp.connections`, one home for the
 three-FMU loop), with the scenario's start values (:func:`scenarios.interop.ssp.
 component_start_values`) and, in the dynamic mode, the plan inside the reference FMU
@@ -13,7 +15,12 @@ Interface (one variable table, :func:`interface`):
 * outputs: the ``result.csv`` columns the master records, from the same part variables
   (:func:`scenarios.runner.recorded_signals`): the plant states, ``x``, ``theta3_abs``,
   ``energy``, the references, the calculated references, the torques (read at the plant's inputs:
-  the torque applied over the next step), ``tau2_eq``; in the dynamic mode the plan too;
+  the torque applied over the next step), ``tau2_eq``; in the dynamic mode the plan too; and
+  the tracking errors (:data:`scenarios.results.ERROR_COLUMNS`): the arms' from the controller,
+  which computes them with its calculated references, the wheel's from a fourth part,
+  ``WAcrobotWheelErrors`` (:data:`ERRORS_PART`; direct feedthrough of the plant's ``x``,
+  ``omega1`` and the reference's ``x_ref``, ``v_ref``, so that they are those of t_k), which
+  shares ``plant.l1`` with the plant;
 * parameters: the trajectories ``wheel_*`` and ``arm_*`` (reference), ``tracked_arm``
   (controller), the plant's start state ``theta1_start .. omega3_start``, the plant's physical
   parameters as ``plant.<name>`` and the controller's design parameters as ``controller.<name>``
@@ -63,6 +70,14 @@ MODEL_NAME = "WAcrobotClosedLoop"
 #: Parameters that keep their part's name (the task and the start state); every other
 #: parameter is named ``<part>.<name>``.
 _TASK_PARAMETERS = {"controller": ("tracked_arm",)}
+#: The fourth part, beside the three of :data:`scenarios.interop.ssp.INSTANCES`: the wheel's
+#: tracking errors (x_error, v_error need the plant's wheel and the reference; the arms' errors
+#: come from the controller). Its wires, and the parameter it shares with the plant.
+ERRORS_PART, ERRORS_MODEL = "errors", "WAcrobotWheelErrors"
+_ERRORS_WIRES = (("plant", "x", ERRORS_PART, "x"), ("plant", "omega1", ERRORS_PART, "omega1"),
+                 ("reference", "x_ref", ERRORS_PART, "x_ref"),
+                 ("reference", "v_ref", ERRORS_PART, "v_ref"))
+_SHARED_PARAMETERS = {("plant", "l1"): ((ERRORS_PART, "l1"),)}
 #: FMI 2.0 type -> FMI 3.0 type (the container's configuration speaks FMI 3.0 only).
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 #: FMI 3.0 type -> FMI 2.0 type (a Signal's type is the FMI 2.0 name, whatever the parts are).
@@ -105,7 +120,8 @@ def interface(scenario, descriptions) -> list:
     scenario : scenarios.spec.Scenario
         Already prepared (:func:`scenarios.dynamic.prepare`).
     descriptions : dict
-        Part name (``plant``, ``controller``, ``reference``) -> fmpy model description.
+        Part name (``plant``, ``controller``, ``reference``, :data:`ERRORS_PART`) -> fmpy model
+        description.
     """
     from scenarios.interop.ssp import component_start_values
     from scenarios.results import ERROR_COLUMNS
@@ -121,10 +137,12 @@ def interface(scenario, descriptions) -> list:
                               description=v.description or column,
                               type=_FMI2_TYPES.get(v.type, v.type)))
     for column in ERROR_COLUMNS:
-        v = variables["controller"].get(column)
-        if v is not None:   # the arms' errors: the controller computes them with its outputs
-            signals.append(Signal(column, "output", (("controller", column),), unit=v.unit,
-                                  description=v.description, type="Real"))
+        # The arms' errors come from the controller (with its calculated references), the
+        # wheel's from the errors part.
+        part = next(p for p in ("controller", ERRORS_PART) if column in variables.get(p, {}))
+        v = variables[part][column]
+        signals.append(Signal(column, "output", ((part, column),), unit=v.unit,
+                              description=v.description, type="Real"))
     starts = component_start_values(scenario)
     dynamic = scenario.mode == "dynamic"
     modes = [(part, "mode") for part in ("controller", "reference")
@@ -157,7 +175,12 @@ def interface(scenario, descriptions) -> list:
         if fixed:
             description += (" (a constant of this export: the embedded plan was computed from "
                             "it; export again to change it)")
-        signals.append(Signal(name, "local" if fixed else "parameter", ((part, v.name),),
+        shared = tuple(t for t in _SHARED_PARAMETERS.get((part, v.name), ())
+                       if t[0] in descriptions)
+        if shared:
+            description += " (also sets the wheel errors' v_error = l1 omega1 - v_ref)"
+        targets = ((part, v.name),) + shared
+        signals.append(Signal(name, "local" if fixed else "parameter", targets,
                               start=start, unit=v.unit, description=description,
                               type=_FMI2_TYPES.get(v.type, v.type)))
     if modes:
@@ -188,7 +211,8 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
     scenario : scenarios.spec.Scenario
         Already prepared (:func:`scenarios.dynamic.prepare`).
     parts : dict
-        Part name -> FMU path (the reference one carrying the plan in the dynamic mode).
+        Part name (``plant``, ``controller``, ``reference``, :data:`ERRORS_PART`) -> FMU path
+        (the reference one carrying the plan in the dynamic mode).
     fmi_version : {"2", "3"}
         FMI version of the closed-loop FMU.
     step : float, optional
@@ -223,7 +247,7 @@ def container_configuration(scenario, parts: dict, fmi_version: str = "2", step=
         return v
 
     wires = [Connection(components[a], [fmi3_typed(a, ac)], components[b], [fmi3_typed(b, bc)])
-             for a, ac, b, bc in connections(scenario)]
+             for a, ac, b, bc in connections(scenario) + list(_ERRORS_WIRES)]
     signals = interface(scenario, descriptions)
     three = str(fmi_version) == "3"
 
@@ -354,10 +378,11 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
         raise ClosedLoopError("--out '': an empty name is not a file; give the .fmu to write")
     out = Path(out) if out is not None else DEFAULT_OUT / f"{scenario.name}.fmu"
     _check_replaceable(out, scenario.name)
-    models = tuple(INSTANCES.values())
-    paths = ensure_native_fmus(fmu_dir, names=models, quiet=quiet, fmi_version=int(fmi_version))
-    parts = {part: paths[model] for part, model in INSTANCES.items()}
-    for part, model in INSTANCES.items():
+    instances = {**INSTANCES, ERRORS_PART: ERRORS_MODEL}
+    paths = ensure_native_fmus(fmu_dir, names=tuple(instances.values()), quiet=quiet,
+                               fmi_version=int(fmi_version))
+    parts = {part: paths[model] for part, model in instances.items()}
+    for part, model in instances.items():
         _check_part(parts[part], model)
     from fmpy.container_fmu.cli import create_container_fmu
 

@@ -283,6 +283,7 @@ SLAVES = {
     "WAcrobotPlant": ("fmu_src.slaves.wacrobot_plant_fmu", "WAcrobotPlant"),
     "WAcrobotController": ("fmu_src.slaves.wacrobot_controller_fmu", "WAcrobotController"),
     "WAcrobotReference": ("fmu_src.slaves.wacrobot_reference_fmu", "WAcrobotReference"),
+    "WAcrobotWheelErrors": ("fmu_src.slaves.wacrobot_wheel_errors_fmu", "WAcrobotWheelErrors"),
 }
 
 

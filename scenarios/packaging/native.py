@@ -127,6 +127,7 @@ NATIVE_MODELS = {
     "WAcrobotPlant": (("fmi", "plant"), True),
     "WAcrobotController": (("fmi", "controller"), False),
     "WAcrobotReference": (("fmi", "reference"), False),
+    "WAcrobotWheelErrors": (("fmi", "wheel_errors"), False),
 }
 
 #: Units the native flavour adds to the pythonfmu UnitDefinitions (the ME derivatives).
@@ -486,7 +487,7 @@ def ensure_native_fmus(fmu_dir=None, names=tuple(NATIVE_MODELS), quiet=False,
 
 def native_fmu_folder(fmu_dir=None, quiet=True, fmi_version=None) -> Path:
     """The folder of native FMUs a ``--native`` command uses: ``fmu_dir`` as given, else the
-    default folder of ``fmi_version`` (:data:`DEFAULT_NATIVE_OUTS`) with the three FMUs
+    default folder of ``fmi_version`` (:data:`DEFAULT_NATIVE_OUTS`) with the FMUs
     (re)built there if missing or stale."""
     if fmu_dir is not None:
         return Path(fmu_dir)

@@ -62,7 +62,7 @@ struct WacInstance {
     double stop_time;
     int initialized;
     int outputs_stale;            /* initialisation mode: outputs need initial_outputs() */
-    int me_dirty;                 /* ME: outputs need update_outputs() */
+    int me_dirty;                 /* ME, CS feedthrough: outputs need update_outputs() */
     int input_fault;              /* vr + 1 of a refused (non-finite) input, 0 = none */
     const char *call;             /* the FMI call a model callback runs in (wac_call_name) */
     double *real;
@@ -479,8 +479,8 @@ static void refresh_outputs(WacInstance *inst)
                           "being set?); the verdict comes at %s",
                           inst->api->exit_initialization);
         }
-    } else if (inst->type == WAC_MODEL_EXCHANGE && inst->initialized && inst->me_dirty &&
-               wac_model.update_outputs) {
+    } else if ((inst->type == WAC_MODEL_EXCHANGE || wac_model.cs_direct_feedthrough) &&
+               inst->initialized && inst->me_dirty && wac_model.update_outputs) {
         inst->me_dirty = 0;
         wac_model.update_outputs(inst);
     }

@@ -118,6 +118,11 @@ typedef struct {
     WacStatus (*restored)(WacInstance *inst);
     /* Free *wac_cache(inst) (called at fmi2FreeInstance and fmi2Reset). May be NULL. */
     void (*free_cache)(WacInstance *inst);
+
+    /* CS with direct feedthrough (1): the outputs are functions of the current inputs and
+     * parameters; after initialisation the layer calls update_outputs() before a get that
+     * follows any set (as for ME). 0: CS outputs change only in do_step. */
+    int cs_direct_feedthrough;
 } WacModel;
 
 /* The one model of a binary: defined by the model source, used by fmi_layer.c. */
