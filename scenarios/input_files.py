@@ -18,7 +18,7 @@ from pathlib import Path
 from plant.errors import WAcrobotError
 
 __all__ = ["InputContentError", "read_text", "decode_text", "load_toml", "load_json",
-           "parse_toml", "parse_json", "check_tree",
+           "parse_toml", "parse_json", "check_tree", "missing_file_reason", "missing_folder_reason",
            "MAX_INPUT_BYTES", "MAX_DEPTH", "MAX_INTEGER"]
 
 #: A scenario, sweep or case file is a few kB; 16 MB is far beyond any real one.
@@ -30,6 +30,30 @@ MAX_INTEGER = 2 ** 63 - 1
 
 _BOMS = ((b"\xef\xbb\xbf", None), (b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
          (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
+
+
+def missing_file_reason(path) -> str | None:
+    """Why ``path`` cannot be read as an input file, in a few words, or None if it is a file.
+
+    One wording for every loader: a path that exists but is a folder or a device is not
+    reported as missing (the user would look for a typo that is not there).
+    """
+    path = Path(path)
+    if path.is_file():
+        return None
+    if path.is_dir():
+        return "is a folder, not a file"
+    if path.exists():
+        return "is not a regular file"
+    return "no such file"
+
+
+def missing_folder_reason(path) -> str | None:
+    """Why ``path`` cannot be used as an input folder, in a few words, or None if it is one."""
+    path = Path(path)
+    if path.is_dir():
+        return None
+    return "is a file, not a folder" if path.exists() else "no such folder"
 
 
 class InputContentError(WAcrobotError, ValueError):

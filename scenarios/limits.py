@@ -168,9 +168,12 @@ def check_fmu(path, model_name, required=(), native=False, fmi_version=None):
     import zipfile
     from pathlib import Path
 
+    from .input_files import missing_file_reason
+
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"FMU {path}: no such file")
+    reason = missing_file_reason(path)
+    if reason:
+        raise ValueError(f"FMU {path}: {reason}")
     if path.stat().st_size == 0:
         raise ValueError(f"FMU {path}: the file is empty (rebuild it with `wacrobot build`)")
     if not zipfile.is_zipfile(path):
@@ -268,9 +271,12 @@ def check_ssp(path, models):
     import zipfile
     from pathlib import Path
 
+    from .input_files import missing_file_reason
+
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"SSP {path}: no such file")
+    reason = missing_file_reason(path)
+    if reason:
+        raise ValueError(f"SSP {path}: {reason}")
     if not zipfile.is_zipfile(path):
         raise ValueError(f"SSP {path}: not an SSP archive (not a zip file)")
     try:

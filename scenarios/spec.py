@@ -349,8 +349,11 @@ def scenario_path(name_or_path) -> Path:
     text = str(name_or_path)
     candidate = Path(text)
     if candidate.suffix == ".toml" or candidate.exists():
-        if not candidate.is_file():
-            raise ScenarioError(text, None, "no such file")
+        from .input_files import missing_file_reason
+
+        reason = missing_file_reason(candidate)
+        if reason:
+            raise ScenarioError(text, None, reason)
         return candidate
     shipped = Path(str(resources.files(__package__).joinpath(f"{text}.toml")))
     if not shipped.is_file():

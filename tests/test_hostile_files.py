@@ -383,3 +383,27 @@ def test_set_fmu_state_with_a_freed_state_is_refused_not_a_crash(model, tmp_path
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     assert "status 4" in proc.stdout, proc.stdout
     assert "the state was freed by fmi2FreeFMUstate" in proc.stdout, proc.stdout
+
+
+# -- an input path that exists but is the wrong kind --------------------------------------------
+# Reported as what it is, never as "no such file" (the user would hunt for a typo).
+def _folder(work, name="inputs"):
+    (work / name).mkdir()
+    return work / name
+
+
+@pytest.mark.parametrize("setup, fragment", [
+    (lambda w, f: ["run", _folder(w, "a.toml"), "--no-figures"], "is a folder, not a file"),
+    (lambda w, f: ["run", "/dev/null", "--no-figures"], "is not a regular file"),
+    (lambda w, f: ["sweep", _folder(w)], "is a folder, not a file"),
+    (lambda w, f: ["sweep", "/dev/null"], "is not a regular file"),
+    (lambda w, f: ["verify-plant", _folder(w, "plant.fmu")], "is a folder, not a file"),
+    (lambda w, f: ["verify-plant", f / "WAcrobotPlant.fmu", "--reference",
+                   _write(w / "cases.json", "{}")], "is a file, not a folder"),
+    (lambda w, f: ["cosim-check", "wheels", "--ssp", _folder(w, "x.ssp")],
+     "is a folder, not a file"),
+], ids=["scenario-folder", "scenario-device", "sweep-folder", "sweep-device", "fmu-folder",
+        "reference-file", "ssp-folder"])
+def test_an_input_of_the_wrong_kind_is_named_as_such(setup, fragment, tmp_path, fmu_dir, capsys,
+                                                     monkeypatch):
+    check_refused_command(setup, 2, fragment, [], tmp_path, fmu_dir, capsys, monkeypatch)

@@ -75,7 +75,7 @@ def test_verify_plant_reports_missing_inputs(tmp_path, capsys):
     assert "wacrobot build" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError, match="reference cases not found"):
         find_reference_dir(tmp_path)
-    with pytest.raises(FileNotFoundError, match="reference folder not found"):
+    with pytest.raises(FileNotFoundError, match="nowhere: no such folder"):
         find_reference_dir(tmp_path / "nowhere")
 
 

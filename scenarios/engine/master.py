@@ -66,6 +66,7 @@ import numpy as np
 
 from plant.errors import WAcrobotError, WAcrobotWarning
 
+from ..input_files import missing_file_reason
 from .driver import FmuDriver, release_instance
 from .fmi_binding import FMI_CALL, binding_for
 from .fmu_log import STATUS_LABELS as _STATUS
@@ -113,8 +114,8 @@ def load_fmu(path):
     from fmpy import extract, read_model_description
 
     path = Path(path).resolve()
-    if not path.is_file():
-        raise FileNotFoundError(f"FMU not found: {path}")
+    if missing_file_reason(path):
+        raise FileNotFoundError(f"FMU {path}: {missing_file_reason(path)}")
     stat = path.stat()
     key = (str(path), stat.st_size, stat.st_mtime_ns)
     if key not in _loaded:

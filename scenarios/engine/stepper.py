@@ -16,6 +16,7 @@ from pathlib import Path
 
 from plant.errors import WAcrobotError
 
+from ..input_files import missing_file_reason
 from .driver import FmuDriver
 from .fmi_binding import binding_for
 from .fmu_log import FmuLog
@@ -75,8 +76,8 @@ class FmuStepper:
         from fmpy import read_model_description
 
         self.fmu_path = Path(fmu_path)
-        if not self.fmu_path.is_file():
-            raise FileNotFoundError(f"FMU not found: {self.fmu_path}")
+        if missing_file_reason(self.fmu_path):
+            raise FileNotFoundError(f"FMU {self.fmu_path}: {missing_file_reason(self.fmu_path)}")
         try:
             if unzip_dir is None:
                 md, unzip_dir = load_fmu(self.fmu_path)

@@ -299,10 +299,12 @@ def sweep_fingerprint(sweep: Sweep, vary: dict) -> str:
 # -- loading --------------------------------------------------------------------------------------
 def load_sweep(path) -> Sweep:
     """Read and validate a sweep file (see the module docstring). Raises :class:`SweepError`."""
+    from ..input_files import InputContentError, load_toml, missing_file_reason
+
     path = Path(path)
-    if not path.is_file():
-        raise SweepError(path, None, "no such file")
-    from ..input_files import InputContentError, load_toml
+    reason = missing_file_reason(path)
+    if reason:
+        raise SweepError(path, None, reason)
 
     try:
         data = load_toml(path, "sweep")

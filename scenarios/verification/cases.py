@@ -380,9 +380,12 @@ def find_reference_dir(explicit=None) -> Path:
     FileNotFoundError
         The folder does not exist or holds no ``*.json`` case.
     """
+    from ..input_files import missing_folder_reason
+
     folder = Path(explicit) if explicit is not None else REFERENCE_DIR
-    if not folder.is_dir():
-        raise FileNotFoundError(f"reference folder not found: {folder}")
+    reason = missing_folder_reason(folder)
+    if reason:
+        raise FileNotFoundError(f"reference folder {folder}: {reason}")
     if not any(folder.glob("*.json")):
         raise FileNotFoundError(f"reference cases not found: no *.json in {folder}")
     return folder

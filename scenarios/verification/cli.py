@@ -9,6 +9,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..input_files import missing_file_reason
+
 __all__ = ["register", "DEFAULT_FMU"]
 
 DEFAULT_FMU = Path("build") / "fmu" / "WAcrobotPlant.fmu"
@@ -103,8 +105,9 @@ def _cli_verify(args) -> int:
     from .traces import TraceError
 
     fmu = Path(args.fmu)
-    if not fmu.is_file():
-        return _error(f"plant FMU not found: {fmu} (run `wacrobot build` first)")
+    if missing_file_reason(fmu):
+        hint = " (run `wacrobot build` first)" if not fmu.exists() else ""
+        return _error(f"plant FMU {fmu}: {missing_file_reason(fmu)}{hint}")
     try:
         for path, option in ((args.junit_xml, "--junit-xml"), (args.json, "--json")):
             if path:
@@ -173,8 +176,9 @@ def _cli_export(args) -> int:
 
     fmus = args.fmus or [str(DEFAULT_FMU)]
     for fmu in fmus:
-        if not Path(fmu).is_file():
-            return _error(f"FMU not found: {fmu} (run `wacrobot build` first)")
+        if missing_file_reason(fmu):
+            hint = " (run `wacrobot build` first)" if not Path(fmu).exists() else ""
+            return _error(f"FMU {fmu}: {missing_file_reason(fmu)}{hint}")
     try:
         exported = export_cross_check(
             args.out, fmus, fmi_types=tuple(args.types or FMI_TYPES), tool=args.tool,

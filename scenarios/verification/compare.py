@@ -15,6 +15,7 @@ import numpy as np
 
 from ..engine.fmu_log import FmuLog
 from ..engine.stepper import FmuContractError
+from ..input_files import missing_file_reason
 from .cases import INPUTS, Case, find_reference_dir, load_cases
 from .plants import FmuPlant, check_host_can_run, simulate
 from .traces import read_reference
@@ -167,8 +168,8 @@ def verify_fmu(fmu_path, reference_dir=None, cases=None, echo=None) -> Verificat
         other than this process runs (:func:`~scenarios.verification.plants.check_host_can_run`).
     """
     fmu_path = Path(fmu_path)
-    if not fmu_path.is_file():
-        raise FileNotFoundError(f"plant FMU not found: {fmu_path}")
+    if missing_file_reason(fmu_path):
+        raise FileNotFoundError(f"plant FMU {fmu_path}: {missing_file_reason(fmu_path)}")
     reference_dir = find_reference_dir(reference_dir)
     selected = load_cases(reference_dir, cases)
     for case in selected:             # a bad trace is bad input: found before anything runs

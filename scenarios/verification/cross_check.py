@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engine.stepper import FmuContractError
+from ..input_files import missing_file_reason
 from .cases import CASE_PARAMETERS, INITIAL_NAMES, INPUTS, SIGNALS, TorqueLaw
 from .traces import write_trace
 
@@ -74,8 +75,8 @@ def _read(fmu):
     from fmpy import read_model_description
 
     fmu = Path(fmu)
-    if not fmu.is_file():
-        raise FileNotFoundError(f"FMU not found: {fmu}")
+    if missing_file_reason(fmu):
+        raise FileNotFoundError(f"FMU {fmu}: {missing_file_reason(fmu)}")
     try:
         md = read_model_description(str(fmu))
     except Exception as exc:

@@ -15,6 +15,7 @@ from pathlib import Path
 from plant.errors import WAcrobotError
 
 from ..engine.fmu_log import FmuLog
+from ..input_files import missing_file_reason
 from .cases import INPUTS, SIGNALS, find_reference_dir, load_cases
 from .compare import CaseResult, Verification, compare
 from .plants import simulate
@@ -175,8 +176,8 @@ def verify_fmu_me(fmu_path, reference_dir=None, cases=None, echo=None,
     from fmpy import read_model_description
 
     fmu_path = Path(fmu_path)
-    if not fmu_path.is_file():
-        raise FileNotFoundError(f"plant FMU not found: {fmu_path}")
+    if missing_file_reason(fmu_path):
+        raise FileNotFoundError(f"plant FMU {fmu_path}: {missing_file_reason(fmu_path)}")
     if read_model_description(str(fmu_path)).modelExchange is None:
         raise NoModelExchange(f"{fmu_path} has no Model Exchange interface (a pythonfmu FMU is "
                               "co-simulation only; build the native plant: wacrobot build "
