@@ -125,6 +125,11 @@ typedef struct {
      * use (the controller's gain table: a sweep whose runs share the design inputs then
      * designs once per instance, not once per run). 0: the reset frees it. */
     int keep_cache_on_reset;
+
+    /* CS with direct feedthrough (1): the outputs are functions of the current inputs and
+     * parameters; after initialisation the layer calls update_outputs() before a get that
+     * follows any set (as for ME). 0: CS outputs change only in do_step. */
+    int cs_direct_feedthrough;
 } WacModel;
 
 /* The one model of a binary: defined by the model source, used by fmi_layer.c. */
