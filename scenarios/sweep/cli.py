@@ -15,9 +15,14 @@ def _error(message) -> int:
 
 def main_sweep(args) -> int:
     """``wacrobot sweep``: :func:`scenarios.api.run_sweep` with the options, then printing."""
+    from .. import api
     from ..run_output import EXIT_INTERRUPTED
     from .driver import SweepInterrupt, cluster_starting
 
+    try:      # an option that no file holds is refused before any process starts
+        api.check_worker_wait(getattr(args, "worker_wait", None))
+    except api.ArgumentError as exc:
+        return _error(exc)
     # The local cluster starts (~1-2 s) while the sweep file, the folder and the FMUs are
     # checked; a bad --workers starts nothing (it is refused below). SweepInterrupt: a Ctrl-C
     # is never lost in distributed's callbacks, also not while the cluster starts.
