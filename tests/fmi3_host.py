@@ -388,6 +388,142 @@ def _model_exchange_misuse(host):
     return checks, "a Co-Simulation call on a Model Exchange instance"
 
 
+def _said_why(host, status):
+    """``status`` if the call it came from logged an error of its own, else ("silent", it)."""
+    errors = sum(1 for level, _ in host.log if level >= ERROR)
+    said, host.seen = errors > host.seen, errors
+    return status if said else ["silent", status]
+
+
+def _null_arrays_and_pointers(host):
+    """NULL where FMI 3.0 wants an array (n > 0) or a pointer to write to: fmi3Error, each
+    with its own message; NULL with n = 0 is a call like any other; the instance goes on."""
+    host.init()
+    host.seen = sum(1 for level, _ in host.log if level >= ERROR)
+    one = (c_uint32 * 1)(host.vr[host.names("parameter")[0]])
+    state = c_void_p()
+    assert host.call("fmi3GetFMUState", ctypes.byref(state)) == OK
+    raw = {name: getattr(host.dll, name) for name in ("fmi3GetFloat64", "fmi3SetFloat64",
+                                                       "fmi3GetBoolean")}
+    for function in raw.values():
+        function.argtypes, function.restype = None, c_int
+    c = c_void_p(host.c)
+    checks = [[_said_why(host, raw["fmi3GetFloat64"](c, one, c_size_t(1), None, c_size_t(1))),
+               ERROR],
+              [_said_why(host, raw["fmi3SetFloat64"](c, one, c_size_t(1), None, c_size_t(1))),
+               ERROR],
+              [_said_why(host, raw["fmi3GetBoolean"](c, None, c_size_t(1), None, c_size_t(1))),
+               ERROR],
+              [_said_why(host, host.call("fmi3SerializedFMUStateSize", state, None)), ERROR],
+              [_said_why(host, host.call("fmi3SerializeFMUState", state, None, c_size_t(9))),
+               ERROR],
+              [_said_why(host, host.call("fmi3DeserializeFMUState",
+                                         ctypes.create_string_buffer(64), c_size_t(64), None)),
+               ERROR],
+              [_said_why(host, host.call("fmi3SetFMUState", None)), ERROR],
+              [host.call("fmi3FreeFMUState", None), OK],
+              [raw["fmi3GetFloat64"](c, None, c_size_t(0), None, c_size_t(0)), OK],
+              [host.call("fmi3FreeFMUState", ctypes.byref(state)), OK], [host.step(0.0), OK]]
+    return checks, "value array is NULL for 1 value references"
+
+
+def _types_and_counts_in_fmi3_words(host):
+    """A getter of the wrong type names both FMI 3.0 types; a type the model has none of
+    checks its counts too; a duplicated value reference is read twice."""
+    host.init()
+    output = host.names("output")[0]
+    vr = (c_uint32 * 2)(host.vr[output], host.vr[output])
+    twice = (c_double * 2)()
+    checks = [[host.call("fmi3GetInt32", vr, c_size_t(1), (c_int32 * 1)(), c_size_t(1)), ERROR],
+              [host.call("fmi3GetFloat32", None, c_size_t(0), None, c_size_t(1)), ERROR],
+              [host.call("fmi3GetFloat64", vr, c_size_t(2), twice, c_size_t(2)), OK],
+              [twice[0] == twice[1] == host.get([output])[1][0], True]]
+    return checks, f"fmi3GetInt32: {output} is not of type Int32 (it is a Float64)"
+
+
+def _make_invalid(host):
+    """Set a parameter the model refuses at fmi3ExitInitializationMode."""
+    if "m1" in host.vr:   # plant, controller: a mass must be positive
+        return host.set(["m1"], [-1.0])
+    return host.call("fmi3SetInt32", (c_uint32 * 1)(host.vr["mode"]), c_size_t(1),
+                     (c_int32 * 1)(99), c_size_t(1))   # reference: no such mode
+
+
+def _reset_in_every_state(binary, token, resources):
+    """fmi3Reset in every state (also after a failed initialisation), then a run equal to a
+    fresh instance's, value for value."""
+    def run(host):
+        host.init()
+        rows = []
+        for k in range(20):
+            assert host.step(k * H) == OK, host.log
+            rows.append(host.outputs())
+        return rows
+
+    fresh = Host(binary, token, resources, name="fresh")
+    expected = run(fresh)
+    host = Host(binary, token, resources)
+    checks = []
+    for state in ("instantiated", "initialization", "step", "terminated", "error"):
+        if state != "instantiated":
+            assert host.enter(start=0.5) == OK
+        if state == "error":
+            assert _make_invalid(host) == OK
+            checks.append([host.call("fmi3ExitInitializationMode"), ERROR])
+        elif state in ("step", "terminated"):
+            assert host.call("fmi3ExitInitializationMode") == OK and host.step(0.5) == OK
+            if state == "terminated":
+                assert host.call("fmi3Terminate") == OK
+        checks += [[host.call("fmi3Reset"), OK], [run(host) == expected, True],
+                   [host.call("fmi3Reset"), OK]]
+    fresh.dll.fmi3FreeInstance(c_void_p(fresh.c))
+    return host, checks, "fmi3ExitInitializationMode: invalid parameters"
+
+
+def _model_exchange_null_and_overflow(host):
+    """(plant) ME: NULL arrays and count pointers are refused with a message; a seed or a
+    state so large that a result overflows gives fmi3Error, never OK with inf or NaN."""
+    six = c_size_t(6)
+    one = c_size_t(1)
+    host.seen = sum(1 for level, _ in host.log if level >= ERROR)
+    checks = [[_said_why(host, host.call("fmi3GetNumberOfContinuousStates", None)), ERROR],
+              [_said_why(host, host.call("fmi3GetNumberOfEventIndicators", None)), ERROR]]
+    host.init()
+    host.seen = sum(1 for level, _ in host.log if level >= ERROR)
+    unknown = (c_uint32 * 1)(host.vr["der(omega2)"])
+    known = (c_uint32 * 1)(host.vr["tau1"])
+    sensitivity = (c_double * 1)()
+    checks += [[_said_why(host, host.call("fmi3GetContinuousStates", None, six)), ERROR],
+               [_said_why(host, host.call("fmi3GetDirectionalDerivative", unknown, one, known,
+                                          one, None, one, sensitivity, one)), ERROR],
+               [_said_why(host, host.call("fmi3GetDirectionalDerivative", unknown, one, known,
+                                          one, (c_double * 1)(1e308), one, sensitivity, one)),
+                ERROR],
+               [host.call("fmi3GetDirectionalDerivative", unknown, one, known, one,
+                          (c_double * 1)(1.0), one, sensitivity, one), OK],
+               [math.isfinite(sensitivity[0]) and sensitivity[0] != 0.0, True],
+               [host.call("fmi3EnterContinuousTimeMode"), OK],
+               [host.call("fmi3SetContinuousStates", (c_double * 6)(*[1e300] * 6), six), OK],
+               [_said_why(host, host.get(["energy"])[0]), ERROR]]
+    return checks, "is not finite"
+
+
+def _no_resource_location(binary, token, resources):
+    """(reference) The plan-playing mode with no resource location given at instantiation:
+    refused at fmi3ExitInitializationMode with the reason (not a read of /plan.csv)."""
+    host = Host(binary, token, resources)
+    host.dll.fmi3FreeInstance(c_void_p(host.c))
+    host.c = host.f("fmi3InstantiateCoSimulation")(
+        b"host", token.encode(), None, False, True, False, False, None, 0, None, host.logger,
+        None)
+    assert host.enter() == OK
+    mode = (c_uint32 * 1)(host.vr["mode"])
+    checks = [[host.call("fmi3SetInt32", mode, c_size_t(1), (c_int32 * 1)(2), c_size_t(1)), OK],
+              [host.call("fmi3ExitInitializationMode"), ERROR], [host.call("fmi3Reset"), OK],
+              [host.init() is host, True], [host.step(0.0), OK]]
+    return host, checks, "the host gave no resource location"
+
+
 #: case id -> (action, FMU interface, models it applies to: None = all three)
 CASES = {
     "steps-not-at-the-fmus-time": (_steps_not_at_the_fmus_time, "cs", None),
@@ -415,6 +551,12 @@ CASES = {
     "instantiate-with-a-wrong-token": (_refused_instantiation("wrong-token"), "raw", None),
     "instantiate-with-an-empty-name": (_refused_instantiation("empty-name"), "raw", None),
     "model-exchange-misuse": (_model_exchange_misuse, "me", ("WAcrobotPlant",)),
+    "null-arrays-and-pointers": (_null_arrays_and_pointers, "cs", None),
+    "types-and-counts-in-fmi3-words": (_types_and_counts_in_fmi3_words, "cs", None),
+    "reset-in-every-state-equals-a-fresh-run": (_reset_in_every_state, "raw", None),
+    "model-exchange-null-and-overflow": (_model_exchange_null_and_overflow, "me",
+                                         ("WAcrobotPlant",)),
+    "no-resource-location": (_no_resource_location, "raw", ("WAcrobotReference",)),
 }
 
 

@@ -261,6 +261,47 @@ def _documented(call, native, pythonfmu):
     return action
 
 
+def _said_why(host, status):
+    """``status`` if the call it came from logged an error of its own, else ("silent", it)."""
+    said = len(host.log.errors()) > host.errors_seen
+    host.errors_seen = len(host.log.errors())
+    return status if said else ("silent", status)
+
+
+def _null_arrays(host, flavour):
+    """(native) NULL where the standard wants an array (nvr > 0) or a pointer to write to:
+    fmi2Error, each with its own message; NULL with nvr = 0 is a call like any other."""
+    host.init()
+    host.errors_seen = len(host.log.errors())
+    dll, c = host.dll, host.c
+    one = (ctypes.c_uint * 1)(next(v.valueReference for v in host.md.modelVariables
+                                   if v.causality == "parameter" and v.type == "Real"))
+    state = host.get_state()
+    blob = ctypes.create_string_buffer(64)
+    results = [(_said_why(host, dll.fmi2GetReal(c, one, 1, None)), ERROR),
+               (_said_why(host, dll.fmi2SetReal(c, one, 1, None)), ERROR),
+               (_said_why(host, dll.fmi2GetInteger(c, None, 1, (ctypes.c_int * 1)())), ERROR),
+               (_said_why(host, dll.fmi2SerializedFMUstateSize(c, state, None)), ERROR),
+               (_said_why(host, dll.fmi2DeSerializeFMUstate(c, blob, 64, None)), ERROR),
+               (_said_why(host, dll.fmi2SetFMUstate(c, None)), ERROR),
+               (dll.fmi2GetReal(c, None, 0, None), OK), (host.step(0.0), OK)]
+    dll.fmi2FreeFMUstate(c, ctypes.byref(state))
+    return results
+
+
+def _invalid_parameter_named_by_the_call(host, flavour):
+    """(native) A parameter the model refuses: the message names the call that refused it
+    (fmi2ExitInitializationMode), not only the instance."""
+    assert host.setup() == OK and host.dll.fmi2EnterInitializationMode(host.c) == OK
+    if "m1" in host.vr:   # plant, controller: a mass must be positive
+        assert host.dll.fmi2SetReal(host.c, (ctypes.c_uint * 1)(host.vr["m1"]), 1,
+                                    (ctypes.c_double * 1)(-1.0)) == OK
+    else:                 # reference: no such mode
+        assert host.dll.fmi2SetInteger(host.c, (ctypes.c_uint * 1)(host.vr["mode"]), 1,
+                                       (ctypes.c_int * 1)(99)) == OK
+    return [(host.dll.fmi2ExitInitializationMode(host.c), ERROR)]
+
+
 #: (id, action(host, flavour) -> [(status, expected)], message fragment or None, flavours)
 CASES = [
     ("first-step-not-at-start-time", _first_step_not_at_start, "is not the FMU's time", None),
@@ -288,10 +329,15 @@ CASES = [
     ("unknown-value-reference", _documented("unknown-value-reference", ERROR, FATAL),
      {"native": "unknown value reference 99999", "pythonfmu": "99999"}, None),
     ("getBoolean-on-a-real", _documented("getBoolean-on-a-real", ERROR, FATAL),
-     {"native": "is not a Boolean", "pythonfmu": "is not of type Boolean"}, None),
+     {"native": "is not of type Boolean (it is a Real)",
+      "pythonfmu": "is not of type Boolean"}, None),
     ("unknown-log-category", _documented("unknown-log-category", ERROR, OK),
      {"native": "unknown log category", "pythonfmu": None}, None),
     ("setString-after-terminate", _set_string_after_terminate, None, None),
+    ("null-arrays-and-pointers", _null_arrays, "value array is NULL for 1 value references",
+     "native"),
+    ("invalid-parameter-named-by-the-call", _invalid_parameter_named_by_the_call,
+     "fmi2ExitInitializationMode: invalid parameters", "native"),
 ]
 
 PARAMS = [pytest.param(case, flavour, model, id=f"{case[0]}-{flavour}-{model}")

@@ -228,7 +228,7 @@ def test_wrong_instantiation_token_is_refused_with_a_message(native_fmi3_fmu_dir
                     modelIdentifier="WAcrobotPlant", instanceName="p")
     with pytest.raises(Exception, match="instantiate"):
         fmu.instantiate(logMessage=log.fmi3_callback("p"))
-    assert any("GUID" in m and md.guid in m for m in log.errors()), log.text()
+    assert any("instantiationToken" in m and md.guid in m for m in log.errors()), log.text()
 
 
 def test_fmi_version_3_without_native_is_one_clear_line(tmp_path):

@@ -186,7 +186,7 @@ def test_set_output_or_fixed_parameter_after_init_is_refused(plant_cs):
     assert any("m2 is a fixed parameter" in m for m in errors)
     assert any("wheel_reaction is a fixed parameter" in m for m in errors)
     assert any("unknown value reference 9999" in m for m in errors)
-    assert any("is not a Real" in m for m in errors)
+    assert any("is not of type Real (it is a Boolean)" in m for m in errors)
     assert fmu.get() == before and fmu.get(["m2"]) == [0.28]
     fmu.fmu.doStep(0.0, 1e-3)                                    # still usable
 

@@ -145,12 +145,11 @@ static WacStatus initialize(WacInstance *inst)
     char msg[WAC_CTRL_MESSAGE];
     const wac_ctrl *ctrl = controller(inst, msg, sizeof msg);
     if (!ctrl) {
-        wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst), msg);
+        wac_log(inst, WAC_ERROR, "invalid parameters: %s", msg);
         return WAC_ERROR;
     }
     if (update_outputs(inst, ctrl, msg, sizeof msg) != 0) {
-        wac_log(inst, WAC_ERROR, "%s: initial reference refused: %s", wac_instance_name(inst),
-                msg);
+        wac_log(inst, WAC_ERROR, "initial reference refused: %s", msg);
         return WAC_ERROR;
     }
     return WAC_OK;
@@ -190,8 +189,7 @@ static WacStatus restored(WacInstance *inst)
     if (!wac_is_initialized(inst)) return WAC_OK;
     char msg[WAC_CTRL_MESSAGE];
     if (!controller(inst, msg, sizeof msg)) {
-        wac_log(inst, WAC_ERROR, "%s: restored FMU state has invalid parameters: %s",
-                wac_instance_name(inst), msg);
+        wac_log(inst, WAC_ERROR, "restored FMU state has invalid parameters: %s", msg);
         return WAC_ERROR;
     }
     return WAC_OK;

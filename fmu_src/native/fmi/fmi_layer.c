@@ -171,10 +171,17 @@ static void vlog(WacInstance *inst, WacStatus status, const char *format, va_lis
 
 void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)
 {
+    /* A model message names the host's call it answers (the model never knows it): the
+     * core sets inst->call before every model callback. */
+    char text[1024];
     va_list args;
     va_start(args, format);
-    vlog(inst, status, format, args);
+    vsnprintf(text, sizeof text, format, args);
     va_end(args);
+    if (inst && inst->call)
+        wac_layer_log(inst, status, "%s: %s", inst->call, text);
+    else
+        wac_layer_log(inst, status, "%s", text);
 }
 
 void wac_layer_log(WacInstance *inst, WacStatus status, const char *format, ...)
@@ -214,18 +221,31 @@ static int is_time(const WacInstance *inst, unsigned vr)
     return inst->api->has_time_variable && vr == wac_model.n_variables;
 }
 
+/* A value array the host passed for nvr values: NULL is allowed for nvr = 0 only. */
+static int check_values(WacInstance *inst, const char *call, size_t nvr, const void *values)
+{
+    if (nvr > 0 && !values) {
+        layer_log(inst, WAC_ERROR, "%s: value array is NULL for %lu value references", call,
+                  (unsigned long)nvr);
+        return 0;
+    }
+    return 1;
+}
+
 static int check_vrs(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
                      WacType type)
 {
-    static const char *type_names[] = {"Real", "Integer", "Boolean"};
+    const char *const *type_names = inst->api->type_names;
     if (nvr > 0 && !vr) {
-        layer_log(inst, WAC_ERROR, "%s: value-reference array is NULL", call);
+        layer_log(inst, WAC_ERROR, "%s: value-reference array is NULL for %lu value "
+                  "references", call, (unsigned long)nvr);
         return 0;
     }
     for (size_t i = 0; i < nvr; i++) {
         if (is_time(inst, vr[i])) {
             if (type != WAC_REAL) {
-                layer_log(inst, WAC_ERROR, "%s: time is not a %s", call, type_names[type]);
+                layer_log(inst, WAC_ERROR, "%s: time is not of type %s (it is a %s)", call,
+                          type_names[type], type_names[WAC_REAL]);
                 return 0;
             }
             continue;
@@ -236,8 +256,10 @@ static int check_vrs(WacInstance *inst, const char *call, const unsigned vr[], s
             return 0;
         }
         if (wac_model.variables[vr[i]].type != type) {
-            layer_log(inst, WAC_ERROR, "%s: %s is not a %s", call,
-                      wac_model.variables[vr[i]].name, type_names[type]);
+            const WacType actual = wac_model.variables[vr[i]].type;
+            layer_log(inst, WAC_ERROR, "%s: %s is not of type %s (it is a%s %s)", call,
+                      wac_model.variables[vr[i]].name, type_names[type],
+                      type_names[actual][0] == 'I' ? "n" : "", type_names[actual]);
             return 0;
         }
     }
@@ -312,9 +334,10 @@ WacInstance *wac_instantiate(const WacApi *api, void (*logger)(void), void *envi
         return NULL;
     }
     if (!token || strcmp(token, wac_model.guid) != 0) {
-        layer_log(&probe, WAC_ERROR, "%s: GUID %s does not match this binary's "
+        layer_log(&probe, WAC_ERROR, "%s: %s %s%s%s does not match this binary's "
                   "%s (model description and binary of different builds)", call,
-                  token ? token : "(null)", wac_model.guid);
+                  api->token_name, token ? "\"" : "", token ? token : "NULL",
+                  token ? "\"" : "", wac_model.guid);
         return NULL;
     }
     if ((type == WAC_CO_SIMULATION && !wac_model.has_cs) ||
@@ -431,7 +454,8 @@ WacStatus wac_exit_initialization_mode(WacInstance *inst)
     for (unsigned i = 0; i < wac_model.n_variables; i++) {
         if (wac_model.variables[i].type == WAC_REAL && !isfinite(inst->real[i])) {
             layer_log(inst, WAC_ERROR, "%s: invalid parameters: %s = %g is not finite",
-                      inst->name, wac_model.variables[i].name, inst->real[i]);
+                      inst->api->exit_initialization, wac_model.variables[i].name,
+                      inst->real[i]);
             inst->state = ST_ERROR;
             return WAC_ERROR;
         }
@@ -439,7 +463,8 @@ WacStatus wac_exit_initialization_mode(WacInstance *inst)
     if (inst->input_fault) {
         layer_log(inst, WAC_ERROR, "%s: initialisation refused: input %s was set to a "
                   "non-finite value (refused) and has not been set again",
-                  inst->name, wac_model.variables[inst->input_fault - 1].name);
+                  inst->api->exit_initialization,
+                  wac_model.variables[inst->input_fault - 1].name);
         inst->state = ST_ERROR;
         return WAC_ERROR;
     }
@@ -489,22 +514,31 @@ static void refresh_outputs(WacInstance *inst)
 WacStatus wac_get_reals(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
                         double value[])
 {
-    if (!check_vrs(inst, call, vr, nvr, WAC_REAL))
+    if (!check_vrs(inst, call, vr, nvr, WAC_REAL) || !check_values(inst, call, nvr, value))
         return WAC_ERROR;
-    if (nvr && !value)
-        return WAC_ERROR;
+    inst->call = call;
     refresh_outputs(inst);
-    for (size_t i = 0; i < nvr; i++)
+    WacStatus status = WAC_OK;
+    for (size_t i = 0; i < nvr; i++) {
         value[i] = is_time(inst, vr[i]) ? inst->time : inst->real[vr[i]];
-    return WAC_OK;
+        /* Model Exchange: outputs follow states the host set (finite, but possibly absurd,
+         * e.g. 1e300 rad/s): an overflowing output is refused, never OK with a NaN. (In
+         * Co-Simulation a step never publishes one: it is refused and the last good state
+         * kept.) */
+        if (inst->type == WAC_MODEL_EXCHANGE && inst->initialized && !isfinite(value[i]) &&
+            status == WAC_OK) {
+            layer_log(inst, WAC_ERROR, "%s: %s = %g is not finite at the states and inputs "
+                      "set", call, wac_model.variables[vr[i]].name, value[i]);
+            status = WAC_ERROR;
+        }
+    }
+    return status;
 }
 
 WacStatus wac_get_ints(WacInstance *inst, const char *call, const unsigned vr[], size_t nvr,
                        int value[], WacType type)
 {
-    if (!check_vrs(inst, call, vr, nvr, type))
-        return WAC_ERROR;
-    if (nvr && !value)
+    if (!check_vrs(inst, call, vr, nvr, type) || !check_values(inst, call, nvr, value))
         return WAC_ERROR;
     for (size_t i = 0; i < nvr; i++)
         value[i] = inst->integer[vr[i]];
@@ -526,9 +560,7 @@ WacStatus wac_set_reals(WacInstance *inst, const char *call, const unsigned vr[]
                         const double value[])
 {
     WacStatus status = WAC_OK;
-    if (!check_vrs(inst, call, vr, nvr, WAC_REAL))
-        return WAC_ERROR;
-    if (nvr && !value)
+    if (!check_vrs(inst, call, vr, nvr, WAC_REAL) || !check_values(inst, call, nvr, value))
         return WAC_ERROR;
     for (size_t i = 0; i < nvr; i++) {
         if (!settable(inst, call, vr[i])) {
@@ -557,9 +589,7 @@ WacStatus wac_set_ints(WacInstance *inst, const char *call, const unsigned vr[],
                        const int value[], WacType type)
 {
     WacStatus status = WAC_OK;
-    if (!check_vrs(inst, call, vr, nvr, type))
-        return WAC_ERROR;
-    if (nvr && !value)
+    if (!check_vrs(inst, call, vr, nvr, type) || !check_values(inst, call, nvr, value))
         return WAC_ERROR;
     for (size_t i = 0; i < nvr; i++) {
         if (!settable(inst, call, vr[i])) {
@@ -606,7 +636,11 @@ static void serialize(const WacInstance *inst, unsigned char *out)
 static int valid_state(WacInstance *inst, const char *call, const unsigned char *in, size_t size)
 {
     StateHeader h;
-    if (!in || size < sizeof h) {
+    if (!in) {
+        layer_log(inst, WAC_ERROR, "%s: the FMU state is NULL", call);
+        return 0;
+    }
+    if (size < sizeof h) {
         layer_log(inst, WAC_ERROR, "%s: FMU state of %lu bytes refused: too short (%lu "
                   "expected)", call, (unsigned long)size, (unsigned long)state_size());
         return 0;
@@ -784,7 +818,11 @@ WacStatus wac_free_fmu_state(WacInstance *inst, const char *call, void **state)
 WacStatus wac_serialized_fmu_state_size(WacInstance *inst, const char *call, const void *state,
                                         size_t *size)
 {
-    if (!size || !valid_state(inst, call, state, state_size()))
+    if (!size) {
+        layer_log(inst, WAC_ERROR, "%s: NULL size pointer", call);
+        return WAC_ERROR;
+    }
+    if (!valid_state(inst, call, state, state_size()))
         return WAC_ERROR;
     *size = state_size();
     return WAC_OK;
@@ -795,7 +833,11 @@ WacStatus wac_serialize_fmu_state(WacInstance *inst, const char *call, const voi
 {
     if (!valid_state(inst, call, state, state_size()))
         return WAC_ERROR;
-    if (!out || size < state_size()) {
+    if (!out) {
+        layer_log(inst, WAC_ERROR, "%s: the buffer is NULL", call);
+        return WAC_ERROR;
+    }
+    if (size < state_size()) {
         layer_log(inst, WAC_ERROR, "%s: buffer of %lu bytes, %lu needed", call,
                   (unsigned long)size, (unsigned long)state_size());
         return WAC_ERROR;
@@ -807,7 +849,11 @@ WacStatus wac_serialize_fmu_state(WacInstance *inst, const char *call, const voi
 WacStatus wac_deserialize_fmu_state(WacInstance *inst, const char *call,
                                     const unsigned char in[], size_t size, void **state)
 {
-    if (!state || !valid_state(inst, call, in, size))
+    if (!state) {
+        layer_log(inst, WAC_ERROR, "%s: NULL state pointer", call);
+        return WAC_ERROR;
+    }
+    if (!valid_state(inst, call, in, size))
         return WAC_ERROR;
     unsigned char *blob = malloc(state_size());
     if (!blob) {
@@ -842,8 +888,13 @@ WacStatus wac_directional_derivative(WacInstance *inst, const char *call,
     if (!check_vrs(inst, call, vr_unknown, n_unknown, WAC_REAL) ||
         !check_vrs(inst, call, vr_known, n_known, WAC_REAL))
         return WAC_ERROR;
-    if ((n_known && !dv_known) || (n_unknown && !dv_unknown))
+    if ((n_known && !dv_known) || (n_unknown && !dv_unknown)) {
+        const int seeds = n_known && !dv_known;
+        layer_log(inst, WAC_ERROR, "%s: the %s array is NULL for %lu %s", call,
+                  seeds ? "seed" : "sensitivity", (unsigned long)(seeds ? n_known : n_unknown),
+                  seeds ? "knowns" : "unknowns");
         return WAC_ERROR;
+    }
     if (!inst->initialized) {
         /* The model's parameters live in its data block only after initialisation: computing
          * here would return NaN with status OK. */
@@ -859,8 +910,18 @@ WacStatus wac_directional_derivative(WacInstance *inst, const char *call,
         }
     }
     inst->call = call;
-    return wac_model.directional_derivative(inst, vr_unknown, n_unknown, vr_known, n_known,
-                                            dv_known, dv_unknown);
+    WacStatus s = wac_model.directional_derivative(inst, vr_unknown, n_unknown, vr_known,
+                                                   n_known, dv_known, dv_unknown);
+    for (size_t i = 0; s <= WAC_WARNING && i < n_unknown; i++) {
+        if (!isfinite(dv_unknown[i])) {
+            /* A huge seed overflows: never OK with a non-finite sensitivity. */
+            layer_log(inst, WAC_ERROR, "%s: the sensitivity of %s is not finite (%g); "
+                      "scale the seeds down", call, wac_model.variables[vr_unknown[i]].name,
+                      dv_unknown[i]);
+            s = WAC_ERROR;
+        }
+    }
+    return s;
 }
 
 /* -- Co-Simulation ---------------------------------------------------------------------------- */
@@ -949,9 +1010,14 @@ WacStatus wac_set_time(WacInstance *inst, const char *call, double time)
 
 static int check_state_count(WacInstance *inst, const char *call, size_t n, const void *array)
 {
-    if (n != wac_model.n_states || (n && !array)) {
+    if (n != wac_model.n_states) {
         layer_log(inst, WAC_ERROR, "%s: %lu states given, the model has %u", call,
                   (unsigned long)n, wac_model.n_states);
+        return 0;
+    }
+    if (n && !array) {
+        layer_log(inst, WAC_ERROR, "%s: the state array is NULL for %lu states", call,
+                  (unsigned long)n);
         return 0;
     }
     return 1;
@@ -1001,8 +1067,10 @@ WacStatus wac_get_continuous_states(WacInstance *inst, const char *call, double 
 {
     if (!check_state_count(inst, call, nx, x))
         return WAC_ERROR;
-    if (!inst->initialized && inst->state == ST_INITIALIZATION && wac_model.initial_outputs)
+    if (!inst->initialized && inst->state == ST_INITIALIZATION && wac_model.initial_outputs) {
+        inst->call = call;
         refresh_outputs(inst);   /* initial states follow the *_start parameters */
+    }
     wac_model.get_states(inst, x);
     return WAC_OK;
 }

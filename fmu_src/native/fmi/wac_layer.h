@@ -55,6 +55,10 @@ typedef struct {
     const char *exit_initialization;   /* "fmi2ExitInitializationMode" */
     const char *setup_experiment;      /* where the stop time came from */
     const char *set_fmu_state;         /* "fmi2SetFMUstate" */
+    /* The version's words in messages: "GUID" / "instantiationToken", and the type names
+     * of WacType (FMI 2.0 Real, Integer, Boolean; FMI 3.0 Float64, Int32, Boolean). */
+    const char *token_name;
+    const char *type_names[3];
     /* 1 if the version has the independent variable `time` as a variable (FMI 3.0): its value
      * reference is wac_model.n_variables (after the model's), it reads as a Float64 and is
      * never settable. 0 for FMI 2.0. */

@@ -48,7 +48,7 @@ static WacStatus check_parameters(WacInstance *inst, int report)
             && wac_check_max_substep(r[VR_max_substep], msg, sizeof msg) == 0)
         return WAC_OK;
     if (report)
-        wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst), msg);
+        wac_log(inst, WAC_ERROR, "invalid parameters: %s", msg);
     return WAC_ERROR;
 }
 
@@ -101,8 +101,7 @@ static WacStatus restored(WacInstance *inst)
     if (!wac_is_initialized(inst))
         return WAC_OK;
     if (check_parameters(inst, 0) != WAC_OK) {
-        wac_log(inst, WAC_ERROR, "%s: FMU state refused: it holds invalid parameters",
-                wac_instance_name(inst));
+        wac_log(inst, WAC_ERROR, "FMU state refused: it holds invalid parameters");
         return check_parameters(inst, 1);
     }
     const PlantData *d = plant(inst);
@@ -113,8 +112,8 @@ static WacStatus restored(WacInstance *inst)
     for (int i = 0; i < WAC_N_STATES; i++)   /* (ME outputs follow the states lazily) */
         consistent = consistent && isfinite(d->x[i]);
     if (!consistent) {
-        wac_log(inst, WAC_ERROR, "%s: FMU state refused: its model data do not match its "
-                "parameter and state values (tampered or foreign bytes)", wac_instance_name(inst));
+        wac_log(inst, WAC_ERROR, "FMU state refused: its model data do not match its "
+                "parameter and state values (tampered or foreign bytes)");
         return WAC_ERROR;
     }
     return WAC_OK;
@@ -254,8 +253,8 @@ static WacStatus directional_derivative(WacInstance *inst, const unsigned vr_unk
     for (size_t k = 0; k < n_known; k++) {
         const int j = known_index(vr_known[k]);
         if (j < 0) {
-            wac_log(inst, WAC_ERROR, "%s: %s is not a known (states theta1..omega3 and inputs "
-                    "tau1, tau2 are)", wac_call_name(inst), wac_variables[vr_known[k]].name);
+            wac_log(inst, WAC_ERROR, "%s is not a known (states theta1..omega3 and inputs "
+                    "tau1, tau2 are)", wac_variables[vr_known[k]].name);
             return WAC_ERROR;
         }
         seed[j] += dv_known[k];
@@ -289,8 +288,8 @@ static WacStatus directional_derivative(WacInstance *inst, const unsigned vr_unk
             found = 1;
         }
         if (!found) {
-            wac_log(inst, WAC_ERROR, "%s: %s is not an unknown (outputs and derivatives are)",
-                    wac_call_name(inst), wac_variables[vr].name);
+            wac_log(inst, WAC_ERROR, "%s is not an unknown (outputs and derivatives are)",
+                    wac_variables[vr].name);
             return WAC_ERROR;
         }
         dv_unknown[k] = v;

@@ -262,8 +262,8 @@ static WacStatus build(WacInstance *inst, int report)
             v[i] = r[TRAJ[k].par[i]];
         if (lspb_build(&d->profile[k], v, msg, sizeof msg) != 0) {
             if (report)
-                wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s trajectory (%s_start, "
-                        "%s_end, %s_t0, %s_duration, %s_blend): %s", wac_instance_name(inst),
+                wac_log(inst, WAC_ERROR, "invalid parameters: %s trajectory (%s_start, "
+                        "%s_end, %s_t0, %s_duration, %s_blend): %s",
                         TRAJ[k].prefix, TRAJ[k].prefix, TRAJ[k].prefix, TRAJ[k].prefix,
                         TRAJ[k].prefix, TRAJ[k].prefix, msg);
             return WAC_ERROR;
@@ -272,20 +272,28 @@ static WacStatus build(WacInstance *inst, int report)
     const int mode = wac_int(inst)[VR_mode];
     if (!WAC_MODE_VALID(mode)) {
         if (report)
-            wac_log(inst, WAC_ERROR, "%s: invalid parameters: mode = %d is invalid: use "
-                    WAC_MODE_CHOICES, wac_instance_name(inst), mode);
+            wac_log(inst, WAC_ERROR, "invalid parameters: mode = %d is invalid: use "
+                    WAC_MODE_CHOICES, mode);
         return WAC_ERROR;
     }
     d->mode = mode;
     free_plan(inst);
     if (WAC_MODE_PLAYS_PLAN(mode)) {
         char path[4096], msg[4600];
+        if (!wac_resource_dir(inst)[0]) {
+            /* Without a resources folder the path below would be "/plan.csv", a file of
+             * the host's root folder. */
+            if (report)
+                wac_log(inst, WAC_ERROR, "invalid parameters: mode = %d needs the plan table "
+                        "%s of the FMU's resources folder, but the host gave no resource "
+                        "location at instantiation", mode, PLAN_FILE);
+            return WAC_ERROR;
+        }
         snprintf(path, sizeof path, "%s/%s", wac_resource_dir(inst), PLAN_FILE);
         Plan *plan = read_plan(path, mode, msg, sizeof msg);
         if (!plan) {
             if (report)
-                wac_log(inst, WAC_ERROR, "%s: invalid parameters: %s", wac_instance_name(inst),
-                        msg);
+                wac_log(inst, WAC_ERROR, "invalid parameters: %s", msg);
             return WAC_ERROR;
         }
         *wac_cache(inst) = plan;

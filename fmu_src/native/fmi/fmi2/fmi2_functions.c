@@ -106,6 +106,8 @@ static const WacApi API = {
     .exit_initialization = "fmi2ExitInitializationMode",
     .setup_experiment = "fmi2SetupExperiment",
     .set_fmu_state = "fmi2SetFMUstate",
+    .token_name = "GUID",
+    .type_names = {"Real", "Integer", "Boolean"},
     .has_time_variable = 0,
 };
 

@@ -106,6 +106,8 @@ static const WacApi API = {
     .exit_initialization = "fmi3ExitInitializationMode",
     .setup_experiment = "fmi3EnterInitializationMode",
     .set_fmu_state = "fmi3SetFMUState",
+    .token_name = "instantiationToken",
+    .type_names = {"Float64", "Int32", "Boolean"},
     .has_time_variable = 1,
 };
 
@@ -324,8 +326,9 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     if (!wac_allowed(instance, &ALLOWED[F_GetBoolean]) ||
         !counts_match(instance, NAME(F_GetBoolean), nValueReferences, nValues))
         return fmi3Error;
-    if (nValueReferences && !values)
-        return fmi3Error;
+    if (nValueReferences && !values)   /* the core checks the references, then says so */
+        return STATUS(wac_get_ints(instance, NAME(F_GetBoolean), valueReferences,
+                                   nValueReferences, NULL, WAC_BOOLEAN));
     int *buffer = malloc((nValueReferences ? nValueReferences : 1) * sizeof *buffer);
     if (!buffer) {
         wac_layer_log(instance, WAC_ERROR, "fmi3GetBoolean: out of memory");
@@ -347,7 +350,8 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
         !counts_match(instance, NAME(F_SetBoolean), nValueReferences, nValues))
         return fmi3Error;
     if (nValueReferences && !values)
-        return fmi3Error;
+        return STATUS(wac_set_ints(instance, NAME(F_SetBoolean), valueReferences,
+                                   nValueReferences, NULL, WAC_BOOLEAN));
     int *buffer = malloc((nValueReferences ? nValueReferences : 1) * sizeof *buffer);
     if (!buffer) {
         wac_layer_log(instance, WAC_ERROR, "fmi3SetBoolean: out of memory");
@@ -362,16 +366,20 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
 }
 
 /* -- get and set: the types the models do not have --------------------------------------------- */
-static fmi3Status no_get(fmi3Instance instance, const char *call, size_t nvr, const char *type)
+static fmi3Status no_get(fmi3Instance instance, const char *call, size_t nvr, size_t n_values,
+                         const char *type)
 {
-    if (!wac_allowed(instance, &ALLOWED[F_GetOther]))
+    if (!wac_allowed(instance, &ALLOWED[F_GetOther]) ||
+        !counts_match(instance, call, nvr, n_values))
         return fmi3Error;
     return STATUS(wac_no_variables_of_type(instance, call, nvr, type));
 }
 
-static fmi3Status no_set(fmi3Instance instance, const char *call, size_t nvr, const char *type)
+static fmi3Status no_set(fmi3Instance instance, const char *call, size_t nvr, size_t n_values,
+                         const char *type)
 {
-    if (!wac_allowed(instance, &ALLOWED[F_SetOther]))
+    if (!wac_allowed(instance, &ALLOWED[F_SetOther]) ||
+        !counts_match(instance, call, nvr, n_values))
         return fmi3Error;
     return STATUS(wac_no_variables_of_type(instance, call, nvr, type));
 }
@@ -382,16 +390,14 @@ static fmi3Status no_set(fmi3Instance instance, const char *call, size_t nvr, co
     {                                                                                             \
         (void)valueReferences;                                                                    \
         (void)values;                                                                             \
-        (void)nValues;                                                                            \
-        return no_get(instance, "fmi3Get" #T, nValueReferences, #T);                              \
+        return no_get(instance, "fmi3Get" #T, nValueReferences, nValues, #T);                     \
     }                                                                                             \
     fmi3Status fmi3Set##T(fmi3Instance instance, const fmi3ValueReference valueReferences[],     \
                           size_t nValueReferences, const CTYPE values[], size_t nValues)         \
     {                                                                                             \
         (void)valueReferences;                                                                    \
         (void)values;                                                                             \
-        (void)nValues;                                                                            \
-        return no_set(instance, "fmi3Set" #T, nValueReferences, #T);                              \
+        return no_set(instance, "fmi3Set" #T, nValueReferences, nValues, #T);                     \
     }
 
 NO_VARIABLES(Float32, fmi3Float32)
@@ -411,8 +417,7 @@ fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     (void)valueReferences;
     (void)valueSizes;
     (void)values;
-    (void)nValues;
-    return no_get(instance, "fmi3GetBinary", nValueReferences, "Binary");
+    return no_get(instance, "fmi3GetBinary", nValueReferences, nValues, "Binary");
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -422,8 +427,7 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueRe
     (void)valueReferences;
     (void)valueSizes;
     (void)values;
-    (void)nValues;
-    return no_set(instance, "fmi3SetBinary", nValueReferences, "Binary");
+    return no_set(instance, "fmi3SetBinary", nValueReferences, nValues, "Binary");
 }
 
 /* -- clocks, Scheduled Execution, configuration, dependencies: not supported ------------------- */
@@ -776,8 +780,11 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 {
     if (!wac_allowed(instance, &ALLOWED[F_GetNumberOfEventIndicators]))
         return fmi3Error;
-    if (!nEventIndicators)
+    if (!nEventIndicators) {
+        wac_layer_log(instance, WAC_ERROR, "fmi3GetNumberOfEventIndicators: NULL pointer for "
+                      "the count");
         return fmi3Error;
+    }
     *nEventIndicators = wac_model.n_event_indicators;
     return fmi3OK;
 }
@@ -786,8 +793,11 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 {
     if (!wac_allowed(instance, &ALLOWED[F_GetNumberOfContinuousStates]))
         return fmi3Error;
-    if (!nContinuousStates)
+    if (!nContinuousStates) {
+        wac_layer_log(instance, WAC_ERROR, "fmi3GetNumberOfContinuousStates: NULL pointer for "
+                      "the count");
         return fmi3Error;
+    }
     *nContinuousStates = wac_model.n_states;
     return fmi3OK;
 }
