@@ -72,7 +72,9 @@ int wac_is_initialized(const WacInstance *inst);   /* after a successful initial
  * URI; FMI 3.0: resourcePath), without a trailing slash; "" if the host gave none (FMI 2.0: or
  * not a file: URI). */
 const char *wac_resource_dir(const WacInstance *inst);
-/* printf-style; reaches the host's logger for every status (no debug flag needed). */
+/* printf-style; reaches the host's logger for every status (no debug flag needed). The layer
+ * starts the message with the FMI call the callback answers ("fmi3DoStep: ..."): a model
+ * does not name the call or the instance itself. */
 void wac_log(WacInstance *inst, WacStatus status, const char *format, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))

@@ -25,13 +25,12 @@ static WacStatus initialize(WacInstance *inst)
     /* plant.ParameterSpec.check of l1: finite and positive, the plant's messages */
     double l1 = wac_real(inst)[VR_l1];
     if (!isfinite(l1)) {
-        wac_log(inst, WAC_ERROR, "%s: invalid parameters: parameter l1 = %g is not finite",
-                wac_instance_name(inst), l1);
+        wac_log(inst, WAC_ERROR, "invalid parameters: parameter l1 = %g is not finite", l1);
         return WAC_ERROR;
     }
     if (!(l1 > 0.0)) {
-        wac_log(inst, WAC_ERROR, "%s: invalid parameters: parameter l1 = %.17g m must be "
-                "positive", wac_instance_name(inst), l1);
+        wac_log(inst, WAC_ERROR, "invalid parameters: parameter l1 = %.17g m must be "
+                "positive", l1);
         return WAC_ERROR;
     }
     update_outputs(inst);
