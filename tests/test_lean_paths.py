@@ -62,28 +62,33 @@ def test_cli_help_imports_no_heavy_module(tmp_path):
     assert [m for m in HEAVY if m in modules] == []
 
 
-def _small_sweep():
+def _small_sweep(design_varies=True):
     from scenarios.sweep.spec import sweep_from_dict
 
     # Plant and controller values both vary (the controller redesigns for every draw), over
     # two steps and both couplings; one draw falls (a large m3 with a coarse step diverges).
+    # Without design_varies only the plant varies: the reset controller keeps its design.
+    controller = {"controller.Q2": {"distribution": "uniform", "low": 50.0, "high": 150.0}} \
+        if design_varies else {}
     return sweep_from_dict({
         "scenario": "wheels-and-arm", "samples": 3, "seed": 7,
         "set": {"stop_time": 2.0, "wheel.duration": 1.5, "wheel.blend": 0.5,
                 "arm.duration": 1.5, "arm.blend": 0.5},
         "vary": {"plant.m3": {"distribution": "uniform", "low": 0.8, "high": 1.2,
-                              "relative": True},
-                 "controller.Q2": {"distribution": "uniform", "low": 50.0, "high": 150.0},
+                              "relative": True}, **controller,
                  "step": {"values": [0.001, 0.0125]},
                  "coupling": {"values": ["gauss-seidel", "jacobi"]}}}, source="small.toml")
 
 
-@pytest.mark.parametrize("engine, folder", [("native", "native_fmu_dir"), ("fmu", "fmu_dir")])
-def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, request,
-                                                              monkeypatch, tmp_path):
+@pytest.mark.parametrize("engine, folder, design_varies", [
+    ("native", "native_fmu_dir", True), ("native", "native_fmu_dir", False),
+    ("fmu", "fmu_dir", True)])
+def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, design_varies,
+                                                              request, monkeypatch, tmp_path):
     """samples.csv of a sweep whose worker keeps reset FMU instances and steps in C equals,
     byte for byte, the table of the same sweep run as before: fresh instances for every run,
-    the Python loop."""
+    the Python loop. Also where only the plant varies (the reset native controller then keeps
+    its gain table from run to run)."""
     import warnings
 
     from scenarios.engine import master, step_loop
@@ -104,14 +109,15 @@ def test_a_sweep_that_keeps_its_instances_writes_todays_table(engine, folder, re
         monkeypatch.setattr(master, "_idle", {})     # instances kept by earlier tests aside
         monkeypatch.setattr(master, "_MAX_IDLE", 0)              # nothing kept: as before
         monkeypatch.setenv(step_loop.DISABLE_VARIABLE, "1")
-        before = run_serial(_small_sweep(), tmp_path / "before", engine=engine,
+        before = run_serial(_small_sweep(design_varies), tmp_path / "before", engine=engine,
                             fmu_paths=paths)
         assert not any(instantiations)
         instantiations.clear()
         monkeypatch.setattr(master, "_MAX_IDLE", 2)
         monkeypatch.delenv(step_loop.DISABLE_VARIABLE)
         try:
-            now = run_serial(_small_sweep(), tmp_path / "now", engine=engine, fmu_paths=paths)
+            now = run_serial(_small_sweep(design_varies), tmp_path / "now", engine=engine,
+                             fmu_paths=paths)
         finally:
             master._free_idle()       # the instances this test kept (in its own pool)
     table = (tmp_path / "now" / "samples.csv").read_bytes()
