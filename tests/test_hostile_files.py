@@ -9,6 +9,7 @@ reader (scenarios/verification/traces.py, read_reference).
 from __future__ import annotations
 
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -435,3 +436,28 @@ def _folder(work, name="inputs"):
 def test_an_input_of_the_wrong_kind_is_named_as_such(setup, fragment, tmp_path, fmu_dir, capsys,
                                                      monkeypatch):
     check_refused_command(setup, 2, fragment, [], tmp_path, fmu_dir, capsys, monkeypatch)
+
+
+#: Damaged lines a sweep table can hold (written by hand, a disk error): (id, line, message).
+DAMAGED_TABLE_LINES = [
+    ("a-cell-beyond-the-csv-field-limit", "1,ok," + "x" * 200_000,
+     "line 3 is not a CSV row (field larger than field limit"),
+    ("a-header-size-cell-in-the-status", "1," + "o" * 131_073 + ",",
+     "line 3 is not a CSV row (field larger than field limit"),
+]
+
+
+@pytest.mark.parametrize("case", DAMAGED_TABLE_LINES, ids=[c[0] for c in DAMAGED_TABLE_LINES])
+def test_a_damaged_table_line_is_refused_strictly_and_skipped_otherwise(case, tmp_path):
+    """On --resume a damaged line is bad input naming the line (it was an 'unexpected error'
+    for a cell beyond csv's limit); read leniently (sorting after a run, the summary) only that
+    line is skipped, never the rows after it."""
+    from scenarios.sweep.table import TableError, read_rows
+
+    _, line, message = case
+    table = _write(tmp_path / "samples.csv",
+                   f"sample,status,message\n0,ok,\n{line}\n2,ok,\n")
+    with pytest.raises(TableError, match=re.escape(message)):
+        read_rows(table, strict=True)
+    _, rows = read_rows(table)
+    assert [r["sample"] for r in rows] == ["0", "2"]

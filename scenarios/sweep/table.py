@@ -96,15 +96,14 @@ def read_rows(path, strict=False) -> tuple:
             raise TableError(f"line {line} is not UTF-8 text (byte {exc.start}: "
                              f"{exc.reason})") from None
         text = data.decode("utf-8", "replace")   # the damaged line is skipped below
-    reader = csv.reader(io.StringIO(text))
-    columns = next(reader, [])
+    reader = _lines(csv.reader(io.StringIO(text)), strict)
+    columns = next(reader, (0, []))[1]
     if strict and columns and "sample" not in columns:
         raise TableError("the header has no 'sample' column")
     if "sample" not in columns:
         return columns, []
     rows, seen = [], {}
-    for cells in reader:
-        line = reader.line_num
+    for line, cells in reader:
         if len(cells) != len(columns):
             if strict:
                 raise TableError(f"line {line} has {len(cells)} cells, the header "
@@ -139,6 +138,21 @@ NO_WORKER_MESSAGE = "no worker left to run it"
 def never_ran(row) -> bool:
     """A row written when the sweep ended for want of a worker (:data:`NO_WORKER_MESSAGE`)."""
     return row["status"] == "worker-lost" and row["message"].startswith(NO_WORKER_MESSAGE)
+
+
+def _lines(reader, strict):
+    """``(line number, cells)`` of a csv reader; a line the csv module refuses (a cell beyond
+    its field limit, a NUL byte) is a TableError when ``strict``, else skipped."""
+    while True:
+        try:
+            cells = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            if strict:
+                raise TableError(f"line {reader.line_num} is not a CSV row ({exc})") from None
+            continue
+        yield reader.line_num, cells
 
 
 def sort_table(path, keep=None):
