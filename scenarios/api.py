@@ -685,24 +685,28 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     """
     import tempfile
 
-    from .sweep.output import check_folder, sweep_output
+    from .sweep.output import check_folder, model_fingerprints, sweep_output
 
     sweep = load_sweep(sweep, samples)
     check_sweep_arguments(engine, workers, scheduler, fmu_dir)
     worker_wait = check_worker_wait(worker_wait)
     if engine != "inprocess":
         _fmi_version(engine == "native", fmi_version)
-    fmus = (engine, fmu_dir, fmi_version)
+    # The FMUs first (built if missing or stale): their models are part of what --resume
+    # checks, before anything in ``out`` is written.
+    fmu_paths = None if engine == "inprocess" else _fmu_paths(
+        engine == "native", fmi_version, fmu_dir, quiet=not progress)
     cluster = (workers, scheduler, worker_wait)
     if out is None:
         with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
-            result = _sweep_into(sweep, Path(scratch) / "sweep", fmus, cluster, False,
-                                 progress, figures=False)
+            result = _sweep_into(sweep, Path(scratch) / "sweep", (engine, fmu_paths), cluster,
+                                 False, progress, figures=False)
         return dataclasses.replace(result, folder=None)
     # Refused at once, before anything is written, if the folder is held or does not fit.
-    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine,
-                                                             resume)) as folder:
-        return _sweep_into(sweep, folder, fmus, cluster, resume, progress)
+    models = model_fingerprints(engine, fmu_paths)
+    with sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine, resume,
+                                                             models)) as folder:
+        return _sweep_into(sweep, folder, (engine, fmu_paths), cluster, resume, progress)
 
 
 #: Bounds of ``--worker-wait`` [s]. Below 5 s a worker that its nanny is replacing (about
@@ -750,16 +754,13 @@ def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
 
 def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
     """The sweep and its summary in ``folder`` (checked and held by the caller, or new);
-    ``fmus`` is ``(engine, fmu_dir, fmi_version)``, ``cluster`` ``(workers, scheduler,
-    worker_wait)``."""
+    ``fmus`` is ``(engine, fmu_paths)``, ``cluster`` ``(workers, scheduler, worker_wait)``."""
     from .sweep.driver import run_sweep as drive
     from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
     from .sweep.summary import write_summary
 
-    engine, fmu_dir, fmi_version = fmus
+    engine, fmu_paths = fmus
     workers, scheduler, worker_wait = cluster
-    fmu_paths = None if engine == "inprocess" else _fmu_paths(
-        engine == "native", fmi_version, fmu_dir, quiet=not progress)
     if progress:
         where = scheduler or f"a local cluster of {workers or 'one worker per core'}"
         print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "

@@ -17,7 +17,7 @@ import pytest
 
 from scenarios.run_output import OutputLock, write_marker
 from scenarios.sweep.output import sweep_state as _state
-from scenarios.sweep.output import write_state
+from scenarios.sweep.output import model_fingerprints, write_state
 from scenarios.sweep.spec import METRICS, load_sweep
 from scenarios.sweep.table import SampleTable, columns_for, read_rows
 
@@ -55,7 +55,7 @@ def sweep_folder(out, sweep, samples, engine="inprocess"):
     out.mkdir(parents=True, exist_ok=True)
     (out / ".wacrobot.lock").write_text("4242 wacrobot sweep\n")    # the last sweep's
     write_marker(out, "wacrobot sweep")
-    write_state(out, _state(sweep, engine))
+    write_state(out, _state(sweep, engine, model_fingerprints(engine)))
     with SampleTable(out / "samples.csv", columns_for(sweep.keys)) as table:
         for sample in samples:
             table.write(fake_row(sweep, sample))
@@ -243,6 +243,11 @@ def _state_of_another_sweep(out, sweep):
     write_state(out, _state(other, "inprocess"))
 
 
+def _state_of_other_models(out, sweep):
+    """The table was made by other code (plant or controller changed since, or other FMUs)."""
+    write_state(out, _state(sweep, "inprocess", {"plant+controller sources": "0" * 64}))
+
+
 def _table_link_out_of_out(out, sweep):
     outside = out.parent / "elsewhere.csv"
     (out / "samples.csv").rename(outside)
@@ -271,6 +276,8 @@ TABLE_REFUSALS = {
     "state-not-json": (_state_not_json, [], ["sweep.json is not a sweep's state file"]),
     "state-of-another-sweep": (_state_of_another_sweep, [], ["made by a different sweep "
                                                              "(fingerprint"]),
+    "state-of-other-models": (_state_of_other_models, [], [
+        "was made with other models (plant+controller sources differ", "two models"]),
     "table-link-outside": (_table_link_out_of_out, [], ["outside the output folder"]),
     "summary-link-outside": (_summary_link_out_of_out, [], ["outside the output folder"]),
     "summary-is-a-folder": (_summary_is_a_folder, [], ["summary.md is not a file"]),

@@ -36,6 +36,7 @@ from .output import (
     STATE_FILE,
     SweepStateError,
     check_folder,
+    model_fingerprints,
     open_sweep_folder,
     sweep_output,
     sweep_state,
@@ -314,16 +315,19 @@ def cluster_starting(workers=None, scheduler=None, start=True):
             early.close()
 
 
-def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
+def prepare_out(sweep: Sweep, out, engine: str, resume: bool, fmu_paths=None) -> set:
     """Check or create the (locked) output folder; return the sample ids already in its table.
 
     Everything is checked before anything is written: a refusal (:class:`SweepStateError`,
-    :class:`~scenarios.run_output.OutputError`) leaves the folder as it was.
+    :class:`~scenarios.run_output.OutputError`) leaves the folder as it was. ``sweep.json``
+    records the models that compute the rows (:func:`.output.model_fingerprints`); a resume
+    with other models is refused.
     """
     out = open_sweep_folder(out)
-    rows = check_folder(sweep, out, engine, resume)
+    models = model_fingerprints(engine, fmu_paths)
+    rows = check_folder(sweep, out, engine, resume, models)
     table = inside(out, out / SAMPLES_FILE)
-    write_state(out, sweep_state(sweep, engine))
+    write_state(out, sweep_state(sweep, engine, models))
     # Runs a sweep ended without, for want of a worker, run again: they have no verdict.
     rows = [r for r in rows if not never_ran(r)]
     if rows:
@@ -334,12 +338,14 @@ def prepare_out(sweep: Sweep, out, engine: str, resume: bool) -> set:
     return {int(r["sample"]) for r in rows}
 
 
-def _locked(sweep, out, engine, resume, lock):
+def _locked(sweep, out, engine, resume, lock, fmu_paths=None):
     """The output folder, held for this sweep when ``lock`` (checked before anything is
     written), else only opened."""
     if not lock:
         return nullcontext(open_sweep_folder(out))
-    return sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine, resume))
+    models = model_fingerprints(engine, fmu_paths)
+    return sweep_output(out, check=lambda folder: check_folder(sweep, folder, engine, resume,
+                                                               models))
 
 
 #: What a task holds besides :meth:`Sweep.run_settings` (which the fingerprint covers): the
@@ -366,8 +372,8 @@ def run_serial(sweep: Sweep, out, engine="fmu", fmu_paths=None, resume=False,
 
     if engine != "inprocess":
         use_fmus(fmu_paths)
-    with _locked(sweep, out, engine, resume, lock=True) as out:
-        done = prepare_out(sweep, out, engine, resume)
+    with _locked(sweep, out, engine, resume, lock=True, fmu_paths=fmu_paths) as out:
+        done = prepare_out(sweep, out, engine, resume, fmu_paths)
         missing = [i for i in range(sweep.size) if i not in done]
         outcome = SweepOutcome(out, sweep.size, 0, len(done), workers=0)
         t0 = time.perf_counter()
@@ -446,7 +452,7 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
         raise ValueError(f"engine {engine!r} is not one of {', '.join(ENGINES)}")
     if engine != "inprocess" and not fmu_paths:
         raise ValueError(f"the {engine} engine needs fmu_paths")
-    with _locked(sweep, out, engine, resume, lock) as out:
+    with _locked(sweep, out, engine, resume, lock, fmu_paths) as out:
         return _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume,
                           progress, on_row, run_function, worker_wait)
 
@@ -537,7 +543,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
                on_row, run_function, worker_wait=WORKER_WAIT) -> SweepOutcome:
     from distributed import Client
 
-    done = prepare_out(sweep, out, engine, resume)
+    done = prepare_out(sweep, out, engine, resume, fmu_paths)
     table_path = inside(out, out / SAMPLES_FILE)
     missing = [i for i in range(sweep.size) if i not in done]
     outcome = SweepOutcome(out, sweep.size, 0, len(done))

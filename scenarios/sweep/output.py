@@ -117,11 +117,12 @@ def sweep_output(out, check=None):
         yield folder
 
 
-def check_folder(sweep: Sweep, folder, engine: str, resume: bool) -> list:
+def check_folder(sweep: Sweep, folder, engine: str, resume: bool, models=None) -> list:
     """What the (opened) ``folder`` holds fits this sweep: return the rows to keep.
 
-    Reads only. With ``resume`` the state file must be this sweep's (fingerprint and engine)
-    and the table this sweep's rows (:func:`check_table`); without, the table must have no row.
+    Reads only. With ``resume`` the state file must be this sweep's (fingerprint and engine,
+    and the ``models`` of :func:`model_fingerprints` when given: :func:`check_models`) and the
+    table this sweep's rows (:func:`check_table`); without, the table must have no row.
 
     Raises
     ------
@@ -143,13 +144,68 @@ def check_folder(sweep: Sweep, folder, engine: str, resume: bool) -> list:
             if old.get(key) != new[key]:
                 raise SweepStateError(f"--resume: {folder} was made by a different sweep ({key} "
                                       f"{old.get(key)!r}, this one {new[key]!r})")
+        if models is not None:
+            check_models(folder, models)
     return check_table(sweep, table)
 
 
-def sweep_state(sweep: Sweep, engine: str) -> dict:
-    """The content of ``sweep.json``: which sweep and engine made the table."""
-    return {"sweep": sweep.source, "fingerprint": sweep.fingerprint, "engine": engine,
-            "keys": list(sweep.keys), "samples": sweep.size}
+def sweep_state(sweep: Sweep, engine: str, models=None) -> dict:
+    """The content of ``sweep.json``: which sweep, engine and models made the table."""
+    state = {"sweep": sweep.source, "fingerprint": sweep.fingerprint, "engine": engine,
+             "keys": list(sweep.keys), "samples": sweep.size}
+    if models is not None:
+        state["models"] = dict(models)
+    return state
+
+
+def model_fingerprints(engine: str, fmu_paths=None) -> dict:
+    """What computes the rows, as ``name -> SHA-256``: for the FMU engines each FMU's model
+    (a pythonfmu build's source fingerprint, a native FMU's ``sources/``, else its bytes), for
+    ``inprocess`` the Python sources of ``plant`` and ``controller``. Part of ``sweep.json``:
+    ``--resume`` with other models (FMUs rebuilt from changed sources, other FMUs) would mix
+    rows of two models in one table."""
+    import hashlib
+    import zipfile
+
+    from ..packaging import PYTHONFMU_PROOF
+
+    if engine == "inprocess":
+        digest = hashlib.sha256()
+        for package in ("plant", "controller"):
+            root = Path(__import__(package).__file__).resolve().parent
+            for path in sorted(root.rglob("*.py")):
+                digest.update(f"{package}/{path.relative_to(root).as_posix()}\0".encode())
+                digest.update(path.read_bytes())
+        return {"plant+controller sources": digest.hexdigest()}
+    models = {}
+    for name, path in sorted((fmu_paths or {}).items()):
+        digest = hashlib.sha256()
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            if PYTHONFMU_PROOF in names:
+                digest.update(json.loads(archive.read(PYTHONFMU_PROOF))["fingerprint"].encode())
+            elif any(n.startswith("sources/") for n in names):
+                for member in sorted(n for n in names if n.startswith("sources/")):
+                    digest.update(member.encode() + b"\0" + archive.read(member))
+            else:
+                digest.update(Path(path).read_bytes())
+        models[name] = digest.hexdigest()
+    return models
+
+
+def check_models(folder, models) -> None:
+    """Refuse (:class:`SweepStateError`) to resume a table that other models made (its
+    ``sweep.json`` names them; a table from before models were recorded is accepted)."""
+    old = read_state(inside(Path(folder), Path(folder) / STATE_FILE))
+    recorded = (old or {}).get("models")
+    if recorded is None or recorded == models:
+        return
+    differ = sorted(k for k in set(recorded) | set(models) if recorded.get(k) != models.get(k))
+    raise SweepStateError(
+        f"--resume: {folder} was made with other models ({', '.join(differ)} differ: rebuilt "
+        "from changed sources, or other FMUs): its rows and the new ones would come from two "
+        "models; give another --out, or run the whole sweep again there without --resume "
+        "after removing the table")
 
 
 def read_state(path):
