@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from scenarios.run_output import OutputLock, write_marker
-from scenarios.sweep.output import sweep_state as _state
 from scenarios.sweep.output import model_fingerprints, write_state
+from scenarios.sweep.output import sweep_state as _state
 from scenarios.sweep.spec import METRICS, load_sweep
 from scenarios.sweep.table import SampleTable, columns_for, read_rows
 
