@@ -151,8 +151,8 @@ def _cli_make_reference(args) -> int:
     from .make_reference import ReferenceUnavailable, make_reference, prepare_case
 
     for definition in args.definitions:
-        if not Path(definition).is_file():
-            return _error(f"case definition not found: {definition}")
+        if missing_file_reason(definition):      # a folder or a FIFO is not "not found"
+            return _error(f"case definition {definition}: {missing_file_reason(definition)}")
     try:
         written = {}         # case name -> the definition that writes it
         for definition in args.definitions:
@@ -180,6 +180,7 @@ def _cli_make_reference(args) -> int:
 
 def _cli_export(args) -> int:
     from ..engine.stepper import FmuContractError
+    from ..run_output import OutputError
     from .cases import CaseError
     from .cross_check import FMI_TYPES, export_cross_check
     from .make_reference import ReferenceUnavailable
@@ -196,7 +197,7 @@ def _cli_export(args) -> int:
             step_size=args.step_size,
             stop_time=args.stop_time, platforms=args.platforms)
     except (FileNotFoundError, FmuContractError, CaseError, ReferenceUnavailable, ValueError,
-            RuntimeError, OSError) as exc:
+            RuntimeError, OSError, OutputError) as exc:
         return _error(exc)
     for item in exported:
         print(f"{item.fmi_type}: {item.folder}")

@@ -354,7 +354,7 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
     from .make_reference import lagrangian_model, prepare_case, reference_trace
 
     requested = _requested_platforms(fmi_types, platforms, platform)
-    out_dir = Path(out_dir)
+    out_dir = _check_root(out_dir)
     pending: list[_PendingModel] = []
     references: dict = {}
     for fmu in fmus:
@@ -382,4 +382,21 @@ def export_cross_check(out_dir, fmus, fmi_types=FMI_TYPES, tool=None, tool_versi
 
 #: The command the marker of an exported model folder names.
 EXPORT_COMMAND = "wacrobot export-cross-check"
+
+
+def _check_root(out_dir) -> Path:
+    """The repository root ``out_dir``: any folder of the user's (a clone of the cross-check
+    repository), but not a folder another wacrobot command made (a run's, a sweep's: the
+    models would be mixed into its results) and not a file (OutputError, before anything is
+    computed or written)."""
+    from ..run_output import OutputError, check_out_argument, folder_owner
+
+    out_dir = check_out_argument(out_dir, "DIR")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: a file, not a folder; give the repository root")
+    owner = folder_owner(out_dir) if out_dir.is_dir() else None
+    if owner is not None and owner != EXPORT_COMMAND:
+        raise OutputError(f"{out_dir} holds the results of {owner}: the cross-check models "
+                          "are not written into it; give the repository root")
+    return out_dir
 
