@@ -247,7 +247,8 @@ c_host = native_c_host.host
 
 def _host_config(fmu, folder, platform="linux64"):
     """The C host's configuration for the closed-loop ``fmu`` (its binary of ``platform``):
-    wheel_end = WHEEL_END set as a start value, the states and x recorded at every point into
+    wheel_end = WHEEL_END set as a start value, the states, x and tracking errors (the wheel's
+    from the direct-feedthrough part) recorded at every point into
     ``folder``/trajectory.csv. Returns (config path, trajectory path, recorded names)."""
     from fmpy import extract, read_model_description
 
@@ -266,7 +267,7 @@ def _host_config(fmu, folder, platform="linux64"):
         line = (f"fmu3 {native_c_host.host_path(binary, platform)} container_fmu {md.guid} "
                 f"{native_c_host.host_path(resources, platform)}{separator}")
     by_name = {v.name: v for v in md.modelVariables}
-    names = STATE_NAMES + ("x", "x_ref")
+    names = STATE_NAMES + ("x", "x_ref", "x_error", "v_error", "theta2_error", "omega3_abs_error")
     trajectory = folder / "trajectory.csv"
     lines = [line, f"start 0 R {by_name['wheel_end'].valueReference} {WHEEL_END!r}"]
     lines += [f"record 0 {by_name[n].valueReference} {n}" for n in names]
@@ -333,10 +334,13 @@ def test_libcosim_loads_and_runs_the_closed_loop(wheels):
     assert result["x"][row] > 0.1
 
 
-def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wheel_end_run, wine, tmp_path):
-    """The container's win64 DLL (from fmpy) and the parts' win64 DLLs, driven by the C host
-    cross-compiled with mingw-w64 under Wine, give the Linux run at every point (msvcrt's libm
-    may differ from glibc's in the last bits). Two Wine-only needs, both outside the FMU: the
+@pytest.mark.parametrize("fmi_version", [2, 3])
+def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wheels_fmi3, wheel_end_run, wine,
+                                                         tmp_path, fmi_version):
+    """The container's Windows DLL (from fmpy) and the parts' Windows DLLs, FMI 2.0 and 3.0,
+    driven by the C host cross-compiled with mingw-w64 under Wine, give the Linux run at every
+    point, tracking errors included (msvcrt's libm may differ from glibc's in the last bits;
+    measured 3.1e-13). Two Wine-only needs, both outside the FMU: the
     stand-in bcryptprimitives.dll beside the host (tests/c_host/bcryptprimitives_standin.c)
     and a Windows file URI (file:///Z:/...) for the container's resources."""
     from scenarios.packaging.native import fmi_header_dir
@@ -354,7 +358,8 @@ def test_windows_binaries_run_the_closed_loop_under_wine(wheels, wheel_end_run, 
     subprocess.run([compiler, "-shared", "-O2", str(c_sources / "bcryptprimitives_standin.c"),
                     "-o", str(tmp_path / "bcryptprimitives.dll"), "-ladvapi32"],
                    check=True, capture_output=True, text=True)
-    config, trajectory, names = _host_config(wheels[1], tmp_path, platform="win64")
+    fmu = wheels[1] if fmi_version == 2 else wheels_fmi3
+    config, trajectory, names = _host_config(fmu, tmp_path, platform="win64")
     proc = wine.run(exe, native_c_host.host_path(config, "win64"), timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     _check_trajectory(trajectory, names, wheel_end_run)
