@@ -97,15 +97,20 @@ def test_windows_host_under_wine_equals_the_linux_host_to_1e_9(loops):
 
 
 #: What docs/importing.md states for the native FMUs (0 OK, 2 Discard, 3 Error; instances: 1
-#: made, 0 not): a call out of order is an error, a step h <= 0 a discard, NULL callbacks are
-#: survived (the FMU then logs nowhere). FMI 3.0 has no fmi3SetupExperiment (the host's
-#: "setup" is a no-op there).
+#: made, 0 not): a call out of order is an error, a step h <= 0, NaN or > 3600 s a discard,
+#: NULL callbacks are survived (the FMU then logs nowhere), a NULL GUID / token refused, a NULL
+#: value array for one value reference and a NULL instance are errors, freeing NULL does nothing.
+#: FMI 3.0 has no fmi3SetupExperiment (the host's "setup" is a no-op there).
 MISUSE_STATUSES = {
-    "instantiate_wrong_guid": "0", "instantiate_without_callbacks": "1", "instantiate": "1",
+    "instantiate_wrong_guid": "0", "instantiate_null_guid": "0",
+    "instantiate_without_callbacks": "1", "instantiate": "1",
     "do_step_before_initialization": "3", "exit_initialization_before_enter": "3",
     "setup": "0", "enter_initialization": "0", "enter_initialization_twice": "3",
-    "get_real_unknown_reference": "3", "exit_initialization": "0",
+    "get_real_unknown_reference": "3", "get_real_null_values": "3",
+    "exit_initialization": "0",
     "setup_after_initialization": "3", "do_step": "0", "do_step_negative_step": "2",
+    "do_step_nan_step": "2", "do_step_huge_step": "2", "do_step_null_instance": "3",
+    "free_null_instance": "1",
     "terminate": "0", "do_step_after_terminate": "3", "terminate_twice": "3"}
 
 
@@ -139,3 +144,6 @@ def test_misuse_gets_the_same_statuses_on_windows_and_linux(request, hosts, wine
     # The same log messages, word for word (the DLL formats them with the same code).
     assert log == results["linux64"][1]
     assert "{00000000-0000-0000-0000-000000000000}" in log    # the refused GUID / token named
+    assert ("GUID" if version == 2 else "instantiationToken") + " NULL does not match" in log
+    assert "value array is NULL for 1 value references" in log
+    assert log.count("refused: it must be positive and finite") == 2   # h = -h, NaN

@@ -8,7 +8,8 @@
  * FMI 2.0 and FMI 3.0 FMUs (co-simulation) alike, in one loop.
  *
  * Usage: wacrobot_host CONFIG           close the loop
- *        wacrobot_host --misuse CONFIG  call the first FMU out of order and with a wrong GUID;
+ *        wacrobot_host --misuse CONFIG  call the first FMU out of order, with a wrong GUID,
+ *                                       NULL arguments and absurd steps;
  *                                       print "<label> <status>" per call (exit 0)
  * CONFIG lines (whitespace separated; no spaces inside a path):
  *   fmu <binary path> <model identifier> <guid> <resource uri>           (FMI 2.0)
@@ -277,6 +278,10 @@ static int misuse(Fmu *f, double t0, double t_stop, double h)
     printf("instantiate_wrong_guid %d\n", bad != NULL);
     if (bad)
         fmu_free(f, bad);
+    bad = fmu_instantiate(f, NULL, 1);
+    printf("instantiate_null_guid %d\n", bad != NULL);
+    if (bad)
+        fmu_free(f, bad);
     bad = fmu_instantiate(f, f->guid, 0);
     printf("instantiate_without_callbacks %d\n", bad != NULL);
     if (bad)
@@ -292,11 +297,17 @@ static int misuse(Fmu *f, double t0, double t_stop, double h)
     printf("enter_initialization %d\n", fmu_enter_init(f, c, t0, t_stop));
     printf("enter_initialization_twice %d\n", fmu_enter_init(f, c, t0, t_stop));
     printf("get_real_unknown_reference %d\n", fmu_get_real(f, c, 99999, &v));
+    printf("get_real_null_values %d\n", fmu_get_real(f, c, 0, NULL));   /* vr 0: a Real */
     printf("exit_initialization %d\n", fmu_exit_init(f, c));
     if (f->version == 2)
         printf("setup_after_initialization %d\n", fmu_setup(f, c, t0, t_stop));
     printf("do_step %d\n", fmu_do_step(f, c, t0, h));
     printf("do_step_negative_step %d\n", fmu_do_step(f, c, t0 + h, -h));
+    printf("do_step_nan_step %d\n", fmu_do_step(f, c, t0 + h, strtod("nan", NULL)));
+    printf("do_step_huge_step %d\n", fmu_do_step(f, c, t0 + h, 1e9));
+    printf("do_step_null_instance %d\n", fmu_do_step(f, NULL, t0 + h, h));
+    fmu_free(f, NULL);
+    printf("free_null_instance 1\n");   /* reached: freeing NULL does nothing */
     printf("terminate %d\n", fmu_terminate(f, c));
     printf("do_step_after_terminate %d\n", fmu_do_step(f, c, t0 + h, h));
     printf("terminate_twice %d\n", fmu_terminate(f, c));
