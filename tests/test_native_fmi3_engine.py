@@ -80,7 +80,9 @@ def test_sweep_native_engine_runs_fmi3(native_fmu_dir, native_fmi3_fmu_dir, tmp_
     from scenarios.sweep.driver import run_serial
     from scenarios.sweep.spec import sweep_from_dict
     from scenarios.sweep.table import read_rows
-    sweep = sweep_from_dict({"scenario": "wheels", "samples": 1, "seed": 7,
+    # Three draws of the plant: the worker's FMI 3.0 instances are reset between runs, the
+    # controller keeping its design (fmi3Reset, as fmi2Reset: the shared layer).
+    sweep = sweep_from_dict({"scenario": "wheels", "samples": 3, "seed": 7,
                              "set": {"stop_time": 2.0, "wheel.end": 0.2, "wheel.duration": 1.5,
                                      "wheel.blend": 0.5},
                              "vary": {"plant.m3": {"distribution": "uniform", "low": 0.9,
@@ -89,10 +91,11 @@ def test_sweep_native_engine_runs_fmi3(native_fmu_dir, native_fmi3_fmu_dir, tmp_
     for version, folder in ((2, native_fmu_dir), (3, native_fmi3_fmu_dir)):
         run_serial(sweep, tmp_path / str(version), engine="native", fmu_paths=_paths(folder))
         _, rows[version] = read_rows(tmp_path / str(version) / "samples.csv")
-    assert [r["status"] for r in rows[3]] == ["ok"]
-    for metric in ("max_x_error", "max_theta2_error", "final_x_error", "peak_tau1"):
-        assert float(rows[3][0][metric]) == pytest.approx(float(rows[2][0][metric]),
-                                                          rel=1e-12), metric
+    assert [r["status"] for r in rows[3]] == ["ok"] * 3
+    for fmi3_row, fmi2_row in zip(rows[3], rows[2]):
+        for metric in ("max_x_error", "max_theta2_error", "final_x_error", "peak_tau1"):
+            assert float(fmi3_row[metric]) == pytest.approx(float(fmi2_row[metric]),
+                                                            rel=1e-12), metric
 
 
 @pytest.mark.parametrize("argv, fragment", [

@@ -18,6 +18,7 @@
 """
 from __future__ import annotations
 
+import asyncio
 import math
 import os
 import sys
@@ -264,7 +265,9 @@ class _EarlyCluster:
             if part is not None:
                 try:
                     part.close()
-                except Exception:       # pragma: no cover - closing after a failed start
+                # asyncio.CancelledError is no Exception: in this thread it would print a
+                # traceback at the end of a sweep whose cluster closes while it is torn down
+                except (Exception, asyncio.CancelledError):  # pragma: no cover
                     pass
 
     def close(self):
