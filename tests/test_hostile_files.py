@@ -9,6 +9,7 @@ reader (scenarios/verification/traces.py, read_reference).
 from __future__ import annotations
 
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -171,6 +172,34 @@ CASES = [
     ("lead-in-the-quasi-static-mode",
      lambda t, f: ["run", "wheels", "--lead", "0.5", "--out", t / "out", "--fmu-dir", f], 2,
      "which plays no plan: add --mode dynamic"),
+    # numeric options: bounded for a reason the message states, never ignored in a mode
+    ("lead-beyond-double-precision",
+     lambda t, f: ["run", "arm", "--mode", "dynamic", "--lead", "250", "--out", t / "out",
+                   "--fmu-dir", f], 2,
+     "key 'controller.lead': dynamic mode refused: lead = 250 s is longer than 36 time "
+     "constants of the task's unstable zero (36 / 4.64 1/s = 7.76 s)"),
+    ("lead-1e300-in-a-users-dynamic-file",
+     lambda t, f: ["export-ssp", _write(t / "dyn.toml", "tracked_arm = 1\nstop_time = 6.0\n"
+                                        "[arm]\nstart = 0.0\nend = 0.4\nt0 = 0.5\n"
+                                        "duration = 5.0\nblend = 1.0\n"
+                                        "[controller]\nmode = \"dynamic\"\n"),
+                   "--lead", "1e300", "-o", t / "x.ssp", "--fmu-dir", f], 2,
+     "cannot change the plan, only lengthen the run"),
+    ("lead-in-the-swing-up-mode",
+     lambda t, f: ["run", "swing-up", "--lead", "1.5", "--out", t / "out", "--fmu-dir", f], 2,
+     "runs in mode swing-up, whose plan starts at the scenario's start (no pre-actuation)"),
+    ("lead-ignored-by-export-closed-loop",
+     lambda t, f: ["export-closed-loop", "second-arm", "--lead", "2.5", "--out", t / "c.fmu"],
+     2, "which plays no plan: add --mode dynamic or drop --lead"),
+    ("lead-ignored-by-export-ssp",
+     lambda t, f: ["export-ssp", "wheels-and-arm", "--lead", "0.7", "-o", t / "w.ssp",
+                   "--fmu-dir", f], 2, "which plays no plan: add --mode dynamic or drop --lead"),
+    ("lead-ignored-by-cosim-check",
+     lambda t, f: ["cosim-check", "wheels-arm-1rad", "--lead", "3", "--fmu-dir", f], 2,
+     "which plays no plan: add --mode dynamic or drop --lead"),
+    ("cosim-check-stop-time-without-a-size-bound",
+     lambda t, f: ["cosim-check", "second-arm", "--stop-time", "2e5", "--fmu-dir", f], 2,
+     "200,000,000 steps"),
     ("scheduler-inproc",
      lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "inproc://x",
                    "--engine", "inprocess", "--out", t / "sw", "--quiet"], 2,
@@ -407,3 +436,28 @@ def _folder(work, name="inputs"):
 def test_an_input_of_the_wrong_kind_is_named_as_such(setup, fragment, tmp_path, fmu_dir, capsys,
                                                      monkeypatch):
     check_refused_command(setup, 2, fragment, [], tmp_path, fmu_dir, capsys, monkeypatch)
+
+
+#: Damaged lines a sweep table can hold (written by hand, a disk error): (id, line, message).
+DAMAGED_TABLE_LINES = [
+    ("a-cell-beyond-the-csv-field-limit", "1,ok," + "x" * 200_000,
+     "line 3 is not a CSV row (field larger than field limit"),
+    ("a-header-size-cell-in-the-status", "1," + "o" * 131_073 + ",",
+     "line 3 is not a CSV row (field larger than field limit"),
+]
+
+
+@pytest.mark.parametrize("case", DAMAGED_TABLE_LINES, ids=[c[0] for c in DAMAGED_TABLE_LINES])
+def test_a_damaged_table_line_is_refused_strictly_and_skipped_otherwise(case, tmp_path):
+    """On --resume a damaged line is bad input naming the line (it was an 'unexpected error'
+    for a cell beyond csv's limit); read leniently (sorting after a run, the summary) only that
+    line is skipped, never the rows after it."""
+    from scenarios.sweep.table import TableError, read_rows
+
+    _, line, message = case
+    table = _write(tmp_path / "samples.csv",
+                   f"sample,status,message\n0,ok,\n{line}\n2,ok,\n")
+    with pytest.raises(TableError, match=re.escape(message)):
+        read_rows(table, strict=True)
+    _, rows = read_rows(table)
+    assert [r["sample"] for r in rows] == ["0", "2"]
