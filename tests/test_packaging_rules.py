@@ -88,3 +88,25 @@ def test_an_unverified_pythonfmu_is_warned_about_by_the_fmu(plant_fmu):
     assert run.returncode == 0, run.stderr[-2000:]
     assert "pythonfmu 0.9.2 is not a version" in run.stdout.split("WARNINGS", 1)[1]
     assert "pythonfmu 0.9.2" in run.stderr             # also on the host's console
+
+
+@pytest.mark.parametrize("failure", [OSError(28, "No space left on device"), KeyboardInterrupt()],
+                         ids=["disk-full", "ctrl-c"])
+def test_a_build_that_fails_while_writing_keeps_the_fmu_that_was_there(monkeypatch, tmp_path,
+                                                                        failure):
+    """pythonfmu writes the archive where it is told; ours is renamed over the old FMU only
+    once complete, so a failure halfway leaves the previous FMU and no partial file."""
+    from pythonfmu import FmuBuilder
+
+    old = tmp_path / "WAcrobotPlant.fmu"
+    old.write_bytes(b"the FMU that was there")
+
+    def half_written(script, dest, **kwargs):
+        Path(dest).write_bytes(b"PK\x03\x04 truncated")
+        raise failure
+
+    monkeypatch.setattr(FmuBuilder, "build_FMU", staticmethod(half_written))
+    with pytest.raises(type(failure)):
+        build.build_fmus(tmp_path, names=["WAcrobotPlant"])
+    assert old.read_bytes() == b"the FMU that was there"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["WAcrobotPlant.fmu"]

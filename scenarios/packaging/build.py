@@ -12,6 +12,7 @@ Beyond ``pythonfmu build`` this
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import tempfile
@@ -151,10 +152,23 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
         script, packages = FMU_SCRIPTS[name]
         with tempfile.TemporaryDirectory(prefix=f"wacrobot_{name}_") as tmp:
             project_files = _stage(name, Path(script), packages, Path(tmp))
-            path = FmuBuilder.build_FMU(script, dest=out_dir / f"{name}.fmu",
-                                        project_files=project_files, **_OPTIONS)
-        built[name] = Path(path)
+            built[name] = _build_in_place_of(out_dir / f"{name}.fmu", script, project_files)
     return built
+
+
+def _build_in_place_of(target: Path, script, project_files) -> Path:
+    """Build one FMU beside ``target`` and rename it over ``target`` once it is complete.
+
+    A build that fails or is interrupted (Ctrl-C, a full disk) leaves the FMU that was there
+    untouched and no half-written archive: a host must never load a truncated FMU.
+    """
+    partial = target.with_name(f".{target.stem}.partial-{os.getpid()}.fmu")
+    try:
+        FmuBuilder.build_FMU(script, dest=partial, project_files=project_files, **_OPTIONS)
+        os.replace(partial, target)
+    finally:
+        partial.unlink(missing_ok=True)
+    return target
 
 
 def register(subparsers):
