@@ -200,8 +200,17 @@ def test_summary_and_figures(tmp_path):
         assert (tmp_path / name).stat().st_size > 5000 and f"]({name})" in text
 
 
-def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    """Refused before any process starts: no early cluster for a file or an option no sweep
+    can run (a cluster costs 1-2 s, and a starting worker could print into the one line)."""
     from scenarios.cli import main
+    from scenarios.sweep import driver
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a refused sweep started a cluster")
+
+    monkeypatch.setattr(driver, "_EarlyCluster", no_cluster)
+    monkeypatch.setattr(driver, "local_cluster", no_cluster)
 
     bad = tmp_path / "bad.toml"
     bad.write_text('scenario = "wheels"\n[vary]\n"plant.m3" = { values = [-1.0] }\n')
@@ -210,6 +219,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "plant.m3" in err and "bad.toml" in err
     assert main(["sweep", str(tmp_path / "none.toml")]) == 2
     assert main(["sweep", "mismatch", "--workers", "0"]) == 2
+    assert main(["sweep", "mismatch", "--engine", "inprocess", "--fmi-version", "3"]) == 2
     assert not (tmp_path / "o").exists()
 
 

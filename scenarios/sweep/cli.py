@@ -15,21 +15,21 @@ def _error(message) -> int:
 
 def main_sweep(args) -> int:
     """``wacrobot sweep``: :func:`scenarios.api.run_sweep` with the options, then printing."""
-    from .. import api
     from ..run_output import EXIT_INTERRUPTED
     from .driver import SweepInterrupt, cluster_starting
 
-    try:      # an option that no file holds is refused before any process starts
-        api.check_worker_wait(getattr(args, "worker_wait", None))
-    except api.ArgumentError as exc:
-        return _error(exc)
-    # The local cluster starts (~1-2 s) while the sweep file, the folder and the FMUs are
-    # checked; a bad --workers starts nothing (it is refused below). SweepInterrupt: a Ctrl-C
-    # is never lost in distributed's callbacks, also not while the cluster starts.
+    # The sweep file and the options are checked first (milliseconds): a refusal starts no
+    # process, so it costs no cluster start and no worker can print into its one line.
+    checked = _checked_inputs(args)
+    if isinstance(checked, int):
+        return checked
+    # The local cluster starts (~1-2 s) while the folder and the FMUs are checked and the
+    # FMUs built; a bad --workers starts nothing (it is refused below). SweepInterrupt: a
+    # Ctrl-C is never lost in distributed's callbacks, also not while the cluster starts.
     with SweepInterrupt() as interrupt, \
             cluster_starting(args.workers, scheduler=args.scheduler,
                              start=_workers_allowed(args.workers)):
-        code = _main_sweep(args)
+        code = _main_sweep(args, *checked)
         if interrupt.requested and code == 0:
             # Pressed while the last runs or the summary finished, its KeyboardInterrupt
             # dropped where it landed: the work is done and saved, but the user asked to stop.
@@ -50,22 +50,31 @@ def _workers_allowed(workers) -> bool:
         return False
 
 
-def _main_sweep(args) -> int:
+def _checked_inputs(args):
+    """(sweep, worker_wait) from the sweep file and the options, or the exit code of their
+    refusal (one line printed)."""
     from .. import api
-    from ..run_output import EXIT_INTERRUPTED, OutputError
-    from ..runner import default_fmu_dir
-    from .output import SAMPLES_FILE, SUMMARY_FILE, SweepStateError
+    from ..run_output import OutputError
     from .spec import SweepError
 
     try:
+        worker_wait = api.check_worker_wait(getattr(args, "worker_wait", None))
         sweep = api.load_sweep(args.file, args.samples)
         api.check_sweep_arguments(args.engine, args.workers, args.scheduler, args.fmu_dir)
-        worker_wait = api.check_worker_wait(getattr(args, "worker_wait", None))
     except (SweepError, api.ArgumentError, OutputError) as exc:
         return _error(exc)
     if getattr(args, "fmi_version", None) is not None and args.engine != "native":
         return _error("--fmi-version chooses the FMI version of the native FMUs: use it with "
                       "--engine native (the pythonfmu FMUs are FMI 2.0 only)")
+    return sweep, worker_wait
+
+
+def _main_sweep(args, sweep, worker_wait) -> int:
+    from .. import api
+    from ..run_output import EXIT_INTERRUPTED, OutputError
+    from ..runner import default_fmu_dir
+    from .output import SAMPLES_FILE, SUMMARY_FILE, SweepStateError
+
     out = (args.out if args.out is not None
            else Path("results") / f"sweep-{Path(args.file).stem}")
     # The command's FMUs are under build/ in the working folder (the API's: a user cache).
