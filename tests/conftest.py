@@ -196,3 +196,18 @@ def wine(request, tmp_path_factory):
         pytest.fail(f"wineboot in {prefix} failed (exit {boot.returncode})")
     yield runner
     subprocess.run([runner.server, "-k"], timeout=60, **quiet)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A one-worker local cluster of the sweep driver and its client, one per test module
+    (the lost-worker tests kill its worker: no other module sees that)."""
+    from distributed import Client
+
+    from scenarios.sweep.driver import local_cluster
+
+    cluster = local_cluster(1)
+    client = Client(cluster)
+    yield cluster, client
+    client.close()
+    cluster.close()

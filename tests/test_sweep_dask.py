@@ -49,19 +49,6 @@ def sweep(samples=3):
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    from distributed import Client
-
-    from scenarios.sweep.driver import local_cluster
-
-    cluster = local_cluster(1)
-    client = Client(cluster)
-    yield cluster, client
-    client.close()
-    cluster.close()
-
-
-@pytest.fixture(scope="module")
 def fmu_paths(fmu_dir):
     return {n: fmu_dir / f"{n}.fmu" for n in ("WAcrobotPlant", "WAcrobotController")}
 

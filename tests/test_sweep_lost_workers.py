@@ -65,19 +65,6 @@ def kill_own_worker_on_sample_two(task):
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    from distributed import Client
-
-    from scenarios.sweep.driver import local_cluster
-
-    cluster = local_cluster(1)
-    client = Client(cluster)
-    yield cluster, client
-    client.close()
-    cluster.close()
-
-
-@pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     folder = tmp_path_factory.mktemp("serial")
     run_serial(sweep_from_dict(SWEEP, source="lost.toml"), folder, engine="inprocess")
