@@ -240,14 +240,19 @@ def _check_keys(d, require_window: bool) -> None:
             raise CaseError(f"missing required key '{key}'")
 
 
+def _named_object(value, what, shape, known, unknown="has unknown names"):
+    """``value`` as a dict whose names are all in ``known``, else CaseError naming the others."""
+    if not isinstance(value, dict):
+        raise CaseError(f"{what} must be an object {shape}")
+    bad = set(value) - set(known)
+    if bad:
+        raise CaseError(f"{what} {unknown} {sorted(bad)} (known: {', '.join(known)})")
+    return value
+
+
 def _initial_state(given) -> dict:
     """The six ``<state>_start`` values (0 where not given), each within its limit."""
-    if not isinstance(given, dict):
-        raise CaseError("initial must be an object of theta1_start ... omega3_start")
-    bad = set(given) - set(INITIAL_NAMES)
-    if bad:
-        raise CaseError(f"initial has unknown names {sorted(bad)} (known: "
-                        f"{', '.join(INITIAL_NAMES)})")
+    _named_object(given, "initial", "of theta1_start ... omega3_start", INITIAL_NAMES)
     return {n: _number(given.get(n, 0.0), f"initial.{n}",
                        *((RATE_LIMIT, " rad/s") if n.startswith("omega")
                          else (ANGLE_LIMIT, " rad"))) for n in INITIAL_NAMES}
@@ -277,12 +282,8 @@ def _time_grid(step_value, stop_value) -> tuple[float, float]:
 
 def _tolerances(tolerances, require_window: bool) -> dict:
     """Signal -> positive absolute error; not empty when the case is compared."""
-    if not isinstance(tolerances, dict):
-        raise CaseError("tolerances must be an object signal -> absolute error")
-    bad = set(tolerances) - set(SIGNALS)
-    if bad:
-        raise CaseError(f"tolerances for unknown signals {sorted(bad)} (known: "
-                        f"{', '.join(SIGNALS)})")
+    _named_object(tolerances, "tolerances", "signal -> absolute error", SIGNALS,
+                  unknown="for unknown signals")
     tolerances = {k: _number(v, f"tolerances.{k}") for k, v in tolerances.items()}
     bad_values = [k for k, v in tolerances.items() if not v > 0.0]
     if bad_values:
@@ -294,12 +295,7 @@ def _tolerances(tolerances, require_window: bool) -> dict:
 
 def _case_parameters(parameters) -> dict:
     """Parameter overrides of :data:`CASE_PARAMETERS`: numbers, ``wheel_reaction`` a bool."""
-    if not isinstance(parameters, dict):
-        raise CaseError("parameters must be an object name -> value")
-    bad = set(parameters) - set(CASE_PARAMETERS)
-    if bad:
-        raise CaseError(f"parameters has unknown names {sorted(bad)} (known: "
-                        f"{', '.join(CASE_PARAMETERS)})")
+    _named_object(parameters, "parameters", "name -> value", CASE_PARAMETERS)
     params = {}
     for k, v in parameters.items():
         if k == "wheel_reaction":
