@@ -263,7 +263,7 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
     ------
     ScenarioError, RunTooLarge
     """
-    from .dynamic import check_lead_override, prepare
+    from .dynamic import check_mode_and_lead, prepare
     from .limits import check_run_size
     from .spec import ScenarioError
 
@@ -272,7 +272,7 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
                                lead=lead, plant=plant, controller=controller, initial=initial)
               for s in loaded]
     for s in loaded:
-        check_lead_override(s, lead)
+        check_mode_and_lead(s, lead)
     for s in loaded:
         prepare(s)
     seen = {}

@@ -63,6 +63,34 @@ def non_negative_number(text) -> float:
     return value
 
 
+#: ``--help`` of ``--mode`` and ``--lead``, the same in every command that takes them.
+MODE_HELP = ("controller mode (default: the scenario's; quasi-static is the paper's law); "
+             "dynamic tracks a planned motion with feed-forward torques")
+LEAD_HELP = ("dynamic mode: pre-actuation time [s] before the earliest trajectory start, at "
+             "most {most:g} time constants of the task's unstable zero (default: chosen by the "
+             "planner from the zero dynamics)")
+
+
+def add_mode_options(parser, modes=None) -> None:
+    """Add ``--mode`` and ``--lead`` to a command's parser, as every command has them
+    (checked by :func:`scenarios.dynamic.check_mode_and_lead`).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    modes : sequence of str, optional
+        The modes the command offers (default: every mode of
+        :data:`controller.modes.MODE_VALUES`).
+    """
+    from controller.modes import MODE_VALUES
+    from controller.planner import MAX_LEAD_TIME_CONSTANTS
+
+    parser.add_argument("--mode", choices=tuple(MODE_VALUES if modes is None else modes),
+                        default=None, help=MODE_HELP)
+    parser.add_argument("--lead", type=float, default=None, metavar="SECONDS",
+                        help=LEAD_HELP.format(most=MAX_LEAD_TIME_CONSTANTS))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every command of :data:`COMMAND_MODULES`.
 

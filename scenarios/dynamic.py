@@ -25,7 +25,7 @@ from plant import InfeasibleEquilibrium
 from .spec import ScenarioError
 
 __all__ = ["PLAN_COLUMNS", "PLAN_UNITS", "scenario_plan", "prepare", "plan_table",
-           "check_lead_override",
+           "check_lead_override", "check_mode_and_lead", "load_with_mode_and_lead",
            "plan_metrics", "plan_input_columns", "output_columns"]
 
 _cache: dict = {}
@@ -57,6 +57,46 @@ def check_lead_override(scenario, lead) -> None:
                         f"--lead {lead:g} s is the pre-actuation of a planned motion, but "
                         f"{scenario.name} runs in mode {scenario.mode}, {why}: add --mode "
                         "dynamic or drop --lead")
+
+
+def check_mode_and_lead(scenario, lead) -> None:
+    """The checks of ``--mode`` and ``--lead``, the same in every command that takes them
+    (``run``, ``export-ssp``, ``cosim-check``, ``export-closed-loop``), before anything is built
+    or run: ``lead`` refused where the mode ignores it (:func:`check_lead_override`), and in
+    the dynamic mode the plan made, so that a lead beyond
+    :data:`controller.planner.MAX_LEAD_TIME_CONSTANTS` time constants of the task's unstable
+    zero (or an infeasible task) is refused (the plan is cached: the run reuses it).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With the ``mode`` and ``lead`` overrides already applied.
+    lead : float or None
+        The ``--lead`` the user gave (None: not given).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``controller.lead`` (or ``controller.mode`` for an infeasible task).
+    """
+    check_lead_override(scenario, lead)
+    if scenario.mode == DYNAMIC.name:
+        scenario_plan(scenario)
+
+
+def load_with_mode_and_lead(source, mode=None, lead=None):
+    """The scenario ``source`` (name or file) with ``--mode`` and ``--lead`` applied and
+    checked (:func:`check_mode_and_lead`): what a one-scenario command starts with.
+
+    Raises
+    ------
+    ScenarioError
+    """
+    from .spec import load_scenario
+
+    scenario = load_scenario(source).with_overrides(mode=mode, lead=lead)
+    check_mode_and_lead(scenario, lead)
+    return scenario
 
 
 def scenario_plan(scenario):

@@ -38,7 +38,7 @@ from .run_output import (
     run_rules,
     write_text_atomic,
 )
-from .spec import COUPLINGS, MODES, PAPER_SCENARIOS, STATE_NAMES, ScenarioError
+from .spec import COUPLINGS, PAPER_SCENARIOS, STATE_NAMES, ScenarioError
 
 __all__ = ["ensure_fmus", "scenario_master", "recorded_signals", "run_scenario_fmu",
            "run_and_save", "main_run",
@@ -553,6 +553,8 @@ def _non_negative_int(text):
 
 
 def register(subparsers):
+    from .cli import add_mode_options
+
     p = subparsers.add_parser(
         "run", help="run scenarios through the plant and controller FMUs",
         description="Run scenarios (shipped names or .toml files) through the FMUs; write "
@@ -566,12 +568,7 @@ def register(subparsers):
                    help="communication step [s] (default: the scenario's, 1 ms)")
     p.add_argument("--coupling", choices=COUPLINGS, default=None,
                    help="coupling scheme (default: the scenario's, gauss-seidel)")
-    p.add_argument("--mode", choices=tuple(MODES), default=None,
-                   help="controller mode (default: the scenario's, quasi-static = the paper's); "
-                        "dynamic tracks a planned motion with feed-forward torques")
-    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time [s] before the earliest trajectory "
-                        "start (default: chosen by the planner from the zero dynamics)")
+    add_mode_options(p)
     p.add_argument("--fmu-dir", default=None,
                    help=f"where the FMUs are (built there if missing or stale; default: "
                         f"{DEFAULT_FMU_DIR}, or build/fmu-native with --native, "

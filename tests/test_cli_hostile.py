@@ -313,3 +313,51 @@ def test_ctrl_c_while_the_commands_load_is_one_line_and_exit_130(monkeypatch, ca
     assert cli.main(["run", "wheels"]) == 130
     err = capsys.readouterr().err
     assert err == "wacrobot: interrupted\n"
+
+
+def _subcommands():
+    import argparse
+
+    from scenarios.cli import build_parser
+
+    return next(a for a in build_parser()._actions
+                if isinstance(a, argparse._SubParsersAction)).choices
+
+
+def test_mode_and_lead_are_one_option_pair_in_every_command():
+    """--mode and --lead were written four times with four help texts ("the planner's" in
+    three, "chosen from the zero dynamics" in one, the 36-time-constant bound in none): one
+    helper now adds them, so every command that takes them says the same thing."""
+    from scenarios.cli import LEAD_HELP, MODE_HELP
+
+    found = {}
+    for command, parser in _subcommands().items():
+        options = {o: a for a in parser._actions for o in a.option_strings}
+        if "--lead" in options or "--mode" in options:
+            mode, lead = options["--mode"], options["--lead"]
+            found[command] = (mode.help, mode.default, lead.help, lead.type, lead.metavar)
+            assert set(mode.choices) <= {"quasi-static", "dynamic", "swing-up"}
+            assert "dynamic" in mode.choices, command
+    assert sorted(found) == ["cosim-check", "export-closed-loop", "export-ssp", "run"]
+    assert set(found.values()) == {(MODE_HELP, None, LEAD_HELP.format(most=36), float,
+                                    "SECONDS")}
+    assert "at most 36 time constants of the task's unstable zero" in LEAD_HELP.format(most=36)
+
+
+def test_one_check_of_mode_and_lead_refuses_before_anything_is_built():
+    """check_mode_and_lead: --lead in a mode that ignores it, and a lead beyond 36 time
+    constants of the unstable zero (36 / 4.64 1/s = 7.76 s upright), both refused by the
+    check every command calls, naming controller.lead; a lead within the bound passes."""
+    from scenarios.dynamic import load_with_mode_and_lead
+    from scenarios.spec import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"key 'controller.lead': --lead 2 s is the "
+                                            r"pre-actuation of a planned motion, but arm runs "
+                                            r"in mode quasi-static, which plays no plan"):
+        load_with_mode_and_lead("arm", None, 2.0)
+    with pytest.raises(ScenarioError, match=r"whose plan starts at the scenario's start"):
+        load_with_mode_and_lead("arm", "swing-up", 2.0)
+    with pytest.raises(ScenarioError, match=r"key 'controller.lead': dynamic mode refused: "
+                                            r"lead = 7.8 s is longer than 36 time constants"):
+        load_with_mode_and_lead("arm", "dynamic", 7.8)
+    assert load_with_mode_and_lead("arm", "dynamic", 7.7).lead == 7.7

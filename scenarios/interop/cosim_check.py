@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.modes import MODE_VALUES
 from plant.errors import WAcrobotError
 
 __all__ = ["run_libcosim", "compare_with_master", "cosim_check", "CosimCheckReport",
@@ -301,7 +300,7 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
 
 
 def register(subparsers):
-    from scenarios.cli import non_negative_number
+    from scenarios.cli import add_mode_options, non_negative_number
 
     p = subparsers.add_parser(
         "cosim-check", help="run a scenario in libcosim from its SSP and compare with fmpy",
@@ -315,10 +314,7 @@ def register(subparsers):
                    help="use this exported .ssp (default: export the scenario to a temporary one)")
     p.add_argument("--fmu-dir", help="export the FMUs in this folder (default: pythonfmu FMUs "
                                      "freshly built in a temporary folder)")
-    p.add_argument("--mode", choices=tuple(MODE_VALUES), default=None,
-                   help="controller mode (default: the scenario's)")
-    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time [s] (default: the planner's)")
+    add_mode_options(p)
     p.add_argument("--native", action="store_true",
                    help="check the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")
@@ -335,16 +331,15 @@ def register(subparsers):
 
 
 def _cli_check(args) -> int:
-    from scenarios.dynamic import check_lead_override, prepare
+    from scenarios.dynamic import load_with_mode_and_lead, prepare
     from scenarios.limits import check_run_size
-    from scenarios.spec import ScenarioError, load_scenario
+    from scenarios.spec import ScenarioError
 
     if getattr(args, "fmi_version", None) == 3:
         print(f"cosim-check: {FMI3_UNSUPPORTED}", file=sys.stderr)
         return 2
     try:
-        scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
-        check_lead_override(scenario, args.lead)      # never ignored silently
+        scenario = load_with_mode_and_lead(args.scenario, args.mode, args.lead)
         # The size check before any FMU is built (cosim_check repeats it for the API).
         check_run_size(prepare(scenario.with_overrides(stop_time=args.stop_time,
                                                        coupling="jacobi"))[0],

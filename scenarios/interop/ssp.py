@@ -35,7 +35,7 @@ from pathlib import Path
 from xml.dom import minidom
 from xml.etree.ElementTree import Element, SubElement, register_namespace, tostring
 
-from controller.modes import MODE_VALUES, mode_named
+from controller.modes import mode_named
 from plant import STATE_NAMES
 
 __all__ = ["NAMESPACES", "INSTANCES", "DEFAULT_OUT", "system_structure", "ssd_text",
@@ -347,6 +347,8 @@ def reference_with_plan(fmu, folder: Path, times, table, names=PLAN_NAMES) -> Pa
 
 
 def register(subparsers):
+    from scenarios.cli import add_mode_options
+
     p = subparsers.add_parser(
         "export-ssp", help="write a scenario's closed loop as an SSP 1.0 archive",
         description="Write SystemStructure.ssd plus the plant, controller and reference FMUs of "
@@ -355,10 +357,7 @@ def register(subparsers):
     p.add_argument("-o", "--out", help="output .ssp file (default: build/ssp/<scenario>.ssp)")
     p.add_argument("--fmu-dir", help="use the FMUs in this folder (default: pythonfmu FMUs "
                                      "freshly built in a temporary folder)")
-    p.add_argument("--mode", choices=tuple(MODE_VALUES), default=None,
-                   help="controller mode (default: the scenario's); dynamic embeds the plan")
-    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time [s] (default: the planner's)")
+    add_mode_options(p)      # the archive embeds a dynamic mode's plan
     p.add_argument("--native", action="store_true",
                    help="pack the native C FMUs (default folder build/fmu-native, built if "
                         "missing or stale) instead of freshly built pythonfmu FMUs")
@@ -366,13 +365,12 @@ def register(subparsers):
 
 
 def _cli_export(args) -> int:
-    from scenarios.dynamic import check_lead_override
+    from scenarios.dynamic import load_with_mode_and_lead
     from scenarios.run_output import OutputError
-    from scenarios.spec import ScenarioError, load_scenario
+    from scenarios.spec import ScenarioError
 
     try:
-        scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
-        check_lead_override(scenario, args.lead)      # never ignored silently
+        scenario = load_with_mode_and_lead(args.scenario, args.mode, args.lead)
         ssp_output(args.out, scenario.name)     # refused before any FMU is built
         fmu_dir = args.fmu_dir
         if getattr(args, "native", False):

@@ -489,6 +489,9 @@ def _check_fmpy() -> None:
 
 
 def register(subparsers):
+    from controller.modes import DYNAMIC, QUASI_STATIC
+    from scenarios.cli import add_mode_options
+
     p = subparsers.add_parser(
         "export-closed-loop", help="write a scenario's controlled robot as one FMU",
         description="Write the native reference, controller and plant FMUs of a scenario, wired "
@@ -506,26 +509,23 @@ def register(subparsers):
     p.add_argument("--step", type=float, default=None,
                    help="fixed internal step [s] (default: the scenario's, 1 ms); a host's "
                         "communication step must be a whole multiple of it")
-    p.add_argument("--mode", choices=("quasi-static", "dynamic"), default=None,
-                   help="controller mode (default: the scenario's); dynamic embeds the plan")
-    p.add_argument("--lead", type=float, default=None, metavar="SECONDS",
-                   help="dynamic mode: pre-actuation time [s] (default: the planner's)")
+    # The FMU embeds a dynamic mode's plan; the swing-up's time-varying gains it cannot hold.
+    add_mode_options(p, modes=(QUASI_STATIC.name, DYNAMIC.name))
     p.set_defaults(func=_cli_export)
 
 
 def _cli_export(args) -> int:
     import warnings
 
-    from scenarios.dynamic import check_lead_override
+    from scenarios.dynamic import load_with_mode_and_lead
     from scenarios.engine.master import StepLimitWarning
     from scenarios.packaging.native import CompilerMissing
     from scenarios.run_output import OutputError
-    from scenarios.spec import ScenarioError, load_scenario
+    from scenarios.spec import ScenarioError
 
     _check_fmpy()
     try:
-        scenario = load_scenario(args.scenario).with_overrides(mode=args.mode, lead=args.lead)
-        check_lead_override(scenario, args.lead)      # never ignored silently
+        scenario = load_with_mode_and_lead(args.scenario, args.mode, args.lead)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", StepLimitWarning)
             path = export_closed_loop(scenario, args.out, args.fmu_dir, args.fmi_version,
