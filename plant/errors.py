@@ -26,14 +26,16 @@ class InputFileError(WAcrobotError, ValueError):
 
     The shape that scenario and sweep files share (:class:`scenarios.spec.ScenarioError`,
     :class:`scenarios.sweep.spec.SweepError`): ``"<kind> <source>: key '<key>': <reason>"``, or
-    ``"<kind> <source>: file: <reason>"`` when no key is at fault.
+    ``"<kind> <source>: file: <reason>"`` when no key is at fault, ``"<kind> <source>: option
+    --<name>: <reason>"`` when a command-line option overrode the key.
 
     Parameters
     ----------
     source : str or path
         The file (or ``<dict>`` / ``<string>`` for in-memory input).
     key : str or None
-        The dotted key at fault; None for the file as a whole.
+        The dotted key at fault; None for the file as a whole; a command-line option
+        (``--stop-time``) when the value at fault came from it, not from the file.
     reason : str
         What is wrong, one line.
     """
@@ -43,7 +45,8 @@ class InputFileError(WAcrobotError, ValueError):
 
     def __init__(self, source, key, reason):
         self.source, self.key, self.reason = str(source), key, reason
-        where = f"key '{key}'" if key else "file"
+        where = ((f"option {key}" if key.startswith("--") else f"key '{key}'") if key
+                 else "file")
         super().__init__(f"{self.kind} {self.source}: {where}: {reason}")
 
     def __reduce__(self):

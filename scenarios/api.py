@@ -252,12 +252,13 @@ def load_scenario(scenario):
 
 def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mode=None,
                      lead=None, plant=None, controller=None, initial=None,
-                     allow_large_run=False) -> list:
+                     allow_large_run=False, options=None) -> list:
     """The scenarios of a run with their overrides, checked as ``wacrobot run`` checks them
     before any run: each loaded (:func:`load_scenario`) and overridden, ``lead`` only for a
     mode that plays a plan, a dynamic task needs a feasible plan, no two share a name (they
     would write the same folder), each within the size limit. :func:`run_scenario` and
-    ``wacrobot run`` both call this.
+    ``wacrobot run`` both call this. ``options`` maps ``step``/``stop_time`` to the
+    command-line option that gave it, for the messages (``{"step": "--step"}``).
 
     Raises
     ------
@@ -269,7 +270,8 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
 
     loaded = [load_scenario(item) for item in scenarios]
     loaded = [s.with_overrides(step=step, coupling=coupling, stop_time=stop_time, mode=mode,
-                               lead=lead, plant=plant, controller=controller, initial=initial)
+                               lead=lead, plant=plant, controller=controller, initial=initial,
+                               options=options)
               for s in loaded]
     for s in loaded:
         check_mode_and_lead(s, lead)
@@ -282,7 +284,7 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
                                 f"{seen[s.name]}): both would write the folder {s.name}")
         seen[s.name] = s.source
     for s in loaded:
-        check_run_size(s, allow_large=allow_large_run)
+        check_run_size(s, allow_large=allow_large_run, options=options)
     return loaded
 
 

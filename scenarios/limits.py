@@ -70,26 +70,66 @@ def estimate(scenario, columns=None) -> RunEstimate:
                        steps * STEP_US * 1e-6)
 
 
-def check_run_size(scenario, allow_large=False) -> RunEstimate:
+def check_run_size(scenario, allow_large=False, options=None) -> RunEstimate:
     """Refuse ``scenario`` if it is too large to run; return its estimate otherwise.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    allow_large : bool
+        Lift :data:`MAX_STEPS` (``--allow-large-run``).
+    options : dict, optional
+        The command-line option that gave the step or the stop time (``{"stop_time":
+        "--stop-time"}``): the message then starts with that option and its value and states
+        its bound, not only the number of steps the user did not give.
 
     Raises
     ------
     RunTooLarge
         Above :data:`MAX_STEPS` steps unless ``allow_large``; always when the rows would not
-        fit in the available memory.
+        fit in the available memory. The message states the largest stop time at this step
+        and the smallest step for this stop time (or the one of the given option).
     """
     est = estimate(scenario)
     what = f"scenario {scenario.name}: {est.describe()}"
+    options = options or {}
+    if "stop_time" in options:
+        what = f"{options['stop_time']} {scenario.stop_time:g} s: {what}"
+    elif "step" in options:
+        what = f"{options['step']} {scenario.step:g} s: {what}"
     if est.steps > MAX_STEPS and not allow_large:
         raise RunTooLarge(f"{what}; more than {MAX_STEPS:,} steps needs {OVERRIDE_FLAG} "
-                          "(or use a larger step or a shorter stop_time)")
+                          f"(or give {_within(scenario, MAX_STEPS, options)})")
     available = _available_memory()
     if available is not None and est.memory_bytes > 0.8 * available:
+        steps = max(1, int(0.8 * available / (est.memory_bytes / est.rows)) - 1)
         raise RunTooLarge(f"{what}; only ~{_size(available)} of memory is available, even "
-                          f"{OVERRIDE_FLAG} cannot run it: use a larger step or a shorter "
-                          "stop_time")
+                          f"{OVERRIDE_FLAG} cannot run it: give "
+                          f"{_within(scenario, steps, options)}")
     return est
+
+
+def _within(scenario, steps: int, options: dict) -> str:
+    """The stop time and step bounds of a run of at most ``steps`` steps, in words, for the
+    given option only when there is one."""
+    start, stop, step = scenario.start_time, scenario.stop_time, scenario.step
+    latest = f"at most {shown_bound(start + steps * step):g} s at the step {step:g} s"
+    finest = (f"at least {shown_bound((stop - start) / steps, up=True):g} s for the run "
+              f"{start:g}..{stop:g} s")
+    if "stop_time" in options:
+        return f"{options['stop_time']} {latest}"
+    if "step" in options:
+        return f"{options['step']} {finest}"
+    return f"a stop_time {latest} or a step {finest}"
+
+
+def shown_bound(value: float, up: bool = False, digits: int = 6) -> float:
+    """``value`` rounded to ``digits`` significant digits towards the inside of its bound (down
+    for an upper bound, ``up`` for a lower one), so that the bound a message shows holds."""
+    if not (math.isfinite(value) and value != 0.0):
+        return value
+    scale = 10.0 ** (math.floor(math.log10(abs(value))) - digits + 1)
+    return (math.ceil if up else math.floor)(value / scale) * scale
 
 
 def _available_memory():

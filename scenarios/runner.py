@@ -353,7 +353,8 @@ def main_run(args) -> int:
     try:
         scenarios = api.scenarios_to_run(
             names, step=args.step, coupling=args.coupling, mode=args.mode, lead=args.lead,
-            allow_large_run=getattr(args, "allow_large_run", False))
+            allow_large_run=getattr(args, "allow_large_run", False),
+            options={"step": "--step"} if args.step is not None else None)
     except (ScenarioError, RunTooLarge) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

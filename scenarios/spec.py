@@ -39,6 +39,7 @@ import copy
 import dataclasses
 import functools
 import math
+import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -62,6 +63,7 @@ from plant.equilibrium import first_arm_limit, infeasible, parameter_C, second_a
 from plant.errors import InputFileError
 
 from .engine.master import COUPLINGS
+from .limits import shown_bound
 from .run_output import check_name
 
 __all__ = ["MODES", "Scenario", "ScenarioError", "Trajectory", "load_scenario", "scenario_names",
@@ -240,7 +242,8 @@ class Scenario:
         return not self.plant_parameters and not self.controller_parameters
 
     def with_overrides(self, step=None, coupling=None, stop_time=None, mode=None,
-                       lead=None, plant=None, controller=None, initial=None) -> Scenario:
+                       lead=None, plant=None, controller=None, initial=None,
+                       options=None) -> Scenario:
         """A copy with some settings changed, validated again.
 
         Parameters
@@ -257,6 +260,10 @@ class Scenario:
             (FMU variable names, state names). The result is the scenario a file holding the
             merged tables gives: the same checks, and the starting equilibrium computed again
             for the plant's new parameters. Needs :attr:`table` (every loaded scenario has it).
+        options : dict, optional
+            The command-line option that gave a setting (``{"stop_time": "--stop-time"}``): a
+            refusal of that setting names the option (``option --stop-time: ...``) instead of
+            the file's key, whose value the user did not give.
 
         Returns
         -------
@@ -267,7 +274,8 @@ class Scenario:
         ------
         ScenarioError
             The one-line message a file with these values gets, naming the key (for example
-            ``plant.m3``).
+            ``plant.m3``), or the option of ``options``. A step and a stop time that do not fit
+            together blame the one that was given, with its bound.
 
         Examples
         --------
@@ -279,6 +287,16 @@ class Scenario:
         >>> wheels.plant_parameters        # the original is unchanged
         {}
         """
+        try:
+            return self._overridden(step, coupling, stop_time, mode, lead, plant, controller,
+                                    initial)
+        except ScenarioError as exc:
+            if options and exc.key in options:
+                raise ScenarioError(exc.source, options[exc.key], exc.reason) from None
+            raise
+
+    def _overridden(self, step, coupling, stop_time, mode, lead, plant, controller,
+                    initial) -> Scenario:
         changes = {}
         if mode is not None:
             changes["mode"] = _mode(self.source, "controller.mode", mode)
@@ -299,7 +317,7 @@ class Scenario:
         new = dataclasses.replace(self, **changes)
         if new.table is not None:
             object.__setattr__(new, "table", _table_with_settings(new.table, changes))
-        _check_timing(new)
+        _check_timing(new, given=frozenset(changes) & {"step", "stop_time"})
         return new
 
     def _with_tables(self, changes, tables) -> Scenario:
@@ -654,17 +672,36 @@ def _trajectory(source, section, table, start_time):
     return trajectory
 
 
-def _check_timing(s: Scenario):
+def latest_time(step: float) -> float:
+    """The largest time [s] at which a step of ``step`` s is still 1000 ulps or more (the rule
+    of :func:`_check_timing`): runs at later times would lose the step in rounding."""
+    exponent = math.floor(math.log2(step / 1000.0)) + 52     # ulp(t) = 2**(exponent - 52)
+    return math.nextafter(2.0 ** (exponent + 1), 0.0) if exponent < 1023 else sys.float_info.max
+
+
+def _check_timing(s: Scenario, given=frozenset()):
+    """Refuse a step and stop time that do not make a run of whole, distinct steps.
+
+    ``given`` holds the one of ``step`` and ``stop_time`` the caller overrode (an option): when
+    exactly one was, it is at fault and the message states its bound; otherwise the file's
+    values are judged as a whole.
+    """
     if s.stop_time <= s.start_time:
         raise ScenarioError(s.source, "stop_time",
                             f"must be after start_time = {s.start_time} s, got {s.stop_time}")
+    blame = next(iter(given)) if len(given) == 1 else None
     # Times t_k = t0 + k h must stay distinct and accurate: h at least 1000 ulps of the largest
     # time (start_time = 1e15 has a 0.125 s ulp and would lose a 1 ms step silently).
-    resolution = 1000.0 * math.ulp(max(abs(s.start_time), abs(s.stop_time)))
+    largest = max(abs(s.start_time), abs(s.stop_time))
+    resolution = 1000.0 * math.ulp(largest)
     if s.step < resolution:
+        if blame == "stop_time" and abs(s.stop_time) >= abs(s.start_time):
+            raise ScenarioError(s.source, "stop_time", (
+                f"{s.stop_time:g} s is too late for the step {s.step:g} s: times near it "
+                f"resolve only {resolution / 1000.0:g} s and the step would be lost in "
+                f"rounding (it must be <= {shown_bound(latest_time(s.step)):g} s)"))
         # The step is at fault when it is too fine even for a run starting at 0 s.
-        own = s.step < 1000.0 * math.ulp(s.stop_time - s.start_time)
-        largest = max(abs(s.start_time), abs(s.stop_time))
+        own = blame == "step" or s.step < 1000.0 * math.ulp(s.stop_time - s.start_time)
         raise ScenarioError(s.source, "step" if own else "start_time"
                             if 2 * abs(s.start_time) >= abs(s.stop_time)
                             else "stop_time", f"times near {largest:g} s "
@@ -672,8 +709,19 @@ def _check_timing(s: Scenario):
                             f"would be lost in rounding (it must be >= {resolution:g} s)")
     n = (s.stop_time - s.start_time) / s.step
     if round(n) < 1:   # would pass the divisibility test below
+        if blame == "stop_time":
+            raise ScenarioError(s.source, "stop_time", (
+                f"{s.stop_time:g} s ends the run before its first step of {s.step:g} s "
+                f"(it must be >= {s.start_time + s.step:g} s)"))
         raise ScenarioError(s.source, "step", f"{s.step:g} s is longer than the run "
-                            f"{s.start_time}..{s.stop_time} s")
+                            f"{s.start_time}..{s.stop_time} s (it must be <= "
+                            f"{s.stop_time - s.start_time:g} s)")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        if blame == "stop_time":
+            below = s.start_time + math.floor(n) * s.step
+            raise ScenarioError(s.source, "stop_time", (
+                f"{s.stop_time} s is not a whole number of steps of {s.step:g} s after "
+                f"start_time = {s.start_time} s (the nearest are {below:.12g} s and "
+                f"{below + s.step:.12g} s)"))
         raise ScenarioError(s.source, "step", f"{s.step} s does not divide the run "
                             f"{s.start_time}..{s.stop_time} s into whole steps")

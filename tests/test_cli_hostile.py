@@ -149,6 +149,53 @@ CASES = [
      "unrecognized arguments"),
     ("usage-unknown-command", lambda t, f: ["runn", "wheels"], 2, "invalid choice"),
     ("usage-jobs-negative", _run("wheels", "--jobs", "-1"), 2, "must be >= 0"),
+    # A refusal named a value the user did not give (a derived step, the file's 'step' key):
+    # now the option the user gave, with its bound in seconds.
+    ("cosim-stop-time-1e308", lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e308"], 2,
+     "option --stop-time: 1e+308 s is too late for the step 0.001 s: times near it resolve only "
+     "1.99584e+292 s and the step would be lost in rounding (it must be <= 8.58993e+09 s)"),
+    ("cosim-stop-time-before-one-step",
+     lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e-300"], 2,
+     "option --stop-time: 1e-300 s ends the run before its first step of 0.001 s (it must be "
+     ">= 0.001 s)"),
+    ("cosim-stop-time-between-steps",
+     lambda t, f: ["cosim-check", "wheels", "--stop-time", "12.0005"], 2,
+     "option --stop-time: 12.0005 s is not a whole number of steps of 0.001 s after start_time = "
+     "0.0 s (the nearest are 12 s and 12.001 s)"),
+    ("cosim-stop-time-1e7", lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e7"], 2,
+     "cosim-check: --stop-time 1e+07 s: scenario wheels: 10,000,000,000 steps"),
+    ("cosim-stop-time-1e7-bound", lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e7"],
+     2, "(or give --stop-time at most 1000 s at the step 0.001 s)"),
+    ("run-step-too-fine-for-the-size-limit", _run("wheels", "--step", "1e-8"), 2,
+     "error: --step 1e-08 s: scenario wheels: 1,200,000,000 steps"),
+    ("run-step-too-fine-bound", _run("wheels", "--step", "1e-8"), 2,
+     "(or give --step at least 1.2e-05 s for the run 0..12 s)"),
+    ("run-step-1e300-bound", _run("wheels", "--step", "1e300"), 2,
+     "option --step: 1e+300 s is longer than the run 0.0..12.0 s (it must be <= 12 s)"),
+    ("closed-loop-step-1e-300",
+     lambda t, f: ["export-closed-loop", "wheels", "--step", "1e-300", "--out", t / "c.fmu"], 2,
+     "option --step: times near 12 s resolve only 1.77636e-15 s: the step 1e-300 s would be "
+     "lost in rounding (it must be >= 1.77636e-12 s)"),
+    ("cross-check-stop-time-1e7",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--stop-time", "1e7"], 2,
+     "--stop-time 1e+07 s: give a time > 0 s and at most 1000 s (1,000,000 of the FMU's "
+     "0.001 s steps"),
+    ("cross-check-stop-time-whole-runner-steps-only",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--stop-time", "16777.216"], 2, "at most 1000 s"),
+    ("cross-check-stop-time-between-runner-steps",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--stop-time", "2.0005"], 2,
+     "--stop-time 2.0005 s is not a whole number of the steps fmpy's cross-check runner takes "
+     "for it, 0.004 s (the FMU's 0.001 s doubled until at most 1000 steps): give 2 s or 2.004 s"),
+    ("cross-check-step-size-1e300",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--step-size", "1e300"], 2,
+     "--step-size 1e+300 s is longer than the FMU's default stop time 5 s (it must be <= 5 s)"),
+    ("cross-check-step-size-1e-300",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--step-size", "1e-300"], 2, "at most 1,000,000 (it must be >= 5e-06 s)"),
 ]
 
 
@@ -361,3 +408,23 @@ def test_one_check_of_mode_and_lead_refuses_before_anything_is_built():
                                             r"lead = 7.8 s is longer than 36 time constants"):
         load_with_mode_and_lead("arm", "dynamic", 7.8)
     assert load_with_mode_and_lead("arm", "dynamic", 7.7).lead == 7.7
+
+
+def test_the_latest_stop_time_a_step_resolves_is_the_one_the_message_states():
+    """latest_time(h): 1000 ulps of it are still <= h, of the next float no longer (the rule of
+    the check); a stop time at the bound the message shows loads, just past it is refused and
+    blames --stop-time, the option the user gave, not the file's step."""
+    import math
+
+    from scenarios.spec import ScenarioError, latest_time, load_scenario
+
+    for step in (1e-3, 0.25, 3.0, 1e-9):
+        last = latest_time(step)
+        assert 1000.0 * math.ulp(last) <= step < 1000.0 * math.ulp(math.nextafter(last, math.inf))
+    wheels = load_scenario("wheels")
+    assert wheels.with_overrides(stop_time=8.58993e9).stop_time == 8.58993e9
+    with pytest.raises(ScenarioError, match=r"option --stop-time: 8.6e\+09 s is too late for the "
+                                            r"step 0.001 s.*must be <= 8.58993e\+09 s"):
+        wheels.with_overrides(stop_time=8.6e9, options={"stop_time": "--stop-time"})
+    with pytest.raises(ScenarioError, match=r"key 'stop_time': 8.6e\+09 s is too late"):
+        wheels.with_overrides(stop_time=8.6e9)       # the API's key when no option is named

@@ -168,7 +168,7 @@ CASES = [
     # options whose refusal named the wrong key, or that were silently ignored
     ("step-1e-300-blames-the-step",
      lambda t, f: ["run", "wheels", "--step", "1e-300", "--out", t / "out", "--fmu-dir", f], 2,
-     "key 'step': times near 12 s"),
+     "option --step: times near 12 s"),
     ("lead-in-the-quasi-static-mode",
      lambda t, f: ["run", "wheels", "--lead", "0.5", "--out", t / "out", "--fmu-dir", f], 2,
      "which plays no plan: add --mode dynamic"),

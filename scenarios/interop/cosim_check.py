@@ -341,9 +341,10 @@ def _cli_check(args) -> int:
     try:
         scenario = load_with_mode_and_lead(args.scenario, args.mode, args.lead)
         # The size check before any FMU is built (cosim_check repeats it for the API).
+        given = {"stop_time": "--stop-time"} if args.stop_time is not None else None
         check_run_size(prepare(scenario.with_overrides(stop_time=args.stop_time,
-                                                       coupling="jacobi"))[0],
-                       allow_large=getattr(args, "allow_large_run", False))
+                                                       coupling="jacobi", options=given))[0],
+                       allow_large=getattr(args, "allow_large_run", False), options=given)
         fmu_dir = args.fmu_dir
         if getattr(args, "native", False) and not args.ssp:
             from scenarios.packaging.native import native_fmu_folder

@@ -383,17 +383,15 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     from scenarios.dynamic import plan_input_columns, plan_table, prepare
     from scenarios.interop.ssp import INSTANCES, reference_with_plan
     from scenarios.packaging.native import ensure_native_fmus
-    from scenarios.spec import ScenarioError, load_scenario
+    from scenarios.spec import load_scenario
 
     fmi_version = str(fmi_version)
     if fmi_version not in FMI_VERSIONS:
         raise ClosedLoopError(f"--fmi-version {fmi_version}: use 2 or 3")
     if not hasattr(scenario, "references"):
         scenario = load_scenario(scenario)
-    try:
-        scenario = scenario.with_overrides(step=step)
-    except ScenarioError as exc:
-        raise ClosedLoopError(f"--step {step}: {exc}") from None
+    # A refused step names --step and its bound (ScenarioError, as the CLI reports it).
+    scenario = scenario.with_overrides(step=step, options={"step": "--step"})
     scenario, plan = prepare(scenario)
     _warn_above_the_stable_step(scenario)
     if out is not None and not str(out).strip():

@@ -26,6 +26,7 @@ torques held over each step as a co-simulation FMU sees them).
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 from dataclasses import dataclass
@@ -127,9 +128,7 @@ def runner_step(md, start_time, stop_time) -> float:
     :data:`MAX_SAMPLES` steps (``_ref.opt``'s StepSize is used for model exchange only). The
     reference is integrated on exactly that grid, so runner and reference do the same experiment.
     """
-    experiment = md.defaultExperiment
-    h = (float(experiment.stepSize) if experiment is not None and experiment.stepSize
-         else DEFAULT_STEP)
+    h = _default_step(md)
     while (stop_time - start_time) / h > MAX_SAMPLES:
         h *= 2
     return h
@@ -220,14 +219,73 @@ def _requested_platforms(fmi_types, platforms, platform) -> tuple:
     return requested
 
 
-def _experiment(model: str, md, step_size, stop_time, tau1: TorqueLaw, tau2: TorqueLaw) -> dict:
-    """The case definition of ``model``'s experiment: its defaults, the torques, the grid."""
-    defaults = plant_defaults(md)
+def _default_step(md) -> float:
+    """The FMU's DefaultExperiment ``stepSize`` [s], else :data:`DEFAULT_STEP`."""
+    experiment = md.defaultExperiment
+    return (float(experiment.stepSize) if experiment is not None and experiment.stepSize
+            else DEFAULT_STEP)
+
+
+def _experiment_grid(md, step_size, stop_time) -> tuple[float, float]:
+    """(step, stop time) [s] of the experiment, or a ValueError naming the option the user gave
+    (``--step-size``, ``--stop-time``) and its bound in seconds.
+
+    The stop time is at most :data:`~.cases.MAX_CASE_STEPS` of the FMU's own steps (the
+    reference is integrated at least that finely, twice) and, without ``--step-size``, a whole
+    number of the steps fmpy's cross-check runner takes for it (:func:`runner_step`): a stop
+    time far beyond the FMU's step made the runner's step grow to hours, and the refusal named
+    only that step.
+    """
+    from .cases import MAX_CASE_STEPS
+
+    own = _default_step(md)
     stop = stop_time
     if stop is None:
         stop = (float(md.defaultExperiment.stopTime) if md.defaultExperiment is not None
                 and md.defaultExperiment.stopTime is not None else 5.0)
-    step = runner_step(md, 0.0, stop) if step_size is None else float(step_size)
+        stop_words = f"the FMU's default stop time {stop:g} s"
+    else:
+        stop = float(stop)
+        stop_words = f"--stop-time {stop:g} s"
+        longest = MAX_CASE_STEPS * own
+        if not (math.isfinite(stop) and 0.0 < stop <= longest):
+            raise ValueError(
+                f"--stop-time {stop:g} s: give a time > 0 s and at most {longest:g} s "
+                f"({MAX_CASE_STEPS:,} of the FMU's {own:g} s steps; the reference is "
+                "integrated at least that finely)")
+    if step_size is None:
+        step = runner_step(md, 0.0, stop)
+        n = stop / step
+        if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
+            below = math.floor(n + 1e-9) * step
+            nearest = (f"{below:.12g} s or {below + step:.12g} s" if below > 0.0
+                       else f"{step:.12g} s")
+            raise ValueError(
+                f"--stop-time {stop:g} s is not a whole number of the steps fmpy's cross-check "
+                f"runner takes for it, {step:g} s (the FMU's {own:g} s doubled until at most "
+                f"{MAX_SAMPLES} steps): give {nearest}, or a --step-size that divides it")
+        return step, stop
+    step = float(step_size)
+    if not (math.isfinite(step) and step > 0.0):
+        raise ValueError(f"--step-size {step:g} s: give a step > 0 s")
+    if step > stop:
+        raise ValueError(f"--step-size {step:g} s is longer than {stop_words} "
+                         f"(it must be <= {stop:g} s)")
+    n = stop / step
+    if n > MAX_CASE_STEPS:
+        shown = f"{n:,.0f}" if n < 1e15 else f"{n:.3g}"
+        raise ValueError(f"--step-size {step:g} s makes {shown} steps of {stop_words}: at "
+                         f"most {MAX_CASE_STEPS:,} (it must be >= {stop / MAX_CASE_STEPS:g} s)")
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise ValueError(f"--step-size {step:g} s does not divide {stop_words} into whole "
+                         "steps")
+    return step, stop
+
+
+def _experiment(model: str, md, step_size, stop_time, tau1: TorqueLaw, tau2: TorqueLaw) -> dict:
+    """The case definition of ``model``'s experiment: its defaults, the torques, the grid."""
+    defaults = plant_defaults(md)
+    step, stop = _experiment_grid(md, step_size, stop_time)
     return dict(name=model, description=f"cross-check experiment of {model}",
                 initial={k: v for k, v in defaults.items() if k in INITIAL_NAMES},
                 parameters={k: v for k, v in defaults.items() if k not in INITIAL_NAMES},
