@@ -211,6 +211,12 @@ def test_bad_input_raises_the_commands_error_and_message(case, tmp_path, capsys,
     capsys.readouterr()
     assert main(["run", *argv, "--native", "--quiet", "--out", str(tmp_path / "o")]
                 if "--out" not in argv else ["run", *argv, "--native", "--quiet"]) == 2
+    if case == "too large":
+        # The API names both bounds; the command the option the user gave, and its bound.
+        assert message.endswith("(or give a stop_time at most 10 s at the step 1e-05 s or a "
+                                "step at least 1.2e-05 s for the run 0..12 s)")
+        message = "--step 1e-05 s: " + message.replace(
+            "a stop_time at most 10 s at the step 1e-05 s or a step", "--step")
     assert capsys.readouterr().err.strip().splitlines() == [prefix + message]
 
 
