@@ -343,6 +343,7 @@ def _error_histograms(plt, sweep, ok):
                 1.01 * values.min() else 10
             ax.hist(values, bins=bins, color="tab:blue")
             ax.set_xscale("log")
+            _log_ticks(ax.xaxis, values)
             if m in sweep.limits:
                 ax.axvline(sweep.limits[m], color="tab:red", ls="--", label="limit")
                 ax.legend(fontsize=7)
@@ -350,7 +351,7 @@ def _error_histograms(plt, sweep, ok):
         ax.tick_params(labelsize=7)
     axes[0].set_ylabel("ok runs")
     fig.suptitle(f"{sweep.scenario_name}: errors of the {len(ok)} ok runs", fontsize=9)
-    fig.tight_layout()
+    _fixed_margins(fig, len(ERROR_METRICS), 1, top=0.35, wgap=0.45)
     return fig
 
 
@@ -378,12 +379,13 @@ def _errors_against_keys(plt, sweep, rows):
                 y = np.array([r[m] for r in sel], float)
                 ax.scatter(x, np.where(np.isfinite(y), y, np.nan), **style)
             ax.set_yscale("log")
+            _log_ticks(ax.yaxis, [r[m] for r in rows])
             ax.set_xlabel(_axis_values(axis, rows[:1])[1], fontsize=8)
             if j == 0:
                 ax.set_ylabel(f"{m} [{UNITS[m]}]", fontsize=8)
             ax.tick_params(labelsize=7)
     axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
+    _fixed_margins(fig, len(sweep.axes), len(shown))
     return fig
 
 
@@ -415,6 +417,60 @@ def _pass_fail_map(plt, sweep, rows):
     fig.colorbar(image, ax=ax, fraction=0.05)
     fig.tight_layout()
     return fig
+
+
+#: Mantissas of the log-axis ticks, coarsest first: the first set that puts at least two ticks
+#: inside the data's range is used.
+_LOG_TICK_MANTISSAS = ((1.0,), (1.0, 3.0), (1.0, 2.0, 5.0), (1.0, 1.5, 2.0, 3.0, 5.0, 7.0),
+                       tuple(np.round(np.arange(1.0, 10.0, 0.5), 1)))
+
+
+def _log_ticks(axis, values):
+    """Label a log ``axis`` at a few round values inside the positive finite ``values``, with
+    plain numbers and no minor ticks.
+
+    Why not matplotlib's LogLocator: its minor ticks carry mathtext labels when the data span
+    less than a decade (they overlapped in the histograms), and the tick objects of the
+    error-against-keys grid made up most of a sweep summary's time.
+    """
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v) & (v > 0)]
+    if not len(v):
+        return
+    lo, hi = float(v.min()), float(v.max())
+    decades = range(math.floor(math.log10(lo)), math.floor(math.log10(hi)) + 1)
+    ticks: list = []
+    for mantissas in _LOG_TICK_MANTISSAS:
+        ticks = [float(f"{m * 10.0 ** d:.12g}") for d in decades for m in mantissas
+                 if lo <= m * 10.0 ** d * (1 + 1e-12) and m * 10.0 ** d <= hi * (1 + 1e-12)]
+        if len(ticks) >= 2:
+            break
+    else:                               # (nearly) one value: matplotlib's own ticks
+        return
+    if len(ticks) > 6:                  # many decades: every other one
+        ticks = ticks[::-(-len(ticks) // 6)]
+    axis.set_ticks(ticks, [f"{t:g}" for t in ticks])
+    axis.set_minor_locator(_null_locator())
+
+
+def _null_locator():
+    from matplotlib.ticker import NullLocator
+
+    return NullLocator()
+
+
+def _fixed_margins(fig, columns, rows, left=0.75, right=0.15, bottom=0.5, top=0.15,
+                   wgap=0.65, hgap=0.55):
+    """Place a ``rows`` x ``columns`` grid of axes with margins and gaps given in inches.
+
+    Why not ``tight_layout``: it draws the whole figure once more only to measure its labels
+    (about half of a summary's figure time); these figures' labels have known sizes.
+    """
+    width, height = fig.get_size_inches()
+    cell_w = (width - left - right - (columns - 1) * wgap) / columns
+    cell_h = (height - top - bottom - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                        top=1 - top / height, wspace=wgap / cell_w, hspace=hgap / cell_h)
 
 
 def _match(value, candidates):
