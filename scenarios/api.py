@@ -757,7 +757,7 @@ def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
     ``fmus`` is ``(engine, fmu_paths)``, ``cluster`` ``(workers, scheduler, worker_wait)``."""
     from .sweep.driver import run_sweep as drive
     from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
-    from .sweep.summary import write_summary
+    from .sweep.summary import import_matplotlib_in_background, write_summary
 
     engine, fmu_paths = fmus
     workers, scheduler, worker_wait = cluster
@@ -766,6 +766,8 @@ def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
         print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
               f"{sweep.grid_size} grid points), engine {engine}, on {where} -> {folder}",
               flush=True)
+    if figures:
+        import_matplotlib_in_background()      # while the workers run
     outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
                     scheduler=scheduler, resume=resume, progress=progress, lock=False,
                     worker_wait=worker_wait)

@@ -299,6 +299,28 @@ def _axis_values(axis, rows):
     return values, axis.key
 
 
+def import_matplotlib_in_background():
+    """Start importing matplotlib (Agg) and pyplot in a daemon thread; return the thread.
+
+    A sweep's driver waits while its workers run; the import (0.5-0.7 s, most of what the
+    summary's figures cost before drawing) then happens in that wait instead of after the last
+    run. :func:`summary_figures` imports the same modules and, if the thread is still at it,
+    waits for that import to finish (Python's per-module import lock).
+    """
+    import threading
+
+    thread = threading.Thread(target=_import_matplotlib, daemon=True,
+                              name="wacrobot-import-matplotlib")
+    thread.start()
+    return thread
+
+
+def _import_matplotlib():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
+
 def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
     """The figures described in the module docstring; returns their paths in ``out``.
 
@@ -308,8 +330,7 @@ def summary_figures(sweep: Sweep, rows, out, staged=None) -> list:
     if staged is None:
         with StagedFiles(out) as own:
             return summary_figures(sweep, rows, out, own)
-    import matplotlib
-    matplotlib.use("Agg")
+    _import_matplotlib()
     import matplotlib.pyplot as plt
 
     out = Path(out)
