@@ -205,6 +205,23 @@ def main(argv=None) -> int:
         return EXIT_INTERNAL
     except Exception as exc:
         return _unexpected(command, args, exc, debug)
+    finally:
+        if from_command_line:
+            _skip_exit_collections()
+
+
+def _skip_exit_collections():
+    """Leave the objects the command made out of the interpreter's exit-time collections.
+
+    CPython's finalisation runs full garbage collections over every object still alive; after
+    a sweep (distributed, matplotlib) they took 0.2-0.3 s of a 6 s command (measured), for a
+    process that is ending. ``gc.freeze`` moves them to the permanent generation: atexit
+    handlers, ``__del__`` of what module teardown releases and the flushing of open files all
+    still happen; only the search for unreachable cycles among them is skipped.
+    """
+    import gc
+
+    gc.freeze()
 
 
 if __name__ == "__main__":
