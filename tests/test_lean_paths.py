@@ -62,6 +62,29 @@ def test_cli_help_imports_no_heavy_module(tmp_path):
     assert [m for m in HEAVY if m in modules] == []
 
 
+def test_only_a_command_line_run_freezes_its_objects_for_the_exit(tmp_path):
+    """``wacrobot`` from the command line (argv None) leaves its objects out of the exit-time
+    collections (gc.freeze: 0.2-0.3 s after a sweep); main(argv) from a program does not, as
+    its caller goes on and its garbage must stay collectable."""
+    script = textwrap.dedent("""
+        import gc, json, sys
+        from scenarios.cli import main
+        sys.argv = ["wacrobot", "manifold", "--out", "fig.png"]
+        code = main()
+        frozen = gc.get_freeze_count()
+        gc.unfreeze()
+        again = main(["manifold", "--out", "fig2.png"])
+        print(json.dumps([code, frozen, again, gc.get_freeze_count()]))
+    """)
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    code, frozen, again, frozen_after_program_call = json.loads(done.stdout.splitlines()[-1])
+    assert (code, again) == (0, 0)
+    assert frozen > 1000                       # the command's objects (numpy, matplotlib ...)
+    assert frozen_after_program_call == 0
+
+
 def _small_sweep(design_varies=True):
     from scenarios.sweep.spec import sweep_from_dict
 
