@@ -201,9 +201,17 @@ _FATAL_THEN_FREE_HOST = textwrap.dedent("""
         fmu.instantiate(callbacks=log.callbacks, loggingOn=True)
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        fmu.setReal([vr["m2"]], [-1.0])
+        # Each entry point that can raise: exitInitializationMode (wrapped), and setReal and
+        # getReal, which hold the references in their own except (the per-step calls).
         try:
-            fmu.exitInitializationMode()
+            if i % 3 == 0:
+                fmu.setReal([vr["m2"]], [-1.0])
+                fmu.exitInitializationMode()
+            elif i % 3 == 1:
+                fmu.exitInitializationMode()
+                fmu.setReal([vr["m2"]], [2.0])     # a fixed parameter after initialisation
+            else:
+                fmu.getReal([10 ** 6])              # no such variable
         except Exception:
             pass
         fmu.freeInstance()          # what every host does after an error

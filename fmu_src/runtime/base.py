@@ -156,16 +156,30 @@ def _survives_pythonfmu_cleanup(method):
         try:
             return method(self, *args)
         except BaseException as exc:
-            if not getattr(exc, "_wacrobot_refs_held", False):
-                for obj in (self, type(self), self.log_queue):
-                    _py_incref(obj)
-                try:
-                    exc._wacrobot_refs_held = True
-                except AttributeError:   # pragma: no cover - exception without a __dict__
-                    pass
+            hold_references_for_pythonfmu(self, exc)
             raise
     entry._survives_pythonfmu_cleanup = True
     return entry
+
+
+def hold_references_for_pythonfmu(slave, exc):
+    """The extra references of :func:`_survives_pythonfmu_cleanup`, taken once per exception
+    (an exception that passes several entry points is released once by pythonfmu)."""
+    if not getattr(exc, "_wacrobot_refs_held", False):
+        for obj in (slave, type(slave), slave.log_queue):
+            _py_incref(obj)
+        try:
+            exc._wacrobot_refs_held = True
+        except AttributeError:   # pragma: no cover - exception without a __dict__
+            pass
+
+
+def _guards_itself(method):
+    """Mark an entry point that calls :func:`hold_references_for_pythonfmu` in its own
+    ``except`` (the per-step calls: the wrapper's extra Python frame cost ~0.1-0.3 us a call,
+    measured, of a ~20 us plant step); :func:`_guard_entry_points` leaves it unwrapped."""
+    method._survives_pythonfmu_cleanup = True
+    return method
 
 
 def _guard_entry_points(cls):
@@ -339,19 +353,24 @@ class WAcrobotSlaveBase(Fmi2Slave):
                 self._fail(f"{self.instance_name}: {var.name} is a fixed parameter and cannot "
                            "change after initialisation; value refused (fmi2Reset first)")
 
+    @_guards_itself
     def set_real(self, vrs, values):
-        # Per-step fast path: finite values for inputs only, after initialisation, before
-        # terminate, no pending fault. Same effect as the guarded path below at a fraction of its
-        # cost.
-        if self._initialized and not self._input_faults and not self._terminated:
-            names = self._input_setters.get(tuple(vrs))
-            if names is None:
-                names = self._input_setters[tuple(vrs)] = self._input_names_of(vrs)
-            if names and all(map(math.isfinite, values)):
-                for name, value in zip(names, values):
-                    setattr(self, name, value)
-                return
-        super().set_real(*self._accepted(vrs, values, finite_only=True))
+        try:
+            # Per-step fast path: finite values for inputs only, after initialisation, before
+            # terminate, no pending fault. Same effect as the guarded path below at a fraction
+            # of its cost.
+            if self._initialized and not self._input_faults and not self._terminated:
+                names = self._input_setters.get(tuple(vrs))
+                if names is None:
+                    names = self._input_setters[tuple(vrs)] = self._input_names_of(vrs)
+                if names and all(map(math.isfinite, values)):
+                    for name, value in zip(names, values):
+                        setattr(self, name, value)
+                    return
+            super().set_real(*self._accepted(vrs, values, finite_only=True))
+        except BaseException as exc:
+            hold_references_for_pythonfmu(self, exc)
+            raise
 
     def _input_names_of(self, vrs):
         """Attribute names if every reference is a Real input, else False (-> guarded path)."""
@@ -378,17 +397,23 @@ class WAcrobotSlaveBase(Fmi2Slave):
         # True/False, not whatever integer the host passed.
         super().set_boolean(accepted_vrs, [bool(v) for v in accepted])
 
+    @_guards_itself
     def get_real(self, vrs):
-        if self._in_initialization:
-            if self._initial_outputs_stale:
-                self._refresh_initial_outputs()
-            return super().get_real(vrs)
-        # pythonfmu's get_real does an ABC isinstance check and a lambda call per variable;
-        # every Real here is a plain float attribute, so read them with one cached attrgetter.
-        getter = self._real_getters.get(tuple(vrs))
-        if getter is None:
-            getter = self._real_getters[tuple(vrs)] = self._real_getter_of(vrs)
-        return getter(self) if getter else super().get_real(vrs)
+        try:
+            if self._in_initialization:
+                if self._initial_outputs_stale:
+                    self._refresh_initial_outputs()
+                return super().get_real(vrs)
+            # pythonfmu's get_real does an ABC isinstance check and a lambda call per variable;
+            # every Real here is a plain float attribute, so read them with one cached
+            # attrgetter.
+            getter = self._real_getters.get(tuple(vrs))
+            if getter is None:
+                getter = self._real_getters[tuple(vrs)] = self._real_getter_of(vrs)
+            return getter(self) if getter else super().get_real(vrs)
+        except BaseException as exc:
+            hold_references_for_pythonfmu(self, exc)
+            raise
 
     def _real_getter_of(self, vrs):
         """A callable returning the values as a list (pythonfmu's C side needs a list), or False
@@ -461,50 +486,58 @@ class WAcrobotSlaveBase(Fmi2Slave):
     def terminate(self):
         self._terminated = True
 
+    @_guards_itself
     def do_step(self, current_time, step_size):
-        if self._terminated:
-            self.log_error("doStep called after fmi2Terminate; step refused")
-            return False
-        if not self._initialized:
-            self.log_error("doStep called before exitInitializationMode")
-            return False
-        if not (step_size > 0.0 and math.isfinite(step_size)):
-            self.log_error(f"communication step {step_size} s refused: it must be positive")
-            return False
-        if not _same_time(current_time, self._time):
-            # FMI 2.0 (4.2.2): the first step starts at startTime, every later one where the
-            # last ended; going back needs fmi2SetFMUstate. The native build returns fmi2Error.
-            self.log_error(f"fmi2DoStep: communication point {current_time!r} s is not the "
-                           f"FMU's time {self._time!r} s (the start time or the end of the last "
-                           "step): gaps, overlaps and going back (without fmi2SetFMUstate) "
-                           "are refused")
-            return False
-        end = current_time + step_size
-        if self._stop_time is not None and end > self._stop_time \
-                and not _same_time(end, self._stop_time):
-            self.log_error(f"fmi2DoStep: the step from {current_time!r} s by {step_size} s ends "
-                           f"past the stop time {self._stop_time!r} s given to "
-                           "fmi2SetupExperiment; step refused")
-            return False
-        if self._input_faults:
-            self.log_error("step refused: " + "; ".join(self._input_faults.values()))
-            return False
         try:
-            ok = self.step(current_time, step_size)
-        except Exception:
-            # Never let an exception reach pythonfmu: it would become fmi2Fatal.
-            self.log_error("step failed:\n" + traceback.format_exc())
-            return False
-        if ok:
-            # Safety net of every slave: a step reported OK has finite outputs (each slave
-            # checks its own results before committing them; this catches what it missed).
-            bad = self._non_finite_outputs()
-            if bad:
-                self.log_error(f"step from t = {current_time} s produced non-finite outputs "
-                               f"({', '.join(bad)}); step refused")
+            if self._terminated:
+                self.log_error("doStep called after fmi2Terminate; step refused")
                 return False
-            self._time = end
-        return ok
+            if not self._initialized:
+                self.log_error("doStep called before exitInitializationMode")
+                return False
+            if not (step_size > 0.0 and math.isfinite(step_size)):
+                self.log_error(f"communication step {step_size} s refused: it must be positive")
+                return False
+            # Within 1e-9 s the times are the same under _same_time's rule; only a larger gap (or
+            # NaN, which fails the comparison) needs the relative test.
+            gap = current_time - self._time
+            if not -1e-9 <= gap <= 1e-9 and not _same_time(current_time, self._time):
+                # FMI 2.0 (4.2.2): the first step starts at startTime, every later one where the
+                # last ended; going back needs fmi2SetFMUstate. The native build returns fmi2Error.
+                self.log_error(f"fmi2DoStep: communication point {current_time!r} s is not the "
+                               f"FMU's time {self._time!r} s (the start time or the end of the "
+                               "last step): gaps, overlaps and going back (without "
+                               "fmi2SetFMUstate) are refused")
+                return False
+            end = current_time + step_size
+            if self._stop_time is not None and end > self._stop_time \
+                    and not _same_time(end, self._stop_time):
+                self.log_error(f"fmi2DoStep: the step from {current_time!r} s by {step_size} s "
+                               f"ends past the stop time {self._stop_time!r} s given to "
+                               "fmi2SetupExperiment; step refused")
+                return False
+            if self._input_faults:
+                self.log_error("step refused: " + "; ".join(self._input_faults.values()))
+                return False
+            try:
+                ok = self.step(current_time, step_size)
+            except Exception:
+                # Never let an exception reach pythonfmu: it would become fmi2Fatal.
+                self.log_error("step failed:\n" + traceback.format_exc())
+                return False
+            if ok:
+                # Safety net of every slave: a step reported OK has finite outputs (each slave
+                # checks its own results before committing them; this catches what it missed).
+                bad = self._non_finite_outputs()
+                if bad:
+                    self.log_error(f"step from t = {current_time} s produced non-finite outputs "
+                                   f"({', '.join(bad)}); step refused")
+                    return False
+                self._time = end
+            return ok
+        except BaseException as exc:
+            hold_references_for_pythonfmu(self, exc)
+            raise
 
     def _non_finite_outputs(self):
         """Names and values of Real outputs that are NaN or infinite (empty list if none)."""
