@@ -16,15 +16,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["MathBackend", "FLOAT", "NUMPY", "DUAL", "Dual"]
 
 
-class MathBackend(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class MathBackend:
     """The functions the equations call; everything else is ``+ - * /`` on the arguments.
+
+    A slotted dataclass rather than a NamedTuple: the hot path looks up ``m.sin``/``m.cos``
+    24 times per RK4 step, and a slot is ~9 ns faster to read than a NamedTuple field.
 
     Attributes
     ----------
