@@ -23,10 +23,56 @@ from plant import (
     second_arm_limit,
 )
 
-__all__ = ["params_with_C", "manifold_figure", "DEFAULT_C_VALUES"]
+__all__ = ["params_with_C", "manifold_figure", "check_c_values", "DEFAULT_C_VALUES", "C_MIN",
+           "C_MAX", "MAX_C_VALUES"]
 
 DEFAULT_C_VALUES = (0.25, 0.5, 0.75, 1.0, 1.25, 2.0)
 DEFAULT_OUT = Path("results") / "manifold.png"
+#: The narrowest feasible range of a branch the figure draws [rad]: C > 1 limits the first arm
+#: to |theta2| <= arcsin(1/C), C < 1 the second arm to |theta3_abs| <= arcsin(C) (the existence
+#: condition, plant/equilibrium.py); a range under 1 degree is a dot on axes of +-90 degrees.
+MIN_BRANCH_RANGE = math.radians(1.0)
+#: The range of C the figure draws: sin(1 deg) = 0.01745 to 1/sin(1 deg) = 57.30. With Table 2's
+#: other parameters the second arm's centre of mass is then lc3 = 0.179 m / C: 10.3 m to 3.1 mm.
+C_MIN = math.sin(MIN_BRANCH_RANGE)
+C_MAX = 1.0 / C_MIN
+#: Most values of C in one figure: the colours of matplotlib's default cycle (Table 2's curve is
+#: black); more repeat a colour, and two curves of one colour cannot be told apart.
+MAX_C_VALUES = 10
+
+
+def _shown_range() -> str:
+    """[C_MIN, C_MAX] in four digits, rounded inwards (every value shown is accepted)."""
+    from .limits import shown_bound
+
+    return f"{shown_bound(C_MIN, up=True, digits=4):g} to {shown_bound(C_MAX, digits=4):g}"
+
+
+def check_c_values(values) -> list:
+    """The distinct values of ``values`` (``--C``), sorted; a ValueError naming ``--C`` and its
+    bounds for a value that is not finite and positive, outside [:data:`C_MIN`,
+    :data:`C_MAX`], or more than :data:`MAX_C_VALUES` of them."""
+    from .limits import shown_bound
+
+    values = [float(c) for c in values]
+    bad = [c for c in values if not (math.isfinite(c) and c > 0.0)]
+    if bad:
+        raise ValueError(f"--C values must be finite and positive, got {bad}")
+    bad = [c for c in values if not C_MIN <= c <= C_MAX]
+    if bad:
+        a = parameter_C(WAcrobotParameters()) * WAcrobotParameters().lc3   # m3 l2 + m2 lc2 / m3
+        raise ValueError(
+            f"--C {' '.join(f'{c:g}' for c in bad)}: each C must be from "
+            f"{_shown_range()} (sin 1 deg to "
+            "1/sin 1 deg): beyond, one branch's equilibria lie within 1 degree of the upright, "
+            "a dot in the figure, and the second arm's centre of mass would be at lc3 = "
+            f"{a:.3g} m / C, over {shown_bound(a / C_MIN, digits=3):g} m or under "
+            f"{shown_bound(1000 * a / C_MAX, up=True, digits=2):g} mm")
+    distinct = sorted(set(values))
+    if len(distinct) > MAX_C_VALUES:
+        raise ValueError(f"--C: {len(distinct)} values are more than the {MAX_C_VALUES} one "
+                         f"figure tells apart (its colours); give at most {MAX_C_VALUES}")
+    return distinct
 
 
 def params_with_C(c: float, base: WAcrobotParameters | None = None) -> WAcrobotParameters:
@@ -39,8 +85,16 @@ def params_with_C(c: float, base: WAcrobotParameters | None = None) -> WAcrobotP
 
 
 def manifold_figure(c_values=DEFAULT_C_VALUES, points=801):
+    """The figure of the equilibrium sets for each C of ``c_values`` and Table 2's.
+
+    Raises
+    ------
+    ValueError
+        A value outside :func:`check_c_values`'s bounds.
+    """
     from matplotlib.figure import Figure
 
+    c_values = check_c_values(c_values)
     table2 = parameter_C(WAcrobotParameters())
     fig = Figure(figsize=(11, 4.8), dpi=110, layout="constrained")
     left, right = fig.subplots(1, 2)
@@ -88,15 +142,17 @@ def register(subparsers):
                    help="PNG file, or a folder to write manifold.png into (default: %(default)s)")
     p.add_argument("--C", dest="c_values", type=float, nargs="+", default=list(DEFAULT_C_VALUES),
                    metavar="C", help="values of the dimensionless C = (m3 l2 + m2 lc2) / "
-                                     "(m3 lc3), each > 0 (default: %(default)s; Table 2's is "
+                                     f"(m3 lc3), each from {_shown_range()}, at most "
+                                     f"{MAX_C_VALUES} (default: %(default)s; Table 2's is "
                                      "always added)")
     p.set_defaults(func=_cli_manifold)
 
 
 def _cli_manifold(args) -> int:
-    bad = [c for c in args.c_values if not (math.isfinite(c) and c > 0.0)]
-    if bad:
-        print(f"error: --C values must be finite and positive, got {bad}", file=sys.stderr)
+    try:
+        check_c_values(args.c_values)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
     if out.is_dir() or not out.suffix:

@@ -141,6 +141,16 @@ CASES = [
      "finite and positive"),
     ("manifold-C-negative", lambda t, f: ["manifold", "--C", "-1", "--out", t / "m.png"], 2,
      "finite and positive"),
+    # manifold: C = 1e308 drew a figure of one dot (a second-arm centre of mass of 2e-309 m).
+    ("manifold-C-1e308", lambda t, f: ["manifold", "--C", "1e308", "--out", t / "m.png"], 2,
+     "--C 1e+308: each C must be from 0.01746 to 57.29 (sin 1 deg to 1/sin 1 deg)"),
+    ("manifold-C-1e-308", lambda t, f: ["manifold", "--C", "0.5", "1e-308", "--out",
+                                        t / "m.png"], 2, "--C 1e-308: each C must be from"),
+    ("manifold-C-just-above", lambda t, f: ["manifold", "--C", "57.3", "--out", t / "m.png"],
+     2, "lc3 = 0.179 m / C, over 10.2 m or under 3.2 mm"),
+    ("manifold-C-eleven-values",
+     lambda t, f: ["manifold", "--C", *[str(c) for c in range(1, 12)], "--out", t / "m.png"], 2,
+     "--C: 11 values are more than the 10 one figure tells apart (its colours)"),
     ("manifold-out-not-png", lambda t, f: ["manifold", "--out", t / "m.txt"], 2, "PNG file"),
     # argparse printed its usage block (7 lines) before the one line that matters.
     ("usage-step-not-a-number", _run("wheels", "--step", "abc"), 2,
@@ -428,3 +438,23 @@ def test_the_latest_stop_time_a_step_resolves_is_the_one_the_message_states():
         wheels.with_overrides(stop_time=8.6e9, options={"stop_time": "--stop-time"})
     with pytest.raises(ScenarioError, match=r"key 'stop_time': 8.6e\+09 s is too late"):
         wheels.with_overrides(stop_time=8.6e9)       # the API's key when no option is named
+
+
+def test_the_range_of_C_is_where_each_branch_spans_a_degree():
+    """C_MAX: the first-arm branch exists for |theta2| <= 1 degree only; C_MIN: the second-arm
+    branch for |theta3_abs| <= 1 degree (plant's existence condition, not the command's); the
+    bounds the message shows are accepted, a value just outside is refused, the figure draws
+    at both ends and ten values (Table 2's added) give eleven curves per panel."""
+    import math
+
+    from plant import first_arm_limit, second_arm_limit
+    from scenarios.manifold import C_MAX, C_MIN, check_c_values, manifold_figure, params_with_C
+
+    assert math.degrees(first_arm_limit(params_with_C(C_MAX))) == pytest.approx(1.0, rel=1e-9)
+    assert math.degrees(second_arm_limit(params_with_C(C_MIN))) == pytest.approx(1.0, rel=1e-9)
+    assert check_c_values([57.29, 0.01746, 57.29]) == [0.01746, 57.29]
+    for outside in (57.3, 0.01745, 1e308, 1e-308):
+        with pytest.raises(ValueError, match="each C must be from 0.01746 to 57.29"):
+            check_c_values([outside])
+    left, right = manifold_figure([0.01746, 57.29, *range(1, 9)]).axes
+    assert len(left.lines) - 2 == len(right.lines) - 2 == 11       # minus the two axis lines
