@@ -685,8 +685,7 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     >>> print(result.summary.splitlines()[2])
     2 of 2 runs in the table (1 draws x 2 grid points, seed 0); status: ok 2, ...
     """
-    import tempfile
-
+    from .run_output import scratch_folder
     from .sweep.output import check_folder, model_fingerprints, sweep_output
 
     sweep = load_sweep(sweep, samples)
@@ -700,8 +699,8 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         engine == "native", fmi_version, fmu_dir, quiet=not progress)
     cluster = (workers, scheduler, worker_wait)
     if out is None:
-        with tempfile.TemporaryDirectory(prefix="wacrobot-sweep-") as scratch:
-            result = _sweep_into(sweep, Path(scratch) / "sweep", (engine, fmu_paths), cluster,
+        with scratch_folder("sweep") as scratch:
+            result = _sweep_into(sweep, scratch / "sweep", (engine, fmu_paths), cluster,
                                  False, progress, figures=False)
         return dataclasses.replace(result, folder=None)
     # Refused at once, before anything is written, if the folder is held or does not fit.

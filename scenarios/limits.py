@@ -307,11 +307,11 @@ def check_ssp(path, models):
     ValueError
         Naming the archive and what is missing or broken (the broken FMU by name).
     """
-    import tempfile
     import zipfile
     from pathlib import Path
 
     from .input_files import missing_file_reason
+    from .run_output import scratch_folder
 
     path = Path(path)
     reason = missing_file_reason(path)
@@ -328,9 +328,9 @@ def check_ssp(path, models):
             if missing:
                 raise ValueError(f"SSP {path}: lacks resources/{missing[0]}.fmu"
                                  + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
-            with tempfile.TemporaryDirectory(prefix="wacrobot_sspcheck_") as tmp:
+            with scratch_folder("sspcheck") as tmp:
                 for model in models:
-                    target = Path(tmp) / f"{model}.fmu"
+                    target = tmp / f"{model}.fmu"
                     target.write_bytes(archive.read(f"resources/{model}.fmu"))
                     try:
                         check_fmu(target, model)

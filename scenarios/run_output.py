@@ -31,6 +31,7 @@ Guarantees (docs/scenarios.md, "What is on disk"):
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import re
@@ -41,6 +42,7 @@ from pathlib import Path
 from plant.errors import WAcrobotError
 
 __all__ = ["OutputError", "OutputLock", "StagedFolder", "StagedFiles", "InterruptFlag",
+           "ScratchFolder", "scratch_folder", "remove_stale_beside",
            "check_name", "inside", "prepare_output_folder", "prepare_run_folder",
            "write_text_atomic", "run_result_marks", "NAME_PATTERN", "EXIT_INTERRUPTED",
            "SWEEP_STATE_FILE", "MARKER_NAME", "RESERVED_NAMES", "FolderRules", "folder_owner",
@@ -391,8 +393,10 @@ class StagedFiles:
         self._pending = []     # (temporary, final)
 
     def file(self, final) -> Path:
-        """The temporary path to write instead of ``final``."""
+        """The temporary path to write instead of ``final`` (temporary files that killed
+        commands left for ``final`` are removed first: :func:`remove_stale_beside`)."""
         final = Path(final) if self.root is None else inside(self.root, final)
+        remove_stale_beside(final)
         tmp = _temporary_name(final)
         self._pending.append((tmp, final))
         return tmp
@@ -499,6 +503,87 @@ class OutputLock:
             os.close(self._fd)   # releases the flock; the file stays (removing it would race)
             self._fd = None
         return False
+
+
+def _process_gone(pid_text: str) -> bool:
+    """True when the process ``pid_text`` (the ``PID`` of a leftover's name) has ended, so what
+    it left can go; False while it runs, for a name that is no process id, and on Windows
+    (whose ``os.kill`` would end the process, not probe it)."""
+    if os.name == "nt" or not pid_text.isdigit():
+        return False
+    pid = int(pid_text)
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, OverflowError):
+        return False          # another user's process: alive; an impossible id: not ours
+    return False
+
+
+def remove_stale_beside(final) -> None:
+    """Remove the staging folders ``.NAME.partial-PID[-...]`` and temporary files
+    ``.NAME.tmp-PID`` that a command killed outright (SIGKILL, power loss) left beside ``final``
+    (``NAME`` is its name): those whose process has ended. The rule of :func:`_remove_leftovers`
+    for a place no :class:`OutputLock` holds (a single output file's folder, the temporary
+    folder), where a live command's own staging must survive, so the process id decides."""
+    final = Path(final)
+    pattern = re.compile(rf"\.{re.escape(final.name)}\.(partial|tmp)-(\d+)(?:-.*)?")
+    try:
+        names = os.listdir(final.parent)
+    except OSError:
+        return
+    for name in names:
+        match = pattern.fullmatch(name)
+        if match is None or not _process_gone(match.group(2)):
+            continue
+        leftover = final.parent / name
+        if match.group(1) == "partial" and leftover.is_dir() and not leftover.is_symlink():
+            shutil.rmtree(leftover, ignore_errors=True)
+        elif match.group(1) == "tmp" and leftover.is_file() and not leftover.is_symlink():
+            _discard([leftover])
+
+
+class ScratchFolder:
+    """A private work folder beside ``final`` (``with ScratchFolder(final) as work: ...``):
+    ``.NAME.partial-PID-N`` on ``final``'s file system (so its results rename into place), made
+    after :func:`remove_stale_beside` removed those of killed commands, and removed when the
+    block ends, however it ends short of SIGKILL; after a SIGKILL the next command writing
+    ``final`` removes it.
+
+    Parameters
+    ----------
+    final : path-like
+        The file (or folder) the work is for; its folder must exist.
+    """
+
+    _numbers = itertools.count(1)     # two folders of one process never share a name
+
+    def __init__(self, final):
+        self.final = Path(final)
+        self.path = self.final.with_name(
+            f".{self.final.name}.partial-{os.getpid()}-{next(ScratchFolder._numbers)}")
+
+    def __enter__(self) -> Path:
+        remove_stale_beside(self.final)
+        self.path.mkdir(mode=0o700)       # private, as tempfile's folders are
+        return self.path
+
+    def __exit__(self, *exc):
+        shutil.rmtree(self.path, ignore_errors=True)
+        return False
+
+
+def scratch_folder(what: str) -> ScratchFolder:
+    """A private work folder in the system's temporary folder for one step of a command
+    (``with scratch_folder("ssp") as work: ...``): ``.wacrobot_WHAT.partial-PID-N``, removed
+    when the block ends; one that a killed command left is removed by the next of its kind
+    (:class:`ScratchFolder`), where ``tempfile``'s folders stayed until the next reboot."""
+    import tempfile
+
+    return ScratchFolder(Path(tempfile.gettempdir()) / f"wacrobot_{what}")
 
 
 def _remove_leftovers(out: Path):

@@ -630,3 +630,42 @@ def test_trap_variable_order_swaps_outputs_silently(native_fmu_dir):
     _, x_swapped, _, theta1_swapped = swapped.stdout.split()
     assert abs(float(x)) > 1e-3 and float(theta1) == pytest.approx(float(x) / 0.05, rel=1e-12)
     assert (float(x_swapped), float(theta1_swapped)) == (float(theta1), float(x))
+
+
+def test_a_killed_export_leaves_work_the_next_export_removes(native_fmu_dir, tmp_path):
+    """SIGKILL of export-closed-loop mid-export left its temporary folder beside the output
+    for good. Its work folder is now ``.NAME.partial-PID-N``: the next export to that output
+    removes it once PID has ended (the rule of the run folders' staging), and keeps a live
+    process's one."""
+    import os
+    import signal
+    import sys
+    import time
+
+    from scenarios.packaging.closed_loop import export_closed_loop
+
+    out = tmp_path / "killed.fmu"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    child = subprocess.Popen(
+        [sys.executable, "-m", "scenarios.cli", "export-closed-loop", "wheels", "--out",
+         str(out), "--fmu-dir", str(native_fmu_dir)], env=env, cwd=tmp_path,
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    work = tmp_path / f".killed.fmu.partial-{child.pid}-1"
+    deadline = time.monotonic() + 120
+    while child.poll() is None and not work.is_dir() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert child.poll() is None, "the export ended before it could be killed"
+    os.kill(child.pid, signal.SIGKILL)
+    child.wait()
+    assert work.is_dir() and not out.exists()             # what a killed export leaves
+    alive = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        live_work = tmp_path / f".killed.fmu.partial-{alive.pid}-1"
+        live_work.mkdir()
+        export_closed_loop("wheels", out, native_fmu_dir)
+        assert sorted(p.name for p in tmp_path.iterdir()) == [live_work.name, "killed.fmu"]
+    finally:
+        alive.kill()
+        alive.wait()
+    export_closed_loop("wheels", out, native_fmu_dir)     # now that process has ended too
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["killed.fmu"]

@@ -525,3 +525,39 @@ def test_a_drawing_that_cannot_be_submitted_leaves_no_staging(tmp_path):
     with pytest.raises(RuntimeError, match="broken"):
         renderer.submit(None, (), None, folder, {}, figures=True, animation=False)
     assert _partials(tmp_path) == []
+
+
+def test_work_a_killed_command_left_goes_with_the_next_one_of_its_kind(tmp_path, monkeypatch):
+    """The staging rule where no lock holds the folder (a single output's folder, the system's
+    temporary folder): ``.NAME.partial-PID-N`` folders and ``.NAME.tmp-PID`` files of a process
+    that has ended are removed by the next command writing NAME; a live process's, another
+    NAME's and the user's files stay. tempfile's folders of a SIGKILLed command stayed."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from scenarios.run_output import StagedFiles, scratch_folder
+
+    ended = subprocess.Popen([sys.executable, "-c", "pass"])
+    ended.wait()
+    alive = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+        dead, live = ended.pid, alive.pid
+        for name in (f".wacrobot_ssp.partial-{dead}-3", f".wacrobot_ssp.partial-{live}-1",
+                     f".wacrobot_cosim.partial-{dead}-1", "wacrobot_ssp_user"):
+            (tmp_path / name).mkdir()
+            (tmp_path / name / "WAcrobotPlant.fmu").write_bytes(b"x")
+        for name in (f".m.png.tmp-{dead}", f".m.png.tmp-{live}", f".n.png.tmp-{dead}"):
+            (tmp_path / name).write_bytes(b"half a png")
+        with scratch_folder("ssp") as work:
+            assert work.parent == tmp_path and work.name.startswith(".wacrobot_ssp.partial-")
+            assert work.stat().st_mode & 0o777 == 0o700
+        with StagedFiles() as staged:
+            staged.file(tmp_path / "m.png").write_bytes(b"png")
+    finally:
+        alive.kill()
+        alive.wait()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([
+        f".wacrobot_ssp.partial-{live}-1", f".wacrobot_cosim.partial-{dead}-1",
+        "wacrobot_ssp_user", f".m.png.tmp-{live}", f".n.png.tmp-{dead}", "m.png"])

@@ -25,7 +25,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 __all__ = ["available", "load_library", "build_library", "Unit", "CALL_NAMES", "DISABLE_VARIABLE"]
@@ -96,8 +95,10 @@ def build_library(source: Path, stem: str) -> Path | None:
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         # Compiled aside and renamed: concurrent workers never load a half-written library.
-        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-            built = Path(tmp) / target.name
+        from ..run_output import ScratchFolder
+
+        with ScratchFolder(target) as tmp:     # one a killed build left goes with the next
+            built = tmp / target.name
             subprocess.run([cc, *flags, str(source), "-o", str(built), "-lm"], check=True,
                            capture_output=True, timeout=120)
             os.replace(built, target)

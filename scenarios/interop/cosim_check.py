@@ -26,7 +26,6 @@ from __future__ import annotations
 import ctypes
 import math
 import sys
-import tempfile
 import time as _time
 import zipfile
 from dataclasses import dataclass
@@ -274,8 +273,9 @@ def cosim_check(scenario, stop_time=None, ssp=None, fmu_dir=None,
 
     s, _ = prepare(scenario.with_overrides(stop_time=stop_time, coupling="jacobi"))
     check_run_size(s, allow_large=allow_large_run)   # --stop-time 1e6: 1e9 steps, twice
-    with tempfile.TemporaryDirectory(prefix="wacrobot_cosim_") as tmp:
-        tmp = Path(tmp)
+    from scenarios.run_output import scratch_folder
+
+    with scratch_folder("cosim") as tmp:
         if ssp is None:
             ssp = export_ssp(s, tmp / f"{s.name}.ssp", fmu_dir)
         else:

@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 from xml.dom import minidom
@@ -274,7 +273,9 @@ def export_ssp(scenario, out=None, fmu_dir=None) -> Path:
         scenario = load_scenario(scenario)
     scenario, plan = prepare(scenario)
     out = ssp_output(out, scenario.name)
-    with tempfile.TemporaryDirectory(prefix="wacrobot_ssp_") as tmp:
+    from scenarios.run_output import scratch_folder
+
+    with scratch_folder("ssp") as tmp:
         if fmu_dir is None:
             from scenarios.packaging.build import build_fmus
 

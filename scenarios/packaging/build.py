@@ -15,7 +15,6 @@ import json
 import os
 import re
 import shutil
-import tempfile
 from importlib import metadata
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from pythonfmu import FmuBuilder
 
 import plant
 from fmu_src.runtime.provenance import FINGERPRINT_FILE, REQUIREMENTS_FILE, build_fingerprint
+from scenarios.run_output import scratch_folder
 
 from . import PackagingError
 
@@ -150,8 +150,8 @@ def build_fmus(out_dir=DEFAULT_OUT, names=None) -> dict:
     built = {}
     for name in wanted:
         script, packages = FMU_SCRIPTS[name]
-        with tempfile.TemporaryDirectory(prefix=f"wacrobot_{name}_") as tmp:
-            project_files = _stage(name, Path(script), packages, Path(tmp))
+        with scratch_folder(name) as tmp:
+            project_files = _stage(name, Path(script), packages, tmp)
             built[name] = _build_in_place_of(out_dir / f"{name}.fmu", script, project_files)
     return built
 

@@ -52,7 +52,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import sys
-import tempfile
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -411,9 +410,11 @@ def export_closed_loop(scenario, out=None, fmu_dir=None, fmi_version="2", step=N
     except (FileExistsError, NotADirectoryError):
         raise ClosedLoopError(f"output {out}: a part of its path is a file, not a folder") from None
     # Trap: create_container_fmu deletes its work folder first; it gets a private one, on the
-    # output's file system so that its final rename cannot cross devices.
-    with tempfile.TemporaryDirectory(prefix=".wacrobot_closed_loop_", dir=out.parent) as tmp:
-        tmp = Path(tmp)
+    # output's file system so that its final rename cannot cross devices, that the next export
+    # to this output removes if this process is killed outright.
+    from scenarios.run_output import ScratchFolder
+
+    with ScratchFolder(out) as tmp:
         if plan is not None:
             parts["reference"] = reference_with_plan(parts["reference"], tmp / "planned",
                                                      scenario.times(), plan_table(scenario, plan),

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import re
 import sys
-import tempfile
 from pathlib import Path
 
 __all__ = ["DOC", "CLOSED_LOOP_BLOCK", "CLOSED_LOOP_SCENARIO", "variable_table",
@@ -104,7 +103,9 @@ def main(argv=None) -> int:
     parser.add_argument("--doc", default=str(DOC), help="document to update (default: %(default)s)")
     parser.add_argument("--check", action="store_true", help="only report stale tables")
     args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="wacrobot_doc_") as tmp:
+    from scenarios.run_output import scratch_folder
+
+    with scratch_folder("doc") as tmp:
         fmu_dir = args.fmu_dir
         if fmu_dir is None:
             from scenarios.packaging.build import build_fmus

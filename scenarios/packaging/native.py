@@ -318,7 +318,7 @@ def build_native_fmu(name: str, out_dir=None, cache_dir=None, model_files=None,
     ------
     NativeModelMissing, CompilerMissing, RuntimeError, ValueError
     """
-    import tempfile
+    from scenarios.run_output import scratch_folder
 
     if name not in NATIVE_MODELS:
         raise ValueError(f"unknown native FMU {name!r}; known: {sorted(NATIVE_MODELS)}")
@@ -330,8 +330,7 @@ def build_native_fmu(name: str, out_dir=None, cache_dir=None, model_files=None,
     out_dir = Path(out_dir) if out_dir is not None else DEFAULT_NATIVE_OUTS[fmi_version]
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.fmu"
-    with tempfile.TemporaryDirectory(prefix=f"wacrobot_native_{name}_") as tmp:
-        stage = Path(tmp)
+    with scratch_folder(f"native_{name}") as stage:
         src_dir = stage / "sources"
         src_dir.mkdir()
         for path in sources + headers:

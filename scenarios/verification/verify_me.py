@@ -8,7 +8,6 @@ tolerance given. The same cases, compare windows and tolerances as ``wacrobot ve
 from __future__ import annotations
 
 import shutil
-import tempfile
 import time as _time
 from pathlib import Path
 
@@ -65,7 +64,10 @@ class MePlant:
                              "co-simulation only; build the native plant: wacrobot build --native)")
         self.log = FmuLog() if log is None else log
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self._dir = extract(str(fmu_path), unzipdir=tempfile.mkdtemp(prefix="wacrobot_me_"))
+        from ..run_output import scratch_folder
+
+        # A scratch folder: one a killed verify-plant left is removed by the next.
+        self._dir = extract(str(fmu_path), unzipdir=str(scratch_folder("me").__enter__()))
         # FMI 2.0 or 3.0, from the model description: the calls that differ are chosen here.
         self.binding = binding = binding_for(md)
         fmi3 = binding.version.startswith("3")
