@@ -121,10 +121,9 @@ def test_killed_worker_costs_a_retry_not_a_row(cluster, reference, tmp_path):
     _, rows = read_rows(tmp_path / "samples.csv")
     _, expected = read_rows_text(reference)
     assert [int(r["sample"]) for r in rows] == list(range(s.size))
-    for row, good in zip(rows, expected):
-        assert row["status"] in ("ok", "worker-lost")
-        if row["status"] == "ok":      # a retried run gives the same row as an undisturbed one
-            assert row == good
+    # The killed worker held only the run it executed: that run alone was blamed, once, and
+    # its retry gives the same row as an undisturbed run; every run is ok.
+    assert rows == expected
 
 
 def test_interrupted_sweep_resumed_equals_uninterrupted(cluster, reference, tmp_path):
@@ -180,6 +179,78 @@ def test_a_run_that_always_kills_its_worker_is_worker_lost(cluster, reference, t
     assert "died during this run 2 times" in rows[1]["message"]
     assert rows[1]["plant.m3"] == expected[1]["plant.m3"] and rows[1]["max_x_error"] == ""
     for i in (0, 2, 3):                 # the sweep went on: the other rows are the usual ones
+        assert rows[i] == expected[i]
+
+
+def slow_runs_and_a_quick_first(task):
+    """The per-sample function: sample 0 ends after 0.2 s, every other run takes 1 s more."""
+    import time
+
+    from scenarios.sweep.worker import run_sample
+
+    time.sleep(0.2 if task["sample"] == 0 else 1.0)
+    return run_sample(task)
+
+
+def _two_workers(cl, client):
+    cl.scale(2)
+    client.wait_for_workers(2, timeout=120)
+
+
+def test_no_worker_holds_more_runs_than_it_has_threads(cluster, reference, tmp_path):
+    """A worker's death is counted against every run assigned to it (the scheduler's
+    allowed-failures), so a run waiting on a worker beside the one it executes could be lost
+    for another's crash. Before, a sweep smaller than about twice the cluster's threads (and
+    the end of a larger one) had every run assigned at once: here 4 runs on 2 workers, 2 each.
+    The driver now keeps one run per thread in flight: when sample 0 ends (0.2 s, the others
+    take 1.2 s) the other worker still holds one run, not two."""
+    cl, client = cluster
+    _two_workers(cl, client)
+    held = []
+
+    def count_runs_per_worker(row):
+        threads = client.nthreads()
+        held.extend((len(keys), threads[w]) for w, keys in client.processing().items())
+
+    s = sweep(samples=1)
+    outcome = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
+                        run_function=slow_runs_and_a_quick_first, on_row=count_runs_per_worker)
+    assert outcome.counts == {"ok": s.size} and outcome.workers == 2
+    assert held and all(runs <= threads for runs, threads in held), held
+    assert max(runs for runs, _ in held) == 1          # both workers were busy at some point
+    # the first draw of the reference sweep: the same runs, the same rows
+    assert reference.startswith((tmp_path / "samples.csv").read_text())
+
+
+def segfault_on_sample_zero_others_slow(task):
+    """Sample 0 crashes its worker at once, every time; the other runs take 0.5 s more."""
+    import ctypes
+    import time
+
+    from scenarios.sweep.worker import run_sample
+
+    if task["sample"] == 0:
+        ctypes.string_at(0)            # SIGSEGV: the worker process dies
+    time.sleep(0.5)
+    return run_sample(task)
+
+
+def test_runs_beside_a_run_that_kills_its_worker_are_not_blamed(cluster, reference, tmp_path):
+    """The run that kills its worker twice is `worker-lost`; every other run is `ok`, its row
+    the usual one. Before, the 4 runs were on the 2 workers at once: the run waiting behind
+    sample 0 was blamed for the first death, went with sample 0 to the other worker (its nanny
+    restarts the dead one in about 1.4 s) and waited behind it again: blamed twice, lost."""
+    cl, client = cluster
+    _two_workers(cl, client)
+    s = sweep(samples=1)
+    outcome = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
+                        run_function=segfault_on_sample_zero_others_slow)
+    assert outcome.counts == {"ok": s.size - 1, "worker-lost": 1}
+    _, rows = read_rows(tmp_path / "samples.csv")
+    _, expected = read_rows_text(reference)
+    assert [r["status"] for r in rows] == ["worker-lost", "ok", "ok", "ok"]
+    assert "died during this run 2 times" in rows[0]["message"]
+    for i in (1, 2, 3):
         assert rows[i] == expected[i]
 
 

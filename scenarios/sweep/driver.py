@@ -8,8 +8,10 @@
 * A worker that dies during a run (an FMU that segfaults, a killed process) costs the run one
   retry on another worker (the scheduler's ``distributed.scheduler.allowed-failures``, set to 1
   for the local cluster); if it dies again the row says ``worker-lost`` and the sweep goes on.
-  Each worker holds only the run it executes (``worker-saturation`` 1.0), so no other run is
-  blamed for the death.
+  The scheduler counts a death against every run assigned to the dead worker, so the driver
+  never has more runs in flight than the cluster has running worker threads and submits the
+  next as one finishes (:class:`_Dispatcher`): a worker holds only the run it executes, and no
+  other run is blamed for the death (whatever the scheduler's settings, for any sweep size).
 * Rows are appended to ``samples.csv`` as runs finish and the file is sorted by sample id at the
   end, also after Ctrl-C; ``resume=True`` runs only the sample ids the table lacks, after
   proving the table is this sweep's (:mod:`.output`).
@@ -21,10 +23,12 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import queue
 import sys
 import threading
 import time
 import uuid
+from collections import deque
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,11 +55,10 @@ __all__ = ["run_sweep", "local_cluster", "SweepOutcome", "SweepStateError", "ENG
            "SAMPLES_FILE", "STATE_FILE", "SweepInterrupt", "raise_if_interrupted"]
 #: One retry after a worker death, then the run is lost (distributed's default is 3).
 ALLOWED_FAILURES = 1
-#: Scheduler settings of the local cluster (see docs/robustness.md for a remote one). A worker
-#: holds only the run it executes (saturation 1.0 x 1 thread; the scheduler queues the rest),
-#: so a worker's death is blamed on that run alone, not on runs merely waiting there.
-SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
-                    "distributed.scheduler.worker-saturation": 1.0}
+#: Scheduler settings of the local cluster (see docs/robustness.md for a remote one). That a
+#: worker's death is blamed on the run it executes alone needs no setting: the driver keeps
+#: one run per worker thread in flight (:class:`_Dispatcher`).
+SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}
 #: Seconds a sweep waits while its cluster has no worker at all (every worker lost and none
 #: replaced, or a scheduler that no worker joined) before it ends: the runs it has no result for
 #: get ``worker-lost`` rows (:data:`NO_WORKER_MESSAGE`) and ``wacrobot sweep`` exits 1. A nanny
@@ -65,6 +68,9 @@ SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
 WORKER_WAIT = 60.0
 #: How often the driver asks the scheduler how many workers it has while no run finishes.
 WORKER_POLL = 1.0
+#: How often [s] the driver asks the scheduler how many threads its running workers have: the
+#: runs in flight follow that count (:class:`_Dispatcher`); 0.25 s costs < 1 % of a core.
+THREAD_LOOK = 0.25
 
 
 @dataclass
@@ -460,21 +466,47 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
                           progress, on_row, run_function, worker_wait)
 
 
-def _worker_count(client) -> int:
+def _workers(client) -> dict:
+    """The scheduler's workers: address -> identity (``nthreads``, ``status``, ...)."""
     if _takes_n_workers(client):
-        return len(client.scheduler_info(n_workers=-1)["workers"])
-    return len(client.scheduler_info()["workers"])
+        return client.scheduler_info(n_workers=-1)["workers"]
+    return client.scheduler_info()["workers"]
+
+
+def _worker_count(client) -> int:
+    return len(_workers(client))
 
 
 class _WorkerWatch:
-    """Is the cluster without any worker, and for how long? (:func:`_finished`)"""
+    """What the scheduler has: how many workers and how many threads that take runs now, and
+    for how long it has had no worker at all (:func:`_collect`)."""
 
     def __init__(self, client, worker_wait):
         self.client = client
         self.worker_wait = worker_wait
         self.since = None      # when the cluster was first seen without a worker
-        self.checked = time.monotonic()
+        self.checked = -math.inf
+        self.threads = 0       # threads of the running workers, at the last look
         self.gave_up = False
+
+    def look(self) -> int:
+        """Ask the scheduler now; return the threads of its running workers (a paused or
+        closing worker takes no run; 0 if the scheduler cannot answer)."""
+        now = time.monotonic()
+        self.checked = now
+        try:
+            workers = list(_workers(self.client).values())
+        except Exception:            # the scheduler cannot answer: no worker we can reach
+            workers = []
+        self.threads = sum(int(w.get("nthreads", 1)) for w in workers
+                           if str(w.get("status", "running")).endswith("running"))
+        if workers:
+            self.since = None
+        elif self.since is None:
+            self.since = now
+        elif now - self.since >= self.worker_wait:
+            self.gave_up = True
+        return self.threads
 
     def progress(self):
         """A run finished: workers are there."""
@@ -483,20 +515,8 @@ class _WorkerWatch:
     def given_up(self) -> bool:
         """True once the cluster has had no worker for ``worker_wait`` s (asks the scheduler
         at most every :data:`WORKER_POLL` s)."""
-        now = time.monotonic()
-        if self.gave_up or now - self.checked < WORKER_POLL:
-            return self.gave_up
-        self.checked = now
-        try:
-            alive = _worker_count(self.client)
-        except Exception:            # the scheduler cannot answer: no worker we can reach
-            alive = 0
-        if alive:
-            self.since = None
-        elif self.since is None:
-            self.since = now
-        elif now - self.since >= self.worker_wait:
-            self.gave_up = True
+        if not self.gave_up and time.monotonic() - self.checked >= WORKER_POLL:
+            self.look()
         return self.gave_up
 
 
@@ -504,23 +524,103 @@ class _NoWorkerLeft(WAcrobotError):
     """The watch gave up while the driver waited for a result."""
 
 
-def _finished(futures, watch: _WorkerWatch):
-    """Yield each of ``futures`` as it finishes (as ``distributed.as_completed``), but stop
-    once the cluster has had no worker for ``watch.worker_wait`` seconds (``watch.gave_up``):
-    a lost worker that is never replaced would otherwise make the driver wait forever."""
-    from distributed import as_completed
+class _Dispatcher:
+    """Hands the runs to the cluster, never more at once than it has running worker threads.
 
-    pending = as_completed(futures)
-    while not pending.is_empty():
-        batch = pending.next_batch(block=False)
-        if batch:
-            watch.progress()
-            yield from batch
-            continue
-        if watch.given_up():
-            return
-        raise_if_interrupted()       # a dropped Ctrl-C (SweepInterrupt), while no run ends
-        time.sleep(0.05)             # as_completed's own wait polls every 0.1 s
+    Why: when a worker process dies, the scheduler counts the death against every task
+    assigned to that worker, the one it was executing and the ones merely waiting there
+    (``distributed.scheduler.allowed-failures``), so runs beside the one that killed it could
+    end ``worker-lost`` without having crashed anything. Dask's own queuing
+    (``worker-saturation``) keeps tasks on the scheduler only while their group is larger than
+    about twice the cluster's threads: a small sweep, and the end of a large one, had several
+    runs on one worker. Here at most one run per thread is in flight; the next is submitted as
+    soon as one finishes (from the client's callback thread, before the driver fetches the
+    result: the worker is idle only for the round trip), and the thread count follows the
+    workers as they come and go (:meth:`set_threads`, from the scheduler, whatever its
+    settings). The scheduler sends a run to an idle worker when there is one.
+    """
+
+    def __init__(self, client, run_function, tasks: dict):
+        self.client = client
+        self.run_function = run_function
+        self.tasks = tasks
+        self.waiting = deque(tasks)        # keys not yet submitted, in sample order
+        self.unrecorded: dict = {}         # key -> Future: submitted, no row yet
+        self.running: set = set()          # keys submitted and not finished
+        self.to_release: list = []         # futures whose rows are written
+        self.threads = 0
+        self.finished: queue.SimpleQueue = queue.SimpleQueue()
+        self.lock = threading.Lock()       # the driver's and the callback thread's
+
+    def set_threads(self, threads: int):
+        """The cluster has ``threads`` running worker threads: submit up to that many."""
+        with self.lock:
+            self.threads = threads
+            self._top_up()
+
+    def _top_up(self):
+        while self.waiting and len(self.running) < self.threads:
+            key = self.waiting.popleft()
+            future = self.client.submit(self.run_function, self.tasks[key], key=key, pure=False)
+            self.unrecorded[key] = future
+            self.running.add(key)
+            future.add_done_callback(self._finished)
+
+    def _finished(self, future):
+        """In the client's callback thread: a run finished (ok, erred or cancelled)."""
+        try:
+            with self.lock:
+                self.running.discard(future.key)
+                self._top_up()
+        except Exception:   # a client closing under a sweep that ended: the driver knows
+            pass            # (distributed would print the error with a traceback)
+        finally:
+            self.finished.put(future)
+
+    def next_finished(self, timeout: float):
+        """A future that finished and has no row yet, or None after ``timeout`` s."""
+        try:
+            future = self.finished.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        return future if future.key in self.unrecorded else None
+
+    def recorded(self, future):
+        """The future's row is written: the cluster may forget it (:meth:`release`)."""
+        del self.unrecorded[future.key]
+        self.to_release.append(future)
+
+    def release(self):
+        """Let the cluster forget the recorded runs, a batch at a time: a message from the
+        client delays its next one by up to 10 ms (distributed batches them), and a submission
+        should not wait behind a release."""
+        for future in self.to_release:
+            future.release()
+        self.to_release.clear()
+
+    def busy(self) -> bool:
+        """Are there runs without a row?"""
+        return bool(self.unrecorded or self.waiting)
+
+    def unfinished(self) -> list:
+        """Keys without a row (submitted or not), in sample order."""
+        return sorted([*self.unrecorded, *self.waiting], key=lambda k: self.tasks[k]["sample"])
+
+    def cancel(self):
+        """Submit no more; cancel the runs without a row (the sweep ends, or was stopped)."""
+        with self.lock:
+            self.waiting.clear()
+            self.threads = 0
+        if self.unrecorded:
+            try:
+                self.client.cancel(list(self.unrecorded.values()))
+            except Exception:
+                pass
+        self.unrecorded.clear()
+        try:
+            self.release()
+        except Exception:
+            pass
 
 
 def _result(future, watch: _WorkerWatch):
@@ -555,7 +655,7 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
 
     owned = _OwnedCluster()
     bar = None
-    futures = []
+    dispatcher = None
     t0 = time.perf_counter()
     try:
         if client is None:
@@ -569,23 +669,20 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
         outcome.workers = _worker_count(client)
         tasks = {f"wacrobot-sweep-{uuid.uuid4().hex[:8]}-{i}": _task(sweep, i, engine)
                  for i in missing}
-        futures = [client.submit(run_function, task, key=key, pure=False)
-                   for key, task in tasks.items()]
+        dispatcher = _Dispatcher(client, run_function, tasks)
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
                        file=sys.stderr, mininterval=0.5, smoothing=0.05)
         with SampleTable(table_path, columns_for(sweep.keys, sweep.metrics)) as table:
-            _collect(client, futures, tasks, worker_wait, table, outcome, on_row, bar)
+            _collect(dispatcher, _WorkerWatch(client, worker_wait), table, outcome, on_row,
+                     bar)
         raise_if_interrupted()
     except KeyboardInterrupt:
         outcome.interrupted = True
-        if futures and client is not None:
-            try:
-                client.cancel(futures)
-            except Exception:
-                pass
     finally:
+        if dispatcher is not None:
+            dispatcher.cancel()      # however the sweep ends, nothing more is submitted
         if bar is not None:
             bar.close()
         sort_table(table_path)
@@ -594,15 +691,25 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
     return outcome
 
 
-def _collect(client, futures, tasks, worker_wait, table, outcome, on_row, bar):
-    """Write each run's row as it finishes; if the cluster has no worker for ``worker_wait``
-    s, the runs without a result get ``worker-lost`` rows (:func:`_end_without_workers`)."""
+def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_row, bar):
+    """Hand the runs to the cluster (:class:`_Dispatcher`) and write each run's row as it
+    finishes; if the cluster has no worker for ``watch.worker_wait`` s, the runs without a
+    result get ``worker-lost`` rows (:func:`_end_without_workers`)."""
     from distributed.scheduler import KilledWorker
 
-    watch = _WorkerWatch(client, worker_wait)
-    recorded = set()
-    for future in _finished(futures, watch):
-        task = tasks[future.key]
+    dispatcher.set_threads(watch.look())
+    while dispatcher.busy():
+        future = dispatcher.next_finished(timeout=0.05)
+        if time.monotonic() - watch.checked >= THREAD_LOOK:
+            dispatcher.set_threads(watch.look())   # workers that came or went
+            dispatcher.release()
+        if future is None:
+            if watch.given_up():
+                break
+            raise_if_interrupted()   # a dropped Ctrl-C (SweepInterrupt), while no run ends
+            continue
+        watch.progress()
+        task = dispatcher.tasks[future.key]
         try:
             # Waits if the result was lost with its worker after finishing (the scheduler
             # then computes it again: same sample, same row).
@@ -615,28 +722,23 @@ def _collect(client, futures, tasks, worker_wait, table, outcome, on_row, bar):
         except Exception as exc:     # run_sample never raises: an infrastructure error
             row = {**_lost_row(task, ""), "status": "fmu-error",
                    "message": f"{type(exc).__name__}: {exc}"}
-        future.release()
-        recorded.add(future.key)
+        dispatcher.recorded(future)
         _record(table, row, outcome, on_row)
         if bar is not None:
             bar.update(1)
     if watch.gave_up:
-        _end_without_workers(client, futures, recorded, tasks, worker_wait, table, outcome,
-                             on_row)
+        _end_without_workers(dispatcher, watch.worker_wait, table, outcome, on_row)
 
 
-def _end_without_workers(client, futures, recorded, tasks, worker_wait, table, outcome, on_row):
+def _end_without_workers(dispatcher: _Dispatcher, worker_wait, table, outcome, on_row):
     """The cluster has had no worker for ``worker_wait`` s: cancel the runs without a result
     and give each a ``worker-lost`` row (``--resume`` runs them again)."""
-    unfinished = [f for f in futures if f.key not in recorded]
-    try:
-        client.cancel(unfinished)
-    except Exception:
-        pass
+    unfinished = dispatcher.unfinished()
+    dispatcher.cancel()
     reason = (f"{NO_WORKER_MESSAGE}: the cluster had no worker for {worker_wait:g} s (all "
               "lost, none replaced); rerun with --resume")
-    for future in sorted(unfinished, key=lambda f: tasks[f.key]["sample"]):
-        _record(table, _lost_row(tasks[future.key], reason), outcome, on_row)
+    for key in unfinished:
+        _record(table, _lost_row(dispatcher.tasks[key], reason), outcome, on_row)
     outcome.no_workers = True
 
 
