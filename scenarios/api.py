@@ -252,27 +252,29 @@ def load_scenario(scenario):
 
 def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mode=None,
                      lead=None, plant=None, controller=None, initial=None,
-                     allow_large_run=False) -> list:
+                     allow_large_run=False, options=None) -> list:
     """The scenarios of a run with their overrides, checked as ``wacrobot run`` checks them
     before any run: each loaded (:func:`load_scenario`) and overridden, ``lead`` only for a
     mode that plays a plan, a dynamic task needs a feasible plan, no two share a name (they
     would write the same folder), each within the size limit. :func:`run_scenario` and
-    ``wacrobot run`` both call this.
+    ``wacrobot run`` both call this. ``options`` maps ``step``/``stop_time`` to the
+    command-line option that gave it, for the messages (``{"step": "--step"}``).
 
     Raises
     ------
     ScenarioError, RunTooLarge
     """
-    from .dynamic import check_lead_override, prepare
+    from .dynamic import check_mode_and_lead, prepare
     from .limits import check_run_size
     from .spec import ScenarioError
 
     loaded = [load_scenario(item) for item in scenarios]
     loaded = [s.with_overrides(step=step, coupling=coupling, stop_time=stop_time, mode=mode,
-                               lead=lead, plant=plant, controller=controller, initial=initial)
+                               lead=lead, plant=plant, controller=controller, initial=initial,
+                               options=options)
               for s in loaded]
     for s in loaded:
-        check_lead_override(s, lead)
+        check_mode_and_lead(s, lead)
     for s in loaded:
         prepare(s)
     seen = {}
@@ -282,7 +284,7 @@ def scenarios_to_run(scenarios, *, step=None, coupling=None, stop_time=None, mod
                                 f"{seen[s.name]}): both would write the folder {s.name}")
         seen[s.name] = s.source
     for s in loaded:
-        check_run_size(s, allow_large=allow_large_run)
+        check_run_size(s, allow_large=allow_large_run, options=options)
     return loaded
 
 
@@ -757,7 +759,7 @@ def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
     ``fmus`` is ``(engine, fmu_paths)``, ``cluster`` ``(workers, scheduler, worker_wait)``."""
     from .sweep.driver import run_sweep as drive
     from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
-    from .sweep.summary import write_summary
+    from .sweep.summary import import_matplotlib_in_background, write_summary
 
     engine, fmu_paths = fmus
     workers, scheduler, worker_wait = cluster
@@ -766,6 +768,8 @@ def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
         print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
               f"{sweep.grid_size} grid points), engine {engine}, on {where} -> {folder}",
               flush=True)
+    if figures:
+        import_matplotlib_in_background()      # while the workers run
     outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
                     scheduler=scheduler, resume=resume, progress=progress, lock=False,
                     worker_wait=worker_wait)

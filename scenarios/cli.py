@@ -63,6 +63,34 @@ def non_negative_number(text) -> float:
     return value
 
 
+#: ``--help`` of ``--mode`` and ``--lead``, the same in every command that takes them.
+MODE_HELP = ("controller mode (default: the scenario's; quasi-static is the paper's law); "
+             "dynamic tracks a planned motion with feed-forward torques")
+LEAD_HELP = ("dynamic mode: pre-actuation time [s] before the earliest trajectory start, at "
+             "most {most:g} time constants of the task's unstable zero (default: chosen by the "
+             "planner from the zero dynamics)")
+
+
+def add_mode_options(parser, modes=None) -> None:
+    """Add ``--mode`` and ``--lead`` to a command's parser, as every command has them
+    (checked by :func:`scenarios.dynamic.check_mode_and_lead`).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    modes : sequence of str, optional
+        The modes the command offers (default: every mode of
+        :data:`controller.modes.MODE_VALUES`).
+    """
+    from controller.modes import MODE_VALUES
+    from controller.planner import MAX_LEAD_TIME_CONSTANTS
+
+    parser.add_argument("--mode", choices=tuple(MODE_VALUES if modes is None else modes),
+                        default=None, help=MODE_HELP)
+    parser.add_argument("--lead", type=float, default=None, metavar="SECONDS",
+                        help=LEAD_HELP.format(most=MAX_LEAD_TIME_CONSTANTS))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every command of :data:`COMMAND_MODULES`.
 
@@ -205,6 +233,23 @@ def main(argv=None) -> int:
         return EXIT_INTERNAL
     except Exception as exc:
         return _unexpected(command, args, exc, debug)
+    finally:
+        if from_command_line:
+            _skip_exit_collections()
+
+
+def _skip_exit_collections():
+    """Leave the objects the command made out of the interpreter's exit-time collections.
+
+    CPython's finalisation runs full garbage collections over every object still alive; after
+    a sweep (distributed, matplotlib) they took 0.2-0.3 s of a 6 s command (measured), for a
+    process that is ending. ``gc.freeze`` moves them to the permanent generation: atexit
+    handlers, ``__del__`` of what module teardown releases and the flushing of open files all
+    still happen; only the search for unreachable cycles among them is skipped.
+    """
+    import gc
+
+    gc.freeze()
 
 
 if __name__ == "__main__":

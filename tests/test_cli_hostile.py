@@ -141,6 +141,16 @@ CASES = [
      "finite and positive"),
     ("manifold-C-negative", lambda t, f: ["manifold", "--C", "-1", "--out", t / "m.png"], 2,
      "finite and positive"),
+    # manifold: C = 1e308 drew a figure of one dot (a second-arm centre of mass of 2e-309 m).
+    ("manifold-C-1e308", lambda t, f: ["manifold", "--C", "1e308", "--out", t / "m.png"], 2,
+     "--C 1e+308: each C must be from 0.01746 to 57.29 (sin 1 deg to 1/sin 1 deg)"),
+    ("manifold-C-1e-308", lambda t, f: ["manifold", "--C", "0.5", "1e-308", "--out",
+                                        t / "m.png"], 2, "--C 1e-308: each C must be from"),
+    ("manifold-C-just-above", lambda t, f: ["manifold", "--C", "57.3", "--out", t / "m.png"],
+     2, "lc3 = 0.179 m / C, over 10.2 m or under 3.2 mm"),
+    ("manifold-C-eleven-values",
+     lambda t, f: ["manifold", "--C", *[str(c) for c in range(1, 12)], "--out", t / "m.png"], 2,
+     "--C: 11 values are more than the 10 one figure tells apart (its colours)"),
     ("manifold-out-not-png", lambda t, f: ["manifold", "--out", t / "m.txt"], 2, "PNG file"),
     # argparse printed its usage block (7 lines) before the one line that matters.
     ("usage-step-not-a-number", _run("wheels", "--step", "abc"), 2,
@@ -149,6 +159,53 @@ CASES = [
      "unrecognized arguments"),
     ("usage-unknown-command", lambda t, f: ["runn", "wheels"], 2, "invalid choice"),
     ("usage-jobs-negative", _run("wheels", "--jobs", "-1"), 2, "must be >= 0"),
+    # A refusal named a value the user did not give (a derived step, the file's 'step' key):
+    # now the option the user gave, with its bound in seconds.
+    ("cosim-stop-time-1e308", lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e308"], 2,
+     "option --stop-time: 1e+308 s is too late for the step 0.001 s: times near it resolve only "
+     "1.99584e+292 s and the step would be lost in rounding (it must be <= 8.58993e+09 s)"),
+    ("cosim-stop-time-before-one-step",
+     lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e-300"], 2,
+     "option --stop-time: 1e-300 s ends the run before its first step of 0.001 s (it must be "
+     ">= 0.001 s)"),
+    ("cosim-stop-time-between-steps",
+     lambda t, f: ["cosim-check", "wheels", "--stop-time", "12.0005"], 2,
+     "option --stop-time: 12.0005 s is not a whole number of steps of 0.001 s after start_time = "
+     "0.0 s (the nearest are 12 s and 12.001 s)"),
+    ("cosim-stop-time-1e7", lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e7"], 2,
+     "cosim-check: --stop-time 1e+07 s: scenario wheels: 10,000,000,000 steps"),
+    ("cosim-stop-time-1e7-bound", lambda t, f: ["cosim-check", "wheels", "--stop-time", "1e7"],
+     2, "(or give --stop-time at most 1000 s at the step 0.001 s)"),
+    ("run-step-too-fine-for-the-size-limit", _run("wheels", "--step", "1e-8"), 2,
+     "error: --step 1e-08 s: scenario wheels: 1,200,000,000 steps"),
+    ("run-step-too-fine-bound", _run("wheels", "--step", "1e-8"), 2,
+     "(or give --step at least 1.2e-05 s for the run 0..12 s)"),
+    ("run-step-1e300-bound", _run("wheels", "--step", "1e300"), 2,
+     "option --step: 1e+300 s is longer than the run 0.0..12.0 s (it must be <= 12 s)"),
+    ("closed-loop-step-1e-300",
+     lambda t, f: ["export-closed-loop", "wheels", "--step", "1e-300", "--out", t / "c.fmu"], 2,
+     "option --step: times near 12 s resolve only 1.77636e-15 s: the step 1e-300 s would be "
+     "lost in rounding (it must be >= 1.77636e-12 s)"),
+    ("cross-check-stop-time-1e7",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--stop-time", "1e7"], 2,
+     "--stop-time 1e+07 s: give a time > 0 s and at most 1000 s (1,000,000 of the FMU's "
+     "0.001 s steps"),
+    ("cross-check-stop-time-whole-runner-steps-only",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--stop-time", "16777.216"], 2, "at most 1000 s"),
+    ("cross-check-stop-time-between-runner-steps",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--stop-time", "2.0005"], 2,
+     "--stop-time 2.0005 s is not a whole number of the steps fmpy's cross-check runner takes "
+     "for it, 0.004 s (the FMU's 0.001 s doubled until at most 1000 steps): give 2 s or 2.004 s"),
+    ("cross-check-step-size-1e300",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--step-size", "1e300"], 2,
+     "--step-size 1e+300 s is longer than the FMU's default stop time 5 s (it must be <= 5 s)"),
+    ("cross-check-step-size-1e-300",
+     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
+                   "--step-size", "1e-300"], 2, "at most 1,000,000 (it must be >= 5e-06 s)"),
 ]
 
 
@@ -313,3 +370,91 @@ def test_ctrl_c_while_the_commands_load_is_one_line_and_exit_130(monkeypatch, ca
     assert cli.main(["run", "wheels"]) == 130
     err = capsys.readouterr().err
     assert err == "wacrobot: interrupted\n"
+
+
+def _subcommands():
+    import argparse
+
+    from scenarios.cli import build_parser
+
+    return next(a for a in build_parser()._actions
+                if isinstance(a, argparse._SubParsersAction)).choices
+
+
+def test_mode_and_lead_are_one_option_pair_in_every_command():
+    """--mode and --lead were written four times with four help texts ("the planner's" in
+    three, "chosen from the zero dynamics" in one, the 36-time-constant bound in none): one
+    helper now adds them, so every command that takes them says the same thing."""
+    from scenarios.cli import LEAD_HELP, MODE_HELP
+
+    found = {}
+    for command, parser in _subcommands().items():
+        options = {o: a for a in parser._actions for o in a.option_strings}
+        if "--lead" in options or "--mode" in options:
+            mode, lead = options["--mode"], options["--lead"]
+            found[command] = (mode.help, mode.default, lead.help, lead.type, lead.metavar)
+            assert set(mode.choices) <= {"quasi-static", "dynamic", "swing-up"}
+            assert "dynamic" in mode.choices, command
+    assert sorted(found) == ["cosim-check", "export-closed-loop", "export-ssp", "run"]
+    assert set(found.values()) == {(MODE_HELP, None, LEAD_HELP.format(most=36), float,
+                                    "SECONDS")}
+    assert "at most 36 time constants of the task's unstable zero" in LEAD_HELP.format(most=36)
+
+
+def test_one_check_of_mode_and_lead_refuses_before_anything_is_built():
+    """check_mode_and_lead: --lead in a mode that ignores it, and a lead beyond 36 time
+    constants of the unstable zero (36 / 4.64 1/s = 7.76 s upright), both refused by the
+    check every command calls, naming controller.lead; a lead within the bound passes."""
+    from scenarios.dynamic import load_with_mode_and_lead
+    from scenarios.spec import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"key 'controller.lead': --lead 2 s is the "
+                                            r"pre-actuation of a planned motion, but arm runs "
+                                            r"in mode quasi-static, which plays no plan"):
+        load_with_mode_and_lead("arm", None, 2.0)
+    with pytest.raises(ScenarioError, match=r"whose plan starts at the scenario's start"):
+        load_with_mode_and_lead("arm", "swing-up", 2.0)
+    with pytest.raises(ScenarioError, match=r"key 'controller.lead': dynamic mode refused: "
+                                            r"lead = 7.8 s is longer than 36 time constants"):
+        load_with_mode_and_lead("arm", "dynamic", 7.8)
+    assert load_with_mode_and_lead("arm", "dynamic", 7.7).lead == 7.7
+
+
+def test_the_latest_stop_time_a_step_resolves_is_the_one_the_message_states():
+    """latest_time(h): 1000 ulps of it are still <= h, of the next float no longer (the rule of
+    the check); a stop time at the bound the message shows loads, just past it is refused and
+    blames --stop-time, the option the user gave, not the file's step."""
+    import math
+
+    from scenarios.spec import ScenarioError, latest_time, load_scenario
+
+    for step in (1e-3, 0.25, 3.0, 1e-9):
+        last = latest_time(step)
+        assert 1000.0 * math.ulp(last) <= step < 1000.0 * math.ulp(math.nextafter(last, math.inf))
+    wheels = load_scenario("wheels")
+    assert wheels.with_overrides(stop_time=8.58993e9).stop_time == 8.58993e9
+    with pytest.raises(ScenarioError, match=r"option --stop-time: 8.6e\+09 s is too late for the "
+                                            r"step 0.001 s.*must be <= 8.58993e\+09 s"):
+        wheels.with_overrides(stop_time=8.6e9, options={"stop_time": "--stop-time"})
+    with pytest.raises(ScenarioError, match=r"key 'stop_time': 8.6e\+09 s is too late"):
+        wheels.with_overrides(stop_time=8.6e9)       # the API's key when no option is named
+
+
+def test_the_range_of_C_is_where_each_branch_spans_a_degree():
+    """C_MAX: the first-arm branch exists for |theta2| <= 1 degree only; C_MIN: the second-arm
+    branch for |theta3_abs| <= 1 degree (plant's existence condition, not the command's); the
+    bounds the message shows are accepted, a value just outside is refused, the figure draws
+    at both ends and ten values (Table 2's added) give eleven curves per panel."""
+    import math
+
+    from plant import first_arm_limit, second_arm_limit
+    from scenarios.manifold import C_MAX, C_MIN, check_c_values, manifold_figure, params_with_C
+
+    assert math.degrees(first_arm_limit(params_with_C(C_MAX))) == pytest.approx(1.0, rel=1e-9)
+    assert math.degrees(second_arm_limit(params_with_C(C_MIN))) == pytest.approx(1.0, rel=1e-9)
+    assert check_c_values([57.29, 0.01746, 57.29]) == [0.01746, 57.29]
+    for outside in (57.3, 0.01745, 1e308, 1e-308):
+        with pytest.raises(ValueError, match="each C must be from 0.01746 to 57.29"):
+            check_c_values([outside])
+    left, right = manifold_figure([0.01746, 57.29, *range(1, 9)]).axes
+    assert len(left.lines) - 2 == len(right.lines) - 2 == 11       # minus the two axis lines
