@@ -58,6 +58,12 @@ CASES = [
      lambda t, f: ["sweep", "mismatch", "--samples", str(10 ** 12), "--workers", "1", "--engine",
                    "inprocess", "--out", t / "sw", "--quiet"], 2,
      "are more than the 1,000,000 a sweep may have"),
+    # ... and named the sweep file's key 'samples' the user did not give, without the bound.
+    ("sweep-samples-names-the-option-and-its-bound",
+     lambda t, f: ["sweep", "mismatch", "--samples", "166667", "--workers", "1", "--engine",
+                   "inprocess", "--out", t / "sw", "--quiet"], 2,
+     "option --samples: 1,000,002 runs (166,667 draws x 6 grid points) are more than the "
+     "1,000,000 a sweep may have: give at most 166,666 samples for the 6 grid points"),
     # A malformed scheduler address was a ValueError traceback after sweep.json was written.
     ("sweep-scheduler-no-port",
      lambda t, f: ["sweep", "mismatch", "--samples", "1", "--scheduler", "notanaddress",

@@ -59,7 +59,12 @@ def _checked_inputs(args):
 
     try:
         worker_wait = api.check_worker_wait(getattr(args, "worker_wait", None))
-        sweep = api.load_sweep(args.file, args.samples)
+        try:
+            sweep = api.load_sweep(args.file, args.samples)
+        except SweepError as exc:     # --samples refused: it names the option, not the key
+            if args.samples is None or exc.key != "samples":
+                raise
+            raise SweepError(exc.source, "--samples", exc.reason) from None
         api.check_sweep_arguments(args.engine, args.workers, args.scheduler, args.fmu_dir)
     except (SweepError, api.ArgumentError, OutputError) as exc:
         return _error(exc)

@@ -376,9 +376,12 @@ def _check_size(sweep) -> Sweep:
     """``sweep`` if it has at most :data:`MAX_RUNS` runs, else :class:`SweepError`."""
     if sweep.size > MAX_RUNS:
         key = "samples" if sweep.draws > 1 else "vary"
+        most = MAX_RUNS // sweep.grid_size
+        bound = (f"give at most {most:,} samples for the {sweep.grid_size:,} grid points, or "
+                 "fewer grid values" if most >= 1 else "give fewer grid values")
         raise SweepError(sweep.source, key, f"{sweep.size:,} runs ({sweep.draws:,} draws x "
                          f"{sweep.grid_size:,} grid points) are more than the {MAX_RUNS:,} a "
-                         "sweep may have: use fewer samples or grid values")
+                         f"sweep may have: {bound}")
     return sweep
 
 
