@@ -171,8 +171,12 @@ class SweepResult:
     interrupted : bool
         Ctrl-C stopped the sweep; :attr:`table` holds the runs that finished.
     no_workers : bool
-        The sweep ended early: its cluster had no worker for ``worker_wait`` seconds, and the
-        runs without a result are ``worker-lost`` rows (``resume`` runs them again).
+        The sweep ended early: its cluster had no worker for ``worker_wait`` seconds (or its
+        scheduler was lost), and the runs without a result are ``worker-lost`` rows
+        (``resume`` runs them again).
+    scheduler_lost : bool
+        The sweep ended early because the connection to the Dask scheduler was lost (a
+        ``scheduler`` that stopped or became unreachable); ``no_workers`` is True too.
     folder : pathlib.Path or None
         The sweep's folder when ``out`` was given, else None.
     """
@@ -187,6 +191,7 @@ class SweepResult:
     interrupted: bool = False
     folder: Path | None = None
     no_workers: bool = False
+    scheduler_lost: bool = False
 
     @property
     def complete(self) -> bool:
@@ -787,7 +792,7 @@ def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
     return SweepResult(sweep, sample_array(folder / SAMPLES_FILE),
                        Path(summary).read_text(encoding="utf-8"), dict(outcome.counts),
                        outcome.ran, outcome.skipped, outcome.wall_time, outcome.interrupted,
-                       Path(folder), outcome.no_workers)
+                       Path(folder), outcome.no_workers, outcome.scheduler_lost)
 
 
 def sample_array(path):

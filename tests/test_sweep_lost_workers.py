@@ -220,3 +220,85 @@ def test_worker_wait_refused_by_the_command_in_one_line_nothing_written(tmp_path
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert "--worker-wait 1.0: give 5 to 86400 seconds" in done.stderr
     assert not out.exists()
+
+
+#: A sweep of 12 quick runs (2 draws x the 6 grid points): runs are still to do when the
+#: scheduler is killed after the first row.
+DRAWN_TOML = (SWEEP_TOML.replace('scenario = "wheels"', 'scenario = "wheels"\nsamples = 2')
+              + '"controller.Q2" = { distribution = "uniform", low = 50.0, high = 150.0 }\n')
+DRAWN_RUNS = 12
+
+
+def _start(*args, **kwargs):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    return subprocess.Popen([sys.executable, "-m", *args], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, **kwargs)
+
+
+def test_a_scheduler_lost_mid_sweep_ends_it_in_one_line_and_resume_finishes(cluster,
+                                                                            tmp_path):
+    """A remote `dask scheduler` that stops mid-sweep: before, the runs the client had in
+    flight became `fmu-error` rows (a verdict: --resume kept them) and the others waited for
+    the no-worker bound. Now every run without a result is a `worker-lost` row of a run that
+    never ran, the command exits 1 in one line at once, and --resume (here on another
+    scheduler) finishes the table as an uninterrupted sweep would."""
+    import time
+
+    from scenarios.sweep.spec import load_sweep
+
+    file = tmp_path / "drawn.toml"
+    file.write_text(DRAWN_TOML)
+    expected = tmp_path / "serial"
+    run_serial(load_sweep(file), expected, engine="inprocess")
+    address_file = tmp_path / "scheduler.json"
+    scheduler = _start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                       "--no-dashboard", "--scheduler-file", str(address_file))
+    worker = None
+    try:
+        deadline = time.monotonic() + HANG
+        while not address_file.exists():
+            assert time.monotonic() < deadline and scheduler.poll() is None
+            time.sleep(0.1)
+        address = __import__("json").loads(address_file.read_text())["address"]
+        worker = _start("distributed.cli.dask_worker", address, "--nthreads", "1",
+                        "--no-nanny", "--no-dashboard")
+        out = tmp_path / "out"
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+        sweep = subprocess.Popen([sys.executable, "-m", "scenarios.cli", "sweep", str(file),
+                                  "--out", str(out), "--engine", "inprocess", "--quiet",
+                                  "--scheduler", address], env=env, text=True,
+                                 stderr=subprocess.PIPE)
+        table = out / "samples.csv"
+        while not (table.exists() and table.read_text().count("\n") >= 2):   # a row
+            assert time.monotonic() < deadline and sweep.poll() is None
+            time.sleep(0.02)
+        scheduler.kill()
+        stderr = sweep.communicate(timeout=HANG)[1]
+    finally:
+        for process in (worker, scheduler):
+            if process is not None:
+                process.kill()
+                process.wait()
+    assert sweep.returncode == 1, stderr
+    assert stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
+    assert f"lost the connection to the Dask scheduler {address}" in stderr
+    assert "--resume" in stderr
+    _, rows = read_rows(table)
+    _, good = read_rows(expected / "samples.csv")
+    assert [int(r["sample"]) for r in rows] == list(range(DRAWN_RUNS))
+    lost = [r for r in rows if r["status"] != "ok"]
+    assert 0 < len(lost) < DRAWN_RUNS
+    for row in lost:
+        assert row["status"] == "worker-lost"
+        assert row["message"] == (f"{NO_WORKER_MESSAGE}: the connection to the Dask scheduler "
+                                  "was lost; rerun with --resume")
+    for row, other in zip(rows, good):
+        if row["status"] == "ok":
+            assert row == other
+
+    # resumed (on the module's cluster): exactly the lost runs run, the table is whole
+    _one_fresh_worker(*cluster)
+    resumed = _within(HANG, run_sweep, load_sweep(file), out, engine="inprocess",
+                      client=cluster[1], progress=False, resume=True)
+    assert resumed.ran == len(lost) and resumed.counts == {"ok": len(lost)}
+    assert table.read_text() == (expected / "samples.csv").read_text()

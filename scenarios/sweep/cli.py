@@ -114,6 +114,12 @@ def _main_sweep(args, sweep, worker_wait) -> int:
               f"{folder / SAMPLES_FILE} holds them and {summary} sums them up; rerun with "
               "--resume to finish", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if result.scheduler_lost:
+        print(f"wacrobot sweep: error: lost the connection to the Dask scheduler "
+              f"{args.scheduler}: the sweep ended; the runs without a result are worker-lost "
+              f"rows in {folder / SAMPLES_FILE}; rerun with --resume once the scheduler is back",
+              file=sys.stderr)
+        return 1
     if result.no_workers:
         print(f"wacrobot sweep: error: the cluster had no worker for {worker_wait:g} s (lost, "
               f"none replaced): the sweep ended; the runs without a result are worker-lost rows "

@@ -85,9 +85,13 @@ class SweepOutcome:
     wall_time: float = 0.0
     interrupted: bool = False
     workers: int = 0
-    #: The sweep ended early because its cluster had no worker for ``worker_wait`` seconds;
-    #: the runs it had no result for are ``worker-lost`` rows (:data:`NO_WORKER_MESSAGE`).
+    #: The sweep ended early because its cluster had no worker for ``worker_wait`` seconds
+    #: (or its scheduler was lost); the runs it had no result for are ``worker-lost`` rows
+    #: (:data:`NO_WORKER_MESSAGE`).
     no_workers: bool = False
+    #: The sweep ended early because the client lost its connection to the scheduler (a
+    #: remote scheduler that stopped or became unreachable); ``no_workers`` is True too.
+    scheduler_lost: bool = False
 
     @property
     def complete(self) -> bool:
@@ -488,12 +492,27 @@ class _WorkerWatch:
         self.checked = -math.inf
         self.threads = 0       # threads of the running workers, at the last look
         self.gave_up = False
+        self.scheduler_lost = False
+
+    def lose_scheduler(self):
+        """The client lost its connection to the scheduler: the sweep ends."""
+        self.scheduler_lost = self.gave_up = True
+        self.threads = 0
+
+    def connected(self) -> bool:
+        """Is the client still connected to its scheduler? (``Client.status``: "connecting"
+        while it tries to reconnect, then "closed")."""
+        return getattr(self.client, "status", "running") not in ("connecting", "closing",
+                                                                 "closed")
 
     def look(self) -> int:
         """Ask the scheduler now; return the threads of its running workers (a paused or
         closing worker takes no run; 0 if the scheduler cannot answer)."""
         now = time.monotonic()
         self.checked = now
+        if not self.connected():
+            self.lose_scheduler()
+            return 0
         try:
             workers = list(_workers(self.client).values())
         except Exception:            # the scheduler cannot answer: no worker we can reach
@@ -522,6 +541,10 @@ class _WorkerWatch:
 
 class _NoWorkerLeft(WAcrobotError):
     """The watch gave up while the driver waited for a result."""
+
+
+#: The reason of a Dask future the client cancelled because it lost its scheduler.
+CONNECTION_LOST = "scheduler-connection-lost"
 
 
 class _Dispatcher:
@@ -687,14 +710,35 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
             bar.close()
         sort_table(table_path)
         outcome.wall_time = time.perf_counter() - t0
-        owned.close()
+        # A client closed while it tries to reconnect to a lost scheduler logs the end of its
+        # attempts as an error with a traceback; the sweep says it in one line.
+        with _quiet_logs("distributed.client") if outcome.scheduler_lost else nullcontext():
+            owned.close()
     return outcome
+
+
+@contextmanager
+def _quiet_logs(*names):
+    """The loggers ``names`` log nothing in the block."""
+    import logging
+
+    loggers = [logging.getLogger(name) for name in names]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
 
 
 def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_row, bar):
     """Hand the runs to the cluster (:class:`_Dispatcher`) and write each run's row as it
     finishes; if the cluster has no worker for ``watch.worker_wait`` s, the runs without a
     result get ``worker-lost`` rows (:func:`_end_without_workers`)."""
+    from concurrent.futures import CancelledError
+
     from distributed.scheduler import KilledWorker
 
     dispatcher.set_threads(watch.look())
@@ -719,6 +763,13 @@ def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_ro
         except KilledWorker:
             row = _lost_row(task, f"the worker died during this run "
                                   f"{ALLOWED_FAILURES + 1} times")
+        except CancelledError as exc:    # not by the driver: it collects no more after that
+            if getattr(exc, "reason", None) == CONNECTION_LOST or not watch.connected():
+                watch.lose_scheduler()   # every run without a row is lost with it
+                break
+            # cancelled by another client of the scheduler: no verdict, --resume runs it
+            row = _lost_row(task, f"{NO_WORKER_MESSAGE}: the cluster cancelled it "
+                                  f"({getattr(exc, 'reason', exc)}); rerun with --resume")
         except Exception as exc:     # run_sample never raises: an infrastructure error
             row = {**_lost_row(task, ""), "status": "fmu-error",
                    "message": f"{type(exc).__name__}: {exc}"}
@@ -726,17 +777,22 @@ def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_ro
         _record(table, row, outcome, on_row)
         if bar is not None:
             bar.update(1)
-    if watch.gave_up:
-        _end_without_workers(dispatcher, watch.worker_wait, table, outcome, on_row)
+    if watch.scheduler_lost:
+        outcome.scheduler_lost = True
+        _end_without_workers(dispatcher, f"{NO_WORKER_MESSAGE}: the connection to the Dask "
+                             "scheduler was lost; rerun with --resume", table, outcome, on_row)
+    elif watch.gave_up:
+        _end_without_workers(dispatcher, f"{NO_WORKER_MESSAGE}: the cluster had no worker for "
+                             f"{watch.worker_wait:g} s (all lost, none replaced); rerun with "
+                             "--resume", table, outcome, on_row)
 
 
-def _end_without_workers(dispatcher: _Dispatcher, worker_wait, table, outcome, on_row):
-    """The cluster has had no worker for ``worker_wait`` s: cancel the runs without a result
-    and give each a ``worker-lost`` row (``--resume`` runs them again)."""
+def _end_without_workers(dispatcher: _Dispatcher, reason, table, outcome, on_row):
+    """The cluster has had no worker for ``worker_wait`` s, or its scheduler is lost: cancel the
+    runs without a result and give each a ``worker-lost`` row saying ``reason`` (it starts with
+    :data:`NO_WORKER_MESSAGE`: ``--resume`` runs them again)."""
     unfinished = dispatcher.unfinished()
     dispatcher.cancel()
-    reason = (f"{NO_WORKER_MESSAGE}: the cluster had no worker for {worker_wait:g} s (all "
-              "lost, none replaced); rerun with --resume")
     for key in unfinished:
         _record(table, _lost_row(dispatcher.tasks[key], reason), outcome, on_row)
     outcome.no_workers = True
