@@ -36,6 +36,10 @@ def _run(*argv):
                          "--fmu-dir", f, "--quiet", "--no-figures", "--no-animation"]
 
 
+def _cross_check(*argv):
+    return lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu", *argv]
+
+
 def _a_file(t):
     return _write(t / "plain.txt", "not a folder")
 
@@ -193,25 +197,22 @@ CASES = [
      "option --step: times near 12 s resolve only 1.77636e-15 s: the step 1e-300 s would be "
      "lost in rounding (it must be >= 1.77636e-12 s)"),
     ("cross-check-stop-time-1e7",
-     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
-                   "--stop-time", "1e7"], 2,
+     _cross_check("--stop-time", "1e7"), 2,
      "--stop-time 1e+07 s: give a time > 0 s and at most 1000 s (1,000,000 of the FMU's "
      "0.001 s steps"),
-    ("cross-check-stop-time-whole-runner-steps-only",
-     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
-                   "--stop-time", "16777.216"], 2, "at most 1000 s"),
+    # 1000 runner steps of 16777.216 s were accepted: at the ~0.2 s of CPU per simulated second
+    # the reference took here (16.4 s in 9.3 s, 5 s in 7.0 s), weeks of integration.
+    ("cross-check-stop-time-1000-runner-steps-of-4.7-h",
+     _cross_check("--stop-time", "16777.216"), 2, "at most 1000 s"),
     ("cross-check-stop-time-between-runner-steps",
-     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
-                   "--stop-time", "2.0005"], 2,
+     _cross_check("--stop-time", "2.0005"), 2,
      "--stop-time 2.0005 s is not a whole number of the steps fmpy's cross-check runner takes "
      "for it, 0.004 s (the FMU's 0.001 s doubled until at most 1000 steps): give 2 s or 2.004 s"),
     ("cross-check-step-size-1e300",
-     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
-                   "--step-size", "1e300"], 2,
+     _cross_check("--step-size", "1e300"), 2,
      "--step-size 1e+300 s is longer than the FMU's default stop time 5 s (it must be <= 5 s)"),
     ("cross-check-step-size-1e-300",
-     lambda t, f: ["export-cross-check", t / "xc", "--fmu", f / "WAcrobotPlant.fmu",
-                   "--step-size", "1e-300"], 2, "at most 1,000,000 (it must be >= 5e-06 s)"),
+     _cross_check("--step-size", "1e-300"), 2, "at most 1,000,000 (it must be >= 5e-06 s)"),
 ]
 
 
