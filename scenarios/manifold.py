@@ -30,7 +30,8 @@ DEFAULT_C_VALUES = (0.25, 0.5, 0.75, 1.0, 1.25, 2.0)
 DEFAULT_OUT = Path("results") / "manifold.png"
 #: The narrowest feasible range of a branch the figure draws [rad]: C > 1 limits the first arm
 #: to |theta2| <= arcsin(1/C), C < 1 the second arm to |theta3_abs| <= arcsin(C) (the existence
-#: condition, plant/equilibrium.py); a range under 1 degree is a dot on axes of +-90 degrees.
+#: condition, plant/equilibrium.py); a range under 1 degree is a vertical line on axes of +-90
+#: degrees.
 MIN_BRANCH_RANGE = math.radians(1.0)
 #: The range of C the figure draws: sin(1 deg) = 0.01745 to 1/sin(1 deg) = 57.30. With Table 2's
 #: other parameters the second arm's centre of mass is then lc3 = 0.179 m / C: 10.3 m to 3.1 mm.
@@ -65,7 +66,7 @@ def check_c_values(values) -> list:
             f"--C {' '.join(f'{c:g}' for c in bad)}: each C must be from "
             f"{_shown_range()} (sin 1 deg to "
             "1/sin 1 deg): beyond, one branch's equilibria lie within 1 degree of the upright, "
-            "a dot in the figure, and the second arm's centre of mass would be at lc3 = "
+            "a vertical line in the figure, and the second arm's centre of mass would be at lc3 = "
             f"{a:.3g} m / C, over {shown_bound(a / C_MIN, digits=3):g} m or under "
             f"{shown_bound(1000 * a / C_MAX, up=True, digits=2):g} mm")
     distinct = sorted(set(values))

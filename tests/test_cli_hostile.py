@@ -151,7 +151,8 @@ CASES = [
      "finite and positive"),
     ("manifold-C-negative", lambda t, f: ["manifold", "--C", "-1", "--out", t / "m.png"], 2,
      "finite and positive"),
-    # manifold: C = 1e308 drew a figure of one dot (a second-arm centre of mass of 2e-309 m).
+    # manifold: C = 1e308 drew a vertical line for a curve (a second arm whose centre of mass
+    # was 2e-309 m from the elbow).
     ("manifold-C-1e308", lambda t, f: ["manifold", "--C", "1e308", "--out", t / "m.png"], 2,
      "--C 1e+308: each C must be from 0.01746 to 57.29 (sin 1 deg to 1/sin 1 deg)"),
     ("manifold-C-1e-308", lambda t, f: ["manifold", "--C", "0.5", "1e-308", "--out",
