@@ -723,5 +723,8 @@ def _check_timing(s: Scenario, given=frozenset()):
                 f"{s.stop_time} s is not a whole number of steps of {s.step:g} s after "
                 f"start_time = {s.start_time} s (the nearest are {below:.12g} s and "
                 f"{below + s.step:.12g} s)"))
+        run = s.stop_time - s.start_time
+        fewer, more = math.floor(n), math.ceil(n)
         raise ScenarioError(s.source, "step", f"{s.step} s does not divide the run "
-                            f"{s.start_time}..{s.stop_time} s into whole steps")
+                            f"{s.start_time}..{s.stop_time} s into whole steps (the nearest "
+                            f"steps that do are {run / more:.12g} s and {run / fewer:.12g} s)")

@@ -193,6 +193,9 @@ CASES = [
      "(or give --step at least 1.2e-05 s for the run 0..12 s)"),
     ("run-step-1e300-bound", _run("wheels", "--step", "1e300"), 2,
      "option --step: 1e+300 s is longer than the run 0.0..12.0 s (it must be <= 12 s)"),
+    ("run-step-between-dividing-steps", _run("wheels", "--step", "0.0015001"), 2,
+     "option --step: 0.0015001 s does not divide the run 0.0..12.0 s into whole steps (the "
+     "nearest steps that do are 0.0015 s and 0.00150018752344 s)"),
     ("closed-loop-step-1e-300",
      lambda t, f: ["export-closed-loop", "wheels", "--step", "1e-300", "--out", t / "c.fmu"], 2,
      "option --step: times near 12 s resolve only 1.77636e-15 s: the step 1e-300 s would be "
@@ -446,6 +449,9 @@ def test_the_latest_stop_time_a_step_resolves_is_the_one_the_message_states():
         wheels.with_overrides(stop_time=8.6e9, options={"stop_time": "--stop-time"})
     with pytest.raises(ScenarioError, match=r"key 'stop_time': 8.6e\+09 s is too late"):
         wheels.with_overrides(stop_time=8.6e9)       # the API's key when no option is named
+    # The steps a "does not divide" refusal offers do divide the 12 s run: 8000 and 7999 steps.
+    assert [wheels.with_overrides(step=h).n_steps for h in (0.0015, 0.00150018752344)] == [
+        8000, 7999]
 
 
 def test_the_range_of_C_is_where_each_branch_spans_a_degree():
