@@ -609,7 +609,7 @@ def _check_cluster(workers, scheduler):
 
 def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None, resume=False,
               fmu_dir=None, fmi_version=2, out=None, progress=False,
-              worker_wait=None) -> SweepResult:
+              worker_wait=None, run_timeout=None) -> SweepResult:
     """Run a robustness sweep on Dask and return its table and summary.
 
     The sweep of ``wacrobot sweep FILE [options]``, from Python, with its guarantees: every
@@ -649,6 +649,11 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
         Seconds to wait while the cluster has no worker before the sweep ends with
         ``worker-lost`` rows for the runs without a result (``--worker-wait``; default
         :data:`scenarios.sweep.driver.WORKER_WAIT`, 60 s).
+    run_timeout : float, optional
+        Seconds any run may take before its row says ``timed-out`` and its worker is
+        restarted (``--run-timeout``; 1 to 604800). Default: each run's own bound, 60 s plus
+        2 ms per communication step of its scenario
+        (:func:`scenarios.sweep.driver.run_time_bound`).
 
     Returns
     -------
@@ -696,13 +701,14 @@ def run_sweep(sweep, *, engine="fmu", workers=None, scheduler=None, samples=None
     sweep = load_sweep(sweep, samples)
     check_sweep_arguments(engine, workers, scheduler, fmu_dir)
     worker_wait = check_worker_wait(worker_wait)
+    run_timeout = check_run_timeout(run_timeout)
     if engine != "inprocess":
         _fmi_version(engine == "native", fmi_version)
     # The FMUs first (built if missing or stale): their models are part of what --resume
     # checks, before anything in ``out`` is written.
     fmu_paths = None if engine == "inprocess" else _fmu_paths(
         engine == "native", fmi_version, fmu_dir, quiet=not progress)
-    cluster = (workers, scheduler, worker_wait)
+    cluster = (workers, scheduler, worker_wait, run_timeout)
     if out is None:
         with scratch_folder("sweep") as scratch:
             result = _sweep_into(sweep, scratch / "sweep", (engine, fmu_paths), cluster,
@@ -737,6 +743,25 @@ def check_worker_wait(worker_wait) -> float:
     return float(worker_wait)
 
 
+#: Bounds of ``--run-timeout`` [s]: a second to a week.
+RUN_TIMEOUT_RANGE = (1.0, 604800.0)
+
+
+def check_run_timeout(run_timeout):
+    """``run_timeout`` (``--run-timeout``) as seconds, or None (each run's own bound);
+    ArgumentError outside :data:`RUN_TIMEOUT_RANGE`."""
+    if run_timeout is None:
+        return None
+    low, high = RUN_TIMEOUT_RANGE
+    if isinstance(run_timeout, bool) or not isinstance(run_timeout, (int, float)) \
+            or not low <= run_timeout <= high:
+        raise ArgumentError(
+            f"--run-timeout {run_timeout!r}: give {low:g} to {high:g} seconds (how long one "
+            "run may take before it is timed out and its worker restarted; without it each "
+            "run's bound is 60 s + 2 ms per step of its scenario)")
+    return float(run_timeout)
+
+
 def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
     """The arguments of :func:`run_sweep` (and options of ``wacrobot sweep``) that no file
     holds, checked before anything is written or connected.
@@ -760,13 +785,14 @@ def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
 
 def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
     """The sweep and its summary in ``folder`` (checked and held by the caller, or new);
-    ``fmus`` is ``(engine, fmu_paths)``, ``cluster`` ``(workers, scheduler, worker_wait)``."""
+    ``fmus`` is ``(engine, fmu_paths)``, ``cluster`` ``(workers, scheduler, worker_wait,
+    run_timeout)``."""
     from .sweep.driver import run_sweep as drive
     from .sweep.output import SAMPLES_FILE, SUMMARY_FILE
     from .sweep.summary import import_matplotlib_in_background, write_summary
 
     engine, fmu_paths = fmus
-    workers, scheduler, worker_wait = cluster
+    workers, scheduler, worker_wait, run_timeout = cluster
     if progress:
         where = scheduler or f"a local cluster of {workers or 'one worker per core'}"
         print(f"sweep {sweep.source}: {sweep.size} runs ({sweep.draws} draws x "
@@ -776,7 +802,7 @@ def _sweep_into(sweep, folder, fmus, cluster, resume, progress, figures=True):
         import_matplotlib_in_background()      # while the workers run
     outcome = drive(sweep, folder, engine=engine, fmu_paths=fmu_paths, workers=workers,
                     scheduler=scheduler, resume=resume, progress=progress, lock=False,
-                    worker_wait=worker_wait)
+                    worker_wait=worker_wait, run_timeout=run_timeout)
     had_summary = (folder / SUMMARY_FILE).is_file()
     try:
         summary = write_summary(sweep, folder, figures=figures)

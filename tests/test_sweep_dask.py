@@ -254,6 +254,53 @@ def test_runs_beside_a_run_that_kills_its_worker_are_not_blamed(cluster, referen
         assert rows[i] == expected[i]
 
 
+def sample_two_never_returns(task):
+    """The per-sample function with a run that hangs (an FMU that never returns)."""
+    import time
+
+    from scenarios.sweep.worker import run_sample
+
+    if task["sample"] == 2:
+        time.sleep(3600)
+    return run_sample(task)
+
+
+def test_a_hung_run_is_timed_out_and_its_worker_restarted(cluster, native_fmu_dir, tmp_path):
+    """Before, a run that never returned (its worker alive) held the sweep forever. Now a run
+    past its time bound (here ``run_timeout`` 3 s; a native run takes ~0.1 s) gets a
+    `timed-out` row, its worker is restarted (the sleeping thread cannot be stopped
+    otherwise) and the sweep goes on: the other rows are those of an undisturbed sweep."""
+    from scenarios.sweep.driver import run_time_bound, scenario_timing
+
+    cl, client = cluster
+    _two_workers(cl, client)
+    native = {n: native_fmu_dir / f"{n}.fmu" for n in ("WAcrobotPlant", "WAcrobotController")}
+    s = sweep(samples=1)
+    run_sweep(s, tmp_path / "undisturbed", engine="native", fmu_paths=native, client=client,
+              progress=False)
+    _, expected = read_rows(tmp_path / "undisturbed" / "samples.csv")
+    before = set(client.run(os.getpid).values())
+    outcome = run_sweep(s, tmp_path / "hung", engine="native", fmu_paths=native, client=client,
+                        progress=False, run_function=sample_two_never_returns, run_timeout=3.0)
+    assert outcome.counts == {"ok": s.size - 1, "timed-out": 1} and not outcome.no_workers
+    _, rows = read_rows(tmp_path / "hung" / "samples.csv")
+    assert [r["status"] for r in rows] == ["ok", "ok", "timed-out", "ok"]
+    assert rows[2]["message"] == ("did not finish within 3 s (its time bound; --run-timeout); "
+                                  "its worker was restarted")
+    assert rows[2]["plant.m3"] == expected[2]["plant.m3"] and rows[2]["max_x_error"] == ""
+    for i in (0, 1, 3):
+        assert rows[i] == expected[i]
+    # the hung worker's process was replaced; the cluster has its two workers again
+    client.wait_for_workers(2, timeout=120)
+    after = set(client.run(os.getpid).values())
+    assert len(after) == 2 and len(before & after) == 1
+    # Without run_timeout, a run's bound is 60 s + 2 ms per step (stop_time / step).
+    timing = scenario_timing(s)
+    assert timing == (SHORT["stop_time"], 0.001)       # the wheels scenario's 1 ms step
+    assert run_time_bound(timing, {"step": 0.004}) == pytest.approx(60.0 + 0.002 * 500)
+    assert run_time_bound(timing, {"step": 0.004}, run_timeout=7) == 7.0
+
+
 def test_ctrl_c_while_the_local_cluster_starts_stops_the_sweep_and_closes_it(monkeypatch,
                                                                              tmp_path, ctrl_c):
     # A LocalCluster interrupted half-built cannot be closed (distributed's atexit hook then

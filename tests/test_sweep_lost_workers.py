@@ -302,3 +302,27 @@ def test_a_scheduler_lost_mid_sweep_ends_it_in_one_line_and_resume_finishes(clus
                       client=cluster[1], progress=False, resume=True)
     assert resumed.ran == len(lost) and resumed.counts == {"ok": len(lost)}
     assert table.read_text() == (expected / "samples.csv").read_text()
+
+
+@pytest.mark.parametrize("timeout", [0, 0.5, 604801, float("nan"), float("inf"), -3, True, "9"])
+def test_run_timeout_out_of_bounds_is_refused(timeout):
+    from scenarios.api import ArgumentError, check_run_timeout
+
+    with pytest.raises(ArgumentError, match=r"give 1 to 604800 seconds \(how long one run"):
+        check_run_timeout(timeout)
+
+
+def test_run_timeout_bounds_are_accepted():
+    from scenarios.api import check_run_timeout
+
+    assert check_run_timeout(None) is None           # each run's own bound
+    assert check_run_timeout(1) == 1.0 and check_run_timeout(604800) == 604800.0
+
+
+def test_run_timeout_refused_by_the_command_in_one_line_nothing_written(tmp_path):
+    out = tmp_path / "out"
+    done = _cli("sweep", "mismatch", "--out", str(out), "--engine", "inprocess",
+                "--run-timeout", "0", timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "--run-timeout 0.0: give 1 to 604800 seconds" in done.stderr
+    assert not out.exists()

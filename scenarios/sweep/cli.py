@@ -59,6 +59,7 @@ def _checked_inputs(args):
 
     try:
         worker_wait = api.check_worker_wait(getattr(args, "worker_wait", None))
+        api.check_run_timeout(getattr(args, "run_timeout", None))
         sweep = api.load_sweep(args.file, args.samples)
         api.check_sweep_arguments(args.engine, args.workers, args.scheduler, args.fmu_dir)
     except (SweepError, api.ArgumentError, OutputError) as exc:
@@ -84,7 +85,8 @@ def _main_sweep(args, sweep, worker_wait) -> int:
         result = api.run_sweep(sweep, engine=args.engine, workers=args.workers,
                                scheduler=args.scheduler, resume=args.resume, fmu_dir=fmu_dir,
                                fmi_version=version, out=out, progress=not args.quiet,
-                               worker_wait=worker_wait)
+                               worker_wait=worker_wait,
+                               run_timeout=getattr(args, "run_timeout", None))
     except api.FmuFolderError as exc:
         return _error(f"--fmu-dir: {exc}")
     except (SweepStateError, OutputError) as exc:
@@ -222,5 +224,9 @@ def register(subparsers):
                    help="how long [s] a sweep whose cluster has no worker (all lost, none "
                         "replaced) waits for one before it ends with worker-lost rows and exit "
                         "1 (default 60; 5 to 86400)")
+    p.add_argument("--run-timeout", type=float, default=None, metavar="SECONDS",
+                   help="how long [s] one run may take before its row says timed-out and its "
+                        "worker is restarted (a hung FMU); default: 60 s + 2 ms per "
+                        "communication step of the run's scenario (1 to 604800)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main_sweep)

@@ -68,6 +68,16 @@ SCHEDULER_CONFIG = {"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}
 WORKER_WAIT = 60.0
 #: How often the driver asks the scheduler how many workers it has while no run finishes.
 WORKER_POLL = 1.0
+#: A run's time bound [s] (``wacrobot sweep --run-timeout`` gives one for every run instead):
+#: RUN_TIME_BASE plus RUN_TIME_PER_STEP per communication step of its scenario (stop_time /
+#: step). A run past its bound is hung (an FMU that never returns, a deadlock): its row says
+#: ``timed-out`` and its worker is restarted. 2 ms per step is about 50 times a pythonfmu run's
+#: cost per step (41 us measured, docs/performance.md) and 1000 times a native run's: only a
+#: run that has stopped advancing reaches it; 60 s covers start-up on a loaded machine.
+RUN_TIME_BASE = 60.0
+RUN_TIME_PER_STEP = 0.002
+#: Seconds a hung run's worker is given to restart (``Client.restart_workers``).
+RESTART_TIMEOUT = 60.0
 #: How often [s] the driver asks the scheduler how many threads its running workers have: the
 #: runs in flight follow that count (:class:`_Dispatcher`); 0.25 s costs < 1 % of a core.
 THREAD_LOOK = 0.25
@@ -372,6 +382,32 @@ def _task(sweep: Sweep, sample: int, engine: str) -> dict:
             "source": sweep.source, "engine": engine}
 
 
+def scenario_timing(sweep: Sweep) -> tuple:
+    """``(stop_time, step)`` [s] of the sweep's scenario before a sample's values."""
+    stop_time, step = sweep.scenario_data.get("stop_time"), sweep.scenario_data.get("step")
+    if stop_time is None or step is None:       # the scenario's defaults
+        from ..spec import scenario_from_dict
+
+        base = scenario_from_dict(sweep.scenario_data, default_name=sweep.scenario_name)
+        stop_time, step = base.stop_time, base.step
+    return stop_time, step
+
+
+def run_time_bound(timing: tuple, values: dict, run_timeout=None) -> float:
+    """Seconds a run with ``values`` may take (:data:`RUN_TIME_BASE`), ``timing`` being
+    :func:`scenario_timing`; a ``run_timeout`` is the bound of every run."""
+    if run_timeout is not None:
+        return float(run_timeout)
+    stop_time, step = timing
+    try:
+        steps = float(values.get("stop_time", stop_time)) / float(values.get("step", step))
+    except (TypeError, ValueError, ZeroDivisionError):
+        steps = 0.0                # infeasible values: the run ends at once
+    if not math.isfinite(steps) or steps < 0:
+        steps = 0.0
+    return RUN_TIME_BASE + RUN_TIME_PER_STEP * steps
+
+
 def _lost_row(task, reason) -> dict:
     metrics = metrics_for(task["scenario_data"])
     return {"sample": task["sample"], **task["values"], **{m: math.nan for m in metrics},
@@ -412,7 +448,8 @@ def _record(table, row, outcome, on_row):
 
 def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, scheduler=None,
               client=None, resume=False, progress=True, on_row=None,
-              run_function=run_sample, lock=True, worker_wait=WORKER_WAIT) -> SweepOutcome:
+              run_function=run_sample, lock=True, worker_wait=WORKER_WAIT,
+              run_timeout=None) -> SweepOutcome:
     """Run every sample of ``sweep`` missing from ``out/samples.csv`` on a Dask cluster.
 
     Parameters
@@ -448,6 +485,11 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
     worker_wait : float
         Seconds to wait while the cluster has no worker (:data:`WORKER_WAIT`); then every run
         without a result gets a ``worker-lost`` row and the sweep ends (``no_workers``).
+    run_timeout : float, optional
+        Seconds any run may take; default: each run's own bound, from its scenario's
+        duration and step (:func:`run_time_bound`). A run past it gets a ``timed-out`` row
+        and its worker is restarted (``Client.restart_workers``; a worker without a nanny
+        is removed from the cluster).
 
     Returns
     -------
@@ -467,7 +509,7 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
         raise ValueError(f"the {engine} engine needs fmu_paths")
     with _locked(sweep, out, engine, resume, lock, fmu_paths) as out:
         return _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume,
-                          progress, on_row, run_function, worker_wait)
+                          progress, on_row, run_function, worker_wait, run_timeout)
 
 
 def _workers(client) -> dict:
@@ -572,6 +614,9 @@ class _Dispatcher:
         self.running: set = set()          # keys submitted and not finished
         self.to_release: list = []         # futures whose rows are written
         self.threads = 0
+        self.held = 0                      # threads of workers being restarted (a hung run)
+        self.submitted_at: dict = {}       # key -> time.monotonic() of its submission
+        self.restarts: list = []           # threads restarting the workers of hung runs
         self.finished: queue.SimpleQueue = queue.SimpleQueue()
         self.lock = threading.Lock()       # the driver's and the callback thread's
 
@@ -582,12 +627,35 @@ class _Dispatcher:
             self._top_up()
 
     def _top_up(self):
-        while self.waiting and len(self.running) < self.threads:
+        while self.waiting and len(self.running) < self.threads - self.held:
             key = self.waiting.popleft()
             future = self.client.submit(self.run_function, self.tasks[key], key=key, pure=False)
             self.unrecorded[key] = future
+            self.submitted_at[key] = time.monotonic()
             self.running.add(key)
             future.add_done_callback(self._finished)
+
+    def overdue(self, bounds: dict) -> list:
+        """Keys of runs still running longer than their bound (``bounds``: key -> s)."""
+        now = time.monotonic()
+        with self.lock:
+            return [k for k in self.running if now - self.submitted_at[k] > bounds[k]]
+
+    def hold(self, threads: int):
+        """``threads`` (> 0) more of the cluster's threads take no run (a worker being
+        restarted); ``threads`` < 0: they take runs again."""
+        with self.lock:
+            self.held = max(0, self.held + threads)
+            self._top_up()
+
+    def drop(self, key):
+        """A run in flight that gets its row now (it timed out): it is no longer running, and
+        the driver takes no result of it."""
+        with self.lock:
+            self.running.discard(key)
+        future = self.unrecorded[key]
+        self.recorded(future)
+        return future
 
     def _finished(self, future):
         """In the client's callback thread: a run finished (ok, erred or cancelled)."""
@@ -666,7 +734,7 @@ def _result(future, watch: _WorkerWatch):
 
 
 def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume, progress,
-               on_row, run_function, worker_wait=WORKER_WAIT) -> SweepOutcome:
+               on_row, run_function, worker_wait=WORKER_WAIT, run_timeout=None) -> SweepOutcome:
     from distributed import Client
 
     done = prepare_out(sweep, out, engine, resume, fmu_paths)
@@ -693,19 +761,24 @@ def _run_sweep(sweep, out, engine, fmu_paths, workers, scheduler, client, resume
         tasks = {f"wacrobot-sweep-{uuid.uuid4().hex[:8]}-{i}": _task(sweep, i, engine)
                  for i in missing}
         dispatcher = _Dispatcher(client, run_function, tasks)
+        timing = scenario_timing(sweep)
+        bounds = {key: run_time_bound(timing, task["values"], run_timeout)
+                  for key, task in tasks.items()}
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=sweep.size, initial=len(done), desc="sweep", unit="run",
                        file=sys.stderr, mininterval=0.5, smoothing=0.05)
         with SampleTable(table_path, columns_for(sweep.keys, sweep.metrics)) as table:
             _collect(dispatcher, _WorkerWatch(client, worker_wait), table, outcome, on_row,
-                     bar)
+                     bar, bounds)
         raise_if_interrupted()
     except KeyboardInterrupt:
         outcome.interrupted = True
     finally:
         if dispatcher is not None:
             dispatcher.cancel()      # however the sweep ends, nothing more is submitted
+            for restart in dispatcher.restarts:    # hung runs' workers: back before the close
+                restart.join(RESTART_TIMEOUT)
         if bar is not None:
             bar.close()
         sort_table(table_path)
@@ -733,10 +806,12 @@ def _quiet_logs(*names):
             logger.setLevel(level)
 
 
-def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_row, bar):
+def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_row, bar,
+             bounds: dict):
     """Hand the runs to the cluster (:class:`_Dispatcher`) and write each run's row as it
-    finishes; if the cluster has no worker for ``watch.worker_wait`` s, the runs without a
-    result get ``worker-lost`` rows (:func:`_end_without_workers`)."""
+    finishes; a run past its time bound (``bounds``: key -> s) gets a ``timed-out`` row
+    (:func:`_time_out`); if the cluster has no worker for ``watch.worker_wait`` s, the runs
+    without a result get ``worker-lost`` rows (:func:`_end_without_workers`)."""
     from concurrent.futures import CancelledError
 
     from distributed.scheduler import KilledWorker
@@ -747,6 +822,8 @@ def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_ro
         if time.monotonic() - watch.checked >= THREAD_LOOK:
             dispatcher.set_threads(watch.look())   # workers that came or went
             dispatcher.release()
+        for key in dispatcher.overdue(bounds):
+            _time_out(dispatcher, key, bounds, table, outcome, on_row, bar)
         if future is None:
             if watch.given_up():
                 break
@@ -785,6 +862,51 @@ def _collect(dispatcher: _Dispatcher, watch: _WorkerWatch, table, outcome, on_ro
         _end_without_workers(dispatcher, f"{NO_WORKER_MESSAGE}: the cluster had no worker for "
                              f"{watch.worker_wait:g} s (all lost, none replaced); rerun with "
                              "--resume", table, outcome, on_row)
+
+
+def _time_out(dispatcher: _Dispatcher, key, bounds, table, outcome, on_row, bar):
+    """A run past its bound: a ``timed-out`` row; the run is cancelled and the worker running
+    it restarted in the background (its thread cannot be stopped otherwise), that worker's
+    threads taking no run meanwhile."""
+    client = dispatcher.client
+    try:
+        holders = [w for w, keys in client.processing().items() if key in keys]
+    except Exception:                # the scheduler cannot answer: the watch sees to that
+        holders = []
+    if not holders:                  # on no worker now (finishing, retried): look in 1 s
+        dispatcher.submitted_at[key] = time.monotonic() - bounds[key] + 1.0
+        return
+    dispatcher.hold(len(holders))
+    future = dispatcher.drop(key)
+    try:
+        client.cancel([future])
+    except Exception:
+        pass
+    restart = threading.Thread(target=_restart, args=(dispatcher, holders), daemon=True,
+                               name="wacrobot-sweep-restart")
+    restart.start()
+    dispatcher.restarts.append(restart)
+    row = {**_lost_row(dispatcher.tasks[key], ""), "status": "timed-out",
+           "message": f"did not finish within {bounds[key]:g} s (its time bound; "
+                      "--run-timeout); its worker was restarted"}
+    _record(table, row, outcome, on_row)
+    if bar is not None:
+        bar.update(1)
+
+
+def _restart(dispatcher: _Dispatcher, workers: list):
+    """In a thread: restart ``workers`` (a worker without a nanny is removed), then let their
+    threads take runs again."""
+    try:
+        dispatcher.client.restart_workers(workers, timeout=RESTART_TIMEOUT,
+                                          raise_for_error=False)
+    except Exception:                # a closing client: the sweep has ended
+        pass
+    finally:
+        try:
+            dispatcher.hold(-len(workers))
+        except Exception:
+            pass
 
 
 def _end_without_workers(dispatcher: _Dispatcher, reason, table, outcome, on_row):

@@ -111,8 +111,8 @@ def _rate(failures, runs):
 
 def _severity(row, limits):
     """How far a run is from passing: status first, then the largest metric/limit ratio."""
-    order = {"ok": 0, "missed": 2, "diverged": 2, "fmu-error": 3, "worker-lost": 1,
-             "infeasible": 1}
+    order = {"ok": 0, "missed": 2, "diverged": 2, "fmu-error": 3, "timed-out": 3,
+             "worker-lost": 1, "infeasible": 1}
     ratios = [row[m] / lim if lim > 0 else (math.inf if row[m] > 0 else 0.0)
               for m, lim in limits.items()] or [row["max_theta2_error"]]
     ratios = [r for r in ratios if not math.isnan(r)]
@@ -137,7 +137,8 @@ def write_summary(sweep: Sweep, out, worst=8, figures=True) -> Path:
         lines += [sweep.description, ""]
     counts = {s: sum(r["status"] == s for r in rows) for s in
               ("ok", "diverged", "infeasible", "fmu-error", "worker-lost")
-              + (("missed",) if "swing_up_success" in sweep.metrics else ())}
+              + (("missed",) if "swing_up_success" in sweep.metrics else ())
+              + (("timed-out",) if any(r["status"] == "timed-out" for r in rows) else ())}
     lines.append(f"{len(rows)} of {sweep.size} runs in the table ({sweep.draws} draws x "
                  f"{sweep.grid_size} grid points, seed {sweep.seed}); status: "
                  + ", ".join(f"{k} {v}" for k, v in counts.items()) + ".")

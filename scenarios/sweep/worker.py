@@ -19,7 +19,10 @@ A run's status is one of :data:`STATUSES`:
     swing-up criterion (:func:`scenarios.swingup.swingup_check`; the message says how). A
     swing-up starts hanging, so it has no ``fall_angle`` check;
 ``worker-lost``
-    the worker process died during the run twice (set by the driver, never here).
+    the worker process died during the run twice (set by the driver, never here);
+``timed-out``
+    the run did not finish within its time bound (a hung FMU or deadlock; set by the driver,
+    which restarts its worker: :func:`scenarios.sweep.driver.run_time_bound`).
 """
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ from .spec import SWINGUP_METRICS, metrics_for
 
 __all__ = ["STATUSES", "run_sample", "FmuBytesPlugin", "use_fmus", "metrics_row"]
 
-STATUSES = ("ok", "diverged", "infeasible", "fmu-error", "missed", "worker-lost")
+STATUSES = ("ok", "diverged", "infeasible", "fmu-error", "missed", "worker-lost", "timed-out")
 
 #: FMU name -> path of the FMU file this process runs (set by the plugin or :func:`use_fmus`).
 _FMU_PATHS: dict = {}
