@@ -693,13 +693,12 @@ class _Dispatcher:
         """Are there runs without a row?"""
         return bool(self.unrecorded or self.waiting)
 
-    def unfinished(self) -> list:
-        """Keys without a row (submitted or not), in sample order."""
-        return sorted([*self.unrecorded, *self.waiting], key=lambda k: self.tasks[k]["sample"])
-
-    def cancel(self):
-        """Submit no more; cancel the runs without a row (the sweep ends, or was stopped)."""
-        with self.lock:
+    def cancel(self) -> list:
+        """Submit no more; cancel the runs without a row (the sweep ends, or was stopped).
+        Return their keys and those never submitted, in sample order."""
+        with self.lock:          # the callback thread submits nothing from now on
+            unfinished = sorted([*self.unrecorded, *self.waiting],
+                                key=lambda k: self.tasks[k]["sample"])
             self.waiting.clear()
             self.threads = 0
         if self.unrecorded:
@@ -712,6 +711,7 @@ class _Dispatcher:
             self.release()
         except Exception:
             pass
+        return unfinished
 
 
 def _result(future, watch: _WorkerWatch):
@@ -913,9 +913,7 @@ def _end_without_workers(dispatcher: _Dispatcher, reason, table, outcome, on_row
     """The cluster has had no worker for ``worker_wait`` s, or its scheduler is lost: cancel the
     runs without a result and give each a ``worker-lost`` row saying ``reason`` (it starts with
     :data:`NO_WORKER_MESSAGE`: ``--resume`` runs them again)."""
-    unfinished = dispatcher.unfinished()
-    dispatcher.cancel()
-    for key in unfinished:
+    for key in dispatcher.cancel():
         _record(table, _lost_row(dispatcher.tasks[key], reason), outcome, on_row)
     outcome.no_workers = True
 
