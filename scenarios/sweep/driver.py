@@ -1,4 +1,5 @@
-"""The sweep driver on dask.distributed: submit every missing sample, write rows as they finish.
+"""The sweep driver on dask.distributed: hand every missing sample to the workers, one run per
+worker thread at a time, and write rows as they finish.
 
 * Cluster: by default a :class:`distributed.LocalCluster` with one single-threaded worker
   process per core (:func:`local_cluster`); or any running Dask scheduler by address (see
@@ -12,6 +13,9 @@
   never has more runs in flight than the cluster has running worker threads and submits the
   next as one finishes (:class:`_Dispatcher`): a worker holds only the run it executes, and no
   other run is blamed for the death (whatever the scheduler's settings, for any sweep size).
+* A run past its time bound (:func:`run_time_bound`; ``run_timeout``) is ``timed-out`` and its
+  worker restarted; a lost scheduler ends the sweep (``scheduler_lost``) with ``worker-lost``
+  rows of runs that never ran, like a cluster left without workers (``worker_wait``).
 * Rows are appended to ``samples.csv`` as runs finish and the file is sorted by sample id at the
   end, also after Ctrl-C; ``resume=True`` runs only the sample ids the table lacks, after
   proving the table is this sweep's (:mod:`.output`).
