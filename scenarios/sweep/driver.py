@@ -53,7 +53,7 @@ from .output import (
 )
 from .spec import ENGINES, Sweep, metrics_for
 from .table import NO_WORKER_MESSAGE, SampleTable, columns_for, never_ran, sort_table
-from .worker import FmuBytesPlugin, run_sample
+from .worker import FmuBytesPlugin, exit_soon, run_sample
 
 __all__ = ["run_sweep", "local_cluster", "SweepOutcome", "SweepStateError", "ENGINES",
            "SAMPLES_FILE", "STATE_FILE", "SweepInterrupt", "raise_if_interrupted"]
@@ -80,7 +80,7 @@ WORKER_POLL = 1.0
 #: run that has stopped advancing reaches it; 60 s covers start-up on a loaded machine.
 RUN_TIME_BASE = 60.0
 RUN_TIME_PER_STEP = 0.002
-#: Seconds a hung run's worker is given to restart (``Client.restart_workers``).
+#: Seconds the driver waits for the scheduler to see a hung run's worker go (:func:`_restart`).
 RESTART_TIMEOUT = 60.0
 #: How often [s] the driver asks the scheduler how many threads its running workers have: the
 #: runs in flight follow that count (:class:`_Dispatcher`); 0.25 s costs < 1 % of a core.
@@ -492,8 +492,8 @@ def run_sweep(sweep: Sweep, out, engine="fmu", fmu_paths=None, workers=None, sch
     run_timeout : float, optional
         Seconds any run may take; default: each run's own bound, from its scenario's
         duration and step (:func:`run_time_bound`). A run past it gets a ``timed-out`` row
-        and its worker is restarted (``Client.restart_workers``; a worker without a nanny
-        is removed from the cluster).
+        and its worker process is ended, for its nanny to start a new one (:func:`_restart`;
+        a worker without a nanny is gone).
 
     Returns
     -------
@@ -899,11 +899,26 @@ def _time_out(dispatcher: _Dispatcher, key, bounds, table, outcome, on_row, bar)
 
 
 def _restart(dispatcher: _Dispatcher, workers: list):
-    """In a thread: restart ``workers`` (a worker without a nanny is removed), then let their
-    threads take runs again."""
+    """In a thread: end the processes of ``workers``, whose hung thread cannot be stopped
+    otherwise; each worker's nanny starts a new one, as after a crash (a worker without a
+    nanny is gone). Their threads take runs again once the scheduler has seen them go.
+
+    :func:`.worker.exit_soon` runs on the worker's event loop (``Client.run``), free while
+    the hung run holds the worker's thread, and ends the process just after its reply (a
+    process ending before it replied makes the scheduler log an error). Not
+    ``Client.restart_workers``: it asks the worker to close
+    first, which a hung thread delays, and the nanny then sometimes closed itself instead of
+    starting a new worker (seen under load): the worker was lost for good.
+    """
+    client = dispatcher.client
     try:
-        dispatcher.client.restart_workers(workers, timeout=RESTART_TIMEOUT,
-                                          raise_for_error=False)
+        client.run(exit_soon, workers=workers)
+    except Exception:                # the worker ended before it answered
+        pass
+    deadline = time.monotonic() + RESTART_TIMEOUT
+    try:
+        while time.monotonic() < deadline and set(workers) & set(_workers(client)):
+            time.sleep(0.1)
     except Exception:                # a closing client: the sweep has ended
         pass
     finally:

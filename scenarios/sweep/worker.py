@@ -36,7 +36,7 @@ import numpy as np
 
 from .spec import SWINGUP_METRICS, metrics_for
 
-__all__ = ["STATUSES", "run_sample", "FmuBytesPlugin", "use_fmus", "metrics_row"]
+__all__ = ["STATUSES", "run_sample", "FmuBytesPlugin", "use_fmus", "metrics_row", "exit_soon"]
 
 STATUSES = ("ok", "diverged", "infeasible", "fmu-error", "missed", "worker-lost", "timed-out")
 
@@ -222,3 +222,13 @@ def dask_setup(worker):
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def exit_soon(delay=0.2) -> int:
+    """On a worker: end this process ``delay`` s from now, once the reply to the driver is
+    sent, and return its process id (the driver ends a worker whose run hung: a nanny then
+    starts a new one, as after a crash)."""
+    import threading
+
+    threading.Timer(delay, os._exit, args=(1,)).start()
+    return os.getpid()
