@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -254,6 +255,14 @@ def test_runs_beside_a_run_that_kills_its_worker_are_not_blamed(cluster, referen
         assert rows[i] == expected[i]
 
 
+def _alive(pid) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def sample_two_never_returns(task):
     """The per-sample function with a run that hangs (an FMU that never returns)."""
     import time
@@ -265,15 +274,32 @@ def sample_two_never_returns(task):
     return run_sample(task)
 
 
-def test_a_hung_run_is_timed_out_and_its_worker_restarted(cluster, native_fmu_dir, tmp_path):
+def test_a_hung_run_is_timed_out_and_its_worker_restarted(native_fmu_dir, tmp_path):
     """Before, a run that never returned (its worker alive) held the sweep forever. Now a run
     past its time bound (here ``run_timeout`` 3 s; a native run takes ~0.1 s) gets a
-    `timed-out` row, its worker is restarted (the sleeping thread cannot be stopped
-    otherwise) and the sweep goes on: the other rows are those of an undisturbed sweep."""
+    `timed-out` row, its worker's process is ended for its nanny to restart it (the sleeping
+    thread cannot be stopped otherwise) and the sweep goes on: the other rows are those of an
+    undisturbed sweep."""
+    from distributed import Client
+
+    from scenarios.sweep.driver import local_cluster
+
+    # A cluster of its own: the module's has had workers killed by the tests before, and
+    # whether a nanny replaces a killed worker within a bound is Dask's affair (under load it
+    # sometimes did not: "Only 1/2 workers arrived after 120 s", CI-like full runs).
+    cl = local_cluster(2)
+    client = Client(cl)
+    try:
+        _hung_run_is_timed_out(client, native_fmu_dir, tmp_path)
+    finally:
+        client.close()
+        cl.close()
+
+
+def _hung_run_is_timed_out(client, native_fmu_dir, tmp_path):
     from scenarios.sweep.driver import run_time_bound, scenario_timing
 
-    cl, client = cluster
-    _two_workers(cl, client)
+    client.wait_for_workers(2, timeout=120)
     native = {n: native_fmu_dir / f"{n}.fmu" for n in ("WAcrobotPlant", "WAcrobotController")}
     s = sweep(samples=1)
     run_sweep(s, tmp_path / "undisturbed", engine="native", fmu_paths=native, client=client,
@@ -290,10 +316,12 @@ def test_a_hung_run_is_timed_out_and_its_worker_restarted(cluster, native_fmu_di
     assert rows[2]["plant.m3"] == expected[2]["plant.m3"] and rows[2]["max_x_error"] == ""
     for i in (0, 1, 3):
         assert rows[i] == expected[i]
-    # the hung worker's process was replaced; the cluster has its two workers again
-    client.wait_for_workers(2, timeout=120)
-    after = set(client.run(os.getpid).values())
-    assert len(after) == 2 and len(before & after) == 1
+    # The hung worker's process was ended (the driver's part; its nanny then starts a new
+    # one), the other one kept.
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and all(_alive(pid) for pid in before):
+        time.sleep(0.1)
+    assert sorted(_alive(pid) for pid in before) == [False, True]
     # Without run_timeout, a run's bound is 60 s + 2 ms per step (stop_time / step).
     timing = scenario_timing(s)
     assert timing == (SHORT["stop_time"], 0.001)       # the wheels scenario's 1 ms step
