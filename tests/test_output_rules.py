@@ -561,3 +561,36 @@ def test_work_a_killed_command_left_goes_with_the_next_one_of_its_kind(tmp_path,
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([
         f".wacrobot_ssp.partial-{live}-1", f".wacrobot_cosim.partial-{dead}-1",
         "wacrobot_ssp_user", f".m.png.tmp-{live}", f".n.png.tmp-{dead}", "m.png"])
+
+
+def test_the_sweep_spawn_wrapper_of_a_killed_driver_goes_with_the_next_sweep(tmp_path):
+    """A sweep driver's SIGINT-ignoring spawn wrapper lives for the process (its nanny spawns
+    replacement workers any time): removed at a normal exit, and after a SIGKILL by the next
+    driver that makes one. It was a tempfile folder only an exit handler removed (61 of them had
+    piled up in /tmp in one day of killed test sweeps)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    script = ("import os, signal, sys, tempfile\n"
+              "tempfile.tempdir = sys.argv[1]\n"
+              "from scenarios.sweep.driver import _spawn_ignoring_sigint\n"
+              "import multiprocessing.spawn as spawn\n"
+              "_spawn_ignoring_sigint()\n"
+              "print(os.fsdecode(spawn.get_executable()), flush=True)\n"
+              "if sys.argv[2] == 'kill':\n"
+              "    os.kill(os.getpid(), signal.SIGKILL)\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+
+    def driver(how):
+        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), how], env=env,
+                              capture_output=True, text=True, timeout=120)
+        return done.returncode, Path(done.stdout.strip())
+
+    code, killed_wrapper = driver("kill")
+    assert code == -signal.SIGKILL and killed_wrapper.is_file()       # left behind
+    assert killed_wrapper.parent.name.startswith(".wacrobot_sweep_spawn.partial-")
+    code, wrapper = driver("exit")
+    assert code == 0 and wrapper.parent != killed_wrapper.parent
+    assert list(tmp_path.iterdir()) == []          # the killed one's and its own: both gone

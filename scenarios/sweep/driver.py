@@ -140,22 +140,26 @@ def _spawn_ignoring_sigint():
     tracebacks, and in the background the lost workers were not replaced and the driver
     waited forever. The driver alone decides (Ctrl-C: exit 130; ignored: the sweep goes on).
     It stays set for the process (a cluster may outlive the sweep that started it, and the
-    nanny spawns replacements at any time); the wrapper is removed when the process exits.
+    nanny spawns replacements at any time); the wrapper is removed when the process exits (or,
+    after a SIGKILL, by the next sweep process).
     """
     import atexit
     import multiprocessing.spawn as spawn
     import shlex
-    import shutil
-    import tempfile
+
+    from ..run_output import scratch_folder
 
     if os.name != "posix" or not Path("/bin/sh").exists():
         return
     current = os.fsdecode(spawn.get_executable())
     if Path(current).name == SPAWN_WRAPPER:
         return
-    folder = tempfile.mkdtemp(prefix="wacrobot-sweep-")
-    atexit.register(shutil.rmtree, folder, True)
-    wrapper = Path(folder) / SPAWN_WRAPPER
+    # For the process's lifetime: removed at its exit, or (after a SIGKILL) by the next
+    # process that makes one (tempfile's folders of killed sweeps piled up in /tmp).
+    scratch = scratch_folder("sweep_spawn")
+    folder = scratch.__enter__()
+    atexit.register(scratch.__exit__, None, None, None)
+    wrapper = folder / SPAWN_WRAPPER
     wrapper.write_text(f"#!/bin/sh\ntrap '' INT\nexec {shlex.quote(current)} \"$@\"\n",
                        encoding="utf-8")
     wrapper.chmod(0o755)
