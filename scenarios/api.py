@@ -733,14 +733,21 @@ def check_worker_wait(worker_wait) -> float:
 
     if worker_wait is None:
         return WORKER_WAIT
-    low, high = WORKER_WAIT_RANGE
-    if isinstance(worker_wait, bool) or not isinstance(worker_wait, (int, float)) \
-            or not low <= worker_wait <= high:
-        raise ArgumentError(
-            f"--worker-wait {worker_wait!r}: give {low:g} to {high:g} seconds (how long a sweep "
-            f"whose cluster has no worker waits for one: below {low:g} s a worker being "
-            "replaced (~1.4 s) could be taken for lost, above a day there is no bound)")
-    return float(worker_wait)
+    low = WORKER_WAIT_RANGE[0]
+    return _seconds_in(worker_wait, "--worker-wait", WORKER_WAIT_RANGE,
+                       f"how long a sweep whose cluster has no worker waits for one: below "
+                       f"{low:g} s a worker being replaced (~1.4 s) could be taken for lost, "
+                       "above a day there is no bound")
+
+
+def _seconds_in(value, option, bounds, why) -> float:
+    """``value`` as seconds if it is a number within ``bounds`` (NaN is not), else
+    ArgumentError naming ``option``, the bounds and ``why`` the option exists."""
+    low, high = bounds
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not low <= value <= high:
+        raise ArgumentError(f"{option} {value!r}: give {low:g} to {high:g} seconds ({why})")
+    return float(value)
 
 
 #: Bounds of ``--run-timeout`` [s]: a second to a week.
@@ -752,14 +759,10 @@ def check_run_timeout(run_timeout):
     ArgumentError outside :data:`RUN_TIMEOUT_RANGE`."""
     if run_timeout is None:
         return None
-    low, high = RUN_TIMEOUT_RANGE
-    if isinstance(run_timeout, bool) or not isinstance(run_timeout, (int, float)) \
-            or not low <= run_timeout <= high:
-        raise ArgumentError(
-            f"--run-timeout {run_timeout!r}: give {low:g} to {high:g} seconds (how long one "
-            "run may take before it is timed out and its worker restarted; without it each "
-            "run's bound is 60 s + 2 ms per step of its scenario)")
-    return float(run_timeout)
+    return _seconds_in(run_timeout, "--run-timeout", RUN_TIMEOUT_RANGE,
+                       "how long one run may take before it is timed out and its worker "
+                       "restarted; without it each run's bound is 60 s + 2 ms per step of its "
+                       "scenario")
 
 
 def check_sweep_arguments(engine, workers, scheduler, fmu_dir):
