@@ -213,12 +213,16 @@ def test_worker_wait_out_of_bounds_is_refused(wait):
         check_worker_wait(wait)
 
 
-def test_worker_wait_refused_by_the_command_in_one_line_nothing_written(tmp_path):
+@pytest.mark.parametrize("option, value, message", [
+    ("--worker-wait", "1", "--worker-wait 1.0: give 5 to 86400 seconds"),
+    ("--run-timeout", "0", "--run-timeout 0.0: give 1 to 604800 seconds")])
+def test_a_seconds_option_out_of_bounds_is_one_line_nothing_written(tmp_path, option, value,
+                                                                      message):
     out = tmp_path / "out"
     done = _cli("sweep", "mismatch", "--out", str(out), "--engine", "inprocess",
-                "--worker-wait", "1", timeout=120)
+                option, value, timeout=120)
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
-    assert "--worker-wait 1.0: give 5 to 86400 seconds" in done.stderr
+    assert message in done.stderr
     assert not out.exists()
 
 
@@ -318,11 +322,3 @@ def test_run_timeout_bounds_are_accepted():
     assert check_run_timeout(None) is None           # each run's own bound
     assert check_run_timeout(1) == 1.0 and check_run_timeout(604800) == 604800.0
 
-
-def test_run_timeout_refused_by_the_command_in_one_line_nothing_written(tmp_path):
-    out = tmp_path / "out"
-    done = _cli("sweep", "mismatch", "--out", str(out), "--engine", "inprocess",
-                "--run-timeout", "0", timeout=120)
-    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
-    assert "--run-timeout 0.0: give 1 to 604800 seconds" in done.stderr
-    assert not out.exists()
