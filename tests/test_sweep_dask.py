@@ -170,16 +170,24 @@ def segfault_on_sample_one(task):
 
 def test_a_run_that_always_kills_its_worker_is_worker_lost(cluster, reference, tmp_path):
     _, client = cluster
+    _only_the_killer_is_lost(client, reference, tmp_path, segfault_on_sample_one, killer=1)
+
+
+def _only_the_killer_is_lost(client, reference, tmp_path, run_function, killer):
+    """A sweep of 4 runs (1 draw x 4 grid points) whose sample ``killer`` kills its worker every
+    time: that row is `worker-lost` after two deaths, the others are the usual rows."""
     s = sweep(samples=1)
     outcome = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
-                        run_function=segfault_on_sample_one)
+                        run_function=run_function)
     assert outcome.counts == {"ok": s.size - 1, "worker-lost": 1}
     _, rows = read_rows(tmp_path / "samples.csv")
     _, expected = read_rows_text(reference)
-    assert [r["status"] for r in rows] == ["ok", "worker-lost", "ok", "ok"]
-    assert "died during this run 2 times" in rows[1]["message"]
-    assert rows[1]["plant.m3"] == expected[1]["plant.m3"] and rows[1]["max_x_error"] == ""
-    for i in (0, 2, 3):                 # the sweep went on: the other rows are the usual ones
+    assert [r["status"] for r in rows] == ["worker-lost" if i == killer else "ok"
+                                           for i in range(4)]
+    assert "died during this run 2 times" in rows[killer]["message"]
+    assert rows[killer]["plant.m3"] == expected[killer]["plant.m3"]
+    assert rows[killer]["max_x_error"] == ""
+    for i in set(range(4)) - {killer}:  # the sweep went on: the other rows are the usual ones
         assert rows[i] == expected[i]
 
 
@@ -243,16 +251,8 @@ def test_runs_beside_a_run_that_kills_its_worker_are_not_blamed(cluster, referen
     restarts the dead one in about 1.4 s) and waited behind it again: blamed twice, lost."""
     cl, client = cluster
     _two_workers(cl, client)
-    s = sweep(samples=1)
-    outcome = run_sweep(s, tmp_path, engine="inprocess", client=client, progress=False,
-                        run_function=segfault_on_sample_zero_others_slow)
-    assert outcome.counts == {"ok": s.size - 1, "worker-lost": 1}
-    _, rows = read_rows(tmp_path / "samples.csv")
-    _, expected = read_rows_text(reference)
-    assert [r["status"] for r in rows] == ["worker-lost", "ok", "ok", "ok"]
-    assert "died during this run 2 times" in rows[0]["message"]
-    for i in (1, 2, 3):
-        assert rows[i] == expected[i]
+    _only_the_killer_is_lost(client, reference, tmp_path, segfault_on_sample_zero_others_slow,
+                             killer=0)
 
 
 def _alive(pid) -> bool:
