@@ -455,6 +455,8 @@ def _log_ticks(axis, values):
     less than a decade (they overlapped in the histograms), and the tick objects of the
     error-against-keys grid made up most of a sweep summary's time.
     """
+    from matplotlib.ticker import NullLocator
+
     v = np.asarray(values, float)
     v = v[np.isfinite(v) & (v > 0)]
     if not len(v):
@@ -472,13 +474,7 @@ def _log_ticks(axis, values):
     if len(ticks) > 6:                  # many decades: every other one
         ticks = ticks[::-(-len(ticks) // 6)]
     axis.set_ticks(ticks, [f"{t:g}" for t in ticks])
-    axis.set_minor_locator(_null_locator())
-
-
-def _null_locator():
-    from matplotlib.ticker import NullLocator
-
-    return NullLocator()
+    axis.set_minor_locator(NullLocator())
 
 
 def _fixed_margins(fig, columns, rows, left=0.75, right=0.15, bottom=0.5, top=0.15,
