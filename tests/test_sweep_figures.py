@@ -61,9 +61,27 @@ def test_log_ticks_over_many_decades_are_at_most_six():
     assert np.allclose(steps, steps[0])                                # evenly spread
 
 
-@pytest.mark.parametrize("values", [(0.02, 0.02, 0.02), (math.nan, -1.0, 0.0), ()])
-def test_log_ticks_leave_matplotlib_s_ticks_without_a_range(values):
-    """One value (or none that a log axis can show): no hand-picked ticks, matplotlib's own."""
+@pytest.mark.parametrize("values, expected, labels", [
+    ((0.02, 0.02, 0.02), [0.02], ["0.02"]),                          # one value
+    ((0.0090605, 0.0090652), [0.0090605], ["0.00906"]),               # within 0.1 %
+    ((0.0090605, 0.0091052), [0.0090605, 0.0091052], ["0.00906", "0.00911"]),
+    ((0.0090605, 0.0090752), [0.0090605, 0.0090752], ["0.00906", "0.00908"]),
+    ((1.0, 1.0015), [1.0, 1.0015], ["1", "1.002"]),                  # 4 digits needed
+])
+def test_log_ticks_without_two_round_values_inside_mark_the_ends(values, expected, labels):
+    """Values a few per cent apart: ticks at the smallest and largest value, labelled with the
+    fewest digits that tell them apart; within 0.1 % one tick. Before, matplotlib's own minor
+    labels (mathtext, 9.0605x10^-3 ...) overlapped there."""
+    ax, ticks, shown = _ticks_for(values)
+    assert ticks == pytest.approx(expected, rel=1e-12)
+    assert shown == labels
+    assert "$" not in "".join(shown)                                  # plain numbers
+    assert isinstance(ax.yaxis.get_minor_locator(), NullLocator)
+
+
+@pytest.mark.parametrize("values", [(math.nan, -1.0, 0.0), ()])
+def test_log_ticks_leave_an_axis_without_positive_values_alone(values):
+    """No value a log axis can show: nothing to label, matplotlib's own ticks stay."""
     fig = Figure()
     ax = fig.add_subplot()
     ax.set_yscale("log")
@@ -125,3 +143,26 @@ def test_fixed_margins_keep_every_label_inside_and_apart(keys):
                 assert overlap_x <= 0.5 or overlap_y <= 0.5
         finally:
             plt.close(fig)
+
+
+def test_every_grid_category_is_in_view():
+    """A grid key drawn as categories keeps all of them in view: autoscaling to a few jittered
+    points cut the last category (and its tick label) off."""
+    import matplotlib.pyplot as plt
+
+    sweep = sweep_from_dict({"scenario": "wheels", "vary": {
+        "step": {"values": [0.001, 0.002, 0.004]}}})
+    rows = [{"sample": i, "status": "ok", "message": "", "step": step,
+             **{m: 0.01 * (1 + i) for m in summary.ERROR_METRICS + ("final_arm_error",)}}
+            for i, step in enumerate((0.001, 0.002))]       # no run of the last category
+    fig = summary._errors_against_keys(plt, sweep, rows)
+    try:
+        fig.canvas.draw()
+        for ax in fig.axes:
+            low, high = ax.get_xlim()
+            assert (low, high) == (-0.5, 2.5)
+            shown = [t.get_text() for t in ax.get_xticklabels()
+                     if low <= t.get_position()[0] <= high]
+            assert shown == ["0.001", "0.002", "0.004"]
+    finally:
+        plt.close(fig)

@@ -398,6 +398,9 @@ def _errors_against_keys(plt, sweep, rows):
                     jitter = np.random.default_rng(0).uniform(-0.15, 0.15, len(x))
                     x = np.array(x, float) + jitter
                     ax.set_xticks(range(len(categories)), categories, fontsize=7)
+                    # every category in view (autoscaling to a few jittered points cut the
+                    # last one off)
+                    ax.set_xlim(-0.5, len(categories) - 0.5)
                 y = np.array([r[m] for r in sel], float)
                 ax.scatter(x, np.where(np.isfinite(y), y, np.nan), **style)
             ax.set_yscale("log")
@@ -449,7 +452,9 @@ _LOG_TICK_MANTISSAS = ((1.0,), (1.0, 3.0), (1.0, 2.0, 5.0), (1.0, 1.5, 2.0, 3.0,
 
 def _log_ticks(axis, values):
     """Label a log ``axis`` at a few round values inside the positive finite ``values``, with
-    plain numbers and no minor ticks.
+    plain numbers and no minor ticks; where no two round values fit inside (the values differ
+    by a few per cent), at the smallest and the largest value; values within 0.1 % of each other
+    get one tick, the smallest.
 
     Why not matplotlib's LogLocator: its minor ticks carry mathtext labels when the data span
     less than a decade (they overlapped in the histograms), and the tick objects of the
@@ -468,13 +473,27 @@ def _log_ticks(axis, values):
         ticks = [float(f"{m * 10.0 ** d:.12g}") for d in decades for m in mantissas
                  if lo <= m * 10.0 ** d * (1 + 1e-12) and m * 10.0 ** d <= hi * (1 + 1e-12)]
         if len(ticks) >= 2:
+            labels = [f"{t:g}" for t in ticks]
             break
-    else:                               # (nearly) one value: matplotlib's own ticks
-        return
+    else:                               # (nearly) one value: its ends, with enough digits
+        # (values within 0.1 % of each other are one value: their ends would need ever more
+        # digits to tell apart, wider than the margins)
+        ticks = [lo, hi] if hi > lo * (1 + 1e-3) else [lo]
+        labels = _distinct_labels(ticks)
     if len(ticks) > 6:                  # many decades: every other one
-        ticks = ticks[::-(-len(ticks) // 6)]
-    axis.set_ticks(ticks, [f"{t:g}" for t in ticks])
+        every = -(-len(ticks) // 6)
+        ticks, labels = ticks[::every], labels[::every]
+    axis.set_ticks(ticks, labels)
     axis.set_minor_locator(NullLocator())
+
+
+def _distinct_labels(ticks) -> list:
+    """Plain-number labels of ``ticks``, with the fewest digits (from 3) that tell them apart."""
+    for digits in range(3, 13):
+        labels = [f"{t:.{digits}g}" for t in ticks]
+        if len(set(labels)) == len(labels):
+            return labels
+    return [f"{t:.17g}" for t in ticks]
 
 
 def _fixed_margins(fig, columns, rows, left=0.75, right=0.15, bottom=0.5, top=0.15,
