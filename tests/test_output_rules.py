@@ -594,3 +594,35 @@ def test_the_sweep_spawn_wrapper_of_a_killed_driver_goes_with_the_next_sweep(tmp
     code, wrapper = driver("exit")
     assert code == 0 and wrapper.parent != killed_wrapper.parent
     assert list(tmp_path.iterdir()) == []          # the killed one's and its own: both gone
+
+
+def test_fmus_a_killed_process_extracted_go_with_the_next_extraction(tmp_path, native_fmu_dir):
+    """The master extracts each FMU once per process (load_fmu) and removes it at exit; a
+    process ended outright (a sweep worker ended for a hung run, SIGKILL) left its extracted
+    FMUs in /tmp for good (tempfile, about 1 MB each: two per timed-out pythonfmu run). The
+    next extraction now removes those whose process has ended."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    plant = native_fmu_dir / "WAcrobotPlant.fmu"
+    script = ("import os, signal, sys, tempfile\n"
+              "tempfile.tempdir = sys.argv[1]\n"
+              "from scenarios.engine.master import load_fmu\n"
+              "print(load_fmu(sys.argv[2])[1], flush=True)\n"
+              "if sys.argv[3] == 'kill':\n"
+              "    os.kill(os.getpid(), signal.SIGKILL)\n")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+
+    def process(how):
+        done = subprocess.run([sys.executable, "-c", script, str(tmp_path), str(plant), how],
+                              env=env, capture_output=True, text=True, timeout=120)
+        return done.returncode, Path(done.stdout.strip())
+
+    code, killed = process("kill")
+    assert code == -signal.SIGKILL and (killed / "modelDescription.xml").is_file()
+    assert killed.name.startswith(".wacrobot_fmu.partial-")
+    code, own = process("exit")
+    assert code == 0 and own != killed
+    assert list(tmp_path.iterdir()) == []          # the killed one's and its own: both gone

@@ -56,7 +56,6 @@ from __future__ import annotations
 import atexit
 import ctypes
 import math
-import shutil
 import time as _time
 import warnings
 from dataclasses import dataclass, field
@@ -109,9 +108,13 @@ def load_fmu(path):
     """Extract and read an FMU once per process; return ``(model_description, unzip_dir)``.
 
     The cache is keyed by the resolved path, size and modification time, so a rebuilt FMU is
-    extracted again. Extracted folders are removed at interpreter exit.
+    extracted again. Extracted folders are removed at interpreter exit; those of a process that
+    was killed (a sweep worker ended for a hung run, SIGKILL) by the next extraction
+    (:func:`scenarios.run_output.scratch_folder`: tempfile's stayed until the next reboot).
     """
     from fmpy import extract, read_model_description
+
+    from ..run_output import scratch_folder
 
     path = Path(path).resolve()
     if missing_file_reason(path):
@@ -122,8 +125,9 @@ def load_fmu(path):
         md = read_model_description(str(path))
         if md.coSimulation is None:
             raise ValueError(f"{path.name} is not a co-simulation FMU")
-        unzip_dir = extract(str(path))
-        atexit.register(shutil.rmtree, unzip_dir, True)
+        scratch = scratch_folder("fmu")
+        unzip_dir = str(extract(str(path), unzipdir=scratch.__enter__()))
+        atexit.register(scratch.__exit__, None, None, None)
         _loaded[key] = (md, unzip_dir)
     return _loaded[key]
 
